@@ -1,0 +1,57 @@
+# SPDX-License-Identifier: BSD-3-Clause
+cmake_minimum_required(VERSION 3.21)
+
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/include/regionmem/version.hpp" _regionmem_version_hpp)
+string(REGEX MATCH "REGIONMEM_VERSION_STRING \"([0-9]+\\.[0-9]+\\.[0-9]+)\"" _ "${_regionmem_version_hpp}")
+project(regionmem VERSION ${CMAKE_MATCH_1} LANGUAGES CXX
+        DESCRIPTION "Region-based working-memory management for graph SLAM (header-only)")
+include(GNUInstallDirs)
+
+option(REGIONMEM_BUILD_TESTS "Build regionmem's tests" ${PROJECT_IS_TOP_LEVEL})
+option(REGIONMEM_BUILD_EXAMPLES "Build regionmem's example programs" ${PROJECT_IS_TOP_LEVEL})
+option(REGIONMEM_INSTALL "Generate regionmem's install rules" ${PROJECT_IS_TOP_LEVEL})
+option(REGIONMEM_PACKAGE_TESTS "Test packaging with consumer projects (needs REGIONMEM_BUILD_TESTS)" ON)
+set(REGIONMEM_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Evaluation data folder (KITTI, OpenLORIS, GardensPoint); tests that need it skip when absent")
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.11 REQUIRED)
+
+add_library(regionmem INTERFACE)
+add_library(regionmem::regionmem ALIAS regionmem)
+target_compile_features(regionmem INTERFACE cxx_std_20)
+target_include_directories(regionmem INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(regionmem INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json)
+
+if(REGIONMEM_INSTALL)
+  include(CMakePackageConfigHelpers)
+  install(TARGETS regionmem EXPORT regionmemTargets)
+  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  set(_cfgdir ${CMAKE_INSTALL_DATADIR}/cmake/regionmem)
+  install(EXPORT regionmemTargets NAMESPACE regionmem:: DESTINATION ${_cfgdir})
+  configure_package_config_file(cmake/regionmemConfig.cmake.in
+    ${PROJECT_BINARY_DIR}/regionmemConfig.cmake INSTALL_DESTINATION ${_cfgdir})
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/regionmemConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES ${PROJECT_BINARY_DIR}/regionmemConfig.cmake
+                ${PROJECT_BINARY_DIR}/regionmemConfigVersion.cmake DESTINATION ${_cfgdir})
+  install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/regionmem)
+endif()
+
+if(REGIONMEM_BUILD_TESTS OR REGIONMEM_BUILD_EXAMPLES)
+  # Warnings for our own targets only (never exported): regionmem_warnings.
+  add_library(regionmem_warnings INTERFACE)
+  target_compile_options(regionmem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+    -Wno-sign-conversion)
+endif()
+
+if(REGIONMEM_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+
+if(REGIONMEM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,311 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: MapGraph<Node>, the host's map as regionmem sees it.
+//
+// Nodes keep the order in which they were added ("age": a larger index is newer). Links are
+// undirected, typed, and at most one per node pair.
+//
+// Complexity: add_node O(1) amortised; add_link O(deg(a) + deg(b)) (duplicate check);
+// contains/node/index_of O(1) average; neighbours O(degree); neighbourhood walks O(visited nodes
+// and their links), independent of the map size.
+// Failure modes: add_node throws duplicate_id / non_finite_value, add_link throws unknown_id /
+// invalid_argument; both leave the graph unchanged on throw (strong guarantee).
+// Thread-safety: const member functions may run concurrently; mutation needs external locking.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <iterator>
+#include <limits>
+#include <span>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+
+#include "regionmem/core/error.hpp"
+#include "regionmem/graph/node.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+
+/// The kinds of link SLAM needs.
+enum class LinkKind : std::uint8_t {
+  odometry = 0,      ///< time / odometry neighbour (consecutive nodes)
+  loop_closure = 1,  ///< an accepted loop closure
+  proximity = 2,     ///< a proximity (local-space) link
+};
+
+[[nodiscard]] constexpr std::string_view to_string(LinkKind k) noexcept {
+  switch (k) {
+    case LinkKind::odometry: return "odometry";
+    case LinkKind::loop_closure: return "loop_closure";
+    case LinkKind::proximity: return "proximity";
+  }
+  return "unknown";
+}
+
+/// Parses the names of to_string(LinkKind); throws invalid_argument on anything else.
+[[nodiscard]] inline LinkKind link_kind_from_string(std::string_view s) {
+  if (s == "odometry") return LinkKind::odometry;
+  if (s == "loop_closure") return LinkKind::loop_closure;
+  if (s == "proximity") return LinkKind::proximity;
+  throw invalid_argument("unknown link kind '" + std::string(s) + "'");
+}
+
+/// Which link kinds a walk may follow.
+enum class LinkMask : std::uint8_t {
+  time_only = 1u << static_cast<unsigned>(LinkKind::odometry),
+  all = 0x7,
+};
+
+[[nodiscard]] constexpr bool follows(LinkMask m, LinkKind k) noexcept {
+  return (static_cast<unsigned>(m) >> static_cast<unsigned>(k)) & 1u;
+}
+
+template <GraphNode Node>
+class MapGraph {
+ public:
+  using node_type = Node;
+  using id_type = node_id_t<Node>;
+  using position_type = node_position_t<Node>;
+  using index_type = std::uint32_t;  ///< insertion order; a node's "age rank"
+
+  /// A neighbour as returned by neighbours(): its id and the kind of the connecting link.
+  struct Neighbor {
+    id_type id;
+    LinkKind kind;
+  };
+
+  /// A node reached by a neighbourhood walk and its graph distance from the start.
+  struct Reached {
+    id_type id;
+    std::size_t depth;
+  };
+
+  /// An undirected link as listed by links() (a is the older end).
+  struct Link {
+    id_type a;
+    id_type b;
+    LinkKind kind;
+    friend bool operator==(const Link&, const Link&) = default;
+  };
+
+ private:
+  struct Edge {
+    index_type to;
+    LinkKind kind;
+  };
+
+ public:
+  /// Range over the neighbours of one node, yielding Neighbor values. O(1) to create.
+  class NeighborRange {
+   public:
+    class iterator {
+     public:
+      using iterator_category = std::forward_iterator_tag;
+      using value_type = Neighbor;
+      using difference_type = std::ptrdiff_t;
+      using pointer = void;
+      using reference = Neighbor;
+      iterator() = default;
+      iterator(const MapGraph* g, const Edge* e) : g_(g), e_(e) {}
+      Neighbor operator*() const { return Neighbor{g_->id_at(e_->to), e_->kind}; }
+      iterator& operator++() {
+        ++e_;
+        return *this;
+      }
+      iterator operator++(int) {
+        auto t = *this;
+        ++e_;
+        return t;
+      }
+      friend bool operator==(const iterator& a, const iterator& b) { return a.e_ == b.e_; }
+
+     private:
+      const MapGraph* g_ = nullptr;
+      const Edge* e_ = nullptr;
+    };
+    NeighborRange(const MapGraph* g, std::span<const Edge> edges) : g_(g), edges_(edges) {}
+    [[nodiscard]] iterator begin() const { return {g_, edges_.data()}; }
+    [[nodiscard]] iterator end() const { return {g_, edges_.data() + edges_.size()}; }
+    [[nodiscard]] std::size_t size() const noexcept { return edges_.size(); }
+    [[nodiscard]] bool empty() const noexcept { return edges_.empty(); }
+
+   private:
+    const MapGraph* g_;
+    std::span<const Edge> edges_;
+  };
+
+  MapGraph() = default;
+
+  /// Adds a node. Throws duplicate_id if its id is taken, non_finite_value if its position (or
+  /// heading / stamp, when the type has them) is NaN or infinite. Strong guarantee.
+  void add_node(Node node) {
+    using T = node_traits<Node>;
+    const id_type id = T::id(node);
+    if (index_.count(id) != 0) throw duplicate_id("node", static_cast<std::int64_t>(id));
+    if (!T::position(node).allFinite())
+      throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
+                             ": position is not finite");
+    if constexpr (node_has_heading_v<Node>) {
+      if (!std::isfinite(T::heading(node)))
+        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
+                               ": heading is not finite");
+    }
+    if constexpr (node_has_stamp_v<Node>) {
+      if (!std::isfinite(T::stamp(node)))
+        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
+                               ": stamp is not finite");
+    }
+    if (nodes_.size() >= std::numeric_limits<index_type>::max())
+      throw invalid_argument("MapGraph is full (2^32 - 1 nodes)");
+    const auto idx = static_cast<index_type>(nodes_.size());
+    // Reserve everywhere first so that no push_back below can throw after a partial insert.
+    reserve_one_more();
+    index_.emplace(id, idx);  // may throw: nothing else changed yet
+    nodes_.push_back(std::move(node));
+    adjacency_.emplace_back();
+  }
+
+  /// Adds an undirected link a–b. Returns false (and changes nothing) when a link between the two
+  /// already exists, whatever its kind. Throws unknown_id for an unknown end, invalid_argument for
+  /// a self-link. Strong guarantee.
+  bool add_link(id_type a, id_type b, LinkKind kind) {
+    const index_type ia = checked_index(a);
+    const index_type ib = checked_index(b);
+    if (ia == ib)
+      throw invalid_argument("self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
+    if (has_edge(ia, ib)) return false;
+    auto& ea = adjacency_[ia];
+    auto& eb = adjacency_[ib];
+    ea.reserve(ea.size() + 1);
+    eb.reserve(eb.size() + 1);  // if this throws, ea only grew capacity: unchanged observably
+    ea.push_back(Edge{ib, kind});
+    eb.push_back(Edge{ia, kind});
+    ++link_count_;
+    return true;
+  }
+
+  [[nodiscard]] std::size_t size() const noexcept { return nodes_.size(); }
+  [[nodiscard]] bool empty() const noexcept { return nodes_.empty(); }
+  [[nodiscard]] std::size_t link_count() const noexcept { return link_count_; }
+  [[nodiscard]] bool contains(id_type id) const { return index_.count(id) != 0; }
+
+  /// The node with this id; throws unknown_id.
+  [[nodiscard]] const Node& node(id_type id) const { return nodes_[checked_index(id)]; }
+  /// Insertion index ("age rank": larger is newer) of a node; throws unknown_id.
+  [[nodiscard]] index_type index_of(id_type id) const { return checked_index(id); }
+  /// The node added index-th. Precondition: index < size().
+  [[nodiscard]] const Node& node_at(index_type index) const { return nodes_[index]; }
+  [[nodiscard]] id_type id_at(index_type index) const { return node_traits<Node>::id(nodes_[index]); }
+  [[nodiscard]] const position_type& position(id_type id) const {
+    return node_traits<Node>::position(node(id));
+  }
+  /// All nodes in insertion order.
+  [[nodiscard]] std::span<const Node> nodes() const noexcept { return nodes_; }
+
+  /// Neighbours of a node in the order their links were added; throws unknown_id. O(1) + O(degree)
+  /// to iterate.
+  [[nodiscard]] NeighborRange neighbors(id_type id) const {
+    return NeighborRange(this, adjacency_[checked_index(id)]);
+  }
+  [[nodiscard]] std::size_t degree(id_type id) const { return adjacency_[checked_index(id)].size(); }
+
+  /// True when a link a–b exists (any kind); throws unknown_id.
+  [[nodiscard]] bool linked(id_type a, id_type b) const { return has_edge(checked_index(a), checked_index(b)); }
+
+  /// Every link once, ordered by (older end, order of insertion at that end). O(n + links).
+  [[nodiscard]] std::vector<Link> links() const {
+    std::vector<Link> out;
+    out.reserve(link_count_);
+    for (index_type i = 0; i < nodes_.size(); ++i)
+      for (const Edge& e : adjacency_[i])
+        if (i < e.to) out.push_back(Link{id_at(i), id_at(e.to), e.kind});
+    return out;
+  }
+
+  /// Breadth-first walk from `start` over links allowed by `mask`, visiting every node at graph
+  /// distance 1..max_depth (the start itself is not visited) in order of distance, then newest
+  /// first. `visit(id, depth)` returns true to go on, false to stop the walk. Throws unknown_id.
+  /// Cost: O(nodes and links within max_depth) — the walk stops as soon as visit returns false.
+  template <class Visit>
+  void walk_neighborhood(id_type start, std::size_t max_depth, LinkMask mask, Visit&& visit) const {
+    const index_type s = checked_index(start);
+    std::unordered_set<index_type> seen{s};
+    std::vector<index_type> frontier{s};
+    std::vector<index_type> next;
+    for (std::size_t depth = 1; depth <= max_depth && !frontier.empty(); ++depth) {
+      next.clear();
+      for (index_type u : frontier)
+        for (const Edge& e : adjacency_[u])
+          if (follows(mask, e.kind) && seen.insert(e.to).second) next.push_back(e.to);
+      std::sort(next.begin(), next.end(), [](index_type a, index_type b) { return a > b; });
+      for (index_type v : next)
+        if (!visit(id_at(v), depth)) return;
+      frontier.swap(next);
+    }
+  }
+
+  /// The nodes walk_neighborhood() visits, up to max_count of them.
+  [[nodiscard]] std::vector<Reached> neighborhood(id_type start, std::size_t max_depth, LinkMask mask,
+                                                  std::size_t max_count =
+                                                      std::numeric_limits<std::size_t>::max()) const {
+    std::vector<Reached> out;
+    if (max_count == 0) {
+      (void)checked_index(start);
+      return out;
+    }
+    walk_neighborhood(start, max_depth, mask, [&](id_type id, std::size_t d) {
+      out.push_back(Reached{id, d});
+      return out.size() < max_count;
+    });
+    return out;
+  }
+
+  /// Bytes held by the graph's own containers (nodes, id index, adjacency), for budgets.
+  [[nodiscard]] std::size_t memory_bytes() const noexcept {
+    std::size_t b = sizeof(*this) + nodes_.capacity() * sizeof(Node) +
+                    adjacency_.capacity() * sizeof(std::vector<Edge>);
+    for (const auto& a : adjacency_) b += a.capacity() * sizeof(Edge);
+    // unordered_map: one heap node per element (value + next pointer + cached hash) + buckets.
+    b += index_.size() * (sizeof(std::pair<const id_type, index_type>) + 2 * sizeof(void*)) +
+         index_.bucket_count() * sizeof(void*);
+    return b;
+  }
+
+  void reserve(std::size_t n) {
+    nodes_.reserve(n);
+    adjacency_.reserve(n);
+    index_.reserve(n);
+  }
+
+ private:
+  void reserve_one_more() {
+    if (nodes_.size() == nodes_.capacity()) nodes_.reserve(std::max<std::size_t>(16, 2 * nodes_.size()));
+    if (adjacency_.size() == adjacency_.capacity())
+      adjacency_.reserve(std::max<std::size_t>(16, 2 * adjacency_.size()));
+  }
+
+  [[nodiscard]] index_type checked_index(id_type id) const {
+    auto it = index_.find(id);
+    if (it == index_.end()) throw unknown_id("node", static_cast<std::int64_t>(id));
+    return it->second;
+  }
+
+  [[nodiscard]] bool has_edge(index_type a, index_type b) const noexcept {
+    const auto& ea = adjacency_[a];
+    const auto& eb = adjacency_[b];
+    const auto& shorter = ea.size() <= eb.size() ? ea : eb;
+    const index_type other = ea.size() <= eb.size() ? b : a;
+    return std::any_of(shorter.begin(), shorter.end(), [&](const Edge& e) { return e.to == other; });
+  }
+
+  std::vector<Node> nodes_;
+  std::vector<std::vector<Edge>> adjacency_;
+  std::unordered_map<id_type, index_type> index_;
+  std::size_t link_count_ = 0;
+};
+
+REGIONMEM_END_NAMESPACE
