@@ -47,11 +47,14 @@ if(REGIONMEM_BUILD_TESTS OR REGIONMEM_BUILD_EXAMPLES)
     -Wno-sign-conversion)
 endif()
 
+if(REGIONMEM_BUILD_TESTS)
+  enable_testing()
+endif()
+
 if(REGIONMEM_BUILD_EXAMPLES)
   add_subdirectory(examples)
 endif()
 
 if(REGIONMEM_BUILD_TESTS)
-  enable_testing()
   add_subdirectory(tests)
 endif()
