@@ -1,0 +1,677 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: ScatteringClusterer — online, connected, spatially compact regions of a map graph
+// (Scucchia & Maltoni, eqs. (1)–(2); DESIGN.md §3).
+//
+// Definitions (p_v position of node v, Δ the metric, C a region, c(C) the mean of its positions):
+//   K        = 3^(1/4) / sqrt(2π)                       (disk of |C| points on a hexagonal lattice)
+//   gap_C(v) = Δ to the nearest other member of C at a non-zero distance; a member whose every
+//              other member coincides with it (or a singleton) has gap 0
+//   mesh(C)  = mean of gap_C over C when |C| > 1, else 0
+//   req(C)   = K · mesh(C) · sqrt(|C|)                  (equivalent radius)
+//   s(C)     = Σ_v Δ(p_v, c(C))² / (req(C) + ε)         (eq. (2), the s'' term) when |C| > 1,
+//              s_default when |C| = 1
+//   m_tot    = mean length (Δ) of the links the clusterer was told about (global mesh)
+//   s_default= m_tot · f / (2πK);  T = s_default · n̄^1.5 / 2
+// A new node v is assigned to the admissible candidate region with the smallest increase
+// s(C ∪ {v}) − s(C) (ties: smaller id), admissible meaning increase ≤ T + s_default and
+// Δ(p_v, c(C ∪ {v})) ≤ R_ub; otherwise it starts a new region. Candidates: static mode, the
+// region of v's predecessor (its most recently clustered linked neighbour); dynamic mode, the
+// regions of all of v's clustered neighbours. Dynamic mode then tries to move v and each of its
+// neighbours (cascading to the neighbours a moved node leaves behind, no node moving twice per
+// call) to the neighbouring region that lowers the total scattering, keeping every region
+// connected through intra-region links.
+//
+// Region ids come from a counter (0, 1, 2, ...) and are never reused. Regions never empty (a move
+// needs |C(x)| > 1), so `removed` in RegionChanges stays empty with this algorithm.
+//
+// Complexity: add_node / add_link cost O(Σ over touched regions of |C|·degree) — O(|C|·degree)
+// per candidate or move — plus O(|C|²) in the rare case where a leaving node was the nearest
+// neighbour of many members. Never grows with the map size. Queries on one region are O(|C|)
+// (scattering, mesh, centroid) or O(1).
+// Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
+// add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
+// the graph, link already reported). On a throw the clusterer is unchanged. Queries throw
+// unknown_id("node", id) / unknown_id("region", r).
+// Thread-safety: const members may run concurrently; mutation needs external locking. The
+// clusterer keeps a reference to the host's graph: the graph must outlive it, and only grow.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <limits>
+#include <numbers>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "regionmem/clustering/changes.hpp"
+#include "regionmem/core/assert.hpp"
+#include "regionmem/core/error.hpp"
+#include "regionmem/core/types.hpp"
+#include "regionmem/graph/map_graph.hpp"
+#include "regionmem/metric/distance.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace clustering {
+
+/// static_regions: the paper-era implementation (only the predecessor's region is a candidate,
+/// no reassignment). dynamic_regions: the seed paper's §3 (all neighbouring regions, moves).
+enum class ClusteringMode { static_regions, dynamic_regions };
+
+[[nodiscard]] constexpr std::string_view to_string(ClusteringMode m) noexcept {
+  return m == ClusteringMode::static_regions ? "static" : "dynamic";
+}
+
+/// "static" | "dynamic"; throws invalid_argument otherwise.
+[[nodiscard]] inline ClusteringMode clustering_mode_from_string(std::string_view s) {
+  if (s == "static") return ClusteringMode::static_regions;
+  if (s == "dynamic") return ClusteringMode::dynamic_regions;
+  throw invalid_argument("unknown clustering mode '" + std::string(s) + "' (expected static or dynamic)");
+}
+
+/// K = 3^(1/4) / sqrt(2π) ≈ 0.5250: req of |C| points on a hexagonal lattice of spacing 1.
+inline constexpr double hexagonal_packing_constant = 0.52504221072752433;  // 3^0.25 / sqrt(2*pi)
+
+struct ScatteringParams {
+  double desired_cardinality = 30.0;  ///< n̄ (> 0)
+  double mesh_shape_factor = 1.0;     ///< f (> 0)
+  double radius_upper_bound = 40.0;   ///< R_ub, metres (> 0; +inf means no bound)
+  ClusteringMode mode = ClusteringMode::static_regions;
+  double epsilon = 1e-9;              ///< ε in s(C) (> 0, finite)
+
+  /// Throws invalid_argument naming the first bad field.
+  void validate() const {
+    auto bad = [](const char* field, double v) {
+      throw invalid_argument(std::string("ScatteringParams.") + field + " = " + std::to_string(v) +
+                             " is out of range");
+    };
+    if (!(desired_cardinality > 0) || !std::isfinite(desired_cardinality)) bad("desired_cardinality", desired_cardinality);
+    if (!(mesh_shape_factor > 0) || !std::isfinite(mesh_shape_factor)) bad("mesh_shape_factor", mesh_shape_factor);
+    if (!(radius_upper_bound > 0)) bad("radius_upper_bound", radius_upper_bound);
+    if (!(epsilon > 0) || !std::isfinite(epsilon)) bad("epsilon", epsilon);
+    if (mode != ClusteringMode::static_regions && mode != ClusteringMode::dynamic_regions)
+      throw invalid_argument("ScatteringParams.mode is not a ClusteringMode value");
+  }
+  friend bool operator==(const ScatteringParams&, const ScatteringParams&) = default;
+};
+
+/// Everything needed to rebuild a clusterer over the same graph (what io/clustering_json.hpp
+/// saves). Nodes in the order they were clustered.
+template <class Id>
+struct ScatteringState {
+  struct NodeEntry {
+    Id id;
+    RegionId region;
+    std::uint32_t known_links;  ///< links of this node the clusterer has counted in m_tot
+    friend bool operator==(const NodeEntry&, const NodeEntry&) = default;
+  };
+  ScatteringParams params;
+  RegionId next_region = 0;  ///< the id the next new region gets
+  std::size_t link_count = 0;
+  double link_length_sum = 0.0;
+  std::vector<NodeEntry> nodes;
+  friend bool operator==(const ScatteringState&, const ScatteringState&) = default;
+};
+
+template <class Graph, class Metric = Euclidean>
+  requires DistanceMetric<Metric, typename Graph::position_type>
+class ScatteringClusterer {
+ public:
+  using graph_type = Graph;
+  using id_type = typename Graph::id_type;
+  using position_type = typename Graph::position_type;
+  using changes_type = RegionChanges<id_type>;
+  using state_type = ScatteringState<id_type>;
+
+  /// Keeps a reference to `graph` (which must outlive the clusterer). Throws invalid_argument
+  /// for bad parameters.
+  explicit ScatteringClusterer(const Graph& graph, ScatteringParams params = {}, Metric metric_ = {})
+      : metric(std::move(metric_)), graph_(&graph), params_(params) {
+    params_.validate();
+  }
+
+  /// The distance metric Δ (public and tunable; change it only before the first node).
+  Metric metric;
+
+  [[nodiscard]] const ScatteringParams& params() const noexcept { return params_; }
+  [[nodiscard]] const Graph& graph() const noexcept { return *graph_; }
+
+  /// Clusters node `id`, already in the graph with its links to earlier nodes. Its links to
+  /// clustered nodes enter m_tot. Throws unknown_id / duplicate_id; unchanged on throw.
+  changes_type add_node(id_type id) {
+    const auto gidx = graph_->index_of(id);  // throws unknown_id("node", id)
+    if (slot_of_index(gidx) != npos) throw duplicate_id("clustered node", static_cast<std::int64_t>(id));
+    const position_type& p = graph_->position(id);
+
+    std::vector<std::uint32_t> nb;  // clustered neighbours, graph order
+    double len_sum = 0.0;
+    for (const auto& n : graph_->neighbors(id)) {
+      const std::uint32_t s = slot_of_id(n.id);
+      if (s == npos) continue;
+      nb.push_back(s);
+      len_sum += dist(p, pos_[s]);
+    }
+
+    // Reserve so that the commit below cannot throw half-way.
+    reserve_slot(gidx);
+    const std::size_t old_count = link_count_;
+    const double old_sum = link_length_sum_;
+    link_count_ += nb.size();
+    link_length_sum_ += len_sum;
+
+    RegionId best = no_region;
+    try {
+      std::vector<RegionId> candidates;
+      if (!nb.empty()) {
+        if (params_.mode == ClusteringMode::static_regions) {
+          candidates.push_back(region_[*std::max_element(nb.begin(), nb.end())]);
+        } else {
+          for (auto s : nb) candidates.push_back(region_[s]);
+          std::sort(candidates.begin(), candidates.end());
+          candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+        }
+      }
+      const double limit = threshold() + default_scattering();
+      double best_inc = std::numeric_limits<double>::infinity();
+      for (RegionId r : candidates) {  // ascending: strict < keeps the smaller id on ties
+        const Region& R = regions_[r];
+        const Added a = with_added(R, p);
+        const double inc = a.scattering - scattering_of(R);
+        if (inc <= limit && dist(p, a.centroid) <= params_.radius_upper_bound && inc < best_inc) {
+          best_inc = inc;
+          best = r;
+        }
+      }
+      if (best == no_region) {
+        if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
+        regions_.reserve(regions_.size() + 1);
+      } else {
+        regions_[best].reserve_one();
+      }
+    } catch (...) {
+      link_count_ = old_count;
+      link_length_sum_ = old_sum;
+      throw;
+    }
+
+    // Commit.
+    changes_type ch;
+    const auto slot = static_cast<std::uint32_t>(ids_.size());
+    ids_.push_back(id);
+    pos_.push_back(p);
+    region_.push_back(no_region);
+    gap_.push_back(inf());
+    nearest_.push_back(npos);
+    known_links_.push_back(static_cast<std::uint32_t>(nb.size()));
+    mark_.push_back(0);
+    slot_of_index_[gidx] = slot;
+    for (auto s : nb) ++known_links_[s];
+    if (best == no_region) {
+      best = next_region_++;
+      regions_.emplace_back();
+      ch.created.push_back(best);
+    }
+    join(best, slot);
+    ch.assigned.push_back({id, best});
+
+    if (params_.mode == ClusteringMode::dynamic_regions) {
+      std::vector<std::uint32_t> work{slot};
+      work.insert(work.end(), nb.begin(), nb.end());
+      reassign(work, ch);
+    }
+    return ch;
+  }
+
+  /// Reports a link a–b just added to the graph between two clustered nodes (a loop closure):
+  /// m_tot takes it in, and dynamic mode tries moves of a and b (with cascades). Throws
+  /// unknown_id (an end not clustered), invalid_argument (a == b, no link a–b in the graph, or
+  /// every link of a or b already counted). Unchanged on throw.
+  changes_type add_link(id_type a, id_type b) {
+    const std::uint32_t sa = checked_slot(a), sb = checked_slot(b);
+    if (sa == sb) throw invalid_argument("add_link: self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
+    if (!graph_->linked(a, b))
+      throw invalid_argument("add_link: the graph has no link " + std::to_string(static_cast<std::int64_t>(a)) +
+                             "-" + std::to_string(static_cast<std::int64_t>(b)));
+    if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
+      throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
+                             std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
+    changes_type ch;
+    ++link_count_;
+    link_length_sum_ += dist(pos_[sa], pos_[sb]);
+    ++known_links_[sa];
+    ++known_links_[sb];
+    if (params_.mode == ClusteringMode::dynamic_regions) {
+      std::vector<std::uint32_t> work{sa, sb};
+      reassign(work, ch);
+    }
+    return ch;
+  }
+
+  // ----- queries -----
+  [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
+  [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }
+  [[nodiscard]] std::size_t node_count() const noexcept { return ids_.size(); }
+  /// Ids of the non-empty regions, ascending. O(regions ever created).
+  [[nodiscard]] std::vector<RegionId> regions() const {
+    std::vector<RegionId> out;
+    out.reserve(region_count_);
+    for (RegionId r = 0; r < regions_.size(); ++r)
+      if (!regions_[r].ids.empty()) out.push_back(r);
+    return out;
+  }
+  [[nodiscard]] std::size_t region_count() const noexcept { return region_count_; }
+  /// The id the next new region will get (region ids ever used are [0, next_region())).
+  [[nodiscard]] RegionId next_region() const noexcept { return next_region_; }
+  /// Members of region r in the order they joined it. Throws unknown_id("region", r).
+  [[nodiscard]] std::span<const id_type> members(RegionId r) const { return checked_region(r).ids; }
+  [[nodiscard]] std::size_t region_size(RegionId r) const { return checked_region(r).ids.size(); }
+  /// c(C), the mean of the members' positions. O(1).
+  [[nodiscard]] position_type centroid(RegionId r) const {
+    const Region& R = checked_region(r);
+    return R.sum / static_cast<scalar>(R.ids.size());
+  }
+  /// mesh(C): mean nearest-other-member gap (0 for a singleton). O(|C|).
+  [[nodiscard]] double mesh(RegionId r) const { return mesh_of(checked_region(r)); }
+  /// req(C) = K · mesh(C) · sqrt(|C|). O(|C|).
+  [[nodiscard]] double equivalent_radius(RegionId r) const {
+    const Region& R = checked_region(r);
+    return hexagonal_packing_constant * mesh_of(R) * std::sqrt(static_cast<double>(R.ids.size()));
+  }
+  /// s(C) (eq. (2); s_default for a singleton). O(|C|).
+  [[nodiscard]] double scattering(RegionId r) const { return scattering_of(checked_region(r)); }
+  /// gap_C(v) of a clustered node within its region (0 when no other member is at a non-zero
+  /// distance). Throws unknown_id.
+  [[nodiscard]] double gap(id_type id) const {
+    const double g = gap_[checked_slot(id)];
+    return std::isinf(g) ? 0.0 : g;
+  }
+  /// m_tot: mean length of the links counted so far (0 before the first).
+  [[nodiscard]] double global_mesh() const noexcept {
+    return link_count_ == 0 ? 0.0 : link_length_sum_ / static_cast<double>(link_count_);
+  }
+  [[nodiscard]] std::size_t link_count() const noexcept { return link_count_; }
+  /// s_default = m_tot · f / (2πK).
+  [[nodiscard]] double default_scattering() const noexcept {
+    return global_mesh() * params_.mesh_shape_factor / (2.0 * std::numbers::pi * hexagonal_packing_constant);
+  }
+  /// T = s_default · n̄^1.5 / 2.
+  [[nodiscard]] double threshold() const noexcept {
+    return default_scattering() * std::pow(params_.desired_cardinality, 1.5) / 2.0;
+  }
+
+  /// Bytes held by the clusterer's own containers (not the graph).
+  [[nodiscard]] std::size_t memory_bytes() const noexcept {
+    std::size_t b = sizeof(*this) + ids_.capacity() * sizeof(id_type) + pos_.capacity() * sizeof(position_type) +
+                    region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
+                    (nearest_.capacity() + known_links_.capacity() + mark_.capacity() + slot_of_index_.capacity()) *
+                        sizeof(std::uint32_t) +
+                    regions_.capacity() * sizeof(Region);
+    for (const Region& R : regions_) b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
+    return b;
+  }
+
+  // ----- state (for io/clustering_json.hpp) -----
+  [[nodiscard]] state_type state() const {
+    state_type st;
+    st.params = params_;
+    st.next_region = next_region_;
+    st.link_count = link_count_;
+    st.link_length_sum = link_length_sum_;
+    st.nodes.reserve(ids_.size());
+    for (std::size_t s = 0; s < ids_.size(); ++s) st.nodes.push_back({ids_[s], region_[s], known_links_[s]});
+    return st;
+  }
+
+  /// Rebuilds a clusterer from a saved state over `graph`. Checks the state against the graph and
+  /// throws format_error naming the first inconsistency: bad parameters, unknown or repeated node,
+  /// region id not below next_region, a node's known links above its degree, link counts that do
+  /// not add up, a region not connected through intra-region links. O(Σ |C|² + links).
+  [[nodiscard]] static ScatteringClusterer from_state(const Graph& graph, const state_type& st, Metric metric_ = {}) {
+    try {
+      st.params.validate();
+    } catch (const invalid_argument& e) {
+      throw format_error(std::string("clustering state: ") + e.what());
+    }
+    ScatteringClusterer c(graph, st.params, std::move(metric_));
+    auto fail = [](const std::string& m) { throw format_error("clustering state: " + m); };
+    auto idstr = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
+    if (!std::isfinite(st.link_length_sum) || st.link_length_sum < 0) fail("link_length_sum is not a finite length");
+    if (st.next_region == no_region) fail("next_region is out of range");
+    c.next_region_ = st.next_region;
+    c.regions_.resize(st.next_region);
+    std::size_t known_total = 0;
+    for (const auto& e : st.nodes) {
+      if (!graph.contains(e.id)) fail("node " + idstr(e.id) + " is not in the graph");
+      const auto gidx = graph.index_of(e.id);
+      if (c.slot_of_index(gidx) != npos) fail("node " + idstr(e.id) + " is listed twice");
+      if (e.region >= st.next_region)
+        fail("node " + idstr(e.id) + " has region " + std::to_string(e.region) + ", not below next_region " +
+             std::to_string(st.next_region));
+      if (e.known_links > graph.degree(e.id))
+        fail("node " + idstr(e.id) + " has more known links than links in the graph");
+      known_total += e.known_links;
+      c.reserve_slot(gidx);
+      const auto slot = static_cast<std::uint32_t>(c.ids_.size());
+      c.ids_.push_back(e.id);
+      c.pos_.push_back(graph.position(e.id));
+      c.region_.push_back(no_region);
+      c.gap_.push_back(inf());
+      c.nearest_.push_back(npos);
+      c.known_links_.push_back(e.known_links);
+      c.mark_.push_back(0);
+      c.slot_of_index_[gidx] = slot;
+      c.join(e.region, slot);
+    }
+    if (known_total != 2 * st.link_count)
+      fail("link_count " + std::to_string(st.link_count) + " does not match the nodes' known links (sum " +
+           std::to_string(known_total) + ")");
+    c.link_count_ = st.link_count;
+    c.link_length_sum_ = st.link_length_sum;
+    for (RegionId r = 0; r < c.regions_.size(); ++r)
+      if (!c.regions_[r].ids.empty() && !c.connected_without(r, npos))
+        fail("region " + std::to_string(r) + " is not connected through intra-region links");
+    return c;
+  }
+
+ private:
+  using scalar = typename position_type::Scalar;
+  static constexpr std::uint32_t npos = std::numeric_limits<std::uint32_t>::max();
+  static constexpr double inf() noexcept { return std::numeric_limits<double>::infinity(); }
+
+  struct Region {
+    std::vector<std::uint32_t> slots;  // join order
+    std::vector<id_type> ids;          // same order, for members()
+    position_type sum = position_type::Zero();
+    void reserve_one() {
+      slots.reserve(slots.size() + 1);
+      ids.reserve(ids.size() + 1);
+    }
+  };
+
+  struct Added {
+    double scattering;
+    position_type centroid;
+  };
+
+  [[nodiscard]] double dist(const position_type& a, const position_type& b) const {
+    return static_cast<double>(metric.distance(a, b));
+  }
+  [[nodiscard]] double sqdist(const position_type& a, const position_type& b) const {
+    return regionmem::squared_distance(metric, a, b);
+  }
+
+  [[nodiscard]] std::uint32_t slot_of_index(typename Graph::index_type gidx) const noexcept {
+    return gidx < slot_of_index_.size() ? slot_of_index_[gidx] : npos;
+  }
+  [[nodiscard]] std::uint32_t slot_of_id(id_type id) const { return slot_of_index(graph_->index_of(id)); }
+  [[nodiscard]] std::uint32_t checked_slot(id_type id) const {
+    if (!graph_->contains(id)) throw unknown_id("node", static_cast<std::int64_t>(id));
+    const std::uint32_t s = slot_of_id(id);
+    if (s == npos) throw unknown_id("node", static_cast<std::int64_t>(id));
+    return s;
+  }
+  [[nodiscard]] const Region& checked_region(RegionId r) const {
+    if (r >= regions_.size() || regions_[r].ids.empty()) throw unknown_id("region", static_cast<std::int64_t>(r));
+    return regions_[r];
+  }
+
+  void reserve_slot(typename Graph::index_type gidx) {
+    auto grow = [](auto& v) {
+      if (v.size() == v.capacity()) v.reserve(std::max<std::size_t>(16, 2 * v.size()));
+    };
+    grow(ids_);
+    grow(pos_);
+    grow(region_);
+    grow(gap_);
+    grow(nearest_);
+    grow(known_links_);
+    grow(mark_);
+    if (gidx >= slot_of_index_.size()) {
+      const std::size_t want = std::max<std::size_t>(static_cast<std::size_t>(gidx) + 1, graph_->size());
+      if (want > slot_of_index_.capacity()) slot_of_index_.reserve(std::max(want, 2 * slot_of_index_.capacity()));
+      slot_of_index_.resize(want, npos);
+    }
+  }
+
+  [[nodiscard]] double gap_value(std::uint32_t s) const noexcept { return std::isinf(gap_[s]) ? 0.0 : gap_[s]; }
+
+  [[nodiscard]] double scattering_from(std::size_t n, double sq, double mesh_sum) const {
+    if (n <= 1) return default_scattering();
+    const double nd = static_cast<double>(n);
+    const double req = hexagonal_packing_constant * (mesh_sum / nd) * std::sqrt(nd);
+    return sq / (req + params_.epsilon);
+  }
+
+  [[nodiscard]] double mesh_of(const Region& R) const {
+    if (R.slots.size() <= 1) return 0.0;
+    double m = 0.0;
+    for (auto s : R.slots) m += gap_value(s);
+    return m / static_cast<double>(R.slots.size());
+  }
+
+  [[nodiscard]] double scattering_of(const Region& R) const {
+    const std::size_t n = R.slots.size();
+    if (n <= 1) return default_scattering();
+    const position_type c = R.sum / static_cast<scalar>(n);
+    double sq = 0.0, m = 0.0;
+    for (auto s : R.slots) {
+      sq += sqdist(pos_[s], c);
+      m += gap_value(s);
+    }
+    return scattering_from(n, sq, m);
+  }
+
+  /// s(C ∪ {p}) and c(C ∪ {p}) without changing anything. O(|C|).
+  [[nodiscard]] Added with_added(const Region& R, const position_type& p) const {
+    const std::size_t n = R.slots.size() + 1;
+    const position_type c = (R.sum + p) / static_cast<scalar>(n);
+    double sq = sqdist(p, c), m = 0.0, gp = inf();
+    for (auto s : R.slots) {
+      const double d = dist(pos_[s], p);
+      double g = gap_[s];
+      if (d > 0) {
+        g = std::min(g, d);
+        gp = std::min(gp, d);
+      }
+      m += std::isinf(g) ? 0.0 : g;
+      sq += sqdist(pos_[s], c);
+    }
+    m += std::isinf(gp) ? 0.0 : gp;
+    return {scattering_from(n, sq, m), c};
+  }
+
+  /// Nearest non-coincident member of R other than `self` and `skip`; {inf, npos} when none.
+  [[nodiscard]] std::pair<double, std::uint32_t> nearest_in(const Region& R, std::uint32_t self,
+                                                            std::uint32_t skip) const {
+    std::pair<double, std::uint32_t> best{inf(), npos};
+    for (auto w : R.slots) {
+      if (w == self || w == skip) continue;
+      const double d = dist(pos_[self], pos_[w]);
+      if (d > 0 && d < best.first) best = {d, w};
+    }
+    return best;
+  }
+
+  /// s(C \ {x}) without changing anything. O(|C| + |C|·#members whose nearest is x).
+  [[nodiscard]] double without(const Region& R, std::uint32_t x) const {
+    const std::size_t n = R.slots.size() - 1;
+    if (n <= 1) return default_scattering();
+    const position_type c = (R.sum - pos_[x]) / static_cast<scalar>(n);
+    double sq = 0.0, m = 0.0;
+    for (auto s : R.slots) {
+      if (s == x) continue;
+      double g = gap_[s];
+      if (nearest_[s] == x) g = nearest_in(R, s, x).first;
+      m += std::isinf(g) ? 0.0 : g;
+      sq += sqdist(pos_[s], c);
+    }
+    return scattering_from(n, sq, m);
+  }
+
+  void recompute_sum(Region& R) {
+    position_type sum = position_type::Zero();
+    for (auto s : R.slots) sum += pos_[s];
+    R.sum = sum;
+  }
+
+  /// Adds slot v to region r (capacity reserved by the caller where a throw would matter).
+  void join(RegionId r, std::uint32_t v) {
+    Region& R = regions_[r];
+    double gv = inf();
+    std::uint32_t nv = npos;
+    for (auto s : R.slots) {
+      const double d = dist(pos_[s], pos_[v]);
+      if (!(d > 0)) continue;
+      if (d < gap_[s]) {
+        gap_[s] = d;
+        nearest_[s] = v;
+      }
+      if (d < gv) {
+        gv = d;
+        nv = s;
+      }
+    }
+    gap_[v] = gv;
+    nearest_[v] = nv;
+    if (R.ids.empty()) ++region_count_;
+    R.slots.push_back(v);
+    R.ids.push_back(ids_[v]);
+    region_[v] = r;
+    recompute_sum(R);
+  }
+
+  void leave(RegionId r, std::uint32_t x) {
+    Region& R = regions_[r];
+    const auto it = std::find(R.slots.begin(), R.slots.end(), x);
+    REGIONMEM_ASSERT(it != R.slots.end(), "leave: node not in its region");
+    const auto k = it - R.slots.begin();
+    R.slots.erase(it);
+    R.ids.erase(R.ids.begin() + k);
+    for (auto s : R.slots)
+      if (nearest_[s] == x) {
+        const auto nb = nearest_in(R, s, npos);
+        gap_[s] = nb.first;
+        nearest_[s] = nb.second;
+      }
+    gap_[x] = inf();
+    nearest_[x] = npos;
+    region_[x] = no_region;
+    if (R.ids.empty()) --region_count_;
+    recompute_sum(R);
+  }
+
+  template <class F>
+  void for_each_clustered_neighbor(std::uint32_t s, F&& f) const {
+    for (const auto& n : graph_->neighbors(ids_[s])) {
+      const std::uint32_t t = slot_of_id(n.id);
+      if (t != npos) f(t);
+    }
+  }
+
+  /// True when region r minus slot x (npos: nothing removed) is connected through links inside r.
+  /// O(|C|·degree).
+  [[nodiscard]] bool connected_without(RegionId r, std::uint32_t x) {
+    const Region& R = regions_[r];
+    const std::size_t target = R.slots.size() - (x == npos ? 0 : 1);
+    if (target <= 1) return true;
+    if (++epoch_ == 0) {  // wrapped: clear marks
+      std::fill(mark_.begin(), mark_.end(), 0u);
+      epoch_ = 1;
+    }
+    std::uint32_t start = R.slots[0] == x ? R.slots[1] : R.slots[0];
+    std::vector<std::uint32_t> stack{start};
+    mark_[start] = epoch_;
+    std::size_t reached = 1;
+    while (!stack.empty()) {
+      const auto u = stack.back();
+      stack.pop_back();
+      for_each_clustered_neighbor(u, [&](std::uint32_t t) {
+        if (t == x || region_[t] != r || mark_[t] == epoch_) return;
+        mark_[t] = epoch_;
+        ++reached;
+        stack.push_back(t);
+      });
+    }
+    return reached == target;
+  }
+
+  /// Dynamic reassignment: try each slot of `work` in order, appending the old-region neighbours
+  /// of every node that moves; a node moves at most once.
+  void reassign(std::vector<std::uint32_t>& work, changes_type& ch) {
+    std::vector<std::uint32_t> moved;
+    for (std::size_t i = 0; i < work.size(); ++i) {
+      const std::uint32_t x = work[i];
+      if (std::find(moved.begin(), moved.end(), x) != moved.end()) continue;
+      const RegionId from = region_[x];
+      const RegionId to = best_move(x);
+      if (to == no_region) continue;
+      regions_[to].reserve_one();
+      leave(from, x);
+      join(to, x);
+      moved.push_back(x);
+      ch.moved.push_back({ids_[x], from, to});
+      for_each_clustered_neighbor(x, [&](std::uint32_t t) {
+        if (region_[t] == from) work.push_back(t);
+      });
+    }
+  }
+
+  /// The region x should move to, or no_region.
+  [[nodiscard]] RegionId best_move(std::uint32_t x) {
+    const RegionId from = region_[x];
+    const Region& C = regions_[from];
+    if (C.slots.size() <= 1) return no_region;
+    std::vector<RegionId> cand;
+    for_each_clustered_neighbor(x, [&](std::uint32_t t) {
+      if (region_[t] != from) cand.push_back(region_[t]);
+    });
+    if (cand.empty()) return no_region;
+    std::sort(cand.begin(), cand.end());
+    cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
+    RegionId best = no_region;
+    double best_add = inf();
+    for (RegionId r : cand) {
+      const Region& R = regions_[r];
+      const Added a = with_added(R, pos_[x]);
+      if (!(dist(pos_[x], a.centroid) <= params_.radius_upper_bound)) continue;
+      const double add = a.scattering - scattering_of(R);
+      if (add < best_add) {
+        best_add = add;
+        best = r;
+      }
+    }
+    if (best == no_region) return no_region;
+    const double rem = without(C, x) - scattering_of(C);
+    if (!(rem + best_add < 0)) return no_region;
+    if (!connected_without(from, x)) return no_region;
+    return best;
+  }
+
+  const Graph* graph_;
+  ScatteringParams params_;
+  // Per clustered node, indexed by "slot" (clustering order).
+  std::vector<id_type> ids_;
+  std::vector<position_type> pos_;
+  std::vector<RegionId> region_;
+  std::vector<double> gap_;               // inf = no non-coincident other member
+  std::vector<std::uint32_t> nearest_;    // slot of the member at gap_, npos if none
+  std::vector<std::uint32_t> known_links_;
+  std::vector<std::uint32_t> mark_;       // BFS marks (epoch_)
+  std::vector<std::uint32_t> slot_of_index_;  // graph index -> slot
+  std::vector<Region> regions_;           // indexed by RegionId
+  RegionId next_region_ = 0;
+  std::size_t region_count_ = 0;
+  std::size_t link_count_ = 0;
+  double link_length_sum_ = 0.0;
+  std::uint32_t epoch_ = 0;
+};
+
+static_assert(DistanceMetric<Euclidean, Eigen::Vector2d>);
+
+}  // namespace clustering
+REGIONMEM_END_NAMESPACE
