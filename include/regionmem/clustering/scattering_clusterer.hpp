@@ -75,7 +75,7 @@ enum class ClusteringMode { static_regions, dynamic_regions };
 }
 
 /// K = 3^(1/4) / sqrt(2π) ≈ 0.5250: req of |C| points on a hexagonal lattice of spacing 1.
-inline constexpr double hexagonal_packing_constant = 0.52504221072752433;  // 3^0.25 / sqrt(2*pi)
+inline constexpr double hexagonal_packing_constant = 0.525037567904332;  // 3^0.25 / sqrt(2*pi)
 
 struct ScatteringParams {
   double desired_cardinality = 30.0;  ///< n̄ (> 0)

@@ -1,0 +1,2 @@
+# Clustering: the scattering clusterer, its reference, JSON and SVG I/O.
+regionmem_test(test_clustering test_clustering.cpp)
