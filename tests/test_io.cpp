@@ -1,0 +1,282 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Trajectory readers, graph JSON I/O, the synthetic town and the pose index.
+#include <catch2/catch.hpp>
+#include <rapidcheck/catch.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <sstream>
+
+#include "regionmem/eval/pose_index.hpp"
+#include "regionmem/eval/synthetic_town.hpp"
+#include "regionmem/eval/trajectory_graph.hpp"
+#include "regionmem/io/json.hpp"
+#include "regionmem/io/trajectory.hpp"
+
+using namespace regionmem;
+namespace fs = std::filesystem;
+
+namespace {
+std::string data_dir() {
+  const char* d = std::getenv("REGIONMEM_DATA_DIR");
+  return d ? d : "";
+}
+bool have_data() { return !data_dir().empty() && fs::is_directory(data_dir()); }
+
+Trajectory kitti(const std::string& text, TrajectoryReadOptions o = {}) {
+  std::istringstream in(text);
+  return read_kitti(in, "k.txt", o);
+}
+Trajectory tum(const std::string& text) {
+  std::istringstream in(text);
+  return read_tum(in, "t.txt");
+}
+Trajectory lor(const std::string& text, TrajectoryReadOptions o = {}) {
+  std::istringstream in(text);
+  return read_openloris(in, "o.txt", o);
+}
+const std::string kitti_line = "1 0 0 2 0 1 0 0 0 0 1 3\n";
+}  // namespace
+
+TEST_CASE("readers: KITTI ground plane, heading and stamps", "[io]") {
+  // Row-major [R|t]; yaw 90 degrees about the camera's y axis: R02 = 1, R22 = 0.
+  const auto t = kitti("1 0 0 2 0 1 0 0 0 0 1 3\n0 0 1 4 0 1 0 0 -1 0 0 5\r\n");
+  REQUIRE(t.sessions.size() == 1);
+  const auto& p = t.sessions[0].poses;
+  REQUIRE(p.size() == 2);
+  CHECK(p[0].position == Eigen::Vector2d(2, 3));
+  CHECK(p[0].heading == Approx(0.0));
+  CHECK(p[1].position == Eigen::Vector2d(4, 5));
+  CHECK(p[1].heading == Approx(std::acos(-1.0) / 2));
+  CHECK(p[1].stamp == Approx(0.1));
+}
+
+TEST_CASE("readers: one node per second keeps every 10th KITTI pose", "[io]") {
+  std::string text;
+  for (int i = 0; i < 35; ++i) text += kitti_line;
+  const auto t = kitti(text, one_node_per_second());
+  REQUIRE(t.sessions[0].poses.size() == 4);
+  CHECK(t.sessions[0].poses[3].stamp == Approx(3.0));
+}
+
+TEST_CASE("readers: TUM yaw and comments", "[io]") {
+  const double s = std::sqrt(0.5);
+  std::ostringstream o;
+  o << "# timestamp tx ty tz qx qy qz qw\n1.0 1 2 0 0 0 0 1\n2.0 3 4 9 0 0 " << s << ' ' << s << "\n";
+  const auto t = tum(o.str());
+  REQUIRE(t.sessions[0].poses.size() == 2);
+  CHECK(t.sessions[0].poses[1].position == Eigen::Vector2d(3, 4));
+  CHECK(t.sessions[0].poses[1].heading == Approx(std::acos(-1.0) / 2));
+}
+
+TEST_CASE("readers: OpenLORIS sessions", "[io]") {
+  const auto t = lor("scene: market\nframe: base_link\n\nseq: 1\n1.0 0 0 0 0 0 0 1\n1.5 1 0 0 0 0 0 1\n\nseq: 2\n9.0 5 5 0 0 0 0 1\n");
+  CHECK(t.name == "market");
+  REQUIRE(t.sessions.size() == 2);
+  CHECK(t.sessions[0].id == 1);
+  CHECK(t.sessions[0].poses.size() == 2);
+  CHECK(t.session(2).poses.size() == 1);
+  CHECK_THROWS_WITH(t.session(3), Catch::Contains("no session 3"));
+}
+
+TEST_CASE("readers: bad input names the file and line", "[io][hostile]") {
+  CHECK_THROWS_WITH(kitti(""), Catch::Contains("k.txt") && Catch::Contains("empty"));
+  CHECK_THROWS_WITH(kitti(kitti_line + "1 0 0 2 0 1 0 0 0 0 1\n"), Catch::Contains("k.txt:2") && Catch::Contains("12 columns"));
+  CHECK_THROWS_WITH(kitti("1 0 0 nan 0 1 0 0 0 0 1 3\n"), Catch::Contains("k.txt:1") && Catch::Contains("not finite"));
+  CHECK_THROWS_WITH(kitti("1 0 0 inf 0 1 0 0 0 0 1 3\n"), Catch::Contains("not finite"));
+  CHECK_THROWS_WITH(kitti("1 0 0 1e999 0 1 0 0 0 0 1 3\n"), Catch::Contains("out of range"));
+  CHECK_THROWS_WITH(kitti("1 0 0 2x 0 1 0 0 0 0 1 3\n"), Catch::Contains("not a number"));
+  CHECK_THROWS_WITH(kitti(std::string("\x01\xff\xfe garbage\n")), Catch::Contains("k.txt:1"));
+  CHECK_THROWS_WITH(tum("1.0 1 2 0 0 0 0 1\n1.0 1 2 0 0 0 0 1\n"), Catch::Contains("t.txt:2") && Catch::Contains("does not increase"));
+  CHECK_THROWS_WITH(tum("2.0 1 2 0 0 0 0 1\n1.0 1 2 0 0 0 0 1\n"), Catch::Contains("does not increase"));
+  CHECK_THROWS_WITH(tum("1.0 1 2 0 0 0 0 3\n"), Catch::Contains("unit norm"));
+  CHECK_THROWS_WITH(tum("1.0 1 2 0 0 0 0\n"), Catch::Contains("8 columns"));
+  CHECK_THROWS_WITH(tum("# only a comment\n"), Catch::Contains("empty"));
+  CHECK_THROWS_WITH(lor("scene: x\nseq: 1\nseq: 2\n1.0 0 0 0 0 0 0 1\n"), Catch::Contains("o.txt:3") && Catch::Contains("session 1"));
+  CHECK_THROWS_WITH(lor("seq: 1\n1.0 0 0 0 0 0 0 1\nseq: 1\n"), Catch::Contains("duplicate session"));
+  CHECK_THROWS_WITH(lor("seq: 99999999999\n"), Catch::Contains("overflows"));
+  CHECK_THROWS_WITH(lor("1.0 0 0 0 0 0 0 1\n"), Catch::Contains("before the first"));
+  CHECK_THROWS_WITH(lor("scene: x\n"), Catch::Contains("no 'seq"));
+  CHECK_THROWS_WITH(lor("seq: 1\n"), Catch::Contains("no poses"));
+  CHECK_THROWS_AS(read_trajectory_file("/nonexistent/file.txt", TrajectoryFormat::kitti), io_error);
+  CHECK_THROWS_AS(trajectory_format_from_string("csv"), invalid_argument);
+  TrajectoryReadOptions bad;
+  bad.node_rate_hz = -1;
+  CHECK_THROWS_AS(kitti(kitti_line, bad), invalid_argument);
+}
+
+TEST_CASE("readers: the shared data has the documented frame and session counts", "[io][data]") {
+  if (!have_data()) {
+    WARN("REGIONMEM_DATA_DIR absent: skipping the data check");
+    return;
+  }
+  const std::map<std::string, std::size_t> frames{{"00", 4541}, {"01", 1101}, {"02", 4661}, {"03", 801},
+                                                  {"04", 271},  {"05", 2761}, {"06", 1101}, {"07", 1101},
+                                                  {"08", 4071}, {"09", 1591}, {"10", 1201}};
+  for (const auto& [seq, n] : frames) {
+    const auto t = read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", TrajectoryFormat::kitti);
+    CHECK(t.pose_count() == n);
+    const auto t1 = read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", TrajectoryFormat::kitti,
+                                         one_node_per_second());
+    CHECK(t1.pose_count() == (n + 9) / 10);
+  }
+  const std::map<std::string, std::vector<double>> sessions{{"market", {205, 255, 294}},
+                                                            {"corridor", {272, 116, 70, 63, 146}},
+                                                            {"cafe", {}},
+                                                            {"home", {}}};
+  const std::map<std::string, std::size_t> counts{{"market", 3}, {"corridor", 5}, {"cafe", 2}, {"home", 5}};
+  for (const auto& [scene, n] : counts) {
+    const auto t = read_trajectory_file(data_dir() + "/openloris/gt_" + scene + "_1.txt", TrajectoryFormat::openloris);
+    CHECK(t.name == scene);
+    REQUIRE(t.sessions.size() == n);
+    const auto& d = sessions.at(scene);
+    for (std::size_t i = 0; i < d.size(); ++i) {
+      INFO(scene << " session " << i + 1);
+      CHECK(t.sessions[i].duration() == Approx(d[i]).margin(3.0));
+    }
+  }
+}
+
+TEST_CASE("json: graph round trip and refusals", "[io][json]") {
+  using G = MapGraph<PoseNode2d>;
+  G g;
+  for (int i = 0; i < 4; ++i) {
+    PoseNode2d n;
+    n.id = 10 - 3 * i;
+    n.position = {i * 1.5, -i * 0.25};
+    n.heading = 0.1 * i;
+    n.stamp = i;
+    g.add_node(n);
+  }
+  g.add_link(10, 7, LinkKind::odometry);
+  g.add_link(7, 4, LinkKind::odometry);
+  g.add_link(1, 10, LinkKind::loop_closure);
+  const auto j = io::graph_to_json(g);
+  const auto h = io::graph_from_json<PoseNode2d>(io::parse_json(j.dump()));
+  REQUIRE(h.size() == 4);
+  CHECK(h.links() == g.links());
+  CHECK(h.index_of(1) == 3);
+  CHECK(h.node(4).position == g.node(4).position);
+  CHECK(io::graph_to_json(h) == j);
+
+  auto bad = j;
+  bad["schema"] = "regionmem.graph/2";
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("regionmem.graph/2"));
+  bad = j;
+  bad["links"].push_back({10, 99, "odometry"});
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[3]") && Catch::Contains("99"));
+  bad = j;
+  bad["links"].push_back({7, 10, "proximity"});
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("duplicate link"));
+  bad = j;
+  bad["nodes"][2]["id"] = 10;
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[2]") && Catch::Contains("duplicate"));
+  bad = j;
+  bad["nodes"][1]["position"] = {1.0};
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].position"));
+  bad = j;
+  bad["nodes"][1]["heading"] = nullptr;  // what nlohmann writes for NaN
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].heading"));
+  bad = j;
+  bad["nodes"][0]["id"] = 1e30;
+  CHECK_THROWS_AS(io::graph_from_json<PoseNode2d>(bad), format_error);
+  bad = j;
+  bad["dimension"] = 3;
+  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("dimension"));
+  bad = j;
+  bad["nodes"][0]["id"] = 99999999999LL;
+  using IntNode = PoseNode<Eigen::Vector2d, no_descriptor, int>;
+  CHECK_THROWS_WITH(io::graph_from_json<IntNode>(bad), Catch::Contains("overflows"));
+  CHECK_THROWS_AS(io::parse_json("{\"schema\": \n tru"), parse_error);
+  CHECK_THROWS_WITH(io::parse_json("{\n\n]", "x.json"), Catch::Contains("x.json:3"));
+}
+
+TEST_CASE("json: round trip is the identity on random graphs", "[io][json][property]") {
+  using Node = PoseNode<Eigen::Vector3d, std::vector<float>>;
+  rc::prop("load(save(g)) == g", [](const std::vector<std::pair<int, int>>& raw_links) {
+    const int n = *rc::gen::inRange(1, 30);
+    MapGraph<Node> g;
+    for (int i = 0; i < n; ++i) {
+      Node x;
+      x.id = *rc::gen::inRange(-1000000, 1000000);
+      if (g.contains(x.id)) continue;
+      x.position = Eigen::Vector3d(*rc::gen::inRange(-1000, 1000) / 7.0, *rc::gen::inRange(-1000, 1000) / 3.0, 0.5);
+      x.heading = *rc::gen::inRange(-314, 314) / 100.0;
+      x.stamp = i * 0.37;
+      x.descriptor = {0.25f * static_cast<float>(i), -1.0f / 3.0f};
+      g.add_node(x);
+    }
+    for (auto [a, b] : raw_links) {
+      const auto ia = static_cast<std::uint32_t>(std::abs(a % static_cast<int>(g.size())));
+      const auto ib = static_cast<std::uint32_t>(std::abs(b % static_cast<int>(g.size())));
+      if (ia != ib) g.add_link(g.id_at(ia), g.id_at(ib), static_cast<LinkKind>(std::abs(a + b) % 3));
+    }
+    const auto h = io::graph_from_json<Node>(io::parse_json(io::graph_to_json(g).dump()));
+    RC_ASSERT(h.size() == g.size());
+    RC_ASSERT(h.links() == g.links());
+    for (std::uint32_t i = 0; i < g.size(); ++i) {
+      RC_ASSERT(h.id_at(i) == g.id_at(i));
+      RC_ASSERT(h.node_at(i).position == g.node_at(i).position);
+      RC_ASSERT(h.node_at(i).heading == g.node_at(i).heading);
+      RC_ASSERT(h.node_at(i).stamp == g.node_at(i).stamp);
+      RC_ASSERT(h.node_at(i).descriptor == g.node_at(i).descriptor);
+    }
+  });
+}
+
+TEST_CASE("json: atomic file write replaces the file whole", "[io][json]") {
+  const auto dir = fs::temp_directory_path() / "regionmem_test_io";
+  fs::create_directories(dir);
+  const std::string path = (dir / "g.json").string();
+  io::write_json_file(path, nlohmann::json{{"schema", "x"}, {"v", 1}});
+  io::write_json_file(path, nlohmann::json{{"schema", "x"}, {"v", 2}});
+  CHECK(io::read_json_file(path)["v"] == 2);
+  CHECK_FALSE(fs::exists(path + ".tmp"));
+  CHECK_THROWS_AS(io::write_json_file((dir / "no" / "such" / "dir.json").string(), nlohmann::json{}), io_error);
+  CHECK_THROWS_AS(io::read_json_file((dir / "missing.json").string()), io_error);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("pose index: matches equal brute force", "[eval][property]") {
+  rc::prop("PoseIndex::matches == brute force", [] {
+    const int n = *rc::gen::inRange(1, 120);
+    eval::PoseIndex<std::int64_t> idx(5.0);
+    std::vector<eval::PoseIndex<std::int64_t>::Entry> all;
+    for (int i = 0; i < n; ++i) {
+      Eigen::Vector2d p(*rc::gen::inRange(-400, 400) / 10.0, *rc::gen::inRange(-400, 400) / 10.0);
+      const double h = *rc::gen::inRange(-314, 315) / 100.0;
+      idx.insert(i, p, h, i);
+      all.push_back({i, p, h, static_cast<double>(i)});
+    }
+    const Eigen::Vector2d q(*rc::gen::inRange(-400, 400) / 10.0, *rc::gen::inRange(-400, 400) / 10.0);
+    const double qh = *rc::gen::inRange(-314, 315) / 100.0;
+    eval::PoseMatchRule rule;
+    const auto got = idx.matches(q, qh, n + 5.0, rule);
+    std::size_t expect = 0;
+    for (const auto& e : all)
+      expect += (e.position - q).norm() <= 5.0 && (n + 5.0) - e.stamp > 10.0 &&
+                eval::angle_difference(e.heading, qh) <= 20.0 * std::acos(-1.0) / 180.0;
+    RC_ASSERT(got.size() == expect);
+    for (std::size_t i = 1; i < got.size(); ++i)
+      RC_ASSERT((got[i - 1].position - q).norm() <= (got[i].position - q).norm());
+  });
+  CHECK(eval::angle_difference(3.1, -3.1) == Approx(2 * std::acos(-1.0) - 6.2));
+  CHECK_THROWS_AS(eval::PoseIndex<int>(0.0), invalid_argument);
+}
+
+TEST_CASE("synthetic town: deterministic, closed loops, valid graph", "[eval]") {
+  const auto a = eval::synthetic_town(7), b = eval::synthetic_town(7), c = eval::synthetic_town(8);
+  REQUIRE(a.pose_count() == b.pose_count());
+  CHECK(a.sessions[0].poses.back().position == b.sessions[0].poses.back().position);
+  CHECK((a.pose_count() != c.pose_count() || a.sessions[0].poses[500].position != c.sessions[0].poses[500].position));
+  const auto one_hz = eval::subsample(a, 1.0);
+  CHECK(one_hz.pose_count() == (a.pose_count() + 9) / 10);
+  const auto g = eval::build_trajectory_graph(one_hz.sessions[0]);
+  std::size_t proximity = 0;
+  for (const auto& l : g.links()) proximity += l.kind == LinkKind::proximity;
+  CHECK(g.size() > 500);
+  CHECK(proximity > 50);  // the final circuit repeats the first: same-direction revisits
+  eval::SyntheticTownParams bad;
+  bad.blocks_x = 1;
+  CHECK_THROWS_AS(eval::synthetic_town(bad), invalid_argument);
+}
