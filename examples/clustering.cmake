@@ -1,0 +1,18 @@
+# Clustering programs: regionmem-cluster (picture + report of one trajectory session) and
+# regionmem-bench-cluster (insertion cost against the map size).
+regionmem_example(cluster cluster.cpp)
+regionmem_example(bench-cluster bench_cluster.cpp)
+
+if(REGIONMEM_BUILD_TESTS)
+  add_test(NAME example_cluster
+           COMMAND regionmem-cluster --trajectory ${REGIONMEM_DATA_DIR}/kitti/poses/09.txt --format kitti
+                   --mode static --cardinality 30 --shape-factor 1 --radius 40
+                   --json ${CMAKE_CURRENT_BINARY_DIR}/cluster_09.json --svg ${CMAKE_CURRENT_BINARY_DIR}/cluster_09.svg)
+  add_test(NAME example_cluster_dynamic_openloris
+           COMMAND regionmem-cluster --trajectory ${REGIONMEM_DATA_DIR}/openloris/gt_market_1.txt --format openloris
+                   --session 1 --mode dynamic --radius 5
+                   --json ${CMAKE_CURRENT_BINARY_DIR}/cluster_market.json --svg ${CMAKE_CURRENT_BINARY_DIR}/cluster_market.svg)
+  add_test(NAME example_cluster_bad_flag COMMAND regionmem-cluster --no-such-flag 1)
+  set_tests_properties(example_cluster_bad_flag PROPERTIES WILL_FAIL TRUE)
+  add_test(NAME example_bench_cluster COMMAND regionmem-bench-cluster --quick)
+endif()
