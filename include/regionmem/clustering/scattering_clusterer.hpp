@@ -189,7 +189,8 @@ class ScatteringClusterer {
       }
       if (best == no_region) {
         if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
-        regions_.reserve(regions_.size() + 1);
+        if (regions_.size() == regions_.capacity())
+          regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
       } else {
         regions_[best].reserve_one();
       }
@@ -387,9 +388,9 @@ class ScatteringClusterer {
     std::vector<std::uint32_t> slots;  // join order
     std::vector<id_type> ids;          // same order, for members()
     position_type sum = position_type::Zero();
-    void reserve_one() {
-      slots.reserve(slots.size() + 1);
-      ids.reserve(ids.size() + 1);
+    void reserve_one() {  // geometric, so that joins stay amortised O(1) in allocation
+      if (slots.size() == slots.capacity()) slots.reserve(std::max<std::size_t>(4, 2 * slots.size()));
+      if (ids.size() == ids.capacity()) ids.reserve(std::max<std::size_t>(4, 2 * ids.size()));
     }
   };
 

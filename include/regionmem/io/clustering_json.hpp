@@ -20,7 +20,9 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -70,6 +72,15 @@ inline constexpr const char* clustering_schema = "regionmem.clustering/1";
   return p;
 }
 
+namespace detail {
+/// A non-negative integer (signed or unsigned in nlohmann's model), or nullopt.
+inline std::optional<std::uint64_t> unsigned_from_json(const nlohmann::json& j) {
+  if (j.is_number_unsigned()) return j.get<std::uint64_t>();
+  if (j.is_number_integer() && j.get<std::int64_t>() >= 0) return static_cast<std::uint64_t>(j.get<std::int64_t>());
+  return std::nullopt;
+}
+}  // namespace detail
+
 template <class Graph, class Metric>
 [[nodiscard]] nlohmann::json clustering_to_json(const clustering::ScatteringClusterer<Graph, Metric>& c) {
   const auto st = c.state();
@@ -100,9 +111,9 @@ template <class Graph, class Metric = Euclidean>
   st.params = scattering_params_from_json(*params);
   auto count = [&](const char* key) -> std::uint64_t {
     const auto it = j.find(key);
-    if (it == j.end() || !it->is_number_unsigned())
-      throw format_error(std::string(key) + ": expected a non-negative integer");
-    return it->get<std::uint64_t>();
+    const auto v = it == j.end() ? std::nullopt : detail::unsigned_from_json(*it);
+    if (!v) throw format_error(std::string(key) + ": expected a non-negative integer");
+    return *v;
   };
   const std::uint64_t next = count("next_region");
   if (next >= no_region) throw format_error("next_region: " + std::to_string(next) + " is out of range");
@@ -120,12 +131,12 @@ template <class Graph, class Metric = Euclidean>
     const auto& e = (*nodes)[i];
     if (!e.is_array() || e.size() != 3) throw format_error(where + ": expected [id, region, known_links]");
     const Id id = detail::id_from_json<Id>(e[0], where + "[0]");
-    if (!e[1].is_number_unsigned() || e[1].get<std::uint64_t>() >= no_region)
-      throw format_error(where + "[1]: expected a region id");
-    if (!e[2].is_number_unsigned() || e[2].get<std::uint64_t>() > std::numeric_limits<std::uint32_t>::max())
+    const auto region = detail::unsigned_from_json(e[1]);
+    const auto known = detail::unsigned_from_json(e[2]);
+    if (!region || *region >= no_region) throw format_error(where + "[1]: expected a region id");
+    if (!known || *known > std::numeric_limits<std::uint32_t>::max())
       throw format_error(where + "[2]: expected a link count");
-    st.nodes.push_back({id, static_cast<RegionId>(e[1].get<std::uint64_t>()),
-                        static_cast<std::uint32_t>(e[2].get<std::uint64_t>())});
+    st.nodes.push_back({id, static_cast<RegionId>(*region), static_cast<std::uint32_t>(*known)});
   }
   return C::from_state(graph, st, std::move(metric));
 }
