@@ -25,6 +25,9 @@ foreach(_f IN LISTS _regionmem_test_fragments)
 endforeach()
 
 # Every public header compiles on its own: one generated translation unit per header.
+option(REGIONMEM_HEADER_CHECK "Compile every public header on its own" ON)
+option(REGIONMEM_SANITIZED "The build is instrumented with sanitizers (tests may scale down)" OFF)
+if(REGIONMEM_HEADER_CHECK)
 file(GLOB_RECURSE _regionmem_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/include
      ${PROJECT_SOURCE_DIR}/include/regionmem/*.hpp)
 set(_selfcontained_sources "")
@@ -36,3 +39,4 @@ foreach(_h IN LISTS _regionmem_headers)
 endforeach()
 add_library(regionmem_header_selfcontained OBJECT ${_selfcontained_sources})
 target_link_libraries(regionmem_header_selfcontained PRIVATE regionmem::regionmem regionmem_warnings)
+endif()

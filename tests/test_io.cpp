@@ -209,7 +209,7 @@ TEST_CASE("json: round trip is the identity on random graphs", "[io][json][prope
     for (auto [a, b] : raw_links) {
       const auto ia = static_cast<std::uint32_t>(std::abs(a % static_cast<int>(g.size())));
       const auto ib = static_cast<std::uint32_t>(std::abs(b % static_cast<int>(g.size())));
-      if (ia != ib) g.add_link(g.id_at(ia), g.id_at(ib), static_cast<LinkKind>(std::abs(a + b) % 3));
+      if (ia != ib) g.add_link(g.id_at(ia), g.id_at(ib), static_cast<LinkKind>(std::abs((static_cast<long long>(a) + b) % 3)));
     }
     const auto h = io::graph_from_json<Node>(io::parse_json(io::graph_to_json(g).dump()));
     RC_ASSERT(h.size() == g.size());

@@ -1,0 +1,133 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Shared command-line helpers for the example programs (not part of the library).
+#pragma once
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "regionmem/core/error.hpp"
+
+namespace cli {
+
+/// Strict `--flag value` / `--switch` parser: unknown flags, missing values and repeated flags are
+/// usage errors.
+class Args {
+ public:
+  Args(int argc, char** argv, std::set<std::string> valued, std::set<std::string> switches = {}) {
+    for (int i = 1; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a == "--help" || a == "-h") {
+        help_ = true;
+        continue;
+      }
+      if (valued.count(a)) {
+        if (i + 1 >= argc) throw usage_error("flag " + a + " needs a value");
+        if (values_.count(a)) throw usage_error("flag " + a + " given twice");
+        values_[a] = argv[++i];
+      } else if (switches.count(a)) {
+        switches_.insert(a);
+      } else {
+        throw usage_error("unknown argument '" + a + "'");
+      }
+    }
+  }
+  struct usage_error : std::runtime_error {
+    using std::runtime_error::runtime_error;
+  };
+  [[nodiscard]] bool help() const { return help_; }
+  [[nodiscard]] bool has(const std::string& k) const { return values_.count(k) || switches_.count(k); }
+  [[nodiscard]] std::string get(const std::string& k, const std::string& def = "") const {
+    auto it = values_.find(k);
+    return it == values_.end() ? def : it->second;
+  }
+  [[nodiscard]] std::string required(const std::string& k) const {
+    auto it = values_.find(k);
+    if (it == values_.end()) throw usage_error("missing required flag " + k);
+    return it->second;
+  }
+  [[nodiscard]] double number(const std::string& k, double def) const {
+    auto it = values_.find(k);
+    if (it == values_.end()) return def;
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(it->second, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != it->second.size() || !std::isfinite(v))
+      throw usage_error("flag " + k + " expects a number, got '" + it->second + "'");
+    return v;
+  }
+  [[nodiscard]] long long integer(const std::string& k, long long def) const {
+    auto it = values_.find(k);
+    if (it == values_.end()) return def;
+    std::size_t used = 0;
+    long long v = 0;
+    try {
+      v = std::stoll(it->second, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != it->second.size()) throw usage_error("flag " + k + " expects an integer, got '" + it->second + "'");
+    return v;
+  }
+
+ private:
+  bool help_ = false;
+  std::map<std::string, std::string> values_;
+  std::set<std::string> switches_;
+};
+
+/// Runs `body`; usage errors print the usage and exit 2, every other error prints one line on
+/// stderr and exits 1. Never lets an exception escape main.
+inline int run(const char* program, const char* usage, const std::function<int()>& body) {
+  try {
+    return body();
+  } catch (const Args::usage_error& e) {
+    std::cerr << program << ": " << e.what() << "\nusage: " << usage << "\n";
+    return 2;
+  } catch (const regionmem::error& e) {
+    std::cerr << program << ": error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << program << ": error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+/// A progress bar on stderr, drawn only when stderr is a terminal.
+class Progress {
+ public:
+  Progress(std::string label, std::size_t total)
+      : label_(std::move(label)), total_(total), tty_(::isatty(2) != 0) {}
+  void update(std::size_t done) {
+    if (!tty_ || total_ == 0) return;
+    const int pct = static_cast<int>(100.0 * static_cast<double>(done) / static_cast<double>(total_));
+    if (pct == last_) return;
+    last_ = pct;
+    const int filled = pct * 30 / 100;
+    std::fprintf(stderr, "\r%s [%.*s%*s] %3d%%", label_.c_str(), filled, "##############################",
+                 30 - filled, "", pct);
+    if (done >= total_) std::fputc('\n', stderr);
+    std::fflush(stderr);
+  }
+  void finish() { update(total_); }
+
+ private:
+  std::string label_;
+  std::size_t total_;
+  bool tty_;
+  int last_ = -1;
+};
+
+}  // namespace cli

@@ -1,0 +1,13 @@
+regionmem_example(trajectory trajectory.cpp)
+if(REGIONMEM_BUILD_TESTS)
+  add_test(NAME example_trajectory_synthetic
+           COMMAND regionmem-trajectory --json ${CMAKE_CURRENT_BINARY_DIR}/town.json --svg ${CMAKE_CURRENT_BINARY_DIR}/town.svg)
+  add_test(NAME example_trajectory_kitti
+           COMMAND regionmem-trajectory --trajectory ${REGIONMEM_DATA_DIR}/kitti/poses/00.txt --format kitti
+                   --json ${CMAKE_CURRENT_BINARY_DIR}/kitti00.json --svg ${CMAKE_CURRENT_BINARY_DIR}/kitti00.svg)
+  set_tests_properties(example_trajectory_kitti PROPERTIES PASS_REGULAR_EXPRESSION "455 nodes")
+  add_test(NAME example_trajectory_bad_input COMMAND regionmem-trajectory --trajectory /nonexistent --format kitti)
+  set_tests_properties(example_trajectory_bad_input PROPERTIES WILL_FAIL TRUE)
+  add_test(NAME example_trajectory_bad_flag COMMAND regionmem-trajectory --frobnicate)
+  set_tests_properties(example_trajectory_bad_flag PROPERTIES WILL_FAIL TRUE)
+endif()

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
+# The test command: installs missing dependencies, builds everything with warnings as errors and
+# runs the whole suite; then builds and runs it again under AddressSanitizer + UBSan.
+# Usage: bash scripts/test.sh [--no-sanitizers]
+# Environment: REGIONMEM_DATA_DIR (default ../shared/data), JOBS (default: nproc).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/deps.sh
+jobs="${JOBS:-$(nproc)}"
+data="${REGIONMEM_DATA_DIR:-$(cd .. && pwd)/shared/data}"
+launcher=()
+if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
+
+echo "== regionmem: build (RelWithDebInfo, warnings as errors)"
+cmake -S . -B build -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
+  -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
+cmake --build build -j "$jobs"
+echo "== regionmem: tests"
+(cd build && ctest -j "$jobs" --output-on-failure)
+
+if [ "${1:-}" != "--no-sanitizers" ]; then
+  echo "== regionmem: build (ASan + UBSan)"
+  san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+  cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
+    -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
+    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_SANITIZED=ON \
+    -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
+  cmake --build build-sanitize -j "$jobs"
+  echo "== regionmem: tests under ASan + UBSan"
+  (cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+     ctest -j "$jobs" --output-on-failure)
+fi
