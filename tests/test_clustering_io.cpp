@@ -10,6 +10,8 @@
 #include <regex>
 #include <set>
 
+#include <Eigen/Eigenvalues>
+
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/eval/trajectory_graph.hpp"
 #include "regionmem/io/clustering_json.hpp"
@@ -203,4 +205,57 @@ TEST_CASE("clustering: KITTI 09 with the KITTI parameters gives connected region
     CHECK(c.region_count() <= 40);
     if (mode == ClusteringMode::static_regions) CHECK(hi <= 3 * lo);
   }
+}
+
+TEST_CASE("clustering: dynamic mode gives rounder regions where the route loops", "[clustering]") {
+  // A walk confined to a 20 m x 20 m room, 1 m steps, proximity links within 1.5 m (any heading):
+  // the route loops over itself all the time. Roundness of a region: sqrt(λmin / λmax) of the
+  // covariance of its positions (1 = round, 0 = a line), averaged over regions of 4+ nodes.
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(0, 1);
+  TrajectorySession s;
+  Eigen::Vector2d p(0, 0);
+  double h = 0;
+  for (int i = 0; i < 400; ++i) {
+    h += (u(rng) - 0.5);
+    Eigen::Vector2d q = p + Eigen::Vector2d(std::cos(h), std::sin(h));
+    if (q.cwiseAbs().maxCoeff() > 10) {
+      h += 0.6 * std::numbers::pi;
+      q = p + Eigen::Vector2d(std::cos(h), std::sin(h));
+    }
+    if (q.cwiseAbs().maxCoeff() <= 10) p = q;
+    StampedPose sp;
+    sp.stamp = i;
+    sp.position = p;
+    sp.heading = std::remainder(h, 2 * std::numbers::pi);
+    s.poses.push_back(sp);
+  }
+  eval::TrajectoryGraphOptions o;
+  o.proximity.radius = 1.5;
+  o.proximity.max_heading_deg = 180;
+  const Graph g = eval::build_trajectory_graph(s, o);
+  auto roundness = [&](ClusteringMode m) {
+    ScatteringParams prm;
+    prm.mode = m;
+    prm.radius_upper_bound = 5;
+    const Clusterer c = cluster_all(g, prm);
+    double sum = 0;
+    int k = 0;
+    for (RegionId r : c.regions()) {
+      const auto mem = c.members(r);
+      if (mem.size() < 4) continue;
+      Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+      for (auto id : mem) {
+        const Eigen::Vector2d d = g.position(id) - c.centroid(r);
+        cov += d * d.transpose();
+      }
+      const Eigen::Vector2d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvalues();
+      sum += std::sqrt(ev[0] / ev[1]);
+      ++k;
+    }
+    return sum / k;
+  };
+  const double st = roundness(ClusteringMode::static_regions), dy = roundness(ClusteringMode::dynamic_regions);
+  INFO("roundness static " << st << ", dynamic " << dy);
+  CHECK(dy > st + 0.2);  // measured: static 0.31, dynamic 0.71
 }
