@@ -15,8 +15,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
-#include <cstdlib>
-#include <exception>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -24,6 +22,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../tests/support/clustering_reference.hpp"
+#include "cli.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 #include "regionmem/eval/trajectory_graph.hpp"
@@ -32,11 +31,6 @@ using namespace regionmem;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-[[noreturn]] void usage(const std::string& why) {
-  std::cerr << "regionmem-bench-cluster: " << why << "\nusage: regionmem-bench-cluster [--quick] [--seed N]\n";
-  std::exit(2);
-}
 
 TrajectorySession long_session(std::size_t nodes, std::uint64_t seed) {
   eval::SyntheticTownParams p;
@@ -95,21 +89,19 @@ std::vector<Window> timed_run(std::size_t total, const std::vector<std::size_t>&
 
 }  // namespace
 
+static const char* const usage = "regionmem-bench-cluster [--quick] [--seed N]";
+
 int main(int argc, char** argv) {
-  bool quick = false;
-  std::uint64_t seed = 1;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--quick") quick = true;
-    else if (a == "--seed" && i + 1 < argc) {
-      try {
-        seed = std::stoull(argv[++i]);
-      } catch (const std::exception&) {
-        usage("--seed expects an integer");
-      }
-    } else usage("unknown flag " + a);
-  }
-  try {
+  return cli::run("regionmem-bench-cluster", usage, [&] {
+    cli::Args args(argc, argv, {"--seed"}, {"--quick"});
+    if (args.help()) {
+      std::cout << usage << "\n";
+      return 0;
+    }
+    const bool quick = args.has("--quick");
+    const long long seed_arg = args.integer("--seed", 1);
+    if (seed_arg < 0) throw cli::Args::usage_error("--seed must be >= 0");
+    const auto seed = static_cast<std::uint64_t>(seed_arg);
     const std::vector<std::size_t> inc_points = quick ? std::vector<std::size_t>{1000, 10000}
                                                       : std::vector<std::size_t>{10000, 100000, 1000000};
     const std::vector<std::size_t> ref_points = quick ? std::vector<std::size_t>{250, 500, 1000}
@@ -168,11 +160,5 @@ int main(int argc, char** argv) {
         "(preemption), us_per_node_mean: plain mean, us_per_node_median: median";
     std::cout << out.dump(1) << "\n";
     return 0;
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-bench-cluster: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-bench-cluster: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -9,16 +9,13 @@
 // Nodes at 1 Hz, odometry links, proximity links to earlier nodes within 5 m and 20° that are
 // more than 10 s older (standing in for loop closures), built by eval::build_trajectory_graph.
 // Each node is clustered right after it enters the graph with its links, as a SLAM host would.
-#include <cstdio>
-#include <cstdlib>
-#include <exception>
+#include <algorithm>
 #include <iostream>
-#include <optional>
 #include <string>
-#include <string_view>
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/eval/trajectory_graph.hpp"
 #include "regionmem/io/clustering_json.hpp"
@@ -28,80 +25,39 @@
 
 using namespace regionmem;
 
-namespace {
-
-constexpr const char* usage_text =
-    "usage: regionmem-cluster --trajectory PATH --format kitti|tum|openloris [--session N]\n"
+static const char* const usage =
+    "regionmem-cluster --trajectory PATH --format kitti|tum|openloris [--session N]\n"
     "                         [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]\n"
-    "                         --json OUT --svg OUT\n";
-
-[[noreturn]] void usage(const std::string& why) {
-  std::cerr << "regionmem-cluster: " << why << "\n" << usage_text;
-  std::exit(2);
-}
-
-double parse_number(const std::string& flag, const std::string& v) {
-  try {
-    std::size_t used = 0;
-    const double x = std::stod(v, &used);
-    if (used != v.size()) throw std::invalid_argument(v);
-    return x;
-  } catch (const std::exception&) {
-    usage(flag + " expects a number, got '" + v + "'");
-  }
-}
-
-int parse_int(const std::string& flag, const std::string& v) {
-  try {
-    std::size_t used = 0;
-    const long x = std::stol(v, &used);
-    if (used != v.size() || x < -1000000 || x > 1000000) throw std::invalid_argument(v);
-    return static_cast<int>(x);
-  } catch (const std::exception&) {
-    usage(flag + " expects an integer, got '" + v + "'");
-  }
-}
-
-}  // namespace
+    "                         --json OUT --svg OUT";
 
 int main(int argc, char** argv) {
-  std::string trajectory, format, json_out, svg_out;
-  std::optional<int> session;
-  clustering::ScatteringParams params;
-  try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      if (a == "--help" || a == "-h") {
-        std::cout << usage_text;
-        return 0;
-      }
-      if (i + 1 >= argc) usage("missing value after " + a);
-      const std::string v = argv[++i];
-      if (a == "--trajectory") trajectory = v;
-      else if (a == "--format") format = v;
-      else if (a == "--session") session = parse_int(a, v);
-      else if (a == "--mode") params.mode = clustering::clustering_mode_from_string(v);
-      else if (a == "--cardinality") params.desired_cardinality = parse_number(a, v);
-      else if (a == "--shape-factor") params.mesh_shape_factor = parse_number(a, v);
-      else if (a == "--radius") params.radius_upper_bound = parse_number(a, v);
-      else if (a == "--json") json_out = v;
-      else if (a == "--svg") svg_out = v;
-      else usage("unknown flag " + a);
+  return cli::run("regionmem-cluster", usage, [&] {
+    cli::Args args(argc, argv,
+                   {"--trajectory", "--format", "--session", "--mode", "--cardinality", "--shape-factor", "--radius",
+                    "--json", "--svg"});
+    if (args.help()) {
+      std::cout << usage << "\n";
+      return 0;
     }
-  } catch (const regionmem::invalid_argument& e) {
-    usage(e.what());
-  }
-  if (trajectory.empty()) usage("--trajectory is required");
-  if (format.empty()) usage("--format is required");
-  if (json_out.empty()) usage("--json is required");
-  if (svg_out.empty()) usage("--svg is required");
-
-  try {
-    params.validate();
+    const std::string trajectory = args.required("--trajectory");
+    const std::string format = args.required("--format");
+    const std::string json_out = args.required("--json");
+    const std::string svg_out = args.required("--svg");
+    clustering::ScatteringParams params;
+    try {
+      if (args.has("--mode")) params.mode = clustering::clustering_mode_from_string(args.get("--mode"));
+      params.desired_cardinality = args.number("--cardinality", params.desired_cardinality);
+      params.mesh_shape_factor = args.number("--shape-factor", params.mesh_shape_factor);
+      params.radius_upper_bound = args.number("--radius", params.radius_upper_bound);
+      params.validate();
+    } catch (const regionmem::invalid_argument& e) {
+      throw cli::Args::usage_error(e.what());
+    }
     const auto fmt = trajectory_format_from_string(format);
     const Trajectory t = read_trajectory_file(trajectory, fmt, one_node_per_second());
     if (t.sessions.empty()) throw regionmem::invalid_argument("trajectory '" + trajectory + "' has no session");
-    const TrajectorySession& s = session ? t.session(*session) : t.sessions.front();
+    const TrajectorySession& s =
+        args.has("--session") ? t.session(static_cast<int>(args.integer("--session", 0))) : t.sessions.front();
     std::cerr << "regionmem-cluster: " << t.name << " session " << s.id << ": " << s.poses.size()
               << " nodes at 1 Hz, mode " << clustering::to_string(params.mode) << "\n";
 
@@ -153,11 +109,5 @@ int main(int argc, char** argv) {
     std::cerr << "regionmem-cluster: " << c.region_count() << " regions, sizes " << smallest << ".." << largest
               << ", m_tot " << c.global_mesh() << " m; wrote " << json_out << " and " << svg_out << "\n";
     return 0;
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-cluster: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-cluster: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -12,7 +12,14 @@ if(REGIONMEM_BUILD_TESTS)
            COMMAND regionmem-cluster --trajectory ${REGIONMEM_DATA_DIR}/openloris/gt_market_1.txt --format openloris
                    --session 1 --mode dynamic --radius 5
                    --json ${CMAKE_CURRENT_BINARY_DIR}/cluster_market.json --svg ${CMAKE_CURRENT_BINARY_DIR}/cluster_market.svg)
+  set_tests_properties(example_cluster PROPERTIES PASS_REGULAR_EXPRESSION "160 nodes at 1 Hz")
   add_test(NAME example_cluster_bad_flag COMMAND regionmem-cluster --no-such-flag 1)
   set_tests_properties(example_cluster_bad_flag PROPERTIES WILL_FAIL TRUE)
   add_test(NAME example_bench_cluster COMMAND regionmem-bench-cluster --quick)
+endif()
+if(REGIONMEM_BUILD_TESTS)
+  add_test(NAME example_cluster_bad_input
+           COMMAND regionmem-cluster --trajectory /nonexistent --format kitti --json x.json --svg x.svg)
+  set_tests_properties(example_cluster_bad_input PROPERTIES WILL_FAIL TRUE)
+  set_tests_properties(example_bench_cluster PROPERTIES PASS_REGULAR_EXPRESSION "\"impl\": \"reference\"")
 endif()
