@@ -106,7 +106,9 @@ class PoseIndex {
  private:
   [[nodiscard]] long long cell_of(double v) const { return static_cast<long long>(std::floor(v / cell_)); }
   [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
-    return (static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull) ^ static_cast<std::uint64_t>(y);
+    // Exact packing (no two cells share a key): cell coordinates fit 32 bits for any |x| < 2^31 cells.
+    return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
+           static_cast<std::uint64_t>(static_cast<std::uint32_t>(y));
   }
   double cell_;
   std::size_t size_ = 0;
