@@ -1,0 +1,279 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: JSON save/load of the shipped region predictors (nlohmann-json ADL hooks).
+//
+// `nlohmann::json j = model;` and `j.get<MlpRegionPredictor>()` work for MlpRegionPredictor,
+// CentroidRegionPredictor and KnnRegionPredictor; io::save_predictor / io::load_predictor<T> do
+// the same with files. Loading checks the schema tag and every shape; a bad document throws
+// format_error naming what is wrong. Round trip is exact (floats are written with enough digits).
+//
+// MLP document, schema "regionmem.mlp/1" (also the export format for a head trained in PyTorch):
+//   {
+//     "schema": "regionmem.mlp/1",
+//     "input_dimension": D,
+//     "regions": [r_0, ..., r_{R-1}],            // region id of output row i, strictly ascending
+//     "standardize": null | {"mean": [D floats], "scale": [D floats]},   // x' = (x - mean) / scale
+//     "activation": "relu", "output": "sigmoid",
+//     "layers": [ {"weight": [[in floats] x out rows], "bias": [out floats]}, ... ],
+//     "config": { MlpConfig fields }               // optional, informational (used by a later fit)
+//   }
+//   From torch: for each nn.Linear `lin` of an nn.Sequential(Linear, ReLU, ..., Linear) in order,
+//   {"weight": lin.weight.tolist(), "bias": lin.bias.tolist()} (weight is out × in, row-major);
+//   the last Linear has R outputs and no activation (the sigmoid is applied by regionmem).
+// Centroid: {"schema": "regionmem.centroid/1", "regions": [...], "centroids": [[D floats] per region]}.
+// kNN:      {"schema": "regionmem.knn/1", "k": k, "labels": [region per sample], "samples": [[D floats]...]}.
+#pragma once
+
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "regionmem/core/error.hpp"
+#include "regionmem/io/detail/text.hpp"
+#include "regionmem/predict/baselines.hpp"
+#include "regionmem/predict/mlp.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace io::detail {
+
+inline void expect_schema(const nlohmann::json& j, const char* schema) {
+  if (!j.is_object()) throw format_error(std::string("expected a JSON object of schema ") + schema);
+  if (!j.contains("schema") || !j["schema"].is_string() || j["schema"].get<std::string>() != schema)
+    throw format_error(std::string("expected schema \"") + schema + "\", got " +
+                       (j.contains("schema") ? j["schema"].dump() : std::string("none")));
+}
+
+inline const nlohmann::json& field(const nlohmann::json& j, const char* key) {
+  if (!j.contains(key)) throw format_error(std::string("missing field \"") + key + "\"");
+  return j[key];
+}
+
+inline std::vector<float> float_array(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_array()) throw format_error(what + " is not an array");
+  std::vector<float> v;
+  v.reserve(j.size());
+  for (const auto& x : j) {
+    if (!x.is_number()) throw format_error(what + " holds a non-number: " + x.dump());
+    v.push_back(x.get<float>());
+  }
+  return v;
+}
+
+inline Eigen::VectorXf vector_of(const nlohmann::json& j, const std::string& what) {
+  const std::vector<float> v = float_array(j, what);
+  return Eigen::Map<const Eigen::VectorXf>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+/// Rows of equal length (cols > 0 when rows > 0).
+template <class Matrix>
+Matrix matrix_of(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_array()) throw format_error(what + " is not an array of rows");
+  const auto rows = static_cast<Eigen::Index>(j.size());
+  Matrix m;
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    const std::vector<float> row = float_array(j[static_cast<std::size_t>(r)], what + " row " + std::to_string(r));
+    if (r == 0) m.resize(rows, static_cast<Eigen::Index>(row.size()));
+    if (static_cast<Eigen::Index>(row.size()) != m.cols())
+      throw format_error(what + " row " + std::to_string(r) + " has " + std::to_string(row.size()) + " values, expected " +
+                         std::to_string(m.cols()));
+    for (Eigen::Index c = 0; c < m.cols(); ++c) m(r, c) = row[static_cast<std::size_t>(c)];
+  }
+  return m;
+}
+
+template <class Matrix>
+nlohmann::json rows_of(const Matrix& m) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index r = 0; r < m.rows(); ++r) {
+    nlohmann::json row = nlohmann::json::array();
+    for (Eigen::Index c = 0; c < m.cols(); ++c) row.push_back(m(r, c));
+    a.push_back(std::move(row));
+  }
+  return a;
+}
+
+inline nlohmann::json array_of(const Eigen::VectorXf& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v(i));
+  return a;
+}
+
+inline std::vector<RegionId> regions_of(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_array()) throw format_error(what + " is not an array");
+  std::vector<RegionId> out;
+  for (const auto& x : j) {
+    if (!x.is_number_integer() || x.get<std::int64_t>() < 0 || x.get<std::int64_t>() >= std::int64_t{no_region})
+      throw format_error(what + " holds an invalid region id: " + x.dump());
+    out.push_back(x.get<RegionId>());
+  }
+  return out;
+}
+
+/// Runs `f`, turning the library's own argument errors into format_error (the document is bad).
+template <class F>
+void as_format_error(const char* what, F&& f) {
+  try {
+    f();
+  } catch (const format_error&) {
+    throw;
+  } catch (const error& e) {
+    throw format_error(std::string(what) + ": " + e.what());
+  } catch (const nlohmann::json::exception& e) {
+    throw format_error(std::string(what) + ": " + e.what());
+  }
+}
+
+}  // namespace io::detail
+
+namespace predict {
+
+inline void to_json(nlohmann::json& j, const MlpConfig& c) {
+  j = {{"hidden", c.hidden},
+       {"learning_rate", c.learning_rate},
+       {"batch_size", c.batch_size},
+       {"max_epochs", c.max_epochs},
+       {"patience", c.patience},
+       {"lr_decay", c.lr_decay},
+       {"min_learning_rate", c.min_learning_rate},
+       {"plateau_threshold", c.plateau_threshold},
+       {"focal_gamma", c.focal_gamma},
+       {"class_balance_beta", c.class_balance_beta},
+       {"weight_decay", c.weight_decay},
+       {"standardize", c.standardize},
+       {"seed", c.seed}};
+}
+
+inline void from_json(const nlohmann::json& j, MlpConfig& c) {
+  io::detail::as_format_error("MlpConfig", [&] {
+    MlpConfig out;
+    if (!j.is_object()) throw format_error("MlpConfig is not an object");
+    auto get = [&](const char* k, auto& v) {
+      if (j.contains(k)) j.at(k).get_to(v);
+    };
+    get("hidden", out.hidden);
+    get("learning_rate", out.learning_rate);
+    get("batch_size", out.batch_size);
+    get("max_epochs", out.max_epochs);
+    get("patience", out.patience);
+    get("lr_decay", out.lr_decay);
+    get("min_learning_rate", out.min_learning_rate);
+    get("plateau_threshold", out.plateau_threshold);
+    get("focal_gamma", out.focal_gamma);
+    get("class_balance_beta", out.class_balance_beta);
+    get("weight_decay", out.weight_decay);
+    get("standardize", out.standardize);
+    get("seed", out.seed);
+    MlpRegionPredictor::check_config(out);
+    c = std::move(out);
+  });
+}
+
+inline void to_json(nlohmann::json& j, const MlpRegionPredictor& m) {
+  nlohmann::json layers = nlohmann::json::array();
+  for (const auto& L : m.layers())
+    layers.push_back({{"weight", io::detail::rows_of(L.weight)}, {"bias", io::detail::array_of(L.bias)}});
+  j = {{"schema", "regionmem.mlp/1"},
+       {"input_dimension", m.dimension()},
+       {"regions", m.regions()},
+       {"standardize", nullptr},
+       {"activation", "relu"},
+       {"output", "sigmoid"},
+       {"layers", std::move(layers)},
+       {"config", m.config}};
+  if (m.input_mean().size() > 0)
+    j["standardize"] = {{"mean", io::detail::array_of(m.input_mean())}, {"scale", io::detail::array_of(m.input_scale())}};
+}
+
+inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
+  io::detail::expect_schema(j, "regionmem.mlp/1");
+  io::detail::as_format_error("regionmem.mlp/1", [&] {
+    const auto& fj = [&](const char* k) -> const nlohmann::json& { return io::detail::field(j, k); };
+    if (fj("activation") != "relu" || fj("output") != "sigmoid")
+      throw format_error("only activation \"relu\" and output \"sigmoid\" are supported");
+    std::vector<RegionId> regions = io::detail::regions_of(fj("regions"), "regions");
+    const auto& lj = fj("layers");
+    if (!lj.is_array() || lj.empty()) throw format_error("\"layers\" is not a non-empty array");
+    std::vector<MlpLayer> layers;
+    for (std::size_t l = 0; l < lj.size(); ++l) {
+      const std::string what = "layers[" + std::to_string(l) + "]";
+      MlpLayer L;
+      L.weight = io::detail::matrix_of<Eigen::MatrixXf>(io::detail::field(lj[l], "weight"), what + ".weight");
+      L.bias = io::detail::vector_of(io::detail::field(lj[l], "bias"), what + ".bias");
+      layers.push_back(std::move(L));
+    }
+    const auto dim = fj("input_dimension").get<std::size_t>();
+    if (static_cast<std::size_t>(layers.front().weight.cols()) != dim)
+      throw format_error("input_dimension " + std::to_string(dim) + " but layers[0].weight has " +
+                         std::to_string(layers.front().weight.cols()) + " columns");
+    Eigen::VectorXf mean, scale;
+    if (!fj("standardize").is_null()) {
+      mean = io::detail::vector_of(io::detail::field(fj("standardize"), "mean"), "standardize.mean");
+      scale = io::detail::vector_of(io::detail::field(fj("standardize"), "scale"), "standardize.scale");
+    }
+    MlpRegionPredictor out;
+    if (j.contains("config")) out.config = j["config"].get<MlpConfig>();
+    out.set_parameters(std::move(regions), std::move(layers), std::move(mean), std::move(scale));
+    m = std::move(out);
+  });
+}
+
+inline void to_json(nlohmann::json& j, const CentroidRegionPredictor& m) {
+  j = {{"schema", "regionmem.centroid/1"}, {"regions", m.regions()}, {"centroids", io::detail::rows_of(m.centroids())}};
+}
+
+inline void from_json(const nlohmann::json& j, CentroidRegionPredictor& m) {
+  io::detail::expect_schema(j, "regionmem.centroid/1");
+  io::detail::as_format_error("regionmem.centroid/1", [&] {
+    CentroidRegionPredictor out;
+    out.set_state(io::detail::regions_of(io::detail::field(j, "regions"), "regions"),
+                  io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "centroids"), "centroids"));
+    m = std::move(out);
+  });
+}
+
+inline void to_json(nlohmann::json& j, const KnnRegionPredictor& m) {
+  j = {{"schema", "regionmem.knn/1"}, {"k", m.k}, {"labels", m.labels()}, {"samples", io::detail::rows_of(m.samples())}};
+}
+
+inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
+  io::detail::expect_schema(j, "regionmem.knn/1");
+  io::detail::as_format_error("regionmem.knn/1", [&] {
+    KnnRegionPredictor out(io::detail::field(j, "k").get<std::size_t>());
+    if (out.k == 0) throw format_error("k is 0");
+    out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
+                  io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples"));
+    m = std::move(out);
+  });
+}
+
+}  // namespace predict
+
+namespace io {
+
+/// Writes a shipped predictor as JSON. Throws io_error when the file cannot be written.
+template <class Model>
+void save_predictor(const std::string& path, const Model& model) {
+  std::ofstream out(path, std::ios::binary);
+  if (!out) throw io_error("cannot open '" + path + "' for writing");
+  out << nlohmann::json(model).dump() << '\n';
+  if (!out) throw io_error("write error in '" + path + "'");
+}
+
+/// Reads a predictor written by save_predictor (or exported from PyTorch, see above).
+/// Throws io_error, parse_error (not JSON) or format_error (wrong schema or shapes).
+template <class Model>
+[[nodiscard]] Model load_predictor(const std::string& path) {
+  std::ifstream in = detail::open_input(path);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw parse_error(path, 0, e.what());
+  }
+  return j.get<Model>();
+}
+
+}  // namespace io
+REGIONMEM_END_NAMESPACE

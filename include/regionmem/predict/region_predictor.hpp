@@ -1,0 +1,166 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: the RegionPredictor concept, its trainable refinement and the training set.
+//
+// Concept `RegionPredictor` (anything that maps a descriptor to per-region scores; paper §4)
+//   Associated values: p.dimension() -> std::size_t, the descriptor dimension D the model expects
+//                      (0 = not fitted yet; predict() then throws invalid_argument).
+//   Valid expressions: p.predict(d) with d a std::span<const float> of size D
+//                      -> std::vector<ScoredRegion>.
+//   Invariants: the result holds one entry per region the model knows, in ascending region id,
+//               each score finite and in [0, 1] (independent sigmoid-like scores: they need not
+//               sum to 1). A region the model does not know scores 0 (score_of() reads it so):
+//               a region created after training is absent until the model is retrained.
+//               predict() is a const, deterministic function of d; calling it from several
+//               threads at once on one object is safe for every model regionmem ships.
+//   Failure modes: d.size() != D -> dimension_mismatch; shipped models also reject non-finite
+//                  entries (non_finite_value). Nothing changes when predict() throws.
+//   Complexity: model-defined; the shipped MLP is O(sum of layer sizes), the baselines O(R·D) and
+//               O(N·D).
+//   Eigen descriptors: pass descriptor_span(v) (or use the free predict(p, v) overload).
+//
+// Concept `TrainableRegionPredictor` (a RegionPredictor that learns from (descriptor, region) pairs)
+//   Valid expressions: p.fit(s) with s a const TrainingSet&. Afterwards dimension() equals
+//                      s.dimension() and the known regions are exactly the distinct s.regions.
+//   Failure modes: an empty set -> invalid_argument; the model is unchanged when fit() throws.
+//
+// A host wraps its own network (TorchScript, ONNX Runtime, TensorRT...) by writing a class with
+// these two const members; see examples/wrap_own_network.cpp and docs/concepts.md.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstddef>
+#include <functional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "regionmem/core/error.hpp"
+#include "regionmem/core/types.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace predict {
+
+template <class P>
+concept RegionPredictor = requires(const P& p, std::span<const float> d) {
+  { p.dimension() } -> std::convertible_to<std::size_t>;
+  { p.predict(d) } -> std::same_as<std::vector<ScoredRegion>>;
+};
+
+/// A contiguous float vector seen as a descriptor span (Eigen::VectorXf, VectorXf::Map, ...).
+template <class Derived>
+  requires(std::same_as<typename Derived::Scalar, float> && Derived::ColsAtCompileTime == 1)
+[[nodiscard]] std::span<const float> descriptor_span(const Eigen::PlainObjectBase<Derived>& v) noexcept {
+  return {v.data(), static_cast<std::size_t>(v.size())};
+}
+
+/// p.predict() for an Eigen float vector.
+template <RegionPredictor P>
+[[nodiscard]] std::vector<ScoredRegion> predict(const P& p, const Eigen::VectorXf& d) {
+  return p.predict(descriptor_span(d));
+}
+
+/// Score of `region` in a predictor output sorted by ascending region id; 0 when absent.
+/// Complexity O(log R).
+[[nodiscard]] inline float score_of(std::span<const ScoredRegion> scores, RegionId region) noexcept {
+  auto it = std::lower_bound(scores.begin(), scores.end(), region,
+                             [](const ScoredRegion& s, RegionId r) { return s.region < r; });
+  return (it != scores.end() && it->region == region) ? it->score : 0.0f;
+}
+
+/// (descriptor, region) samples for TrainableRegionPredictor::fit. All descriptors share one
+/// dimension, fixed by the first add(); values must be finite.
+struct TrainingSet {
+  std::vector<std::vector<float>> descriptors;
+  std::vector<RegionId> regions;
+
+  /// Appends one sample. Throws dimension_mismatch (dimension differs from the first sample's),
+  /// non_finite_value (NaN/inf entry), invalid_argument (empty descriptor, region == no_region);
+  /// the set is unchanged then. Amortised O(D).
+  void add(std::span<const float> descriptor, RegionId region) {
+    if (descriptor.empty()) throw invalid_argument("TrainingSet::add: empty descriptor");
+    if (!descriptors.empty() && descriptor.size() != descriptors.front().size())
+      throw dimension_mismatch("TrainingSet::add", descriptors.front().size(), descriptor.size());
+    if (region == no_region) throw invalid_argument("TrainingSet::add: region is no_region");
+    for (std::size_t i = 0; i < descriptor.size(); ++i)
+      if (!std::isfinite(descriptor[i]))
+        throw non_finite_value("TrainingSet::add: descriptor entry " + std::to_string(i) + " is " +
+                               std::to_string(descriptor[i]));
+    descriptors.emplace_back(descriptor.begin(), descriptor.end());
+    try {
+      regions.push_back(region);
+    } catch (...) {
+      descriptors.pop_back();
+      throw;
+    }
+  }
+  void add(const Eigen::VectorXf& descriptor, RegionId region) { add(descriptor_span(descriptor), region); }
+
+  [[nodiscard]] std::size_t size() const noexcept { return regions.size(); }
+  [[nodiscard]] bool empty() const noexcept { return regions.empty(); }
+  /// Descriptor dimension; 0 while empty.
+  [[nodiscard]] std::size_t dimension() const noexcept {
+    return descriptors.empty() ? 0 : descriptors.front().size();
+  }
+  /// Distinct regions in ascending order. O(N log N).
+  [[nodiscard]] std::vector<RegionId> distinct_regions() const {
+    std::vector<RegionId> r(regions);
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
+    return r;
+  }
+  void clear() noexcept {
+    descriptors.clear();
+    regions.clear();
+  }
+};
+
+template <class P>
+concept TrainableRegionPredictor = RegionPredictor<P> && requires(P& p, const TrainingSet& s) { p.fit(s); };
+
+/// What a training run reports after every epoch.
+struct TrainingProgress {
+  std::size_t epoch;          ///< 1-based epoch just finished
+  std::size_t max_epochs;     ///< the configured limit
+  float loss;                 ///< mean training loss of this epoch
+  float best_loss;            ///< best epoch loss so far
+  float learning_rate;        ///< learning rate for the next epoch
+};
+/// Called once per epoch from the training thread. An empty function is allowed.
+using ProgressCallback = std::function<void(const TrainingProgress&)>;
+
+namespace detail {
+/// Validates a training set (non-empty, consistent; add() already checked the values).
+inline void check_training_set(const TrainingSet& s, const char* who) {
+  if (s.empty()) throw invalid_argument(std::string(who) + ": empty training set");
+  if (s.descriptors.size() != s.regions.size())
+    throw invalid_argument(std::string(who) + ": " + std::to_string(s.descriptors.size()) +
+                           " descriptors but " + std::to_string(s.regions.size()) + " regions");
+  const std::size_t d = s.descriptors.front().size();
+  if (d == 0) throw invalid_argument(std::string(who) + ": empty descriptor");
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s.descriptors[i].size() != d)
+      throw dimension_mismatch(std::string(who) + ": sample " + std::to_string(i), d,
+                               s.descriptors[i].size());
+    if (s.regions[i] == no_region)
+      throw invalid_argument(std::string(who) + ": sample " + std::to_string(i) + " has no_region");
+    for (float v : s.descriptors[i])
+      if (!std::isfinite(v))
+        throw non_finite_value(std::string(who) + ": sample " + std::to_string(i) +
+                               " has a non-finite entry");
+  }
+}
+
+inline void check_descriptor(std::span<const float> d, std::size_t dim, const char* who) {
+  if (dim == 0) throw invalid_argument(std::string(who) + ": the model is not fitted");
+  if (d.size() != dim) throw dimension_mismatch(who, dim, d.size());
+  for (float v : d)
+    if (!std::isfinite(v)) throw non_finite_value(std::string(who) + ": descriptor entry is not finite");
+}
+}  // namespace detail
+
+}  // namespace predict
+REGIONMEM_END_NAMESPACE
