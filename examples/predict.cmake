@@ -32,3 +32,8 @@ if(REGIONMEM_BUILD_TESTS)
                    --report ${CMAKE_CURRENT_BINARY_DIR}/bad.json)
   set_tests_properties(example_region_accuracy_bad_input PROPERTIES WILL_FAIL TRUE)
 endif()
+
+regionmem_example(wrap-own-network wrap_own_network.cpp)
+if(REGIONMEM_BUILD_TESTS)
+  add_test(NAME example_wrap_own_network COMMAND regionmem-wrap-own-network)
+endif()
