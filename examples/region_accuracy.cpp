@@ -6,7 +6,7 @@
 //       --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]
 //       [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]
 //       [--seed S] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]
-//       [--no-standardize] [--k K] [--save-model OUT.json] --report OUT.json
+//       [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
 //
 // --radius inf (the default here) means no radius bound. Regions: the scattering clusterer on
 // the training positions, in file order, each node linked
@@ -44,7 +44,7 @@ constexpr const char* usage_text =
     "           --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]\n"
     "           [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]\n"
     "           [--seed S] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]\n"
-    "           [--no-standardize] [--k K] [--save-model OUT.json] --report OUT.json\n";
+    "           [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
 
 [[noreturn]] void usage(const std::string& why) {
   std::cerr << "regionmem-region-accuracy: " << why << "\n" << usage_text;
@@ -109,6 +109,10 @@ int main(int argc, char** argv) {
       }
       if (a == "--no-standardize") {
         cfg.standardize = false;
+        continue;
+      }
+      if (a == "--l2-normalize") {
+        cfg.l2_normalize = true;
         continue;
       }
       if (i + 1 >= argc) usage("missing value after " + a);

@@ -329,6 +329,23 @@ TEST_CASE("predict: standardisation is learned from the training set and can be 
   check_conformance(off, s);
 }
 
+TEST_CASE("predict: l2_normalize makes the MLP invariant to the descriptor scale", "[predict][mlp]") {
+  const TrainingSet s = blobs(9, 6);
+  MlpConfig c = small_config();
+  c.l2_normalize = true;
+  MlpRegionPredictor m(c);
+  m.fit(s);
+  CHECK(m.input_l2_normalized());
+  check_conformance(m, s);
+  std::vector<float> x = s.descriptors[0], x3 = x;
+  for (auto& v : x3) v *= 3.0f;
+  const auto a = m.predict(x), b = m.predict(x3);
+  for (std::size_t r = 0; r < a.size(); ++r) CHECK(a[r].score == Approx(b[r].score).margin(1e-5));
+  const auto back = nlohmann::json::parse(nlohmann::json(m).dump()).get<MlpRegionPredictor>();
+  CHECK(back.input_l2_normalized());
+  CHECK(back.predict(x) == a);
+}
+
 TEST_CASE("predict: JSON round trip of every shipped model is exact", "[predict][json]") {
   const TrainingSet s = blobs(7, 6);
   MlpRegionPredictor mlp(small_config());

@@ -11,6 +11,7 @@
 //     "schema": "regionmem.mlp/1",
 //     "input_dimension": D,
 //     "regions": [r_0, ..., r_{R-1}],            // region id of output row i, strictly ascending
+//     "l2_normalize": false,                     // optional (default false): x <- x / |x| first
 //     "standardize": null | {"mean": [D floats], "scale": [D floats]},   // x' = (x - mean) / scale
 //     "activation": "relu", "output": "sigmoid",
 //     "layers": [ {"weight": [[in floats] x out rows], "bias": [out floats]}, ... ],
@@ -141,6 +142,7 @@ inline void to_json(nlohmann::json& j, const MlpConfig& c) {
        {"focal_gamma", c.focal_gamma},
        {"class_balance_beta", c.class_balance_beta},
        {"weight_decay", c.weight_decay},
+       {"l2_normalize", c.l2_normalize},
        {"standardize", c.standardize},
        {"seed", c.seed}};
 }
@@ -163,6 +165,7 @@ inline void from_json(const nlohmann::json& j, MlpConfig& c) {
     get("focal_gamma", out.focal_gamma);
     get("class_balance_beta", out.class_balance_beta);
     get("weight_decay", out.weight_decay);
+    get("l2_normalize", out.l2_normalize);
     get("standardize", out.standardize);
     get("seed", out.seed);
     MlpRegionPredictor::check_config(out);
@@ -177,6 +180,7 @@ inline void to_json(nlohmann::json& j, const MlpRegionPredictor& m) {
   j = {{"schema", "regionmem.mlp/1"},
        {"input_dimension", m.dimension()},
        {"regions", m.regions()},
+       {"l2_normalize", m.input_l2_normalized()},
        {"standardize", nullptr},
        {"activation", "relu"},
        {"output", "sigmoid"},
@@ -212,9 +216,14 @@ inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
       mean = io::detail::vector_of(io::detail::field(fj("standardize"), "mean"), "standardize.mean");
       scale = io::detail::vector_of(io::detail::field(fj("standardize"), "scale"), "standardize.scale");
     }
+    bool l2 = false;
+    if (j.contains("l2_normalize")) {
+      if (!j["l2_normalize"].is_boolean()) throw format_error("\"l2_normalize\" is not a boolean");
+      l2 = j["l2_normalize"].get<bool>();
+    }
     MlpRegionPredictor out;
     if (j.contains("config")) out.config = j["config"].get<MlpConfig>();
-    out.set_parameters(std::move(regions), std::move(layers), std::move(mean), std::move(scale));
+    out.set_parameters(std::move(regions), std::move(layers), std::move(mean), std::move(scale), l2);
     m = std::move(out);
   });
 }

@@ -21,8 +21,10 @@
 //   W and b ~ U(−1/√in, 1/√in), drawn layer by layer, W row by row then b, from
 //   std::mt19937_64(seed) through predict::uniform01 — bit-identical results for a seed on one
 //   build; across compilers/CPUs float rounding may differ.
-// Standardisation (MlpConfig::standardize, default true): per-dimension mean and standard
-//   deviation of the training descriptors; a dimension with deviation < 1e-6 is only centred.
+// Input: optionally (MlpConfig::l2_normalize, default false) x / ‖x‖ (a zero x stays 0), then
+//   optionally (MlpConfig::standardize, default true) per-dimension standardisation with the mean
+//   and standard deviation of the (normalised) training descriptors; a dimension with deviation
+//   < 1e-6 is only centred.
 //
 // Complexity: predict O(Σ layer weights) flops, no allocation besides the output vector (a
 //   per-thread workspace is reused); fit O(epochs · N · Σ weights) time, O(N·D + B·Σ widths) memory.
@@ -66,6 +68,7 @@ struct MlpConfig {
   float focal_gamma = 2;               ///< focal exponent γ >= 0 (0 = weighted binary cross-entropy)
   float class_balance_beta = 0.999f;   ///< β in [0, 1) (0 = no class balancing)
   float weight_decay = 0;              ///< L2 coefficient on weight matrices (0 = off)
+  bool l2_normalize = false;           ///< scale every descriptor to unit length first (as cosine does)
   bool standardize = true;             ///< learn per-dimension mean / deviation from the training set
   std::uint64_t seed = 0;              ///< initialisation and shuffling
 };
@@ -230,6 +233,11 @@ class MlpRegionPredictor {
     Eigen::MatrixXf x(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(n));
     for (std::size_t i = 0; i < n; ++i)
       x.col(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::VectorXf>(s.descriptors[i].data(), static_cast<Eigen::Index>(d));
+    if (config.l2_normalize)
+      for (Eigen::Index i = 0; i < x.cols(); ++i) {
+        const float nrm = x.col(i).norm();
+        if (nrm > 0.0f) x.col(i) /= nrm;
+      }
     Eigen::VectorXf mean, scale;
     if (config.standardize) {
       const Eigen::VectorXd m = x.cast<double>().rowwise().mean();
@@ -322,6 +330,7 @@ class MlpRegionPredictor {
     layers_ = std::move(layers);
     mean_ = std::move(mean);
     scale_ = std::move(scale);
+    l2_normalize_ = config.l2_normalize;
     dimension_ = d;
     summary_ = {epoch, last, best, lr};
     update_width();
@@ -344,7 +353,13 @@ class MlpRegionPredictor {
     const auto dim = static_cast<Eigen::Index>(dimension_);
     Eigen::Map<const Eigen::VectorXf> x(d.data(), dim);
     const float* in = d.data();
-    if (mean_.size() > 0) {
+    if (l2_normalize_) {
+      const float nrm = x.norm();
+      Eigen::Map<Eigen::VectorXf> xs(buf[1], dim);
+      xs = x * (nrm > 0.0f ? 1.0f / nrm : 0.0f);
+      if (mean_.size() > 0) xs = (xs - mean_).cwiseQuotient(scale_);
+      in = buf[1];
+    } else if (mean_.size() > 0) {
       Eigen::Map<Eigen::VectorXf> xs(buf[1], dim);
       xs = (x - mean_).cwiseQuotient(scale_);
       in = buf[1];
@@ -368,6 +383,8 @@ class MlpRegionPredictor {
   [[nodiscard]] const std::vector<RegionId>& regions() const noexcept { return regions_; }
   [[nodiscard]] bool knows(RegionId r) const noexcept { return std::binary_search(regions_.begin(), regions_.end(), r); }
   [[nodiscard]] const std::vector<MlpLayer>& layers() const noexcept { return layers_; }
+  /// Whether inputs are scaled to unit length before standardisation.
+  [[nodiscard]] bool input_l2_normalized() const noexcept { return l2_normalize_; }
   /// Standardisation: x' = (x − input_mean) / input_scale; both empty when off.
   [[nodiscard]] const Eigen::VectorXf& input_mean() const noexcept { return mean_; }
   [[nodiscard]] const Eigen::VectorXf& input_scale() const noexcept { return scale_; }
@@ -375,10 +392,11 @@ class MlpRegionPredictor {
 
   /// Installs trained parameters (deserialisation, or a head trained elsewhere, e.g. PyTorch).
   /// layers[0].weight is (h1 × D), ..., the last (R × h_k); biases match the rows; regions
-  /// strictly ascending, one per output; mean/scale both empty or both of size D, scale > 0.
+  /// strictly ascending, one per output; mean/scale both empty or both of size D, scale > 0;
+  /// l2_normalize: scale inputs to unit length before standardising.
   /// Throws invalid_argument / dimension_mismatch / non_finite_value; unchanged then.
   void set_parameters(std::vector<RegionId> regions, std::vector<MlpLayer> layers, Eigen::VectorXf mean = {},
-                      Eigen::VectorXf scale = {}) {
+                      Eigen::VectorXf scale = {}, bool l2_normalize = false) {
     const std::string who = "MlpRegionPredictor::set_parameters";
     if (layers.empty()) throw invalid_argument(who + ": no layers");
     for (std::size_t i = 0; i < regions.size(); ++i) {
@@ -412,6 +430,7 @@ class MlpRegionPredictor {
     layers_ = std::move(layers);
     mean_ = std::move(mean);
     scale_ = std::move(scale);
+    l2_normalize_ = l2_normalize;
     dimension_ = static_cast<std::size_t>(d);
     summary_ = {};
     update_width();
@@ -456,6 +475,7 @@ class MlpRegionPredictor {
   Eigen::VectorXf mean_, scale_;
   std::size_t dimension_ = 0;
   std::size_t max_width_ = 0;
+  bool l2_normalize_ = false;
   MlpTrainingSummary summary_;
 };
 
