@@ -5,7 +5,7 @@
 //   regionmem-region-accuracy --train-descriptors FILE --train-positions FILE
 //       --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]
 //       [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]
-//       [--seed S] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]
+//       [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]
 //       [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
 //
 // --radius inf (the default here) means no radius bound. Regions: the scattering clusterer on
@@ -13,7 +13,9 @@
 // to its predecessor by an odometry link (no loop links). The true region of test image i is the
 // region of training image i, or with --test-positions that of the nearest training position.
 // The model is trained on (training descriptor, region) pairs and scores the test descriptors
-// in file order, smoothed by the EMA (alpha 0.9) unless --no-ema. Progress on stderr, the
+// in file order, smoothed by the EMA (alpha 0.9) unless --no-ema. --seeds N (MLP) trains N
+// models with seeds S, S+1, ... and reports the mean top-1/top-3 (per seed in top1_per_seed);
+// seconds_train and us_per_prediction are then means too; --save-model keeps the first. Progress on stderr, the
 // report (JSON) in --report. Exit 2 on bad usage, 1 on bad input.
 #include <chrono>
 #include <cmath>
@@ -43,7 +45,7 @@ constexpr const char* usage_text =
     "usage: regionmem-region-accuracy --train-descriptors FILE --train-positions FILE\n"
     "           --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]\n"
     "           [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]\n"
-    "           [--seed S] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]\n"
+    "           [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]\n"
     "           [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
 
 [[noreturn]] void usage(const std::string& why) {
@@ -95,7 +97,7 @@ int main(int argc, char** argv) {
   clustering::ScatteringParams params;
   params.radius_upper_bound = std::numeric_limits<double>::infinity();
   predict::MlpConfig cfg;
-  std::size_t k = 5;
+  std::size_t k = 5, seeds = 1;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -137,13 +139,14 @@ int main(int argc, char** argv) {
       else if (a == "--lr") cfg.learning_rate = static_cast<float>(parse_number(a, v));
       else if (a == "--weight-decay") cfg.weight_decay = static_cast<float>(parse_number(a, v));
       else if (a == "--k") k = parse_count(a, v);
+      else if (a == "--seeds") seeds = parse_count(a, v);
       else usage("unknown flag " + a);
     }
     if (train_d.empty() || train_p.empty() || test_d.empty() || report_path.empty())
       usage("--train-descriptors, --train-positions, --test-descriptors and --report are required");
     params.validate();
     predict::MlpRegionPredictor::check_config(cfg);
-    predict::EmaFilter filter(alpha);  // validates alpha
+    (void)predict::EmaFilter(alpha);  // validates alpha
 
     // ---- data ----
     const io::DescriptorSet train = io::read_descriptor_file(train_d);
@@ -192,44 +195,66 @@ int main(int argc, char** argv) {
     predict::TrainingSet set;
     for (std::size_t i = 0; i < train.size(); ++i) set.add(train[i], train_region[i]);
 
-    // ---- model ----
-    predict::MlpRegionPredictor mlp(cfg);
-    predict::CentroidRegionPredictor centroid;
-    predict::KnnRegionPredictor knn(k);
+    // ---- model(s) and evaluation ----
     auto bar = [](const predict::TrainingProgress& p) {
       const std::size_t width = 30, done = width * p.epoch / p.max_epochs;
       std::cerr << "\rtraining [" << std::string(done, '#') << std::string(width - done, '.') << "] epoch " << p.epoch
                 << "/" << p.max_epochs << " loss " << p.loss << " lr " << p.learning_rate << "   " << std::flush;
     };
-    const auto t0 = Clock::now();
+    // Scores every test descriptor in order (timed), smoothed by a fresh EMA unless --no-ema.
+    auto evaluate = [&](const auto& model, double& top1, double& top3, double& us) {
+      std::vector<std::vector<ScoredRegion>> raw(test.size());
+      const auto t1 = Clock::now();
+      for (std::size_t i = 0; i < test.size(); ++i) raw[i] = model.predict(test[i]);
+      us = std::chrono::duration<double>(Clock::now() - t1).count() * 1e6 / static_cast<double>(test.size());
+      predict::EmaFilter f(alpha);
+      for (std::size_t i = 0; i < test.size(); ++i)
+        if (ema) raw[i] = f.update(raw[i]);
+      top1 = predict::top_k_accuracy(raw, truth, 1);
+      top3 = predict::top_k_accuracy(raw, truth, 3);
+    };
+    double top1 = 0, top3 = 0, us = 0, seconds_train = 0;
+    std::vector<double> top1_seeds, top3_seeds;
+    predict::MlpTrainingSummary summary;
     if (model_name == "mlp") {
-      mlp.fit(set, bar);
-      std::cerr << "\n";
-    } else if (model_name == "centroid") {
-      centroid.fit(set);
+      for (std::size_t rep = 0; rep < seeds; ++rep) {
+        predict::MlpConfig c = cfg;
+        c.seed = cfg.seed + rep;
+        predict::MlpRegionPredictor mlp(c);
+        const auto t0 = Clock::now();
+        mlp.fit(set, bar);
+        std::cerr << "\n";
+        seconds_train += std::chrono::duration<double>(Clock::now() - t0).count();
+        double t1v = 0, t3v = 0, usv = 0;
+        evaluate(mlp, t1v, t3v, usv);
+        top1_seeds.push_back(t1v);
+        top3_seeds.push_back(t3v);
+        us += usv;
+        if (rep == 0) {
+          summary = mlp.training_summary();
+          if (!save_model.empty()) io::save_predictor(save_model, mlp);
+        }
+      }
+      for (std::size_t rep = 0; rep < seeds; ++rep) {
+        top1 += top1_seeds[rep] / static_cast<double>(seeds);
+        top3 += top3_seeds[rep] / static_cast<double>(seeds);
+      }
+      seconds_train /= static_cast<double>(seeds);
+      us /= static_cast<double>(seeds);
     } else {
-      knn.fit(set);
+      predict::CentroidRegionPredictor centroid;
+      predict::KnnRegionPredictor knn(k);
+      const auto t0 = Clock::now();
+      if (model_name == "centroid") centroid.fit(set);
+      else knn.fit(set);
+      seconds_train = std::chrono::duration<double>(Clock::now() - t0).count();
+      if (model_name == "centroid") evaluate(centroid, top1, top3, us);
+      else evaluate(knn, top1, top3, us);
+      if (!save_model.empty()) {
+        if (model_name == "centroid") io::save_predictor(save_model, centroid);
+        else io::save_predictor(save_model, knn);
+      }
     }
-    const double seconds_train = std::chrono::duration<double>(Clock::now() - t0).count();
-    if (!save_model.empty()) {
-      if (model_name == "mlp") io::save_predictor(save_model, mlp);
-      else if (model_name == "centroid") io::save_predictor(save_model, centroid);
-      else io::save_predictor(save_model, knn);
-    }
-
-    // ---- evaluation ----
-    std::vector<std::vector<ScoredRegion>> raw(test.size());
-    const auto t1 = Clock::now();
-    for (std::size_t i = 0; i < test.size(); ++i) {
-      if (model_name == "mlp") raw[i] = mlp.predict(test[i]);
-      else if (model_name == "centroid") raw[i] = centroid.predict(test[i]);
-      else raw[i] = knn.predict(test[i]);
-    }
-    const double us = std::chrono::duration<double>(Clock::now() - t1).count() * 1e6 / static_cast<double>(test.size());
-    std::vector<std::vector<ScoredRegion>> scored(test.size());
-    for (std::size_t i = 0; i < test.size(); ++i) scored[i] = ema ? filter.update(raw[i]) : raw[i];
-    const double top1 = predict::top_k_accuracy(scored, truth, 1);
-    const double top3 = predict::top_k_accuracy(scored, truth, 3);
 
     nlohmann::json region_sizes = nlohmann::json::object();
     for (auto [r, n] : sizes) region_sizes[std::to_string(r)] = n;
@@ -255,8 +280,11 @@ int main(int argc, char** argv) {
         {"descriptor_dimension", train.dimension()}};
     if (model_name == "mlp") {
       report["mlp"] = cfg;
-      report["mlp_epochs"] = mlp.training_summary().epochs;
-      report["mlp_final_loss"] = mlp.training_summary().final_loss;
+      report["mlp_epochs"] = summary.epochs;  // of the first seed
+      report["mlp_final_loss"] = summary.final_loss;
+      report["seeds"] = seeds;
+      report["top1_per_seed"] = top1_seeds;
+      report["top3_per_seed"] = top3_seeds;
     }
     if (model_name == "knn") report["k"] = k;
     std::ofstream out(report_path);
