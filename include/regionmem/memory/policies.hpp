@@ -1,0 +1,398 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: WMPolicy<Parts...> — a working-memory policy composed at compile time from small
+// parts — the parts regionmem ships, and the three compositions of them: RegionPolicy (the paper's
+// Algorithm 1), RtabmapPolicy (the RTAB-Map baseline) and UnboundedPolicy (nothing leaves WM).
+//
+// Concept `WMPart<P, Graph>` (one rule of a policy)
+//   A copyable type with public tunable members and at least one of these const hooks, each a
+//   template over the context and plan types (Ctx = StepContext<Graph>, Pl = Plan<Graph>):
+//     std::size_t reserved(const Ctx&) const — WM slots the part reserves (Plan::reserved()),
+//                                              summed before any other hook runs;
+//     void retrieve(const Ctx&, Pl&) const   — plan LTM nodes to bring into WM;
+//     void immunize(const Ctx&, Pl&) const   — protect WM (or just retrieved) nodes this step;
+//     void evict(const Ctx&, Pl&) const      — plan WM nodes to move to LTM, usually while
+//                                              plan.excess() > 0.
+//   Optional: `static constexpr bool needs_spatial_index = true` when the part calls
+//   ctx.memory.for_each_near() (the memory then keeps a spatial grid of its nodes).
+//   Semantics: WMPolicy runs, over its parts in order, every reserved(), then every retrieve(),
+//   then every immunize(), then every evict(). The Plan enforces the invariants (only LTM nodes
+//   are retrieved, only WM nodes are transferred, immune or just-retrieved nodes never are), so a
+//   part cannot corrupt the memory; a part that asks for something illegal gets invalid_argument.
+//   Hooks must be deterministic functions of the context and of the part's members.
+//   Complexity: each shipped part states its own; none scans LTM.
+//
+// Immunity: a node in Decision::immune is never in Decision::transferred of the same step, and a
+// node retrieved by a step is never transferred by that step.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <concepts>
+#include <cstddef>
+#include <optional>
+#include <tuple>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/metric/distance.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace memory {
+
+namespace detail {
+template <class P, class G>
+concept part_has_reserved = requires(const P& p, const StepContext<G>& c) {
+  { p.reserved(c) } -> std::convertible_to<std::size_t>;
+};
+template <class P, class G>
+concept part_has_retrieve = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.retrieve(c, pl); };
+template <class P, class G>
+concept part_has_immunize = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.immunize(c, pl); };
+template <class P, class G>
+concept part_has_evict = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.evict(c, pl); };
+template <class P>
+constexpr bool part_needs_grid() {
+  if constexpr (requires { P::needs_spatial_index; }) return bool(P::needs_spatial_index);
+  else return false;
+}
+/// floor(ratio * n), clamped to [0, n].
+[[nodiscard]] inline std::size_t share(double ratio, std::size_t n) noexcept {
+  if (!(ratio > 0)) return 0;
+  const double v = std::floor(ratio * static_cast<double>(n));
+  return v >= static_cast<double>(n) ? n : static_cast<std::size_t>(v);
+}
+template <class Ctx>
+bool tracked(const Ctx& ctx, typename Ctx::id_type id) {
+  return ctx.memory.knows(id);
+}
+}  // namespace detail
+
+template <class P, class Graph>
+concept WMPart = std::copy_constructible<P> &&
+                 (detail::part_has_reserved<P, Graph> || detail::part_has_retrieve<P, Graph> ||
+                  detail::part_has_immunize<P, Graph> || detail::part_has_evict<P, Graph>);
+
+/// Policy composed of parts, run in the order of WMPart's semantics. Parts are public and tunable:
+/// `memory.policy.part<RecentImmunity>().ratio = 0.3` (or `part<I>()` when a type repeats).
+template <class... Parts>
+class WMPolicy {
+ public:
+  std::tuple<Parts...> parts;
+
+  WMPolicy() = default;
+  explicit WMPolicy(Parts... p)
+    requires(sizeof...(Parts) > 0)
+      : parts(std::move(p)...) {}
+
+  template <class P>
+  [[nodiscard]] P& part() noexcept { return std::get<P>(parts); }
+  template <class P>
+  [[nodiscard]] const P& part() const noexcept { return std::get<P>(parts); }
+  template <std::size_t I>
+  [[nodiscard]] auto& part() noexcept { return std::get<I>(parts); }
+  template <std::size_t I>
+  [[nodiscard]] const auto& part() const noexcept { return std::get<I>(parts); }
+
+  static constexpr bool needs_spatial_index = (detail::part_needs_grid<Parts>() || ... || false);
+
+  template <class Ctx, class Pl>
+  void plan(const Ctx& ctx, Pl& pl) const {
+    using G = typename Ctx::graph_type;
+    static_assert((WMPart<Parts, G> && ...),
+                  "WMPolicy: every part must model WMPart (a copyable type with at least one const hook "
+                  "reserved/retrieve/immunize/evict taking (const StepContext&, Plan&))");
+    std::apply(
+        [&](const auto&... p) {
+          (reserve_one(p, ctx, pl), ...);
+          (retrieve_one(p, ctx, pl), ...);
+          (immunize_one(p, ctx, pl), ...);
+          (evict_one(p, ctx, pl), ...);
+        },
+        parts);
+  }
+
+ private:
+  template <class P, class Ctx, class Pl>
+  static void reserve_one(const P& p, const Ctx& ctx, Pl& pl) {
+    if constexpr (detail::part_has_reserved<P, typename Ctx::graph_type>) pl.reserve_slots(p.reserved(ctx));
+  }
+  template <class P, class Ctx, class Pl>
+  static void retrieve_one(const P& p, const Ctx& ctx, Pl& pl) {
+    if constexpr (detail::part_has_retrieve<P, typename Ctx::graph_type>) p.retrieve(ctx, pl);
+  }
+  template <class P, class Ctx, class Pl>
+  static void immunize_one(const P& p, const Ctx& ctx, Pl& pl) {
+    if constexpr (detail::part_has_immunize<P, typename Ctx::graph_type>) p.immunize(ctx, pl);
+  }
+  template <class P, class Ctx, class Pl>
+  static void evict_one(const P& p, const Ctx& ctx, Pl& pl) {
+    if constexpr (detail::part_has_evict<P, typename Ctx::graph_type>) p.evict(ctx, pl);
+  }
+};
+
+// ---------------------------------------------------------------------------------------------
+// Parts shared by both policies
+
+/// Retrieves up to k1 LTM nodes around the highest hypothesis h (paper Alg. 1 line 2-3, U1;
+/// RTAB-Map Rtabmap/MaxRetrieved): first along time links, then along all links, each walk by
+/// graph distance then newest first, up to `max_depth` links from h. Retrieved nodes are immune
+/// (RTAB-Map: "just retrieved"; paper: U1). Reserves k1 WM slots.
+/// Cost: O(nodes and links within max_depth of h), stops at k1.
+struct HypothesisRetrieval {
+  std::size_t k1 = 2;
+  std::size_t max_depth = 17;
+  bool immunize_retrieved = true;
+
+  template <class Ctx>
+  [[nodiscard]] std::size_t reserved(const Ctx&) const noexcept { return k1; }
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (!ctx.input.highest_hypothesis || k1 == 0) return;
+    std::size_t got = 0;
+    auto visit = [&](typename Ctx::id_type id, std::size_t) {
+      if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::ltm && plan.retrieve(id)) {
+        ++got;
+        if (immunize_retrieved) plan.immunize(id);
+      }
+      return got < k1;
+    };
+    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::time_only, visit);
+    if (got < k1) ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::all, visit);
+  }
+};
+
+// ---------------------------------------------------------------------------------------------
+// The paper's parts (Algorithm 1)
+
+/// Immunity of the k2 = floor(ratio * N) WM nodes nearest the new node v (paper Alg. 1 line 4,
+/// U2): a walk from v over `links` by graph distance then newest first, through STM, up to
+/// `max_depth` links (0 = automatic: stm_size + k2 + 1, enough to reach past the STM chain).
+/// Reserves k2 WM slots. Cost: O(nodes and links the walk visits before finding k2 WM nodes).
+struct RecentImmunity {
+  double ratio = 0.25;
+  std::size_t max_depth = 0;
+  LinkMask links = LinkMask::all;
+
+  [[nodiscard]] std::size_t k2(std::size_t capacity) const noexcept { return detail::share(ratio, capacity); }
+
+  template <class Ctx>
+  [[nodiscard]] std::size_t reserved(const Ctx& ctx) const noexcept { return k2(ctx.params().capacity); }
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    const std::size_t k = k2(ctx.params().capacity);
+    if (k == 0) return;
+    const std::size_t depth = max_depth != 0 ? max_depth : ctx.params().stm_size + k + 1;
+    std::size_t got = 0;
+    ctx.graph().walk_neighborhood(ctx.input.node, depth, links, [&](typename Ctx::id_type id, std::size_t) {
+      if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::wm) {
+        plan.immunize(id);
+        ++got;
+      }
+      return got < k;
+    });
+  }
+};
+
+/// Region-ranked retrieval (paper Alg. 1 lines 5-9, U3): walks the step's regions by decreasing
+/// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes oldest
+/// first, retrieving the LTM ones, until k3 nodes are counted. k3 defaults to N − reserved()
+/// (= N − k1 − k2 in RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved.
+/// Cost: O(regions walked · log S + retrieved · log n).
+struct RegionRetrieval {
+  std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    const std::size_t n = ctx.params().capacity;
+    const std::size_t k = k3 ? *k3 : (n > plan.reserved() ? n - plan.reserved() : 0);
+    std::size_t counted = 0;
+    for (const ScoredRegion& s : ctx.ranked()) {
+      if (counted >= k) break;
+      if (s.region == no_region) continue;
+      counted += std::min(ctx.memory.region_count(s.region, Place::wm), k - counted);
+      if (counted >= k) break;
+      ctx.memory.for_each_in_region(s.region, Place::ltm, [&](typename Ctx::id_type id) {
+        if (!plan.is_retrieved(id)) plan.retrieve(id);
+        ++counted;
+        return counted < k;
+      });
+    }
+  }
+};
+
+/// Region-ranked eviction (paper Alg. 1 lines 10-15): while |WM| > N, transfers a WM node of the
+/// least likely region (lowest score, ties: larger id; unscored regions score 0; unplaced nodes
+/// form the least likely region), oldest first, skipping immune and just-retrieved nodes.
+/// Cost: O(R_wm log R_wm + transferred), R_wm = regions with WM nodes <= |WM|.
+struct RegionEviction {
+  template <class Ctx, class Pl>
+  void evict(const Ctx& ctx, Pl& plan) const {
+    if (plan.excess() == 0) return;
+    std::vector<RegionId> regions;
+    ctx.memory.for_each_wm_region([&](RegionId r) { regions.push_back(r); });
+    std::sort(regions.begin(), regions.end(), [&](RegionId a, RegionId b) { return ctx.less_likely(a, b); });
+    for (RegionId r : regions) {
+      ctx.memory.for_each_in_region(r, Place::wm, [&](typename Ctx::id_type id) {
+        plan.transfer(id);
+        return plan.excess() > 0;
+      });
+      if (plan.excess() == 0) return;
+    }
+  }
+};
+
+// ---------------------------------------------------------------------------------------------
+// RTAB-Map's parts (DESIGN.md §5, defaults of RTAB-Map's parameters)
+
+/// RTAB-Map's transfer: when |WM| after retrieval exceeds N (Rtabmap/MemoryThr), transfers
+/// (entered + retrieved) + `extra` (1) WM nodes by ascending (weight, age) — lowest weight, then
+/// oldest — skipping immune and just-retrieved nodes. Cost: O((transferred + skipped) · log W).
+struct WeightAgeEviction {
+  std::size_t extra = 1;
+
+  template <class Ctx, class Pl>
+  void evict(const Ctx& ctx, Pl& plan) const {
+    if (plan.wm_after() <= plan.capacity()) return;
+    std::size_t count = (ctx.entered_wm ? 1u : 0u) + plan.retrieved_count() + extra;
+    if (count == 0) return;
+    ctx.memory.for_each_wm_by_weight([&](typename Ctx::id_type id) {
+      if (plan.transfer(id)) --count;
+      return count > 0;
+    });
+  }
+};
+
+/// Immunity of h and its time neighbours up to `max_depth` (17) links (RTAB-Map keeps the
+/// hypothesis' neighbourhood in WM). Cost: O(max_depth) along time links.
+struct HypothesisTimeImmunity {
+  std::size_t max_depth = 17;
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    if (!ctx.input.highest_hypothesis) return;
+    plan.immunize(*ctx.input.highest_hypothesis);
+    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::time_only,
+                                  [&](typename Ctx::id_type id, std::size_t) {
+                                    if (detail::tracked(ctx, id)) plan.immunize(id);
+                                    return true;
+                                  });
+  }
+};
+
+/// Immunity of WM nodes within `radius` (RGBD/LocalRadius, 10 m) of the new node, nearest first
+/// (ties: newest first), at most floor(ratio * |WM|) (RGBD/LocalImmunizationRatio, 0.25).
+/// Cost: O(W log W) (WM is bounded by N; LTM is never scanned).
+template <class Metric = Euclidean>
+struct LocalImmunity {
+  double radius = 10.0;
+  double ratio = 0.25;
+  Metric metric{};
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    const std::size_t cap = detail::share(ratio, ctx.memory.wm_size());
+    if (cap == 0) return;
+    using Id = typename Ctx::id_type;
+    const auto& p = ctx.graph().position(ctx.input.node);
+    const double r2 = radius * radius;
+    std::vector<std::pair<double, Id>> near;
+    ctx.memory.for_each_candidate([&](Id id) {
+      const double d2 = squared_distance(metric, p, ctx.graph().position(id));
+      if (d2 <= r2) near.emplace_back(d2, id);
+    });
+    sort_near(ctx, near);
+    for (std::size_t i = 0; i < near.size() && i < cap; ++i) plan.immunize(near[i].second);
+  }
+
+  template <class Ctx, class V>
+  static void sort_near(const Ctx& ctx, V& near) {
+    std::sort(near.begin(), near.end(), [&](const auto& a, const auto& b) {
+      if (a.first != b.first) return a.first < b.first;
+      return ctx.graph().index_of(a.second) > ctx.graph().index_of(b.second);
+    });
+  }
+};
+
+/// RTAB-Map's recent-WM protection (Mem/RecentWmRatio, 0.2): after a loop closure, the WM nodes
+/// not older than the node that closed it are immune while there are at least 1 and fewer than
+/// ratio * |WM| of them. Cost: O(those nodes).
+struct RecentWmImmunity {
+  double ratio = 0.2;
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    const auto lc = ctx.memory.last_loop_closure();
+    if (!lc) return;
+    const double limit = ratio * static_cast<double>(ctx.memory.wm_size());
+    std::size_t count = 0;
+    ctx.memory.for_each_wm_since(*lc, [&](typename Ctx::id_type) {
+      ++count;
+      return static_cast<double>(count) < limit;
+    });
+    if (count == 0 || !(static_cast<double>(count) < limit)) return;
+    ctx.memory.for_each_wm_since(*lc, [&](typename Ctx::id_type id) { plan.immunize(id); });
+  }
+};
+
+/// RTAB-Map's local retrieval (RGBD/MaxLocalRetrieved, 2): up to `max_retrieved` LTM nodes within
+/// `radius` (RGBD/LocalRadius, 10 m) of the new node, nearest first (ties: newest first); they are
+/// immune. Uses the memory's spatial grid: cost O(nodes stored near the robot), never a scan of LTM.
+template <class Metric = Euclidean>
+struct LocalRetrieval {
+  std::size_t max_retrieved = 2;
+  double radius = 10.0;
+  Metric metric{};
+  static constexpr bool needs_spatial_index = true;
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (max_retrieved == 0) return;
+    using Id = typename Ctx::id_type;
+    const auto& p = ctx.graph().position(ctx.input.node);
+    const double r2 = radius * radius;
+    std::vector<std::pair<double, Id>> near;
+    ctx.memory.for_each_near(p, radius, [&](Id id) {
+      if (ctx.memory.place_of(id) != Place::ltm || plan.is_retrieved(id)) return;
+      const double d2 = squared_distance(metric, p, ctx.graph().position(id));
+      if (d2 <= r2) near.emplace_back(d2, id);
+    });
+    LocalImmunity<Metric>::sort_near(ctx, near);
+    for (std::size_t i = 0; i < near.size() && i < max_retrieved; ++i) {
+      plan.retrieve(near[i].second);
+      plan.immunize(near[i].second);
+    }
+  }
+};
+
+namespace detail {
+using check_graph = MapGraph<PoseNode2d>;
+}
+static_assert(WMPart<HypothesisRetrieval, detail::check_graph>);
+static_assert(WMPart<RecentImmunity, detail::check_graph>);
+static_assert(WMPart<RegionRetrieval, detail::check_graph>);
+static_assert(WMPart<RegionEviction, detail::check_graph>);
+static_assert(WMPart<WeightAgeEviction, detail::check_graph>);
+static_assert(WMPart<HypothesisTimeImmunity, detail::check_graph>);
+static_assert(WMPart<LocalImmunity<>, detail::check_graph>);
+static_assert(WMPart<RecentWmImmunity, detail::check_graph>);
+static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
+
+/// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
+/// retrieval of k3 = N − k1 − k2), region-ranked eviction.
+using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
+/// The RTAB-Map baseline with its default parameters (DESIGN.md §5).
+using RtabmapPolicy = WMPolicy<HypothesisRetrieval, LocalRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
+                               RecentWmImmunity, WeightAgeEviction>;
+/// Nothing ever leaves WM: the recall and cost ceiling.
+using UnboundedPolicy = WMPolicy<>;
+
+static_assert(MemoryPolicy<RegionPolicy, detail::check_graph> && MemoryPolicy<RtabmapPolicy, detail::check_graph> &&
+              MemoryPolicy<UnboundedPolicy, detail::check_graph>);
+static_assert(!RegionPolicy::needs_spatial_index && RtabmapPolicy::needs_spatial_index);
+
+}  // namespace memory
+REGIONMEM_END_NAMESPACE
