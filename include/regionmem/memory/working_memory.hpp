@@ -959,9 +959,11 @@ class WorkingMemory : public MemoryState<Graph> {
  private:
   void prepare_scores(std::span<const ScoredRegion> scores) {
     by_id_.assign(scores.begin(), scores.end());
-    for (const ScoredRegion& s : by_id_)
+    for (const ScoredRegion& s : by_id_) {
       if (!std::isfinite(s.score))
         throw non_finite_value("step: score of region " + std::to_string(s.region) + " is not finite");
+      if (s.region == no_region) throw invalid_argument("step: a score names no_region");
+    }
     std::sort(by_id_.begin(), by_id_.end(), [](const ScoredRegion& a, const ScoredRegion& b) { return a.region < b.region; });
     auto dup = std::adjacent_find(by_id_.begin(), by_id_.end(),
                                   [](const ScoredRegion& a, const ScoredRegion& b) { return a.region == b.region; });

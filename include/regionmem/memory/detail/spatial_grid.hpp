@@ -70,8 +70,11 @@ class SpatialGrid {
 
  private:
   [[nodiscard]] long long cell_of(double v) const noexcept { return static_cast<long long>(std::floor(v / cell_)); }
+  // Packs the two cell coordinates (each kept to 32 bits: cells of 10 m cover +-2e10 m), so that
+  // distinct cells never share a key (a shared key would report a cell's nodes twice).
   [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
-    return (static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull) ^ static_cast<std::uint64_t>(y);
+    return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
+           static_cast<std::uint64_t>(static_cast<std::uint32_t>(y));
   }
   double cell_;
   std::size_t size_ = 0;
