@@ -1,34 +1,371 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Unit tests of the working-memory manager.
+// Unit tests of the working-memory manager: Algorithm 1 and the RTAB-Map rules replayed by hand on
+// a small corridor map, the part concept (a host-written part, rejected non-parts), the strong
+// guarantee, session hand-over and the "regionmem.memory/1" JSON state.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <cstdio>
+#include <stdexcept>
+
+#include "regionmem/io/memory_json.hpp"
 #include "regionmem/memory/policies.hpp"
 
 using namespace regionmem;
 using namespace regionmem::memory;
 using Graph = MapGraph<PoseNode2d>;
+using Id = std::int64_t;
+using Ids = std::vector<Id>;
+
+namespace {
+
+PoseNode2d node_at(Id id, double x) {
+  PoseNode2d n;
+  n.id = id;
+  n.position = {x, 0.0};
+  n.stamp = static_cast<double>(id);
+  return n;
+}
+
+/// A corridor 0 - 1 - ... - (count-1), 5 m apart along x, odometry links.
+Graph corridor(Id count) {
+  Graph g;
+  for (Id i = 0; i < count; ++i) {
+    g.add_node(node_at(i, 5.0 * static_cast<double>(i)));
+    if (i > 0) g.add_link(i - 1, i, LinkKind::odometry);
+  }
+  return g;
+}
+
+/// Nodes 0..19 in regions of five (r0 = 0..4, r1 = 5..9, r2 = 10..14, r3 = 15..19);
+/// WM = {3, 4, 12, ..., 17}, STM = {18, 19}, LTM = the rest. N = 8, stm_size = 2.
+MemorySnapshot<Id> corridor_state() {
+  MemorySnapshot<Id> s;
+  s.params = MemoryParams{8, 2};
+  const Ids wm{3, 4, 12, 13, 14, 15, 16, 17};
+  for (Id i = 0; i < 20; ++i) {
+    Place p = Place::ltm;
+    if (std::find(wm.begin(), wm.end(), i) != wm.end()) p = Place::wm;
+    if (i >= 18) p = Place::stm;
+    s.nodes.push_back({i, p, static_cast<RegionId>(i / 5), 0});
+  }
+  s.stm = {18, 19};
+  return s;
+}
+
+template <class WM>
+Ids sorted_candidates(const WM& m) {
+  Ids c = m.candidates();
+  std::sort(c.begin(), c.end());
+  return c;
+}
+
+/// A host-written part: nodes the host pins (e.g. a charging dock) are never transferred.
+struct PinnedNodes {
+  Ids pinned;
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    for (Id id : pinned)
+      if (ctx.memory.knows(id)) plan.immunize(id);
+  }
+};
+static_assert(WMPart<PinnedNodes, Graph>);
+
+struct NoHooks {
+  int x = 0;
+};
+struct WrongHook {
+  void retrieve(int) const {}
+};
+static_assert(!WMPart<NoHooks, Graph>, "a type without hooks is not a part");
+static_assert(!WMPart<WrongHook, Graph>, "a hook with the wrong parameters is not a part");
+
+/// A part that always throws, to check the strong guarantee of step().
+struct Throwing {
+  template <class Ctx, class Pl>
+  void evict(const Ctx& ctx, Pl& plan) const {
+    ctx.memory.for_each_candidate([&](Id id) { plan.transfer(id); });
+    throw std::runtime_error("host part failed");
+  }
+};
+
+/// A part that asks for something illegal (retrieve a WM node).
+struct Illegal {
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (ctx.memory.wm_size() > 0) plan.retrieve(ctx.memory.candidates().front());
+  }
+};
+
+}  // namespace
 
 TEST_CASE("memory: STM pushes into WM and UnboundedPolicy keeps everything", "[memory]") {
   Graph g;
   WorkingMemory<Graph, UnboundedPolicy> m(g, MemoryParams{5, 3});
-  for (std::int64_t i = 0; i < 20; ++i) {
-    PoseNode2d n;
-    n.id = i;
-    n.position = {static_cast<double>(i), 0.0};
-    g.add_node(n);
+  for (Id i = 0; i < 20; ++i) {
+    g.add_node(node_at(i, static_cast<double>(i)));
     if (i > 0) g.add_link(i - 1, i, LinkKind::odometry);
-    const auto d = m.step(StepInput<std::int64_t>{i});
+    const auto d = m.step(StepInput<Id>{i});
     CHECK(d.retrieved.empty());
     CHECK(d.transferred.empty());
-    if (i >= 3) {
-      REQUIRE(d.entered_wm);
-      CHECK(*d.entered_wm == i - 3);
-    }
+    CHECK(d.entered_wm.has_value() == (i >= 3));
+    if (i >= 3) CHECK(*d.entered_wm == i - 3);
   }
   CHECK(m.stm_size() == 3);
   CHECK(m.wm_size() == 17);
   CHECK(m.ltm_size() == 0);
   CHECK(m.place_of(19) == Place::stm);
   CHECK(m.place_of(16) == Place::wm);
+  CHECK(m.region_of(16) == no_region);
   CHECK_THROWS_AS(m.place_of(100), unknown_id);
+  CHECK_THROWS_AS((WorkingMemory<Graph, UnboundedPolicy>(g, MemoryParams{0, 3})), invalid_argument);
+}
+
+TEST_CASE("memory: Algorithm 1 replayed by hand on a corridor", "[memory][algorithm1]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  REQUIRE(m.wm_size() == 8);
+  REQUIRE(m.ltm_size() == 10);
+  CHECK(m.region_count(0, Place::ltm) == 3);
+  CHECK(m.oldest_in_region(1, Place::ltm) == std::optional<Id>(5));
+  CHECK(m.policy.part<RecentImmunity>().k2(8) == 2);
+
+  // v = 20 (region 3); h = 4; P: r0 0.9, r1 0.5, r2 0.1, r3 unscored (0).
+  RegionChanges<Id> ch;
+  ch.assigned.push_back({20, 3});
+  const std::vector<ScoredRegion> p{{2, 0.1f}, {0, 0.9f}, {1, 0.5f}};
+  const auto d = m.step(StepInput<Id>{20, Id{4}, p, &ch});
+  // STM {18, 19, 20} > 2: 18 enters WM (|WM| = 9).
+  CHECK(d.entered_wm == std::optional<Id>(18));
+  // U1: time walk from 4 — depth 1: 5 (LTM), 3 (WM); depth 2: 6 (LTM) -> {5, 6}, immune.
+  // U2: k2 = 2 WM nodes around 20 — 19 is STM, then 18, 17.
+  // U3: k3 = 8 - 2 - 2 = 4: r0 has 2 in WM (3, 4) + LTM 0, 1 (oldest first) -> 4 counted.
+  CHECK(d.retrieved == Ids{5, 6, 0, 1});
+  CHECK(d.immune == Ids{5, 6, 18, 17});
+  // Evict 13 - 8 = 5: r3 (score 0) oldest first 15, 16 (17, 18 immune), then r2 (0.1): 12, 13, 14.
+  CHECK(d.transferred == Ids{15, 16, 12, 13, 14});
+  CHECK(sorted_candidates(m) == Ids{0, 1, 3, 4, 5, 6, 17, 18});
+  CHECK(m.stm_nodes() == Ids{19, 20});
+  CHECK(m.region_of(20) == 3);
+  CHECK(m.region_count(0, Place::wm) == 4);
+  CHECK(m.region_count(2, Place::ltm) == 5);
+
+  // Next step: no hypothesis, r1 now the most likely region.
+  g.add_node(node_at(21, 105.0));
+  g.add_link(20, 21, LinkKind::odometry);
+  RegionChanges<Id> ch2;
+  ch2.assigned.push_back({21, 3});
+  const std::vector<ScoredRegion> p2{{1, 0.8f}, {0, 0.3f}};
+  const auto d2 = m.step(StepInput<Id>{21, std::nullopt, p2, &ch2});
+  // 19 enters WM (|WM| = 9). U2 from 21: 20 (STM), 19, 18 -> immune. U3 (k3 = 8 - 2 - 2 = 4,
+  // reserved counts k1 even without h): r1 has 5, 6 in WM and 7, 8 from LTM.
+  CHECK(d2.entered_wm == std::optional<Id>(19));
+  CHECK(d2.immune == Ids{19, 18});
+  CHECK(d2.retrieved == Ids{7, 8});
+  // Evict 11 - 8 = 3: r3 (unscored) oldest first: 17 (18, 19 immune); then r0 (0.3): 0, 1.
+  CHECK(d2.transferred == Ids{17, 0, 1});
+  CHECK(sorted_candidates(m) == Ids{3, 4, 5, 6, 7, 8, 18, 19});
+}
+
+TEST_CASE("memory: unplaced nodes are the least likely region", "[memory]") {
+  Graph g = corridor(6);
+  WorkingMemory<Graph, RegionPolicy> m(g, MemoryParams{2, 0});
+  m.policy.part<RecentImmunity>().ratio = 0.0;  // no U2, so eviction order is visible
+  RegionChanges<Id> placed;
+  placed.assigned.push_back({0, 4});
+  (void)m.step(StepInput<Id>{0, {}, {}, &placed});
+  (void)m.step(StepInput<Id>{1});  // stays unplaced
+  const auto d = m.step(StepInput<Id>{2});
+  // WM {0 (r4), 1, 2 (unplaced)} > 2: the unplaced pseudo-region goes first, oldest first.
+  CHECK(d.transferred == Ids{1});
+  CHECK(m.place_of(0) == Place::wm);
+  // Placing a node later moves it between the region indexes.
+  RegionChanges<Id> later;
+  later.assigned.push_back({1, 4});
+  m.apply_region_changes(later);
+  CHECK(m.region_count(4, Place::ltm) == 1);
+  CHECK(m.region_count(no_region, Place::ltm) == 0);
+}
+
+TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
+  Graph g = corridor(21);  // 5 m spacing: node 20 is at x = 100
+  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  m.import_state(corridor_state());
+  m.set_weight(12, 2);
+  m.policy.part<HypothesisTimeImmunity>().max_depth = 2;  // depth 17 would cover the whole corridor
+  const auto d = m.step(StepInput<Id>{20, Id{4}});
+  CHECK(d.entered_wm == std::optional<Id>(18));
+  // Retrieval: 5, 6 around h (immune); no LTM node within 10 m of x = 100.
+  CHECK(d.retrieved == Ids{5, 6});
+  // Immune: 5, 6 (retrieved); h = 4 and its time neighbours 3 (5, 6 already; 2 is LTM);
+  // local: WM within 10 m of x = 100 -> 18 (x = 90), at most floor(0.25 * 9) = 2.
+  CHECK(d.immune == Ids{5, 6, 4, 3, 18});
+  // |WM| 9 + 2 > 8: transfer entered (1) + retrieved (2) + 1 = 4 by (weight, age); 12 has weight 2.
+  CHECK(d.transferred == Ids{13, 14, 15, 16});
+  CHECK(sorted_candidates(m) == Ids{3, 4, 5, 6, 12, 17, 18});
+
+  // Local retrieval: a node near the robot parked in LTM comes back.
+  g.add_node(node_at(21, 71.0));  // near 14 (x = 70)
+  g.add_link(20, 21, LinkKind::odometry);
+  const auto d2 = m.step(StepInput<Id>{21});
+  CHECK(d2.retrieved == Ids{14, 15});  // LTM within 10 m of x = 71: 14 (1 m), 15 (4 m), 13, 16
+  CHECK(m.place_of(14) == Place::wm);
+}
+
+TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory][rtabmap]") {
+  Graph g = corridor(40);
+  WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;
+  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  for (Id i = 0; i < 20; ++i) (void)m.step(StepInput<Id>{i, {}, {}, nullptr, i == 17});
+  // WM = 0..19 (20 = N); 20 enters: |WM| = 21. The loop closure was at 17: 17..20 (4 nodes,
+  // fewer than 0.2 * 21 = 4.2) are immune.
+  const auto d = m.step(StepInput<Id>{20});
+  CHECK(d.immune == Ids{17, 18, 19, 20});
+  CHECK(d.transferred == Ids{0, 1});  // entered (20) + 0 retrieved + 1
+  CHECK(m.last_loop_closure() == std::optional<Id>(17));
+}
+
+TEST_CASE("memory: a host-written part composes with the shipped ones", "[memory][part]") {
+  using Pinned = WMPolicy<PinnedNodes, HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
+  Graph g = corridor(21);
+  WorkingMemory<Graph, Pinned> m(g);
+  m.policy.part<PinnedNodes>().pinned = {15};
+  m.import_state(corridor_state());
+  RegionChanges<Id> ch;
+  ch.assigned.push_back({20, 3});
+  const std::vector<ScoredRegion> p{{2, 0.1f}, {0, 0.9f}, {1, 0.5f}};
+  const auto d = m.step(StepInput<Id>{20, Id{4}, p, &ch});
+  // Hooks run phase by phase: U1 immunizes while retrieving (5, 6), then PinnedNodes, then U2.
+  CHECK(d.immune == Ids{5, 6, 15, 18, 17});
+  // Evict 5: r3 -> 16 (15 pinned, 17, 18 immune); r2 -> 12, 13, 14; r0 -> 3 (0, 1 just retrieved).
+  CHECK(d.transferred == Ids{16, 12, 13, 14, 3});
+  CHECK(m.place_of(15) == Place::wm);
+  CHECK(m.wm_size() == 8);
+}
+
+TEST_CASE("memory: failed steps leave the memory unchanged", "[memory][errors]") {
+  Graph g = corridor(22);
+  WorkingMemory<Graph, WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction, Throwing>> m(g);
+  m.import_state(corridor_state());
+  const auto before = m.snapshot();
+  RegionChanges<Id> ch;
+  ch.assigned.push_back({20, 3});
+  ch.moved.push_back({3, 0, 1});
+  const std::vector<ScoredRegion> p{{0, 0.9f}};
+  CHECK_THROWS_AS(m.step(StepInput<Id>{20, Id{4}, p, &ch}), std::runtime_error);
+  CHECK(m.snapshot() == before);
+
+  WorkingMemory<Graph, WMPolicy<Illegal>> bad(g);
+  bad.import_state(corridor_state());
+  CHECK_THROWS_AS(bad.step(StepInput<Id>{20}), invalid_argument);
+  CHECK(bad.snapshot() == before);
+
+  WorkingMemory<Graph, RegionPolicy> r(g);
+  r.import_state(corridor_state());
+  CHECK_THROWS_AS(r.step(StepInput<Id>{99}), unknown_id);
+  CHECK_THROWS_AS(r.step(StepInput<Id>{19}), duplicate_id);
+  CHECK_THROWS_AS(r.step(StepInput<Id>{20, Id{0}}), invalid_argument);  // h in LTM
+  CHECK_THROWS_AS(r.step(StepInput<Id>{20, Id{21}}), unknown_id);       // h not tracked
+  RegionChanges<Id> wrong_from;
+  wrong_from.moved.push_back({3, 2, 1});
+  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, {}, &wrong_from}), invalid_argument);
+  RegionChanges<Id> not_empty;
+  not_empty.removed.push_back(0);
+  CHECK_THROWS_AS(r.apply_region_changes(not_empty), invalid_argument);
+  RegionChanges<Id> emptied;  // moving all of r3's nodes out makes its removal legal
+  for (Id i = 15; i < 20; ++i) emptied.moved.push_back({i, 3, 2});
+  emptied.removed.push_back(3);
+  const std::vector<ScoredRegion> twice{{1, 0.5f}, {1, 0.25f}};
+  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, twice}), invalid_argument);
+  const std::vector<ScoredRegion> nan{{1, std::numeric_limits<float>::quiet_NaN()}};
+  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, nan}), non_finite_value);
+  CHECK_THROWS_AS(r.set_weight(3, -2), invalid_argument);
+  CHECK(r.snapshot() == before);
+  r.apply_region_changes(emptied);
+  CHECK(r.region_count(3, Place::wm) == 0);
+  CHECK(r.region_count(2, Place::wm) == 6);
+}
+
+TEST_CASE("memory: session hand-over (flush STM, chosen WM)", "[memory][session]") {
+  Graph g = corridor(20);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  CHECK(m.flush_stm() == Ids{18, 19});
+  CHECK(m.stm_size() == 0);
+  CHECK(m.wm_size() == 10);
+  const Ids chosen{0, 1, 2, 19};
+  m.set_working_memory(chosen);
+  CHECK(sorted_candidates(m) == chosen);
+  CHECK(m.ltm_size() == 16);
+  const Ids with_unknown{0, 77};
+  CHECK_THROWS_AS(m.set_working_memory(with_unknown), unknown_id);
+  CHECK(sorted_candidates(m) == chosen);
+}
+
+TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory][json]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  m.set_weight(3, 4);
+  RegionChanges<Id> ch;
+  ch.assigned.push_back({20, 3});
+  (void)m.step(StepInput<Id>{20, Id{4}, {}, &ch, true});
+  const auto j = io::memory_to_json(m);
+  CHECK(j["schema"] == "regionmem.memory/1");
+
+  WorkingMemory<Graph, RegionPolicy> second(g, MemoryParams{3, 1});
+  io::load_memory(j, second);
+  CHECK(second.snapshot() == m.snapshot());
+  CHECK(second.params() == m.params());
+  CHECK(second.candidates() == m.candidates());
+  CHECK(second.weight_of(3) == 4);
+  CHECK(second.last_loop_closure() == std::optional<Id>(20));
+
+  const std::string path = "test_memory_state.json";
+  io::save_memory_file(path, m);
+  WorkingMemory<Graph, RegionPolicy> third(g);
+  io::load_memory_file(path, third);
+  CHECK(third.snapshot() == m.snapshot());
+  std::remove(path.c_str());
+
+  auto expect_format_error = [&](nlohmann::json doc, const std::string& what) {
+    WorkingMemory<Graph, RegionPolicy> t(g);
+    const auto before = t.snapshot();
+    try {
+      io::load_memory(doc, t);
+      FAIL("no error for " << what);
+    } catch (const format_error& e) {
+      CHECK_THAT(e.what(), Catch::Contains(what));
+    }
+    CHECK(t.snapshot() == before);
+  };
+  auto doc = j;
+  doc["schema"] = "regionmem.memory/2";
+  expect_format_error(doc, "regionmem.memory/2");
+  doc = j;
+  doc["nodes"][0][0] = 555;
+  expect_format_error(doc, "555 is not in the graph");
+  doc = j;
+  doc["nodes"][1][0] = doc["nodes"][0][0];
+  expect_format_error(doc, "listed twice");
+  doc = j;
+  doc["nodes"][0][1] = "attic";
+  expect_format_error(doc, "attic");
+  doc = j;
+  doc["nodes"][0][3] = -1;
+  expect_format_error(doc, "weight");
+  doc = j;
+  doc["stm"] = nlohmann::json::array({19});
+  expect_format_error(doc, "STM");
+  doc = j;
+  doc["stm"] = nlohmann::json::array({19, 3});
+  expect_format_error(doc, "not an STM node");
+  doc = j;
+  doc["capacity"] = 0;
+  expect_format_error(doc, "capacity");
+  doc = j;
+  doc["last_loop_closure"] = 999;
+  expect_format_error(doc, "last_loop_closure");
 }

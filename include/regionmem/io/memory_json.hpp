@@ -1,0 +1,147 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: JSON save/load of a working memory's state (schema "regionmem.memory/1"), so that a
+// second session starts with the WM the first one ended with (RTAB-Map's default) or, after
+// WorkingMemory::set_working_memory(), with a chosen set.
+//
+// Document:
+//   {"schema": "regionmem.memory/1", "capacity": 50, "stm_size": 10, "grid_cell": 10.0,
+//    "nodes": [[id, "stm" | "wm" | "ltm", region | null, weight], ...],   // oldest first
+//    "stm": [id, ...],                                                    // STM order, oldest first
+//    "last_loop_closure": id | null}
+// Region null = not placed yet (no_region). The graph itself is saved separately (io/json.hpp).
+//
+// Loading cross-checks the document against the graph: every node must be in the graph, listed
+// once, with a weight >= 0; "stm" must list exactly the STM nodes, at most stm_size of them;
+// "last_loop_closure" must be a listed node. Failure modes: format_error naming the JSON path of
+// the first bad value (also for wrong schema/version); the memory is unchanged on any throw.
+// Complexity: O(n log n) for n saved nodes. Thread-safety: reentrant; load mutates the memory.
+#pragma once
+
+#include <string>
+#include <unordered_set>
+
+#include <nlohmann/json.hpp>
+
+#include "regionmem/io/json.hpp"
+#include "regionmem/memory/working_memory.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace io {
+
+inline constexpr const char* memory_schema = "regionmem.memory/1";
+
+/// A snapshot as a "regionmem.memory/1" document.
+template <class Id>
+[[nodiscard]] nlohmann::json memory_snapshot_to_json(const memory::MemorySnapshot<Id>& s) {
+  nlohmann::json j;
+  j["schema"] = memory_schema;
+  j["capacity"] = s.params.capacity;
+  j["stm_size"] = s.params.stm_size;
+  j["grid_cell"] = s.params.grid_cell;
+  nlohmann::json nodes = nlohmann::json::array();
+  for (const auto& n : s.nodes) {
+    nlohmann::json region = nullptr;
+    if (n.region != no_region) region = n.region;
+    nodes.push_back(nlohmann::json::array({n.id, std::string(memory::to_string(n.place)), region, n.weight}));
+  }
+  j["nodes"] = std::move(nodes);
+  j["stm"] = s.stm;
+  j["last_loop_closure"] = s.last_loop_closure ? nlohmann::json(*s.last_loop_closure) : nlohmann::json(nullptr);
+  return j;
+}
+
+/// The memory's state as a "regionmem.memory/1" document.
+template <class Graph>
+[[nodiscard]] nlohmann::json memory_to_json(const memory::MemoryState<Graph>& m) {
+  return memory_snapshot_to_json(m.snapshot());
+}
+
+/// Parses a "regionmem.memory/1" document and cross-checks it against `graph` (see the file
+/// comment). Throws format_error; builds a new value.
+template <class Graph>
+[[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> memory_snapshot_from_json(const nlohmann::json& j,
+                                                                                       const Graph& graph) {
+  using Id = typename Graph::id_type;
+  check_schema(j, memory_schema);
+  memory::MemorySnapshot<Id> s;
+  auto size_field = [&](const char* key) -> std::size_t {
+    auto it = j.find(key);
+    if (it == j.end() || !it->is_number_unsigned()) throw format_error(std::string(key) + ": expected an unsigned integer");
+    return it->get<std::size_t>();
+  };
+  s.params.capacity = size_field("capacity");
+  s.params.stm_size = size_field("stm_size");
+  s.params.grid_cell = detail::number_from_json(j, "grid_cell", "document");
+  try {
+    s.params.validate();
+  } catch (const error& e) {
+    throw format_error(std::string("document: ") + e.what());
+  }
+  const auto nodes = j.find("nodes");
+  if (nodes == j.end() || !nodes->is_array()) throw format_error("nodes: expected an array");
+  std::unordered_set<Id> seen;
+  s.nodes.reserve(nodes->size());
+  for (std::size_t i = 0; i < nodes->size(); ++i) {
+    const std::string where = "nodes[" + std::to_string(i) + "]";
+    const auto& n = (*nodes)[i];
+    if (!n.is_array() || n.size() != 4 || !n[1].is_string())
+      throw format_error(where + ": expected [id, place, region | null, weight]");
+    typename memory::MemorySnapshot<Id>::Node node{};
+    node.id = detail::id_from_json<Id>(n[0], where + "[0]");
+    if (!graph.contains(node.id))
+      throw format_error(where + ": node " + std::to_string(static_cast<long long>(node.id)) + " is not in the graph");
+    if (!seen.insert(node.id).second)
+      throw format_error(where + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
+    try {
+      node.place = memory::place_from_string(n[1].get<std::string>());
+    } catch (const error& e) {
+      throw format_error(where + "[1]: " + e.what());
+    }
+    if (n[2].is_null()) node.region = no_region;
+    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region) node.region = n[2].get<RegionId>();
+    else throw format_error(where + "[2]: expected a region id or null");
+    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
+      throw format_error(where + "[3]: expected a weight >= 0");
+    node.weight = n[3].get<int>();
+    s.nodes.push_back(node);
+  }
+  const auto stm = j.find("stm");
+  if (stm == j.end() || !stm->is_array()) throw format_error("stm: expected an array");
+  for (std::size_t i = 0; i < stm->size(); ++i) s.stm.push_back(detail::id_from_json<Id>((*stm)[i], "stm[" + std::to_string(i) + "]"));
+  const auto lc = j.find("last_loop_closure");
+  if (lc == j.end()) throw format_error("last_loop_closure: missing (null when none)");
+  if (!lc->is_null()) {
+    s.last_loop_closure = detail::id_from_json<Id>(*lc, "last_loop_closure");
+    if (seen.count(*s.last_loop_closure) == 0)
+      throw format_error("last_loop_closure: node " + std::to_string(static_cast<long long>(*s.last_loop_closure)) +
+                         " is not listed");
+  }
+  return s;
+}
+
+/// Replaces the memory's state by the document's (cross-checked against the memory's graph).
+/// Throws format_error; the memory is unchanged on throw.
+template <class Graph, class Policy>
+void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& m) {
+  const auto s = memory_snapshot_from_json(j, m.graph());
+  try {
+    m.import_state(s);
+  } catch (const format_error&) {
+    throw;
+  } catch (const error& e) {
+    throw format_error(std::string("memory state: ") + e.what());
+  }
+}
+
+/// Saves / loads through a file (atomic write; io_error, parse_error, format_error).
+template <class Graph>
+void save_memory_file(const std::string& path, const memory::MemoryState<Graph>& m) {
+  write_json_file(path, memory_to_json(m), -1);
+}
+template <class Graph, class Policy>
+void load_memory_file(const std::string& path, memory::WorkingMemory<Graph, Policy>& m) {
+  load_memory(read_json_file(path), m);
+}
+
+}  // namespace io
+REGIONMEM_END_NAMESPACE
