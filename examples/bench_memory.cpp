@@ -1,0 +1,194 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem-bench-memory: per-step time of WorkingMemory::step() for RegionPolicy and RtabmapPolicy
+// with WM capacity N = 50 and 5000 and an LTM of 10^4, 10^5 and 10^6 nodes.
+//
+// The map: a serpentine of streets 500 nodes long (1 m apart), streets 20 m apart, odometry links,
+// regions of 30 consecutive nodes (the clusterer's typical size). The memory starts with the
+// newest N map nodes in WM and the rest in LTM. The robot then revisits a street in the middle of
+// the map: each new node lies 0.5 m beside an old node, linked to the previous new node
+// (odometry) and to that old node (proximity); it is labelled with the old node's region (the
+// argmax labeller); the highest hypothesis is that old node when it is in WM, else the first WM
+// node (lowest weight, oldest); the region scores are 8 regions: the current one 0.9, the next two 0.6 / 0.4, the previous
+// 0.3 and four far ones 0.05 (a predictor's top-8). Only step() is timed; each figure is the
+// median of three runs (one with --quick).
+//
+// Output (stdout): {"results": [{"policy", "wm", "ltm", "us_per_step", "steps"}...],
+//                   "ratio_ltm_max_over_min": {"region/50": r, ...}, "machine": "..."}
+// Usage: regionmem-bench-memory [--quick] [--steps K]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "regionmem/memory/policies.hpp"
+
+using namespace regionmem;
+using namespace regionmem::memory;
+using Graph = MapGraph<PoseNode2d>;
+using Id = std::int64_t;
+
+namespace {
+
+constexpr std::size_t street = 500;
+constexpr double street_gap = 20.0;
+constexpr std::size_t region_size = 30;
+
+Eigen::Vector2d map_position(std::size_t i) {
+  const std::size_t row = i / street, col = i % street;
+  const double x = (row % 2 == 0) ? static_cast<double>(col) : static_cast<double>(street - 1 - col);
+  return {x, street_gap * static_cast<double>(row)};
+}
+
+Graph build_map(std::size_t n) {
+  Graph g;
+  g.reserve(n + 100000);
+  for (std::size_t i = 0; i < n; ++i) {
+    PoseNode2d node;
+    node.id = static_cast<Id>(i);
+    node.position = map_position(i);
+    node.stamp = static_cast<double>(i);
+    g.add_node(node);
+    if (i > 0) g.add_link(static_cast<Id>(i - 1), static_cast<Id>(i), LinkKind::odometry);
+  }
+  return g;
+}
+
+RegionId region_of_map_node(std::size_t i) { return static_cast<RegionId>(i / region_size); }
+
+template <class Policy>
+double run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::size_t steps, std::size_t warmup) {
+  Graph g = base;
+  WorkingMemory<Graph, Policy> m(g, MemoryParams{capacity, 10});
+  MemorySnapshot<Id> s;
+  s.params = m.params();
+  s.nodes.reserve(map_nodes);
+  for (std::size_t i = 0; i < map_nodes; ++i)
+    s.nodes.push_back({static_cast<Id>(i), i + capacity >= map_nodes ? Place::wm : Place::ltm, region_of_map_node(i), 0});
+  m.import_state(s);
+
+  // The revisited street: the middle of the map, walked in its own direction.
+  const std::size_t start = (map_nodes / 2) / street * street;
+  const std::size_t regions = (map_nodes + region_size - 1) / region_size;
+  double total_us = 0;
+  Id prev = -1;
+  for (std::size_t k = 0; k < warmup + steps; ++k) {
+    const std::size_t old = start + (k % street);
+    const Id id = static_cast<Id>(map_nodes + k);
+    PoseNode2d node;
+    node.id = id;
+    node.position = map_position(old) + Eigen::Vector2d(0.0, 0.5);
+    node.stamp = static_cast<double>(map_nodes + k);
+    g.add_node(node);
+    if (prev >= 0) g.add_link(prev, id, LinkKind::odometry);
+    g.add_link(static_cast<Id>(old), id, LinkKind::proximity);
+    prev = id;
+
+    const RegionId r = region_of_map_node(old);
+    RegionChanges<Id> ch;
+    ch.assigned.push_back({id, r});
+    std::vector<ScoredRegion> scores{{r, 0.9f}};
+    if (r + 1 < regions) scores.push_back({r + 1, 0.6f});
+    if (r + 2 < regions) scores.push_back({r + 2, 0.4f});
+    if (r > 0) scores.push_back({r - 1, 0.3f});
+    for (RegionId f = 1; f <= 4; ++f) scores.push_back({static_cast<RegionId>((r + f * 997) % regions), 0.05f});
+    std::sort(scores.begin(), scores.end(), [](const ScoredRegion& a, const ScoredRegion& b) { return a.region < b.region; });
+    scores.erase(std::unique(scores.begin(), scores.end(),
+                             [](const ScoredRegion& a, const ScoredRegion& b) { return a.region == b.region; }),
+                 scores.end());
+    std::optional<Id> h;
+    if (m.place_of(static_cast<Id>(old)) == Place::wm) h = static_cast<Id>(old);
+    else if (m.wm_size() > 0) {
+      m.for_each_wm_by_weight([&](Id c) {  // any WM node; the host would pick its most similar one
+        h = c;
+        return false;
+      });
+    }
+    StepInput<Id> in{id, h, scores, &ch, false};
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto d = m.step(in);
+    const auto t1 = std::chrono::steady_clock::now();
+    if (k >= warmup) total_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
+    if (d.retrieved.size() > capacity + 100) std::abort();  // keep `d` observable
+  }
+  return total_us / static_cast<double>(steps);
+}
+
+int usage() {
+  std::cerr << "usage: regionmem-bench-memory [--quick] [--steps K]\n"
+               "  per-step time of RegionPolicy and RtabmapPolicy, N = 50 / 5000, LTM 1e4 / 1e5 / 1e6\n"
+               "  (--quick: LTM 1e3 / 1e4, few steps, for the smoke test); JSON on stdout\n";
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    bool quick = false;
+    std::size_t steps = 0;
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--quick") quick = true;
+      else if (a == "--steps" && i + 1 < argc) {
+        const std::string v = argv[++i];
+        char* end = nullptr;
+        const unsigned long long x = std::strtoull(v.c_str(), &end, 10);
+        if (v.empty() || *end != '\0' || x == 0 || x > 1000000) {
+          std::cerr << "regionmem-bench-memory: --steps must be an integer in [1, 1e6], got '" << v << "'\n";
+          return 1;
+        }
+        steps = static_cast<std::size_t>(x);
+      } else return usage();
+    }
+    const std::vector<std::size_t> ltms = quick ? std::vector<std::size_t>{1000, 10000}
+                                                : std::vector<std::size_t>{10000, 100000, 1000000};
+    const std::vector<std::size_t> caps{50, 5000};
+    nlohmann::json results = nlohmann::json::array();
+    std::map<std::string, std::pair<double, double>> first_last;
+    for (std::size_t ltm : ltms) {
+      for (std::size_t n : caps) {
+        const std::size_t map_nodes = ltm + n;
+        std::cerr << "map of " << map_nodes << " nodes, N = " << n << "...\n";
+        const Graph base = build_map(map_nodes);
+        const std::size_t k = steps != 0 ? steps : (quick ? 50 : (n <= 50 ? 10000 : 1500));
+        const std::size_t warm = quick ? 20 : (n <= 50 ? 300 : 200);
+        for (const std::string policy : {"region", "rtabmap"}) {
+          // Median of three runs: the machine is shared, single runs are noisy.
+          std::vector<double> reps;
+          for (int rep = 0; rep < (quick ? 1 : 3); ++rep)
+            reps.push_back(policy == "region" ? run<RegionPolicy>(base, map_nodes, n, k, warm)
+                                              : run<RtabmapPolicy>(base, map_nodes, n, k, warm));
+          std::sort(reps.begin(), reps.end());
+          const double us = reps[reps.size() / 2];
+          std::cerr << "  " << policy << ": " << us << " us/step\n";
+          results.push_back({{"policy", policy}, {"wm", n}, {"ltm", ltm}, {"us_per_step", us}, {"steps", k}});
+          auto& fl = first_last[policy + "/" + std::to_string(n)];
+          if (ltm == ltms.front()) fl.first = us;
+          if (ltm == ltms.back()) fl.second = us;
+        }
+      }
+    }
+    nlohmann::json ratios;
+    for (const auto& [key, fl] : first_last) ratios[key] = fl.second / fl.first;
+    nlohmann::json out{{"results", results},
+                       {"ratio_ltm_max_over_min", ratios},
+                       {"ltm_min", ltms.front()},
+                       {"ltm_max", ltms.back()},
+                       {"nodes_per_region", region_size}};
+    std::cout << out.dump(1) << "\n";
+    return 0;
+  } catch (const regionmem::error& e) {
+    std::cerr << "regionmem-bench-memory: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "regionmem-bench-memory: " << e.what() << "\n";
+    return 1;
+  }
+}
