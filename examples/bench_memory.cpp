@@ -12,11 +12,14 @@
 // 0.3 and four far ones 0.05 (a predictor's top-8). Only step() is timed; each figure is the
 // median of three runs (one with --quick).
 //
-// Output (stdout): {"results": [{"policy", "wm", "ltm", "us_per_step", "steps"}...],
+// us_per_step is the thread's CPU time per step() (robust on a shared machine); wall_us_per_step
+// is the wall-clock time of the same calls.
+// Output (stdout): {"results": [{"policy", "wm", "ltm", "us_per_step", "wall_us_per_step", "steps"}...],
 //                   "ratio_ltm_max_over_min": {"region/50": r, ...}, "machine": "..."}
 // Usage: regionmem-bench-memory [--quick] [--steps K]
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -62,8 +65,21 @@ Graph build_map(std::size_t n) {
 
 RegionId region_of_map_node(std::size_t i) { return static_cast<RegionId>(i / region_size); }
 
+/// CPU time of this thread (microseconds): unlike wall time it does not count the time other
+/// processes on a shared machine take from us.
+double thread_cpu_us() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e6 + static_cast<double>(ts.tv_nsec) * 1e-3;
+}
+
+struct Timing {
+  double cpu_us;
+  double wall_us;
+};
+
 template <class Policy>
-double run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::size_t steps, std::size_t warmup) {
+Timing run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::size_t steps, std::size_t warmup) {
   Graph g = base;
   WorkingMemory<Graph, Policy> m(g, MemoryParams{capacity, 10});
   MemorySnapshot<Id> s;
@@ -76,7 +92,7 @@ double run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::
   // The revisited street: the middle of the map, walked in its own direction.
   const std::size_t start = (map_nodes / 2) / street * street;
   const std::size_t regions = (map_nodes + region_size - 1) / region_size;
-  double total_us = 0;
+  double total_us = 0, wall_us = 0;
   Id prev = -1;
   for (std::size_t k = 0; k < warmup + steps; ++k) {
     const std::size_t old = start + (k % street);
@@ -111,13 +127,18 @@ double run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::
       });
     }
     StepInput<Id> in{id, h, scores, &ch, false};
+    const double c0 = thread_cpu_us();
     const auto t0 = std::chrono::steady_clock::now();
     const auto d = m.step(in);
     const auto t1 = std::chrono::steady_clock::now();
-    if (k >= warmup) total_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
+    const double c1 = thread_cpu_us();
+    if (k >= warmup) {
+      total_us += c1 - c0;
+      wall_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
+    }
     if (d.retrieved.size() > capacity + 100) std::abort();  // keep `d` observable
   }
-  return total_us / static_cast<double>(steps);
+  return {total_us / static_cast<double>(steps), wall_us / static_cast<double>(steps)};
 }
 
 int usage() {
@@ -161,14 +182,16 @@ int main(int argc, char** argv) {
         const std::size_t warm = quick ? 20 : (n <= 50 ? 300 : 200);
         for (const std::string policy : {"region", "rtabmap"}) {
           // Median of three runs: the machine is shared, single runs are noisy.
-          std::vector<double> reps;
+          std::vector<Timing> reps;
           for (int rep = 0; rep < (quick ? 1 : 3); ++rep)
             reps.push_back(policy == "region" ? run<RegionPolicy>(base, map_nodes, n, k, warm)
                                               : run<RtabmapPolicy>(base, map_nodes, n, k, warm));
-          std::sort(reps.begin(), reps.end());
-          const double us = reps[reps.size() / 2];
-          std::cerr << "  " << policy << ": " << us << " us/step\n";
-          results.push_back({{"policy", policy}, {"wm", n}, {"ltm", ltm}, {"us_per_step", us}, {"steps", k}});
+          std::sort(reps.begin(), reps.end(), [](const Timing& a, const Timing& b) { return a.cpu_us < b.cpu_us; });
+          const double us = reps[reps.size() / 2].cpu_us;
+          const double wall = reps[reps.size() / 2].wall_us;
+          std::cerr << "  " << policy << ": " << us << " us/step (cpu), " << wall << " (wall)\n";
+          results.push_back({{"policy", policy}, {"wm", n}, {"ltm", ltm}, {"us_per_step", us},
+                             {"wall_us_per_step", wall}, {"steps", k}});
           auto& fl = first_last[policy + "/" + std::to_string(n)];
           if (ltm == ltms.front()) fl.first = us;
           if (ltm == ltms.back()) fl.second = us;
