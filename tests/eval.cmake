@@ -1,0 +1,2 @@
+# Evaluation: ground-truth loop events, synthetic appearance model, replay harness.
+regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp)
