@@ -1,2 +1,3 @@
 # Evaluation: ground-truth loop events, synthetic appearance model, replay harness.
 regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp)
+regionmem_test(test_eval_appearance test_eval_appearance.cpp)
