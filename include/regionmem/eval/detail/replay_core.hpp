@@ -1,0 +1,198 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: internals of the replay harness (eval/replay.hpp) that need neither a predictor nor a
+// memory manager: the replayed node sequence, the loop search and its verification, the exploration
+// pass (unbounded candidates + clustering), and the per-policy bookkeeping.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/eval/appearance.hpp"
+#include "regionmem/eval/ground_truth.hpp"
+#include "regionmem/graph/map_graph.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace eval {
+
+/// Acceptance of a loop closure: cosine similarity to the best candidate at least `min_similarity`,
+/// and a geometric check standing in for registration (PnP RANSAC): the two poses within
+/// `max_distance` metres and `max_heading_deg` degrees, looser than the ground-truth rule (5 m,
+/// 20 degrees) because images still overlap there. A closure that passes but is not a ground-truth
+/// match is counted as a false accept.
+struct AcceptanceRule {
+  double min_similarity = 0.45;
+  double max_distance = 15.0;
+  double max_heading_deg = 45.0;
+  void validate() const {
+    if (!(min_similarity >= -1) || !(min_similarity <= 1))
+      throw invalid_argument("AcceptanceRule: min_similarity must be in [-1, 1], got " + std::to_string(min_similarity));
+    if (!(max_distance > 0) || !std::isfinite(max_distance))
+      throw invalid_argument("AcceptanceRule: max_distance must be finite and > 0, got " + std::to_string(max_distance));
+    if (!(max_heading_deg >= 0) || !(max_heading_deg <= 180))
+      throw invalid_argument("AcceptanceRule: max_heading_deg must be in [0, 180], got " + std::to_string(max_heading_deg));
+  }
+};
+
+/// The replay graph: node id = index of the node in the replayed sequence.
+using ReplayGraph = MapGraph<PoseNode2d>;
+using ReplayId = std::int64_t;
+
+namespace detail {
+
+/// Result of one loop search: the highest hypothesis (best candidate, even below threshold).
+struct SearchResult {
+  ReplayId best = -1;
+  double similarity = -2.0;
+  std::size_t compared = 0;
+};
+
+/// Descriptors of the replayed nodes for one pass, D floats per node, contiguous.
+struct DescriptorTable {
+  std::size_t dim = 0;
+  std::vector<float> data;
+  [[nodiscard]] std::span<const float> at(std::size_t i) const { return {data.data() + i * dim, dim}; }
+  [[nodiscard]] std::span<float> at(std::size_t i) { return {data.data() + i * dim, dim}; }
+};
+
+/// Dot product of two unit descriptors (= cosine similarity).
+[[nodiscard]] inline double dot(std::span<const float> a, std::span<const float> b) noexcept {
+  float s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
+  return static_cast<double>(s);
+}
+
+[[nodiscard]] inline std::uint64_t observation_seed(std::uint64_t seed, std::uint64_t pass, std::uint64_t node,
+                                                    std::uint64_t view = 0) noexcept {
+  return hash_combine(hash_combine(hash_combine(seed, pass), node), view);
+}
+
+/// Descriptors of every node for one pass (`pass` selects the observation noise).
+[[nodiscard]] inline DescriptorTable describe(const AppearanceModel& model, const std::vector<GroundTruthNode>& nodes,
+                                              std::uint64_t seed, std::uint64_t pass) {
+  DescriptorTable t;
+  t.dim = model.dimension();
+  t.data.resize(nodes.size() * t.dim);
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    model.descriptor(nodes[i].position, nodes[i].heading, static_cast<std::uint32_t>(nodes[i].session),
+                     observation_seed(seed, pass, i), t.at(i));
+  return t;
+}
+
+[[nodiscard]] inline bool verify(const GroundTruthNode& a, const GroundTruthNode& b, const AcceptanceRule& r) {
+  return (a.position - b.position).norm() <= r.max_distance &&
+         angle_difference(a.heading, b.heading) <= r.max_heading_deg * std::numbers::pi / 180.0;
+}
+
+/// Counts of one policy's run.
+struct Tally {
+  std::vector<bool> event_detected;
+  std::vector<std::size_t> detected_at;  ///< node index of the first correct closure per event
+  std::size_t closures_accepted = 0;
+  std::size_t false_accepts = 0;
+  std::size_t candidates_compared = 0;
+  double wm_sum = 0;
+  std::size_t wm_max = 0;
+  std::size_t steps = 0;
+  std::vector<double> step_us;
+
+  explicit Tally(std::size_t events = 0) : event_detected(events, false), detected_at(events, 0) {}
+  /// Books an accepted closure v -> h.
+  void accepted(const GroundTruth& gt, std::size_t v, std::size_t h) {
+    ++closures_accepted;
+    if (!gt.is_match(v, h)) {
+      ++false_accepts;
+      return;
+    }
+    const std::size_t e = gt.event_of[v];
+    if (e != GroundTruth::no_event && !event_detected[e]) {
+      event_detected[e] = true;
+      detected_at[e] = v;
+    }
+  }
+  void wm(std::size_t size) {
+    wm_sum += static_cast<double>(size);
+    wm_max = std::max(wm_max, size);
+    ++steps;
+  }
+  [[nodiscard]] std::size_t events_detected() const {
+    return static_cast<std::size_t>(std::count(event_detected.begin(), event_detected.end(), true));
+  }
+  [[nodiscard]] double mean_wm() const { return steps ? wm_sum / static_cast<double>(steps) : 0.0; }
+  /// Percentile q in [0, 1] of the per-step times (nearest rank).
+  [[nodiscard]] double step_percentile(double q) const {
+    if (step_us.empty()) return 0.0;
+    std::vector<double> s = step_us;
+    const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(s.size()))) ;
+    const std::size_t idx = k == 0 ? 0 : k - 1;
+    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(idx), s.end());
+    return s[idx];
+  }
+};
+
+/// Adds node i of the sequence to `g` with an odometry link to its predecessor in the same session.
+inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& nodes, std::size_t i) {
+  PoseNode2d n;
+  n.id = static_cast<ReplayId>(i);
+  n.position = nodes[i].position;
+  n.heading = nodes[i].heading;
+  n.stamp = nodes[i].stamp;
+  g.add_node(n);
+  if (i > 0 && nodes[i - 1].session == nodes[i].session && g.contains(n.id - 1))
+    g.add_link(n.id - 1, n.id, LinkKind::odometry);
+}
+
+/// The exploration pass: nodes [0, count) with unbounded memory (every node older than the STM is
+/// a candidate), clustering on-line, accepted closures as loop links seen by the clusterer.
+struct Exploration {
+  std::unique_ptr<ReplayGraph> graph = std::make_unique<ReplayGraph>();
+  std::unique_ptr<clustering::ScatteringClusterer<ReplayGraph, Euclidean>> clusterer;
+  Tally tally;
+  std::size_t count = 0;
+};
+
+template <class Progress>
+[[nodiscard]] Exploration explore(const std::vector<GroundTruthNode>& nodes, std::size_t count,
+                                  const DescriptorTable& desc, const GroundTruth& gt, std::size_t stm_size,
+                                  const AcceptanceRule& accept, const clustering::ScatteringParams& sp,
+                                  Progress&& progress) {
+  Exploration ex;
+  ex.count = count;
+  ex.tally = Tally(gt.events.size());
+  ex.clusterer = std::make_unique<clustering::ScatteringClusterer<ReplayGraph, Euclidean>>(*ex.graph, sp);
+  ex.graph->reserve(count);
+  for (std::size_t v = 0; v < count; ++v) {
+    add_replay_node(*ex.graph, nodes, v);
+    (void)ex.clusterer->add_node(static_cast<ReplayId>(v));
+    SearchResult best;
+    for (std::size_t c = 0; c + stm_size < v; ++c) {
+      const double s = dot(desc.at(v), desc.at(c));
+      ++best.compared;
+      if (s > best.similarity) {
+        best.similarity = s;
+        best.best = static_cast<ReplayId>(c);
+      }
+    }
+    ex.tally.candidates_compared += best.compared;
+    ex.tally.wm(v > stm_size ? v - stm_size : 0);
+    if (best.best >= 0 && best.similarity >= accept.min_similarity &&
+        verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], accept)) {
+      ex.tally.accepted(gt, v, static_cast<std::size_t>(best.best));
+      if (ex.graph->add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
+        (void)ex.clusterer->add_link(best.best, static_cast<ReplayId>(v));
+    }
+    progress(v + 1, count);
+  }
+  return ex;
+}
+
+}  // namespace detail
+}  // namespace eval
+REGIONMEM_END_NAMESPACE
