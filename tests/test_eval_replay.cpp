@@ -62,3 +62,73 @@ TEST_CASE("replay core: tally books detections, false accepts and percentiles") 
   CHECK(t.step_percentile(0.5) == 3);
   CHECK(t.step_percentile(0.99) == 5);
 }
+
+#include "regionmem/eval/replay.hpp"
+
+namespace {
+eval::ReplayParams fast_params() {
+  eval::ReplayParams p;
+  p.training_views = 1;
+  p.mlp.hidden = {64};
+  p.mlp.max_epochs = 8;
+  return p;
+}
+}  // namespace
+
+TEST_CASE("replay: paper protocol on the synthetic town") {
+  const auto t = subsample(synthetic_town(1), 1.0);
+  const auto p = fast_params();
+  const auto r = eval::replay(t, {}, {"rtabmap", "region", "unbounded"}, p);
+  REQUIRE(r.policies.size() == 3);
+  CHECK(r.nodes.size() == t.sessions[0].poses.size());
+  CHECK(r.explored == r.nodes.size());
+  CHECK(r.region_of.size() == r.nodes.size());
+  CHECK(r.training_samples == r.nodes.size());
+  const std::size_t events = r.ground_truth.events.size();
+  REQUIRE(events >= 2);
+  for (const auto& run : r.policies) {
+    INFO(run.name);
+    CHECK(run.event_detected.size() == events);
+    CHECK(run.events_detected <= events);
+    CHECK(run.false_accepts <= run.closures_accepted);
+    CHECK(run.closures.size() == run.closures_accepted);
+    for (auto [v, h] : run.closures) CHECK(v - h > static_cast<eval::ReplayId>(p.stm_size));
+    if (run.name != "unbounded") {
+      CHECK(run.max_wm_size <= p.wm_size);
+      CHECK(run.wm_at_snapshot.size() <= p.wm_size);
+    }
+  }
+  const auto& unb = r.policies[2];
+  std::size_t expected = 0;
+  for (std::size_t v = 0; v < r.nodes.size(); ++v) expected += v > p.stm_size ? v - p.stm_size : 0;
+  CHECK(unb.candidates_compared == expected);
+  // The region policy keeps the events the full search finds.
+  CHECK(r.policies[1].events_detected >= unb.events_detected - 1);
+  // Deterministic for a seed (timings aside).
+  const auto again = eval::replay(t, {}, {"region"}, p);
+  CHECK(again.policies[0].closures == r.policies[1].closures);
+  CHECK(again.policies[0].wm_at_snapshot == r.policies[1].wm_at_snapshot);
+  CHECK(again.region_of == r.region_of);
+}
+
+TEST_CASE("replay: sessions protocol and bad input") {
+  // Two drives of the same town: the second relocalises against the first.
+  auto t = subsample(synthetic_town(1), 1.0);
+  auto second = t.sessions[0];
+  second.id = 2;
+  for (auto& pose : second.poses) pose.stamp += 1e5;
+  second.poses.resize(second.poses.size() / 3);
+  t.sessions.push_back(second);
+  auto p = fast_params();
+  p.protocol = eval::ReplayProtocol::sessions;
+  const auto r = eval::replay(t, {1, 2}, {"region", "unbounded"}, p);
+  CHECK(r.explored == t.sessions[0].poses.size());
+  CHECK(r.evaluated_from == r.explored);
+  REQUIRE(!r.ground_truth.events.empty());
+  for (const auto& e : r.ground_truth.events) CHECK(e.session == 1);
+  CHECK(r.policies[1].events_detected >= 1);
+  CHECK_THROWS_AS(eval::replay(t, {1, 2}, {"lru"}, p), invalid_argument);
+  CHECK_THROWS_AS(eval::replay(t, {1}, {"region"}, p), invalid_argument);
+  p.wm_size = 0;
+  CHECK_THROWS_AS(eval::replay(t, {1, 2}, {"region"}, p), invalid_argument);
+}

@@ -12,6 +12,7 @@
 #include <span>
 #include <numbers>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
@@ -137,17 +138,79 @@ struct Tally {
   }
 };
 
-/// Adds node i of the sequence to `g` with an odometry link to its predecessor in the same session.
-inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& nodes, std::size_t i) {
+/// Adds node i of the sequence to `g` with an odometry link to its predecessor in the same session;
+/// its pose in the graph is `position` / `heading` (ground truth, or what odometry estimates).
+inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& nodes, std::size_t i,
+                            const Eigen::Vector2d& position, double heading) {
   PoseNode2d n;
   n.id = static_cast<ReplayId>(i);
-  n.position = nodes[i].position;
-  n.heading = nodes[i].heading;
+  n.position = position;
+  n.heading = heading;
   n.stamp = nodes[i].stamp;
   g.add_node(n);
   if (i > 0 && nodes[i - 1].session == nodes[i].session && g.contains(n.id - 1))
     g.add_link(n.id - 1, n.id, LinkKind::odometry);
 }
+inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& nodes, std::size_t i) {
+  add_replay_node(g, nodes, i, nodes[i].position, nodes[i].heading);
+}
+
+/// What the robot's map knows of its poses: dead reckoning from the ground-truth increments with
+/// a heading random walk (`heading_noise` rad per sqrt(metre)) and a per-step scale error
+/// (`scale_noise`, relative), each session starting at the origin of its own odometry frame. An
+/// accepted loop closure v -> h re-anchors the estimate: v's pose becomes h's map pose composed with
+/// the true relative pose (what registration would give), and dead reckoning continues from there
+/// (a stand-in for graph optimisation; poses of earlier nodes are not revised).
+class Odometry {
+ public:
+  Odometry(std::uint64_t seed, double heading_noise, double scale_noise)
+      : seed_(seed), heading_noise_(heading_noise), scale_noise_(scale_noise) {}
+
+  /// The map pose of node i (call in node order).
+  std::pair<Eigen::Vector2d, double> advance(const std::vector<GroundTruthNode>& nodes, std::size_t i) {
+    if (i == 0 || nodes[i - 1].session != nodes[i].session) {
+      pos_ = Eigen::Vector2d::Zero();
+      heading_ = 0;
+    } else {
+      const auto& a = nodes[i - 1];
+      const auto& b = nodes[i];
+      const Eigen::Vector2d d = b.position - a.position;
+      // Increment in a's body frame.
+      const double c = std::cos(a.heading), s = std::sin(a.heading);
+      const Eigen::Vector2d body(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
+      const double dist = d.norm();
+      HashStream rng{hash_combine(seed_ ^ 0x0D0ull, i)};
+      const double n1 = gaussian(rng), n2 = gaussian(rng);
+      const Eigen::Vector2d step = body * (1 + scale_noise_ * n1);
+      const double cc = std::cos(heading_), ss = std::sin(heading_);
+      pos_ += Eigen::Vector2d(cc * step.x() - ss * step.y(), ss * step.x() + cc * step.y());
+      heading_ += std::remainder(b.heading - a.heading, 2 * std::numbers::pi) + heading_noise_ * std::sqrt(dist) * n2;
+    }
+    return {pos_, heading_};
+  }
+  /// Re-anchors at node v after a closure to h (map pose hp, hh).
+  void relocalise(const std::vector<GroundTruthNode>& nodes, std::size_t v, std::size_t h, const Eigen::Vector2d& hp,
+                  double hh) {
+    const auto& a = nodes[h];
+    const auto& b = nodes[v];
+    const Eigen::Vector2d d = b.position - a.position;
+    const double c = std::cos(a.heading), s = std::sin(a.heading);
+    const Eigen::Vector2d body(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
+    const double cc = std::cos(hh), ss = std::sin(hh);
+    pos_ = hp + Eigen::Vector2d(cc * body.x() - ss * body.y(), ss * body.x() + cc * body.y());
+    heading_ = hh + std::remainder(b.heading - a.heading, 2 * std::numbers::pi);
+  }
+
+ private:
+  static double gaussian(HashStream& r) {
+    const double u1 = std::max(r.uniform(), 1e-300), u2 = r.uniform();
+    return std::sqrt(-2 * std::log(u1)) * std::cos(2 * std::numbers::pi * u2);
+  }
+  std::uint64_t seed_;
+  double heading_noise_, scale_noise_;
+  Eigen::Vector2d pos_ = Eigen::Vector2d::Zero();
+  double heading_ = 0;
+};
 
 /// The exploration pass: nodes [0, count) with unbounded memory (every node older than the STM is
 /// a candidate), clustering on-line, accepted closures as loop links seen by the clusterer.

@@ -1,0 +1,315 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem-replay: replays a trajectory (or the built-in synthetic town) with a synthetic
+// appearance model, compares working-memory policies on ground-truth loop events, and prints a
+// table (stdout), a "regionmem.replay/1" JSON report and an SVG. See docs/evaluation.md.
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "regionmem/eval/replay.hpp"
+#include "regionmem/eval/synthetic_town.hpp"
+#include "regionmem/io/json.hpp"
+#include "regionmem/io/svg.hpp"
+
+using namespace regionmem;
+
+namespace {
+
+constexpr const char* usage_text =
+    "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
+    "                        [--protocol paper|sessions] [--wm-size 50] [--policies rtabmap,region,unbounded]\n"
+    "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
+    "  tuning: [--threshold 0.45] [--verify-distance D (default max(view_range/2, 7.5))] [--verify-heading 45] [--noise 0.15]\n"
+    "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
+    "          [--clustering static|dynamic] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
+    "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
+    "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
+    "Descriptors come from a synthetic appearance model of the world, not from images.\n";
+
+[[noreturn]] void usage_error(const std::string& msg) {
+  std::cerr << "regionmem-replay: " << msg << "\n" << usage_text;
+  std::exit(2);
+}
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+double to_double(const std::string& flag, const std::string& v) {
+  try {
+    std::size_t pos = 0;
+    const double d = std::stod(v, &pos);
+    if (pos != v.size() || !std::isfinite(d)) throw std::invalid_argument(v);
+    return d;
+  } catch (const std::exception&) {
+    usage_error(flag + " expects a number, got '" + v + "'");
+  }
+}
+unsigned long long to_uint(const std::string& flag, const std::string& v) {
+  try {
+    std::size_t pos = 0;
+    if (v.empty() || v[0] == '-') throw std::invalid_argument(v);
+    const unsigned long long d = std::stoull(v, &pos);
+    if (pos != v.size()) throw std::invalid_argument(v);
+    return d;
+  } catch (const std::exception&) {
+    usage_error(flag + " expects a non-negative integer, got '" + v + "'");
+  }
+}
+
+struct Options {
+  std::string trajectory, format = "kitti", protocol = "paper", report, svg;
+  std::vector<int> sessions;
+  std::vector<std::string> policies{"rtabmap", "region", "unbounded"};
+  eval::ReplayParams params;
+  double appearance_scale = -1, radius_bound = -1;
+  std::uint64_t town_seed = 1;
+  bool progress = true;
+  int epochs = -1;
+};
+
+class ProgressBar {
+ public:
+  explicit ProgressBar(bool on) : on_(on && isatty(STDERR_FILENO)) {}
+  void operator()(std::string_view stage, std::size_t done, std::size_t total) {
+    if (!on_ || total == 0) return;
+    const std::size_t width = 30, filled = done * width / total;
+    if (stage == last_ && filled == last_filled_ && done != total) return;
+    last_ = std::string(stage);
+    last_filled_ = filled;
+    std::fprintf(stderr, "\r%-10.10s [%s%s] %zu/%zu", last_.c_str(), std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), done, total);
+    if (done == total) std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+  }
+ private:
+  bool on_;
+  std::string last_;
+  std::size_t last_filled_ = 0;
+};
+
+nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
+  const auto& a = p.appearance;
+  nlohmann::json j;
+  j["protocol"] = std::string(eval::to_string(p.protocol));
+  j["seed"] = p.seed;
+  j["stm_size"] = p.stm_size;
+  j["acceptance"] = {{"min_similarity", p.accept.min_similarity},
+                     {"verify_max_distance_m", p.accept.max_distance},
+                     {"verify_max_heading_deg", p.accept.max_heading_deg}};
+  j["ground_truth_rule"] = {{"radius_m", p.ground_truth.match.radius},
+                            {"max_heading_deg", p.ground_truth.match.max_heading_deg},
+                            {"min_age_s", p.ground_truth.match.min_age_s},
+                            {"max_gap_nodes", p.ground_truth.max_gap}};
+  j["appearance_model"] = {{"dimension", a.dimension}, {"cell_size_m", a.cell_size},
+                           {"landmarks_per_cell", a.landmarks_per_cell}, {"view_range_m", a.view_range},
+                           {"field_of_view_deg", a.field_of_view_deg}, {"bearing_bins", a.bearing_bins},
+                           {"alias_probability", a.alias_probability}, {"alias_templates", a.alias_templates},
+                           {"condition_shift", a.condition_shift}, {"noise", a.noise}};
+  j["clustering"] = {{"desired_cardinality", p.scattering.desired_cardinality},
+                     {"mesh_shape_factor", p.scattering.mesh_shape_factor},
+                     {"radius_upper_bound_m", p.scattering.radius_upper_bound},
+                     {"mode", p.scattering.mode == clustering::ClusteringMode::dynamic_regions ? "dynamic" : "static"}};
+  j["training"] = {{"views_per_node", p.training_views}, {"view_jitter_m", p.view_jitter_m},
+                   {"view_jitter_deg", p.view_jitter_deg}, {"mlp_hidden", p.mlp.hidden},
+                   {"mlp_max_epochs", p.mlp.max_epochs}, {"ema_alpha", p.ema_alpha}};
+  j["odometry"] = {{"heading_noise_rad_per_sqrt_m", p.odometry_heading_noise}, {"scale_noise", p.odometry_scale_noise}};
+  j["sessions"] = o.sessions;
+  return j;
+}
+
+void write_svg(const std::string& path, const eval::ReplayResult& r) {
+  Eigen::AlignedBox2d box;
+  for (const auto& n : r.nodes) box.extend(n.position);
+  const Eigen::Vector2d pad = Eigen::Vector2d::Constant(std::max(5.0, 0.03 * box.sizes().maxCoeff()));
+  box.extend(box.min() - pad);
+  box.extend(box.max() + pad);
+  const double aspect = box.sizes().y() / std::max(1e-9, box.sizes().x());
+  const double w = 1000, h = std::clamp(1000 * aspect, 300.0, 1400.0);
+  io::SvgCanvas svg(w, h + 120, box);
+  // Trajectory per session, nodes coloured by exploration region.
+  for (int s = 0; s <= r.nodes.back().session; ++s) {
+    std::vector<Eigen::Vector2d> pts;
+    for (const auto& n : r.nodes)
+      if (n.session == s) pts.push_back(n.position);
+    svg.polyline(pts, s == 0 ? "#999" : "#555", 1.0);
+  }
+  for (std::size_t i = 0; i < r.explored; ++i) svg.circle(r.nodes[i].position, 2.5, io::region_color(r.region_of[i]));
+  // WM of the region policy (else the first policy) at the snapshot step.
+  const eval::PolicyRun* shown = nullptr;
+  for (const auto& p : r.policies)
+    if (p.name == "region") shown = &p;
+  if (!shown && !r.policies.empty()) shown = &r.policies.front();
+  if (shown)
+    for (auto id : shown->wm_at_snapshot) svg.circle(r.nodes[static_cast<std::size_t>(id)].position, 5, "none", "#000", 1.0);
+  svg.cross(r.nodes[r.snapshot_step].position, 8, "#000", 2.0);
+  // Events: detected (green) or missed (red) by each policy, one marker row per policy.
+  for (std::size_t e = 0; e < r.ground_truth.events.size(); ++e) {
+    const auto& ev = r.ground_truth.events[e];
+    const auto& at = r.nodes[(ev.first + ev.last) / 2].position;
+    std::string label = "E" + std::to_string(e + 1) + ":";
+    for (const auto& p : r.policies) label += " " + p.name + (p.event_detected[e] ? "+" : "-");
+    svg.text(at + Eigen::Vector2d(0, pad.y() * 0.5), label, 10, "#222");
+    for (std::size_t k = 0; k < r.policies.size(); ++k)
+      svg.circle(r.nodes[ev.first + std::min(k * 2, ev.last - ev.first)].position, 6,
+                 r.policies[k].event_detected[e] ? "#2a2" : "#d22", "#000", 0.5);
+  }
+  std::vector<io::SvgCanvas::LegendEntry> legend{
+      {r.trajectory + ": " + std::to_string(r.regions) + " regions (colours), synthetic appearance", ""},
+      {"black rings: WM of '" + (shown ? shown->name : std::string("-")) + "' at node " + std::to_string(r.snapshot_step) + " (cross)", ""},
+      {"event markers: green = detected, red = missed; label: policy+ / policy-", ""}};
+  for (const auto& p : r.policies)
+    legend.push_back({p.name + ": " + std::to_string(p.events_detected) + "/" + std::to_string(r.ground_truth.events.size()) + " events", ""});
+  svg.legend(legend);
+  svg.write_file(path);
+}
+
+int run(int argc, char** argv) {
+  Options o;
+  bool verify_distance_set = false;
+  std::vector<std::string> args(argv + 1, argv + argc);
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& f = args[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= args.size()) usage_error(f + " needs a value");
+      return args[++i];
+    };
+    if (f == "--help" || f == "-h") {
+      std::cout << usage_text;
+      return 0;
+    } else if (f == "--trajectory") o.trajectory = value();
+    else if (f == "--format") o.format = value();
+    else if (f == "--sessions") {
+      for (const auto& s : split_list(value())) o.sessions.push_back(static_cast<int>(to_uint("--sessions", s)));
+    } else if (f == "--protocol") o.protocol = value();
+    else if (f == "--wm-size") o.params.wm_size = to_uint(f, value());
+    else if (f == "--policies") o.policies = split_list(value());
+    else if (f == "--seed") o.params.seed = to_uint(f, value());
+    else if (f == "--report") o.report = value();
+    else if (f == "--svg") o.svg = value();
+    else if (f == "--threshold") o.params.accept.min_similarity = to_double(f, value());
+    else if (f == "--verify-distance") {
+      o.params.accept.max_distance = to_double(f, value());
+      verify_distance_set = true;
+    }
+    else if (f == "--verify-heading") o.params.accept.max_heading_deg = to_double(f, value());
+    else if (f == "--noise") o.params.appearance.noise = to_double(f, value());
+    else if (f == "--alias") o.params.appearance.alias_probability = to_double(f, value());
+    else if (f == "--condition-shift") o.params.appearance.condition_shift = to_double(f, value());
+    else if (f == "--appearance-scale") o.appearance_scale = to_double(f, value());
+    else if (f == "--radius-bound") o.radius_bound = to_double(f, value());
+    else if (f == "--clustering") o.params.scattering.mode = clustering::clustering_mode_from_string(value());
+    else if (f == "--training-views") o.params.training_views = to_uint(f, value());
+    else if (f == "--epochs") o.epochs = static_cast<int>(to_uint(f, value()));
+    else if (f == "--snapshot-step") o.params.snapshot_step = to_uint(f, value());
+    else if (f == "--town-seed") o.town_seed = to_uint(f, value());
+    else if (f == "--odometry-noise") {
+      const double k = to_double(f, value());
+      if (!(k >= 0)) usage_error("--odometry-noise expects a factor >= 0");
+      o.params.odometry_heading_noise *= k;
+      o.params.odometry_scale_noise *= k;
+    } else if (f == "--no-progress") o.progress = false;
+    else usage_error("unknown argument '" + f + "'");
+  }
+  o.params.protocol = eval::replay_protocol_from_string(o.protocol);
+  o.params.mlp = eval::harness_mlp_config(o.params.seed);
+  if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
+
+  Trajectory t;
+  bool indoor = false;
+  if (o.trajectory.empty()) {
+    t = eval::subsample(eval::synthetic_town(o.town_seed), 1.0);
+  } else {
+    const auto fmt = trajectory_format_from_string(o.format);
+    indoor = fmt != TrajectoryFormat::kitti;
+    t = read_trajectory_file(o.trajectory, fmt, one_node_per_second());
+  }
+  // Scale of the world: outdoor drives (KITTI, the town) vs indoor walks (OpenLORIS / TUM).
+  const double scale = o.appearance_scale > 0 ? o.appearance_scale : (indoor ? 0.25 : 1.0);
+  o.params.appearance = o.params.appearance.scaled(scale);
+  o.params.scattering.radius_upper_bound = o.radius_bound > 0 ? o.radius_bound : (indoor ? 5.0 : 40.0);
+  // Verification: images overlap within half the view range, never tighter than 1.5 x the
+  // ground-truth radius (it must stay looser than the ground-truth rule).
+  if (!verify_distance_set)
+    o.params.accept.max_distance = std::max(0.5 * o.params.appearance.view_range, 1.5 * o.params.ground_truth.match.radius);
+  if (o.sessions.empty() && o.params.protocol == eval::ReplayProtocol::paper && t.sessions.size() > 1)
+    o.sessions = {t.sessions.front().id};
+  if (o.sessions.empty())
+    for (const auto& s : t.sessions) o.sessions.push_back(s.id);
+
+  ProgressBar bar(o.progress);
+  const auto r = eval::replay(t, o.sessions, o.policies, o.params,
+                              [&](std::string_view s, std::size_t d, std::size_t n) { bar(s, d, n); });
+
+  // Table.
+  const std::size_t events = r.ground_truth.events.size();
+  std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (synthetic appearance model, not images)\n",
+              r.trajectory.c_str(), r.nodes.size(), events, o.params.wm_size, o.protocol.c_str());
+  std::printf("%-10s %9s %9s %7s %8s %7s %11s %9s %9s\n", "policy", "detected", "accepted", "false", "mean_wm",
+              "max_wm", "compared", "us_p50", "us_p99");
+  for (const auto& p : r.policies)
+    std::printf("%-10s %5zu/%-3zu %9zu %7zu %8.1f %7zu %11zu %9.1f %9.1f\n", p.name.c_str(), p.events_detected, events,
+                p.closures_accepted, p.false_accepts, p.mean_wm_size, p.max_wm_size, p.candidates_compared,
+                p.us_per_step_p50, p.us_per_step_p99);
+  std::printf("regions %zu, training %zu samples in %.2f s, predictor top-1 %.2f\n", r.regions, r.training_samples,
+              r.training_seconds, r.exploration_top1);
+
+  if (!o.report.empty()) {
+    nlohmann::json j;
+    j["schema"] = "regionmem.replay/1";
+    j["trajectory"] = r.trajectory;
+    j["appearance"] = "synthetic";
+    j["nodes"] = r.nodes.size();
+    j["wm_size"] = o.params.wm_size;
+    j["ground_truth_events"] = events;
+    nlohmann::json pol = nlohmann::json::object();
+    for (const auto& p : r.policies) {
+      std::vector<bool> det = p.event_detected;
+      pol[p.name] = {{"events_detected", p.events_detected}, {"closures_accepted", p.closures_accepted},
+                     {"false_accepts", p.false_accepts}, {"mean_wm_size", p.mean_wm_size},
+                     {"max_wm_size", p.max_wm_size}, {"candidates_compared", p.candidates_compared},
+                     {"us_per_step_p50", p.us_per_step_p50}, {"us_per_step_p99", p.us_per_step_p99},
+                     {"event_detected", det}};
+    }
+    j["policies"] = pol;
+    nlohmann::json evs = nlohmann::json::array();
+    for (const auto& e : r.ground_truth.events)
+      evs.push_back({{"first_node", e.first}, {"last_node", e.last}, {"matched_nodes", e.matched}, {"session", e.session}});
+    j["events"] = evs;
+    j["regions"] = r.regions;
+    j["training_samples"] = r.training_samples;
+    j["training_seconds"] = r.training_seconds;
+    j["predictor_top1"] = r.exploration_top1;
+    j["parameters"] = params_json(o, o.params);
+    io::write_json_file(o.report, j);
+  }
+  if (!o.svg.empty()) write_svg(o.svg, r);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const regionmem::error& e) {
+    std::cerr << "regionmem-replay: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "regionmem-replay: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,357 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: the replay harness (DESIGN §6). Nodes at 1 Hz from a real trajectory, descriptors from
+// the synthetic appearance model (eval/appearance.hpp: the images are replaced by a model of the
+// world), loop search over the working-memory candidates only, acceptance by similarity plus a
+// geometric check, accepted closures as loop links, and per-policy detection of ground-truth events.
+//
+// Protocols:
+// - paper: pass 1 explores the whole sequence with unbounded memory, clusters on-line and records
+//   (descriptor, region) pairs (`training_views` noisy views per node, the poses jittered by
+//   `view_jitter_m` / `view_jitter_deg`); the MLP is trained on them; pass 2 replays the sequence
+//   with fresh observation noise and WM = wm_size for each policy. The region of a pass-2 node is the
+//   argmax of the smoothed prediction (the predictor's ids are those of the exploration clustering).
+// - sessions: the first session explores and trains as pass 1 does; the memory manager then takes
+//   in that map node by node (its clustered regions, no loop search), and the later sessions run with
+//   WM = wm_size against it (condition = session index in the appearance model). Ground truth:
+//   matches against earlier sessions only (relocalisation events).
+//
+// One step of pass 2 (timed per step, in microseconds): add the node and its odometry link; its
+// descriptor; prediction + EMA; loop search over the WM candidates (the highest hypothesis is the
+// best candidate even below the threshold); acceptance; the memory manager's step.
+//
+// Complexity per pass-2 step: O(|WM| · D) for the search + the predictor + the policy's step.
+// Failure modes: invalid parameters -> invalid_argument; unknown policy name -> invalid_argument;
+// no node in the replayed sessions -> invalid_argument. Thread-safety: no shared state.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <map>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "regionmem/eval/detail/replay_core.hpp"
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/memory/policies.hpp"
+#include "regionmem/predict/ema.hpp"
+#include "regionmem/predict/mlp.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace eval {
+
+enum class ReplayProtocol { paper, sessions };
+
+[[nodiscard]] inline ReplayProtocol replay_protocol_from_string(std::string_view s) {
+  if (s == "paper") return ReplayProtocol::paper;
+  if (s == "sessions") return ReplayProtocol::sessions;
+  throw invalid_argument("unknown protocol '" + std::string(s) + "' (expected paper or sessions)");
+}
+[[nodiscard]] inline std::string_view to_string(ReplayProtocol p) noexcept {
+  return p == ReplayProtocol::paper ? "paper" : "sessions";
+}
+
+/// The MLP the harness trains (the predictor's own defaults are the paper's 1280-1024-512-256-128
+/// head; the harness uses a smaller one so that a KITTI replay stays well under 30 s on one core).
+[[nodiscard]] inline predict::MlpConfig harness_mlp_config(std::uint64_t seed) {
+  predict::MlpConfig c;
+  c.hidden = {256, 128};
+  c.max_epochs = 60;
+  c.seed = seed;
+  return c;
+}
+
+struct ReplayParams {
+  ReplayProtocol protocol = ReplayProtocol::paper;
+  std::size_t wm_size = 50;   ///< N
+  std::size_t stm_size = 10;  ///< newest nodes, never candidates
+  std::uint64_t seed = 1;     ///< world, observation noise and training
+  AppearanceParams appearance{};
+  AcceptanceRule accept{};
+  GroundTruthParams ground_truth{};
+  clustering::ScatteringParams scattering{};
+  std::size_t training_views = 4;  ///< noisy views per explored node in the training set
+  double view_jitter_m = 1.0;      ///< uniform position jitter of the training views (each axis)
+  double view_jitter_deg = 3.0;    ///< uniform heading jitter of the training views
+  predict::MlpConfig mlp = harness_mlp_config(1);
+  double ema_alpha = 0.9;
+  /// Odometry of the evaluated pass (detail::Odometry): the memory policies see these map poses, not
+  /// ground truth (verification and ground truth use the true poses). 0 and 0: ground truth.
+  double odometry_heading_noise = 0.002;  ///< rad per sqrt(metre) of travel
+  double odometry_scale_noise = 0.01;     ///< relative, per step
+  /// Node at which the SVG shows the WM; npos: the middle of the longest event.
+  std::size_t snapshot_step = std::numeric_limits<std::size_t>::max();
+
+  void validate() const {
+    if (wm_size == 0) throw invalid_argument("ReplayParams: wm_size must be >= 1");
+    if (training_views == 0) throw invalid_argument("ReplayParams: training_views must be >= 1");
+    if (!(view_jitter_m >= 0) || !(view_jitter_deg >= 0))
+      throw invalid_argument("ReplayParams: view jitter must be >= 0");
+    if (!(odometry_heading_noise >= 0) || !(odometry_scale_noise >= 0) || !std::isfinite(odometry_heading_noise) ||
+        !std::isfinite(odometry_scale_noise))
+      throw invalid_argument("ReplayParams: odometry noise must be finite and >= 0");
+    if (!(ema_alpha > 0) || !(ema_alpha <= 1))
+      throw invalid_argument("ReplayParams: ema_alpha must be in (0, 1], got " + std::to_string(ema_alpha));
+    appearance.validate();
+    accept.validate();
+    ground_truth.validate();
+    scattering.validate();
+  }
+};
+
+/// One policy's pass.
+struct PolicyRun {
+  std::string name;
+  std::size_t events_detected = 0;
+  std::size_t closures_accepted = 0;
+  std::size_t false_accepts = 0;
+  double mean_wm_size = 0;
+  std::size_t max_wm_size = 0;
+  std::size_t candidates_compared = 0;
+  double us_per_step_p50 = 0;
+  double us_per_step_p99 = 0;
+  std::vector<bool> event_detected;         ///< per ground-truth event
+  std::vector<ReplayId> wm_at_snapshot;     ///< WM candidates after the snapshot step
+  std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
+};
+
+struct ReplayResult {
+  std::string trajectory;
+  std::vector<GroundTruthNode> nodes;
+  GroundTruth ground_truth;
+  std::size_t explored = 0;       ///< nodes of the exploration (all for paper, session 1 for sessions)
+  std::size_t evaluated_from = 0; ///< first node index of the evaluated pass
+  std::vector<RegionId> region_of;  ///< exploration clustering, per explored node
+  std::size_t regions = 0;
+  std::size_t training_samples = 0;
+  double training_seconds = 0;
+  double exploration_top1 = 0;  ///< top-1 accuracy of the smoothed prediction in the evaluated pass (truth: exploration region of the node, or of its nearest ground-truth match)
+  std::size_t snapshot_step = 0;
+  std::vector<PolicyRun> policies;
+};
+
+/// Progress of a replay: (stage, done, total). Stages: "explore", "train", and each policy name.
+using ReplayProgress = std::function<void(std::string_view, std::size_t, std::size_t)>;
+
+namespace detail {
+
+template <class Policy>
+PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
+                     const GroundTruth& gt, const Exploration& ex, const ReplayParams& prm,
+                     const DescriptorTable& explored_desc, const DescriptorTable& desc,
+                     const predict::MlpRegionPredictor& predictor, std::size_t snapshot, const ReplayProgress& progress) {
+  using Memory = memory::WorkingMemory<ReplayGraph, Policy>;
+  ReplayGraph graph;
+  graph.reserve(nodes.size());
+  memory::MemoryParams mp;
+  mp.capacity = prm.wm_size;
+  mp.stm_size = prm.stm_size;
+  Memory wm(graph, mp, std::move(policy));
+  predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
+  std::vector<bool> known_region;
+  auto note_region = [&](RegionChanges<ReplayId>& ch, RegionId r) {
+    if (r >= known_region.size()) known_region.resize(r + 1, false);
+    if (!known_region[r]) {
+      known_region[r] = true;
+      ch.created.push_back(r);
+    }
+  };
+  Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
+  auto add_node = [&](std::size_t v) {
+    const auto [p, h] = odo.advance(nodes, v);
+    add_replay_node(graph, nodes, v, p, h);
+  };
+  Tally tally(gt.events.size());
+  PolicyRun run;
+  run.name = name;
+  const std::size_t start = prm.protocol == ReplayProtocol::paper ? 0 : ex.count;
+  // Sessions protocol: the explored map enters the memory manager as it was built.
+  for (std::size_t v = 0; v < start; ++v) {
+    add_node(v);
+    for (const auto& nb : ex.graph->neighbors(static_cast<ReplayId>(v)))
+      if (nb.kind == LinkKind::loop_closure && nb.id < static_cast<ReplayId>(v))
+        graph.add_link(nb.id, static_cast<ReplayId>(v), LinkKind::loop_closure);
+    const auto scores = ema.update(predictor.predict(explored_desc.at(v)));
+    RegionChanges<ReplayId> ch;
+    const RegionId r = ex.clusterer->region_of(static_cast<ReplayId>(v));
+    note_region(ch, r);
+    ch.assigned.push_back({static_cast<ReplayId>(v), r});
+    memory::StepInput<ReplayId> in;
+    in.node = static_cast<ReplayId>(v);
+    in.region_scores = scores;
+    in.region_changes = &ch;
+    (void)wm.step(in);
+  }
+  if (start > 0) (void)wm.flush_stm();  // the explored session ends: its STM enters WM
+  for (std::size_t v = start; v < nodes.size(); ++v) {
+    const auto t0 = std::chrono::steady_clock::now();
+    add_node(v);
+    const auto scores = ema.update(predictor.predict(desc.at(v)));
+    RegionChanges<ReplayId> ch;
+    if (!scores.empty()) {
+      const auto best_region = *std::min_element(scores.begin(), scores.end(), more_likely);
+      note_region(ch, best_region.region);
+      ch.assigned.push_back({static_cast<ReplayId>(v), best_region.region});
+    }
+    SearchResult best;
+    wm.for_each_candidate([&](ReplayId c) {
+      const double s = dot(desc.at(v), desc.at(static_cast<std::size_t>(c)));
+      ++best.compared;
+      if (s > best.similarity || (s == best.similarity && c < best.best)) {
+        best.similarity = s;
+        best.best = c;
+      }
+    });
+    tally.candidates_compared += best.compared;
+    bool accepted = false;
+    if (best.best >= 0 && best.similarity >= prm.accept.min_similarity &&
+        verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], prm.accept)) {
+      accepted = true;
+      graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure);
+      const auto& hn = graph.node(best.best);
+      odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
+      tally.accepted(gt, v, static_cast<std::size_t>(best.best));
+      run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+    }
+    memory::StepInput<ReplayId> in;
+    in.node = static_cast<ReplayId>(v);
+    if (best.best >= 0) in.highest_hypothesis = best.best;
+    in.region_scores = scores;
+    in.region_changes = &ch;
+    in.loop_closure_accepted = accepted;
+    (void)wm.step(in);
+    const auto t1 = std::chrono::steady_clock::now();
+    tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+    const std::size_t wm_now = best.compared;
+    tally.wm(wm_now);
+    if (v == snapshot) wm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
+    if (progress) progress(name, v + 1 - start, nodes.size() - start);
+  }
+  run.events_detected = tally.events_detected();
+  run.closures_accepted = tally.closures_accepted;
+  run.false_accepts = tally.false_accepts;
+  run.mean_wm_size = tally.mean_wm();
+  run.max_wm_size = tally.wm_max;
+  run.candidates_compared = tally.candidates_compared;
+  run.us_per_step_p50 = tally.step_percentile(0.5);
+  run.us_per_step_p99 = tally.step_percentile(0.99);
+  run.event_detected = tally.event_detected;
+  std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
+  return run;
+}
+
+}  // namespace detail
+
+/// Names `replay` accepts in `policies`.
+[[nodiscard]] inline std::vector<std::string> replay_policy_names() { return {"rtabmap", "region", "unbounded"}; }
+
+/// Replays `sessions` (file session ids, in order; empty = all) of `trajectory`.
+[[nodiscard]] inline ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
+                                         const std::vector<std::string>& policies, const ReplayParams& prm,
+                                         const ReplayProgress& progress = {}) {
+  prm.validate();
+  for (const auto& p : policies) {
+    const auto known = replay_policy_names();
+    if (std::find(known.begin(), known.end(), p) == known.end())
+      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, region or unbounded)");
+  }
+  ReplayResult res;
+  res.trajectory = trajectory.name;
+  res.nodes = ground_truth_nodes(trajectory, sessions);
+  if (res.nodes.empty()) throw invalid_argument("replay: trajectory '" + trajectory.name + "' has no node");
+  const bool multi = prm.protocol == ReplayProtocol::sessions;
+  if (multi && (res.nodes.back().session == 0))
+    throw invalid_argument("replay: the sessions protocol needs at least two sessions");
+  GroundTruthParams gtp = prm.ground_truth;
+  gtp.earlier_sessions_only = multi;
+  res.ground_truth = ground_truth_events(res.nodes, gtp);
+  const auto& nodes = res.nodes;
+  const auto& gt = res.ground_truth;
+
+  // Exploration.
+  const AppearanceModel model(prm.seed, prm.appearance);
+  std::size_t explored = nodes.size();
+  if (multi)
+    explored = static_cast<std::size_t>(std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
+  const auto desc1 = detail::describe(model, nodes, prm.seed, 1);
+  auto ex = detail::explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering,
+                            [&](std::size_t d, std::size_t t) { if (progress) progress("explore", d, t); });
+  res.explored = explored;
+  res.evaluated_from = multi ? explored : 0;
+  for (std::size_t i = 0; i < explored; ++i) res.region_of.push_back(ex.clusterer->region_of(static_cast<ReplayId>(i)));
+  res.regions = ex.clusterer->region_count();
+
+  // Training set: views of every explored node, labelled with its final region.
+  predict::TrainingSet training;
+  {
+    std::vector<float> d(model.dimension());
+    for (std::size_t i = 0; i < explored; ++i)
+      for (std::size_t k = 0; k < prm.training_views; ++k) {
+        detail::HashStream s{detail::observation_seed(prm.seed, 3, i, k)};
+        const Eigen::Vector2d jitter((2 * s.uniform() - 1) * prm.view_jitter_m, (2 * s.uniform() - 1) * prm.view_jitter_m);
+        const double dh = (2 * s.uniform() - 1) * prm.view_jitter_deg * std::numbers::pi / 180.0;
+        model.descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter), nodes[i].heading + (k == 0 ? 0.0 : dh),
+                         static_cast<std::uint32_t>(nodes[i].session), detail::observation_seed(prm.seed, 3, i, k + 1), d);
+        training.add(d, res.region_of[i]);
+      }
+  }
+  res.training_samples = training.size();
+  predict::MlpRegionPredictor predictor(prm.mlp);
+  const auto t0 = std::chrono::steady_clock::now();
+  predictor.fit(training, [&](const predict::TrainingProgress& tp) {
+    if (progress) progress("train", tp.epoch, tp.max_epochs);
+  });
+  res.training_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // Evaluation pass: fresh observation noise.
+  const auto desc2 = detail::describe(model, nodes, prm.seed, 2);
+  {
+    predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
+    std::size_t hit = 0, known = 0;
+    for (std::size_t v = res.evaluated_from; v < nodes.size(); ++v) {
+      const auto sc = ema.update(predictor.predict(desc2.at(v)));
+      // Truth: the node's own exploration region, or (later sessions) that of its nearest
+      // ground-truth match in the explored map.
+      RegionId truth = no_region;
+      if (v < explored) truth = res.region_of[v];
+      else
+        for (std::size_t m : gt.matches[v])
+          if (m < explored) {
+            truth = res.region_of[m];
+            break;
+          }
+      if (truth != no_region && !sc.empty()) {
+        ++known;
+        hit += std::min_element(sc.begin(), sc.end(), more_likely)->region == truth;
+      }
+    }
+    res.exploration_top1 = known ? static_cast<double>(hit) / static_cast<double>(known) : 0.0;
+  }
+  std::size_t snap = prm.snapshot_step;
+  if (snap >= nodes.size()) {
+    snap = nodes.size() - 1;
+    std::size_t longest = 0;
+    for (const auto& e : gt.events)
+      if (e.last - e.first + 1 > longest) {
+        longest = e.last - e.first + 1;
+        snap = (e.first + e.last) / 2;
+      }
+  }
+  res.snapshot_step = snap;
+  for (const auto& name : policies) {
+    if (name == "rtabmap")
+      res.policies.push_back(detail::run_policy(name, memory::RtabmapPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+    else if (name == "region")
+      res.policies.push_back(detail::run_policy(name, memory::RegionPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+    else
+      res.policies.push_back(detail::run_policy(name, memory::UnboundedPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+  }
+  return res;
+}
+
+}  // namespace eval
+REGIONMEM_END_NAMESPACE
