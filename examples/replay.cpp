@@ -29,7 +29,7 @@ constexpr const char* usage_text =
     "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
     "  tuning: [--threshold 0.45] [--verify-distance D (default max(view_range/2, 7.5))] [--verify-heading 45] [--noise 0.15]\n"
     "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
-    "          [--clustering static|dynamic] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
+    "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
     "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
     "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
     "Descriptors come from a synthetic appearance model of the world, not from images.\n";

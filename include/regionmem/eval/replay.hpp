@@ -65,6 +65,12 @@ enum class ReplayProtocol { paper, sessions };
   return c;
 }
 
+[[nodiscard]] inline clustering::ScatteringParams harness_scattering() {
+  clustering::ScatteringParams p;
+  p.mode = clustering::ClusteringMode::dynamic_regions;
+  return p;
+}
+
 struct ReplayParams {
   ReplayProtocol protocol = ReplayProtocol::paper;
   std::size_t wm_size = 50;   ///< N
@@ -73,7 +79,9 @@ struct ReplayParams {
   AppearanceParams appearance{};
   AcceptanceRule accept{};
   GroundTruthParams ground_truth{};
-  clustering::ScatteringParams scattering{};
+  /// Exploration clustering: n̄ = 30, f = 1, R_ub = 40 m, dynamic mode (the seed paper's §3,
+  /// DESIGN §3: a loop link lets revisited nodes join the old place's region).
+  clustering::ScatteringParams scattering = harness_scattering();
   std::size_t training_views = 4;  ///< noisy views per explored node in the training set
   double view_jitter_m = 1.0;      ///< uniform position jitter of the training views (each axis)
   double view_jitter_deg = 3.0;    ///< uniform heading jitter of the training views
