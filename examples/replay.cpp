@@ -4,7 +4,9 @@
 // table (stdout), a "regionmem.replay/1" JSON report and an SVG. See docs/evaluation.md.
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <cstdlib>
 #include <exception>
 #include <iostream>
@@ -31,6 +33,7 @@ constexpr const char* usage_text =
     "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
     "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
     "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
+    "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
     "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
     "Descriptors come from a synthetic appearance model of the world, not from images.\n";
 
@@ -177,9 +180,39 @@ void write_svg(const std::string& path, const eval::ReplayResult& r) {
   svg.write_file(path);
 }
 
+// Mean similarity between a view and a second one `dx` metres aside and `dh` radians turned, over
+// 120 poses spread over the world, two independent noise draws (as tests/test_eval_appearance.cpp).
+double mean_similarity(const eval::AppearanceModel& m, double dx, double dh, std::uint32_t c2) {
+  double s = 0;
+  const int n = 120;
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector2d q(k * 37.1 - 2000, k * 13.3 + 500);
+    const double h = k * 0.7, side = k * 1.3;
+    const auto a = m.descriptor(q, h, 0, 2 * static_cast<std::uint64_t>(k) + 100);
+    const auto b = m.descriptor(q + dx * Eigen::Vector2d(std::cos(side), std::sin(side)), h + dh, c2,
+                                2 * static_cast<std::uint64_t>(k) + 101);
+    s += eval::cosine_similarity(a, b);
+  }
+  return s / n;
+}
+
+void print_appearance_profile(const eval::AppearanceParams& p, std::uint64_t seed) {
+  const eval::AppearanceModel m(seed, p);
+  nlohmann::json j;
+  j["schema"] = "regionmem.appearance_profile/1";
+  j["cell_size_m"] = p.cell_size;
+  j["view_range_m"] = p.view_range;
+  for (double dx : {0.0, 1.0, 2.0, 5.0, 12.0, 40.0})
+    j["similarity_by_distance_m"].push_back({dx, mean_similarity(m, dx, 0, 0)});
+  for (double dh : {10.0, 20.0, 45.0, 90.0, 180.0})
+    j["similarity_by_heading_deg"].push_back({dh, mean_similarity(m, 0, dh * std::numbers::pi / 180, 0)});
+  j["similarity_other_condition"] = mean_similarity(m, 0, 0, 1);
+  std::cout << j.dump(1) << "\n";
+}
+
 int run(int argc, char** argv) {
   Options o;
-  bool verify_distance_set = false;
+  bool verify_distance_set = false, profile = false;
   std::vector<std::string> args(argv + 1, argv + argc);
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& f = args[i];
@@ -222,6 +255,7 @@ int run(int argc, char** argv) {
       o.params.odometry_heading_noise *= k;
       o.params.odometry_scale_noise *= k;
     } else if (f == "--no-progress") o.progress = false;
+    else if (f == "--appearance-profile") profile = true;
     else usage_error("unknown argument '" + f + "'");
   }
   o.params.protocol = eval::replay_protocol_from_string(o.protocol);
@@ -240,6 +274,10 @@ int run(int argc, char** argv) {
   // Scale of the world: outdoor drives (KITTI, the town) vs indoor walks (OpenLORIS / TUM).
   const double scale = o.appearance_scale > 0 ? o.appearance_scale : (indoor ? 0.25 : 1.0);
   o.params.appearance = o.params.appearance.scaled(scale);
+  if (profile) {
+    print_appearance_profile(o.params.appearance, o.params.seed);
+    return 0;
+  }
   o.params.scattering.radius_upper_bound = o.radius_bound > 0 ? o.radius_bound : (indoor ? 5.0 : 40.0);
   // Verification: images overlap within half the view range, never tighter than 1.5 x the
   // ground-truth radius (it must stay looser than the ground-truth rule).
