@@ -237,7 +237,8 @@ template <GraphNode Node>
   return g;
 }
 
-/// Parses JSON text; throws parse_error (source and line) on malformed text.
+/// Parses JSON text; throws parse_error (source and line) on malformed text, including numbers
+/// outside every JSON number type.
 [[nodiscard]] inline nlohmann::json parse_json(const std::string& text, const std::string& source = "<string>") {
   try {
     return nlohmann::json::parse(text);
@@ -245,6 +246,15 @@ template <GraphNode Node>
     std::size_t line = 1;
     for (std::size_t i = 0; i < e.byte && i < text.size(); ++i) line += text[i] == '\n';
     throw parse_error(source, line, std::string("malformed JSON: ") + e.what());
+  } catch (const nlohmann::json::out_of_range& e) {
+    // A number too large for any JSON number type (e.g. 1e400): the message quotes the token.
+    const std::string what = e.what();
+    const auto q = what.find('\'');
+    const auto token = q == std::string::npos ? std::string() : what.substr(q + 1, what.rfind('\'') - q - 1);
+    const auto at = token.empty() ? std::string::npos : text.find(token);
+    std::size_t line = 1;
+    for (std::size_t i = 0; at != std::string::npos && i < at; ++i) line += text[i] == '\n';
+    throw parse_error(source, line, std::string("malformed JSON: ") + what);
   }
 }
 
