@@ -1,0 +1,48 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// libFuzzer target: io::parse_json + io::graph_from_json for PoseNode2d and for a PoseNode with a
+// float descriptor. An accepted document must save and reload to the same graph (nodes in order,
+// positions, headings, stamps, descriptors, links with kinds).
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <type_traits>
+
+#include <Eigen/Core>
+#include <regionmem/io/json.hpp>
+
+#include "fuzz_check.hpp"
+
+namespace {
+
+template <class Node>
+void same(const regionmem::MapGraph<Node>& a, const regionmem::MapGraph<Node>& b) {
+  FUZZ_CHECK(a.size() == b.size() && a.link_count() == b.link_count());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const auto& x = a.nodes()[i];
+    const auto& y = b.nodes()[i];
+    FUZZ_CHECK(x.id == y.id && x.position == y.position && x.heading == y.heading && x.stamp == y.stamp);
+    if constexpr (!std::is_same_v<std::remove_cvref_t<decltype(x.descriptor)>, regionmem::no_descriptor>)
+      FUZZ_CHECK(x.descriptor.size() == y.descriptor.size() && x.descriptor == y.descriptor);
+  }
+  FUZZ_CHECK(a.links() == b.links());
+}
+
+template <class Node>
+void one(const std::string& text) {
+  namespace io = regionmem::io;
+  regionmem::MapGraph<Node> g;
+  if (!regionmem_fuzz::accepts([&] { g = io::graph_from_json<Node>(io::parse_json(text, "<fuzz>")); })) return;
+  const std::string saved = io::graph_to_json(g).dump();
+  regionmem::MapGraph<Node> back;
+  FUZZ_CHECK(regionmem_fuzz::accepts([&] { back = io::graph_from_json<Node>(io::parse_json(saved, "<saved>")); }));
+  same(g, back);
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  one<regionmem::PoseNode2d>(text);
+  one<regionmem::PoseNode<Eigen::Vector2d, Eigen::VectorXf>>(text);
+  return 0;
+}
