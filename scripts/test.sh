@@ -30,4 +30,5 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   echo "== regionmem: tests under ASan + UBSan"
   (cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
      ctest -j "$jobs" --output-on-failure)
+  bash scripts/fuzz.sh
 fi
