@@ -164,8 +164,13 @@ class MapGraph {
     const auto idx = static_cast<index_type>(nodes_.size());
     // Reserve everywhere first so that no push_back below can throw after a partial insert.
     reserve_one_more();
-    index_.emplace(id, idx);  // may throw: nothing else changed yet
-    nodes_.push_back(std::move(node));
+    const auto slot = index_.emplace(id, idx).first;  // may throw: nothing else changed yet
+    try {
+      nodes_.push_back(std::move(node));  // capacity is there, but Node's own move/copy may throw
+    } catch (...) {
+      index_.erase(slot);
+      throw;
+    }
     adjacency_.emplace_back();
   }
 
