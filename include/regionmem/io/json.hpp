@@ -114,6 +114,8 @@ void descriptor_from_json(const nlohmann::json& j, D& d, const std::string& wher
         if (!x.is_number() || !std::isfinite(x.get<double>()))
           throw format_error(where + ".descriptor[" + std::to_string(i) + "]: expected a finite number");
         d[static_cast<decltype(d.size())>(i)] = x.get<typename D::value_type>();
+        if (!std::isfinite(static_cast<double>(d[static_cast<decltype(d.size())>(i)])))  // e.g. 1e39 as a float
+          throw format_error(where + ".descriptor[" + std::to_string(i) + "]: out of range of the descriptor type");
       }
     } else {
       d = it->template get<D>();
