@@ -2,6 +2,7 @@
 // libFuzzer target: io::parse_json + io::graph_from_json for PoseNode2d and for a PoseNode with a
 // float descriptor. An accepted document must save and reload to the same graph (nodes in order,
 // positions, headings, stamps, descriptors, links with kinds).
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -32,6 +33,11 @@ void one(const std::string& text) {
   namespace io = regionmem::io;
   regionmem::MapGraph<Node> g;
   if (!regionmem_fuzz::accepts([&] { g = io::graph_from_json<Node>(io::parse_json(text, "<fuzz>")); })) return;
+  for (const auto& n : g.nodes()) {
+    FUZZ_CHECK(n.position.allFinite() && std::isfinite(n.heading) && std::isfinite(n.stamp));
+    if constexpr (!std::is_same_v<std::remove_cvref_t<decltype(n.descriptor)>, regionmem::no_descriptor>)
+      FUZZ_CHECK(n.descriptor.allFinite());  // e.g. 1e39 must not become an infinite float
+  }
   const std::string saved = io::graph_to_json(g).dump();
   regionmem::MapGraph<Node> back;
   FUZZ_CHECK(regionmem_fuzz::accepts([&] { back = io::graph_from_json<Node>(io::parse_json(saved, "<saved>")); }));
