@@ -433,6 +433,7 @@ TEST_CASE("clustering: from_state refuses inconsistent states", "[clustering]") 
   expect([](auto& st) { st.nodes[3].id = 77; }, "not in the graph");
   expect([](auto& st) { st.nodes[3].id = 2; }, "listed twice");
   expect([](auto& st) { st.nodes[3].region = st.next_region; }, "not below next_region");
+  expect([](auto& st) { st.next_region = 4000000000u; }, "exceeds the number of nodes");
   expect([](auto& st) { st.link_count += 1; }, "link_count");
   expect([](auto& st) { st.nodes[0].known_links = 5; }, "known links");
   expect([](auto& st) { st.params.epsilon = -1; }, "epsilon");

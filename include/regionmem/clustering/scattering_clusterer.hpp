@@ -30,7 +30,8 @@
 // (scattering, mesh, centroid) or O(1).
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
-// the graph, link already reported). On a throw the clusterer is unchanged. Queries throw
+// the graph, link already reported). On such a throw the clusterer is unchanged (std::bad_alloc
+// in the middle of a commit leaves it valid but possibly changed). Queries throw
 // unknown_id("node", id) / unknown_id("region", r).
 // Thread-safety: const members may run concurrently; mutation needs external locking. The
 // clusterer keeps a reference to the host's graph: the graph must outlive it, and only grow.
@@ -342,7 +343,11 @@ class ScatteringClusterer {
     auto fail = [](const std::string& m) { throw format_error("clustering state: " + m); };
     auto idstr = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
     if (!std::isfinite(st.link_length_sum) || st.link_length_sum < 0) fail("link_length_sum is not a finite length");
-    if (st.next_region == no_region) fail("next_region is out of range");
+    // Regions never empty, so every id below next_region holds a node: this bound also keeps a
+    // hostile document from making us allocate a huge region table.
+    if (st.next_region == no_region || st.next_region > st.nodes.size())
+      fail("next_region " + std::to_string(st.next_region) + " exceeds the number of nodes (" +
+           std::to_string(st.nodes.size()) + ")");
     c.next_region_ = st.next_region;
     c.regions_.resize(st.next_region);
     std::size_t known_total = 0;
