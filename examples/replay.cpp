@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 #include "regionmem/io/json.hpp"
@@ -27,13 +28,14 @@ namespace {
 
 constexpr const char* usage_text =
     "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
-    "                        [--protocol paper|sessions] [--wm-size 50] [--policies rtabmap,region,unbounded]\n"
+    "                        [--protocol paper|sessions|online] [--wm-size 50] [--policies rtabmap,region,unbounded]\n"
     "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
     "  tuning: [--threshold 0.45] [--verify-distance D (default max(view_range/2, 7.5))] [--verify-heading 45] [--noise 0.15]\n"
     "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
     "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
     "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
     "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
+    "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
     "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
     "Descriptors come from a synthetic appearance model of the world, not from images.\n";
 
@@ -82,6 +84,7 @@ struct Options {
   std::uint64_t town_seed = 1;
   bool progress = true;
   int epochs = -1;
+  eval::OnlineParams online;
 };
 
 class ProgressBar {
@@ -258,7 +261,8 @@ int run(int argc, char** argv) {
     else if (f == "--appearance-profile") profile = true;
     else usage_error("unknown argument '" + f + "'");
   }
-  o.params.protocol = eval::replay_protocol_from_string(o.protocol);
+  const bool online = o.protocol == "online";
+  o.params.protocol = eval::replay_protocol_from_string(online ? "sessions" : o.protocol);
   o.params.mlp = eval::harness_mlp_config(o.params.seed);
   if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
 
@@ -283,14 +287,20 @@ int run(int argc, char** argv) {
   // ground-truth radius (it must stay looser than the ground-truth rule).
   if (!verify_distance_set)
     o.params.accept.max_distance = std::max(0.5 * o.params.appearance.view_range, 1.5 * o.params.ground_truth.match.radius);
-  if (o.sessions.empty() && o.params.protocol == eval::ReplayProtocol::paper && t.sessions.size() > 1)
+  if (o.sessions.empty() && (online || o.params.protocol == eval::ReplayProtocol::paper) && t.sessions.size() > 1)
     o.sessions = {t.sessions.front().id};
   if (o.sessions.empty())
     for (const auto& s : t.sessions) o.sessions.push_back(s.id);
 
   ProgressBar bar(o.progress);
-  const auto r = eval::replay(t, o.sessions, o.policies, o.params,
-                              [&](std::string_view s, std::size_t d, std::size_t n) { bar(s, d, n); });
+  const eval::ReplayProgress show = [&](std::string_view s, std::size_t d, std::size_t n) { bar(s, d, n); };
+  eval::OnlineResult on;
+  if (online) {
+    o.online.replay = o.params;
+    o.online.learn_delay = o.params.stm_size;
+    on = eval::replay_online(t, o.sessions, o.policies, o.online, show);
+  }
+  const auto r = online ? on.replay : eval::replay(t, o.sessions, o.policies, o.params, show);
 
   // Table.
   const std::size_t events = r.ground_truth.events.size();
@@ -304,6 +314,10 @@ int run(int argc, char** argv) {
                 p.us_per_step_p50, p.us_per_step_p99);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor top-1 %.2f\n", r.regions, r.training_samples,
               r.training_seconds, r.exploration_top1);
+  for (const auto& c : on.cost)
+    std::printf("online %-9s top-1 %.2f (%zu nodes), add %.1f us, refresh p50 %.0f us p99 %.0f us, predict p50 %.0f us, %zu samples, %zu bytes\n",
+                c.policy.c_str(), c.top1, c.top1_nodes, c.add_us_mean, c.refresh_us_p50, c.refresh_us_p99, c.predict_us_p50,
+                c.stored_samples, c.model_bytes);
 
   if (!o.report.empty()) {
     nlohmann::json j;
@@ -332,6 +346,20 @@ int run(int argc, char** argv) {
     j["training_seconds"] = r.training_seconds;
     j["predictor_top1"] = r.exploration_top1;
     j["parameters"] = params_json(o, o.params);
+    if (online) {
+      j["parameters"]["protocol"] = "online";
+      j["parameters"]["continual"] = {{"budget", o.online.continual.budget}, {"k", o.online.continual.k},
+                                      {"temperature", o.online.continual.temperature},
+                                      {"standardize", o.online.continual.standardize},
+                                      {"learn_delay", o.online.learn_delay}, {"refresh_every", o.online.refresh_every}};
+      nlohmann::json cj = nlohmann::json::object();
+      for (const auto& c : on.cost)
+        cj[c.policy] = {{"top1", c.top1}, {"top1_nodes", c.top1_nodes}, {"add_us_mean", c.add_us_mean},
+                        {"refresh_us_p50", c.refresh_us_p50}, {"refresh_us_p99", c.refresh_us_p99},
+                        {"predict_us_p50", c.predict_us_p50}, {"stored_samples", c.stored_samples},
+                        {"model_bytes", c.model_bytes}, {"model_regions", c.model_regions}};
+      j["online"] = cj;
+    }
     io::write_json_file(o.report, j);
   }
   if (!o.svg.empty()) write_svg(o.svg, r);
