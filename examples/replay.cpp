@@ -257,7 +257,10 @@ int run(int argc, char** argv) {
       if (!(k >= 0)) usage_error("--odometry-noise expects a factor >= 0");
       o.params.odometry_heading_noise *= k;
       o.params.odometry_scale_noise *= k;
-    } else if (f == "--no-progress") o.progress = false;
+    } else if (f == "--budget") o.online.continual.budget = to_uint(f, value());
+    else if (f == "--refresh-every") o.online.refresh_every = to_uint(f, value());
+    else if (f == "--temperature") o.online.continual.temperature = static_cast<float>(to_double(f, value()));
+    else if (f == "--no-progress") o.progress = false;
     else if (f == "--appearance-profile") profile = true;
     else usage_error("unknown argument '" + f + "'");
   }
