@@ -6,7 +6,7 @@
 //       --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]
 //       [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]
 //       [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]
-//       [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
+//       [--input-noise S] [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
 //
 // --radius inf (the default here) means no radius bound. Regions: the scattering clusterer on
 // the training positions, in file order, each node linked
@@ -46,7 +46,7 @@ constexpr const char* usage_text =
     "           --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]\n"
     "           [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]\n"
     "           [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]\n"
-    "           [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
+    "           [--input-noise S] [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
 
 [[noreturn]] void usage(const std::string& why) {
   std::cerr << "regionmem-region-accuracy: " << why << "\n" << usage_text;
@@ -138,6 +138,7 @@ int main(int argc, char** argv) {
       else if (a == "--epochs") cfg.max_epochs = parse_count(a, v);
       else if (a == "--lr") cfg.learning_rate = static_cast<float>(parse_number(a, v));
       else if (a == "--weight-decay") cfg.weight_decay = static_cast<float>(parse_number(a, v));
+      else if (a == "--input-noise") cfg.input_noise = static_cast<float>(parse_number(a, v));
       else if (a == "--k") k = parse_count(a, v);
       else if (a == "--seeds") seeds = parse_count(a, v);
       else usage("unknown flag " + a);

@@ -288,6 +288,8 @@ TEST_CASE("predict: MLP fit validates its config and leaves the model unchanged 
   bad([](MlpConfig& c) { c.class_balance_beta = 1.0f; });
   bad([](MlpConfig& c) { c.focal_gamma = -1; });
   bad([](MlpConfig& c) { c.min_learning_rate = 2 * c.learning_rate; });
+  bad([](MlpConfig& c) { c.input_noise = -0.1f; });
+  bad([](MlpConfig& c) { c.weight_decay = NAN; });
   // A throwing progress callback aborts training without touching the model.
   m.config = small_config();
   m.config.seed = 99;
@@ -327,6 +329,26 @@ TEST_CASE("predict: standardisation is learned from the training set and can be 
   off.fit(s);
   CHECK(off.input_mean().size() == 0);
   check_conformance(off, s);
+}
+
+TEST_CASE("predict: input noise and weight decay regularise but still learn separable data", "[predict][mlp]") {
+  const TrainingSet s = blobs(10, 8);
+  MlpRegionPredictor plain(small_config());
+  plain.fit(s);
+  MlpConfig c = small_config();
+  c.input_noise = 0.3f;
+  MlpRegionPredictor reg(c), reg2(c);
+  reg.fit(s);
+  reg2.fit(s);
+  CHECK(reg.layers()[0].weight != plain.layers()[0].weight);
+  CHECK(reg.layers()[0].weight == reg2.layers()[0].weight);  // the noise is seeded too
+  check_conformance(reg, s);
+  MlpConfig w = small_config();
+  w.weight_decay = 0.05f;
+  MlpRegionPredictor decayed(w);
+  decayed.fit(s);
+  CHECK(decayed.layers()[0].weight.norm() < plain.layers()[0].weight.norm());
+  check_conformance(decayed, s);
 }
 
 TEST_CASE("predict: l2_normalize makes the MLP invariant to the descriptor scale", "[predict][mlp]") {

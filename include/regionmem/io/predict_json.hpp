@@ -142,6 +142,7 @@ inline void to_json(nlohmann::json& j, const MlpConfig& c) {
        {"focal_gamma", c.focal_gamma},
        {"class_balance_beta", c.class_balance_beta},
        {"weight_decay", c.weight_decay},
+       {"input_noise", c.input_noise},
        {"l2_normalize", c.l2_normalize},
        {"standardize", c.standardize},
        {"seed", c.seed}};
@@ -165,6 +166,7 @@ inline void from_json(const nlohmann::json& j, MlpConfig& c) {
     get("focal_gamma", out.focal_gamma);
     get("class_balance_beta", out.class_balance_beta);
     get("weight_decay", out.weight_decay);
+    get("input_noise", out.input_noise);
     get("l2_normalize", out.l2_normalize);
     get("standardize", out.standardize);
     get("seed", out.seed);

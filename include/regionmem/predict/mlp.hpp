@@ -17,7 +17,8 @@
 //   seeded shuffle every epoch, last partial batch kept; after `patience` epochs without a new best
 //   epoch loss (one lower than best · (1 − plateau_threshold)) the lr is multiplied by lr_decay; stop when it falls below
 //   min_learning_rate or after max_epochs. Optional L2 weight decay on the weight matrices (added
-//   to the gradient as torch.optim.Adam does). Initialisation as PyTorch's nn.Linear default:
+//   to the gradient as torch.optim.Adam does) and optional Gaussian input noise (input_noise, drawn
+//   from the same engine after each batch is gathered). Initialisation as PyTorch's nn.Linear default:
 //   W and b ~ U(−1/√in, 1/√in), drawn layer by layer, W row by row then b, from
 //   std::mt19937_64(seed) through predict::uniform01 — bit-identical results for a seed on one
 //   build; across compilers/CPUs float rounding may differ.
@@ -68,6 +69,8 @@ struct MlpConfig {
   float focal_gamma = 2;               ///< focal exponent γ >= 0 (0 = weighted binary cross-entropy)
   float class_balance_beta = 0.999f;   ///< β in [0, 1) (0 = no class balancing)
   float weight_decay = 0;              ///< L2 coefficient on weight matrices (0 = off)
+  float input_noise = 0;               ///< training-time Gaussian noise σ added to the (normalised)
+                                       ///< inputs of every batch, a regulariser (0 = off)
   bool l2_normalize = false;           ///< scale every descriptor to unit length first (as cosine does)
   bool standardize = true;             ///< learn per-dimension mean / deviation from the training set
   std::uint64_t seed = 0;              ///< initialisation and shuffling
@@ -292,6 +295,8 @@ class MlpRegionPredictor {
           tb[b] = target[i];
           wb[b] = class_w[target[i]];
         }
+        if (config.input_noise > 0)
+          for (Eigen::Index e = 0; e < xb.size(); ++e) xb.data()[e] += config.input_noise * gaussian(rng);
         detail::forward(net, xb, act);
         const float loss = detail::sigmoid_focal_loss<float>(act.back(), tb, wb, config.focal_gamma, &delta);
         epoch_loss += static_cast<double>(loss) * static_cast<double>(bsz);
@@ -454,11 +459,17 @@ class MlpRegionPredictor {
     if (!(c.class_balance_beta >= 0.0f && c.class_balance_beta < 1.0f))
       bad("class_balance_beta " + std::to_string(c.class_balance_beta) + " outside [0, 1)");
     if (!(c.weight_decay >= 0.0f) || !std::isfinite(c.weight_decay)) bad("weight_decay " + std::to_string(c.weight_decay));
+    if (!(c.input_noise >= 0.0f) || !std::isfinite(c.input_noise)) bad("input_noise " + std::to_string(c.input_noise));
   }
 
   MlpConfig config;  ///< public tunable: used by the next fit()
 
  private:
+  // Standard normal by Box-Muller from two of our uniforms (portable across standard libraries).
+  static float gaussian(Engine& rng) {
+    const double u1 = 1.0 - uniform01d(rng), u2 = uniform01d(rng);
+    return static_cast<float>(std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2));
+  }
   template <class M>
   static void adam(M& p, const M& g, M& m, M& v, float b1, float b2, float eps, float step_size, float sqrt_c2) {
     m = b1 * m + (1.0f - b1) * g;
