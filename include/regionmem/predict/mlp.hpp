@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: the paper's region-prediction head, an Eigen MLP trained in C++ (paper §4).
 //
-// Model: x -> [standardise] -> Linear(D, h1) -> ReLU -> ... -> Linear(h_k, R) -> sigmoid.
+// Model: x -> [L2-normalise] -> [standardise] -> Linear(D, h1) -> ReLU -> ... -> Linear(h_k, R) -> sigmoid.
 //   Default hidden sizes 1024-512-256-128 (the paper's head on a 1280-d MobileNetV2 feature).
 //   One output per region seen in training (ascending id). Regions created after training are
 //   unknown (score 0, see score_of()) until the next fit().
