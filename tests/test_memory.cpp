@@ -124,7 +124,9 @@ TEST_CASE("memory: STM pushes into WM and UnboundedPolicy keeps everything", "[m
 TEST_CASE("memory: Algorithm 1 replayed by hand on a corridor", "[memory][algorithm1]") {
   Graph g = corridor(21);
   WorkingMemory<Graph, RegionPolicy> m(g);
+  const std::size_t empty_bytes = m.memory_bytes();
   m.import_state(corridor_state());
+  CHECK(m.memory_bytes() > empty_bytes);
   REQUIRE(m.wm_size() == 8);
   REQUIRE(m.ltm_size() == 10);
   CHECK(m.region_count(0, Place::ltm) == 3);

@@ -877,7 +877,7 @@ class WorkingMemory : public MemoryState<Graph> {
   }
 
   /// Moves every STM node into WM (oldest first), e.g. at the end of a session, as RTAB-Map does
-  /// when it closes its database. Returns them.
+  /// when it closes its database. Returns them. O(n) (works on a copy: strong guarantee).
   std::vector<id_type> flush_stm() {
     std::vector<id_type> out = this->stm_nodes();
     WorkingMemory t(*this);
@@ -888,7 +888,7 @@ class WorkingMemory : public MemoryState<Graph> {
 
   /// Makes WM exactly `wm` (every other WM node goes to LTM; listed LTM nodes come to WM), for a
   /// session that starts with a chosen set. STM is left as it is. Throws unknown_id, or
-  /// invalid_argument for an STM node in the list. Strong guarantee.
+  /// invalid_argument for an STM node in the list. Strong guarantee; O(n) (works on a copy).
   void set_working_memory(std::span<const id_type> wm) {
     std::vector<index_type> want;
     want.reserve(wm.size());
