@@ -371,3 +371,16 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
   doc["last_loop_closure"] = 999;
   expect_format_error(doc, "last_loop_closure");
 }
+
+TEST_CASE("memory: walks are bounded by max_visits", "[memory]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<RecentImmunity>().max_visits = 2;  // 19 (STM), 18 (WM), then stop
+  m.policy.part<HypothesisRetrieval>().max_visits = 1;  // each walk from h sees one node
+  const auto d = m.step(StepInput<Id>{20, Id{4}});
+  // Time walk from 4 visits 5 (LTM: retrieved); the all-links walk visits 5 again (already
+  // planned) and stops.
+  CHECK(d.immune == Ids{5, 18});
+  CHECK(d.retrieved == Ids{5});
+}

@@ -139,11 +139,13 @@ class WMPolicy {
 /// RTAB-Map Rtabmap/MaxRetrieved): first along time links, then along all links, each walk by
 /// graph distance then newest first, up to `max_depth` links from h. Retrieved nodes are immune
 /// (RTAB-Map: "just retrieved"; paper: U1). Reserves k1 WM slots.
-/// Cost: O(nodes and links within max_depth of h), stops at k1.
+/// Cost: O(nodes and links within max_depth of h), stops at k1, and each walk stops after
+/// `max_visits` nodes (a bound for dense maps with many loop-closure / proximity links).
 struct HypothesisRetrieval {
   std::size_t k1 = 2;
   std::size_t max_depth = 17;
   bool immunize_retrieved = true;
+  std::size_t max_visits = 4096;
 
   template <class Ctx>
   [[nodiscard]] std::size_t reserved(const Ctx&) const noexcept { return k1; }
@@ -151,15 +153,16 @@ struct HypothesisRetrieval {
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
     if (!ctx.input.highest_hypothesis || k1 == 0) return;
-    std::size_t got = 0;
+    std::size_t got = 0, visited = 0;
     auto visit = [&](typename Ctx::id_type id, std::size_t) {
       if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::ltm && plan.retrieve(id)) {
         ++got;
         if (immunize_retrieved) plan.immunize(id);
       }
-      return got < k1;
+      return got < k1 && ++visited < max_visits;
     };
     ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::time_only, visit);
+    visited = 0;
     if (got < k1) ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::all, visit);
   }
 };
@@ -169,12 +172,14 @@ struct HypothesisRetrieval {
 
 /// Immunity of the k2 = floor(ratio * N) WM nodes nearest the new node v (paper Alg. 1 line 4,
 /// U2): a walk from v over `links` by graph distance then newest first, through STM, up to
-/// `max_depth` links (0 = automatic: stm_size + k2 + 1, enough to reach past the STM chain).
-/// Reserves k2 WM slots. Cost: O(nodes and links the walk visits before finding k2 WM nodes).
+/// `max_depth` links (0 = automatic: stm_size + k2 + 1, enough to reach past the STM chain) and
+/// at most `max_visits` visited nodes (0 = automatic: 16 (stm_size + k2) + 256), which bounds the
+/// walk in dense maps. Reserves k2 WM slots. Cost: O(visited nodes and their links).
 struct RecentImmunity {
   double ratio = 0.25;
   std::size_t max_depth = 0;
   LinkMask links = LinkMask::all;
+  std::size_t max_visits = 0;
 
   [[nodiscard]] std::size_t k2(std::size_t capacity) const noexcept { return detail::share(ratio, capacity); }
 
@@ -186,13 +191,14 @@ struct RecentImmunity {
     const std::size_t k = k2(ctx.params().capacity);
     if (k == 0) return;
     const std::size_t depth = max_depth != 0 ? max_depth : ctx.params().stm_size + k + 1;
-    std::size_t got = 0;
+    const std::size_t cap = max_visits != 0 ? max_visits : 16 * (ctx.params().stm_size + k) + 256;
+    std::size_t got = 0, visited = 0;
     ctx.graph().walk_neighborhood(ctx.input.node, depth, links, [&](typename Ctx::id_type id, std::size_t) {
       if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::wm) {
         plan.immunize(id);
         ++got;
       }
-      return got < k;
+      return got < k && ++visited < cap;
     });
   }
 };
