@@ -10,7 +10,9 @@
 #include <rapidcheck/catch.h>
 #include <rapidcheck/state.h>
 
+#include <array>
 #include <cmath>
+#include <map>
 #include <limits>
 #include <ostream>
 
@@ -53,26 +55,30 @@ void compare_state(const RefMemory& r, const WM& m) {
     RC_ASSERT(m.weight_of(v.id) == v.weight);
   }
   RC_ASSERT(m.size() == tracked);  // no node lost, none in two places
-  for (RegionId reg : r.regions()) {
+  // Brute-force region lists (one pass over the reference), oldest first.
+  std::map<RegionId, std::array<std::vector<Id>, 3>> lists;
+  for (const auto& v : r.nodes)
+    if (v.tracked) lists[v.region][static_cast<std::size_t>(v.place)].push_back(v.id);
+  std::size_t want_regions = 0;
+  for (const auto& [reg, by_place] : lists) {
     for (Place p : {Place::wm, Place::ltm}) {
       std::vector<Id> got;
       m.for_each_in_region(reg, p, [&](Id id) { got.push_back(id); });
-      const auto want = r.in_region(reg, p);
+      const auto& want = by_place[static_cast<std::size_t>(p)];
       RC_ASSERT(got == want);
       RC_ASSERT(m.region_count(reg, p) == want.size());
       const auto oldest = m.oldest_in_region(reg, p);
       RC_ASSERT(oldest.has_value() == !want.empty());
       if (oldest) RC_ASSERT(*oldest == want.front());
     }
-    RC_ASSERT(m.region_count(reg, Place::stm) == r.in_region(reg, Place::stm).size());
+    RC_ASSERT(m.region_count(reg, Place::stm) == by_place[static_cast<std::size_t>(Place::stm)].size());
+    want_regions += by_place[static_cast<std::size_t>(Place::wm)].empty() ? 0 : 1;
   }
   std::size_t wm_regions = 0;
   m.for_each_wm_region([&](RegionId reg) {
     ++wm_regions;
-    RC_ASSERT(!r.in_region(reg, Place::wm).empty());
+    RC_ASSERT(lists.count(reg) == 1 && !lists[reg][static_cast<std::size_t>(Place::wm)].empty());
   });
-  std::size_t want_regions = 0;
-  for (RegionId reg : r.regions()) want_regions += r.in_region(reg, Place::wm).empty() ? 0 : 1;
   RC_ASSERT(wm_regions == want_regions);
   if (r.last_lc) RC_ASSERT(m.last_loop_closure() == std::optional<Id>(r.nodes[*r.last_lc].id));
   else RC_ASSERT(!m.last_loop_closure().has_value());
