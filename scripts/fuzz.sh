@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: BSD-3-Clause
 # Builds every libFuzzer target (tests/fuzz.cmake) with clang + ASan + UBSan in build-fuzz, replays
-# the seed corpora and crash regressions (tests/fuzz/corpus/NAME, tests/fuzz/regressions/NAME), then
+# the seed corpora and crash regressions (tests/fuzz/corpus/NAME, tests/fuzz/regressions/NAME, and
+# the documents the current savers write, build-fuzz/seeds/NAME), then
 # fuzzes each target for a bounded time. Exits non-zero on any crash, leak, sanitizer report or
 # failed check; the crashing input is left in build-fuzz/artifacts/.
 # Usage: bash scripts/fuzz.sh [seconds-per-target]
@@ -36,10 +37,17 @@ out=build-fuzz/runs
 rm -rf "$out"
 mkdir -p "$out" build-fuzz/artifacts
 
+# Targets of versioned documents write seeds with the current savers (LLVMFuzzerInitialize).
+for name in "${targets[@]}"; do
+  mkdir -p "build-fuzz/seeds/$name"
+  REGIONMEM_FUZZ_SEED_DIR="build-fuzz/seeds/$name" "build-fuzz/$name" -runs=0 >"$out/$name.seed.log" 2>&1 ||
+    { echo "FAIL: $name could not write its seeds" >&2; tail -20 "$out/$name.seed.log" >&2; exit 1; }
+done
+
 echo "== regionmem: replay seed corpora and crash regressions"
 for name in "${targets[@]}"; do
   inputs=()
-  for d in tests/fuzz/corpus/$name tests/fuzz/regressions/$name; do
+  for d in tests/fuzz/corpus/$name tests/fuzz/regressions/$name build-fuzz/seeds/$name; do
     if [ -d "$d" ]; then while IFS= read -r -d '' f; do inputs+=("$f"); done < <(find "$d" -type f -print0 | sort -z); fi
   done
   if ((${#inputs[@]})); then
@@ -59,6 +67,7 @@ run_one() {
   local seeds=()
   [ -d "tests/fuzz/corpus/$name" ] && seeds+=("tests/fuzz/corpus/$name")
   [ -d "tests/fuzz/regressions/$name" ] && seeds+=("tests/fuzz/regressions/$name")
+  [ -n "$(ls -A "build-fuzz/seeds/$name")" ] && seeds+=("build-fuzz/seeds/$name")
   if "build-fuzz/$name" -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -max_len=8192 \
        -dict="tests/fuzz/$dict" -print_final_stats=1 -artifact_prefix="build-fuzz/artifacts/$name-" \
        "$work" "${seeds[@]}" >"$out/$name.log" 2>&1; then

@@ -9,6 +9,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <fstream>
+#include <string>
 
 #include <regionmem/core/error.hpp>
 
@@ -35,6 +37,14 @@ bool accepts(F&& f) {
     std::fprintf(stderr, "non-regionmem exception escaped: %s\n", e.what());
     std::abort();
   }
+}
+
+/// Writes a seed document as REGIONMEM_FUZZ_SEED_DIR/name when that variable is set (scripts/fuzz.sh
+/// asks every target for seeds written by the current savers, so seeds follow the schemas).
+inline void write_seed(const std::string& name, const std::string& text) {
+  const char* dir = std::getenv("REGIONMEM_FUZZ_SEED_DIR");
+  if (dir == nullptr || *dir == 0) return;
+  std::ofstream(std::string(dir) + "/" + name, std::ios::binary) << text;
 }
 
 }  // namespace regionmem_fuzz
