@@ -178,8 +178,7 @@ class Plan {
       throw invalid_argument("Plan::retrieve: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in " +
                              std::string(to_string(m_->place_at(i))) + ", not in LTM");
     if (has(i, retrieved_bit)) return false;
-    mark(i, retrieved_bit);
-    retrieved_.push_back(i);
+    mark(i, retrieved_bit, retrieved_);
     return true;
   }
   /// Protects a WM node (or a node retrieved by this plan) from transfer in this step. Returns
@@ -191,8 +190,7 @@ class Plan {
     if (has(i, transferred_bit))
       throw invalid_argument("Plan::immunize: node " + std::to_string(static_cast<std::int64_t>(id)) +
                              " is already planned for transfer");
-    mark(i, immune_bit);
-    immune_.push_back(i);
+    mark(i, immune_bit, immune_);
     return true;
   }
   /// Plans to move a WM node to LTM. Returns false (and plans nothing) when it is immune, was
@@ -203,8 +201,7 @@ class Plan {
     if (m_->place_at(i) != Place::wm)
       throw invalid_argument("Plan::transfer: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in " +
                              std::string(to_string(m_->place_at(i))) + ", not in WM");
-    mark(i, transferred_bit);
-    transferred_.push_back(i);
+    mark(i, transferred_bit, transferred_);
     return true;
   }
 
@@ -229,8 +226,11 @@ class Plan {
   [[nodiscard]] bool has(index_type i, std::uint8_t bit) const noexcept {
     return i < marks_.size() && (marks_[i] & bit) != 0;
   }
-  void mark(index_type i, std::uint8_t bit) {
+  // Lists i, then sets its bit: if the list cannot grow, no bit is left set that clear() would
+  // not reset (a stale mark would change the next step's plan).
+  void mark(index_type i, std::uint8_t bit, std::vector<index_type>& list) {
     if (i >= marks_.size()) marks_.resize(m_->graph().size(), 0);
+    list.push_back(i);
     marks_[i] = static_cast<std::uint8_t>(marks_[i] | bit);
   }
   void clear() noexcept {
