@@ -1,3 +1,4 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # Reliability: kill-during-save, full-disk save, failure injection (allocations, node copies).
 regionmem_test(test_reliability test_reliability.cpp)
+regionmem_test(test_reliability_parts test_reliability_parts.cpp)

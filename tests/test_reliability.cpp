@@ -20,37 +20,12 @@
 
 #include "regionmem/io/json.hpp"
 
+#include "test_reliability_alloc.hpp"
+
 using namespace regionmem;
 namespace fs = std::filesystem;
 
-// ---- allocation failure injection: the k-th allocation after arming throws std::bad_alloc ----
-// The replacements pair malloc with free; GCC's -Wmismatched-new-delete cannot see that.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-#endif
 namespace {
-thread_local long alloc_countdown = -1;  // < 0: disarmed
-}  // namespace
-
-void* operator new(std::size_t n) {
-  if (alloc_countdown >= 0 && alloc_countdown-- == 0) throw std::bad_alloc();
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return ::operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-
-namespace {
-
-struct ArmAllocFailure {
-  explicit ArmAllocFailure(long k) { alloc_countdown = k; }
-  ~ArmAllocFailure() { alloc_countdown = -1; }
-  ArmAllocFailure(const ArmAllocFailure&) = delete;
-  ArmAllocFailure& operator=(const ArmAllocFailure&) = delete;
-};
 
 // ---- a node whose copy / move constructor throws on the k-th call after arming ----
 long copy_countdown = -1;
