@@ -33,6 +33,7 @@
 
 #include "regionmem/core/error.hpp"
 #include "regionmem/io/detail/text.hpp"
+#include "regionmem/io/json.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/mlp.hpp"
 
@@ -261,26 +262,18 @@ inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
 
 namespace io {
 
-/// Writes a shipped predictor as JSON. Throws io_error when the file cannot be written.
+/// Writes a shipped predictor as JSON, atomically (io/json.hpp write_file_atomic). Throws io_error
+/// when the file cannot be written; the previous file is then intact.
 template <class Model>
 void save_predictor(const std::string& path, const Model& model) {
-  std::ofstream out(path, std::ios::binary);
-  if (!out) throw io_error("cannot open '" + path + "' for writing");
-  out << nlohmann::json(model).dump() << '\n';
-  if (!out) throw io_error("write error in '" + path + "'");
+  write_file_atomic(path, nlohmann::json(model).dump() + "\n");  // a failed save keeps the old file
 }
 
 /// Reads a predictor written by save_predictor (or exported from PyTorch, see above).
 /// Throws io_error, parse_error (not JSON) or format_error (wrong schema or shapes).
 template <class Model>
 [[nodiscard]] Model load_predictor(const std::string& path) {
-  std::ifstream in = detail::open_input(path);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw parse_error(path, 0, e.what());
-  }
+  const nlohmann::json j = read_json_file(path);  // parse_error with the line, also for 1e400
   return j.get<Model>();
 }
 
