@@ -2,3 +2,4 @@
 # Reliability: kill-during-save, full-disk save, failure injection (allocations, node copies).
 regionmem_test(test_reliability test_reliability.cpp)
 regionmem_test(test_reliability_parts test_reliability_parts.cpp)
+regionmem_test(test_reliability_session test_reliability_session.cpp)

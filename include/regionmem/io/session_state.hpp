@@ -1,0 +1,187 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: one saved state for a whole session — map graph, regions, predictor, EMA and working
+// memory — as one versioned JSON document (schema "regionmem.session/1"), written atomically.
+//
+// Document:
+//   {"schema": "regionmem.session/1",
+//    "graph": <regionmem.graph/1>, "clustering": <regionmem.clustering/1>,
+//    "predictor": <the predictor's own document, e.g. regionmem.mlp/1>,
+//    "ema": {"alpha": 0.9, "scores": [[region, score], ...]},   // ascending region
+//    "memory": <regionmem.memory/1>}
+// Each part is the document of its own loader (io/json.hpp, io/clustering_json.hpp,
+// io/predict_json.hpp, io/memory_json.hpp); policy tunables are code, not state, and are not saved.
+//
+// Loading checks the schema version, then every part with its own loader, then the references
+// between parts: clustering and memory nodes exist in the graph (their loaders), every placed
+// memory node has the clusterer's region for it, every EMA region is a region the predictor knows
+// (when the predictor lists its regions()), and every node descriptor has the predictor's
+// dimension (when nodes carry a descriptor). A refusal is a format_error whose message starts with
+// the part ("memory: nodes[3]: ..."); parse_error / io_error for files. A failed load returns
+// nothing. save_session writes a temporary file, flushes it and renames it over the target, so a
+// killed process or a full disk leaves the previous file intact (no fsync: a power cut may lose the
+// newest save on some file systems, never mix two saves).
+// Complexity: O(document size + nodes log nodes). Thread-safety: reentrant; a SessionState is one
+// object (const members may be read concurrently, mutation needs external locking).
+#pragma once
+
+#include <algorithm>
+#include <memory>
+#include <unordered_map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/io/clustering_json.hpp"
+#include "regionmem/io/json.hpp"
+#include "regionmem/io/memory_json.hpp"
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/predict/ema.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace io {
+
+inline constexpr const char* session_schema = "regionmem.session/1";
+
+/// The objects of one session. The graph lives on the heap so that the clusterer and the memory,
+/// which refer to it, stay valid when the SessionState moves.
+template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
+struct SessionState {
+  using graph_type = MapGraph<Node>;
+  using clusterer_type = clustering::ScatteringClusterer<graph_type, Metric>;
+  using memory_type = memory::WorkingMemory<graph_type, Policy>;
+  std::unique_ptr<graph_type> graph;
+  std::unique_ptr<clusterer_type> clusterer;  ///< over *graph
+  Predictor predictor;
+  predict::EmaFilter ema;
+  std::unique_ptr<memory_type> memory;  ///< over *graph
+};
+
+/// The session as a "regionmem.session/1" document.
+template <GraphNode Node, class Predictor, class Policy, class Metric>
+[[nodiscard]] nlohmann::json session_to_json(const SessionState<Node, Predictor, Policy, Metric>& s) {
+  nlohmann::json j;
+  j["schema"] = session_schema;
+  j["graph"] = graph_to_json(*s.graph);
+  j["clustering"] = clustering_to_json(*s.clusterer);
+  j["predictor"] = s.predictor;
+  nlohmann::json scores = nlohmann::json::array();
+  for (const auto& r : s.ema.scores()) scores.push_back(nlohmann::json::array({r.region, r.score}));
+  j["ema"] = {{"alpha", s.ema.alpha}, {"scores", std::move(scores)}};
+  j["memory"] = memory_to_json(*s.memory);
+  return j;
+}
+
+namespace detail {
+template <class F>
+auto in_part(const char* part, F&& f) -> decltype(f()) {
+  try {
+    return f();
+  } catch (const nlohmann::json::exception& e) {
+    throw format_error(std::string(part) + ": " + e.what());
+  } catch (const parse_error&) {
+    throw;
+  } catch (const error& e) {
+    throw format_error(std::string(part) + ": " + e.what());
+  }
+}
+inline const nlohmann::json& part_of(const nlohmann::json& j, const char* key) {
+  const auto it = j.find(key);
+  if (it == j.end()) throw format_error(std::string(key) + ": missing");
+  return *it;
+}
+}  // namespace detail
+
+/// Rebuilds a session from a "regionmem.session/1" document (see the file comment for the checks).
+template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
+[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j, Metric metric = {}) {
+  using S = SessionState<Node, Predictor, Policy, Metric>;
+  using Id = node_id_t<Node>;
+  check_schema(j, session_schema);
+  S s;
+  s.graph = detail::in_part("graph", [&] {
+    return std::make_unique<typename S::graph_type>(graph_from_json<Node>(detail::part_of(j, "graph")));
+  });
+  const auto& g = *s.graph;
+  s.clusterer = detail::in_part("clustering", [&] {
+    return std::make_unique<typename S::clusterer_type>(
+        clustering_from_json<typename S::graph_type, Metric>(detail::part_of(j, "clustering"), g, std::move(metric)));
+  });
+  detail::in_part("predictor", [&] { s.predictor = detail::part_of(j, "predictor").template get<Predictor>(); });
+  detail::in_part("ema", [&] {
+    const auto& e = detail::part_of(j, "ema");
+    if (!e.is_object()) throw format_error("expected an object");
+    const float alpha = static_cast<float>(detail::number_from_json(e, "alpha", "ema"));
+    const auto& sc = detail::part_of(e, "scores");
+    if (!sc.is_array()) throw format_error("scores: expected an array");
+    std::vector<ScoredRegion> v;
+    for (std::size_t i = 0; i < sc.size(); ++i) {
+      const auto& x = sc[i];
+      const std::string where = "scores[" + std::to_string(i) + "]";
+      if (!x.is_array() || x.size() != 2 || !x[1].is_number()) throw format_error(where + ": expected [region, score]");
+      const auto r = detail::unsigned_from_json(x[0]);
+      if (!r || *r >= no_region) throw format_error(where + "[0]: expected a region id");
+      if (i > 0 && static_cast<RegionId>(*r) <= v.back().region) throw format_error(where + ": regions must ascend");
+      v.push_back({static_cast<RegionId>(*r), x[1].get<float>()});
+    }
+    if (!(alpha > 0.0f && alpha <= 1.0f)) throw format_error("alpha " + std::to_string(alpha) + " is outside (0, 1]");
+    predict::EmaFilter f(1.0f);  // with alpha 1 one update sets the state to exactly these scores
+    f.update(v);                  // invalid_argument for a score outside [0, 1]
+    f.alpha = alpha;
+    s.ema = std::move(f);
+  });
+  if constexpr (requires { s.predictor.regions(); }) {
+    const auto known = s.predictor.regions();
+    for (const auto& r : s.ema.scores())
+      if (std::find(known.begin(), known.end(), r.region) == known.end())
+        throw format_error("ema: region " + std::to_string(r.region) + " is not a region of the predictor");
+  }
+  if constexpr (requires(const Node& n) { n.descriptor.size(); }) {
+    const std::size_t dim = s.predictor.dimension();
+    for (const auto& n : g.nodes())
+      if (dim != 0 && n.descriptor.size() != 0 && static_cast<std::size_t>(n.descriptor.size()) != dim)
+        throw format_error("graph: node " + std::to_string(static_cast<long long>(n.id)) + " has a descriptor of dimension " +
+                           std::to_string(n.descriptor.size()) + ", the predictor takes " + std::to_string(dim));
+  }
+  const auto snap = detail::in_part("memory", [&] { return memory_snapshot_from_json(detail::part_of(j, "memory"), g); });
+  const auto cst = s.clusterer->state();
+  std::unordered_map<Id, RegionId> region_of;
+  for (const auto& e : cst.nodes) region_of.emplace(e.id, e.region);
+  for (std::size_t i = 0; i < snap.nodes.size(); ++i) {
+    const auto& n = snap.nodes[i];
+    if (n.region == no_region) continue;
+    const auto it = region_of.find(n.id);
+    if (it == region_of.end() || it->second != n.region)
+      throw format_error("memory: nodes[" + std::to_string(i) + "]: node " + std::to_string(static_cast<long long>(n.id)) +
+                         " is in region " + std::to_string(n.region) + " but the clustering has it " +
+                         (it == region_of.end() ? std::string("unclustered") : "in region " + std::to_string(it->second)));
+  }
+  s.memory = detail::in_part("memory", [&] {
+    auto m = std::make_unique<typename S::memory_type>(g, snap.params);
+    m->import_state(snap);
+    return m;
+  });
+  return s;
+}
+
+/// Saves atomically (io_error; the previous file is intact on failure).
+template <GraphNode Node, class Predictor, class Policy, class Metric>
+void save_session(const std::string& path, const SessionState<Node, Predictor, Policy, Metric>& s) {
+  write_json_file(path, session_to_json(s), -1);
+}
+
+/// Loads a session file: io_error, parse_error, or format_error prefixed with the path.
+template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
+[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> load_session(const std::string& path, Metric metric = {}) {
+  const auto j = read_json_file(path);
+  try {
+    return session_from_json<Node, Predictor, Policy, Metric>(j, std::move(metric));
+  } catch (const format_error& e) {
+    throw format_error(path + ": " + e.what());
+  }
+}
+
+}  // namespace io
+REGIONMEM_END_NAMESPACE
