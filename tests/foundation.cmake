@@ -10,3 +10,7 @@ add_test(NAME compile_fail_graph_node
          COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_graph_node)
 set_tests_properties(compile_fail_graph_node PROPERTIES
   PASS_REGULAR_EXPRESSION "GraphNode.*(not satisfied|constraints)|(not satisfied|constraints).*GraphNode")
+
+# The umbrella header compiles without nlohmann-json being included (build-time check).
+add_executable(umbrella_without_json umbrella_without_json.cpp)
+target_link_libraries(umbrella_without_json PRIVATE regionmem::regionmem regionmem_warnings)
