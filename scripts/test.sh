@@ -12,23 +12,26 @@ data="${REGIONMEM_DATA_DIR:-$(cd .. && pwd)/shared/data}"
 launcher=()
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
 
-echo "== regionmem: build (RelWithDebInfo, warnings as errors)"
-cmake -S . -B build -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
+echo "== regionmem: build (Release, warnings as errors)"
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
   -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
 cmake --build build -j "$jobs"
 echo "== regionmem: tests"
 (cd build && ctest -j "$jobs" --output-on-failure)
+echo "== regionmem: plain build and tests took ${SECONDS} s"
 
 if [ "${1:-}" != "--no-sanitizers" ]; then
   echo "== regionmem: build (ASan + UBSan)"
   san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
   cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
-    -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
+    -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
     -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_SANITIZED=ON \
     -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
   cmake --build build-sanitize -j "$jobs"
   echo "== regionmem: tests under ASan + UBSan"
   (cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
      ctest -j "$jobs" --output-on-failure)
+  echo "== regionmem: sanitizer build and tests done at ${SECONDS} s"
   bash scripts/fuzz.sh
+  echo "== regionmem: fuzzing done at ${SECONDS} s"
 fi
