@@ -8,6 +8,10 @@ if(REGIONMEM_BUILD_TESTS)
                    --positions ${_gp}/gp_pos.csv --epochs 3 --report ${CMAKE_CURRENT_BINARY_DIR}/gp_adapt.json)
   add_test(NAME example_gp_adapt_bad_flag COMMAND regionmem-gp-adapt --no-such-flag 1)
   set_tests_properties(example_gp_adapt_bad_flag PROPERTIES WILL_FAIL TRUE)
+  add_test(NAME example_gp_adapt_bad_input
+           COMMAND regionmem-gp-adapt --day ${_gp}/gp_pos.csv --night ${_gp}/embeddings/night_right.txt
+                   --positions ${_gp}/gp_pos.csv)
+  set_tests_properties(example_gp_adapt_bad_input PROPERTIES WILL_FAIL TRUE)
   add_test(NAME example_replay_online COMMAND regionmem-replay --protocol online --policies region --no-progress
                    --report ${CMAKE_CURRENT_BINARY_DIR}/replay_online.json)
 endif()
