@@ -17,7 +17,9 @@
 // models with seeds S, S+1, ... and reports the mean top-1/top-3 (per seed in top1_per_seed);
 // seconds_train and us_per_prediction are then means too; --save-model keeps the first. Progress on stderr, the
 // report (JSON) in --report. Exit 2 on bad usage, 1 on bad input.
+#include <algorithm>
 #include <chrono>
+#include <iterator>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -117,6 +119,12 @@ int main(int argc, char** argv) {
         cfg.l2_normalize = true;
         continue;
       }
+      static const char* const valued[] = {"--train-descriptors", "--train-positions", "--test-descriptors",
+                                           "--test-positions", "--report", "--save-model", "--model", "--alpha",
+                                           "--mode", "--cardinality", "--shape-factor", "--radius", "--seed",
+                                           "--hidden", "--epochs", "--lr", "--weight-decay", "--input-noise",
+                                           "--k", "--seeds"};
+      if (std::find(std::begin(valued), std::end(valued), a) == std::end(valued)) usage("unknown flag " + a);
       if (i + 1 >= argc) usage("missing value after " + a);
       const std::string v = argv[++i];
       if (a == "--train-descriptors") train_d = v;
