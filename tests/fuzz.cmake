@@ -34,6 +34,7 @@ if(REGIONMEM_FUZZ)
   regionmem_fuzz(fuzz_graph_json fuzz/fuzz_graph_json.cpp json.dict)
   regionmem_fuzz(fuzz_state_json fuzz/fuzz_state_json.cpp json.dict)
   regionmem_fuzz(fuzz_predict_json fuzz/fuzz_predict_json.cpp json.dict)
+  regionmem_fuzz(fuzz_session_json fuzz/fuzz_session_json.cpp json.dict)
   regionmem_fuzz(fuzz_descriptors fuzz/fuzz_descriptors.cpp trajectory.dict)
 
   file(WRITE ${CMAKE_BINARY_DIR}/fuzz_targets.txt "${_regionmem_fuzz_list}")
