@@ -185,8 +185,10 @@ class MapGraph {
     if (has_edge(ia, ib)) return false;
     auto& ea = adjacency_[ia];
     auto& eb = adjacency_[ib];
-    ea.reserve(ea.size() + 1);
-    eb.reserve(eb.size() + 1);  // if this throws, ea only grew capacity: unchanged observably
+    // Geometric growth (amortised O(1) per link); reserving both first means the push_backs below
+    // cannot throw. If the second reserve throws, ea only grew capacity: unchanged observably.
+    grow_for_one_more(ea);
+    grow_for_one_more(eb);
     ea.push_back(Edge{ib, kind});
     eb.push_back(Edge{ia, kind});
     ++link_count_;
@@ -291,6 +293,10 @@ class MapGraph {
     if (nodes_.size() == nodes_.capacity()) nodes_.reserve(std::max<std::size_t>(16, 2 * nodes_.size()));
     if (adjacency_.size() == adjacency_.capacity())
       adjacency_.reserve(std::max<std::size_t>(16, 2 * adjacency_.size()));
+  }
+
+  static void grow_for_one_more(std::vector<Edge>& v) {
+    if (v.size() == v.capacity()) v.reserve(v.empty() ? 2 : 2 * v.size());
   }
 
   [[nodiscard]] index_type checked_index(id_type id) const {
