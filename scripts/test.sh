@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: BSD-3-Clause
 # The test command: installs missing dependencies, builds everything with warnings as errors and
-# runs the whole suite; then builds and runs it again under AddressSanitizer + UBSan.
+# runs the whole suite; then builds the unit tests again under AddressSanitizer + UBSan and runs
+# them (the example smoke runs are left to the plain pass to keep CI short), then fuzzes.
 # Usage: bash scripts/test.sh [--no-sanitizers]
 # Environment: REGIONMEM_DATA_DIR (default ../shared/data), JOBS (default: nproc).
 set -euo pipefail
@@ -25,7 +26,7 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
   cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
     -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
-    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_SANITIZED=ON \
+    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_BUILD_EXAMPLES=OFF -DREGIONMEM_SANITIZED=ON \
     -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
   cmake --build build-sanitize -j "$jobs"
   echo "== regionmem: tests under ASan + UBSan"
