@@ -1,0 +1,453 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem-bench-scale: the full per-node pipeline on the streamed large world (eval/large_world.hpp)
+// at growing map sizes (issue #7), for the `region` policy (WM = N) and `unbounded` (WM = every node
+// older than STM; its loop search runs on a sample of steps above --full-limit nodes).
+//
+// Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
+// online clustering, accepted closures as loop links, eval/detail/replay_core.hpp), a centroid
+// predictor is fitted once on them (2 views per node), and the explored map enters the memory
+// manager. Each later node is one timed step: add it and its odometry link to the graph, clustering
+// update (ScatteringClusterer::add_node), prediction + EMA, loop search over the WM candidates
+// (replay acceptance: best cosine >= threshold and the geometric check), accepted closure as a loop
+// link + clustering update (add_link), and the memory manager's step with all region changes.
+// Not timed: the node's descriptor (the synthetic appearance model is the camera), the ground
+// truth. Descriptors of every node are kept in a flat table (the host's database; reported apart).
+// Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "regionmem/eval/detail/replay_core.hpp"
+#include "regionmem/eval/large_world.hpp"
+#include "regionmem/eval/replay.hpp"
+#include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/predict/baselines.hpp"
+#include "regionmem/predict/ema.hpp"
+
+using namespace regionmem;
+using eval::ReplayGraph;
+using eval::ReplayId;
+
+namespace {
+
+constexpr const char* usage =
+    "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
+    "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--full-limit 10000] [--grid 16] [--dimension 256]\n"
+    "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
+    "  --samples: searched steps of `unbounded` above --full-limit nodes (every k-th step)";
+
+struct Config {
+  std::vector<std::size_t> sizes{10000, 100000, 1000000};
+  std::vector<std::string> policies{"region", "unbounded"};
+  std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, full_limit = 10000, dimension = 256;
+  std::uint64_t seed = 1;
+  eval::LargeWorldParams world{};
+  eval::AcceptanceRule accept{};
+};
+
+struct Result {
+  std::string policy;
+  std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1;
+  double us_p50 = 0, us_p99 = 0, us_mean = 0;
+  double candidates_per_query = 0;
+  std::size_t candidates_max = 0;
+  std::size_t events = 0, events_detected = 0, events_detected_sampled = 0;
+  std::size_t loop_nodes = 0, closures = 0, false_accepts = 0;
+  std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
+  std::size_t regions = 0, predictor_regions = 0;
+  double seconds = 0;
+  [[nodiscard]] double bytes_per_node() const {
+    return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
+  }
+};
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size())));
+  const std::size_t i = k == 0 ? 0 : k - 1;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
+  return v[i];
+}
+
+void append(RegionChanges<ReplayId>& a, const RegionChanges<ReplayId>& b) {
+  a.created.insert(a.created.end(), b.created.begin(), b.created.end());
+  a.assigned.insert(a.assigned.end(), b.assigned.begin(), b.assigned.end());
+  a.moved.insert(a.moved.end(), b.moved.begin(), b.moved.end());
+  a.removed.insert(a.removed.end(), b.removed.begin(), b.removed.end());
+}
+
+template <class Policy>
+Result run(const std::string& name, std::size_t n, const Config& cfg) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  Result res;
+  res.policy = name;
+  res.nodes = n;
+  const std::size_t P = std::min(cfg.prefix, n);
+  const bool sampled_search = name == "unbounded" && n > cfg.full_limit;
+  res.stride = n > cfg.full_limit ? std::max<std::size_t>(1, (n - P) / std::max<std::size_t>(1, cfg.samples)) : 1;
+
+  eval::LargeWorld world(cfg.seed, cfg.world);
+  eval::AppearanceParams ap;
+  ap.dimension = cfg.dimension;
+  const eval::AppearanceModel model(cfg.seed, ap);
+  eval::StreamedLoopTruth truth;
+  std::vector<eval::GroundTruthNode> nodes;
+  nodes.reserve(n);
+  eval::detail::DescriptorTable desc;
+  desc.dim = cfg.dimension;
+  desc.data.reserve(n * cfg.dimension);
+  auto next_node = [&](std::size_t i) {
+    nodes.push_back(world.next());
+    const bool m = truth.add(nodes.back());
+    desc.data.resize((i + 1) * desc.dim);
+    model.descriptor(nodes[i].position, nodes[i].heading, 0, eval::detail::observation_seed(cfg.seed, 1, i), desc.at(i));
+    return m;
+  };
+
+  // Exploration prefix, exactly as the replay harness explores.
+  for (std::size_t i = 0; i < P; ++i) (void)next_node(i);
+  const auto gt_prefix = eval::ground_truth_events(nodes);
+  auto ex = eval::detail::explore(nodes, P, desc, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
+                                  [](std::size_t, std::size_t) {});
+  ReplayGraph& graph = *ex.graph;
+  auto& clusterer = *ex.clusterer;
+  graph.reserve(n);
+
+  // Predictor: centroids of the explored regions, fitted once.
+  predict::TrainingSet training;
+  {
+    std::vector<float> d(cfg.dimension);
+    for (std::size_t i = 0; i < P; ++i) {
+      training.add(desc.at(i), clusterer.region_of(static_cast<ReplayId>(i)));
+      eval::detail::HashStream s{eval::detail::observation_seed(cfg.seed, 3, i)};
+      const Eigen::Vector2d jitter((2 * s.uniform() - 1), (2 * s.uniform() - 1));
+      model.descriptor(nodes[i].position + jitter, nodes[i].heading + (2 * s.uniform() - 1) * 0.05, 0,
+                       eval::detail::observation_seed(cfg.seed, 3, i, 1), d);
+      training.add(d, clusterer.region_of(static_cast<ReplayId>(i)));
+    }
+  }
+  predict::CentroidRegionPredictor predictor;
+  predictor.fit(training);
+  training.clear();
+  res.predictor_regions = predictor.regions().size();
+
+  // The explored map enters the memory manager (as the replay's sessions protocol).
+  memory::MemoryParams mp;
+  mp.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
+  mp.stm_size = cfg.stm_size;
+  memory::WorkingMemory<ReplayGraph, Policy> wm(graph, mp, Policy{});
+  predict::EmaFilter ema(0.9f);
+  {
+    std::vector<bool> known;
+    for (std::size_t v = 0; v < P; ++v) {
+      RegionChanges<ReplayId> ch;
+      const RegionId r = clusterer.region_of(static_cast<ReplayId>(v));
+      if (r >= known.size()) known.resize(r + 1, false);
+      if (!known[r]) {
+        known[r] = true;
+        ch.created.push_back(r);
+      }
+      ch.assigned.push_back({static_cast<ReplayId>(v), r});
+      const auto& scores = ema.update(predictor.predict(desc.at(v)));
+      memory::StepInput<ReplayId> in;
+      in.node = static_cast<ReplayId>(v);
+      in.region_scores = scores;
+      in.region_changes = &ch;
+      (void)wm.step(in);
+    }
+    (void)wm.flush_stm();
+  }
+
+  // Measured steps.
+  std::vector<double> us;
+  us.reserve(n - P);
+  std::vector<char> detected, detected_sampled;
+  std::size_t compared_total = 0;
+  cli::Progress bar(name + " " + std::to_string(n), n - P);
+  for (std::size_t v = P; v < n; ++v) {
+    (void)next_node(v);
+    const bool sample = (v - P) % res.stride == 0;
+    const bool search = !sampled_search || sample;
+    const auto t0 = std::chrono::steady_clock::now();
+    eval::detail::add_replay_node(graph, nodes, v);
+    RegionChanges<ReplayId> ch = clusterer.add_node(static_cast<ReplayId>(v));
+    const auto& scores = ema.update(predictor.predict(desc.at(v)));
+    eval::detail::SearchResult best;
+    if (search) {
+      const auto q = desc.at(v);
+      wm.for_each_candidate([&](ReplayId c) {
+        const double s = eval::detail::dot(q, desc.at(static_cast<std::size_t>(c)));
+        ++best.compared;
+        if (s > best.similarity || (s == best.similarity && c < best.best)) {
+          best.similarity = s;
+          best.best = c;
+        }
+      });
+    }
+    bool accepted = false;
+    if (best.best >= 0 && best.similarity >= cfg.accept.min_similarity &&
+        eval::detail::verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], cfg.accept)) {
+      accepted = true;
+      if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
+        append(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));
+    }
+    memory::StepInput<ReplayId> in;
+    in.node = static_cast<ReplayId>(v);
+    if (best.best >= 0) in.highest_hypothesis = best.best;
+    in.region_scores = scores;
+    in.region_changes = &ch;
+    in.loop_closure_accepted = accepted;
+    (void)wm.step(in);
+    const auto t1 = std::chrono::steady_clock::now();
+    if (search) {
+      us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      compared_total += best.compared;
+      res.candidates_max = std::max(res.candidates_max, best.compared);
+      ++res.searched_steps;
+    }
+    if (accepted) {
+      ++res.closures;
+      if (!truth.is_match(v, static_cast<std::size_t>(best.best))) {
+        ++res.false_accepts;
+      } else {
+        const std::size_t e = truth.events().size() - 1;  // v is matched: it is in the newest event
+        detected.resize(truth.events().size(), 0);
+        detected_sampled.resize(truth.events().size(), 0);
+        detected[e] = 1;
+        if (sample) detected_sampled[e] = 1;
+      }
+    }
+    bar.update(v + 1 - P);
+  }
+  bar.finish();
+  res.measured_steps = n - P;
+  res.us_p50 = percentile(us, 0.5);
+  res.us_p99 = percentile(us, 0.99);
+  double sum = 0;
+  for (double x : us) sum += x;
+  res.us_mean = us.empty() ? 0 : sum / static_cast<double>(us.size());
+  res.candidates_per_query = res.searched_steps ? static_cast<double>(compared_total) / static_cast<double>(res.searched_steps) : 0;
+  // Events of the measured part (the exploration's own events are not counted).
+  for (std::size_t e = 0; e < truth.events().size(); ++e)
+    if (truth.events()[e].last >= P) ++res.events;
+  res.events_detected = static_cast<std::size_t>(std::count(detected.begin(), detected.end(), 1));
+  res.events_detected_sampled = static_cast<std::size_t>(std::count(detected_sampled.begin(), detected_sampled.end(), 1));
+  for (std::size_t v = P; v < n; ++v) res.loop_nodes += truth.matched(v) ? 1 : 0;
+  res.graph_bytes = graph.memory_bytes();
+  res.clusterer_bytes = clusterer.memory_bytes();
+  res.memory_bytes = wm.memory_bytes();
+  res.descriptor_bytes = desc.data.capacity() * sizeof(float);
+  res.regions = clusterer.region_count();
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return res;
+}
+
+nlohmann::json to_json(const Result& r) {
+  return {{"policy", r.policy},
+          {"nodes", r.nodes},
+          {"us_per_node_p50", r.us_p50},
+          {"us_per_node_p99", r.us_p99},
+          {"us_per_node_mean", r.us_mean},
+          {"candidates_per_query", r.candidates_per_query},
+          {"candidates_max", r.candidates_max},
+          {"events", r.events},
+          {"events_detected", r.events_detected},
+          {"events_detected_on_sampled_steps", r.events_detected_sampled},
+          {"bytes_per_node", r.bytes_per_node()},
+          {"bytes", {{"graph", r.graph_bytes}, {"clusterer", r.clusterer_bytes}, {"memory", r.memory_bytes},
+                     {"descriptors_host_table", r.descriptor_bytes}}},
+          {"measured_steps", r.measured_steps},
+          {"searched_steps", r.searched_steps},
+          {"sample_stride", r.stride},
+          {"loop_nodes", r.loop_nodes},
+          {"closures_accepted", r.closures},
+          {"false_accepts", r.false_accepts},
+          {"regions", r.regions},
+          {"predictor_regions", r.predictor_regions},
+          {"wall_seconds", r.seconds}};
+}
+
+// A small log-log line plot of y(nodes), one polyline per series.
+void write_plot(const std::string& path, const std::string& title, const std::string& ylabel,
+                const std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>>& series) {
+  const double W = 520, H = 320, L = 70, R = 20, T = 36, B = 50;
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+  for (const auto& [n, pts] : series)
+    for (const auto& [x, y] : pts) {
+      if (!(x > 0) || !(y > 0)) continue;
+      x0 = std::min(x0, std::log10(x)); x1 = std::max(x1, std::log10(x));
+      y0 = std::min(y0, std::log10(y)); y1 = std::max(y1, std::log10(y));
+    }
+  if (x0 > x1) return;
+  x0 = std::floor(x0); x1 = std::max(std::ceil(x1), x0 + 1);
+  y0 = std::floor(y0); y1 = std::max(std::ceil(y1), y0 + 1);
+  auto px = [&](double x) { return L + (std::log10(x) - x0) / (x1 - x0) * (W - L - R); };
+  auto py = [&](double y) { return H - B - (std::log10(y) - y0) / (y1 - y0) * (H - T - B); };
+  const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd"};
+  std::ostringstream s;
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H << "\" font-family=\"sans-serif\">\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    << "<text x=\"" << W / 2 << "\" y=\"20\" text-anchor=\"middle\" font-size=\"14\">" << title << "</text>\n";
+  for (double e = x0; e <= x1 + 1e-9; ++e)
+    s << "<line x1=\"" << px(std::pow(10, e)) << "\" y1=\"" << T << "\" x2=\"" << px(std::pow(10, e)) << "\" y2=\"" << H - B
+      << "\" stroke=\"#ddd\"/><text x=\"" << px(std::pow(10, e)) << "\" y=\"" << H - B + 16
+      << "\" text-anchor=\"middle\" font-size=\"11\">1e" << e << "</text>\n";
+  for (double e = y0; e <= y1 + 1e-9; ++e)
+    s << "<line x1=\"" << L << "\" y1=\"" << py(std::pow(10, e)) << "\" x2=\"" << W - R << "\" y2=\"" << py(std::pow(10, e))
+      << "\" stroke=\"#ddd\"/><text x=\"" << L - 6 << "\" y=\"" << py(std::pow(10, e)) + 4
+      << "\" text-anchor=\"end\" font-size=\"11\">1e" << e << "</text>\n";
+  s << "<text x=\"" << (L + W - R) / 2 << "\" y=\"" << H - 12 << "\" text-anchor=\"middle\" font-size=\"12\">map size (nodes)</text>\n"
+    << "<text x=\"16\" y=\"" << (T + H - B) / 2 << "\" text-anchor=\"middle\" font-size=\"12\" transform=\"rotate(-90 16 "
+    << (T + H - B) / 2 << ")\">" << ylabel << "</text>\n";
+  for (std::size_t k = 0; k < series.size(); ++k) {
+    const auto& [label, pts] = series[k];
+    const char* c = colors[k % 4];
+    s << "<polyline fill=\"none\" stroke=\"" << c << "\" stroke-width=\"2\" points=\"";
+    for (const auto& [x, y] : pts)
+      if (x > 0 && y > 0) s << px(x) << "," << py(y) << " ";
+    s << "\"/>\n";
+    for (const auto& [x, y] : pts)
+      if (x > 0 && y > 0) s << "<circle cx=\"" << px(x) << "\" cy=\"" << py(y) << "\" r=\"3.5\" fill=\"" << c << "\"/>\n";
+    s << "<text x=\"" << L + 10 << "\" y=\"" << T + 14 + 15 * static_cast<double>(k) << "\" font-size=\"12\" fill=\"" << c << "\">"
+      << label << "</text>\n";
+  }
+  s << "</svg>\n";
+  std::ofstream f(path, std::ios::trunc);
+  f << s.str();
+  if (!f) throw io_error("cannot write " + path);
+}
+
+std::vector<std::size_t> parse_sizes(const std::string& s) {
+  std::vector<std::size_t> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    unsigned long long v = 0;
+    try {
+      v = std::stoull(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || item.empty() || item[0] == '-' || v < 2)
+      throw cli::Args::usage_error("--nodes expects sizes >= 2, got '" + item + "'");
+    out.push_back(static_cast<std::size_t>(v));
+  }
+  if (out.empty()) throw cli::Args::usage_error("--nodes is empty");
+  return out;
+}
+
+std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, std::size_t min = 1) {
+  const long long v = a.integer(k, static_cast<long long>(def));
+  if (v < static_cast<long long>(min)) throw cli::Args::usage_error(k + " must be >= " + std::to_string(min));
+  return static_cast<std::size_t>(v);
+}
+
+int body(int argc, char** argv) {
+  cli::Args a(argc, argv,
+              {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--full-limit", "--grid",
+               "--dimension", "--seed", "--report", "--plot-dir"},
+              {"--quick"});
+  if (a.help()) {
+    std::cout << "usage: " << usage << "\n";
+    return 0;
+  }
+  Config c;
+  if (a.has("--quick")) {
+    c.sizes = {1500, 3000};
+    c.prefix = 1000;
+    c.samples = 200;
+    c.full_limit = 1500;
+    c.dimension = 64;
+    c.world.grid = 8;
+  }
+  if (a.has("--nodes")) c.sizes = parse_sizes(a.get("--nodes"));
+  if (a.has("--policies")) {
+    c.policies.clear();
+    std::stringstream ss(a.get("--policies"));
+    std::string p;
+    while (std::getline(ss, p, ',')) {
+      if (p != "region" && p != "unbounded") throw cli::Args::usage_error("unknown policy '" + p + "' (region, unbounded)");
+      c.policies.push_back(p);
+    }
+  }
+  c.wm_size = positive(a, "--wm-size", c.wm_size);
+  c.stm_size = positive(a, "--stm-size", c.stm_size, 0);
+  c.prefix = positive(a, "--prefix", c.prefix);
+  c.samples = positive(a, "--samples", c.samples);
+  c.full_limit = positive(a, "--full-limit", c.full_limit, 0);
+  c.world.grid = positive(a, "--grid", c.world.grid, 2);
+  c.dimension = positive(a, "--dimension", c.dimension, 2);
+  c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
+  c.world.validate();
+  c.accept.max_distance = std::max(0.5 * eval::AppearanceParams{}.view_range, 1.5 * eval::PoseMatchRule{}.radius);
+  for (std::size_t n : c.sizes)
+    if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
+
+  std::vector<Result> results;
+  for (std::size_t n : c.sizes)
+    for (const auto& p : c.policies) {
+      results.push_back(p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c));
+      const auto& r = results.back();
+      std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu), %.1f B/node, %.0f s\n",
+                   r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
+                   r.events_detected_sampled, r.bytes_per_node(), r.seconds);
+    }
+
+  nlohmann::json j;
+  j["schema"] = "regionmem.bench_scale/1";
+  j["appearance"] = "synthetic";
+  j["predictor"] = "centroid (fitted once on the exploration prefix)";
+  j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples},
+                     {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"seed", c.seed},
+                     {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
+                                {"levy_exponent", c.world.levy_exponent}}},
+                     {"acceptance", {{"min_similarity", c.accept.min_similarity}, {"max_distance_m", c.accept.max_distance},
+                                     {"max_heading_deg", c.accept.max_heading_deg}}}};
+  for (const auto& r : results) j["results"].push_back(to_json(r));
+  if (a.has("--report")) {
+    std::ofstream f(a.get("--report"), std::ios::trunc);
+    f << j.dump(1) << "\n";
+    if (!f) throw io_error("cannot write " + a.get("--report"));
+  } else {
+    std::cout << j.dump(1) << "\n";
+  }
+  if (a.has("--plot-dir")) {
+    const std::string d = a.get("--plot-dir");
+    std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>> t, b, cq;
+    for (const auto& p : c.policies) {
+      std::vector<std::pair<double, double>> p50, p99, bytes, cand;
+      for (const auto& r : results)
+        if (r.policy == p) {
+          p50.emplace_back(static_cast<double>(r.nodes), r.us_p50);
+          p99.emplace_back(static_cast<double>(r.nodes), r.us_p99);
+          bytes.emplace_back(static_cast<double>(r.nodes), r.bytes_per_node());
+          cand.emplace_back(static_cast<double>(r.nodes), r.candidates_per_query);
+        }
+      t.emplace_back(p + " p50", p50);
+      t.emplace_back(p + " p99", p99);
+      b.emplace_back(p, bytes);
+      cq.emplace_back(p, cand);
+    }
+    write_plot(d + "/scale_time.svg", "per-node pipeline time", "microseconds per node", t);
+    write_plot(d + "/scale_bytes.svg", "library bookkeeping per node", "bytes per node", b);
+    write_plot(d + "/scale_candidates.svg", "loop-search candidates per query", "candidates", cq);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return cli::run("regionmem-bench-scale", usage, [&] { return body(argc, argv); });
+}
