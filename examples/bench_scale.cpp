@@ -395,6 +395,26 @@ int body(int argc, char** argv) {
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
 
   std::vector<Result> results;
+  // The report is rewritten after every run, so a long run that is stopped keeps what it measured.
+  auto report = [&] {
+    nlohmann::json j;
+    j["schema"] = "regionmem.bench_scale/1";
+    j["appearance"] = "synthetic";
+    j["predictor"] = "centroid (fitted once on the exploration prefix)";
+    j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples},
+                       {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"seed", c.seed},
+                       {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
+                                  {"levy_exponent", c.world.levy_exponent}}},
+                       {"acceptance", {{"min_similarity", c.accept.min_similarity}, {"max_distance_m", c.accept.max_distance},
+                                       {"max_heading_deg", c.accept.max_heading_deg}}}};
+    j["results"] = nlohmann::json::array();
+    for (const auto& r : results) j["results"].push_back(to_json(r));
+    if (!a.has("--report")) return j;
+    std::ofstream f(a.get("--report"), std::ios::trunc);
+    f << j.dump(1) << "\n";
+    if (!f) throw io_error("cannot write " + a.get("--report"));
+    return j;
+  };
   for (std::size_t n : c.sizes)
     for (const auto& p : c.policies) {
       results.push_back(p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c));
@@ -402,26 +422,10 @@ int body(int argc, char** argv) {
       std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu), %.1f B/node, %.0f s\n",
                    r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
                    r.events_detected_sampled, r.bytes_per_node(), r.seconds);
+      (void)report();
     }
-
-  nlohmann::json j;
-  j["schema"] = "regionmem.bench_scale/1";
-  j["appearance"] = "synthetic";
-  j["predictor"] = "centroid (fitted once on the exploration prefix)";
-  j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples},
-                     {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"seed", c.seed},
-                     {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
-                                {"levy_exponent", c.world.levy_exponent}}},
-                     {"acceptance", {{"min_similarity", c.accept.min_similarity}, {"max_distance_m", c.accept.max_distance},
-                                     {"max_heading_deg", c.accept.max_heading_deg}}}};
-  for (const auto& r : results) j["results"].push_back(to_json(r));
-  if (a.has("--report")) {
-    std::ofstream f(a.get("--report"), std::ios::trunc);
-    f << j.dump(1) << "\n";
-    if (!f) throw io_error("cannot write " + a.get("--report"));
-  } else {
-    std::cout << j.dump(1) << "\n";
-  }
+  const auto j = report();
+  if (!a.has("--report")) std::cout << j.dump(1) << "\n";
   if (a.has("--plot-dir")) {
     const std::string d = a.get("--plot-dir");
     std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>> t, b, cq;
