@@ -44,6 +44,7 @@ constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--full-limit 10000] [--grid 16] [--dimension 256]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
+    "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes (every k-th step)";
 
 struct Config {
@@ -327,6 +328,33 @@ void write_plot(const std::string& path, const std::string& title, const std::st
   if (!f) throw io_error("cannot write " + path);
 }
 
+// The three plots of docs/performance.md from a report's "results" array.
+void write_plots(const std::string& dir, const nlohmann::json& results) {
+  std::vector<std::string> policies;
+  for (const auto& r : results)
+    if (std::find(policies.begin(), policies.end(), r.at("policy").get<std::string>()) == policies.end())
+      policies.push_back(r.at("policy").get<std::string>());
+  std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>> t, b, cq;
+  for (const auto& p : policies) {
+    std::vector<std::pair<double, double>> p50, p99, bytes, cand;
+    for (const auto& r : results)
+      if (r.at("policy") == p) {
+        const double n = r.at("nodes").get<double>();
+        p50.emplace_back(n, r.at("us_per_node_p50").get<double>());
+        p99.emplace_back(n, r.at("us_per_node_p99").get<double>());
+        bytes.emplace_back(n, r.at("bytes_per_node").get<double>());
+        cand.emplace_back(n, r.at("candidates_per_query").get<double>());
+      }
+    t.emplace_back(p + " p50", p50);
+    t.emplace_back(p + " p99", p99);
+    b.emplace_back(p, bytes);
+    cq.emplace_back(p, cand);
+  }
+  write_plot(dir + "/scale_time.svg", "per-node pipeline time", "microseconds per node", t);
+  write_plot(dir + "/scale_bytes.svg", "library bookkeeping per node", "bytes per node", b);
+  write_plot(dir + "/scale_candidates.svg", "loop-search candidates per query", "candidates", cq);
+}
+
 std::vector<std::size_t> parse_sizes(const std::string& s) {
   std::vector<std::size_t> out;
   std::stringstream ss(s);
@@ -356,10 +384,32 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
 int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--full-limit", "--grid",
-               "--dimension", "--seed", "--report", "--plot-dir"},
+               "--dimension", "--seed", "--report", "--plot-dir", "--plot-from"},
               {"--quick"});
   if (a.help()) {
     std::cout << "usage: " << usage << "\n";
+    return 0;
+  }
+  if (a.has("--plot-from")) {  // plots only, from reports written earlier (comma-separated paths)
+    if (!a.has("--plot-dir")) throw cli::Args::usage_error("--plot-from needs --plot-dir");
+    nlohmann::json all = nlohmann::json::array();
+    std::stringstream ss(a.get("--plot-from"));
+    std::string path;
+    while (std::getline(ss, path, ',')) {
+      std::ifstream f(path);
+      if (!f) throw io_error("cannot read " + path);
+      nlohmann::json j;
+      try {
+        f >> j;
+      } catch (const std::exception& e) {
+        throw format_error(path + ": " + e.what());
+      }
+      for (const auto& r : j.at("results")) all.push_back(r);
+    }
+    std::stable_sort(all.begin(), all.end(), [](const nlohmann::json& x, const nlohmann::json& y) {
+      return x.at("nodes").get<double>() < y.at("nodes").get<double>();
+    });
+    write_plots(a.get("--plot-dir"), all);
     return 0;
   }
   Config c;
@@ -426,27 +476,7 @@ int body(int argc, char** argv) {
     }
   const auto j = report();
   if (!a.has("--report")) std::cout << j.dump(1) << "\n";
-  if (a.has("--plot-dir")) {
-    const std::string d = a.get("--plot-dir");
-    std::vector<std::pair<std::string, std::vector<std::pair<double, double>>>> t, b, cq;
-    for (const auto& p : c.policies) {
-      std::vector<std::pair<double, double>> p50, p99, bytes, cand;
-      for (const auto& r : results)
-        if (r.policy == p) {
-          p50.emplace_back(static_cast<double>(r.nodes), r.us_p50);
-          p99.emplace_back(static_cast<double>(r.nodes), r.us_p99);
-          bytes.emplace_back(static_cast<double>(r.nodes), r.bytes_per_node());
-          cand.emplace_back(static_cast<double>(r.nodes), r.candidates_per_query);
-        }
-      t.emplace_back(p + " p50", p50);
-      t.emplace_back(p + " p99", p99);
-      b.emplace_back(p, bytes);
-      cq.emplace_back(p, cand);
-    }
-    write_plot(d + "/scale_time.svg", "per-node pipeline time", "microseconds per node", t);
-    write_plot(d + "/scale_bytes.svg", "library bookkeeping per node", "bytes per node", b);
-    write_plot(d + "/scale_candidates.svg", "loop-search candidates per query", "candidates", cq);
-  }
+  if (a.has("--plot-dir")) write_plots(a.get("--plot-dir"), j["results"]);
   return 0;
 }
 
