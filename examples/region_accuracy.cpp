@@ -6,7 +6,7 @@
 //       --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]
 //       [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]
 //       [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]
-//       [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
+//       [--input-noise S] [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json
 //
 // --radius inf (the default here) means no radius bound. Regions: the scattering clusterer on
 // the training positions, in file order, each node linked
@@ -17,7 +17,9 @@
 // models with seeds S, S+1, ... and reports the mean top-1/top-3 (per seed in top1_per_seed);
 // seconds_train and us_per_prediction are then means too; --save-model keeps the first. Progress on stderr, the
 // report (JSON) in --report. Exit 2 on bad usage, 1 on bad input.
+#include <algorithm>
 #include <chrono>
+#include <iterator>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -46,7 +48,7 @@ constexpr const char* usage_text =
     "           --test-descriptors FILE [--test-positions FILE] [--model mlp|centroid|knn] [--no-ema]\n"
     "           [--alpha A] [--mode static|dynamic] [--cardinality N] [--shape-factor F] [--radius R]\n"
     "           [--seed S] [--seeds N] [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W]\n"
-    "           [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
+    "           [--input-noise S] [--no-standardize] [--l2-normalize] [--k K] [--save-model OUT.json] --report OUT.json\n";
 
 [[noreturn]] void usage(const std::string& why) {
   std::cerr << "regionmem-region-accuracy: " << why << "\n" << usage_text;
@@ -117,6 +119,12 @@ int main(int argc, char** argv) {
         cfg.l2_normalize = true;
         continue;
       }
+      static const char* const valued[] = {"--train-descriptors", "--train-positions", "--test-descriptors",
+                                           "--test-positions", "--report", "--save-model", "--model", "--alpha",
+                                           "--mode", "--cardinality", "--shape-factor", "--radius", "--seed",
+                                           "--hidden", "--epochs", "--lr", "--weight-decay", "--input-noise",
+                                           "--k", "--seeds"};
+      if (std::find(std::begin(valued), std::end(valued), a) == std::end(valued)) usage("unknown flag " + a);
       if (i + 1 >= argc) usage("missing value after " + a);
       const std::string v = argv[++i];
       if (a == "--train-descriptors") train_d = v;
@@ -138,6 +146,7 @@ int main(int argc, char** argv) {
       else if (a == "--epochs") cfg.max_epochs = parse_count(a, v);
       else if (a == "--lr") cfg.learning_rate = static_cast<float>(parse_number(a, v));
       else if (a == "--weight-decay") cfg.weight_decay = static_cast<float>(parse_number(a, v));
+      else if (a == "--input-noise") cfg.input_noise = static_cast<float>(parse_number(a, v));
       else if (a == "--k") k = parse_count(a, v);
       else if (a == "--seeds") seeds = parse_count(a, v);
       else usage("unknown flag " + a);

@@ -124,7 +124,9 @@ TEST_CASE("memory: STM pushes into WM and UnboundedPolicy keeps everything", "[m
 TEST_CASE("memory: Algorithm 1 replayed by hand on a corridor", "[memory][algorithm1]") {
   Graph g = corridor(21);
   WorkingMemory<Graph, RegionPolicy> m(g);
+  const std::size_t empty_bytes = m.memory_bytes();
   m.import_state(corridor_state());
+  CHECK(m.memory_bytes() > empty_bytes);
   REQUIRE(m.wm_size() == 8);
   REQUIRE(m.ltm_size() == 10);
   CHECK(m.region_count(0, Place::ltm) == 3);
@@ -368,4 +370,17 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
   doc = j;
   doc["last_loop_closure"] = 999;
   expect_format_error(doc, "last_loop_closure");
+}
+
+TEST_CASE("memory: walks are bounded by max_visits", "[memory]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<RecentImmunity>().max_visits = 2;  // 19 (STM), 18 (WM), then stop
+  m.policy.part<HypothesisRetrieval>().max_visits = 1;  // each walk from h sees one node
+  const auto d = m.step(StepInput<Id>{20, Id{4}});
+  // Time walk from 4 visits 5 (LTM: retrieved); the all-links walk visits 5 again (already
+  // planned) and stops.
+  CHECK(d.immune == Ids{5, 18});
+  CHECK(d.retrieved == Ids{5});
 }
