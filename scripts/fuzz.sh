@@ -7,12 +7,17 @@
 # failed check; the crashing input is left in build-fuzz/artifacts/.
 # Usage: bash scripts/fuzz.sh [seconds-per-target]
 # Environment: FUZZ_SECONDS (default 30; the argument wins), JOBS (targets fuzzed at once; nproc),
-#              FUZZ_TARGETS (space-separated subset of target names).
+#              FUZZ_TARGETS (space-separated subset of target names),
+#              FUZZ_SEED (libFuzzer -seed; default 1 so a CI run is reproducible: the same seed
+#              explores the same inputs in the same order, a slower machine just stops earlier.
+#              FUZZ_SEED=0 lets libFuzzer pick a random seed, for campaigns off CI).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh clang-14 libclang-rt-14-dev
 secs="${1:-${FUZZ_SECONDS:-30}}"
 jobs="${JOBS:-$(nproc)}"
+seed="${FUZZ_SEED:-1}"
+if ! [[ "$seed" =~ ^[0-9]+$ ]]; then echo "fuzz.sh: FUZZ_SEED must be a non-negative integer, got '$seed'" >&2; exit 2; fi
 if ! [[ "$secs" =~ ^[1-9][0-9]*$ ]]; then echo "fuzz.sh: seconds must be a positive integer, got '$secs'" >&2; exit 2; fi
 launcher=()
 if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
@@ -60,7 +65,7 @@ for name in "${targets[@]}"; do
   fi
 done
 
-echo "== regionmem: fuzz each target for ${secs} s ($jobs at once)"
+echo "== regionmem: fuzz each target for ${secs} s ($jobs at once, seed ${seed})"
 run_one() {
   local name="$1" dict="$2" work="build-fuzz/corpus/$1"
   mkdir -p "$work"
@@ -68,7 +73,7 @@ run_one() {
   [ -d "tests/fuzz/corpus/$name" ] && seeds+=("tests/fuzz/corpus/$name")
   [ -d "tests/fuzz/regressions/$name" ] && seeds+=("tests/fuzz/regressions/$name")
   [ -n "$(ls -A "build-fuzz/seeds/$name")" ] && seeds+=("build-fuzz/seeds/$name")
-  if "build-fuzz/$name" -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -max_len=8192 \
+  if "build-fuzz/$name" -max_total_time="$secs" -seed="$seed" -timeout=10 -rss_limit_mb=2048 -max_len=8192 \
        -dict="tests/fuzz/$dict" -print_final_stats=1 -artifact_prefix="build-fuzz/artifacts/$name-" \
        "$work" "${seeds[@]}" >"$out/$name.log" 2>&1; then
     echo ok >"$out/$name.status"

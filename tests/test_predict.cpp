@@ -413,6 +413,20 @@ TEST_CASE("predict: malformed model documents are rejected with format_error", "
   { auto j = good; j["standardize"]["scale"][0] = -1.0; rejects(j); }
   { auto j = good; j["activation"] = "tanh"; rejects(j); }
   { auto j = good; j["layers"][0]["weight"][0][0] = "x"; rejects(j); }
+  // Numbers of the wrong kind or range (fuzz_predict_json found the first: a float read as size_t).
+  { auto j = good; j["config"]["batch_size"] = 1e300; rejects(j); }
+  { auto j = good; j["config"]["max_epochs"] = -1; rejects(j); }
+  { auto j = good; j["config"]["seed"] = 1.5; rejects(j); }
+  { auto j = good; j["config"]["hidden"] = {1e300}; rejects(j); }
+  { auto j = good; j["config"]["learning_rate"] = 1e300; rejects(j); }  // finite double, not a float
+  { auto j = good; j["config"]["standardize"] = "yes"; rejects(j); }
+  { auto j = good; j["input_dimension"] = 1e300; rejects(j); }
+  { auto j = good; j["input_dimension"] = 4.0; rejects(j); }
+  { auto j = good; j["layers"][0]["weight"][0][0] = 1e39; rejects(j); }
+  { auto j = good; j["layers"][0]["bias"][0] = -1e300; rejects(j); }
+  { auto j = good; j["regions"][0] = 0.5; rejects(j); }
+  for (const double k : {1e300, 2.5, -3.0})
+    CHECK_THROWS_AS(nlohmann::json({{"schema", "regionmem.knn/1"}, {"k", k}, {"labels", {1}}, {"samples", {{1.0}}}}).get<KnnRegionPredictor>(), format_error);
   CHECK_THROWS_AS(nlohmann::json({{"schema", "regionmem.knn/1"}, {"k", 0}, {"labels", {1}}, {"samples", {{1.0}}}}).get<KnnRegionPredictor>(), format_error);
   CHECK_THROWS_AS(nlohmann::json({{"schema", "regionmem.centroid/1"}, {"regions", {1, 2}}, {"centroids", {{1.0}}}}).get<CentroidRegionPredictor>(), format_error);
 }

@@ -16,8 +16,11 @@
 // failed load changes nothing. Thread-safety: reentrant.
 #pragma once
 
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <type_traits>
@@ -35,6 +38,39 @@ inline constexpr const char* graph_schema = "regionmem.graph/1";
 
 namespace detail {
 
+/// An integer of type T read from `x`: the JSON value must be an integer (not a float such as 3.0
+/// or 1e300, not a bool) within T's range. nlohmann's own get<T>() would static_cast a float,
+/// which is undefined behaviour out of range; every integer field of every loader goes through here.
+template <class T>
+  requires std::is_integral_v<T> && (!std::is_same_v<T, bool>)
+T integer_from_json(const nlohmann::json& x, const std::string& where) {
+  if (!x.is_number_integer()) throw format_error(where + ": expected an integer, got " + x.dump());
+  if (x.is_number_unsigned()) {
+    const auto u = x.get<std::uint64_t>();
+    if (u > static_cast<std::uint64_t>(std::numeric_limits<T>::max()))
+      throw format_error(where + ": " + std::to_string(u) + " is out of range");
+    return static_cast<T>(u);
+  }
+  const auto s = x.get<std::int64_t>();
+  if (s < 0 ? (!std::is_signed_v<T> || s < static_cast<std::int64_t>(std::numeric_limits<T>::min()))
+            : static_cast<std::uint64_t>(s) > static_cast<std::uint64_t>(std::numeric_limits<T>::max()))
+    throw format_error(where + ": " + std::to_string(s) + " is out of range");
+  return static_cast<T>(s);
+}
+
+/// A finite floating-point number of type T read from `x` (an integer is accepted); a value that is
+/// finite as a double but overflows T (1e39 as a float) is refused too.
+template <class T>
+  requires std::is_floating_point_v<T>
+T real_from_json(const nlohmann::json& x, const std::string& where) {
+  if (!x.is_number()) throw format_error(where + ": expected a number, got " + x.dump());
+  const double d = x.get<double>();
+  if (!std::isfinite(d)) throw format_error(where + ": not finite");
+  if (std::fabs(d) > static_cast<double>(std::numeric_limits<T>::max()))
+    throw format_error(where + ": " + x.dump() + " is out of range");
+  return static_cast<T>(d);
+}
+
 template <class V>
 nlohmann::json vector_to_json(const V& v) {
   nlohmann::json a = nlohmann::json::array();
@@ -49,10 +85,7 @@ V vector_from_json(const nlohmann::json& j, const std::string& where) {
   if (!j.is_array() || j.size() != static_cast<std::size_t>(V::RowsAtCompileTime))
     throw format_error(where + ": expected an array of " + std::to_string(V::RowsAtCompileTime) + " numbers");
   for (Eigen::Index i = 0; i < V::RowsAtCompileTime; ++i) {
-    const auto& x = j[static_cast<std::size_t>(i)];
-    if (!x.is_number()) throw format_error(where + "[" + std::to_string(i) + "]: expected a number");
-    v[i] = x.template get<typename V::Scalar>();
-    if (!std::isfinite(static_cast<double>(v[i]))) throw format_error(where + "[" + std::to_string(i) + "]: not finite");
+    v[i] = real_from_json<typename V::Scalar>(j[static_cast<std::size_t>(i)], where + "[" + std::to_string(i) + "]");
   }
   return v;
 }
@@ -60,9 +93,7 @@ V vector_from_json(const nlohmann::json& j, const std::string& where) {
 inline double number_from_json(const nlohmann::json& j, const char* key, const std::string& where) {
   auto it = j.find(key);
   if (it == j.end() || !it->is_number()) throw format_error(where + "." + key + ": expected a number");
-  const double v = it->get<double>();
-  if (!std::isfinite(v)) throw format_error(where + "." + key + ": not finite");
-  return v;
+  return real_from_json<double>(*it, where + "." + key);
 }
 
 template <class Id>
@@ -110,12 +141,9 @@ void descriptor_from_json(const nlohmann::json& j, D& d, const std::string& wher
       if (!it->is_array()) throw format_error(where + ".descriptor: expected an array of numbers");
       d.resize(static_cast<decltype(d.size())>(it->size()));
       for (std::size_t i = 0; i < it->size(); ++i) {
-        const auto& x = (*it)[i];
-        if (!x.is_number() || !std::isfinite(x.get<double>()))
-          throw format_error(where + ".descriptor[" + std::to_string(i) + "]: expected a finite number");
-        d[static_cast<decltype(d.size())>(i)] = x.get<typename D::value_type>();
-        if (!std::isfinite(static_cast<double>(d[static_cast<decltype(d.size())>(i)])))  // e.g. 1e39 as a float
-          throw format_error(where + ".descriptor[" + std::to_string(i) + "]: out of range of the descriptor type");
+        using Scalar = std::remove_cvref_t<decltype(d[0])>;
+        d[static_cast<decltype(d.size())>(i)] =
+            real_from_json<Scalar>((*it)[i], where + ".descriptor[" + std::to_string(i) + "]");
       }
     } else {
       d = it->template get<D>();

@@ -26,6 +26,7 @@
 
 #include <fstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -56,10 +57,7 @@ inline std::vector<float> float_array(const nlohmann::json& j, const std::string
   if (!j.is_array()) throw format_error(what + " is not an array");
   std::vector<float> v;
   v.reserve(j.size());
-  for (const auto& x : j) {
-    if (!x.is_number()) throw format_error(what + " holds a non-number: " + x.dump());
-    v.push_back(x.get<float>());
-  }
+  for (std::size_t i = 0; i < j.size(); ++i) v.push_back(real_from_json<float>(j[i], what + "[" + std::to_string(i) + "]"));
   return v;
 }
 
@@ -106,9 +104,9 @@ inline std::vector<RegionId> regions_of(const nlohmann::json& j, const std::stri
   if (!j.is_array()) throw format_error(what + " is not an array");
   std::vector<RegionId> out;
   for (const auto& x : j) {
-    if (!x.is_number_integer() || x.get<std::int64_t>() < 0 || x.get<std::int64_t>() >= std::int64_t{no_region})
-      throw format_error(what + " holds an invalid region id: " + x.dump());
-    out.push_back(x.get<RegionId>());
+    const auto r = x.is_number_integer() ? integer_from_json<std::uint64_t>(x, what) : std::uint64_t{no_region};
+    if (r >= std::uint64_t{no_region}) throw format_error(what + " holds an invalid region id: " + x.dump());
+    out.push_back(static_cast<RegionId>(r));
   }
   return out;
 }
@@ -154,7 +152,24 @@ inline void from_json(const nlohmann::json& j, MlpConfig& c) {
     MlpConfig out;
     if (!j.is_object()) throw format_error("MlpConfig is not an object");
     auto get = [&](const char* k, auto& v) {
-      if (j.contains(k)) j.at(k).get_to(v);
+      using T = std::remove_cvref_t<decltype(v)>;
+      const auto it = j.find(k);
+      if (it == j.end()) return;
+      const std::string where = std::string("MlpConfig.") + k;
+      if constexpr (std::is_same_v<T, bool>) {
+        if (!it->is_boolean()) throw format_error(where + ": expected a boolean");
+        v = it->template get<bool>();
+      } else if constexpr (std::is_integral_v<T>) {
+        v = io::detail::integer_from_json<T>(*it, where);
+      } else if constexpr (std::is_floating_point_v<T>) {
+        v = io::detail::real_from_json<T>(*it, where);
+      } else {  // std::vector<std::size_t> hidden
+        if (!it->is_array()) throw format_error(where + ": expected an array of integers");
+        T out_v;
+        for (std::size_t i = 0; i < it->size(); ++i)
+          out_v.push_back(io::detail::integer_from_json<typename T::value_type>((*it)[i], where + "[" + std::to_string(i) + "]"));
+        v = std::move(out_v);
+      }
     };
     get("hidden", out.hidden);
     get("learning_rate", out.learning_rate);
@@ -210,7 +225,7 @@ inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
       L.bias = io::detail::vector_of(io::detail::field(lj[l], "bias"), what + ".bias");
       layers.push_back(std::move(L));
     }
-    const auto dim = fj("input_dimension").get<std::size_t>();
+    const auto dim = io::detail::integer_from_json<std::size_t>(fj("input_dimension"), "input_dimension");
     if (static_cast<std::size_t>(layers.front().weight.cols()) != dim)
       throw format_error("input_dimension " + std::to_string(dim) + " but layers[0].weight has " +
                          std::to_string(layers.front().weight.cols()) + " columns");
@@ -252,7 +267,7 @@ inline void to_json(nlohmann::json& j, const KnnRegionPredictor& m) {
 inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
   io::detail::expect_schema(j, "regionmem.knn/1");
   io::detail::as_format_error("regionmem.knn/1", [&] {
-    KnnRegionPredictor out(io::detail::field(j, "k").get<std::size_t>());
+    KnnRegionPredictor out(io::detail::integer_from_json<std::size_t>(io::detail::field(j, "k"), "k"));
     if (out.k == 0) throw format_error("k is 0");
     out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
                   io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples"));

@@ -120,11 +120,11 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
     for (std::size_t i = 0; i < sc.size(); ++i) {
       const auto& x = sc[i];
       const std::string where = "scores[" + std::to_string(i) + "]";
-      if (!x.is_array() || x.size() != 2 || !x[1].is_number()) throw format_error(where + ": expected [region, score]");
+      if (!x.is_array() || x.size() != 2) throw format_error(where + ": expected [region, score]");
       const auto r = detail::unsigned_from_json(x[0]);
       if (!r || *r >= no_region) throw format_error(where + "[0]: expected a region id");
       if (i > 0 && static_cast<RegionId>(*r) <= v.back().region) throw format_error(where + ": regions must ascend");
-      v.push_back({static_cast<RegionId>(*r), x[1].get<float>()});
+      v.push_back({static_cast<RegionId>(*r), detail::real_from_json<float>(x[1], where + "[1]")});
     }
     if (!(alpha > 0.0f && alpha <= 1.0f)) throw format_error("alpha " + std::to_string(alpha) + " is outside (0, 1]");
     predict::EmaFilter f(1.0f);  // with alpha 1 one update sets the state to exactly these scores
