@@ -141,35 +141,52 @@ int until_success(Obj& obj, Op&& op, Same&& same, bool allocation) {
 }  // namespace
 
 namespace {
-void clusterer_under_failures(bool allocation) {
-  const Graph g = two_laps();
+/// Grows two laps node by node (odometry links; lap 2's loop closures are added to the graph after
+/// both ends are clustered and reported with add_link), injecting the k-th failure into every
+/// add_node / add_link for k = 0, 1, ... until the call completes; compares with a twin.
+void clusterer_under_failures(bool allocation, clustering::ClusteringMode mode) {
+  const Graph laps = two_laps();
+  Graph g;
   using C = clustering::ScatteringClusterer<Graph, FaultyMetric>;
-  C c(g, small_regions()), twin(g, small_regions());
-  int failures = 0;
-  for (std::size_t i = 0; i < g.size(); ++i) {
-    const auto id = g.id_at(static_cast<Graph::index_type>(i));
+  clustering::ScatteringParams params = small_regions();
+  params.mode = mode;
+  C c(g, params), twin(g, params);
+  auto same = [](const C& a, const C& b) { REQUIRE(a.state() == b.state()); };
+  int failures = 0, calls = 0;
+  std::size_t moved = 0;
+  for (std::size_t i = 0; i < laps.size(); ++i) {
+    const auto id = laps.id_at(static_cast<Graph::index_type>(i));
+    g.add_node(laps.node(id));
+    if (i > 0) g.add_link(id - 1, id, LinkKind::odometry);
     RegionChanges<std::int64_t> got;
-    INFO((allocation ? "allocation" : "metric") << " failure, node " << id);
-    failures += until_success(
-        c, [&] { got = c.add_node(id); }, [](const C& a, const C& b) { REQUIRE(a.state() == b.state()); },
-        allocation);
+    INFO((allocation ? "allocation" : "metric") << " failure, add_node " << id);
+    failures += until_success(c, [&] { got = c.add_node(id); }, same, allocation);
     REQUIRE(got == twin.add_node(id));
     REQUIRE(c.state() == twin.state());
+    ++calls;
+    for (const auto& n : laps.neighbors(id)) {
+      if (n.kind != LinkKind::loop_closure || n.id > id) continue;
+      g.add_link(n.id, id, LinkKind::loop_closure);
+      INFO("add_link " << n.id << "-" << id);
+      failures += until_success(c, [&] { got = c.add_link(n.id, id); }, same, allocation);
+      REQUIRE(got == twin.add_link(n.id, id));
+      REQUIRE(c.state() == twin.state());
+      moved += got.moved.size();
+      ++calls;
+    }
   }
-  REQUIRE(failures > static_cast<int>(g.size()));  // the injection reached add_node's work
+  REQUIRE(failures > calls);  // the injection reached the calls' work
+  if (mode == clustering::ClusteringMode::dynamic_regions) REQUIRE(moved > 0);  // cascades were exercised
 }
 }  // namespace
 
-// KNOWN BUG (reported to the clustering owner): add_node's commit phase (join / reassign) calls
-// the metric and allocates after the state has started to change, so a failure there leaves a
-// half-added node. [!shouldfail] turns this test red the day the bug is fixed: drop the tag then.
-TEST_CASE("ScatteringClusterer::add_node is unchanged by a throwing metric",
-          "[reliability][clustering][!shouldfail]") {
-  clusterer_under_failures(false);
+TEST_CASE("ScatteringClusterer add_node / add_link are unchanged by a throwing metric", "[reliability][clustering]") {
+  clusterer_under_failures(false, clustering::ClusteringMode::static_regions);
+  clusterer_under_failures(false, clustering::ClusteringMode::dynamic_regions);
 }
-TEST_CASE("ScatteringClusterer::add_node is unchanged by a failed allocation",
-          "[reliability][clustering][!shouldfail]") {
-  clusterer_under_failures(true);
+TEST_CASE("ScatteringClusterer add_node / add_link are unchanged by a failed allocation", "[reliability][clustering]") {
+  clusterer_under_failures(true, clustering::ClusteringMode::static_regions);
+  clusterer_under_failures(true, clustering::ClusteringMode::dynamic_regions);
 }
 
 TEST_CASE("WorkingMemory::step is unchanged by a policy part or an allocation that fails mid-step",

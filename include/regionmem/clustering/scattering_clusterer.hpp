@@ -30,8 +30,10 @@
 // (scattering, mesh, centroid) or O(1).
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
-// the graph, link already reported). On such a throw the clusterer is unchanged (std::bad_alloc
-// in the middle of a commit leaves it valid but possibly changed). Queries throw
+// the graph, link already reported). Strong guarantee: whatever throws (also the metric or an
+// allocation in the middle of a commit or a reassignment cascade), the clusterer is left exactly
+// as before the call — a journal of the call's changes (O(changes), buffers reused across calls)
+// is undone. Queries throw
 // unknown_id("node", id) / unknown_id("region", r).
 // Thread-safety: const members may run concurrently; mutation needs external locking. The
 // clusterer keeps a reference to the host's graph: the graph must outlive it, and only grow.
@@ -158,15 +160,13 @@ class ScatteringClusterer {
       len_sum += dist(p, pos_[s]);
     }
 
-    // Reserve so that the commit below cannot throw half-way.
-    reserve_slot(gidx);
-    const std::size_t old_count = link_count_;
-    const double old_sum = link_length_sum_;
+    reserve_slot(gidx);  // capacity only: no observable change
+    Journal txn(*this);   // from here on every change is undone if anything throws
     link_count_ += nb.size();
     link_length_sum_ += len_sum;
 
     RegionId best = no_region;
-    try {
+    {
       std::vector<RegionId> candidates;
       if (!nb.empty()) {
         if (params_.mode == ClusteringMode::static_regions) {
@@ -192,19 +192,13 @@ class ScatteringClusterer {
         if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
         if (regions_.size() == regions_.capacity())
           regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
-      } else {
-        regions_[best].reserve_one();
       }
-    } catch (...) {
-      link_count_ = old_count;
-      link_length_sum_ = old_sum;
-      throw;
     }
 
-    // Commit.
+    // Commit (the journal undoes it if the metric or an allocation throws half-way).
     changes_type ch;
     const auto slot = static_cast<std::uint32_t>(ids_.size());
-    ids_.push_back(id);
+    ids_.push_back(id);  // capacity reserved: the per-slot pushes cannot throw
     pos_.push_back(p);
     region_.push_back(no_region);
     gap_.push_back(inf());
@@ -212,10 +206,11 @@ class ScatteringClusterer {
     known_links_.push_back(static_cast<std::uint32_t>(nb.size()));
     mark_.push_back(0);
     slot_of_index_[gidx] = slot;
+    txn.added_slot(gidx, nb);
     for (auto s : nb) ++known_links_[s];
     if (best == no_region) {
+      regions_.emplace_back();  // capacity reserved above
       best = next_region_++;
-      regions_.emplace_back();
       ch.created.push_back(best);
     }
     join(best, slot);
@@ -226,6 +221,7 @@ class ScatteringClusterer {
       work.insert(work.end(), nb.begin(), nb.end());
       reassign(work, ch);
     }
+    txn.commit();
     return ch;
   }
 
@@ -242,15 +238,19 @@ class ScatteringClusterer {
     if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
       throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
                              std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
+    const double len = dist(pos_[sa], pos_[sb]);
     changes_type ch;
+    Journal txn(*this);
     ++link_count_;
-    link_length_sum_ += dist(pos_[sa], pos_[sb]);
+    link_length_sum_ += len;
+    txn.counted_link(sa, sb);
     ++known_links_[sa];
     ++known_links_[sb];
     if (params_.mode == ClusteringMode::dynamic_regions) {
       std::vector<std::uint32_t> work{sa, sb};
       reassign(work, ch);
     }
+    txn.commit();
     return ch;
   }
 
@@ -525,15 +525,17 @@ class ScatteringClusterer {
     R.sum = sum;
   }
 
-  /// Adds slot v to region r (capacity reserved by the caller where a throw would matter).
+  /// Adds slot v to region r. Journaled (see Journal).
   void join(RegionId r, std::uint32_t v) {
     Region& R = regions_[r];
+    R.reserve_one();  // so that the pushes below cannot throw after the log entry
     double gv = inf();
     std::uint32_t nv = npos;
     for (auto s : R.slots) {
       const double d = dist(pos_[s], pos_[v]);
       if (!(d > 0)) continue;
       if (d < gap_[s]) {
+        log_slot(s);
         gap_[s] = d;
         nearest_[s] = v;
       }
@@ -542,6 +544,8 @@ class ScatteringClusterer {
         nv = s;
       }
     }
+    log_slot(v);
+    log_region(r, v, 0, true);
     gap_[v] = gv;
     nearest_[v] = nv;
     if (R.ids.empty()) ++region_count_;
@@ -556,11 +560,14 @@ class ScatteringClusterer {
     const auto it = std::find(R.slots.begin(), R.slots.end(), x);
     REGIONMEM_ASSERT(it != R.slots.end(), "leave: node not in its region");
     const auto k = it - R.slots.begin();
+    log_slot(x);
+    log_region(r, x, static_cast<std::size_t>(k), false);
     R.slots.erase(it);
     R.ids.erase(R.ids.begin() + k);
     for (auto s : R.slots)
       if (nearest_[s] == x) {
         const auto nb = nearest_in(R, s, npos);
+        log_slot(s);
         gap_[s] = nb.first;
         nearest_[s] = nb.second;
       }
@@ -658,6 +665,111 @@ class ScatteringClusterer {
     return best;
   }
 
+  // ----- the undo journal of one mutating call (strong guarantee) -----
+  struct SlotUndo {  // a slot's per-node values before the call changed them
+    std::uint32_t slot;
+    std::uint32_t nearest;
+    RegionId region;
+    double gap;
+  };
+  struct RegionUndo {  // one join (undo: pop the last member) or leave (undo: re-insert at pos)
+    RegionId region;
+    std::uint32_t slot;
+    std::uint32_t pos;  // leave only
+    bool joined;
+    position_type sum;  // the region's sum before
+  };
+
+  /// Records changes while a mutating call runs; undoes them unless commit() was called. Logging
+  /// happens before each change, so a log allocation that fails leaves nothing unrecorded.
+  class Journal {
+   public:
+    explicit Journal(ScatteringClusterer& c) noexcept
+        : c_(c), link_count_(c.link_count_), link_length_sum_(c.link_length_sum_),
+          next_region_(c.next_region_), region_count_(c.region_count_), regions_(c.regions_.size()) {
+      c.undo_slots_.clear();
+      c.undo_regions_.clear();
+      c.journal_ = true;
+    }
+    Journal(const Journal&) = delete;
+    Journal& operator=(const Journal&) = delete;
+    void added_slot(typename Graph::index_type gidx, std::span<const std::uint32_t> nb) noexcept {
+      gidx_ = gidx;
+      nb_ = nb;
+      added_ = true;
+    }
+    void counted_link(std::uint32_t a, std::uint32_t b) noexcept {
+      link_a_ = a;
+      link_b_ = b;
+    }
+    void commit() noexcept { committed_ = true; }
+    ~Journal() {
+      c_.journal_ = false;
+      if (committed_) return;
+      c_.undo();  // noexcept: assignments, pops and inserts into reserved capacity
+      if (link_a_ != npos) {
+        --c_.known_links_[link_a_];
+        --c_.known_links_[link_b_];
+      }
+      if (added_) {
+        for (auto s : nb_) --c_.known_links_[s];
+        c_.slot_of_index_[gidx_] = npos;
+        c_.ids_.pop_back();
+        c_.pos_.pop_back();
+        c_.region_.pop_back();
+        c_.gap_.pop_back();
+        c_.nearest_.pop_back();
+        c_.known_links_.pop_back();
+        c_.mark_.pop_back();
+      }
+      while (c_.regions_.size() > regions_) c_.regions_.pop_back();
+      c_.link_count_ = link_count_;
+      c_.link_length_sum_ = link_length_sum_;
+      c_.next_region_ = next_region_;
+      c_.region_count_ = region_count_;
+    }
+
+   private:
+    ScatteringClusterer& c_;
+    std::size_t link_count_;
+    double link_length_sum_;
+    RegionId next_region_;
+    std::size_t region_count_;
+    std::size_t regions_;
+    typename Graph::index_type gidx_{};
+    std::span<const std::uint32_t> nb_;
+    std::uint32_t link_a_ = npos, link_b_ = npos;
+    bool added_ = false;
+    bool committed_ = false;
+  };
+
+  void log_slot(std::uint32_t s) {
+    if (journal_) undo_slots_.push_back({s, nearest_[s], region_[s], gap_[s]});
+  }
+  void log_region(RegionId r, std::uint32_t s, std::size_t pos, bool joined) {
+    if (journal_) undo_regions_.push_back({r, s, static_cast<std::uint32_t>(pos), joined, regions_[r].sum});
+  }
+  void undo() noexcept {
+    for (auto it = undo_regions_.rbegin(); it != undo_regions_.rend(); ++it) {
+      Region& R = regions_[it->region];
+      if (it->joined) {
+        R.slots.pop_back();
+        R.ids.pop_back();
+      } else {  // erase kept the capacity, so these inserts do not allocate
+        R.slots.insert(R.slots.begin() + it->pos, it->slot);
+        R.ids.insert(R.ids.begin() + it->pos, ids_[it->slot]);
+      }
+      R.sum = it->sum;
+    }
+    for (auto it = undo_slots_.rbegin(); it != undo_slots_.rend(); ++it) {
+      gap_[it->slot] = it->gap;
+      nearest_[it->slot] = it->nearest;
+      region_[it->slot] = it->region;
+    }
+    undo_slots_.clear();
+    undo_regions_.clear();
+  }
+
   const Graph* graph_;
   ScatteringParams params_;
   // Per clustered node, indexed by "slot" (clustering order).
@@ -675,6 +787,10 @@ class ScatteringClusterer {
   std::size_t link_count_ = 0;
   double link_length_sum_ = 0.0;
   std::uint32_t epoch_ = 0;
+  // Undo journal (scratch of the running call; capacity reused).
+  std::vector<SlotUndo> undo_slots_;
+  std::vector<RegionUndo> undo_regions_;
+  bool journal_ = false;
 };
 
 static_assert(DistanceMetric<Euclidean, Eigen::Vector2d>);
