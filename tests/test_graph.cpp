@@ -2,8 +2,10 @@
 #include <catch2/catch.hpp>
 #include <rapidcheck/catch.h>
 
+#include <limits>
 #include <map>
 #include <set>
+#include <vector>
 
 #include "regionmem/graph/map_graph.hpp"
 
@@ -157,4 +159,75 @@ TEST_CASE("graph: walks agree with brute-force BFS on random graphs", "[graph][p
       }
     }
   });
+}
+
+TEST_CASE("graph: consecutive and arbitrary ids index the same way; links survive copies", "[graph][property]") {
+  // Ids start as a consecutive run (no id index kept), then may jump (the hash index takes over);
+  // every lookup must agree with a std::map reference, and copies/moves keep every link.
+  rc::prop("lookups agree with a reference map", [](bool jump) {
+    const auto start = *rc::gen::element<std::int64_t>(0, -5, std::numeric_limits<std::int64_t>::max() - 40,
+                                                        std::numeric_limits<std::int64_t>::min());
+    const auto run = *rc::gen::inRange<int>(1, 30);
+    Graph g;
+    std::map<std::int64_t, Graph::index_type> ref;
+    std::int64_t id = start;
+    for (int i = 0; i < run; ++i, ++id) {
+      g.add_node(node(id, i, 0));
+      ref[id] = static_cast<Graph::index_type>(i);
+      if (i + 1 == run) break;
+    }
+    RC_ASSERT(g.consecutive_ids());
+    if (jump) {
+      const auto extra = *rc::gen::container<std::vector<std::int64_t>>(rc::gen::arbitrary<std::int64_t>());
+      for (const auto e : extra) {
+        if (ref.count(e) != 0) {
+          RC_ASSERT_THROWS_AS(g.add_node(node(e, 0, 0)), duplicate_id);
+          continue;
+        }
+        ref[e] = static_cast<Graph::index_type>(g.size());
+        g.add_node(node(e, 0, 0));
+      }
+    }
+    RC_ASSERT(g.size() == ref.size());
+    for (const auto& [k, v] : ref) {
+      RC_ASSERT(g.contains(k));
+      RC_ASSERT(g.index_of(k) == v);
+      RC_ASSERT(g.id_at(v) == k);
+    }
+    const std::int64_t below = start == std::numeric_limits<std::int64_t>::min() ? start : start - 1;
+    for (const std::int64_t probe : {below, id + 1, std::int64_t{0}, std::numeric_limits<std::int64_t>::min()})
+      if (ref.count(probe) == 0) {
+        RC_ASSERT(!g.contains(probe));
+        RC_ASSERT_THROWS_AS((void)g.index_of(probe), unknown_id);
+      }
+    RC_ASSERT_THROWS_AS(g.add_node(node(start, 0, 0)), duplicate_id);
+    RC_ASSERT(g.size() == ref.size());
+  });
+
+  // A hub with many links spills its inline edge slots to the heap; copies and moves keep them.
+  Graph g;
+  for (std::int64_t i = 0; i < 40; ++i) g.add_node(node(100 + i, static_cast<double>(i), 0));
+  for (std::int64_t i = 1; i < 40; ++i) REQUIRE(g.add_link(100, 100 + i, i % 2 ? LinkKind::loop_closure : LinkKind::proximity));
+  REQUIRE(g.degree(100) == 39);
+  REQUIRE_FALSE(g.add_link(139, 100, LinkKind::odometry));  // one link per pair, either direction
+  auto neighbours = [](const Graph& h, std::int64_t id) {
+    std::vector<std::pair<std::int64_t, LinkKind>> v;
+    for (const auto& n : h.neighbors(id)) v.emplace_back(n.id, n.kind);
+    return v;
+  };
+  const auto expected = neighbours(g, 100);
+  REQUIRE(expected.size() == 39);
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    CHECK(expected[i].first == 101 + static_cast<std::int64_t>(i));
+    CHECK(expected[i].second == (i % 2 == 0 ? LinkKind::loop_closure : LinkKind::proximity));
+  }
+  Graph copy = g;
+  Graph moved = std::move(g);
+  CHECK(neighbours(copy, 100) == expected);
+  CHECK(neighbours(moved, 100) == expected);
+  CHECK(neighbours(copy, 120) == std::vector<std::pair<std::int64_t, LinkKind>>{{100, LinkKind::proximity}});
+  copy.add_link(120, 121, LinkKind::odometry);  // the copy is independent
+  CHECK(copy.degree(120) == 2);
+  CHECK(moved.degree(120) == 1);
+  CHECK(copy.links().size() == moved.links().size() + 1);
 }

@@ -7,6 +7,11 @@
 // Complexity: add_node O(1) amortised; add_link O(deg(a) + deg(b)) (duplicate check);
 // contains/node/index_of O(1) average; neighbours O(degree); neighbourhood walks O(visited nodes
 // and their links), independent of the map size.
+// Memory: the nodes themselves, 16 B of adjacency per node (up to 3 links inline, 4 B per link;
+// more links move to one heap block that grows geometrically) and, while ids are consecutive
+// (each new id = previous + 1, the common SLAM numbering), no id index at all: index_of is
+// id - first id. The first non-consecutive id builds a hash index of every id (O(n), once; about
+// 40 B per node from then on). At most 2^30 - 1 nodes.
 // Failure modes: add_node throws duplicate_id / non_finite_value, add_link throws unknown_id /
 // invalid_argument; both leave the graph unchanged on throw (strong guarantee).
 // Thread-safety: const member functions may run concurrently; mutation needs external locking.
@@ -16,6 +21,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <iterator>
 #include <limits>
 #include <span>
@@ -93,10 +99,91 @@ class MapGraph {
   };
 
  private:
+  /// A link end packed in 4 bytes: the neighbour's index (30 bits) and the link kind (2 bits).
   struct Edge {
-    index_type to;
-    LinkKind kind;
+    std::uint32_t bits;
+    [[nodiscard]] index_type to() const noexcept { return bits >> 2; }
+    [[nodiscard]] LinkKind kind() const noexcept { return static_cast<LinkKind>(bits & 3u); }
+    static Edge make(index_type to, LinkKind kind) noexcept {
+      return Edge{(to << 2) | static_cast<std::uint32_t>(kind)};
+    }
   };
+  static constexpr index_type max_nodes = (index_type{1} << 30) - 1;
+
+  /// The links of one node: up to 3 inline, else one heap array growing geometrically. 16 bytes,
+  /// 4-byte aligned (the heap pointer is kept in the bytes of the first two inline slots).
+  class EdgeList {
+   public:
+    EdgeList() noexcept = default;
+    EdgeList(const EdgeList& o) : n_(o.n_) {
+      if (o.on_heap()) {
+        Edge* b = new Edge[o.size()];
+        std::copy_n(o.data(), o.size(), b);
+        set_heap(b, o.size());
+      } else {
+        std::copy_n(o.w_, inline_capacity, w_);
+      }
+    }
+    EdgeList(EdgeList&& o) noexcept : n_(o.n_) {
+      std::copy_n(o.w_, inline_capacity, w_);
+      o.n_ = 0;
+    }
+    EdgeList& operator=(const EdgeList& o) {
+      EdgeList t(o);
+      swap(t);
+      return *this;
+    }
+    EdgeList& operator=(EdgeList&& o) noexcept {
+      EdgeList t(std::move(o));
+      swap(t);
+      return *this;
+    }
+    ~EdgeList() {
+      if (on_heap()) delete[] heap();
+    }
+    void swap(EdgeList& o) noexcept {
+      std::swap_ranges(w_, w_ + inline_capacity, o.w_);
+      std::swap(n_, o.n_);
+    }
+    [[nodiscard]] std::uint32_t size() const noexcept { return n_ & ~heap_flag; }
+    [[nodiscard]] const Edge* data() const noexcept { return on_heap() ? heap() : w_; }
+    [[nodiscard]] std::span<const Edge> edges() const noexcept { return {data(), size()}; }
+    /// Makes room for one more edge; may throw std::bad_alloc, and nothing changes then.
+    void reserve_one_more() {
+      const std::uint32_t cap = on_heap() ? w_[2].bits : inline_capacity;
+      if (size() < cap) return;
+      const std::uint32_t grown = std::max<std::uint32_t>(2 * inline_capacity, 2 * size());
+      Edge* b = new Edge[grown];
+      std::copy_n(data(), size(), b);
+      if (on_heap()) delete[] heap();
+      set_heap(b, grown);
+      n_ |= heap_flag;
+    }
+    /// Appends; reserve_one_more() must have run first. Never throws.
+    void push_back(Edge e) noexcept {
+      (on_heap() ? heap() : w_)[size()] = e;
+      ++n_;
+    }
+    [[nodiscard]] std::size_t heap_bytes() const noexcept { return on_heap() ? w_[2].bits * sizeof(Edge) : 0; }
+
+   private:
+    static constexpr std::uint32_t inline_capacity = 3;
+    static constexpr std::uint32_t heap_flag = 1u << 31;
+    [[nodiscard]] bool on_heap() const noexcept { return (n_ & heap_flag) != 0; }
+    [[nodiscard]] Edge* heap() const noexcept {
+      Edge* p;
+      std::memcpy(&p, w_, sizeof p);
+      return p;
+    }
+    void set_heap(Edge* p, std::uint32_t cap) noexcept {
+      std::memcpy(w_, &p, sizeof p);
+      w_[2].bits = cap;
+    }
+    static_assert(sizeof(Edge*) <= 2 * sizeof(Edge), "the heap pointer must fit in two inline slots");
+    Edge w_[inline_capacity]{};
+    std::uint32_t n_ = 0;
+  };
+  static_assert(sizeof(EdgeList) == 16);
 
  public:
   /// Range over the neighbours of one node, yielding Neighbor values. O(1) to create.
@@ -111,7 +198,7 @@ class MapGraph {
       using reference = Neighbor;
       iterator() = default;
       iterator(const MapGraph* g, const Edge* e) : g_(g), e_(e) {}
-      Neighbor operator*() const { return Neighbor{g_->id_at(e_->to), e_->kind}; }
+      Neighbor operator*() const { return Neighbor{g_->id_at(e_->to()), e_->kind()}; }
       iterator& operator++() {
         ++e_;
         return *this;
@@ -145,7 +232,7 @@ class MapGraph {
   void add_node(Node node) {
     using T = node_traits<Node>;
     const id_type id = T::id(node);
-    if (index_.count(id) != 0) throw duplicate_id("node", static_cast<std::int64_t>(id));
+    if (contains(id)) throw duplicate_id("node", static_cast<std::int64_t>(id));
     if (!T::position(node).allFinite())
       throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
                              ": position is not finite");
@@ -159,19 +246,31 @@ class MapGraph {
         throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
                                ": stamp is not finite");
     }
-    if (nodes_.size() >= std::numeric_limits<index_type>::max())
-      throw invalid_argument("MapGraph is full (2^32 - 1 nodes)");
+    if (nodes_.size() >= max_nodes) throw invalid_argument("MapGraph is full (2^30 - 1 nodes)");
     const auto idx = static_cast<index_type>(nodes_.size());
     // Reserve everywhere first so that no push_back below can throw after a partial insert.
     reserve_one_more();
-    const auto slot = index_.emplace(id, idx).first;  // may throw: nothing else changed yet
-    try {
+    if (dense_ && (nodes_.empty() || next_in_sequence(id))) {
       nodes_.push_back(std::move(node));  // capacity is there, but Node's own move/copy may throw
-    } catch (...) {
-      index_.erase(slot);
-      throw;
+      if (idx == 0) first_id_ = id;
+    } else if (dense_) {  // the first id out of sequence: index every id from now on
+      std::unordered_map<id_type, index_type> built;
+      built.reserve(nodes_.size() + 1);
+      for (index_type i = 0; i < idx; ++i) built.emplace(id_at(i), i);
+      built.emplace(id, idx);
+      nodes_.push_back(std::move(node));
+      index_ = std::move(built);  // noexcept from here on
+      dense_ = false;
+    } else {
+      const auto slot = index_.emplace(id, idx).first;  // may throw: nothing else changed yet
+      try {
+        nodes_.push_back(std::move(node));
+      } catch (...) {
+        index_.erase(slot);
+        throw;
+      }
     }
-    adjacency_.emplace_back();
+    adjacency_.emplace_back();  // capacity reserved; EdgeList() is noexcept
   }
 
   /// Adds an undirected link a–b. Returns false (and changes nothing) when a link between the two
@@ -187,10 +286,10 @@ class MapGraph {
     auto& eb = adjacency_[ib];
     // Geometric growth (amortised O(1) per link); reserving both first means the push_backs below
     // cannot throw. If the second reserve throws, ea only grew capacity: unchanged observably.
-    grow_for_one_more(ea);
-    grow_for_one_more(eb);
-    ea.push_back(Edge{ib, kind});
-    eb.push_back(Edge{ia, kind});
+    ea.reserve_one_more();
+    eb.reserve_one_more();
+    ea.push_back(Edge::make(ib, kind));
+    eb.push_back(Edge::make(ia, kind));
     ++link_count_;
     return true;
   }
@@ -198,7 +297,10 @@ class MapGraph {
   [[nodiscard]] std::size_t size() const noexcept { return nodes_.size(); }
   [[nodiscard]] bool empty() const noexcept { return nodes_.empty(); }
   [[nodiscard]] std::size_t link_count() const noexcept { return link_count_; }
-  [[nodiscard]] bool contains(id_type id) const { return index_.count(id) != 0; }
+  [[nodiscard]] bool contains(id_type id) const noexcept {
+    index_type i;
+    return find_index(id, i);
+  }
 
   /// The node with this id; throws unknown_id.
   [[nodiscard]] const Node& node(id_type id) const { return nodes_[checked_index(id)]; }
@@ -216,7 +318,7 @@ class MapGraph {
   /// Neighbours of a node in the order their links were added; throws unknown_id. O(1) + O(degree)
   /// to iterate.
   [[nodiscard]] NeighborRange neighbors(id_type id) const {
-    return NeighborRange(this, adjacency_[checked_index(id)]);
+    return NeighborRange(this, adjacency_[checked_index(id)].edges());
   }
   [[nodiscard]] std::size_t degree(id_type id) const { return adjacency_[checked_index(id)].size(); }
 
@@ -228,8 +330,8 @@ class MapGraph {
     std::vector<Link> out;
     out.reserve(link_count_);
     for (index_type i = 0; i < nodes_.size(); ++i)
-      for (const Edge& e : adjacency_[i])
-        if (i < e.to) out.push_back(Link{id_at(i), id_at(e.to), e.kind});
+      for (const Edge& e : adjacency_[i].edges())
+        if (i < e.to()) out.push_back(Link{id_at(i), id_at(e.to()), e.kind()});
     return out;
   }
 
@@ -246,8 +348,8 @@ class MapGraph {
     for (std::size_t depth = 1; depth <= max_depth && !frontier.empty(); ++depth) {
       next.clear();
       for (index_type u : frontier)
-        for (const Edge& e : adjacency_[u])
-          if (follows(mask, e.kind) && seen.insert(e.to).second) next.push_back(e.to);
+        for (const Edge& e : adjacency_[u].edges())
+          if (follows(mask, e.kind()) && seen.insert(e.to()).second) next.push_back(e.to());
       std::sort(next.begin(), next.end(), [](index_type a, index_type b) { return a > b; });
       for (index_type v : next)
         if (!visit(id_at(v), depth)) return;
@@ -273,19 +375,21 @@ class MapGraph {
 
   /// Bytes held by the graph's own containers (nodes, id index, adjacency), for budgets.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this) + nodes_.capacity() * sizeof(Node) +
-                    adjacency_.capacity() * sizeof(std::vector<Edge>);
-    for (const auto& a : adjacency_) b += a.capacity() * sizeof(Edge);
+    std::size_t b = sizeof(*this) + nodes_.capacity() * sizeof(Node) + adjacency_.capacity() * sizeof(EdgeList);
+    for (const auto& a : adjacency_) b += a.heap_bytes();
     // unordered_map: one heap node per element (value + next pointer + cached hash) + buckets.
     b += index_.size() * (sizeof(std::pair<const id_type, index_type>) + 2 * sizeof(void*)) +
          index_.bucket_count() * sizeof(void*);
     return b;
   }
 
+  /// True while every id so far followed the previous one by 1 (no id index is kept then).
+  [[nodiscard]] bool consecutive_ids() const noexcept { return dense_; }
+
   void reserve(std::size_t n) {
     nodes_.reserve(n);
     adjacency_.reserve(n);
-    index_.reserve(n);
+    if (!dense_) index_.reserve(n);
   }
 
  private:
@@ -295,27 +399,45 @@ class MapGraph {
       adjacency_.reserve(std::max<std::size_t>(16, 2 * adjacency_.size()));
   }
 
-  static void grow_for_one_more(std::vector<Edge>& v) {
-    if (v.size() == v.capacity()) v.reserve(v.empty() ? 2 : 2 * v.size());
+  /// id == (id of the last node) + 1, without overflow. Precondition: !nodes_.empty().
+  [[nodiscard]] bool next_in_sequence(id_type id) const noexcept {
+    return id > first_id_ &&
+           static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_) == nodes_.size();
+  }
+
+  [[nodiscard]] bool find_index(id_type id, index_type& out) const noexcept {
+    if (dense_) {
+      if (nodes_.empty() || id < first_id_) return false;
+      const std::uint64_t off = static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_);
+      if (off >= nodes_.size()) return false;
+      out = static_cast<index_type>(off);
+      return true;
+    }
+    const auto it = index_.find(id);
+    if (it == index_.end()) return false;
+    out = it->second;
+    return true;
   }
 
   [[nodiscard]] index_type checked_index(id_type id) const {
-    auto it = index_.find(id);
-    if (it == index_.end()) throw unknown_id("node", static_cast<std::int64_t>(id));
-    return it->second;
+    index_type i;
+    if (!find_index(id, i)) throw unknown_id("node", static_cast<std::int64_t>(id));
+    return i;
   }
 
   [[nodiscard]] bool has_edge(index_type a, index_type b) const noexcept {
-    const auto& ea = adjacency_[a];
-    const auto& eb = adjacency_[b];
-    const auto& shorter = ea.size() <= eb.size() ? ea : eb;
+    const auto ea = adjacency_[a].edges();
+    const auto eb = adjacency_[b].edges();
+    const auto shorter = ea.size() <= eb.size() ? ea : eb;
     const index_type other = ea.size() <= eb.size() ? b : a;
-    return std::any_of(shorter.begin(), shorter.end(), [&](const Edge& e) { return e.to == other; });
+    return std::any_of(shorter.begin(), shorter.end(), [&](const Edge& e) { return e.to() == other; });
   }
 
   std::vector<Node> nodes_;
-  std::vector<std::vector<Edge>> adjacency_;
-  std::unordered_map<id_type, index_type> index_;
+  std::vector<EdgeList> adjacency_;
+  std::unordered_map<id_type, index_type> index_;  // only once ids stopped being consecutive
+  id_type first_id_{};
+  bool dense_ = true;
   std::size_t link_count_ = 0;
 };
 
