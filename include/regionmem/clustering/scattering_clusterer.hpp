@@ -157,7 +157,7 @@ class ScatteringClusterer {
       const std::uint32_t s = slot_of_id(n.id);
       if (s == npos) continue;
       nb.push_back(s);
-      len_sum += dist(p, pos_[s]);
+      len_sum += dist(p, pos(s));
     }
 
     reserve_slot(gidx);  // capacity only: no observable change
@@ -197,9 +197,8 @@ class ScatteringClusterer {
 
     // Commit (the journal undoes it if the metric or an allocation throws half-way).
     changes_type ch;
-    const auto slot = static_cast<std::uint32_t>(ids_.size());
-    ids_.push_back(id);  // capacity reserved: the per-slot pushes cannot throw
-    pos_.push_back(p);
+    const auto slot = static_cast<std::uint32_t>(gidx_.size());
+    gidx_.push_back(gidx);  // capacity reserved: the per-slot pushes cannot throw
     region_.push_back(no_region);
     gap_.push_back(inf());
     nearest_.push_back(npos);
@@ -238,7 +237,7 @@ class ScatteringClusterer {
     if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
       throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
                              std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
-    const double len = dist(pos_[sa], pos_[sb]);
+    const double len = dist(pos(sa), pos(sb));
     changes_type ch;
     Journal txn(*this);
     ++link_count_;
@@ -257,7 +256,7 @@ class ScatteringClusterer {
   // ----- queries -----
   [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
   [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }
-  [[nodiscard]] std::size_t node_count() const noexcept { return ids_.size(); }
+  [[nodiscard]] std::size_t node_count() const noexcept { return gidx_.size(); }
   /// Ids of the non-empty regions, ascending. O(regions ever created).
   [[nodiscard]] std::vector<RegionId> regions() const {
     std::vector<RegionId> out;
@@ -308,10 +307,11 @@ class ScatteringClusterer {
 
   /// Bytes held by the clusterer's own containers (not the graph).
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this) + ids_.capacity() * sizeof(id_type) + pos_.capacity() * sizeof(position_type) +
-                    region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
-                    (nearest_.capacity() + known_links_.capacity() + mark_.capacity() + slot_of_index_.capacity()) *
+    std::size_t b = sizeof(*this) + region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
+                    (gidx_.capacity() + nearest_.capacity() + known_links_.capacity() + mark_.capacity() +
+                     slot_of_index_.capacity()) *
                         sizeof(std::uint32_t) +
+                    (undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo)) +
                     regions_.capacity() * sizeof(Region);
     for (const Region& R : regions_) b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
     return b;
@@ -324,8 +324,8 @@ class ScatteringClusterer {
     st.next_region = next_region_;
     st.link_count = link_count_;
     st.link_length_sum = link_length_sum_;
-    st.nodes.reserve(ids_.size());
-    for (std::size_t s = 0; s < ids_.size(); ++s) st.nodes.push_back({ids_[s], region_[s], known_links_[s]});
+    st.nodes.reserve(gidx_.size());
+    for (std::size_t s = 0; s < gidx_.size(); ++s) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
     return st;
   }
 
@@ -362,9 +362,8 @@ class ScatteringClusterer {
         fail("node " + idstr(e.id) + " has more known links than links in the graph");
       known_total += e.known_links;
       c.reserve_slot(gidx);
-      const auto slot = static_cast<std::uint32_t>(c.ids_.size());
-      c.ids_.push_back(e.id);
-      c.pos_.push_back(graph.position(e.id));
+      const auto slot = static_cast<std::uint32_t>(c.gidx_.size());
+      c.gidx_.push_back(gidx);
       c.region_.push_back(no_region);
       c.gap_.push_back(inf());
       c.nearest_.push_back(npos);
@@ -411,6 +410,11 @@ class ScatteringClusterer {
     return regionmem::squared_distance(metric, a, b);
   }
 
+  [[nodiscard]] const position_type& pos(std::uint32_t s) const noexcept {
+    return node_traits<typename Graph::node_type>::position(graph_->node_at(gidx_[s]));
+  }
+  [[nodiscard]] id_type id_of(std::size_t s) const noexcept { return graph_->id_at(gidx_[s]); }
+
   [[nodiscard]] std::uint32_t slot_of_index(typename Graph::index_type gidx) const noexcept {
     return gidx < slot_of_index_.size() ? slot_of_index_[gidx] : npos;
   }
@@ -430,8 +434,7 @@ class ScatteringClusterer {
     auto grow = [](auto& v) {
       if (v.size() == v.capacity()) v.reserve(std::max<std::size_t>(16, 2 * v.size()));
     };
-    grow(ids_);
-    grow(pos_);
+    grow(gidx_);
     grow(region_);
     grow(gap_);
     grow(nearest_);
@@ -466,7 +469,7 @@ class ScatteringClusterer {
     const position_type c = R.sum / static_cast<scalar>(n);
     double sq = 0.0, m = 0.0;
     for (auto s : R.slots) {
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
       m += gap_value(s);
     }
     return scattering_from(n, sq, m);
@@ -478,14 +481,14 @@ class ScatteringClusterer {
     const position_type c = (R.sum + p) / static_cast<scalar>(n);
     double sq = sqdist(p, c), m = 0.0, gp = inf();
     for (auto s : R.slots) {
-      const double d = dist(pos_[s], p);
+      const double d = dist(pos(s), p);
       double g = gap_[s];
       if (d > 0) {
         g = std::min(g, d);
         gp = std::min(gp, d);
       }
       m += std::isinf(g) ? 0.0 : g;
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
     }
     m += std::isinf(gp) ? 0.0 : gp;
     return {scattering_from(n, sq, m), c};
@@ -497,7 +500,7 @@ class ScatteringClusterer {
     std::pair<double, std::uint32_t> best{inf(), npos};
     for (auto w : R.slots) {
       if (w == self || w == skip) continue;
-      const double d = dist(pos_[self], pos_[w]);
+      const double d = dist(pos(self), pos(w));
       if (d > 0 && d < best.first) best = {d, w};
     }
     return best;
@@ -507,21 +510,21 @@ class ScatteringClusterer {
   [[nodiscard]] double without(const Region& R, std::uint32_t x) const {
     const std::size_t n = R.slots.size() - 1;
     if (n <= 1) return default_scattering();
-    const position_type c = (R.sum - pos_[x]) / static_cast<scalar>(n);
+    const position_type c = (R.sum - pos(x)) / static_cast<scalar>(n);
     double sq = 0.0, m = 0.0;
     for (auto s : R.slots) {
       if (s == x) continue;
       double g = gap_[s];
       if (nearest_[s] == x) g = nearest_in(R, s, x).first;
       m += std::isinf(g) ? 0.0 : g;
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
     }
     return scattering_from(n, sq, m);
   }
 
   void recompute_sum(Region& R) {
     position_type sum = position_type::Zero();
-    for (auto s : R.slots) sum += pos_[s];
+    for (auto s : R.slots) sum += pos(s);
     R.sum = sum;
   }
 
@@ -532,7 +535,7 @@ class ScatteringClusterer {
     double gv = inf();
     std::uint32_t nv = npos;
     for (auto s : R.slots) {
-      const double d = dist(pos_[s], pos_[v]);
+      const double d = dist(pos(s), pos(v));
       if (!(d > 0)) continue;
       if (d < gap_[s]) {
         log_slot(s);
@@ -550,7 +553,7 @@ class ScatteringClusterer {
     nearest_[v] = nv;
     if (R.ids.empty()) ++region_count_;
     R.slots.push_back(v);
-    R.ids.push_back(ids_[v]);
+    R.ids.push_back(id_of(v));
     region_[v] = r;
     recompute_sum(R);
   }
@@ -580,10 +583,10 @@ class ScatteringClusterer {
 
   template <class F>
   void for_each_clustered_neighbor(std::uint32_t s, F&& f) const {
-    for (const auto& n : graph_->neighbors(ids_[s])) {
-      const std::uint32_t t = slot_of_id(n.id);
+    graph_->for_each_neighbor_at(gidx_[s], [&](typename Graph::index_type gi, LinkKind) {
+      const std::uint32_t t = slot_of_index(gi);
       if (t != npos) f(t);
-    }
+    });
   }
 
   /// True when region r minus slot x (npos: nothing removed) is connected through links inside r.
@@ -627,7 +630,7 @@ class ScatteringClusterer {
       leave(from, x);
       join(to, x);
       moved.push_back(x);
-      ch.moved.push_back({ids_[x], from, to});
+      ch.moved.push_back({id_of(x), from, to});
       for_each_clustered_neighbor(x, [&](std::uint32_t t) {
         if (region_[t] == from) work.push_back(t);
       });
@@ -650,8 +653,8 @@ class ScatteringClusterer {
     double best_add = inf();
     for (RegionId r : cand) {
       const Region& R = regions_[r];
-      const Added a = with_added(R, pos_[x]);
-      if (!(dist(pos_[x], a.centroid) <= params_.radius_upper_bound)) continue;
+      const Added a = with_added(R, pos(x));
+      if (!(dist(pos(x), a.centroid) <= params_.radius_upper_bound)) continue;
       const double add = a.scattering - scattering_of(R);
       if (add < best_add) {
         best_add = add;
@@ -714,8 +717,7 @@ class ScatteringClusterer {
       if (added_) {
         for (auto s : nb_) --c_.known_links_[s];
         c_.slot_of_index_[gidx_] = npos;
-        c_.ids_.pop_back();
-        c_.pos_.pop_back();
+        c_.gidx_.pop_back();
         c_.region_.pop_back();
         c_.gap_.pop_back();
         c_.nearest_.pop_back();
@@ -757,7 +759,7 @@ class ScatteringClusterer {
         R.ids.pop_back();
       } else {  // erase kept the capacity, so these inserts do not allocate
         R.slots.insert(R.slots.begin() + it->pos, it->slot);
-        R.ids.insert(R.ids.begin() + it->pos, ids_[it->slot]);
+        R.ids.insert(R.ids.begin() + it->pos, id_of(it->slot));
       }
       R.sum = it->sum;
     }
@@ -773,8 +775,7 @@ class ScatteringClusterer {
   const Graph* graph_;
   ScatteringParams params_;
   // Per clustered node, indexed by "slot" (clustering order).
-  std::vector<id_type> ids_;
-  std::vector<position_type> pos_;
+  std::vector<typename Graph::index_type> gidx_;  // the node's graph index (position and id live in the graph)
   std::vector<RegionId> region_;
   std::vector<double> gap_;               // inf = no non-coincident other member
   std::vector<std::uint32_t> nearest_;    // slot of the member at gap_, npos if none

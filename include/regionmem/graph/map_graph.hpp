@@ -321,6 +321,12 @@ class MapGraph {
     return NeighborRange(this, adjacency_[checked_index(id)].edges());
   }
   [[nodiscard]] std::size_t degree(id_type id) const { return adjacency_[checked_index(id)].size(); }
+  /// Calls visit(neighbour index, link kind) for each link of the node at `index`, in link order,
+  /// without any id lookup. Precondition: index < size(). O(degree).
+  template <class Visit>
+  void for_each_neighbor_at(index_type index, Visit&& visit) const {
+    for (const Edge& e : adjacency_[index].edges()) visit(e.to(), e.kind());
+  }
 
   /// True when a link a–b exists (any kind); throws unknown_id.
   [[nodiscard]] bool linked(id_type a, id_type b) const { return has_edge(checked_index(a), checked_index(b)); }
