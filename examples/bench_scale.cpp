@@ -11,7 +11,12 @@
 // (replay acceptance: best cosine >= threshold and the geometric check), accepted closure as a loop
 // link + clustering update (add_link), and the memory manager's step with all region changes.
 // Not timed: the node's descriptor (the synthetic appearance model is the camera), the ground
-// truth. Descriptors of every node are kept in a flat table (the host's database; reported apart).
+// truth. Descriptors of every node are kept in a flat table (the host's database, the LTM side;
+// reported apart). As in RTAB-Map, the host keeps the descriptors of the WM nodes in RAM: a compact
+// WM cache (WmDescriptors below) that the loop search scans, updated from each step's Decision
+// (entered / retrieved nodes are copied in from the database, transferred ones dropped) — that
+// upkeep is timed. The cache is checked against WorkingMemory::for_each_candidate on every sampled
+// step and at the end (untimed); a mismatch aborts the run.
 // Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
 #include <algorithm>
 #include <chrono>
@@ -19,7 +24,10 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <set>
+#include <span>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -42,15 +50,18 @@ namespace {
 
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
-    "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--full-limit 10000] [--grid 16] [--dimension 256]\n"
+    "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
+    "       [--dimension 256]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
-    "  --samples: searched steps of `unbounded` above --full-limit nodes (every k-th step)";
+    "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
+    "             consecutive steps spread evenly over the run (an event spans several steps)";
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
   std::vector<std::string> policies{"region", "unbounded"};
-  std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, full_limit = 10000, dimension = 256;
+  std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, window = 20, full_limit = 10000,
+              dimension = 256;
   std::uint64_t seed = 1;
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
@@ -58,11 +69,15 @@ struct Config {
 
 struct Result {
   std::string policy;
-  std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1;
+  std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1, window = 1;
   double us_p50 = 0, us_p99 = 0, us_mean = 0;
   double candidates_per_query = 0;
   std::size_t candidates_max = 0;
   std::size_t events = 0, events_detected = 0, events_detected_sampled = 0;
+  // (sampling window, ground-truth event) pairs with a matched node in the window, and those in
+  // which a correct closure was accepted in the window: the like-for-like measure when one event
+  // spans many windows (a saturated world merges most of a long drive into few events).
+  std::size_t event_windows = 0, event_windows_detected = 0;
   std::size_t loop_nodes = 0, closures = 0, false_accepts = 0;
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
@@ -80,6 +95,59 @@ double percentile(std::vector<double> v, double q) {
   return v[i];
 }
 
+/// The host's in-RAM copy of the WM nodes' descriptors: contiguous slots (swap-remove keeps them
+/// dense), a slot index per node id. Insert / erase O(D); the scan touches only WM-sized memory.
+class WmDescriptors {
+ public:
+  explicit WmDescriptors(std::size_t dim) : dim_(dim) {}
+  void insert(ReplayId id, std::span<const float> d) {
+    const auto i = static_cast<std::size_t>(id);
+    if (i >= slot_.size()) slot_.resize(std::max(i + 1, 2 * slot_.size()), npos);
+    if (slot_[i] != npos) throw std::logic_error("WM cache: node " + std::to_string(id) + " is already cached");
+    slot_[i] = static_cast<std::uint32_t>(ids_.size());
+    ids_.push_back(id);
+    data_.insert(data_.end(), d.begin(), d.end());
+  }
+  void erase(ReplayId id) {
+    const auto i = static_cast<std::size_t>(id);
+    if (i >= slot_.size() || slot_[i] == npos) throw std::logic_error("WM cache: node " + std::to_string(id) + " is not cached");
+    const std::uint32_t s = slot_[i], last = static_cast<std::uint32_t>(ids_.size() - 1);
+    if (s != last) {
+      std::copy_n(data_.begin() + static_cast<std::ptrdiff_t>(last * dim_), dim_, data_.begin() + static_cast<std::ptrdiff_t>(s * dim_));
+      ids_[s] = ids_[last];
+      slot_[static_cast<std::size_t>(ids_[s])] = s;
+    }
+    ids_.pop_back();
+    data_.resize(data_.size() - dim_);
+    slot_[i] = npos;
+  }
+  template <class F>
+  void scan(F&& f) const {
+    for (std::size_t s = 0; s < ids_.size(); ++s) f(ids_[s], std::span<const float>(data_.data() + s * dim_, dim_));
+  }
+  [[nodiscard]] std::size_t size() const noexcept { return ids_.size(); }
+  /// Throws unless the cached ids are exactly the WM candidates of `wm`.
+  template <class Memory>
+  void check(const Memory& wm) const {
+    std::size_t n = 0;
+    wm.for_each_candidate([&](ReplayId c) {
+      ++n;
+      const auto i = static_cast<std::size_t>(c);
+      if (i >= slot_.size() || slot_[i] == npos)
+        throw std::logic_error("WM cache: candidate " + std::to_string(c) + " is not cached");
+    });
+    if (n != ids_.size())
+      throw std::logic_error("WM cache holds " + std::to_string(ids_.size()) + " nodes, WM " + std::to_string(n));
+  }
+
+ private:
+  static constexpr std::uint32_t npos = 0xffffffffu;
+  std::size_t dim_;
+  std::vector<float> data_;
+  std::vector<ReplayId> ids_;
+  std::vector<std::uint32_t> slot_;  // by node id (ids are 0, 1, 2, ... here)
+};
+
 void append(RegionChanges<ReplayId>& a, const RegionChanges<ReplayId>& b) {
   a.created.insert(a.created.end(), b.created.begin(), b.created.end());
   a.assigned.insert(a.assigned.end(), b.assigned.begin(), b.assigned.end());
@@ -95,7 +163,11 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.nodes = n;
   const std::size_t P = std::min(cfg.prefix, n);
   const bool sampled_search = name == "unbounded" && n > cfg.full_limit;
-  res.stride = n > cfg.full_limit ? std::max<std::size_t>(1, (n - P) / std::max<std::size_t>(1, cfg.samples)) : 1;
+  // Sampled steps: windows of `window` consecutive steps, one window every `stride` steps.
+  // The same windows at every size (the detection measure is defined on them); only `unbounded`
+  // above --full-limit restricts its search to them.
+  res.window = cfg.window;
+  res.stride = std::max<std::size_t>(res.window, (n - P) * res.window / std::max<std::size_t>(1, cfg.samples));
 
   eval::LargeWorld world(cfg.seed, cfg.world);
   eval::AppearanceParams ap;
@@ -168,16 +240,21 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     }
     (void)wm.flush_stm();
   }
+  WmDescriptors wm_desc(cfg.dimension);
+  wm.for_each_candidate([&](ReplayId c) { wm_desc.insert(c, desc.at(static_cast<std::size_t>(c))); });
 
   // Measured steps.
   std::vector<double> us;
   us.reserve(n - P);
   std::vector<char> detected, detected_sampled;
+  std::set<std::pair<std::size_t, std::size_t>> present, found;  // (window, event)
   std::size_t compared_total = 0;
   cli::Progress bar(name + " " + std::to_string(n), n - P);
   for (std::size_t v = P; v < n; ++v) {
-    (void)next_node(v);
-    const bool sample = (v - P) % res.stride == 0;
+    const bool matched = next_node(v);
+    const bool sample = (v - P) % res.stride < res.window;
+    const std::size_t window_id = (v - P) / res.stride;
+    if (sample && matched) present.insert({window_id, truth.events().size() - 1});
     const bool search = !sampled_search || sample;
     const auto t0 = std::chrono::steady_clock::now();
     eval::detail::add_replay_node(graph, nodes, v);
@@ -186,8 +263,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     eval::detail::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
-      wm.for_each_candidate([&](ReplayId c) {
-        const double s = eval::detail::dot(q, desc.at(static_cast<std::size_t>(c)));
+      wm_desc.scan([&](ReplayId c, std::span<const float> d) {
+        const double s = eval::detail::dot(q, d);
         ++best.compared;
         if (s > best.similarity || (s == best.similarity && c < best.best)) {
           best.similarity = s;
@@ -208,8 +285,13 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     in.region_scores = scores;
     in.region_changes = &ch;
     in.loop_closure_accepted = accepted;
-    (void)wm.step(in);
+    const auto decision = wm.step(in);
+    // A step may move a node STM -> WM and then WM -> LTM (or LTM -> WM -> LTM): additions first.
+    if (decision.entered_wm) wm_desc.insert(*decision.entered_wm, desc.at(static_cast<std::size_t>(*decision.entered_wm)));
+    for (const ReplayId r : decision.retrieved) wm_desc.insert(r, desc.at(static_cast<std::size_t>(r)));
+    for (const ReplayId t : decision.transferred) wm_desc.erase(t);
     const auto t1 = std::chrono::steady_clock::now();
+    if (sample) wm_desc.check(wm);
     if (search) {
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
       compared_total += best.compared;
@@ -225,12 +307,16 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
         detected.resize(truth.events().size(), 0);
         detected_sampled.resize(truth.events().size(), 0);
         detected[e] = 1;
-        if (sample) detected_sampled[e] = 1;
+        if (sample) {
+          detected_sampled[e] = 1;
+          found.insert({window_id, e});
+        }
       }
     }
     bar.update(v + 1 - P);
   }
   bar.finish();
+  wm_desc.check(wm);
   res.measured_steps = n - P;
   res.us_p50 = percentile(us, 0.5);
   res.us_p99 = percentile(us, 0.99);
@@ -243,6 +329,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     if (truth.events()[e].last >= P) ++res.events;
   res.events_detected = static_cast<std::size_t>(std::count(detected.begin(), detected.end(), 1));
   res.events_detected_sampled = static_cast<std::size_t>(std::count(detected_sampled.begin(), detected_sampled.end(), 1));
+  res.event_windows = present.size();
+  res.event_windows_detected = found.size();
   for (std::size_t v = P; v < n; ++v) res.loop_nodes += truth.matched(v) ? 1 : 0;
   res.graph_bytes = graph.memory_bytes();
   res.clusterer_bytes = clusterer.memory_bytes();
@@ -264,12 +352,15 @@ nlohmann::json to_json(const Result& r) {
           {"events", r.events},
           {"events_detected", r.events_detected},
           {"events_detected_on_sampled_steps", r.events_detected_sampled},
+          {"event_windows", r.event_windows},
+          {"event_windows_detected", r.event_windows_detected},
           {"bytes_per_node", r.bytes_per_node()},
           {"bytes", {{"graph", r.graph_bytes}, {"clusterer", r.clusterer_bytes}, {"memory", r.memory_bytes},
                      {"descriptors_host_table", r.descriptor_bytes}}},
           {"measured_steps", r.measured_steps},
           {"searched_steps", r.searched_steps},
           {"sample_stride", r.stride},
+          {"sample_window", r.window},
           {"loop_nodes", r.loop_nodes},
           {"closures_accepted", r.closures},
           {"false_accepts", r.false_accepts},
@@ -383,7 +474,7 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
 
 int body(int argc, char** argv) {
   cli::Args a(argc, argv,
-              {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--full-limit", "--grid",
+              {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
                "--dimension", "--seed", "--report", "--plot-dir", "--plot-from"},
               {"--quick"});
   if (a.help()) {
@@ -435,6 +526,7 @@ int body(int argc, char** argv) {
   c.stm_size = positive(a, "--stm-size", c.stm_size, 0);
   c.prefix = positive(a, "--prefix", c.prefix);
   c.samples = positive(a, "--samples", c.samples);
+  c.window = positive(a, "--window", c.window);
   c.full_limit = positive(a, "--full-limit", c.full_limit, 0);
   c.world.grid = positive(a, "--grid", c.world.grid, 2);
   c.dimension = positive(a, "--dimension", c.dimension, 2);
@@ -451,7 +543,7 @@ int body(int argc, char** argv) {
     j["schema"] = "regionmem.bench_scale/1";
     j["appearance"] = "synthetic";
     j["predictor"] = "centroid (fitted once on the exploration prefix)";
-    j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples},
+    j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
                        {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"seed", c.seed},
                        {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
                                   {"levy_exponent", c.world.levy_exponent}}},
@@ -469,9 +561,9 @@ int body(int argc, char** argv) {
     for (const auto& p : c.policies) {
       results.push_back(p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c));
       const auto& r = results.back();
-      std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu), %.1f B/node, %.0f s\n",
+      std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s\n",
                    r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
-                   r.events_detected_sampled, r.bytes_per_node(), r.seconds);
+                   r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds);
       (void)report();
     }
   const auto j = report();
