@@ -143,9 +143,16 @@ void write_svg(const std::string& path, const eval::ReplayResult& r) {
   const Eigen::Vector2d pad = Eigen::Vector2d::Constant(std::max(5.0, 0.03 * box.sizes().maxCoeff()));
   box.extend(box.min() - pad);
   box.extend(box.max() + pad);
-  const double aspect = box.sizes().y() / std::max(1e-9, box.sizes().x());
-  const double w = 1000, h = std::clamp(1000 * aspect, 300.0, 1400.0);
-  io::SvgCanvas svg(w, h + 120, box);
+  // Room in world units for the legend band above the map and for half an event label (centred
+  // text, about 200 px) on either side, at the scale the map will be drawn with.
+  const double w = 1000, margin = 30, label_px = 110;
+  const double legend_px = 16.0 * static_cast<double>(3 + r.policies.size()) + 24;
+  const double scale = std::min((w - 2 * margin - 2 * label_px) / std::max(1e-9, box.sizes().x()),
+                                (1400 - 2 * margin - legend_px) / std::max(1e-9, box.sizes().y()));
+  box.extend(box.min() - Eigen::Vector2d(label_px / scale, 0));
+  box.extend(box.max() + Eigen::Vector2d(label_px / scale, legend_px / scale));
+  const double h = std::max(300.0, box.sizes().y() * scale + 2 * margin);
+  io::SvgCanvas svg(w, h, box, margin);
   // Trajectory per session, nodes coloured by exploration region.
   for (int s = 0; s <= r.nodes.back().session; ++s) {
     std::vector<Eigen::Vector2d> pts;
