@@ -96,20 +96,15 @@ inline double number_from_json(const nlohmann::json& j, const char* key, const s
   return real_from_json<double>(*it, where + "." + key);
 }
 
+/// A node id of type Id: an integer that fits (message "... overflows the id type" otherwise).
 template <class Id>
 Id id_from_json(const nlohmann::json& j, const std::string& where) {
   if (!j.is_number_integer()) throw format_error(where + ": expected an integer id");
-  if (j.is_number_unsigned()) {
-    const auto u = j.get<std::uint64_t>();
-    if (u > static_cast<std::uint64_t>(std::numeric_limits<Id>::max()))
-      throw format_error(where + ": id " + std::to_string(u) + " overflows the id type");
-    return static_cast<Id>(u);
+  try {
+    return integer_from_json<Id>(j, where);
+  } catch (const format_error&) {
+    throw format_error(where + ": id " + j.dump() + " overflows the id type");
   }
-  const auto s = j.get<std::int64_t>();
-  if (s < static_cast<std::int64_t>(std::numeric_limits<Id>::min()) ||
-      (s > 0 && static_cast<std::uint64_t>(s) > static_cast<std::uint64_t>(std::numeric_limits<Id>::max())))
-    throw format_error(where + ": id " + std::to_string(s) + " overflows the id type");
-  return static_cast<Id>(s);
 }
 
 template <class D>
