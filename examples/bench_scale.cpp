@@ -19,6 +19,7 @@
 // step and at the end (untimed); a mismatch aborts the run.
 // Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -71,6 +72,7 @@ struct Result {
   std::string policy;
   std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1, window = 1;
   double us_p50 = 0, us_p99 = 0, us_mean = 0;
+  std::array<double, 5> phase_p50{};  // cluster, predict, search, memory, cache (p50 of each, µs)
   double candidates_per_query = 0;
   std::size_t candidates_max = 0;
   std::size_t events = 0, events_detected = 0, events_detected_sampled = 0;
@@ -248,6 +250,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   us.reserve(n - P);
   std::vector<char> detected, detected_sampled;
   std::set<std::pair<std::size_t, std::size_t>> present, found;  // (window, event)
+  std::array<std::vector<double>, 5> phase;
   std::size_t compared_total = 0;
   cli::Progress bar(name + " " + std::to_string(n), n - P);
   for (std::size_t v = P; v < n; ++v) {
@@ -259,7 +262,9 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     const auto t0 = std::chrono::steady_clock::now();
     eval::detail::add_replay_node(graph, nodes, v);
     RegionChanges<ReplayId> ch = clusterer.add_node(static_cast<ReplayId>(v));
+    const auto t_cluster = std::chrono::steady_clock::now();
     const auto& scores = ema.update(predictor.predict(desc.at(v)));
+    const auto t_predict = std::chrono::steady_clock::now();
     eval::detail::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
@@ -279,6 +284,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
         append(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));
     }
+    const auto t_search = std::chrono::steady_clock::now();
     memory::StepInput<ReplayId> in;
     in.node = static_cast<ReplayId>(v);
     if (best.best >= 0) in.highest_hypothesis = best.best;
@@ -286,6 +292,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     in.region_changes = &ch;
     in.loop_closure_accepted = accepted;
     const auto decision = wm.step(in);
+    const auto t_memory = std::chrono::steady_clock::now();
     // A step may move a node STM -> WM and then WM -> LTM (or LTM -> WM -> LTM): additions first.
     if (decision.entered_wm) wm_desc.insert(*decision.entered_wm, desc.at(static_cast<std::size_t>(*decision.entered_wm)));
     for (const ReplayId r : decision.retrieved) wm_desc.insert(r, desc.at(static_cast<std::size_t>(r)));
@@ -294,6 +301,12 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     if (sample) wm_desc.check(wm);
     if (search) {
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      auto micro = [](auto a, auto b) { return std::chrono::duration<double, std::micro>(b - a).count(); };
+      phase[0].push_back(micro(t0, t_cluster));       // graph insert + clustering update
+      phase[1].push_back(micro(t_cluster, t_predict));  // prediction + EMA
+      phase[2].push_back(micro(t_predict, t_search));   // loop search + acceptance (+ add_link)
+      phase[3].push_back(micro(t_search, t_memory));    // memory manager step
+      phase[4].push_back(micro(t_memory, t1));          // WM descriptor cache upkeep
       compared_total += best.compared;
       res.candidates_max = std::max(res.candidates_max, best.compared);
       ++res.searched_steps;
@@ -319,6 +332,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   wm_desc.check(wm);
   res.measured_steps = n - P;
   res.us_p50 = percentile(us, 0.5);
+  for (std::size_t k = 0; k < phase.size(); ++k) res.phase_p50[k] = percentile(phase[k], 0.5);
   res.us_p99 = percentile(us, 0.99);
   double sum = 0;
   for (double x : us) sum += x;
@@ -361,6 +375,9 @@ nlohmann::json to_json(const Result& r) {
           {"searched_steps", r.searched_steps},
           {"sample_stride", r.stride},
           {"sample_window", r.window},
+          {"phase_us_p50", {{"graph_and_clustering", r.phase_p50[0]}, {"prediction_and_ema", r.phase_p50[1]},
+                            {"loop_search", r.phase_p50[2]}, {"memory_step", r.phase_p50[3]},
+                            {"wm_cache_upkeep", r.phase_p50[4]}}},
           {"loop_nodes", r.loop_nodes},
           {"closures_accepted", r.closures},
           {"false_accepts", r.false_accepts},
