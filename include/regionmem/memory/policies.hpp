@@ -207,7 +207,8 @@ struct RecentImmunity {
 /// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes oldest
 /// first, retrieving the LTM ones, until k3 nodes are counted. k3 defaults to N − reserved()
 /// (= N − k1 − k2 in RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved.
-/// Cost: O(regions walked · log S + retrieved · log n).
+/// Cost: O(S + regions walked · log(regions walked) + retrieved · log n) (the ranking is sorted
+/// only as far as it is walked, see RankedScores).
 struct RegionRetrieval {
   std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
 
@@ -216,16 +217,21 @@ struct RegionRetrieval {
     const std::size_t n = ctx.params().capacity;
     const std::size_t k = k3 ? *k3 : (n > plan.reserved() ? n - plan.reserved() : 0);
     std::size_t counted = 0;
-    for (const ScoredRegion& s : ctx.ranked()) {
-      if (counted >= k) break;
-      if (s.region == no_region) continue;
-      counted += std::min(ctx.memory.region_count(s.region, Place::wm), k - counted);
-      if (counted >= k) break;
-      ctx.memory.for_each_in_region(s.region, Place::ltm, [&](typename Ctx::id_type id) {
-        if (!plan.is_retrieved(id)) plan.retrieve(id);
-        ++counted;
-        return counted < k;
-      });
+    // Walk the ranking in growing sorted prefixes (16, 32, ...): usually a few regions suffice.
+    for (std::size_t m = 16, i = 0; counted < k && i < ctx.scored_regions(); m *= 2) {
+      const auto top = ctx.ranked_top(m);
+      for (; i < top.size(); ++i) {
+        const ScoredRegion& s = top[i];
+        if (counted >= k) break;
+        if (s.region == no_region) continue;
+        counted += std::min(ctx.memory.region_count(s.region, Place::wm), k - counted);
+        if (counted >= k) break;
+        ctx.memory.for_each_in_region(s.region, Place::ltm, [&](typename Ctx::id_type id) {
+          if (!plan.is_retrieved(id)) plan.retrieve(id);
+          ++counted;
+          return counted < k;
+        });
+      }
     }
   }
 };

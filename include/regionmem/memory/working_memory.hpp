@@ -249,6 +249,38 @@ class Plan {
   std::size_t reserved_ = 0;
 };
 
+/// A step's region scores ranked on demand: the first m by more_likely() are sorted when asked
+/// for (selection O(S) + sort O(m log m) per extension), the rest stay unsorted. Region-ranked
+/// retrieval usually needs a handful of regions, so a step costs O(S), not O(S log S).
+class RankedScores {
+ public:
+  /// Takes the scores (any order). May allocate; nothing else changes on throw.
+  void reset(std::span<const ScoredRegion> scores) {
+    v_.assign(scores.begin(), scores.end());
+    sorted_ = 0;
+  }
+  /// The min(m, S) most likely regions, sorted. Never throws.
+  [[nodiscard]] std::span<const ScoredRegion> top(std::size_t m) const noexcept {
+    m = std::min(m, v_.size());
+    if (m > sorted_) {
+      const auto first = v_.begin() + static_cast<std::ptrdiff_t>(sorted_);
+      const auto mid = v_.begin() + static_cast<std::ptrdiff_t>(m);
+      if (mid != v_.end()) std::nth_element(first, mid, v_.end(), cmp);
+      std::sort(first, mid, cmp);
+      sorted_ = m;
+    }
+    return {v_.data(), m};
+  }
+  [[nodiscard]] std::span<const ScoredRegion> all() const noexcept { return top(v_.size()); }
+  [[nodiscard]] std::size_t size() const noexcept { return v_.size(); }
+  [[nodiscard]] std::size_t capacity_bytes() const noexcept { return v_.capacity() * sizeof(ScoredRegion); }
+
+ private:
+  static bool cmp(const ScoredRegion& a, const ScoredRegion& b) noexcept { return more_likely(a, b); }
+  mutable std::vector<ScoredRegion> v_;
+  mutable std::size_t sorted_ = 0;
+};
+
 /// The read-only view a policy part gets during a step: the memory (after the STM push and the
 /// region changes of this step), the step input, and the scores prepared for lookup.
 template <MemoryGraph Graph>
@@ -261,8 +293,8 @@ class StepContext {
   using plan_type = Plan<Graph>;
 
   StepContext(const MemoryState<Graph>& m, const StepInput<id_type>& in, std::optional<id_type> entered,
-              std::span<const ScoredRegion> ranked, std::span<const ScoredRegion> by_id)
-      : memory(m), input(in), entered_wm(entered), ranked_(ranked), by_id_(by_id) {}
+              const RankedScores& ranked, std::span<const ScoredRegion> by_id)
+      : memory(m), input(in), entered_wm(entered), ranked_(&ranked), by_id_(by_id) {}
 
   const MemoryState<Graph>& memory;  ///< the memory as it stands before the plan is applied
   const StepInput<id_type>& input;   ///< this step's input
@@ -270,8 +302,14 @@ class StepContext {
 
   [[nodiscard]] const Graph& graph() const noexcept { return memory.graph(); }
   [[nodiscard]] const MemoryParams& params() const noexcept { return memory.params(); }
-  /// The step's scores by decreasing likelihood (more_likely(): score, then smaller id).
-  [[nodiscard]] std::span<const ScoredRegion> ranked() const noexcept { return ranked_; }
+  /// The step's scores by decreasing likelihood (more_likely(): score, then smaller id). The
+  /// first call of a step sorts them all, O(S log S); prefer ranked_top() when a prefix will do.
+  [[nodiscard]] std::span<const ScoredRegion> ranked() const noexcept { return ranked_->all(); }
+  /// The min(m, S) most likely regions, in the order of ranked(). O(S) when it extends the
+  /// sorted prefix, O(1) otherwise.
+  [[nodiscard]] std::span<const ScoredRegion> ranked_top(std::size_t m) const noexcept { return ranked_->top(m); }
+  /// S, the number of scored regions this step.
+  [[nodiscard]] std::size_t scored_regions() const noexcept { return ranked_->size(); }
   /// Score of a region this step; 0 when absent (and for no_region). O(log S).
   [[nodiscard]] float score_of(RegionId r) const noexcept {
     auto it = std::lower_bound(by_id_.begin(), by_id_.end(), r,
@@ -286,7 +324,7 @@ class StepContext {
   }
 
  private:
-  std::span<const ScoredRegion> ranked_;
+  const RankedScores* ranked_;
   std::span<const ScoredRegion> by_id_;
 };
 
@@ -964,12 +1002,13 @@ class WorkingMemory : public MemoryState<Graph> {
         throw non_finite_value("step: score of region " + std::to_string(s.region) + " is not finite");
       if (s.region == no_region) throw invalid_argument("step: a score names no_region");
     }
-    std::sort(by_id_.begin(), by_id_.end(), [](const ScoredRegion& a, const ScoredRegion& b) { return a.region < b.region; });
+    const auto by_region = [](const ScoredRegion& a, const ScoredRegion& b) { return a.region < b.region; };
+    if (!std::is_sorted(by_id_.begin(), by_id_.end(), by_region))  // EmaFilter's output already is
+      std::sort(by_id_.begin(), by_id_.end(), by_region);
     auto dup = std::adjacent_find(by_id_.begin(), by_id_.end(),
                                   [](const ScoredRegion& a, const ScoredRegion& b) { return a.region == b.region; });
     if (dup != by_id_.end()) throw invalid_argument("step: region " + std::to_string(dup->region) + " scored twice");
-    ranked_ = by_id_;
-    std::sort(ranked_.begin(), ranked_.end(), more_likely);
+    ranked_.reset(by_id_);
   }
 
   void apply_changes_logged(const RegionChanges<id_type>& ch, std::vector<RegionId>& new_buckets,
@@ -1012,7 +1051,8 @@ class WorkingMemory : public MemoryState<Graph> {
   }
 
   Plan<Graph> plan_;
-  std::vector<ScoredRegion> by_id_, ranked_;
+  std::vector<ScoredRegion> by_id_;
+  RankedScores ranked_;
 };
 
 }  // namespace memory
