@@ -207,7 +207,7 @@ struct RecentImmunity {
 /// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes oldest
 /// first, retrieving the LTM ones, until k3 nodes are counted. k3 defaults to N − reserved()
 /// (= N − k1 − k2 in RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved.
-/// Cost: O(regions walked · log S + retrieved · log n).
+/// Cost: O(regions walked · log S + retrieved · log W + WM nodes of the walked regions).
 struct RegionRetrieval {
   std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
 

@@ -27,12 +27,19 @@
 // Age. A node's age rank is its MapGraph insertion index (larger = newer). "Oldest first" means
 // ascending index.
 //
-// Complexity (n = nodes known to the memory, W = |WM|, S = |region_scores|, d = local density):
-//   place_of / region_of O(1) + the graph's id lookup; region counts O(1) average; "oldest WM/LTM
-//   node of region r" O(1); iteration of a region's WM/LTM nodes oldest first O(1) per node;
-//   moving a node between places or regions O(log n).
-//   step(): O(S log S + plan), where the shipped parts cost O(W log W + retrieved · log n +
-//   nodes within their walk depth + d); never a scan of LTM.
+// Complexity (n = nodes known to the memory, W = |WM|, S = |region_scores|, d = local density,
+// |r| = nodes of region r, any place): no call costs more than O(W), O(|r|) or the walks below;
+// none depends on n except import / snapshot / flush_stm / set_working_memory (O(n)).
+//   place_of / region_of O(1) + the graph's id lookup; region counts O(1) average; a region's WM
+//   nodes oldest first: O(log W) + O(1) per node; its LTM nodes oldest first: O(1) per node plus
+//   its WM and STM nodes skipped on the way (<= W + stm_size); moving a node between STM, WM and
+//   LTM O(log W); moving a node to region r: O(1) + O(nodes of r newer than it) <= O(|r|) (a
+//   new node, the newest, O(1)).
+//   step(): O(S log S + plan + region changes), where the shipped parts cost O(W log W + retrieved
+//   · log W + nodes within their walk depth + d); never a scan of LTM.
+// Memory (MapGraph, 32-bit indexes): 13 bytes per tracked node (region, place, list links; 4 more
+// once a weight is non-zero; 1 more for the plan's marks), 20 bytes per region slot (table load
+// 7/16 .. 7/8), and O(W + stm_size) tree / list nodes; per-node arrays grow by 1/4.
 // Failure modes: step(), apply_region_changes(), set_weight(), import_state() throw unknown_id /
 // duplicate_id / invalid_argument / non_finite_value on bad input and leave the memory unchanged
 // (strong guarantee); an exception thrown by a policy part also leaves it unchanged. (If memory
@@ -42,11 +49,13 @@
 #pragma once
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
+#include <limits>
 #include <list>
 #include <optional>
 #include <set>
@@ -140,6 +149,115 @@ concept MemoryGraph = requires(const G& g, typename G::id_type id, typename G::i
 };
 static_assert(MemoryGraph<MapGraph<PoseNode2d>> && MemoryGraph<MapGraph<PointNode<Eigen::Vector3f, int>>>);
 
+namespace detail {
+
+/// Reserves room for n elements in a vector that holds one entry per map node, growing its
+/// capacity by at least a quarter (amortised O(1) per element, as doubling is, but at most 25 %
+/// of the capacity unused after a growth instead of 50 %). On throw v is unchanged.
+template <class T>
+void reserve_per_node(std::vector<T>& v, std::size_t n) {
+  if (n > v.capacity()) v.reserve(std::max(n, v.capacity() + v.capacity() / 4 + 16));
+}
+
+/// Heap bytes of one std::set / std::map node of value V (libstdc++: colour and 3 pointers, then
+/// the value padded to a pointer) and of one std::list node; the allocator's header not counted.
+template <class V>
+constexpr std::size_t tree_node_bytes() noexcept {
+  return 4 * sizeof(void*) + (sizeof(V) + sizeof(void*) - 1) / sizeof(void*) * sizeof(void*);
+}
+template <class V>
+constexpr std::size_t list_node_bytes() noexcept {
+  return 2 * sizeof(void*) + (sizeof(V) + sizeof(void*) - 1) / sizeof(void*) * sizeof(void*);
+}
+
+/// RegionId -> V in one array: open addressing with linear probing, a power-of-two capacity, load
+/// at most 7/8, Fibonacci hashing (no per-process seed: deterministic) and backward-shift erase.
+/// No heap node per region (a std::unordered_map pays a node and a bucket pointer per entry). The
+/// key no_region cannot be stored (it marks free slots). Complexity O(1) expected per call.
+/// try_emplace may allocate: a rehash fills a new array before it replaces the old one, so on
+/// throw nothing changed; it invalidates pointers into the table, as erase does. find and erase
+/// never allocate or throw.
+template <class V>
+class RegionTable {
+ public:
+  [[nodiscard]] std::size_t size() const noexcept { return size_; }
+  [[nodiscard]] V* find(RegionId r) noexcept { return const_cast<V*>(std::as_const(*this).find(r)); }
+  [[nodiscard]] const V* find(RegionId r) const noexcept {
+    if (slots_.empty() || r == no_region) return nullptr;
+    for (std::size_t i = home(r, shift_);; i = (i + 1) & mask()) {
+      if (slots_[i].key == r) return &slots_[i].value;
+      if (slots_[i].key == no_region) return nullptr;
+    }
+  }
+  /// The entry of r, value-initialised when absent (second: it was created).
+  std::pair<V*, bool> try_emplace(RegionId r) {
+    REGIONMEM_ASSERT(r != no_region, "RegionTable: no_region is not a key");
+    if (V* v = find(r)) return {v, false};
+    if ((size_ + 1) * 8 > slots_.size() * 7) rehash(slots_.empty() ? 16 : 2 * slots_.size());
+    std::size_t i = home(r, shift_);
+    while (slots_[i].key != no_region) i = (i + 1) & mask();
+    slots_[i].key = r;
+    slots_[i].value = V{};
+    ++size_;
+    return {&slots_[i].value, true};
+  }
+  /// Removes r (no-op when absent).
+  void erase(RegionId r) noexcept {
+    if (slots_.empty() || r == no_region) return;
+    std::size_t i = home(r, shift_);
+    while (slots_[i].key != r) {
+      if (slots_[i].key == no_region) return;
+      i = (i + 1) & mask();
+    }
+    // Backward shift: pull later entries of the probe run into the hole unless their home lies
+    // cyclically in (hole, position].
+    for (std::size_t j = (i + 1) & mask(); slots_[j].key != no_region; j = (j + 1) & mask()) {
+      const std::size_t k = home(slots_[j].key, shift_);
+      const bool stays = i <= j ? (i < k && k <= j) : (i < k || k <= j);
+      if (!stays) {
+        slots_[i] = slots_[j];
+        i = j;
+      }
+    }
+    slots_[i] = Slot{};
+    --size_;
+  }
+  void swap(RegionTable& o) noexcept {
+    slots_.swap(o.slots_);
+    std::swap(size_, o.size_);
+    std::swap(shift_, o.shift_);
+  }
+  [[nodiscard]] std::size_t memory_bytes() const noexcept { return slots_.capacity() * sizeof(Slot); }
+
+ private:
+  struct Slot {
+    RegionId key = no_region;
+    V value{};
+  };
+  [[nodiscard]] std::size_t mask() const noexcept { return slots_.size() - 1; }
+  [[nodiscard]] static std::size_t home(RegionId r, unsigned shift) noexcept {
+    return static_cast<std::size_t>((std::uint64_t{r} * 0x9E3779B97F4A7C15ull) >> shift);
+  }
+  void rehash(std::size_t n) {
+    std::vector<Slot> fresh(n);  // may throw: nothing changed yet
+    const auto shift = static_cast<unsigned>(64 - std::countr_zero(n));
+    for (const Slot& s : slots_) {
+      if (s.key == no_region) continue;
+      std::size_t i = home(s.key, shift);
+      while (fresh[i].key != no_region) i = (i + 1) & (n - 1);
+      fresh[i] = s;
+    }
+    slots_.swap(fresh);
+    shift_ = shift;
+  }
+
+  std::vector<Slot> slots_;
+  std::size_t size_ = 0;
+  unsigned shift_ = 64;
+};
+
+}  // namespace detail
+
 template <MemoryGraph Graph>
 class MemoryState;
 
@@ -229,7 +347,11 @@ class Plan {
   // Lists i, then sets its bit: if the list cannot grow, no bit is left set that clear() would
   // not reset (a stale mark would change the next step's plan).
   void mark(index_type i, std::uint8_t bit, std::vector<index_type>& list) {
-    if (i >= marks_.size()) marks_.resize(m_->graph().size(), 0);
+    if (i >= marks_.size()) {
+      const std::size_t n = std::max<std::size_t>(m_->graph().size(), static_cast<std::size_t>(i) + 1);
+      detail::reserve_per_node(marks_, n);
+      marks_.resize(n, 0);
+    }
     list.push_back(i);
     marks_[i] = static_cast<std::uint8_t>(marks_[i] | bit);
   }
@@ -310,6 +432,13 @@ struct MemorySnapshot {
 
 /// Policy-independent state and queries of a working memory. WorkingMemory derives from it; policy
 /// parts see it as `ctx.memory`.
+///
+/// Layout (what makes a node cheap, DESIGN.md §5, issue #7): per graph index a region id, a place
+/// byte and the two links of its region's member list (13 B; 4 B more once a host sets a non-zero
+/// weight); per region one 20-byte slot of an open-addressing table (head of its member list,
+/// its WM / LTM / STM counts); per WM node three tree nodes (age, (weight, age), (region, age)),
+/// per STM node one list node. A region's member list is circular, doubly linked and sorted by
+/// age, and holds its nodes of every place, so moving a node between WM and LTM never touches it.
 template <MemoryGraph Graph>
 class MemoryState {
  public:
@@ -334,14 +463,14 @@ class MemoryState {
   [[nodiscard]] bool knows(id_type id) const {
     if (!graph_->contains(id)) return false;
     const auto i = static_cast<std::size_t>(graph_->index_of(id));
-    return i < recs_.size() && recs_[i].place != unknown_place;
+    return i < place_.size() && place_[i] != unknown_place;
   }
   /// Place of a node; throws unknown_id ("memory node") for a node the memory does not track.
   [[nodiscard]] Place place_of(id_type id) const { return place_at(checked_index(id)); }
   /// Region of a node (no_region if unplaced); throws unknown_id.
-  [[nodiscard]] RegionId region_of(id_type id) const { return recs_[checked_index(id)].region; }
+  [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_index(id)]; }
   /// Rehearsal weight of a node; throws unknown_id.
-  [[nodiscard]] int weight_of(id_type id) const { return recs_[checked_index(id)].weight; }
+  [[nodiscard]] int weight_of(id_type id) const { return weight_at(checked_index(id)); }
 
   /// Calls f(id) for every WM node (the loop-closure candidates), oldest first.
   template <class F>
@@ -364,26 +493,40 @@ class MemoryState {
 
   /// Number of nodes of region r in a place. O(1) average.
   [[nodiscard]] std::size_t region_count(RegionId r, Place p) const noexcept {
-    auto it = buckets_.find(r);
-    if (it == buckets_.end()) return 0;
+    const Members* b = members(r);
+    if (b == nullptr) return 0;
     switch (p) {
-      case Place::stm: return it->second.stm;
-      case Place::wm: return it->second.wm.size();
-      case Place::ltm: return it->second.ltm.size();
+      case Place::stm: return b->stm;
+      case Place::wm: return b->wm;
+      case Place::ltm: return b->ltm;
     }
     return 0;
   }
   /// Calls f(id) for the WM or LTM nodes of region r, oldest first, while f returns true (a void f
-  /// visits all). O(1) per visited node. p must be wm or ltm (stm visits nothing).
+  /// visits all). p must be wm or ltm (stm visits nothing). Cost: WM O(log |WM|) + O(1) per
+  /// visited node; LTM O(1) per visited node plus the region's WM and STM nodes older than the
+  /// last one visited, which are skipped (at most |WM| + stm_size).
   template <class F>
   void for_each_in_region(RegionId r, Place p, F&& f) const {
-    auto it = buckets_.find(r);
-    if (it == buckets_.end() || p == Place::stm) return;
-    const auto& s = p == Place::wm ? it->second.wm : it->second.ltm;
-    for (index_type i : s)
-      if (!call_continue(f, graph_->id_at(i))) return;
+    if (p == Place::wm) {
+      for (auto it = wm_by_region_.lower_bound({r, index_type{0}}); it != wm_by_region_.end() && it->first == r; ++it)
+        if (!call_continue(f, graph_->id_at(it->second))) return;
+      return;
+    }
+    if (p != Place::ltm) return;
+    const Members* b = members(r);
+    if (b == nullptr || b->ltm == 0) return;
+    std::size_t left = b->ltm;
+    index_type i = b->head;
+    while (true) {
+      if (place_[i] == static_cast<std::uint8_t>(Place::ltm)) {
+        if (!call_continue(f, graph_->id_at(i)) || --left == 0) return;
+      }
+      i = next_[i];
+    }
   }
-  /// Oldest WM/LTM node of region r. O(1).
+  /// Oldest WM/LTM node of region r. WM O(log |WM|); LTM O(1) plus the skipped nodes of
+  /// for_each_in_region.
   [[nodiscard]] std::optional<id_type> oldest_in_region(RegionId r, Place p) const {
     std::optional<id_type> out;
     for_each_in_region(r, p, [&](id_type id) {
@@ -393,10 +536,14 @@ class MemoryState {
     return out;
   }
   /// Calls f(region) for every region (no_region included) with at least one WM node, in no
-  /// particular but deterministic order. O(regions with WM nodes) <= O(|WM|).
+  /// particular but deterministic order. O(R log |WM|), R = regions with WM nodes <= |WM|.
   template <class F>
   void for_each_wm_region(F&& f) const {
-    for (RegionId r : wm_regions_) f(r);
+    for (auto it = wm_by_region_.begin(); it != wm_by_region_.end();) {
+      const RegionId r = it->first;
+      f(r);
+      it = wm_by_region_.upper_bound({r, std::numeric_limits<index_type>::max()});
+    }
   }
   /// Calls f(id) for WM nodes by ascending (weight, age) — RTAB-Map's transfer order — while f
   /// returns true.
@@ -431,14 +578,14 @@ class MemoryState {
 
   /// Index-level access for parts (no id lookup): place of a tracked node by graph index.
   [[nodiscard]] Place place_at(index_type i) const noexcept {
-    REGIONMEM_ASSERT(i < recs_.size() && recs_[i].place != unknown_place, "place_at on an untracked node");
-    return static_cast<Place>(recs_[i].place);
+    REGIONMEM_ASSERT(i < place_.size() && place_[i] != unknown_place, "place_at on an untracked node");
+    return static_cast<Place>(place_[i]);
   }
   /// Graph index of a tracked node; throws unknown_id otherwise.
   [[nodiscard]] index_type checked_index(id_type id) const {
     if (graph_->contains(id)) {
       const index_type i = graph_->index_of(id);
-      if (static_cast<std::size_t>(i) < recs_.size() && recs_[i].place != unknown_place) return i;
+      if (static_cast<std::size_t>(i) < place_.size() && place_[i] != unknown_place) return i;
     }
     throw unknown_id("memory node", static_cast<std::int64_t>(id));
   }
@@ -448,41 +595,40 @@ class MemoryState {
     MemorySnapshot<id_type> s;
     s.params = params_;
     s.nodes.reserve(size());
-    for (std::size_t i = 0; i < recs_.size(); ++i) {
-      const Rec& r = recs_[i];
-      if (r.place == unknown_place) continue;
-      s.nodes.push_back({graph_->id_at(static_cast<index_type>(i)), static_cast<Place>(r.place), r.region, r.weight});
+    for (std::size_t k = 0; k < place_.size(); ++k) {
+      if (place_[k] == unknown_place) continue;
+      const auto i = static_cast<index_type>(k);
+      s.nodes.push_back({graph_->id_at(i), static_cast<Place>(place_[k]), region_[k], weight_at(i)});
     }
     s.stm = stm_nodes();
     s.last_loop_closure = last_loop_closure();
     return s;
   }
 
-  /// Bytes held by the memory's own containers (estimate: std::set / unordered_map nodes counted
-  /// as payload + 3 or 2 pointers).
+  /// Bytes held by the memory's own containers: vectors by capacity, the region table by its
+  /// slots, std::set / std::list nodes estimated as their libstdc++ layout (colour + 3 pointers,
+  /// resp. 2 pointers, then the value padded to a pointer; the allocator's own header not counted).
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    constexpr std::size_t set_node = 3 * sizeof(void*) + sizeof(int) + sizeof(index_type) + sizeof(int);
-    std::size_t b = sizeof(*this) + recs_.capacity() * sizeof(Rec);
-    b += (wm_.size() + wm_by_weight_.size()) * (set_node + sizeof(index_type));
-    b += stm_.size() * (2 * sizeof(void*) + sizeof(index_type));
-    b += buckets_.bucket_count() * sizeof(void*) + buckets_.size() * (sizeof(Bucket) + 2 * sizeof(void*));
-    for (const auto& [r, bk] : buckets_) b += (bk.wm.size() + bk.ltm.size()) * set_node;
-    b += wm_regions_.size() * set_node;
+    std::size_t b = sizeof(*this);
+    b += region_.capacity() * sizeof(RegionId) + place_.capacity() * sizeof(std::uint8_t) +
+         (next_.capacity() + prev_.capacity()) * sizeof(index_type) + weights_.capacity() * sizeof(int);
+    b += wm_.size() * detail::tree_node_bytes<index_type>() +
+         wm_by_weight_.size() * detail::tree_node_bytes<std::pair<int, index_type>>() +
+         wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>();
+    b += stm_.size() * detail::list_node_bytes<index_type>();
+    b += regions_.memory_bytes();
     if (use_grid_) b += grid_.memory_bytes();
     return b;
   }
 
  protected:
   static constexpr std::uint8_t unknown_place = 0xff;
-  struct Rec {
-    RegionId region = no_region;
-    int weight = 0;
-    std::uint8_t place = unknown_place;
-  };
-  struct Bucket {
-    std::set<index_type> wm, ltm;
-    std::size_t stm = 0;
-    [[nodiscard]] bool empty() const noexcept { return wm.empty() && ltm.empty() && stm == 0; }
+  static constexpr index_type nil = std::numeric_limits<index_type>::max();
+  /// One region: the head (oldest) of its member list and its node counts by place.
+  struct Members {
+    index_type head = nil;
+    index_type wm = 0, ltm = 0, stm = 0;
+    [[nodiscard]] bool empty() const noexcept { return wm == 0 && ltm == 0 && stm == 0; }
   };
 
   template <class F, class A>
@@ -495,182 +641,279 @@ class MemoryState {
     }
   }
 
+  [[nodiscard]] int weight_at(index_type i) const noexcept { return weights_.empty() ? 0 : weights_[i]; }
+  [[nodiscard]] Members* members(RegionId r) noexcept { return r == no_region ? &unplaced_ : regions_.find(r); }
+  [[nodiscard]] const Members* members(RegionId r) const noexcept {
+    return r == no_region ? &unplaced_ : regions_.find(r);
+  }
+
+  // ---- region member lists (circular, doubly linked through next_ / prev_, oldest first) ----
+
+  /// Inserts i into b's list at its age rank, searching back from the newest member: O(1) for a
+  /// node newer than every member (the usual case: a new node), else O(members newer than i).
+  void link(Members& b, index_type i) noexcept {
+    if (b.head == nil) {
+      next_[i] = prev_[i] = i;
+      b.head = i;
+      return;
+    }
+    index_type p = prev_[b.head];  // newest member
+    while (p > i) {
+      if (p == b.head) {  // i is older than every member: it becomes the head
+        p = prev_[b.head];
+        b.head = i;
+        break;
+      }
+      p = prev_[p];
+    }
+    const index_type n = next_[p];
+    next_[p] = i;
+    prev_[i] = p;
+    next_[i] = n;
+    prev_[n] = i;
+  }
+  /// Removes i from b's list. O(1).
+  void unlink(Members& b, index_type i) noexcept {
+    if (next_[i] == i) {
+      b.head = nil;
+    } else {
+      next_[prev_[i]] = next_[i];
+      prev_[next_[i]] = prev_[i];
+      if (b.head == i) b.head = next_[i];
+    }
+    next_[i] = prev_[i] = nil;
+  }
+
   // ---- primitive mutations (used by WorkingMemory) ----
 
+  /// Makes the per-node arrays cover index i and the graph's current size. On throw nothing
+  /// changed (every array is reserved before any grows).
+  void cover(index_type i) {
+    const std::size_t n = std::max<std::size_t>(graph_->size(), static_cast<std::size_t>(i) + 1);
+    if (n <= place_.size()) return;
+    detail::reserve_per_node(region_, n);
+    detail::reserve_per_node(place_, n);
+    detail::reserve_per_node(next_, n);
+    detail::reserve_per_node(prev_, n);
+    if (!weights_.empty()) detail::reserve_per_node(weights_, n);
+    region_.resize(n, no_region);
+    place_.resize(n, unknown_place);
+    next_.resize(n, nil);
+    prev_.resize(n, nil);
+    if (!weights_.empty()) weights_.resize(n, 0);
+  }
+  /// Allocates the weights (all 0 until now). On throw nothing changed.
+  void ensure_weights() {
+    if (!weights_.empty() || place_.empty()) return;
+    std::vector<int> w;
+    w.reserve(place_.capacity());
+    w.resize(place_.size(), 0);
+    weights_.swap(w);
+  }
+  /// The members record of region r, created if absent (may allocate). The pointer is valid until
+  /// the next creation or drop of a region.
+  Members* ensure_members(RegionId r) { return r == no_region ? &unplaced_ : regions_.try_emplace(r).first; }
+
   /// Starts tracking node i in STM (pushed at the back), region r. Allocates; on throw nothing
-  /// changed.
+  /// changed (the record of region r may have been created, empty).
   void track_stm(index_type i, RegionId r) {
-    if (recs_.size() <= i) recs_.resize(std::max<std::size_t>(graph_->size(), static_cast<std::size_t>(i) + 1));
-    Bucket& b = buckets_[r];  // may allocate
-    std::list<index_type> tmp{i};  // may allocate
+    cover(i);
+    Members* b = ensure_members(r);  // may allocate
+    std::list<index_type> tmp{i};     // may allocate
     if (use_grid_) {
       const auto& p = graph_->position(graph_->id_at(i));
       grid_.insert(i, static_cast<double>(p[0]), static_cast<double>(p[1]));
     }
     stm_.splice(stm_.end(), tmp);
-    ++b.stm;
-    recs_[i] = Rec{r, 0, static_cast<std::uint8_t>(Place::stm)};
+    link(*b, i);
+    ++b->stm;
+    region_[i] = r;
+    place_[i] = static_cast<std::uint8_t>(Place::stm);
+    if (!weights_.empty()) weights_[i] = 0;
   }
   /// Undoes track_stm of the newest STM node. Never throws.
   void untrack_newest_stm() noexcept {
     const index_type i = stm_.back();
     stm_.pop_back();
-    Bucket& b = buckets_.find(recs_[i].region)->second;
+    Members& b = *members(region_[i]);
     --b.stm;
+    unlink(b, i);
     if (use_grid_) {
       const auto& p = graph_->position(graph_->id_at(i));
       grid_.erase(i, static_cast<double>(p[0]), static_cast<double>(p[1]));
     }
-    recs_[i] = Rec{};
+    region_[i] = no_region;
+    place_[i] = unknown_place;
+    if (!weights_.empty()) weights_[i] = 0;
   }
 
-  /// Adds node i directly in WM or LTM (import). Allocates.
-  void track_placed(index_type i, RegionId r, int weight, Place p) {
-    if (recs_.size() <= i) recs_.resize(std::max<std::size_t>(graph_->size(), static_cast<std::size_t>(i) + 1));
-    Bucket& b = buckets_[r];
-    recs_[i] = Rec{r, weight, static_cast<std::uint8_t>(p)};
+  /// Import: adds node i in place p without linking it into its region's list (link_all() does,
+  /// in age order) and, for STM, without queueing it in stm_ (the caller sets the order).
+  /// Allocates; a throw leaves the object inconsistent (import works on a scratch copy).
+  void track_unlinked(index_type i, RegionId r, int weight, Place p) {
+    cover(i);
+    if (weight != 0) ensure_weights();
+    Members* b = ensure_members(r);
     if (use_grid_) {
       const auto& pos = graph_->position(graph_->id_at(i));
       grid_.insert(i, static_cast<double>(pos[0]), static_cast<double>(pos[1]));
     }
-    if (p == Place::wm) {
-      b.wm.insert(i);
-      wm_.insert(i);
-      wm_by_weight_.insert({weight, i});
-      wm_regions_.insert(r);
-    } else {
-      b.ltm.insert(i);
-      ++ltm_count_;
+    region_[i] = r;
+    place_[i] = static_cast<std::uint8_t>(p);
+    if (!weights_.empty()) weights_[i] = weight;
+    switch (p) {
+      case Place::stm: ++b->stm; break;
+      case Place::wm:
+        wm_.insert(i);
+        wm_by_weight_.insert({weight, i});
+        wm_by_region_.insert({r, i});
+        ++b->wm;
+        break;
+      case Place::ltm:
+        ++b->ltm;
+        ++ltm_count_;
+        break;
     }
   }
-
-  /// Makes sure a bucket exists for region r (may allocate). Returns true when it was created.
-  bool ensure_bucket(RegionId r) { return buckets_.try_emplace(r).second; }
-  /// Erases r's bucket if it is empty. Never throws.
-  void drop_if_empty(RegionId r) noexcept {
-    auto it = buckets_.find(r);
-    if (it != buckets_.end() && it->second.empty()) buckets_.erase(it);
+  /// Import: links every tracked node into its region's list, oldest first (each an O(1) append).
+  void link_all() noexcept {
+    for (std::size_t k = 0; k < place_.size(); ++k)
+      if (place_[k] != unknown_place) link(*members(region_[k]), static_cast<index_type>(k));
   }
 
-  /// Moves node i from its region to region `to` (whose bucket must exist). Never allocates except
-  /// for wm_regions_ when a region gains its first WM node (hence not noexcept).
-  void set_region(index_type i, RegionId to) {
-    Rec& rec = recs_[i];
-    const RegionId from = rec.region;
+  /// Makes sure a record exists for region r (may allocate). Returns true when it was created.
+  bool ensure_bucket(RegionId r) { return r != no_region && regions_.try_emplace(r).second; }
+  /// Erases r's record if the region holds no node. Never throws.
+  void drop_if_empty(RegionId r) noexcept {
+    if (r == no_region) return;
+    if (const Members* b = regions_.find(r); b != nullptr && b->empty()) regions_.erase(r);
+  }
+
+  /// Moves node i from its region to region `to` (whose record must exist). Never allocates:
+  /// O(1) to leave the old list, O(members of `to` newer than i) to enter the new one, O(log |WM|)
+  /// for a WM node.
+  void set_region(index_type i, RegionId to) noexcept {
+    const RegionId from = region_[i];
     if (from == to) return;
-    Bucket& bf = buckets_.find(from)->second;
-    Bucket& bt = buckets_.find(to)->second;
-    switch (static_cast<Place>(rec.place)) {
+    Members* bf = members(from);
+    Members* bt = members(to);
+    REGIONMEM_ASSERT(bf != nullptr && bt != nullptr, "set_region: region record missing");
+    unlink(*bf, i);
+    link(*bt, i);
+    switch (static_cast<Place>(place_[i])) {
       case Place::stm:
-        --bf.stm;
-        ++bt.stm;
+        --bf->stm;
+        ++bt->stm;
         break;
       case Place::wm: {
-        if (bt.wm.empty()) wm_regions_.insert(to);  // may allocate: before any change
-        bt.wm.insert(bf.wm.extract(i));
-        if (bf.wm.empty()) wm_regions_.erase(from);
+        --bf->wm;
+        ++bt->wm;
+        auto nh = wm_by_region_.extract({from, i});
+        nh.value().first = to;
+        wm_by_region_.insert(std::move(nh));
         break;
       }
-      case Place::ltm: bt.ltm.insert(bf.ltm.extract(i)); break;
+      case Place::ltm:
+        --bf->ltm;
+        ++bt->ltm;
+        break;
     }
-    rec.region = to;
+    region_[i] = to;
+  }
+
+  /// Inserts WM node i into the three WM indexes. Allocates; on throw nothing changed.
+  void insert_wm_indexes(index_type i) {
+    auto a = wm_.insert(i).first;  // may throw: nothing changed yet
+    try {
+      auto c = wm_by_weight_.insert({weight_at(i), i}).first;
+      try {
+        wm_by_region_.insert({region_[i], i});
+      } catch (...) {
+        wm_by_weight_.erase(c);
+        throw;
+      }
+    } catch (...) {
+      wm_.erase(a);
+      throw;
+    }
+  }
+  void erase_wm_indexes(index_type i) noexcept {
+    wm_by_region_.erase({region_[i], i});
+    wm_by_weight_.erase({weight_at(i), i});
+    wm_.erase(i);
   }
 
   /// Pops the oldest STM node into WM. Allocates (sets); on throw nothing changed.
   index_type stm_to_wm() {
     const index_type i = stm_.front();
-    Rec& rec = recs_[i];
-    Bucket& b = buckets_.find(rec.region)->second;
-    auto a = wm_.insert(i).first;  // may throw: nothing changed yet
-    try {
-      auto c = wm_by_weight_.insert({rec.weight, i}).first;
-      try {
-        b.wm.insert(i);
-        try {
-          wm_regions_.insert(rec.region);
-        } catch (...) {
-          b.wm.erase(i);
-          throw;
-        }
-      } catch (...) {
-        wm_by_weight_.erase(c);
-        throw;
-      }
-    } catch (...) {
-      wm_.erase(a);
-      throw;
-    }
+    insert_wm_indexes(i);
+    Members& b = *members(region_[i]);
     --b.stm;
+    ++b.wm;
     stm_.pop_front();
-    rec.place = static_cast<std::uint8_t>(Place::wm);
+    place_[i] = static_cast<std::uint8_t>(Place::wm);
     return i;
   }
   /// Undoes stm_to_wm() of node i. Allocates one list node.
   void wm_to_stm_front(index_type i) {
-    Rec& rec = recs_[i];
-    Bucket& b = buckets_.find(rec.region)->second;
     stm_.push_front(i);
-    b.wm.erase(i);
-    if (b.wm.empty()) wm_regions_.erase(rec.region);
-    wm_by_weight_.erase({rec.weight, i});
-    wm_.erase(i);
+    erase_wm_indexes(i);
+    Members& b = *members(region_[i]);
+    --b.wm;
     ++b.stm;
-    rec.place = static_cast<std::uint8_t>(Place::stm);
+    place_[i] = static_cast<std::uint8_t>(Place::stm);
   }
 
-  /// Moves a WM node to LTM or back. WM -> LTM never allocates; LTM -> WM allocates.
+  /// Moves a WM node to LTM or back. WM -> LTM never allocates; LTM -> WM allocates (on throw
+  /// nothing changed). Neither touches the region's member list.
   void wm_to_ltm(index_type i) noexcept {
-    Rec& rec = recs_[i];
-    Bucket& b = buckets_.find(rec.region)->second;
-    b.ltm.insert(b.wm.extract(i));
-    if (b.wm.empty()) wm_regions_.erase(rec.region);
-    wm_by_weight_.erase({rec.weight, i});
-    wm_.erase(i);
+    erase_wm_indexes(i);
+    Members& b = *members(region_[i]);
+    --b.wm;
+    ++b.ltm;
     ++ltm_count_;
-    rec.place = static_cast<std::uint8_t>(Place::ltm);
+    place_[i] = static_cast<std::uint8_t>(Place::ltm);
   }
   void ltm_to_wm(index_type i) {
-    Rec& rec = recs_[i];
-    Bucket& b = buckets_.find(rec.region)->second;
-    auto a = wm_.insert(i).first;
-    try {
-      auto c = wm_by_weight_.insert({rec.weight, i}).first;
-      try {
-        wm_regions_.insert(rec.region);
-      } catch (...) {
-        wm_by_weight_.erase(c);
-        throw;
-      }
-    } catch (...) {
-      wm_.erase(a);
-      throw;
-    }
-    b.wm.insert(b.ltm.extract(i));
+    insert_wm_indexes(i);
+    Members& b = *members(region_[i]);
+    --b.ltm;
+    ++b.wm;
     --ltm_count_;
-    rec.place = static_cast<std::uint8_t>(Place::wm);
+    place_[i] = static_cast<std::uint8_t>(Place::wm);
   }
 
-  void set_weight_at(index_type i, int w) noexcept {
-    Rec& rec = recs_[i];
-    if (rec.place == static_cast<std::uint8_t>(Place::wm)) {
-      auto nh = wm_by_weight_.extract({rec.weight, i});
+  /// Sets a weight. Allocates the weights the first time one is non-zero (on throw nothing
+  /// changed).
+  void set_weight_at(index_type i, int w) {
+    if (weights_.empty()) {
+      if (w == 0) return;
+      ensure_weights();
+    }
+    if (place_[i] == static_cast<std::uint8_t>(Place::wm)) {
+      auto nh = wm_by_weight_.extract({weights_[i], i});
       nh.value().first = w;
       wm_by_weight_.insert(std::move(nh));
     }
-    rec.weight = w;
+    weights_[i] = w;
   }
 
   void swap_state(MemoryState& o) noexcept {
     std::swap(graph_, o.graph_);
     std::swap(params_, o.params_);
     std::swap(use_grid_, o.use_grid_);
-    recs_.swap(o.recs_);
+    region_.swap(o.region_);
+    place_.swap(o.place_);
+    next_.swap(o.next_);
+    prev_.swap(o.prev_);
+    weights_.swap(o.weights_);
     stm_.swap(o.stm_);
     wm_.swap(o.wm_);
     wm_by_weight_.swap(o.wm_by_weight_);
+    wm_by_region_.swap(o.wm_by_region_);
     std::swap(ltm_count_, o.ltm_count_);
-    buckets_.swap(o.buckets_);
-    wm_regions_.swap(o.wm_regions_);
+    regions_.swap(o.regions_);
+    std::swap(unplaced_, o.unplaced_);
     std::swap(last_lc_, o.last_lc_);
     std::swap(grid_, o.grid_);
   }
@@ -682,7 +925,7 @@ class MemoryState {
     auto current = [&](index_type i) -> RegionId {
       auto it = touched.find(i);
       if (it != touched.end()) return it->second.second;
-      return (extra && *extra == i) ? no_region : recs_[i].region;
+      return (extra && *extra == i) ? no_region : region_[i];
     };
     auto index_for = [&](id_type id) -> index_type {
       if (extra && graph_->contains(id) && graph_->index_of(id) == *extra) return *extra;
@@ -715,7 +958,7 @@ class MemoryState {
     for (RegionId r : ch.removed) {
       if (r == no_region) throw invalid_argument("RegionChanges: removed region is no_region");
       std::size_t n = 0;
-      if (auto it = buckets_.find(r); it != buckets_.end()) n = it->second.wm.size() + it->second.ltm.size() + it->second.stm;
+      if (const Members* b = members(r)) n = std::size_t{b->wm} + b->ltm + b->stm;
       for (const auto& [i, oc] : touched) {
         if (oc.first == r && oc.second != r) --n;
         if (oc.first != r && oc.second == r) ++n;
@@ -729,13 +972,18 @@ class MemoryState {
   const Graph* graph_;
   MemoryParams params_;
   bool use_grid_;
-  std::vector<Rec> recs_;                       // by graph index
-  std::list<index_type> stm_;                   // oldest first
-  std::set<index_type> wm_;                     // by age
+  // By graph index (untracked: unknown_place, no_region, nil links, weight 0).
+  std::vector<RegionId> region_;
+  std::vector<std::uint8_t> place_;
+  std::vector<index_type> next_, prev_;          // region member lists
+  std::vector<int> weights_;                     // empty while every weight is 0
+  std::list<index_type> stm_;                    // oldest first
+  std::set<index_type> wm_;                      // by age
   std::set<std::pair<int, index_type>> wm_by_weight_;
+  std::set<std::pair<RegionId, index_type>> wm_by_region_;
   std::size_t ltm_count_ = 0;
-  std::unordered_map<RegionId, Bucket> buckets_;
-  std::set<RegionId> wm_regions_;               // regions with >= 1 WM node
+  detail::RegionTable<Members> regions_;         // every region but no_region
+  Members unplaced_;                             // the pseudo-region no_region
   std::optional<index_type> last_lc_;
   detail::SpatialGrid<index_type> grid_;
 };
@@ -755,7 +1003,6 @@ class WorkingMemory : public MemoryState<Graph> {
   static_assert(MemoryPolicy<Policy, Graph>,
                 "WorkingMemory<Graph, Policy>: Policy must model MemoryPolicy (use memory::WMPolicy<Parts...>)");
   using Base = MemoryState<Graph>;
-  using typename Base::Rec;
 
  public:
   using id_type = typename Graph::id_type;
@@ -868,7 +1115,16 @@ class WorkingMemory : public MemoryState<Graph> {
     for (const auto& [i, from] : undo) this->drop_if_empty(from);
   }
 
-  /// Sets a node's rehearsal weight (RTAB-Map). Throws unknown_id, invalid_argument for w < 0.
+  /// Bytes held by the memory (MemoryState::memory_bytes()) and by its step buffers: the plan's
+  /// per-node marks and lists, the score buffers.
+  [[nodiscard]] std::size_t memory_bytes() const noexcept {
+    return Base::memory_bytes() + (sizeof(*this) - sizeof(Base)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
+           (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity()) * sizeof(index_type) +
+           (by_id_.capacity() + ranked_.capacity()) * sizeof(ScoredRegion);
+  }
+
+  /// Sets a node's rehearsal weight (RTAB-Map). Throws unknown_id, invalid_argument for w < 0, and
+  /// std::bad_alloc when the first non-zero weight cannot get its per-node array (memory unchanged).
   void set_weight(id_type id, int w) {
     const index_type i = this->checked_index(id);
     if (w < 0) throw invalid_argument("set_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) +
@@ -925,13 +1181,8 @@ class WorkingMemory : public MemoryState<Graph> {
         throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " has weight " +
                            std::to_string(n.weight));
       const index_type i = g.index_of(n.id);
-      if (n.place == Place::stm) {
-        t.track_stm(i, n.region);  // STM order fixed below
-        ++n_stm;
-      } else {
-        t.track_placed(i, n.region, n.weight, n.place);
-      }
-      t.recs_[i].weight = n.weight;
+      t.track_unlinked(i, n.region, n.weight, n.place);  // STM order and region lists set below
+      if (n.place == Place::stm) ++n_stm;
     }
     if (n_stm != s.stm.size())
       throw format_error("memory state: " + std::to_string(n_stm) + " STM node(s) but an STM list of " +
@@ -953,6 +1204,7 @@ class WorkingMemory : public MemoryState<Graph> {
     }
     t.stm_.swap(order);
     if (s.last_loop_closure) t.last_lc_ = t.checked_index(*s.last_loop_closure);
+    t.link_all();
     this->swap_state(t);
   }
 
@@ -982,14 +1234,14 @@ class WorkingMemory : public MemoryState<Graph> {
     for (const auto& a : ch.assigned) {
       const index_type i = g.index_of(a.node);
       target(a.region);
-      const RegionId from = this->recs_[i].region;
+      const RegionId from = this->region_[i];
       this->set_region(i, a.region);
       undo.emplace_back(i, from);
     }
     for (const auto& m : ch.moved) {
       const index_type i = g.index_of(m.node);
       target(m.to);
-      const RegionId from = this->recs_[i].region;
+      const RegionId from = this->region_[i];
       this->set_region(i, m.to);
       undo.emplace_back(i, from);
     }
