@@ -207,8 +207,8 @@ struct RecentImmunity {
 /// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes oldest
 /// first, retrieving the LTM ones, until k3 nodes are counted. k3 defaults to N − reserved()
 /// (= N − k1 − k2 in RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved.
-/// Cost: O(S + regions walked · log(regions walked) + retrieved · log n) (the ranking is sorted
-/// only as far as it is walked, see RankedScores).
+/// Cost: O(S + regions walked · log(regions walked) + retrieved · log W + WM nodes of the walked
+/// regions) (the ranking is sorted only as far as it is walked, see RankedScores).
 struct RegionRetrieval {
   std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
 
