@@ -28,7 +28,6 @@
 #include <string>
 #include <string_view>
 #include <unordered_map>
-#include <unordered_set>
 #include <vector>
 
 #include "regionmem/core/error.hpp"
@@ -348,14 +347,15 @@ class MapGraph {
   template <class Visit>
   void walk_neighborhood(id_type start, std::size_t max_depth, LinkMask mask, Visit&& visit) const {
     const index_type s = checked_index(start);
-    std::unordered_set<index_type> seen{s};
+    VisitedSet seen;
+    seen.insert(s);
     std::vector<index_type> frontier{s};
     std::vector<index_type> next;
     for (std::size_t depth = 1; depth <= max_depth && !frontier.empty(); ++depth) {
       next.clear();
       for (index_type u : frontier)
         for (const Edge& e : adjacency_[u].edges())
-          if (follows(mask, e.kind()) && seen.insert(e.to()).second) next.push_back(e.to());
+          if (follows(mask, e.kind()) && seen.insert(e.to())) next.push_back(e.to());
       std::sort(next.begin(), next.end(), [](index_type a, index_type b) { return a > b; });
       for (index_type v : next)
         if (!visit(id_at(v), depth)) return;
@@ -404,6 +404,44 @@ class MapGraph {
     if (adjacency_.size() == adjacency_.capacity())
       adjacency_.reserve(std::max<std::size_t>(16, 2 * adjacency_.size()));
   }
+
+  /// The nodes a walk has reached: open addressing on node indices (one allocation per doubling,
+  /// none per insert), sized by the walk, not by the map.
+  class VisitedSet {
+   public:
+    /// True when i was not in the set (and is now).
+    bool insert(index_type i) {
+      if (2 * (count_ + 1) > slots_.size()) grow();
+      const std::size_t mask = slots_.size() - 1;
+      for (std::size_t h = hash(i) & mask;; h = (h + 1) & mask) {
+        if (slots_[h] == i) return false;
+        if (slots_[h] == empty) {
+          slots_[h] = i;
+          ++count_;
+          return true;
+        }
+      }
+    }
+
+   private:
+    static constexpr index_type empty = std::numeric_limits<index_type>::max();  // > max_nodes
+    static std::size_t hash(index_type i) noexcept { return static_cast<std::size_t>(i * 2654435761u); }
+    void grow() {
+      std::vector<index_type> old(std::max<std::size_t>(64, 2 * slots_.size()), empty);
+      old.swap(slots_);
+      count_ = 0;
+      const std::size_t mask = slots_.size() - 1;
+      for (const index_type i : old) {
+        if (i == empty) continue;
+        std::size_t h = hash(i) & mask;
+        while (slots_[h] != empty) h = (h + 1) & mask;
+        slots_[h] = i;
+        ++count_;
+      }
+    }
+    std::vector<index_type> slots_;
+    std::size_t count_ = 0;
+  };
 
   /// id == (id of the last node) + 1, without overflow. Precondition: !nodes_.empty().
   [[nodiscard]] bool next_in_sequence(id_type id) const noexcept {

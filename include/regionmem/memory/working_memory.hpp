@@ -387,8 +387,8 @@ class RankedScores {
     if (m > sorted_) {
       const auto first = v_.begin() + static_cast<std::ptrdiff_t>(sorted_);
       const auto mid = v_.begin() + static_cast<std::ptrdiff_t>(m);
-      if (mid != v_.end()) std::nth_element(first, mid, v_.end(), cmp);
-      std::sort(first, mid, cmp);
+      if (mid != v_.end()) std::nth_element(first, mid, v_.end(), Cmp{});
+      std::sort(first, mid, Cmp{});
       sorted_ = m;
     }
     return {v_.data(), m};
@@ -398,7 +398,9 @@ class RankedScores {
   [[nodiscard]] std::size_t capacity_bytes() const noexcept { return v_.capacity() * sizeof(ScoredRegion); }
 
  private:
-  static bool cmp(const ScoredRegion& a, const ScoredRegion& b) noexcept { return more_likely(a, b); }
+  struct Cmp {  // a function object, so that the selection inlines the comparison
+    bool operator()(const ScoredRegion& a, const ScoredRegion& b) const noexcept { return more_likely(a, b); }
+  };
   mutable std::vector<ScoredRegion> v_;
   mutable std::size_t sorted_ = 0;
 };
@@ -1158,7 +1160,7 @@ class WorkingMemory : public MemoryState<Graph> {
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
     return Base::memory_bytes() + (sizeof(*this) - sizeof(Base)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
            (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity()) * sizeof(index_type) +
-           (by_id_.capacity() + ranked_.capacity()) * sizeof(ScoredRegion);
+           by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes();
   }
 
   /// Sets a node's rehearsal weight (RTAB-Map). Throws unknown_id, invalid_argument for w < 0, and
