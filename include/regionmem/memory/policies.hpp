@@ -233,7 +233,7 @@ struct RegionRetrieval {
 /// Region-ranked eviction (paper Alg. 1 lines 10-15): while |WM| > N, transfers a WM node of the
 /// least likely region (lowest score, ties: larger id; unscored regions score 0; unplaced nodes
 /// form the least likely region), oldest first, skipping immune and just-retrieved nodes.
-/// Cost: O(R_wm log R_wm + transferred), R_wm = regions with WM nodes <= |WM|.
+/// Cost: O(R_wm log |WM| + transferred), R_wm = regions with WM nodes <= |WM|.
 struct RegionEviction {
   template <class Ctx, class Pl>
   void evict(const Ctx& ctx, Pl& plan) const {
