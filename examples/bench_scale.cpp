@@ -216,7 +216,9 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   training.clear();
   res.predictor_regions = predictor.regions().size();
 
-  // The explored map enters the memory manager (as the replay's sessions protocol).
+  // The explored map enters the memory manager node by node (as the replay's sessions protocol),
+  // with N = wm_size already; the drive goes on from the prefix, so its last nodes stay in STM
+  // (no flush_stm(), which would put N + STM nodes in WM for a step).
   memory::MemoryParams mp;
   mp.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
   mp.stm_size = cfg.stm_size;
@@ -240,7 +242,6 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       in.region_changes = &ch;
       (void)wm.step(in);
     }
-    (void)wm.flush_stm();
   }
   WmDescriptors wm_desc(cfg.dimension);
   wm.for_each_candidate([&](ReplayId c) { wm_desc.insert(c, desc.at(static_cast<std::size_t>(c))); });
