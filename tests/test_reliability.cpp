@@ -9,9 +9,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <new>
 #include <random>
 #include <string>
@@ -88,6 +92,17 @@ MapGraph<Node> ring(int n) {
   return g;
 }
 
+/// Temporary files of saves of `path` present in its directory (io::write_file_atomic names them
+/// `<path>.tmp-...`).
+std::vector<std::string> temp_files_of(const std::string& path) {
+  std::vector<std::string> out;
+  const fs::path p(path);
+  const std::string prefix = p.filename().string() + ".tmp";
+  for (const auto& e : fs::directory_iterator(p.parent_path()))
+    if (e.path().filename().string().rfind(prefix, 0) == 0) out.push_back(e.path().string());
+  return out;
+}
+
 std::string temp_dir(const std::string& tag) {
   const fs::path p = fs::temp_directory_path() / ("regionmem-" + tag + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
@@ -140,7 +155,12 @@ TEST_CASE("killing a saving process never corrupts the saved file", "[reliabilit
     REQUIRE(::waitpid(child, &status, 0) == child);
     REQUIRE(WIFSIGNALED(status));  // it was saving when killed, not failing
     REQUIRE(WTERMSIG(status) == SIGKILL);
-    if (fs::exists(path + ".tmp")) ++killed_mid_write;
+    // A kill mid-write leaves the child's temporary file behind, as a crash would; later saves
+    // must not be disturbed by it (stale files are kept until there are many).
+    const auto stale = temp_files_of(path);
+    if (!stale.empty()) ++killed_mid_write;
+    if (stale.size() > 20)
+      for (const auto& f : stale) fs::remove(f);
     const nlohmann::json back = io::read_json_file(path);
     bool one_of = false;
     for (const auto& d : docs) one_of = one_of || back == d;
@@ -150,6 +170,86 @@ TEST_CASE("killing a saving process never corrupts the saved file", "[reliabilit
   }
   INFO(rounds << " rounds, " << killed_mid_write << " kills while the temporary file existed");
   CHECK(killed_mid_write >= 1);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("two threads saving one path at once always leave one complete document", "[reliability][save]") {
+  const std::string dir = temp_dir("race");
+  const std::string path = dir + "/state.json";
+  std::vector<std::string> texts;  // two documents per writer, 30-45 kB each
+  for (int v = 0; v < 4; ++v) texts.push_back(document(v, 300 + 50 * v).dump(1) + "\n");
+  io::write_file_atomic(path, texts[0]);
+  auto is_one_of = [&](const std::string& t) { return std::find(texts.begin(), texts.end(), t) != texts.end(); };
+  auto slurp = [](const std::string& f) {
+    std::ifstream in(f, std::ios::binary);
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+  };
+  std::atomic<int> writers_done{0};
+  std::atomic<int> errors{0}, torn{0}, reads{0};
+  auto writer = [&](int w) {
+    try {
+      for (int i = 0; i < 60; ++i) io::write_file_atomic(path, texts[static_cast<std::size_t>(2 * w + i % 2)]);
+    } catch (const std::exception&) {
+      ++errors;
+    }
+    ++writers_done;
+  };
+  std::thread a(writer, 0), b(writer, 1);
+  std::thread reader([&] {  // reads while both write: never a torn or mixed file
+    while (writers_done.load() < 2) {
+      if (!is_one_of(slurp(path))) ++torn;
+      ++reads;
+    }
+  });
+  a.join();
+  b.join();
+  reader.join();
+  INFO(reads.load() << " concurrent reads");
+  REQUIRE(errors.load() == 0);
+  REQUIRE(torn.load() == 0);
+  REQUIRE(reads.load() > 0);
+  REQUIRE(is_one_of(slurp(path)));
+  REQUIRE(temp_files_of(path).empty());  // every temporary file was renamed or removed
+  fs::remove_all(dir);
+}
+
+TEST_CASE("stale temporary files never break a later save and are left alone", "[reliability][save]") {
+  const std::string dir = temp_dir("stale");
+  const std::string path = dir + "/state.json";
+  // What killed writers (this version with any pid and counter, or the older ".tmp" scheme)
+  // may have left behind, plus a directory where a temporary file could be.
+  const std::vector<std::string> stale{path + ".tmp", path + ".tmp-" + std::to_string(::getpid()) + "-0-0000000000000000",
+                                       path + ".tmp-1-1-deadbeefdeadbeef"};
+  for (const auto& f : stale) std::ofstream(f) << "{\"half\": [1, 2";
+  fs::create_directory(path + ".tmp-" + std::to_string(::getpid()) + "-1-0000000000000000");
+  for (int v = 0; v < 3; ++v) {
+    const nlohmann::json d = document(v, 20);
+    io::write_json_file(path, d);
+    REQUIRE(io::read_json_file(path) == d);
+  }
+  for (const auto& f : stale) {
+    std::ifstream in(f);
+    std::string t;
+    std::getline(in, t);
+    REQUIRE(t == "{\"half\": [1, 2");  // another writer's file: never reused or clobbered
+  }
+  REQUIRE(temp_files_of(path).size() == stale.size() + 1);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a failed save names the file and the reason and leaves the target as it was", "[reliability][save]") {
+  const std::string dir = temp_dir("fail");
+  REQUIRE_THROWS_AS(io::write_file_atomic(dir + "/no/such/dir/state.json", "{}"), io_error);
+  REQUIRE_THROWS_WITH(io::write_file_atomic(dir + "/no/such/dir/state.json", "{}"),
+                      Catch::Contains(dir + "/no/such/dir/state.json") && Catch::Contains("No such file or directory"));
+  // The target is a non-empty directory: the rename fails, the directory and its content stay.
+  const std::string target = dir + "/occupied";
+  fs::create_directories(target + "/inside");
+  REQUIRE_THROWS_WITH(io::write_file_atomic(target, "{}"), Catch::Contains("cannot rename") && Catch::Contains(target));
+  REQUIRE(fs::is_directory(target + "/inside"));
+  REQUIRE(temp_files_of(target).empty());
   fs::remove_all(dir);
 }
 
@@ -179,7 +279,7 @@ TEST_CASE("a save that hits a full disk leaves the previous file intact", "[reli
   REQUIRE(WIFEXITED(status));
   REQUIRE(WEXITSTATUS(status) == 0);
   REQUIRE(io::read_json_file(path) == before);
-  REQUIRE_FALSE(fs::exists(path + ".tmp"));  // the failed temporary file is removed
+  REQUIRE(temp_files_of(path).empty());  // the failed temporary file is removed
   fs::remove_all(dir);
 }
 

@@ -196,7 +196,8 @@ TEST_CASE("predictor files: atomic save, overflowing numbers are parse errors", 
   c.fit(t);
   const std::string path = temp_path("centroid.json");
   io::save_predictor(path, c);
-  REQUIRE_FALSE(fs::exists(path + ".tmp"));
+  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path()))
+    REQUIRE(e.path().filename().string().rfind(fs::path(path).filename().string() + ".tmp", 0) != 0);
   REQUIRE(nlohmann::json(io::load_predictor<predict::CentroidRegionPredictor>(path)) == nlohmann::json(c));
   std::ofstream(path) << R"({"schema": "regionmem.centroid/1", "regions": [0],)" << "\n"
                       << R"("centroids": [[1e400, 0]]})";

@@ -16,11 +16,20 @@
 // failed load changes nothing. Thread-safety: reentrant.
 #pragma once
 
+#include <fcntl.h>
+#include <sys/types.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <limits>
+#include <random>
 #include <sstream>
 #include <string>
 #include <type_traits>
@@ -298,25 +307,76 @@ template <GraphNode Node>
   return parse_json(s.str(), path);
 }
 
-/// Writes `text` to `path` atomically: a temporary file beside it is written and flushed, then
-/// renamed over `path`, so an interrupted write leaves the previous file intact. io_error on failure.
+/// Writes `text` to `path` atomically and durably (POSIX; built and tested on Linux / Debian only).
+/// Steps: create a temporary file beside `path` with a name no other writer uses
+/// (`<path>.tmp-<pid>-<process-wide counter>-<random>`, opened with O_CREAT | O_EXCL, so it never
+/// reuses or clobbers another writer's or a dead process's temporary file; retried on EEXIST),
+/// write all of `text`, fsync it, close it, rename it over `path`, then fsync the directory so the
+/// rename itself survives a power cut. The file is written with write(2) (no user-space buffer to
+/// flush). Permissions: 0666 & ~umask (a new file, not those of the file it replaces); a symlink
+/// at `path` is replaced, not followed.
+/// Guarantee: `path` always holds a complete document — the previous one, or `text` — whether the
+/// process is killed at any point, the disk fills, or several threads / processes save the same
+/// path at once (the last rename wins). Failure: io_error naming the file and the errno text; the
+/// temporary file is removed and `path` is untouched. Only a failed directory fsync happens after
+/// the rename: it throws io_error too, and `path` then already holds the new document.
+/// Complexity: O(|text|) plus two fsyncs (milliseconds on a disk). Thread-safety: may be called
+/// concurrently, also for the same path.
 inline void write_file_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw io_error("cannot open '" + tmp + "' for writing");
-    out << text;
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw io_error("write to '" + tmp + "' failed");
+  auto fail = [&](const std::string& what, int err) {
+    throw io_error(what + ": " + std::strerror(err));
+  };
+  static std::atomic<std::uint64_t> counter{0};
+  static const std::uint64_t salt = [] {
+    std::random_device rd;
+    return (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^
+           static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  }();
+  std::string tmp;
+  int fd = -1;
+  for (int attempt = 0; fd < 0; ++attempt) {
+    const std::uint64_t n = counter.fetch_add(1, std::memory_order_relaxed);
+    std::uint64_t r = salt ^ (0x9E3779B97F4A7C15ull * (n + 1)) ^
+                      static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+    r ^= r >> 31;
+    r *= 0xBF58476D1CE4E5B9ull;
+    r ^= r >> 29;
+    char rnd[17];
+    std::snprintf(rnd, sizeof rnd, "%016llx", static_cast<unsigned long long>(r));
+    tmp = path + ".tmp-" + std::to_string(static_cast<long long>(::getpid())) + "-" + std::to_string(n) + "-" + rnd;
+    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0 && (errno != EEXIST || attempt >= 100)) fail("cannot create '" + tmp + "' for writing '" + path + "'", errno);
+  }
+  auto abandon = [&](const std::string& what, int err) {
+    if (fd >= 0) ::close(fd);
+    ::unlink(tmp.c_str());
+    fail(what, err);
+  };
+  const char* p = text.data();
+  std::size_t left = text.size();
+  while (left > 0) {
+    const ::ssize_t w = ::write(fd, p, left);
+    if (w < 0) {
+      if (errno == EINTR) continue;
+      abandon("write to '" + tmp + "' (saving '" + path + "') failed", errno);
     }
+    p += w;
+    left -= static_cast<std::size_t>(w);
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw io_error("cannot rename '" + tmp + "' to '" + path + "'");
-  }
+  if (::fsync(fd) != 0) abandon("fsync of '" + tmp + "' (saving '" + path + "') failed", errno);
+  const int closed = ::close(fd);
+  fd = -1;
+  if (closed != 0) abandon("close of '" + tmp + "' (saving '" + path + "') failed", errno);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) abandon("cannot rename '" + tmp + "' to '" + path + "'", errno);
+  const auto slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? std::string(".") : slash == 0 ? std::string("/") : path.substr(0, slash);
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0) fail("saved '" + path + "' but cannot open its directory '" + dir + "' to fsync it", errno);
+  const int synced = ::fsync(dfd);
+  const int err = errno;
+  ::close(dfd);
+  if (synced != 0 && err != EINVAL)  // EINVAL: the file system cannot sync directories
+    fail("saved '" + path + "' but fsync of its directory '" + dir + "' failed", err);
 }
 
 /// Writes a JSON document (indented) atomically.
