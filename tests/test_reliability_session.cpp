@@ -1,136 +1,207 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The one-document session state (io/session_state.hpp): load(save(x)) behaves exactly like x on
-// the next 100 steps; inconsistent documents are refused with the part and the place named; the
-// predictor files are saved atomically and refuse numbers beyond every type.
+// the next 100 steps (a RapidCheck property over the seed of the run and the save point, for the
+// centroid and the MLP predictor with RegionPolicy and for RtabmapPolicy); inconsistent documents
+// are refused with the part and the place named; the predictor files are saved atomically and
+// refuse numbers beyond every type.
 #include <catch2/catch.hpp>
+#include <rapidcheck/catch.h>
 
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <vector>
 
 #include "regionmem/io/predict_json.hpp"
 #include "regionmem/io/session_state.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/predict/baselines.hpp"
+#include "regionmem/predict/mlp.hpp"
 
 using namespace regionmem;
 namespace fs = std::filesystem;
 
 namespace {
 
-using Session = io::SessionState<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
 constexpr int lap = 80;
 
-PoseNode2d node_at(int i) {
+/// splitmix64 of (seed, i): every random choice of step i is a function of the run's seed and i
+/// only, so a session and its reloaded copy see the same world.
+std::uint64_t mix(std::uint64_t seed, std::uint64_t i) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (i + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+double unit(std::uint64_t h) { return static_cast<double>(h >> 11) * 0x1.0p-53; }
+
+/// Node i of a run: laps of a 30 m x 15 m ellipse, drifting per lap, with seeded jitter.
+PoseNode2d node_at(std::uint64_t seed, int i) {
   const double t = 6.283185307179586 * i / lap;
+  const auto k = static_cast<std::uint64_t>(i);
   PoseNode2d p;
   p.id = 10 + i;
-  p.position = Eigen::Vector2d(30.0 * std::cos(t), 15.0 * std::sin(t)) + Eigen::Vector2d(0.1, 0.05) * (i / lap);
+  p.position = Eigen::Vector2d(30.0 * std::cos(t), 15.0 * std::sin(t)) + Eigen::Vector2d(0.1, 0.05) * (i / lap) +
+               Eigen::Vector2d(unit(mix(seed, 4 * k)) - 0.5, unit(mix(seed, 4 * k + 1)) - 0.5);
   p.heading = std::remainder(t + 1.5707963267948966, 6.283185307179586);
   p.stamp = i;
   return p;
 }
 
-Session fresh() {
-  Session s;
-  s.graph = std::make_unique<Session::graph_type>();
+/// The host's descriptor of a node (its "image"): position and heading features.
+std::vector<float> descriptor_of(const PoseNode2d& n) {
+  return {static_cast<float>(n.position.x() / 30), static_cast<float>(n.position.y() / 15),
+          static_cast<float>(std::cos(n.heading)), static_cast<float>(std::sin(n.heading))};
+}
+
+template <class Predictor, class Policy>
+using SessionOf = io::SessionState<PoseNode2d, Predictor, Policy>;
+
+template <class Predictor, class Policy>
+SessionOf<Predictor, Policy> fresh(Predictor predictor = {}) {
+  using S = SessionOf<Predictor, Policy>;
+  S s;
+  s.graph = std::make_unique<typename S::graph_type>();
   clustering::ScatteringParams cp;
   cp.desired_cardinality = 12;
-  s.clusterer = std::make_unique<Session::clusterer_type>(*s.graph, cp);
+  s.clusterer = std::make_unique<typename S::clusterer_type>(*s.graph, cp);
+  s.predictor = std::move(predictor);
   s.ema = predict::EmaFilter(0.6f);
   memory::MemoryParams mp;
   mp.capacity = 15;
   mp.stm_size = 5;
-  s.memory = std::make_unique<Session::memory_type>(*s.graph, mp);
+  s.memory = std::make_unique<typename S::memory_type>(*s.graph, mp);
   return s;
 }
 
 /// What one host step produced, for comparing two sessions.
 struct StepResult {
   RegionChanges<std::int64_t> changes;
-  std::vector<ScoredRegion> scores;
+  std::vector<ScoredRegion> predicted, smoothed;
   memory::Decision<std::int64_t> decision;
 };
 
-/// One host step on node i: add it to the map (with its links), cluster it, predict + smooth the
-/// region scores (the predictor is fitted once, at step 40, on the regions so far), step memory.
-StepResult host_step(Session& s, int i) {
+/// One host step on node i: add it to the map (odometry link; a loop closure to the node one lap
+/// back with probability 1/4), cluster it, (re)fit the predictor at step 40 and every 25 steps
+/// (on the clustered nodes' descriptors), predict + smooth, rehearse (RTAB-Map weights: the
+/// previous node gains weight with probability 1/3), step the memory with a seeded hypothesis.
+template <class S>
+StepResult host_step(S& s, std::uint64_t seed, int i) {
   StepResult r;
-  s.graph->add_node(node_at(i));
+  const auto k = static_cast<std::uint64_t>(i);
+  s.graph->add_node(node_at(seed, i));
   const std::int64_t id = 10 + i;
   if (i > 0) s.graph->add_link(id - 1, id, LinkKind::odometry);
-  const bool loop = i >= lap && i % 5 == 0;
+  const bool loop = i >= lap && mix(seed, 4 * k + 2) % 4 == 0;
   if (loop) s.graph->add_link(id - lap, id, LinkKind::loop_closure);
   r.changes = s.clusterer->add_node(id);
-  if (i == 40) {
+  if (i == 40 || (i > 40 && i % 25 == 15)) {
     predict::TrainingSet t;
-    for (const auto& e : s.clusterer->state().nodes) {
-      const auto& p = s.graph->position(e.id);
-      const std::vector<float> d{static_cast<float>(p.x()), static_cast<float>(p.y())};
-      t.add(d, e.region);
-    }
+    for (const auto& e : s.clusterer->state().nodes) t.add(descriptor_of(s.graph->node(e.id)), e.region);
     s.predictor.fit(t);
   }
   if (i >= 40) {
-    const auto& p = s.graph->position(id);
-    const std::vector<float> d{static_cast<float>(p.x()), static_cast<float>(p.y())};
-    r.scores = s.ema.update(s.predictor.predict(d));
+    r.predicted = s.predictor.predict(descriptor_of(s.graph->node(id)));
+    r.smoothed = s.ema.update(r.predicted);
   }
+  if (i > 0 && mix(seed, 4 * k + 3) % 3 == 0) s.memory->set_weight(id - 1, s.memory->weight_of(id - 1) + 1);
   memory::StepInput<std::int64_t> in;
   in.node = id;
   in.region_changes = &r.changes;
-  in.region_scores = r.scores;
+  in.region_scores = r.smoothed;
   const auto wm = s.memory->candidates();
-  if (i % 3 == 0 && !wm.empty()) in.highest_hypothesis = wm[static_cast<std::size_t>(i) % wm.size()];
+  const std::uint64_t h = mix(seed ^ 0x5bd1e995u, k);
+  if (h % 3 == 0 && !wm.empty()) in.highest_hypothesis = wm[static_cast<std::size_t>((h >> 8) % wm.size())];
   in.loop_closure_accepted = loop;
   r.decision = s.memory->step(in);
   return r;
 }
 
-void require_same(const StepResult& a, const StepResult& b) {
-  REQUIRE(a.changes == b.changes);
-  REQUIRE(a.scores == b.scores);
-  REQUIRE(a.decision.retrieved == b.decision.retrieved);
-  REQUIRE(a.decision.transferred == b.decision.transferred);
-  REQUIRE(a.decision.immune == b.decision.immune);
-  REQUIRE(a.decision.entered_wm == b.decision.entered_wm);
+bool same(const StepResult& a, const StepResult& b) {
+  return a.changes == b.changes && a.predicted == b.predicted && a.smoothed == b.smoothed &&
+         a.decision.retrieved == b.decision.retrieved && a.decision.transferred == b.decision.transferred &&
+         a.decision.immune == b.decision.immune && a.decision.entered_wm == b.decision.entered_wm;
 }
 
 std::string temp_path(const std::string& name) {
   return (fs::temp_directory_path() / ("regionmem-session-" + std::to_string(::getpid()) + "-" + name)).string();
 }
 
+/// The property for one predictor / policy: a random run (seed) saved after a random step, then
+/// reloaded from the file; original and copy go on for 100 steps and must agree on every output
+/// of every step (clusterer changes, raw and smoothed scores, memory decisions) and end in equal
+/// states. Returns the WM <-> LTM moves of the 100 steps (so the caller can check they happened).
+template <class Predictor, class Policy>
+std::size_t round_trip_case(std::uint64_t seed, int saved_at, const Predictor& untrained, const std::string& file) {
+  using S = SessionOf<Predictor, Policy>;
+  S a = fresh<Predictor, Policy>(untrained);
+  for (int i = 0; i <= saved_at; ++i) (void)host_step(a, seed, i);
+  const std::string path = temp_path(file);
+  io::save_session(path, a);
+  S b = io::load_session<PoseNode2d, Predictor, Policy>(path);
+  fs::remove(path);
+  RC_ASSERT(io::session_to_json(b) == io::session_to_json(a));
+  std::size_t moves = 0;
+  for (int i = saved_at + 1; i <= saved_at + 100; ++i) {
+    const StepResult ra = host_step(a, seed, i), rb = host_step(b, seed, i);
+    if (!same(ra, rb)) RC_FAIL("outputs differ at step " + std::to_string(i));
+    moves += ra.decision.transferred.size() + ra.decision.retrieved.size();
+  }
+  RC_ASSERT(a.memory->snapshot() == b.memory->snapshot());
+  RC_ASSERT(a.clusterer->state() == b.clusterer->state());
+  RC_ASSERT(nlohmann::json(a.predictor) == nlohmann::json(b.predictor));
+  RC_ASSERT(a.ema.scores() == b.ema.scores());
+  return moves;
+}
+
+predict::MlpRegionPredictor tiny_mlp(std::uint64_t seed) {
+  predict::MlpConfig c;
+  c.hidden = {8};
+  c.max_epochs = 4;
+  c.batch_size = 32;
+  c.learning_rate = 1e-2f;
+  c.seed = seed;
+  return predict::MlpRegionPredictor(c);
+}
+
+using CentroidRegionSession = SessionOf<predict::CentroidRegionPredictor, memory::RegionPolicy>;
+
 }  // namespace
 
 TEST_CASE("load(save(session)) behaves exactly like the session on the next 100 steps", "[reliability][session]") {
-  for (const int saved_at : {41, 50, 59}) {
-    INFO("saved after step " << saved_at);
-    Session a = fresh();
-    for (int i = 0; i <= saved_at; ++i) (void)host_step(a, i);
-    const std::string path = temp_path("roundtrip.json");
-    io::save_session(path, a);
-    Session b = io::load_session<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>(path);
-    fs::remove(path);
-    REQUIRE(io::session_to_json(b) == io::session_to_json(a));
-    std::size_t moves = 0;
-    for (int i = saved_at + 1; i <= saved_at + 100; ++i) {
-      INFO("step " << i);
-      const StepResult ra = host_step(a, i), rb = host_step(b, i);
-      require_same(ra, rb);
-      moves += ra.decision.transferred.size() + ra.decision.retrieved.size();
-    }
-    REQUIRE(a.memory->snapshot() == b.memory->snapshot());
-    REQUIRE(a.clusterer->state() == b.clusterer->state());
-    REQUIRE(moves > 0);  // the 100 steps did move nodes between WM and LTM
+  // Save points from just after the first fit (step 40) to the middle of the second lap.
+  std::size_t moves = 0;
+  SECTION("centroid predictor, RegionPolicy") {
+    rc::prop("round trip", [&] {
+      const auto seed = *rc::gen::arbitrary<std::uint64_t>();
+      const int saved_at = *rc::gen::inRange(40, 121);
+      moves += round_trip_case<predict::CentroidRegionPredictor, memory::RegionPolicy>(seed, saved_at, {}, "centroid.json");
+    });
   }
+  SECTION("MLP predictor (hidden {8}), RegionPolicy") {
+    rc::prop("round trip", [&] {
+      const auto seed = *rc::gen::arbitrary<std::uint64_t>();
+      const int saved_at = *rc::gen::inRange(40, 121);
+      moves += round_trip_case<predict::MlpRegionPredictor, memory::RegionPolicy>(seed, saved_at, tiny_mlp(seed), "mlp.json");
+    });
+  }
+  SECTION("centroid predictor, RtabmapPolicy") {
+    rc::prop("round trip", [&] {
+      const auto seed = *rc::gen::arbitrary<std::uint64_t>();
+      const int saved_at = *rc::gen::inRange(40, 121);
+      moves += round_trip_case<predict::CentroidRegionPredictor, memory::RtabmapPolicy>(seed, saved_at, {}, "rtabmap.json");
+    });
+  }
+  REQUIRE(moves > 0);  // the steps after the save did move nodes between WM and LTM
 }
 
 TEST_CASE("inconsistent session documents are refused, naming the part and the place", "[reliability][session]") {
-  Session a = fresh();
-  for (int i = 0; i < 60; ++i) (void)host_step(a, i);
+  CentroidRegionSession a = fresh<predict::CentroidRegionPredictor, memory::RegionPolicy>();
+  for (int i = 0; i < 60; ++i) (void)host_step(a, 20261214, i);
   const nlohmann::json good = io::session_to_json(a);
   auto load = [](const nlohmann::json& j) {
     return io::session_from_json<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>(j);
