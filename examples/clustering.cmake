@@ -23,3 +23,13 @@ if(REGIONMEM_BUILD_TESTS)
   set_tests_properties(example_cluster_bad_input PROPERTIES WILL_FAIL TRUE)
   set_tests_properties(example_bench_cluster PROPERTIES PASS_REGULAR_EXPRESSION "\"impl\": \"reference\"")
 endif()
+if(REGIONMEM_BUILD_TESTS)
+  # A TUM file whose timestamps go back on line 3: exit status exactly 1, one stderr line naming it.
+  set(_hostile_tum ${CMAKE_CURRENT_BINARY_DIR}/hostile_tum.txt)
+  file(WRITE ${_hostile_tum} "0 1 2 0 0 0 0 1\n2 1 3 0 0 0 0 1\n1 1 4 0 0 0 0 1\n")
+  add_test(NAME example_cluster_hostile_input
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-cluster>
+                   "-DARGS=--trajectory|${_hostile_tum}|--format|tum|--json|${CMAKE_CURRENT_BINARY_DIR}/hostile.json|--svg|${CMAKE_CURRENT_BINARY_DIR}/hostile.svg"
+                   "-DEXPECT=^regionmem-cluster: error: .*hostile_tum.txt:3: timestamp 1.000000 does not increase"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_error.cmake)
+endif()

@@ -37,3 +37,31 @@ regionmem_example(wrap-own-network wrap_own_network.cpp)
 if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_wrap_own_network COMMAND regionmem-wrap-own-network)
 endif()
+if(REGIONMEM_BUILD_TESTS)
+  # Descriptors with a value beyond float on line 2 and with a short line 3; positions beyond 1e9 m.
+  set(_hostile_desc ${CMAKE_CURRENT_BINARY_DIR}/hostile_descriptors.txt)
+  set(_hostile_short ${CMAKE_CURRENT_BINARY_DIR}/hostile_short.txt)
+  set(_hostile_pos ${CMAKE_CURRENT_BINARY_DIR}/hostile_positions.csv)
+  set(_ok_pos ${CMAKE_CURRENT_BINARY_DIR}/ok_positions.csv)
+  set(_ok_desc ${CMAKE_CURRENT_BINARY_DIR}/ok_descriptors.txt)
+  file(WRITE ${_hostile_desc} "a 1 2 3\nb 1 1e39 3\nc 0 0 1\n")
+  file(WRITE ${_hostile_short} "a 1 2 3\nb 1 2 3\nc 0 1\n")
+  file(WRITE ${_hostile_pos} "0,0\n1,1e300\n2,2\n")
+  file(WRITE ${_ok_pos} "0,0\n1,1\n2,2\n")
+  file(WRITE ${_ok_desc} "a 1 2 3\nb 1 2 3\nc 0 0 1\n")
+  add_test(NAME example_region_accuracy_hostile_input
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-region-accuracy>
+                   "-DARGS=--train-descriptors|${_hostile_desc}|--train-positions|${_ok_pos}|--test-descriptors|${_hostile_desc}|--report|${CMAKE_CURRENT_BINARY_DIR}/hostile.json"
+                   "-DEXPECT=^regionmem-region-accuracy: .*hostile_descriptors.txt:2: value 2 '1e39' overflows float$"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_error.cmake)
+  add_test(NAME example_region_accuracy_hostile_dimension
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-region-accuracy>
+                   "-DARGS=--train-descriptors|${_hostile_short}|--train-positions|${_ok_pos}|--test-descriptors|${_hostile_short}|--report|${CMAKE_CURRENT_BINARY_DIR}/hostile.json"
+                   "-DEXPECT=^regionmem-region-accuracy: .*hostile_short.txt:3: descriptor has 2 numbers, expected 3$"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_error.cmake)
+  add_test(NAME example_region_accuracy_hostile_positions
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-region-accuracy>
+                   "-DARGS=--train-descriptors|${_ok_desc}|--train-positions|${_hostile_pos}|--test-descriptors|${_ok_desc}|--report|${CMAKE_CURRENT_BINARY_DIR}/hostile.json"
+                   "-DEXPECT=^regionmem-region-accuracy: .*hostile_positions.csv:2: y '1e300' is out of range"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/support/expect_error.cmake)
+endif()

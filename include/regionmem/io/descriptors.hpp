@@ -4,7 +4,7 @@
 // Descriptor file: one line per image, `NAME v1 v2 ... vD`, whitespace-separated (the format of
 //   GardensPoint's embeddings/WALK.txt). Every line has the same D >= 1; every value a finite
 //   number that fits a float. No blank lines, no header.
-// Position file: one line per image, `x,y` (finite numbers; spaces around them allowed), no
+// Position file: one line per image, `x,y` (finite numbers, |x|, |y| <= 1e9; spaces allowed), no
 //   header, no blank lines (the format of gp_pos.csv).
 // Failure modes: unreadable file -> io_error; any malformed line -> parse_error naming the source
 //   and the 1-based line; a dimension other than the expected one -> parse_error on that line.
@@ -89,7 +89,8 @@ struct DescriptorSet {
     detail::split(line, ',', tok);
     if (tok.size() != 2)
       throw parse_error(source, lineno, "expected 'x,y', got " + std::to_string(tok.size()) + " fields");
-    out.emplace_back(detail::parse_finite(tok[0], source, lineno, "x"), detail::parse_finite(tok[1], source, lineno, "y"));
+    out.emplace_back(detail::parse_coordinate(tok[0], source, lineno, "x"),
+                     detail::parse_coordinate(tok[1], source, lineno, "y"));
   }
   if (in.bad()) throw io_error("read error in '" + source + "'");
   if (require_nonempty && out.empty()) throw parse_error(source, 1, "no positions");

@@ -6,7 +6,7 @@
 // with the yaw of the unit quaternion.
 //
 // Failure modes: parse_error (source and 1-based line) for malformed lines, wrong column counts,
-// NaN/inf or out-of-range numbers, non-unit quaternions, timestamps that do not increase within a
+// NaN/inf or out-of-range numbers (also coordinates beyond 1e9 m), non-unit quaternions, timestamps that do not increase within a
 // session, empty input or empty sessions; io_error for files that cannot be opened. A reader that
 // throws returns nothing (no partial trajectory).
 // Complexity: O(lines). Thread-safety: the functions are reentrant.
@@ -137,7 +137,10 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
                                         std::to_string(tok.size()));
   double v[8];
   static constexpr const char* names[8] = {"timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"};
-  for (int i = 0; i < 8; ++i) v[i] = parse_finite(tok[static_cast<std::size_t>(i)], source, line, names[i]);
+  for (int i = 0; i < 8; ++i) {
+    const auto t = tok[static_cast<std::size_t>(i)];
+    v[i] = (i >= 1 && i <= 3) ? parse_coordinate(t, source, line, names[i]) : parse_finite(t, source, line, names[i]);
+  }
   out.stamp = v[0];
   out.position = Eigen::Vector2d(v[1], v[2]);
   out.heading = yaw_of_quaternion(v[4], v[5], v[6], v[7], source, line);
@@ -163,7 +166,9 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     if (tok.size() != 12)
       throw parse_error(source, line, "expected 12 columns (row-major 3x4 pose), got " + std::to_string(tok.size()));
     double v[12];
-    for (std::size_t i = 0; i < 12; ++i) v[i] = io::detail::parse_finite(tok[i], source, line, "pose value");
+    for (std::size_t i = 0; i < 12; ++i)
+      v[i] = (i % 4 == 3) ? io::detail::parse_coordinate(tok[i], source, line, "translation")
+                          : io::detail::parse_finite(tok[i], source, line, "pose value");
     StampedPose p;
     p.stamp = static_cast<double>(frames) * opt.kitti_frame_period;
     p.position = Eigen::Vector2d(v[3], v[11]);

@@ -74,6 +74,19 @@ inline void split(std::string_view s, char sep, std::vector<std::string_view>& o
   return v;
 }
 
+/// Largest accepted magnitude of a map coordinate in metres (the readers refuse larger ones: such a
+/// coordinate is no place on a map, and spatial hashes cannot bucket it).
+inline constexpr double max_abs_coordinate = 1e9;
+
+/// parse_finite for a map coordinate: also refuses |value| > max_abs_coordinate.
+[[nodiscard]] inline double parse_coordinate(std::string_view tok, const std::string& source, std::size_t line,
+                                             std::string_view what) {
+  const double v = parse_finite(tok, source, line, what);
+  if (std::abs(v) > max_abs_coordinate)
+    throw parse_error(source, line, std::string(what) + " '" + std::string(tok) + "' is out of range (|coordinate| > 1e9 m)");
+  return v;
+}
+
 /// Parses a whole-token integer; throws parse_error on garbage or overflow.
 template <class Int>
 [[nodiscard]] Int parse_integer(std::string_view tok, const std::string& source, std::size_t line,
