@@ -13,7 +13,8 @@
 //   Cost: fit O(N·D) (stores every sample), predict O(N·D + N log k), memory N·D floats.
 //
 // Both: known regions = the distinct regions of the last fit (ascending); predict() is const and
-// thread-safe; fit() gives the strong guarantee. Raw (unstandardised) descriptors.
+// thread-safe; fit() gives the strong guarantee (also when the progress callback throws: it runs
+// before the new model is committed). Raw (unstandardised) descriptors.
 #pragma once
 
 #include <algorithm>
@@ -67,9 +68,9 @@ class CentroidRegionPredictor {
       if (n > 0.0f) c.row(r) += x / n;
     }
     detail::normalise_rows(c);
+    if (progress) progress({1, 1, 0.0f, 0.0f, 0.0f});  // before the commit: a throwing callback changes nothing
     regions_ = std::move(regions);
     centroids_ = std::move(c);
-    if (progress) progress({1, 1, 0.0f, 0.0f, 0.0f});
   }
 
   [[nodiscard]] std::vector<ScoredRegion> predict(std::span<const float> d) const {
@@ -124,8 +125,10 @@ class KnnRegionPredictor {
     DescriptorMatrix x(n, d);
     for (Eigen::Index i = 0; i < n; ++i)
       x.row(i) = Eigen::Map<const Eigen::RowVectorXf>(s.descriptors[static_cast<std::size_t>(i)].data(), d);
-    set_state(s.regions, std::move(x));
+    KnnRegionPredictor fitted(k);  // fit into a temporary, then move: a throw changes nothing
+    fitted.set_state(s.regions, std::move(x));
     if (progress) progress({1, 1, 0.0f, 0.0f, 0.0f});
+    *this = std::move(fitted);
   }
 
   /// Throws invalid_argument when k == 0, plus the RegionPredictor failure modes.
