@@ -253,6 +253,40 @@ TEST_CASE("a failed save names the file and the reason and leaves the target as 
   fs::remove_all(dir);
 }
 
+TEST_CASE("a save whose allocations fail leaves the target intact and no temporary file", "[reliability][save]") {
+  const std::string dir = temp_dir("alloc");
+  const std::string path = dir + "/state.json";
+  const std::string before = "{\"v\": 1}\n", after = document(2, 50).dump() + "\n";
+  io::write_file_atomic(path, before);
+  auto slurp = [&] {
+    std::ifstream in(path, std::ios::binary);
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+  };
+  long failures = 0;
+  for (long k = 0;; ++k) {
+    bool threw = false;
+    {
+      ArmAllocFailure arm(k);
+      try {
+        io::write_file_atomic(path, after);
+      } catch (const std::bad_alloc&) {
+        threw = true;
+      }
+    }
+    if (!threw) break;
+    ++failures;
+    INFO("allocation " << k);
+    REQUIRE(slurp() == before);
+    REQUIRE(temp_files_of(path).empty());
+  }
+  REQUIRE(failures >= 2);
+  REQUIRE(slurp() == after);
+  REQUIRE(temp_files_of(path).empty());
+  fs::remove_all(dir);
+}
+
 TEST_CASE("a save that hits a full disk leaves the previous file intact", "[reliability][save]") {
   const std::string dir = temp_dir("full");
   const std::string path = dir + "/state.json";

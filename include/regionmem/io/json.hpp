@@ -26,12 +26,12 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <limits>
 #include <random>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <type_traits>
 #include <vector>
 
@@ -323,18 +323,26 @@ template <GraphNode Node>
 /// Complexity: O(|text|) plus two fsyncs (milliseconds on a disk). Thread-safety: may be called
 /// concurrently, also for the same path.
 inline void write_file_atomic(const std::string& path, const std::string& text) {
-  auto fail = [&](const std::string& what, int err) {
-    throw io_error(what + ": " + std::strerror(err));
-  };
+  auto fail = [](const std::string& what, int err) { throw io_error(what + ": " + std::system_category().message(err)); };
   static std::atomic<std::uint64_t> counter{0};
   static const std::uint64_t salt = [] {
     std::random_device rd;
     return (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^
            static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
   }();
-  std::string tmp;
-  int fd = -1;
-  for (int attempt = 0; fd < 0; ++attempt) {
+  const auto slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? std::string(".") : slash == 0 ? std::string("/") : path.substr(0, slash);
+  // Closes the temporary file and removes it on every way out (error or exception) but success.
+  struct Temporary {
+    std::string name;
+    int fd = -1;
+    bool keep = false;
+    ~Temporary() {
+      if (fd >= 0) ::close(fd);
+      if (fd >= 0 || !keep) ::unlink(name.c_str());
+    }
+  } tmp;
+  for (int attempt = 0;; ++attempt) {
     const std::uint64_t n = counter.fetch_add(1, std::memory_order_relaxed);
     std::uint64_t r = salt ^ (0x9E3779B97F4A7C15ull * (n + 1)) ^
                       static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
@@ -343,35 +351,49 @@ inline void write_file_atomic(const std::string& path, const std::string& text) 
     r ^= r >> 29;
     char rnd[17];
     std::snprintf(rnd, sizeof rnd, "%016llx", static_cast<unsigned long long>(r));
-    tmp = path + ".tmp-" + std::to_string(static_cast<long long>(::getpid())) + "-" + std::to_string(n) + "-" + rnd;
-    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (fd < 0 && (errno != EEXIST || attempt >= 100)) fail("cannot create '" + tmp + "' for writing '" + path + "'", errno);
+    std::string name = path + ".tmp-" + std::to_string(static_cast<long long>(::getpid())) + "-" + std::to_string(n) + "-" + rnd;
+    const int fd = ::open(name.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    const int err = errno;  // before anything else can touch errno
+    if (fd >= 0) {
+      tmp.name = std::move(name);  // no-throw (moved into an empty string)
+      tmp.fd = fd;
+      break;
+    }
+    if (err != EEXIST || attempt >= 100) {
+      tmp.keep = true;  // nothing was created
+      fail("cannot create '" + name + "' for writing '" + path + "'", err);
+    }
   }
-  auto abandon = [&](const std::string& what, int err) {
-    if (fd >= 0) ::close(fd);
-    ::unlink(tmp.c_str());
-    fail(what, err);
-  };
   const char* p = text.data();
   std::size_t left = text.size();
   while (left > 0) {
-    const ::ssize_t w = ::write(fd, p, left);
+    const ::ssize_t w = ::write(tmp.fd, p, left);
     if (w < 0) {
-      if (errno == EINTR) continue;
-      abandon("write to '" + tmp + "' (saving '" + path + "') failed", errno);
+      const int err = errno;
+      if (err == EINTR) continue;
+      fail("write to '" + tmp.name + "' (saving '" + path + "') failed", err);
     }
     p += w;
     left -= static_cast<std::size_t>(w);
   }
-  if (::fsync(fd) != 0) abandon("fsync of '" + tmp + "' (saving '" + path + "') failed", errno);
-  const int closed = ::close(fd);
-  fd = -1;
-  if (closed != 0) abandon("close of '" + tmp + "' (saving '" + path + "') failed", errno);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) abandon("cannot rename '" + tmp + "' to '" + path + "'", errno);
-  const auto slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? std::string(".") : slash == 0 ? std::string("/") : path.substr(0, slash);
+  if (::fsync(tmp.fd) != 0) {
+    const int err = errno;
+    fail("fsync of '" + tmp.name + "' (saving '" + path + "') failed", err);
+  }
+  const int closed = ::close(tmp.fd);
+  const int close_err = errno;
+  tmp.fd = -1;
+  if (closed != 0) fail("close of '" + tmp.name + "' (saving '" + path + "') failed", close_err);
+  if (::rename(tmp.name.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    fail("cannot rename '" + tmp.name + "' to '" + path + "'", err);
+  }
+  tmp.keep = true;  // renamed: it is the target now (nothing below allocates unless it fails)
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd < 0) fail("saved '" + path + "' but cannot open its directory '" + dir + "' to fsync it", errno);
+  if (dfd < 0) {
+    const int err = errno;
+    fail("saved '" + path + "' but cannot open its directory '" + dir + "' to fsync it", err);
+  }
   const int synced = ::fsync(dfd);
   const int err = errno;
   ::close(dfd);

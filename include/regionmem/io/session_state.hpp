@@ -17,9 +17,11 @@
 // (when the predictor lists its regions()), and every node descriptor has the predictor's
 // dimension (when nodes carry a descriptor). A refusal is a format_error whose message starts with
 // the part ("memory: nodes[3]: ..."); parse_error / io_error for files. A failed load returns
-// nothing. save_session writes a temporary file, flushes it and renames it over the target, so a
-// killed process or a full disk leaves the previous file intact (no fsync: a power cut may lose the
-// newest save on some file systems, never mix two saves).
+// nothing. save_session goes through io::write_file_atomic (a uniquely named temporary file,
+// fsync, rename, fsync of the directory; POSIX), so a killed process, a full disk or a concurrent
+// save of the same path leaves a complete document, the previous one or the new one.
+// Any predictor with nlohmann to_json/from_json can be part of it (the shipped MLP, centroid and
+// kNN); any Policy (RegionPolicy, RtabmapPolicy, ...): policies hold tunables only, no state.
 // Complexity: O(document size + nodes log nodes). Thread-safety: reentrant; a SessionState is one
 // object (const members may be read concurrently, mutation needs external locking).
 #pragma once
