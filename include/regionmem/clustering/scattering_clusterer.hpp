@@ -30,8 +30,10 @@
 // (scattering, mesh, centroid) or O(1).
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
-// the graph, link already reported). On such a throw the clusterer is unchanged (std::bad_alloc
-// in the middle of a commit leaves it valid but possibly changed). Queries throw
+// the graph, link already reported). Strong guarantee: whatever throws (also the metric or an
+// allocation in the middle of a commit or a reassignment cascade), the clusterer is left exactly
+// as before the call — a journal of the call's changes (O(changes), buffers reused across calls)
+// is undone. Queries throw
 // unknown_id("node", id) / unknown_id("region", r).
 // Thread-safety: const members may run concurrently; mutation needs external locking. The
 // clusterer keeps a reference to the host's graph: the graph must outlive it, and only grow.
@@ -155,18 +157,16 @@ class ScatteringClusterer {
       const std::uint32_t s = slot_of_id(n.id);
       if (s == npos) continue;
       nb.push_back(s);
-      len_sum += dist(p, pos_[s]);
+      len_sum += dist(p, pos(s));
     }
 
-    // Reserve so that the commit below cannot throw half-way.
-    reserve_slot(gidx);
-    const std::size_t old_count = link_count_;
-    const double old_sum = link_length_sum_;
+    reserve_slot(gidx);  // capacity only: no observable change
+    Journal txn(*this);   // from here on every change is undone if anything throws
     link_count_ += nb.size();
     link_length_sum_ += len_sum;
 
     RegionId best = no_region;
-    try {
+    {
       std::vector<RegionId> candidates;
       if (!nb.empty()) {
         if (params_.mode == ClusteringMode::static_regions) {
@@ -192,30 +192,24 @@ class ScatteringClusterer {
         if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
         if (regions_.size() == regions_.capacity())
           regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
-      } else {
-        regions_[best].reserve_one();
       }
-    } catch (...) {
-      link_count_ = old_count;
-      link_length_sum_ = old_sum;
-      throw;
     }
 
-    // Commit.
+    // Commit (the journal undoes it if the metric or an allocation throws half-way).
     changes_type ch;
-    const auto slot = static_cast<std::uint32_t>(ids_.size());
-    ids_.push_back(id);
-    pos_.push_back(p);
+    const auto slot = static_cast<std::uint32_t>(gidx_.size());
+    gidx_.push_back(gidx);  // capacity reserved: the per-slot pushes cannot throw
     region_.push_back(no_region);
     gap_.push_back(inf());
     nearest_.push_back(npos);
     known_links_.push_back(static_cast<std::uint32_t>(nb.size()));
     mark_.push_back(0);
     slot_of_index_[gidx] = slot;
+    txn.added_slot(gidx, nb);
     for (auto s : nb) ++known_links_[s];
     if (best == no_region) {
+      regions_.emplace_back();  // capacity reserved above
       best = next_region_++;
-      regions_.emplace_back();
       ch.created.push_back(best);
     }
     join(best, slot);
@@ -226,6 +220,7 @@ class ScatteringClusterer {
       work.insert(work.end(), nb.begin(), nb.end());
       reassign(work, ch);
     }
+    txn.commit();
     return ch;
   }
 
@@ -242,22 +237,26 @@ class ScatteringClusterer {
     if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
       throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
                              std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
+    const double len = dist(pos(sa), pos(sb));
     changes_type ch;
+    Journal txn(*this);
     ++link_count_;
-    link_length_sum_ += dist(pos_[sa], pos_[sb]);
+    link_length_sum_ += len;
+    txn.counted_link(sa, sb);
     ++known_links_[sa];
     ++known_links_[sb];
     if (params_.mode == ClusteringMode::dynamic_regions) {
       std::vector<std::uint32_t> work{sa, sb};
       reassign(work, ch);
     }
+    txn.commit();
     return ch;
   }
 
   // ----- queries -----
   [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
   [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }
-  [[nodiscard]] std::size_t node_count() const noexcept { return ids_.size(); }
+  [[nodiscard]] std::size_t node_count() const noexcept { return gidx_.size(); }
   /// Ids of the non-empty regions, ascending. O(regions ever created).
   [[nodiscard]] std::vector<RegionId> regions() const {
     std::vector<RegionId> out;
@@ -308,10 +307,11 @@ class ScatteringClusterer {
 
   /// Bytes held by the clusterer's own containers (not the graph).
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this) + ids_.capacity() * sizeof(id_type) + pos_.capacity() * sizeof(position_type) +
-                    region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
-                    (nearest_.capacity() + known_links_.capacity() + mark_.capacity() + slot_of_index_.capacity()) *
+    std::size_t b = sizeof(*this) + region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
+                    (gidx_.capacity() + nearest_.capacity() + known_links_.capacity() + mark_.capacity() +
+                     slot_of_index_.capacity()) *
                         sizeof(std::uint32_t) +
+                    (undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo)) +
                     regions_.capacity() * sizeof(Region);
     for (const Region& R : regions_) b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
     return b;
@@ -324,8 +324,8 @@ class ScatteringClusterer {
     st.next_region = next_region_;
     st.link_count = link_count_;
     st.link_length_sum = link_length_sum_;
-    st.nodes.reserve(ids_.size());
-    for (std::size_t s = 0; s < ids_.size(); ++s) st.nodes.push_back({ids_[s], region_[s], known_links_[s]});
+    st.nodes.reserve(gidx_.size());
+    for (std::size_t s = 0; s < gidx_.size(); ++s) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
     return st;
   }
 
@@ -362,9 +362,8 @@ class ScatteringClusterer {
         fail("node " + idstr(e.id) + " has more known links than links in the graph");
       known_total += e.known_links;
       c.reserve_slot(gidx);
-      const auto slot = static_cast<std::uint32_t>(c.ids_.size());
-      c.ids_.push_back(e.id);
-      c.pos_.push_back(graph.position(e.id));
+      const auto slot = static_cast<std::uint32_t>(c.gidx_.size());
+      c.gidx_.push_back(gidx);
       c.region_.push_back(no_region);
       c.gap_.push_back(inf());
       c.nearest_.push_back(npos);
@@ -411,6 +410,11 @@ class ScatteringClusterer {
     return regionmem::squared_distance(metric, a, b);
   }
 
+  [[nodiscard]] const position_type& pos(std::uint32_t s) const noexcept {
+    return node_traits<typename Graph::node_type>::position(graph_->node_at(gidx_[s]));
+  }
+  [[nodiscard]] id_type id_of(std::size_t s) const noexcept { return graph_->id_at(gidx_[s]); }
+
   [[nodiscard]] std::uint32_t slot_of_index(typename Graph::index_type gidx) const noexcept {
     return gidx < slot_of_index_.size() ? slot_of_index_[gidx] : npos;
   }
@@ -430,8 +434,7 @@ class ScatteringClusterer {
     auto grow = [](auto& v) {
       if (v.size() == v.capacity()) v.reserve(std::max<std::size_t>(16, 2 * v.size()));
     };
-    grow(ids_);
-    grow(pos_);
+    grow(gidx_);
     grow(region_);
     grow(gap_);
     grow(nearest_);
@@ -466,7 +469,7 @@ class ScatteringClusterer {
     const position_type c = R.sum / static_cast<scalar>(n);
     double sq = 0.0, m = 0.0;
     for (auto s : R.slots) {
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
       m += gap_value(s);
     }
     return scattering_from(n, sq, m);
@@ -478,14 +481,14 @@ class ScatteringClusterer {
     const position_type c = (R.sum + p) / static_cast<scalar>(n);
     double sq = sqdist(p, c), m = 0.0, gp = inf();
     for (auto s : R.slots) {
-      const double d = dist(pos_[s], p);
+      const double d = dist(pos(s), p);
       double g = gap_[s];
       if (d > 0) {
         g = std::min(g, d);
         gp = std::min(gp, d);
       }
       m += std::isinf(g) ? 0.0 : g;
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
     }
     m += std::isinf(gp) ? 0.0 : gp;
     return {scattering_from(n, sq, m), c};
@@ -497,7 +500,7 @@ class ScatteringClusterer {
     std::pair<double, std::uint32_t> best{inf(), npos};
     for (auto w : R.slots) {
       if (w == self || w == skip) continue;
-      const double d = dist(pos_[self], pos_[w]);
+      const double d = dist(pos(self), pos(w));
       if (d > 0 && d < best.first) best = {d, w};
     }
     return best;
@@ -507,33 +510,35 @@ class ScatteringClusterer {
   [[nodiscard]] double without(const Region& R, std::uint32_t x) const {
     const std::size_t n = R.slots.size() - 1;
     if (n <= 1) return default_scattering();
-    const position_type c = (R.sum - pos_[x]) / static_cast<scalar>(n);
+    const position_type c = (R.sum - pos(x)) / static_cast<scalar>(n);
     double sq = 0.0, m = 0.0;
     for (auto s : R.slots) {
       if (s == x) continue;
       double g = gap_[s];
       if (nearest_[s] == x) g = nearest_in(R, s, x).first;
       m += std::isinf(g) ? 0.0 : g;
-      sq += sqdist(pos_[s], c);
+      sq += sqdist(pos(s), c);
     }
     return scattering_from(n, sq, m);
   }
 
   void recompute_sum(Region& R) {
     position_type sum = position_type::Zero();
-    for (auto s : R.slots) sum += pos_[s];
+    for (auto s : R.slots) sum += pos(s);
     R.sum = sum;
   }
 
-  /// Adds slot v to region r (capacity reserved by the caller where a throw would matter).
+  /// Adds slot v to region r. Journaled (see Journal).
   void join(RegionId r, std::uint32_t v) {
     Region& R = regions_[r];
+    R.reserve_one();  // so that the pushes below cannot throw after the log entry
     double gv = inf();
     std::uint32_t nv = npos;
     for (auto s : R.slots) {
-      const double d = dist(pos_[s], pos_[v]);
+      const double d = dist(pos(s), pos(v));
       if (!(d > 0)) continue;
       if (d < gap_[s]) {
+        log_slot(s);
         gap_[s] = d;
         nearest_[s] = v;
       }
@@ -542,11 +547,13 @@ class ScatteringClusterer {
         nv = s;
       }
     }
+    log_slot(v);
+    log_region(r, v, 0, true);
     gap_[v] = gv;
     nearest_[v] = nv;
     if (R.ids.empty()) ++region_count_;
     R.slots.push_back(v);
-    R.ids.push_back(ids_[v]);
+    R.ids.push_back(id_of(v));
     region_[v] = r;
     recompute_sum(R);
   }
@@ -556,11 +563,14 @@ class ScatteringClusterer {
     const auto it = std::find(R.slots.begin(), R.slots.end(), x);
     REGIONMEM_ASSERT(it != R.slots.end(), "leave: node not in its region");
     const auto k = it - R.slots.begin();
+    log_slot(x);
+    log_region(r, x, static_cast<std::size_t>(k), false);
     R.slots.erase(it);
     R.ids.erase(R.ids.begin() + k);
     for (auto s : R.slots)
       if (nearest_[s] == x) {
         const auto nb = nearest_in(R, s, npos);
+        log_slot(s);
         gap_[s] = nb.first;
         nearest_[s] = nb.second;
       }
@@ -573,10 +583,10 @@ class ScatteringClusterer {
 
   template <class F>
   void for_each_clustered_neighbor(std::uint32_t s, F&& f) const {
-    for (const auto& n : graph_->neighbors(ids_[s])) {
-      const std::uint32_t t = slot_of_id(n.id);
+    graph_->for_each_neighbor_at(gidx_[s], [&](typename Graph::index_type gi, LinkKind) {
+      const std::uint32_t t = slot_of_index(gi);
       if (t != npos) f(t);
-    }
+    });
   }
 
   /// True when region r minus slot x (npos: nothing removed) is connected through links inside r.
@@ -620,7 +630,7 @@ class ScatteringClusterer {
       leave(from, x);
       join(to, x);
       moved.push_back(x);
-      ch.moved.push_back({ids_[x], from, to});
+      ch.moved.push_back({id_of(x), from, to});
       for_each_clustered_neighbor(x, [&](std::uint32_t t) {
         if (region_[t] == from) work.push_back(t);
       });
@@ -643,8 +653,8 @@ class ScatteringClusterer {
     double best_add = inf();
     for (RegionId r : cand) {
       const Region& R = regions_[r];
-      const Added a = with_added(R, pos_[x]);
-      if (!(dist(pos_[x], a.centroid) <= params_.radius_upper_bound)) continue;
+      const Added a = with_added(R, pos(x));
+      if (!(dist(pos(x), a.centroid) <= params_.radius_upper_bound)) continue;
       const double add = a.scattering - scattering_of(R);
       if (add < best_add) {
         best_add = add;
@@ -658,11 +668,114 @@ class ScatteringClusterer {
     return best;
   }
 
+  // ----- the undo journal of one mutating call (strong guarantee) -----
+  struct SlotUndo {  // a slot's per-node values before the call changed them
+    std::uint32_t slot;
+    std::uint32_t nearest;
+    RegionId region;
+    double gap;
+  };
+  struct RegionUndo {  // one join (undo: pop the last member) or leave (undo: re-insert at pos)
+    RegionId region;
+    std::uint32_t slot;
+    std::uint32_t pos;  // leave only
+    bool joined;
+    position_type sum;  // the region's sum before
+  };
+
+  /// Records changes while a mutating call runs; undoes them unless commit() was called. Logging
+  /// happens before each change, so a log allocation that fails leaves nothing unrecorded.
+  class Journal {
+   public:
+    explicit Journal(ScatteringClusterer& c) noexcept
+        : c_(c), link_count_(c.link_count_), link_length_sum_(c.link_length_sum_),
+          next_region_(c.next_region_), region_count_(c.region_count_), regions_(c.regions_.size()) {
+      c.undo_slots_.clear();
+      c.undo_regions_.clear();
+      c.journal_ = true;
+    }
+    Journal(const Journal&) = delete;
+    Journal& operator=(const Journal&) = delete;
+    void added_slot(typename Graph::index_type gidx, std::span<const std::uint32_t> nb) noexcept {
+      gidx_ = gidx;
+      nb_ = nb;
+      added_ = true;
+    }
+    void counted_link(std::uint32_t a, std::uint32_t b) noexcept {
+      link_a_ = a;
+      link_b_ = b;
+    }
+    void commit() noexcept { committed_ = true; }
+    ~Journal() {
+      c_.journal_ = false;
+      if (committed_) return;
+      c_.undo();  // noexcept: assignments, pops and inserts into reserved capacity
+      if (link_a_ != npos) {
+        --c_.known_links_[link_a_];
+        --c_.known_links_[link_b_];
+      }
+      if (added_) {
+        for (auto s : nb_) --c_.known_links_[s];
+        c_.slot_of_index_[gidx_] = npos;
+        c_.gidx_.pop_back();
+        c_.region_.pop_back();
+        c_.gap_.pop_back();
+        c_.nearest_.pop_back();
+        c_.known_links_.pop_back();
+        c_.mark_.pop_back();
+      }
+      while (c_.regions_.size() > regions_) c_.regions_.pop_back();
+      c_.link_count_ = link_count_;
+      c_.link_length_sum_ = link_length_sum_;
+      c_.next_region_ = next_region_;
+      c_.region_count_ = region_count_;
+    }
+
+   private:
+    ScatteringClusterer& c_;
+    std::size_t link_count_;
+    double link_length_sum_;
+    RegionId next_region_;
+    std::size_t region_count_;
+    std::size_t regions_;
+    typename Graph::index_type gidx_{};
+    std::span<const std::uint32_t> nb_;
+    std::uint32_t link_a_ = npos, link_b_ = npos;
+    bool added_ = false;
+    bool committed_ = false;
+  };
+
+  void log_slot(std::uint32_t s) {
+    if (journal_) undo_slots_.push_back({s, nearest_[s], region_[s], gap_[s]});
+  }
+  void log_region(RegionId r, std::uint32_t s, std::size_t pos, bool joined) {
+    if (journal_) undo_regions_.push_back({r, s, static_cast<std::uint32_t>(pos), joined, regions_[r].sum});
+  }
+  void undo() noexcept {
+    for (auto it = undo_regions_.rbegin(); it != undo_regions_.rend(); ++it) {
+      Region& R = regions_[it->region];
+      if (it->joined) {
+        R.slots.pop_back();
+        R.ids.pop_back();
+      } else {  // erase kept the capacity, so these inserts do not allocate
+        R.slots.insert(R.slots.begin() + it->pos, it->slot);
+        R.ids.insert(R.ids.begin() + it->pos, id_of(it->slot));
+      }
+      R.sum = it->sum;
+    }
+    for (auto it = undo_slots_.rbegin(); it != undo_slots_.rend(); ++it) {
+      gap_[it->slot] = it->gap;
+      nearest_[it->slot] = it->nearest;
+      region_[it->slot] = it->region;
+    }
+    undo_slots_.clear();
+    undo_regions_.clear();
+  }
+
   const Graph* graph_;
   ScatteringParams params_;
   // Per clustered node, indexed by "slot" (clustering order).
-  std::vector<id_type> ids_;
-  std::vector<position_type> pos_;
+  std::vector<typename Graph::index_type> gidx_;  // the node's graph index (position and id live in the graph)
   std::vector<RegionId> region_;
   std::vector<double> gap_;               // inf = no non-coincident other member
   std::vector<std::uint32_t> nearest_;    // slot of the member at gap_, npos if none
@@ -675,6 +788,10 @@ class ScatteringClusterer {
   std::size_t link_count_ = 0;
   double link_length_sum_ = 0.0;
   std::uint32_t epoch_ = 0;
+  // Undo journal (scratch of the running call; capacity reused).
+  std::vector<SlotUndo> undo_slots_;
+  std::vector<RegionUndo> undo_regions_;
+  bool journal_ = false;
 };
 
 static_assert(DistanceMetric<Euclidean, Eigen::Vector2d>);
