@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: io::read_descriptors and io::read_positions (io/descriptors.hpp) on the fuzz
 // input as a stream. Accepted input must give equal-length finite descriptors with one name each
-// and finite positions.
+// and finite positions within the readers' coordinate bound (1e9 m).
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -41,7 +41,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         p = io::read_positions(in, "<fuzz>");
       })) {
     FUZZ_CHECK(!p.empty());
-    for (const auto& x : p) FUZZ_CHECK(x.allFinite());
+    for (const auto& x : p) FUZZ_CHECK(x.allFinite() && x.cwiseAbs().maxCoeff() <= io::detail::max_abs_coordinate);
   }
   return 0;
 }

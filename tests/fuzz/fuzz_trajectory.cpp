@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: one trajectory reader (regionmem_fuzz_format() = kitti | tum | openloris) on the
 // fuzz input as a stream, at full rate and at one node per second. An accepted input must give
-// non-empty sessions of finite poses with strictly increasing stamps and headings in [-pi, pi],
-// and the 1 Hz read must keep a subset (the same first pose, no more poses).
+// non-empty sessions of finite poses (coordinates within 1e9 m) with strictly increasing stamps
+// and headings in [-pi, pi], and the 1 Hz read must keep a subset (the same first pose, no more
+// poses).
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -31,6 +32,7 @@ void check(const regionmem::Trajectory& t) {
     for (std::size_t i = 0; i < s.poses.size(); ++i) {
       const auto& p = s.poses[i];
       FUZZ_CHECK(std::isfinite(p.stamp) && p.position.allFinite());
+      FUZZ_CHECK(p.position.cwiseAbs().maxCoeff() <= regionmem::io::detail::max_abs_coordinate);
       FUZZ_CHECK(std::isfinite(p.heading) && std::abs(p.heading) <= std::numbers::pi);
       if (i > 0) FUZZ_CHECK(p.stamp > s.poses[i - 1].stamp);
     }
