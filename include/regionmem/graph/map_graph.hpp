@@ -307,7 +307,12 @@ class MapGraph {
   [[nodiscard]] index_type index_of(id_type id) const { return checked_index(id); }
   /// The node added index-th. Precondition: index < size().
   [[nodiscard]] const Node& node_at(index_type index) const { return nodes_[index]; }
-  [[nodiscard]] id_type id_at(index_type index) const { return node_traits<Node>::id(nodes_[index]); }
+  /// The id of the node added index-th (while ids are consecutive: arithmetic, no memory read of the
+  /// node). Precondition: index < size().
+  [[nodiscard]] id_type id_at(index_type index) const {
+    if (dense_) return static_cast<id_type>(static_cast<std::uint64_t>(first_id_) + index);
+    return node_traits<Node>::id(nodes_[index]);
+  }
   [[nodiscard]] const position_type& position(id_type id) const {
     return node_traits<Node>::position(node(id));
   }
