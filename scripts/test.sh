@@ -23,7 +23,7 @@ echo "== regionmem: plain build and tests took ${SECONDS} s"
 
 if [ "${1:-}" != "--no-sanitizers" ]; then
   echo "== regionmem: build (ASan + UBSan)"
-  san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+  san="-fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer"
   cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
     -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
     -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_BUILD_EXAMPLES=OFF -DREGIONMEM_SANITIZED=ON \

@@ -10,6 +10,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "fuzz/fuzz_context.hpp"
+#include "regionmem/eval/pose_index.hpp"
 #include "regionmem/io/clustering_json.hpp"
 #include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/json.hpp"
@@ -26,6 +28,8 @@
 #include "regionmem/io/predict_json.hpp"
 #include "regionmem/io/session_state.hpp"
 #include "regionmem/io/trajectory.hpp"
+#include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/working_memory.hpp"
 
 using namespace regionmem;
 using namespace std::string_literals;
@@ -590,4 +594,41 @@ TEST_CASE("hostile session documents", "[hostile][json][session]") {
                         Catch::StartsWith(path + ": ema: alpha"));
     fs::remove(path);
   }
+}
+
+// A graph document may hold positions far beyond any map (1e300 m is finite): the spatial hashes of
+// the memory manager (RtabmapPolicy's local parts) and of the ground-truth index must not turn them
+// into an out-of-range float -> integer conversion (undefined behaviour; the sanitizer build checks
+// float-cast-overflow), and the far node must still be found next to itself.
+TEST_CASE("hostile positions: 1e300 m reaches the spatial hashes without undefined behaviour", "[hostile][memory]") {
+  using Graph = regionmem::MapGraph<regionmem::PoseNode2d>;
+  Graph g;
+  const std::vector<Eigen::Vector2d> at{{0, 0}, {1e300, -1e300}, {1e300 + 1, -1e300}, {-1e300, 5}, {3, 0}};
+  for (std::size_t i = 0; i < at.size(); ++i) {
+    regionmem::PoseNode2d n;
+    n.id = static_cast<std::int64_t>(i);
+    n.position = at[i];
+    n.stamp = static_cast<double>(i);
+    g.add_node(n);
+    if (i > 0) g.add_link(n.id - 1, n.id, regionmem::LinkKind::odometry);
+  }
+  const Graph loaded = regionmem::io::graph_from_json<regionmem::PoseNode2d>(regionmem::io::graph_to_json(g));
+  regionmem::memory::MemoryParams p;
+  p.capacity = 2;
+  p.stm_size = 1;
+  regionmem::memory::WorkingMemory<Graph, regionmem::memory::RtabmapPolicy> wm(loaded, p);
+  for (std::int64_t id = 0; id < static_cast<std::int64_t>(at.size()); ++id) {
+    regionmem::memory::StepInput<std::int64_t> in;
+    in.node = id;
+    if (id >= 2) in.highest_hypothesis = id - 2;
+    REQUIRE_NOTHROW(wm.step(in));
+  }
+  std::vector<std::int64_t> near;
+  wm.for_each_near(at[1], 10.0, [&](std::int64_t id) { near.push_back(id); });
+  CHECK(std::find(near.begin(), near.end(), 1) != near.end());  // a superset of the 10 m disc
+
+  regionmem::eval::PoseIndex<> index(5.0);
+  for (std::size_t i = 0; i < at.size(); ++i) index.insert(static_cast<std::int64_t>(i), at[i], 0.0, static_cast<double>(i) * 100);
+  const auto m = index.matches(at[1], 0.0, 1000.0, regionmem::eval::PoseMatchRule{});
+  CHECK(std::any_of(m.begin(), m.end(), [](const auto& e) { return e.id == 1; }));
 }

@@ -104,7 +104,16 @@ class PoseIndex {
   [[nodiscard]] double cell_size() const noexcept { return cell_; }
 
  private:
-  [[nodiscard]] long long cell_of(double v) const { return static_cast<long long>(std::floor(v / cell_)); }
+  // The cell coordinate, saturated to +-2^31 cells before the conversion (a coordinate of 1e300 m
+  // would overflow long long: undefined behaviour). Far-away positions then share the edge cells,
+  // which keeps queries a superset of the true neighbourhood (callers check the distance).
+  [[nodiscard]] long long cell_of(double v) const noexcept {
+    constexpr double edge = 2147483648.0;  // 2^31
+    const double q = std::floor(v / cell_);
+    if (!(q > -edge)) return -static_cast<long long>(edge);  // also NaN (positions are finite)
+    if (!(q < edge)) return static_cast<long long>(edge) - 1;
+    return static_cast<long long>(q);
+  }
   [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
     // Exact packing (no two cells share a key): cell coordinates fit 32 bits for any |x| < 2^31 cells.
     return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
