@@ -23,6 +23,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <set>
@@ -439,6 +440,7 @@ void write_plot(const std::string& path, const std::string& title, const std::st
 
 // The three plots of docs/performance.md from a report's "results" array.
 void write_plots(const std::string& dir, const nlohmann::json& results) {
+  std::filesystem::create_directories(dir);  // throws filesystem_error (one line on stderr) if it cannot
   std::vector<std::string> policies;
   for (const auto& r : results)
     if (std::find(policies.begin(), policies.end(), r.at("policy").get<std::string>()) == policies.end())

@@ -231,7 +231,8 @@ TEST_CASE("json: atomic file write replaces the file whole", "[io][json]") {
   io::write_json_file(path, nlohmann::json{{"schema", "x"}, {"v", 1}});
   io::write_json_file(path, nlohmann::json{{"schema", "x"}, {"v", 2}});
   CHECK(io::read_json_file(path)["v"] == 2);
-  CHECK_FALSE(fs::exists(path + ".tmp"));
+  for (const auto& e : fs::directory_iterator(dir))  // no temporary file is left behind
+    CHECK(e.path().filename().string() == "g.json");
   CHECK_THROWS_AS(io::write_json_file((dir / "no" / "such" / "dir.json").string(), nlohmann::json{}), io_error);
   CHECK_THROWS_AS(io::read_json_file((dir / "missing.json").string()), io_error);
   fs::remove_all(dir);

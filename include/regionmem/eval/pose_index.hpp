@@ -19,6 +19,7 @@
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/grid.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
@@ -104,21 +105,8 @@ class PoseIndex {
   [[nodiscard]] double cell_size() const noexcept { return cell_; }
 
  private:
-  // The cell coordinate, saturated to +-2^31 cells before the conversion (a coordinate of 1e300 m
-  // would overflow long long: undefined behaviour). Far-away positions then share the edge cells,
-  // which keeps queries a superset of the true neighbourhood (callers check the distance).
-  [[nodiscard]] long long cell_of(double v) const noexcept {
-    constexpr double edge = 2147483648.0;  // 2^31
-    const double q = std::floor(v / cell_);
-    if (!(q > -edge)) return -static_cast<long long>(edge);  // also NaN (positions are finite)
-    if (!(q < edge)) return static_cast<long long>(edge) - 1;
-    return static_cast<long long>(q);
-  }
-  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
-    // Exact packing (no two cells share a key): cell coordinates fit 32 bits for any |x| < 2^31 cells.
-    return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
-           static_cast<std::uint64_t>(static_cast<std::uint32_t>(y));
-  }
+  [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, cell_); }
+  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept { return regionmem::detail::grid_key(x, y); }
   double cell_;
   std::size_t size_ = 0;
   std::unordered_map<std::uint64_t, std::vector<Entry>> cells_;

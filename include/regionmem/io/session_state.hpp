@@ -13,8 +13,9 @@
 //
 // Loading checks the schema version, then every part with its own loader, then the references
 // between parts: clustering and memory nodes exist in the graph (their loaders), every placed
-// memory node has the clusterer's region for it, every EMA region is a region the predictor knows
-// (when the predictor lists its regions()), and every node descriptor has the predictor's
+// memory node has the clusterer's region for it, every EMA region is a region the map has had
+// (below the clusterer's next region id; not necessarily an output of the predictor, so a save
+// between a refit and the next EMA update loads), and every node descriptor has the predictor's
 // dimension (when nodes carry a descriptor). A refusal is a format_error whose message starts with
 // the part ("memory: nodes[3]: ..."); parse_error / io_error for files. A failed load returns
 // nothing. save_session goes through io::write_file_atomic (a uniquely named temporary file,
@@ -134,12 +135,12 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
     f.alpha = alpha;
     s.ema = std::move(f);
   });
-  if constexpr (requires { s.predictor.regions(); }) {
-    const auto known = s.predictor.regions();
-    for (const auto& r : s.ema.scores())
-      if (std::find(known.begin(), known.end(), r.region) == known.end())
-        throw format_error("ema: region " + std::to_string(r.region) + " is not a region of the predictor");
-  }
+  // EMA regions must be regions the map has had (ids below the clusterer's next id). They need not
+  // be outputs of the predictor: a host may save between a refit and the next EMA update.
+  for (const auto& r : s.ema.scores())
+    if (r.region >= s.clusterer->next_region())
+      throw format_error("ema: region " + std::to_string(r.region) + " is not a region of the map (region ids end at " +
+                         std::to_string(s.clusterer->next_region()) + ")");
   if constexpr (requires(const Node& n) { n.descriptor.size(); }) {
     const std::size_t dim = s.predictor.dimension();
     for (const auto& n : g.nodes())

@@ -13,6 +13,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "regionmem/core/grid.hpp"
 #include "regionmem/version.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
@@ -69,22 +70,8 @@ class SpatialGrid {
   }
 
  private:
-  // The cell coordinate, saturated to +-2^31 cells before the conversion (a coordinate of 1e300 m
-  // would overflow long long: undefined behaviour). Far-away positions then share the edge cells,
-  // which keeps queries a superset of the true neighbourhood (callers check the distance).
-  [[nodiscard]] long long cell_of(double v) const noexcept {
-    constexpr double edge = 2147483648.0;  // 2^31
-    const double q = std::floor(v / cell_);
-    if (!(q > -edge)) return -static_cast<long long>(edge);  // also NaN (positions are finite)
-    if (!(q < edge)) return static_cast<long long>(edge) - 1;
-    return static_cast<long long>(q);
-  }
-  // Packs the two cell coordinates (each kept to 32 bits: cells of 10 m cover +-2e10 m), so that
-  // distinct cells never share a key (a shared key would report a cell's nodes twice).
-  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
-    return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
-           static_cast<std::uint64_t>(static_cast<std::uint32_t>(y));
-  }
+  [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, cell_); }
+  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept { return regionmem::detail::grid_key(x, y); }
   double cell_;
   std::size_t size_ = 0;
   std::unordered_map<std::uint64_t, std::vector<Index>> cells_;
