@@ -270,18 +270,10 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     eval::detail::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
-      wm_desc.scan([&](ReplayId c, std::span<const float> d) {
-        const double s = eval::detail::dot(q, d);
-        ++best.compared;
-        if (s > best.similarity || (s == best.similarity && c < best.best)) {
-          best.similarity = s;
-          best.best = c;
-        }
-      });
+      wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::detail::dot(q, d)); });
     }
     bool accepted = false;
-    if (best.best >= 0 && best.similarity >= cfg.accept.min_similarity &&
-        eval::detail::verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], cfg.accept)) {
+    if (eval::detail::accepts(best, nodes, v, cfg.accept)) {
       accepted = true;
       if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
         append(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));

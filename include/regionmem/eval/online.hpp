@@ -121,18 +121,10 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
       }
     }
     SearchResult best;
-    wm.for_each_candidate([&](ReplayId c) {
-      const double s = dot(desc.at(v), desc.at(static_cast<std::size_t>(c)));
-      ++best.compared;
-      if (s > best.similarity || (s == best.similarity && c < best.best)) {
-        best.similarity = s;
-        best.best = c;
-      }
-    });
+    wm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
     tally.candidates_compared += best.compared;
     bool accepted = false;
-    if (best.best >= 0 && best.similarity >= prm.accept.min_similarity &&
-        verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], prm.accept)) {
+    if (accepts(best, nodes, v, prm.accept)) {
       accepted = true;
       if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
         append_changes(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));

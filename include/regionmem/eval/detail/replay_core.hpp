@@ -53,6 +53,14 @@ struct SearchResult {
   ReplayId best = -1;
   double similarity = -2.0;
   std::size_t compared = 0;
+  /// Counts candidate c of similarity s; keeps the most similar (ties: the smaller id).
+  void consider(ReplayId c, double s) noexcept {
+    ++compared;
+    if (s > similarity || (s == similarity && c < best)) {
+      similarity = s;
+      best = c;
+    }
+  }
 };
 
 /// Descriptors of the replayed nodes for one pass, D floats per node, contiguous.
@@ -90,6 +98,14 @@ struct DescriptorTable {
 [[nodiscard]] inline bool verify(const GroundTruthNode& a, const GroundTruthNode& b, const AcceptanceRule& r) {
   return (a.position - b.position).norm() <= r.max_distance &&
          angle_difference(a.heading, b.heading) <= r.max_heading_deg * std::numbers::pi / 180.0;
+}
+
+/// The replay acceptance: a best candidate at or above the similarity threshold whose pose passes
+/// the geometric check.
+[[nodiscard]] inline bool accepts(const SearchResult& best, const std::vector<GroundTruthNode>& nodes, std::size_t v,
+                                  const AcceptanceRule& r) {
+  return best.best >= 0 && best.similarity >= r.min_similarity &&
+         verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], r);
 }
 
 /// Counts of one policy's run.
@@ -235,18 +251,10 @@ template <class Progress>
     add_replay_node(*ex.graph, nodes, v);
     (void)ex.clusterer->add_node(static_cast<ReplayId>(v));
     SearchResult best;
-    for (std::size_t c = 0; c + stm_size < v; ++c) {
-      const double s = dot(desc.at(v), desc.at(c));
-      ++best.compared;
-      if (s > best.similarity) {
-        best.similarity = s;
-        best.best = static_cast<ReplayId>(c);
-      }
-    }
+    for (std::size_t c = 0; c + stm_size < v; ++c) best.consider(static_cast<ReplayId>(c), dot(desc.at(v), desc.at(c)));
     ex.tally.candidates_compared += best.compared;
     ex.tally.wm(v > stm_size ? v - stm_size : 0);
-    if (best.best >= 0 && best.similarity >= accept.min_similarity &&
-        verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], accept)) {
+    if (accepts(best, nodes, v, accept)) {
       ex.tally.accepted(gt, v, static_cast<std::size_t>(best.best));
       if (ex.graph->add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
         (void)ex.clusterer->add_link(best.best, static_cast<ReplayId>(v));
