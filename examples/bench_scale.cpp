@@ -53,20 +53,29 @@ namespace {
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256]\n"
+    "       [--dimension 256] [--repeat 1]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
-    "             consecutive steps spread evenly over the run (an event spans several steps)";
+    "             consecutive steps spread evenly over the run (an event spans several steps)\n"
+    "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
+    "             a result's times are the median over its passes, each pass's times are listed in\n"
+    "             the report, and every pass must reproduce the first one's decisions";
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
   std::vector<std::string> policies{"region", "unbounded"};
   std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, window = 20, full_limit = 10000,
-              dimension = 256;
+              dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
+};
+
+// The times of one pass (with --repeat, a result keeps every pass's).
+struct PassTimes {
+  double us_p50 = 0, us_p99 = 0, us_mean = 0, seconds = 0;
+  std::array<double, 5> phase_p50{};
 };
 
 struct Result {
@@ -85,6 +94,8 @@ struct Result {
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
   double seconds = 0;
+  std::vector<PassTimes> passes;
+  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50}; }
   [[nodiscard]] double bytes_per_node() const {
     return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
   }
@@ -377,7 +388,52 @@ nlohmann::json to_json(const Result& r) {
           {"false_accepts", r.false_accepts},
           {"regions", r.regions},
           {"predictor_regions", r.predictor_regions},
-          {"wall_seconds", r.seconds}};
+          {"wall_seconds", r.seconds},
+          {"passes", [&] {
+             nlohmann::json a = nlohmann::json::array();
+             for (const PassTimes& t : r.passes)
+               a.push_back({{"us_per_node_p50", t.us_p50}, {"us_per_node_p99", t.us_p99}, {"us_per_node_mean", t.us_mean},
+                            {"phase_us_p50", {{"graph_and_clustering", t.phase_p50[0]}, {"prediction_and_ema", t.phase_p50[1]},
+                                              {"loop_search", t.phase_p50[2]}, {"memory_step", t.phase_p50[3]},
+                                              {"wm_cache_upkeep", t.phase_p50[4]}}},
+                            {"wall_seconds", t.seconds}});
+             return a;
+           }()}};
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t m = v.size() / 2;
+  return v.empty() ? 0 : v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+}
+
+// Adds pass `t` to r: r's times become the medians over its passes.
+void add_pass(Result& r, const PassTimes& t) {
+  r.passes.push_back(t);
+  auto med = [&](auto get) {
+    std::vector<double> v;
+    for (const PassTimes& p : r.passes) v.push_back(get(p));
+    return median(v);
+  };
+  r.us_p50 = med([](const PassTimes& p) { return p.us_p50; });
+  r.us_p99 = med([](const PassTimes& p) { return p.us_p99; });
+  r.us_mean = med([](const PassTimes& p) { return p.us_mean; });
+  for (std::size_t k = 0; k < r.phase_p50.size(); ++k) r.phase_p50[k] = med([k](const PassTimes& p) { return p.phase_p50[k]; });
+  r.seconds = 0;
+  for (const PassTimes& p : r.passes) r.seconds += p.seconds;
+}
+
+// Every pass replays the same seeded drive: anything but the times must come out the same.
+void check_same_decisions(const Result& a, const Result& b) {
+  const bool same = a.candidates_per_query == b.candidates_per_query && a.candidates_max == b.candidates_max &&
+                    a.events == b.events && a.events_detected == b.events_detected &&
+                    a.events_detected_sampled == b.events_detected_sampled && a.event_windows == b.event_windows &&
+                    a.event_windows_detected == b.event_windows_detected && a.loop_nodes == b.loop_nodes &&
+                    a.closures == b.closures && a.false_accepts == b.false_accepts && a.regions == b.regions &&
+                    a.graph_bytes == b.graph_bytes && a.clusterer_bytes == b.clusterer_bytes && a.memory_bytes == b.memory_bytes;
+  if (!same)
+    throw std::runtime_error("a repeated pass of " + a.policy + " at " + std::to_string(a.nodes) +
+                             " nodes made different decisions than the first (not deterministic)");
 }
 
 // A small log-log line plot of y(nodes), one polyline per series.
@@ -487,7 +543,7 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
 int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
-               "--dimension", "--seed", "--report", "--plot-dir", "--plot-from"},
+               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from"},
               {"--quick"});
   if (a.help()) {
     std::cout << "usage: " << usage << "\n";
@@ -543,6 +599,7 @@ int body(int argc, char** argv) {
   c.world.grid = positive(a, "--grid", c.world.grid, 2);
   c.dimension = positive(a, "--dimension", c.dimension, 2);
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
+  c.repeat = positive(a, "--repeat", c.repeat);
   c.world.validate();
   c.accept.max_distance = std::max(0.5 * eval::AppearanceParams{}.view_range, 1.5 * eval::PoseMatchRule{}.radius);
   for (std::size_t n : c.sizes)
@@ -556,7 +613,7 @@ int body(int argc, char** argv) {
     j["appearance"] = "synthetic";
     j["predictor"] = "centroid (fitted once on the exploration prefix)";
     j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
-                       {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"seed", c.seed},
+                       {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
                        {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
                                   {"levy_exponent", c.world.levy_exponent}}},
                        {"acceptance", {{"min_similarity", c.accept.min_similarity}, {"max_distance_m", c.accept.max_distance},
@@ -569,14 +626,29 @@ int body(int argc, char** argv) {
     if (!f) throw io_error("cannot write " + a.get("--report"));
     return j;
   };
-  for (std::size_t n : c.sizes)
-    for (const auto& p : c.policies) {
-      results.push_back(p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c));
-      const auto& r = results.back();
-      std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s\n",
-                   r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
-                   r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds);
-      (void)report();
+  for (std::size_t pass = 0; pass < c.repeat; ++pass) {
+    std::size_t k = 0;
+    for (std::size_t n : c.sizes)
+      for (const auto& p : c.policies) {
+        const Result r = p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c);
+        if (pass == 0) {
+          results.push_back(r);
+        } else {
+          check_same_decisions(results[k], r);
+        }
+        add_pass(results[k++], r.times());
+        if (c.repeat > 1) std::fprintf(stderr, "pass %zu/%zu: ", pass + 1, c.repeat);
+        std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s\n",
+                     r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
+                     r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds);
+        (void)report();
+      }
+  }
+  if (c.repeat > 1)
+    for (const Result& r : results) {
+      std::fprintf(stderr, "median of %zu passes: %s n=%zu: p50 %.1f us (passes:", r.passes.size(), r.policy.c_str(), r.nodes, r.us_p50);
+      for (const PassTimes& t : r.passes) std::fprintf(stderr, " %.1f", t.us_p50);
+      std::fprintf(stderr, "), p99 %.1f us\n", r.us_p99);
     }
   const auto j = report();
   if (!a.has("--report")) std::cout << j.dump(1) << "\n";
