@@ -118,6 +118,12 @@ TEST_CASE("memory: STM pushes into WM and UnboundedPolicy keeps everything", "[m
   CHECK(m.place_of(16) == Place::wm);
   CHECK(m.region_of(16) == no_region);
   CHECK_THROWS_AS(m.place_of(100), unknown_id);
+  CHECK(m.is_in(19, Place::stm));
+  CHECK(m.is_in(16, Place::wm));
+  CHECK_FALSE(m.is_in(16, Place::stm));
+  CHECK_FALSE(m.is_in(16, Place::ltm));
+  CHECK_FALSE(m.is_in(100, Place::wm));  // unknown: false, no throw
+  CHECK_FALSE(m.is_in(-1, Place::stm));
   CHECK_THROWS_AS((WorkingMemory<Graph, UnboundedPolicy>(g, MemoryParams{0, 3})), invalid_argument);
 }
 

@@ -47,10 +47,12 @@ void compare_state(const RefMemory& r, const WM& m) {
   for (const auto& v : r.nodes) {
     if (!v.tracked) {
       RC_ASSERT(!m.knows(v.id));
+      for (Place p : {Place::stm, Place::wm, Place::ltm}) RC_ASSERT(!m.is_in(v.id, p));
       continue;
     }
     ++tracked;
     RC_ASSERT(m.place_of(v.id) == v.place);
+    for (Place p : {Place::stm, Place::wm, Place::ltm}) RC_ASSERT(m.is_in(v.id, p) == (v.place == p));
     RC_ASSERT(m.region_of(v.id) == v.region);
     RC_ASSERT(m.weight_of(v.id) == v.weight);
   }

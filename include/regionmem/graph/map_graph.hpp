@@ -362,6 +362,9 @@ class MapGraph {
         for (const Edge& e : adjacency_[u].edges())
           if (follows(mask, e.kind()) && seen.insert(e.to())) next.push_back(e.to());
       std::sort(next.begin(), next.end(), [](index_type a, index_type b) { return a > b; });
+      // The next level reads these nodes' links: start those independent loads now, while the
+      // visitor looks at the nodes (on a large map most of them miss the cache).
+      for (index_type v : next) __builtin_prefetch(&adjacency_[v]);
       for (index_type v : next)
         if (!visit(id_at(v), depth)) return;
       frontier.swap(next);

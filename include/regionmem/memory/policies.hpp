@@ -155,7 +155,7 @@ struct HypothesisRetrieval {
     if (!ctx.input.highest_hypothesis || k1 == 0) return;
     std::size_t got = 0, visited = 0;
     auto visit = [&](typename Ctx::id_type id, std::size_t) {
-      if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::ltm && plan.retrieve(id)) {
+      if (ctx.memory.is_in(id, Place::ltm) && plan.retrieve(id)) {
         ++got;
         if (immunize_retrieved) plan.immunize(id);
       }
@@ -194,7 +194,7 @@ struct RecentImmunity {
     const std::size_t cap = max_visits != 0 ? max_visits : 16 * (ctx.params().stm_size + k) + 256;
     std::size_t got = 0, visited = 0;
     ctx.graph().walk_neighborhood(ctx.input.node, depth, links, [&](typename Ctx::id_type id, std::size_t) {
-      if (detail::tracked(ctx, id) && ctx.memory.place_of(id) == Place::wm) {
+      if (ctx.memory.is_in(id, Place::wm)) {
         plan.immunize(id);
         ++got;
       }

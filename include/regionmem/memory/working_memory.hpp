@@ -505,6 +505,12 @@ class MemoryState {
     const auto i = static_cast<std::size_t>(graph_->index_of(id));
     return i < place_.size() && place_[i] != unknown_place;
   }
+  /// True when the node is tracked and in place p (false for an unknown node: never throws). O(1).
+  [[nodiscard]] bool is_in(id_type id, Place p) const noexcept {
+    if (!graph_->contains(id)) return false;
+    const auto i = static_cast<std::size_t>(graph_->index_of(id));
+    return i < place_.size() && place_[i] == static_cast<std::uint8_t>(p);
+  }
   /// Place of a node; throws unknown_id ("memory node") for a node the memory does not track.
   [[nodiscard]] Place place_of(id_type id) const { return place_at(checked_index(id)); }
   /// Region of a node (no_region if unplaced); throws unknown_id.
