@@ -18,9 +18,13 @@
 // upkeep is timed. The cache is checked against WorkingMemory::for_each_candidate on every sampled
 // step and at the end (untimed); a mismatch aborts the run.
 // Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
+// Every pass (one policy at one size) runs in a child process of its own (fork): a host maps one
+// world per process, and an earlier pass's freed heap must not shape a later pass's memory layout
+// (in one process the 10^6 region pass ran ~25 % slower after the unbounded passes). POSIX only.
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -32,6 +36,10 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
@@ -94,6 +102,7 @@ struct Result {
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
   double seconds = 0;
+  long peak_rss_kib = 0;  // of the pass's own process (max over passes with --repeat)
   std::vector<PassTimes> passes;
   [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50}; }
   [[nodiscard]] double bytes_per_node() const {
@@ -389,6 +398,7 @@ nlohmann::json to_json(const Result& r) {
           {"regions", r.regions},
           {"predictor_regions", r.predictor_regions},
           {"wall_seconds", r.seconds},
+          {"peak_rss_mib", static_cast<double>(r.peak_rss_kib) / 1024.0},
           {"passes", [&] {
              nlohmann::json a = nlohmann::json::array();
              for (const PassTimes& t : r.passes)
@@ -399,6 +409,99 @@ nlohmann::json to_json(const Result& r) {
                             {"wall_seconds", t.seconds}});
              return a;
            }()}};
+}
+
+// The fields a child process sends back (to_json's names; times of the one pass it ran).
+Result result_from_json(const nlohmann::json& j) {
+  Result r;
+  r.policy = j.at("policy").get<std::string>();
+  r.nodes = j.at("nodes").get<std::size_t>();
+  r.us_p50 = j.at("us_per_node_p50").get<double>();
+  r.us_p99 = j.at("us_per_node_p99").get<double>();
+  r.us_mean = j.at("us_per_node_mean").get<double>();
+  r.candidates_per_query = j.at("candidates_per_query").get<double>();
+  r.candidates_max = j.at("candidates_max").get<std::size_t>();
+  r.events = j.at("events").get<std::size_t>();
+  r.events_detected = j.at("events_detected").get<std::size_t>();
+  r.events_detected_sampled = j.at("events_detected_on_sampled_steps").get<std::size_t>();
+  r.event_windows = j.at("event_windows").get<std::size_t>();
+  r.event_windows_detected = j.at("event_windows_detected").get<std::size_t>();
+  const auto& b = j.at("bytes");
+  r.graph_bytes = b.at("graph").get<std::size_t>();
+  r.clusterer_bytes = b.at("clusterer").get<std::size_t>();
+  r.memory_bytes = b.at("memory").get<std::size_t>();
+  r.descriptor_bytes = b.at("descriptors_host_table").get<std::size_t>();
+  r.measured_steps = j.at("measured_steps").get<std::size_t>();
+  r.searched_steps = j.at("searched_steps").get<std::size_t>();
+  r.stride = j.at("sample_stride").get<std::size_t>();
+  r.window = j.at("sample_window").get<std::size_t>();
+  const auto& ph = j.at("phase_us_p50");
+  r.phase_p50 = {ph.at("graph_and_clustering").get<double>(), ph.at("prediction_and_ema").get<double>(),
+                 ph.at("loop_search").get<double>(), ph.at("memory_step").get<double>(), ph.at("wm_cache_upkeep").get<double>()};
+  r.loop_nodes = j.at("loop_nodes").get<std::size_t>();
+  r.closures = j.at("closures_accepted").get<std::size_t>();
+  r.false_accepts = j.at("false_accepts").get<std::size_t>();
+  r.regions = j.at("regions").get<std::size_t>();
+  r.predictor_regions = j.at("predictor_regions").get<std::size_t>();
+  r.seconds = j.at("wall_seconds").get<double>();
+  return r;
+}
+
+// Runs f() (one pass) in a child process and returns its Result, with the child's peak RSS. The
+// child's exception message, if any, is rethrown here.
+template <class F>
+Result in_child_process(F&& f) {
+  int fd[2];
+  if (pipe(fd) != 0) throw std::runtime_error("pipe() failed");
+  std::fflush(stdout);
+  std::fflush(stderr);
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error("fork() failed");
+  if (pid == 0) {  // child: run, send {"ok": result} or {"error": message}, exit without unwinding
+    close(fd[0]);
+    std::string out;
+    int code = 0;
+    try {
+      out = nlohmann::json{{"ok", to_json(f())}}.dump();
+    } catch (const std::exception& e) {
+      out = nlohmann::json{{"error", e.what()}}.dump();
+      code = 1;
+    }
+    for (std::size_t done = 0; done < out.size();) {
+      const ssize_t w = write(fd[1], out.data() + done, out.size() - done);
+      if (w <= 0) _exit(2);
+      done += static_cast<std::size_t>(w);
+    }
+    close(fd[1]);
+    std::fflush(stderr);
+    _exit(code);
+  }
+  close(fd[1]);
+  std::string in;
+  char buf[65536];
+  for (ssize_t n; (n = read(fd[0], buf, sizeof buf)) != 0;) {
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    in.append(buf, static_cast<std::size_t>(n));
+  }
+  close(fd[0]);
+  int status = 0;
+  rusage ru{};
+  while (wait4(pid, &status, 0, &ru) < 0)
+    if (errno != EINTR) throw std::runtime_error("wait4() failed");
+  if (WIFSIGNALED(status)) throw std::runtime_error("a benchmark pass died of signal " + std::to_string(WTERMSIG(status)));
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const std::exception&) {
+    throw std::runtime_error("a benchmark pass exited with status " + std::to_string(WEXITSTATUS(status)) + " and no result");
+  }
+  if (j.contains("error")) throw std::runtime_error(j.at("error").get<std::string>());
+  Result r = result_from_json(j.at("ok"));
+  r.peak_rss_kib = ru.ru_maxrss;
+  return r;
 }
 
 double median(std::vector<double> v) {
@@ -630,17 +733,20 @@ int body(int argc, char** argv) {
     std::size_t k = 0;
     for (std::size_t n : c.sizes)
       for (const auto& p : c.policies) {
-        const Result r = p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c);
+        const Result r = in_child_process(
+            [&] { return p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c); });
         if (pass == 0) {
           results.push_back(r);
         } else {
           check_same_decisions(results[k], r);
         }
+        results[k].peak_rss_kib = std::max(results[k].peak_rss_kib, r.peak_rss_kib);
         add_pass(results[k++], r.times());
         if (c.repeat > 1) std::fprintf(stderr, "pass %zu/%zu: ", pass + 1, c.repeat);
-        std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s\n",
+        std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s, peak RSS %.0f MiB\n",
                      r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
-                     r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds);
+                     r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
+                     static_cast<double>(r.peak_rss_kib) / 1024.0);
         (void)report();
       }
   }
