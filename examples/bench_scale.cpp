@@ -369,6 +369,16 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   return res;
 }
 
+// The report's names of the five timed phases, in Result::phase_p50's order.
+constexpr std::array<const char*, 5> phase_names{"graph_and_clustering", "prediction_and_ema", "loop_search", "memory_step",
+                                                 "wm_cache_upkeep"};
+
+nlohmann::json phases_json(const std::array<double, 5>& p) {
+  nlohmann::json j = nlohmann::json::object();
+  for (std::size_t k = 0; k < p.size(); ++k) j[phase_names[k]] = p[k];
+  return j;
+}
+
 nlohmann::json to_json(const Result& r) {
   return {{"policy", r.policy},
           {"nodes", r.nodes},
@@ -389,9 +399,7 @@ nlohmann::json to_json(const Result& r) {
           {"searched_steps", r.searched_steps},
           {"sample_stride", r.stride},
           {"sample_window", r.window},
-          {"phase_us_p50", {{"graph_and_clustering", r.phase_p50[0]}, {"prediction_and_ema", r.phase_p50[1]},
-                            {"loop_search", r.phase_p50[2]}, {"memory_step", r.phase_p50[3]},
-                            {"wm_cache_upkeep", r.phase_p50[4]}}},
+          {"phase_us_p50", phases_json(r.phase_p50)},
           {"loop_nodes", r.loop_nodes},
           {"closures_accepted", r.closures},
           {"false_accepts", r.false_accepts},
@@ -403,9 +411,7 @@ nlohmann::json to_json(const Result& r) {
              nlohmann::json a = nlohmann::json::array();
              for (const PassTimes& t : r.passes)
                a.push_back({{"us_per_node_p50", t.us_p50}, {"us_per_node_p99", t.us_p99}, {"us_per_node_mean", t.us_mean},
-                            {"phase_us_p50", {{"graph_and_clustering", t.phase_p50[0]}, {"prediction_and_ema", t.phase_p50[1]},
-                                              {"loop_search", t.phase_p50[2]}, {"memory_step", t.phase_p50[3]},
-                                              {"wm_cache_upkeep", t.phase_p50[4]}}},
+                            {"phase_us_p50", phases_json(t.phase_p50)},
                             {"wall_seconds", t.seconds}});
              return a;
            }()}};
@@ -436,8 +442,7 @@ Result result_from_json(const nlohmann::json& j) {
   r.stride = j.at("sample_stride").get<std::size_t>();
   r.window = j.at("sample_window").get<std::size_t>();
   const auto& ph = j.at("phase_us_p50");
-  r.phase_p50 = {ph.at("graph_and_clustering").get<double>(), ph.at("prediction_and_ema").get<double>(),
-                 ph.at("loop_search").get<double>(), ph.at("memory_step").get<double>(), ph.at("wm_cache_upkeep").get<double>()};
+  for (std::size_t k = 0; k < phase_names.size(); ++k) r.phase_p50[k] = ph.at(phase_names[k]).get<double>();
   r.loop_nodes = j.at("loop_nodes").get<std::size_t>();
   r.closures = j.at("closures_accepted").get<std::size_t>();
   r.false_accepts = j.at("false_accepts").get<std::size_t>();

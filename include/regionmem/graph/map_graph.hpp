@@ -364,7 +364,9 @@ class MapGraph {
       std::sort(next.begin(), next.end(), [](index_type a, index_type b) { return a > b; });
       // The next level reads these nodes' links: start those independent loads now, while the
       // visitor looks at the nodes (on a large map most of them miss the cache).
+#if defined(__GNUC__) || defined(__clang__)
       for (index_type v : next) __builtin_prefetch(&adjacency_[v]);
+#endif
       for (index_type v : next)
         if (!visit(id_at(v), depth)) return;
       frontier.swap(next);
