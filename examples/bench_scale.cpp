@@ -27,6 +27,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -35,6 +36,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <sys/resource.h>
@@ -86,8 +88,9 @@ struct PassTimes {
   std::array<double, 5> phase_p50{};
 };
 
-struct Result {
-  std::string policy;
+// Everything a pass measures, as plain numbers: a child process sends it back as bytes (same
+// binary, so the same layout).
+struct Measured {
   std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1, window = 1;
   double us_p50 = 0, us_p99 = 0, us_mean = 0;
   std::array<double, 5> phase_p50{};  // cluster, predict, search, memory, cache (p50 of each, µs)
@@ -102,12 +105,17 @@ struct Result {
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
   double seconds = 0;
-  long peak_rss_kib = 0;  // of the pass's own process (max over passes with --repeat)
-  std::vector<PassTimes> passes;
   [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50}; }
   [[nodiscard]] double bytes_per_node() const {
     return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
   }
+};
+static_assert(std::is_trivially_copyable_v<Measured>);
+
+struct Result : Measured {
+  std::string policy;
+  long peak_rss_kib = 0;  // of the pass's own process (max over passes with --repeat)
+  std::vector<PassTimes> passes;
 };
 
 double percentile(std::vector<double> v, double q) {
@@ -417,59 +425,26 @@ nlohmann::json to_json(const Result& r) {
            }()}};
 }
 
-// The fields a child process sends back (to_json's names; times of the one pass it ran).
-Result result_from_json(const nlohmann::json& j) {
-  Result r;
-  r.policy = j.at("policy").get<std::string>();
-  r.nodes = j.at("nodes").get<std::size_t>();
-  r.us_p50 = j.at("us_per_node_p50").get<double>();
-  r.us_p99 = j.at("us_per_node_p99").get<double>();
-  r.us_mean = j.at("us_per_node_mean").get<double>();
-  r.candidates_per_query = j.at("candidates_per_query").get<double>();
-  r.candidates_max = j.at("candidates_max").get<std::size_t>();
-  r.events = j.at("events").get<std::size_t>();
-  r.events_detected = j.at("events_detected").get<std::size_t>();
-  r.events_detected_sampled = j.at("events_detected_on_sampled_steps").get<std::size_t>();
-  r.event_windows = j.at("event_windows").get<std::size_t>();
-  r.event_windows_detected = j.at("event_windows_detected").get<std::size_t>();
-  const auto& b = j.at("bytes");
-  r.graph_bytes = b.at("graph").get<std::size_t>();
-  r.clusterer_bytes = b.at("clusterer").get<std::size_t>();
-  r.memory_bytes = b.at("memory").get<std::size_t>();
-  r.descriptor_bytes = b.at("descriptors_host_table").get<std::size_t>();
-  r.measured_steps = j.at("measured_steps").get<std::size_t>();
-  r.searched_steps = j.at("searched_steps").get<std::size_t>();
-  r.stride = j.at("sample_stride").get<std::size_t>();
-  r.window = j.at("sample_window").get<std::size_t>();
-  const auto& ph = j.at("phase_us_p50");
-  for (std::size_t k = 0; k < phase_names.size(); ++k) r.phase_p50[k] = ph.at(phase_names[k]).get<double>();
-  r.loop_nodes = j.at("loop_nodes").get<std::size_t>();
-  r.closures = j.at("closures_accepted").get<std::size_t>();
-  r.false_accepts = j.at("false_accepts").get<std::size_t>();
-  r.regions = j.at("regions").get<std::size_t>();
-  r.predictor_regions = j.at("predictor_regions").get<std::size_t>();
-  r.seconds = j.at("wall_seconds").get<double>();
-  return r;
-}
-
-// Runs f() (one pass) in a child process and returns its Result, with the child's peak RSS. The
-// child's exception message, if any, is rethrown here.
+// Runs f() (one pass of `policy`) in a child process and returns its Result, with the child's
+// peak RSS. The child sends 'k' + its Measured bytes, or 'e' + its exception message, which is
+// rethrown here.
 template <class F>
-Result in_child_process(F&& f) {
+Result in_child_process(const std::string& policy, F&& f) {
   int fd[2];
   if (pipe(fd) != 0) throw std::runtime_error("pipe() failed");
   std::fflush(stdout);
   std::fflush(stderr);
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error("fork() failed");
-  if (pid == 0) {  // child: run, send {"ok": result} or {"error": message}, exit without unwinding
+  if (pid == 0) {  // child: run, send the result or the error, exit without unwinding
     close(fd[0]);
     std::string out;
     int code = 0;
     try {
-      out = nlohmann::json{{"ok", to_json(f())}}.dump();
+      const Measured m = f();
+      out = 'k' + std::string(reinterpret_cast<const char*>(&m), sizeof m);
     } catch (const std::exception& e) {
-      out = nlohmann::json{{"error", e.what()}}.dump();
+      out = std::string("e") + e.what();
       code = 1;
     }
     for (std::size_t done = 0; done < out.size();) {
@@ -497,14 +472,12 @@ Result in_child_process(F&& f) {
   while (wait4(pid, &status, 0, &ru) < 0)
     if (errno != EINTR) throw std::runtime_error("wait4() failed");
   if (WIFSIGNALED(status)) throw std::runtime_error("a benchmark pass died of signal " + std::to_string(WTERMSIG(status)));
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const std::exception&) {
+  if (!in.empty() && in[0] == 'e') throw std::runtime_error(in.substr(1));
+  if (in.size() != 1 + sizeof(Measured) || in[0] != 'k')
     throw std::runtime_error("a benchmark pass exited with status " + std::to_string(WEXITSTATUS(status)) + " and no result");
-  }
-  if (j.contains("error")) throw std::runtime_error(j.at("error").get<std::string>());
-  Result r = result_from_json(j.at("ok"));
+  Result r;
+  std::memcpy(static_cast<Measured*>(&r), in.data() + 1, sizeof(Measured));
+  r.policy = policy;
   r.peak_rss_kib = ru.ru_maxrss;
   return r;
 }
@@ -738,8 +711,9 @@ int body(int argc, char** argv) {
     std::size_t k = 0;
     for (std::size_t n : c.sizes)
       for (const auto& p : c.policies) {
-        const Result r = in_child_process(
-            [&] { return p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c); });
+        const Result r = in_child_process(p, [&] {
+          return p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c);
+        });
         if (pass == 0) {
           results.push_back(r);
         } else {
