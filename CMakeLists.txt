@@ -49,6 +49,7 @@ endif()
 
 if(REGIONMEM_BUILD_TESTS)
   enable_testing()
+  include(cmake/regionmem_testing.cmake)
 endif()
 
 if(REGIONMEM_BUILD_EXAMPLES)

@@ -26,7 +26,7 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   san="-fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer"
   cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
     -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" \
-    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_BUILD_EXAMPLES=OFF -DREGIONMEM_SANITIZED=ON \
+    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_BUILD_EXAMPLES=OFF \
     -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
   cmake --build build-sanitize -j "$jobs"
   echo "== regionmem: tests under ASan + UBSan"

@@ -1,4 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
+# Every test target of regionmem, listed here. Unit and property tests are Catch2 + RapidCheck
+# executables sharing one compiled main (main.cpp); the example programs' smoke runs are registered
+# next to the programs (examples/*/CMakeLists.txt).
 find_package(Catch2 2.13 REQUIRED)
 find_package(rapidcheck CONFIG REQUIRED)  # Debian's: no version file, targets without namespace
 
@@ -6,27 +9,139 @@ add_library(regionmem_test_main STATIC main.cpp)
 target_link_libraries(regionmem_test_main PUBLIC Catch2::Catch2 rapidcheck rapidcheck_catch)
 target_compile_features(regionmem_test_main PUBLIC cxx_std_20)
 
-# regionmem_test(NAME src...): one test executable, registered as one ctest case. The data folder
-# reaches it as the REGIONMEM_DATA_DIR environment variable.
+
+# regionmem_test(NAME src... [DATA path...]): one test executable. Without DATA it is one ctest
+# case. With DATA its test cases tagged [data] form a second ctest case NAME_data, run only when
+# every DATA path (relative to REGIONMEM_DATA_DIR) exists and reported as skipped otherwise; the
+# first case then runs everything else (~[data]). The data folder reaches the executable as the
+# REGIONMEM_DATA_DIR environment variable.
 function(regionmem_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "" "DATA")
+  add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE regionmem::regionmem regionmem_test_main regionmem_warnings)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES ENVIRONMENT
-    "REGIONMEM_DATA_DIR=${REGIONMEM_DATA_DIR};RC_PARAMS=seed=20261214 max_success=100")
+  set(_env "REGIONMEM_DATA_DIR=${REGIONMEM_DATA_DIR};RC_PARAMS=seed=20261214 max_success=100")
+  if(arg_DATA)
+    add_test(NAME ${name} COMMAND ${name} "~[data]")
+    regionmem_data_test(NAME ${name}_data DATA ${arg_DATA} COMMAND ${name} "[data]")
+    set_tests_properties(${name}_data PROPERTIES ENVIRONMENT "${_env}")
+  else()
+    add_test(NAME ${name} COMMAND ${name})
+  endif()
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${_env}")
 endfunction()
 
-# Each area of the library adds its tests in its own fragment: tests/<area>.cmake.
-file(GLOB _regionmem_test_fragments CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cmake)
-list(SORT _regionmem_test_fragments)
-foreach(_f IN LISTS _regionmem_test_fragments)
-  include(${_f})
-endforeach()
+# Foundation: graph, metrics, readers, JSON I/O.
+regionmem_test(test_graph test_graph.cpp)
+regionmem_test(test_metric test_metric.cpp)
+regionmem_test(test_io test_io.cpp DATA kitti/poses openloris)
+
+# Clustering: the scattering clusterer, its reference, JSON and SVG I/O.
+regionmem_test(test_clustering test_clustering.cpp)
+regionmem_test(test_clustering_io test_clustering_io.cpp DATA kitti/poses/09.txt)
+
+# Region prediction: concepts, MLP (gradients vs finite differences and PyTorch), baselines, EMA,
+# metrics, JSON, descriptor readers; continual learning.
+regionmem_test(test_predict test_predict.cpp DATA gardens_point)
+regionmem_test(test_predict_gradients test_predict_gradients.cpp)
+target_compile_definitions(test_predict_gradients PRIVATE
+  REGIONMEM_PREDICT_FIXTURE="${CMAKE_CURRENT_SOURCE_DIR}/reference/focal_mlp_fixture.json")
+regionmem_test(test_predict_continual test_predict_continual.cpp)
+
+# Working-memory manager: unit tests (Algorithm 1 by hand, RTAB-Map rules, JSON) and model-based tests.
+regionmem_test(test_memory test_memory.cpp)
+regionmem_test(test_memory_model test_memory_model.cpp)
+
+# Evaluation: ground-truth loop events, synthetic appearance model, replay harness, large world.
+regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp DATA kitti/poses)
+regionmem_test(test_eval_appearance test_eval_appearance.cpp)
+regionmem_test(test_eval_replay test_eval_replay.cpp)
+regionmem_test(test_eval_large_world test_eval_large_world.cpp)
+
+# Reliability: kill-during-save, full-disk save, failure injection (allocations, node copies),
+# hostile inputs for every reader and loader, strong guarantee of every predictor's fit().
+regionmem_test(test_reliability test_reliability.cpp)
+regionmem_test(test_reliability_parts test_reliability_parts.cpp)
+regionmem_test(test_reliability_session test_reliability_session.cpp)
+regionmem_test(test_hostile_inputs test_hostile_inputs.cpp)
+regionmem_test(test_reliability_fit test_reliability_fit.cpp)
+
+# A type that is not a GraphNode must be rejected with the concept's name in the error.
+add_executable(compile_fail_graph_node EXCLUDE_FROM_ALL compile_fail/graph_node.cpp)
+target_link_libraries(compile_fail_graph_node PRIVATE regionmem::regionmem)
+add_test(NAME compile_fail_graph_node
+         COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_graph_node)
+set_tests_properties(compile_fail_graph_node PROPERTIES
+  PASS_REGULAR_EXPRESSION "GraphNode.*(not satisfied|constraints)|(not satisfied|constraints).*GraphNode")
+
+# The umbrella header compiles without nlohmann-json being included (build-time check).
+add_executable(umbrella_without_json umbrella_without_json.cpp)
+target_link_libraries(umbrella_without_json PRIVATE regionmem::regionmem regionmem_warnings)
+
+# Packaging: consumer projects use regionmem via find_package on a staged install, via
+# add_subdirectory and via FetchContent from a local path; each builds and runs a program.
+if(REGIONMEM_PACKAGE_TESTS)
+  set(_stage ${CMAKE_CURRENT_BINARY_DIR}/package/stage)
+  add_test(NAME package_install
+           COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${_stage})
+  set_tests_properties(package_install PROPERTIES FIXTURES_SETUP regionmem_staged)
+  foreach(_mode find_package subdirectory fetchcontent)
+    set(_bin ${CMAKE_CURRENT_BINARY_DIR}/package/${_mode})
+    add_test(NAME package_${_mode}
+             COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer ${_bin}
+                     --build-generator ${CMAKE_GENERATOR}
+                     --build-options -DREGIONMEM_CONSUME=${_mode} -DREGIONMEM_SOURCE_DIR=${PROJECT_SOURCE_DIR}
+                                     -DCMAKE_PREFIX_PATH=${_stage} -DCMAKE_BUILD_TYPE=Release
+                                     -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                     --test-command ${_bin}/consumer)
+    set_tests_properties(package_${_mode} PROPERTIES PASS_REGULAR_EXPRESSION "consumer: 2 nodes, distance 5.0")
+  endforeach()
+  set_tests_properties(package_find_package PROPERTIES FIXTURES_REQUIRED regionmem_staged)
+endif()
+
+# libFuzzer targets (tests/fuzz/). Only with -DREGIONMEM_FUZZ=ON and clang: scripts/fuzz.sh
+# configures build-fuzz that way, builds every target listed in fuzz_targets.txt and runs each.
+option(REGIONMEM_FUZZ "Build the libFuzzer targets (needs clang with compiler-rt)" OFF)
+if(REGIONMEM_FUZZ)
+  set(REGIONMEM_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
+      -fno-omit-frame-pointer)
+  set(_regionmem_fuzz_list "")
+  # regionmem_fuzz(NAME SOURCE DICT [definitions...]): target NAME fuzzed with the libFuzzer
+  # dictionary tests/fuzz/DICT; its seed corpus is tests/fuzz/corpus/NAME, its crash regressions
+  # tests/fuzz/regressions/NAME.
+  add_custom_target(regionmem_fuzz_all)
+  macro(regionmem_fuzz name src dict)
+    add_executable(${name} ${src})
+    set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+    add_dependencies(regionmem_fuzz_all ${name})
+    target_link_libraries(${name} PRIVATE regionmem::regionmem regionmem_warnings)
+    target_compile_options(${name} PRIVATE ${REGIONMEM_FUZZ_FLAGS})
+    target_link_options(${name} PRIVATE ${REGIONMEM_FUZZ_FLAGS})
+    target_compile_definitions(${name} PRIVATE ${ARGN})
+    string(APPEND _regionmem_fuzz_list "${name} ${dict}\n")
+  endmacro()
+
+  # The three trajectory readers share one compiled driver; a one-line source names the format.
+  add_library(regionmem_fuzz_trajectory OBJECT fuzz/fuzz_trajectory.cpp)
+  target_link_libraries(regionmem_fuzz_trajectory PRIVATE regionmem::regionmem regionmem_warnings)
+  target_compile_options(regionmem_fuzz_trajectory PRIVATE ${REGIONMEM_FUZZ_FLAGS})
+  foreach(_fmt kitti tum openloris)
+    set(_src ${CMAKE_CURRENT_BINARY_DIR}/fuzz_format_${_fmt}.cpp)
+    file(CONFIGURE OUTPUT ${_src} CONTENT "const char* regionmem_fuzz_format() { return \"${_fmt}\"; }\n")
+    regionmem_fuzz(fuzz_${_fmt} ${_src} trajectory.dict)
+    target_sources(fuzz_${_fmt} PRIVATE $<TARGET_OBJECTS:regionmem_fuzz_trajectory>)
+  endforeach()
+  regionmem_fuzz(fuzz_graph_json fuzz/fuzz_graph_json.cpp json.dict)
+  regionmem_fuzz(fuzz_state_json fuzz/fuzz_state_json.cpp json.dict)
+  regionmem_fuzz(fuzz_predict_json fuzz/fuzz_predict_json.cpp json.dict)
+  regionmem_fuzz(fuzz_session_json fuzz/fuzz_session_json.cpp json.dict)
+  regionmem_fuzz(fuzz_descriptors fuzz/fuzz_descriptors.cpp trajectory.dict)
+
+  file(WRITE ${CMAKE_BINARY_DIR}/fuzz_targets.txt "${_regionmem_fuzz_list}")
+endif()
 
 # Every public header compiles on its own: one generated translation unit per header.
 option(REGIONMEM_HEADER_CHECK "Compile every public header on its own" ON)
-option(REGIONMEM_SANITIZED "The build is instrumented with sanitizers (tests may scale down)" OFF)
 if(REGIONMEM_HEADER_CHECK)
 file(GLOB_RECURSE _regionmem_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/include
      ${PROJECT_SOURCE_DIR}/include/regionmem/*.hpp)

@@ -182,10 +182,7 @@ TEST_CASE("clustering svg: one dot per node in its region's colour, centroids, l
 TEST_CASE("clustering: KITTI 09 with the KITTI parameters gives connected regions of similar size", "[clustering][data]") {
   const std::string dir = data_dir();
   const std::string path = dir + "/kitti/poses/09.txt";
-  if (dir.empty() || !std::filesystem::exists(path)) {
-    WARN("REGIONMEM_DATA_DIR has no kitti/poses/09.txt: skipped");
-    return;
-  }
+  REQUIRE(std::filesystem::exists(path));  // [data]: its ctest case is skipped when the folder is absent
   const auto t = read_trajectory_file(path, TrajectoryFormat::kitti, one_node_per_second());
   const Graph g = eval::build_trajectory_graph(t.sessions.front());
   for (auto mode : {ClusteringMode::static_regions, ClusteringMode::dynamic_regions}) {

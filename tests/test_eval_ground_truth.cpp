@@ -23,12 +23,10 @@ GroundTruthNode at(double x, double y, double heading, double stamp, int session
 }
 }  // namespace
 
-TEST_CASE("ground truth: KITTI gives the paper's Table II event counts") {
+// [data]: registered as its own ctest case, skipped (not passed) when the data folder is absent.
+TEST_CASE("ground truth: KITTI gives the paper's Table II event counts", "[data]") {
   const auto dir = data_dir() / "kitti" / "poses";
-  if (!std::filesystem::exists(dir)) {
-    WARN("no KITTI poses at " << dir << ", skipped");
-    return;
-  }
+  REQUIRE(std::filesystem::exists(dir));
   // Paper Table II (00, 02, 05, 06, 07, 09) and 08 (loops only in the opposite direction). The other
   // sequences are what this rule gives (no loop that passes the heading test).
   const std::map<std::string, std::size_t> expected{{"00", 4}, {"01", 0}, {"02", 2}, {"03", 0},

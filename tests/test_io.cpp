@@ -106,10 +106,7 @@ TEST_CASE("readers: bad input names the file and line", "[io][hostile]") {
 }
 
 TEST_CASE("readers: the shared data has the documented frame and session counts", "[io][data]") {
-  if (!have_data()) {
-    WARN("REGIONMEM_DATA_DIR absent: skipping the data check");
-    return;
-  }
+  REQUIRE(have_data());  // [data]: its ctest case is skipped when the folder is absent
   const std::map<std::string, std::size_t> frames{{"00", 4541}, {"01", 1101}, {"02", 4661}, {"03", 801},
                                                   {"04", 271},  {"05", 2761}, {"06", 1101}, {"07", 1101},
                                                   {"08", 4071}, {"09", 1591}, {"10", 1201}};

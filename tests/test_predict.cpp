@@ -491,10 +491,7 @@ TEST_CASE("io: the GardensPoint embeddings and positions load with consistent si
   const char* env = std::getenv("REGIONMEM_DATA_DIR");
   const std::filesystem::path root = env ? env : "";
   const auto gp = root / "gardens_point";
-  if (!std::filesystem::exists(gp)) {
-    WARN("REGIONMEM_DATA_DIR/gardens_point absent: skipped");
-    return;
-  }
+  REQUIRE(std::filesystem::exists(gp));  // [data]: its ctest case is skipped when the folder is absent
   const auto pos = io::read_position_file((gp / "gp_pos.csv").string());
   for (const char* walk : {"day_left", "day_right", "night_right"}) {
     const auto d = io::read_descriptor_file((gp / "embeddings" / (std::string(walk) + ".txt")).string(), 1024);

@@ -51,7 +51,7 @@ struct OnlineCost {
   std::string policy;
   double add_us_mean = 0;        ///< add() of one sample
   double refresh_us_p50 = 0, refresh_us_p99 = 0;
-  double predict_us_p50 = 0;
+  double add_keyframe_us_p50 = 0;  ///< add_keyframe (graph, clustering, prediction + EMA) once the model predicts
   std::size_t stored_samples = 0;
   std::size_t model_bytes = 0;
   std::size_t model_regions = 0;
@@ -74,78 +74,65 @@ namespace detail {
   return v[idx];
 }
 
-inline void append_changes(RegionChanges<ReplayId>& into, const RegionChanges<ReplayId>& c) {
-  into.created.insert(into.created.end(), c.created.begin(), c.created.end());
-  into.assigned.insert(into.assigned.end(), c.assigned.begin(), c.assigned.end());
-  into.moved.insert(into.moved.end(), c.moved.begin(), c.moved.end());
-  into.removed.insert(into.removed.end(), c.removed.begin(), c.removed.end());
-}
 
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
                      const GroundTruth& gt, const OnlineParams& op, const DescriptorTable& desc, std::size_t snapshot,
                      const ReplayProgress& progress, OnlineCost& cost, std::vector<RegionId>* regions_out) {
   const ReplayParams& prm = op.replay;
-  ReplayGraph graph;
-  graph.reserve(nodes.size());
-  clustering::ScatteringClusterer<ReplayGraph, Euclidean> clusterer(graph, prm.scattering);
-  memory::MemoryParams mp;
-  mp.capacity = prm.wm_size;
-  mp.stm_size = prm.stm_size;
-  memory::WorkingMemory<ReplayGraph, Policy> wm(graph, mp, std::move(policy));
-  predict::ContinualRegionPredictor<ReplayId> model(op.continual);
-  predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
+  RegionMemoryParams rp;
+  rp.clustering = prm.scattering;
+  rp.memory.capacity = prm.wm_size;
+  rp.memory.stm_size = prm.stm_size;
+  rp.ema_alpha = static_cast<float>(prm.ema_alpha);
+  using Model = predict::ContinualRegionPredictor<ReplayId>;
+  RegionMemory<PoseNode2d, Model, Policy> rm(rp, Model(op.continual), std::move(policy));
+  Model& model = rm.predictor();
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
-  std::vector<double> refresh_us, predict_us;
+  std::vector<double> refresh_us, keyframe_us;
   double add_us = 0;
   std::size_t adds = 0, hit = 0, known = 0;
   using clock = std::chrono::steady_clock;
   for (std::size_t v = 0; v < nodes.size(); ++v) {
     const auto t0 = clock::now();
+    if (v > 0 && nodes[v - 1].session != nodes[v].session) rm.start_session();
     const auto [p, h] = odo.advance(nodes, v);
-    add_replay_node(graph, nodes, v, p, h);
-    RegionChanges<ReplayId> ch = clusterer.add_node(static_cast<ReplayId>(v));
+    PoseNode2d n;
+    n.id = static_cast<ReplayId>(v);
+    n.position = p;
+    n.heading = h;
+    n.stamp = nodes[v].stamp;
     model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
-    std::vector<ScoredRegion> scores;
-    if (model.size() > 0) {
-      const auto tp = clock::now();
-      scores = ema.update(model.predict(desc.at(v)));
-      predict_us.push_back(std::chrono::duration<double, std::micro>(clock::now() - tp).count());
-      if (!gt.matches[v].empty() && !scores.empty()) {
+    const auto kf = rm.add_keyframe(n, desc.at(v));
+    if (!kf.scores.empty()) {
+      keyframe_us.push_back(std::chrono::duration<double, std::micro>(clock::now() - t0).count());
+      if (!gt.matches[v].empty()) {
         ++known;
-        hit += std::min_element(scores.begin(), scores.end(), more_likely)->region ==
-               clusterer.region_of(static_cast<ReplayId>(gt.matches[v].front()));
+        hit += std::min_element(kf.scores.begin(), kf.scores.end(), more_likely)->region ==
+               rm.clusterer().region_of(static_cast<ReplayId>(gt.matches[v].front()));
       }
     }
     SearchResult best;
-    wm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
+    rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
     tally.candidates_compared += best.compared;
-    bool accepted = false;
-    if (accepts(best, nodes, v, prm.accept)) {
-      accepted = true;
-      if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
-        append_changes(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));
-      const auto& hn = graph.node(best.best);
+    const bool accepted = accepts(best, nodes, v, prm.accept);
+    if (accepted) {
+      (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
+      const auto& hn = rm.graph().node(best.best);
       odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
       tally.accepted(gt, v, static_cast<std::size_t>(best.best));
       run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
-    model.apply(ch);
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
-    (void)wm.step(in);
+    // The memory step; the model takes in the keyframe's region changes (moves relabel samples).
+    (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
     if (v >= op.learn_delay) {
       const std::size_t u = v - op.learn_delay;
       const auto ta = clock::now();
       model.set_condition(static_cast<std::uint32_t>(nodes[u].session));
-      model.add(static_cast<ReplayId>(u), desc.at(u), clusterer.region_of(static_cast<ReplayId>(u)));
+      model.add(static_cast<ReplayId>(u), desc.at(u), rm.clusterer().region_of(static_cast<ReplayId>(u)));
       model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
       add_us += std::chrono::duration<double, std::micro>(clock::now() - ta).count();
       ++adds;
@@ -157,7 +144,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     }
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(clock::now() - t0).count());
     tally.wm(best.compared);
-    if (v == snapshot) wm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
+    if (v == snapshot) rm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
     if (progress) progress(name, v + 1, nodes.size());
   }
   run.events_detected = tally.events_detected();
@@ -174,7 +161,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   cost.add_us_mean = adds ? add_us / static_cast<double>(adds) : 0.0;
   cost.refresh_us_p50 = percentile(refresh_us, 0.5);
   cost.refresh_us_p99 = percentile(refresh_us, 0.99);
-  cost.predict_us_p50 = percentile(predict_us, 0.5);
+  cost.add_keyframe_us_p50 = percentile(keyframe_us, 0.5);
   cost.stored_samples = model.size();
   cost.model_bytes = model.memory_bytes();
   cost.model_regions = model.regions().size();
@@ -182,7 +169,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   cost.top1_nodes = known;
   if (regions_out) {
     regions_out->clear();
-    for (std::size_t i = 0; i < nodes.size(); ++i) regions_out->push_back(clusterer.region_of(static_cast<ReplayId>(i)));
+    for (std::size_t i = 0; i < nodes.size(); ++i) regions_out->push_back(rm.clusterer().region_of(static_cast<ReplayId>(i)));
   }
   return run;
 }

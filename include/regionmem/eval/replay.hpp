@@ -40,6 +40,7 @@
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/mlp.hpp"
+#include "regionmem/region_memory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
@@ -152,83 +153,57 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
                      const GroundTruth& gt, const Exploration& ex, const ReplayParams& prm,
                      const DescriptorTable& explored_desc, const DescriptorTable& desc,
                      const predict::MlpRegionPredictor& predictor, std::size_t snapshot, const ReplayProgress& progress) {
-  using Memory = memory::WorkingMemory<ReplayGraph, Policy>;
-  ReplayGraph graph;
-  graph.reserve(nodes.size());
-  memory::MemoryParams mp;
-  mp.capacity = prm.wm_size;
-  mp.stm_size = prm.stm_size;
-  Memory wm(graph, mp, std::move(policy));
-  predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
-  std::vector<bool> known_region;
-  auto note_region = [&](RegionChanges<ReplayId>& ch, RegionId r) {
-    if (r >= known_region.size()) known_region.resize(r + 1, false);
-    if (!known_region[r]) {
-      known_region[r] = true;
-      ch.created.push_back(r);
-    }
-  };
+  // The evaluated pass labels nodes by prediction (the predictor's ids are the exploration's).
+  RegionMemoryParams rp;
+  rp.memory.capacity = prm.wm_size;
+  rp.memory.stm_size = prm.stm_size;
+  rp.ema_alpha = static_cast<float>(prm.ema_alpha);
+  rp.labelling = RegionLabelling::prediction;
+  RegionMemory<PoseNode2d, predict::MlpRegionPredictor, Policy> rm(rp, predictor, std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
-  auto add_node = [&](std::size_t v) {
+  auto keyframe = [&](std::size_t v) {  // node v at its odometry pose
+    if (v > 0 && nodes[v - 1].session != nodes[v].session) rm.start_session();
     const auto [p, h] = odo.advance(nodes, v);
-    add_replay_node(graph, nodes, v, p, h);
+    PoseNode2d n;
+    n.id = static_cast<ReplayId>(v);
+    n.position = p;
+    n.heading = h;
+    n.stamp = nodes[v].stamp;
+    return n;
   };
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
   const std::size_t start = prm.protocol == ReplayProtocol::paper ? 0 : ex.count;
-  // Sessions protocol: the explored map enters the memory manager as it was built.
+  // Sessions protocol: the explored map enters the memory manager as it was built (its regions,
+  // its loop links, no loop search).
   for (std::size_t v = 0; v < start; ++v) {
-    add_node(v);
+    (void)rm.add_keyframe(keyframe(v), explored_desc.at(v), {.region = ex.clusterer->region_of(static_cast<ReplayId>(v))});
     for (const auto& nb : ex.graph->neighbors(static_cast<ReplayId>(v)))
       if (nb.kind == LinkKind::loop_closure && nb.id < static_cast<ReplayId>(v))
-        graph.add_link(nb.id, static_cast<ReplayId>(v), LinkKind::loop_closure);
-    const auto scores = ema.update(predictor.predict(explored_desc.at(v)));
-    RegionChanges<ReplayId> ch;
-    const RegionId r = ex.clusterer->region_of(static_cast<ReplayId>(v));
-    note_region(ch, r);
-    ch.assigned.push_back({static_cast<ReplayId>(v), r});
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    (void)wm.step(in);
+        (void)rm.add_loop_closure(nb.id, static_cast<ReplayId>(v));
+    (void)rm.decide(std::nullopt, false);
   }
-  if (start > 0) (void)wm.flush_stm();  // the explored session ends: its STM enters WM
+  if (start > 0) (void)rm.flush_stm();  // the explored session ends: its STM enters WM
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
-    add_node(v);
-    const auto scores = ema.update(predictor.predict(desc.at(v)));
-    RegionChanges<ReplayId> ch;
-    if (!scores.empty()) {
-      const auto best_region = *std::min_element(scores.begin(), scores.end(), more_likely);
-      note_region(ch, best_region.region);
-      ch.assigned.push_back({static_cast<ReplayId>(v), best_region.region});
-    }
+    (void)rm.add_keyframe(keyframe(v), desc.at(v));
     SearchResult best;
-    wm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
+    rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
     tally.candidates_compared += best.compared;
-    bool accepted = false;
-    if (accepts(best, nodes, v, prm.accept)) {
-      accepted = true;
-      graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure);
-      const auto& hn = graph.node(best.best);
+    const bool accepted = accepts(best, nodes, v, prm.accept);
+    if (accepted) {
+      (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
+      const auto& hn = rm.graph().node(best.best);
       odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
       tally.accepted(gt, v, static_cast<std::size_t>(best.best));
       run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
-    (void)wm.step(in);
+    (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
     const auto t1 = std::chrono::steady_clock::now();
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
-    const std::size_t wm_now = best.compared;
-    tally.wm(wm_now);
-    if (v == snapshot) wm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
+    tally.wm(best.compared);
+    if (v == snapshot) rm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
     if (progress) progress(name, v + 1 - start, nodes.size() - start);
   }
   run.events_detected = tally.events_detected();

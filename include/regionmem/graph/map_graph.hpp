@@ -163,6 +163,9 @@ class MapGraph {
       (on_heap() ? heap() : w_)[size()] = e;
       ++n_;
     }
+    /// Removes the newest edge (size() > 0). Never throws; the capacity stays.
+    void pop_back() noexcept { --n_; }
+    [[nodiscard]] Edge back() const noexcept { return data()[size() - 1]; }
     [[nodiscard]] std::size_t heap_bytes() const noexcept { return on_heap() ? w_[2].bits * sizeof(Edge) : 0; }
 
    private:
@@ -260,6 +263,7 @@ class MapGraph {
       nodes_.push_back(std::move(node));
       index_ = std::move(built);  // noexcept from here on
       dense_ = false;
+      sparse_from_ = idx;
     } else {
       const auto slot = index_.emplace(id, idx).first;  // may throw: nothing else changed yet
       try {
@@ -291,6 +295,41 @@ class MapGraph {
     eb.push_back(Edge::make(ia, kind));
     ++link_count_;
     return true;
+  }
+
+  /// Undoes the newest add_link(a, b) that returned true, for callers that make several changes
+  /// as one transaction (RegionMemory). Precondition: no link was added to a or b since. Never
+  /// throws; capacity stays.
+  void undo_add_link(id_type a, id_type b) noexcept {
+    index_type ia, ib;
+    if (!find_index(a, ia) || !find_index(b, ib)) return;
+    auto& ea = adjacency_[ia];
+    auto& eb = adjacency_[ib];
+    if (ea.size() == 0 || eb.size() == 0 || ea.back().to() != ib || eb.back().to() != ia) return;
+    ea.pop_back();
+    eb.pop_back();
+    --link_count_;
+  }
+
+  /// Undoes the newest add_node() and the links added to that node since (each must still be the
+  /// newest link of its other end). For transactional callers (RegionMemory). Never throws.
+  void undo_add_node() noexcept {
+    if (nodes_.empty()) return;
+    const auto idx = static_cast<index_type>(nodes_.size() - 1);
+    for (const Edge& e : adjacency_[idx].edges()) {
+      auto& other = adjacency_[e.to()];
+      if (other.size() > 0 && other.back().to() == idx) other.pop_back();
+      --link_count_;
+    }
+    if (!dense_) {
+      index_.erase(id_at(idx));
+      if (idx == sparse_from_) {  // this node ended the consecutive ids: they are again
+        index_.clear();
+        dense_ = true;
+      }
+    }
+    adjacency_.pop_back();
+    nodes_.pop_back();
   }
 
   [[nodiscard]] std::size_t size() const noexcept { return nodes_.size(); }
@@ -492,6 +531,7 @@ class MapGraph {
   std::unordered_map<id_type, index_type> index_;  // only once ids stopped being consecutive
   id_type first_id_{};
   bool dense_ = true;
+  index_type sparse_from_ = 0;  // index of the node whose id ended the consecutive run
   std::size_t link_count_ = 0;
 };
 

@@ -325,8 +325,8 @@ int run(int argc, char** argv) {
   std::printf("regions %zu, training %zu samples in %.2f s, predictor top-1 %.2f\n", r.regions, r.training_samples,
               r.training_seconds, r.exploration_top1);
   for (const auto& c : on.cost)
-    std::printf("online %-9s top-1 %.2f (%zu nodes), add %.1f us, refresh p50 %.0f us p99 %.0f us, predict p50 %.0f us, %zu samples, %zu bytes\n",
-                c.policy.c_str(), c.top1, c.top1_nodes, c.add_us_mean, c.refresh_us_p50, c.refresh_us_p99, c.predict_us_p50,
+    std::printf("online %-9s top-1 %.2f (%zu nodes), add %.1f us, refresh p50 %.0f us p99 %.0f us, add_keyframe p50 %.0f us, %zu samples, %zu bytes\n",
+                c.policy.c_str(), c.top1, c.top1_nodes, c.add_us_mean, c.refresh_us_p50, c.refresh_us_p99, c.add_keyframe_us_p50,
                 c.stored_samples, c.model_bytes);
 
   if (!o.report.empty()) {
@@ -366,7 +366,7 @@ int run(int argc, char** argv) {
       for (const auto& c : on.cost)
         cj[c.policy] = {{"top1", c.top1}, {"top1_nodes", c.top1_nodes}, {"add_us_mean", c.add_us_mean},
                         {"refresh_us_p50", c.refresh_us_p50}, {"refresh_us_p99", c.refresh_us_p99},
-                        {"predict_us_p50", c.predict_us_p50}, {"stored_samples", c.stored_samples},
+                        {"add_keyframe_us_p50", c.add_keyframe_us_p50}, {"stored_samples", c.stored_samples},
                         {"model_bytes", c.model_bytes}, {"model_regions", c.model_regions}};
       j["online"] = cj;
     }

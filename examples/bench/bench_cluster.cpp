@@ -21,7 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "../tests/support/clustering_reference.hpp"
+#include "../../tests/support/clustering_reference.hpp"
 #include "cli.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/eval/synthetic_town.hpp"

@@ -1,0 +1,24 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# Benchmarks (docs/performance.md, docs/clustering.md, docs/prediction.md): clustering insertion
+# cost, MLP inference against its Eigen floor, the memory step, and the end-to-end large-map run.
+# Each prints figures and writes a JSON report; the ctest cases are quick smoke runs.
+regionmem_example(bench-cluster bench_cluster.cpp)
+regionmem_example(bench-predict bench_predict.cpp)
+regionmem_example(bench-memory bench_memory.cpp)
+regionmem_example(bench-scale bench_scale.cpp)
+
+if(NOT REGIONMEM_BUILD_TESTS)
+  return()
+endif()
+add_test(NAME example_bench_cluster COMMAND regionmem-bench-cluster --quick)
+set_tests_properties(example_bench_cluster PROPERTIES PASS_REGULAR_EXPRESSION "\"impl\": \"reference\"")
+add_test(NAME example_bench_predict COMMAND regionmem-bench-predict --quick)
+add_test(NAME example_bench_predict_bad_flag COMMAND regionmem-bench-predict --no-such-flag 1)
+set_tests_properties(example_bench_predict_bad_flag PROPERTIES WILL_FAIL TRUE)
+add_test(NAME example_bench_memory COMMAND regionmem-bench-memory --quick)
+# Two passes: the second must reproduce the first's decisions (the program fails otherwise).
+add_test(NAME example_bench_scale COMMAND regionmem-bench-scale --quick --repeat 2
+         --report ${CMAKE_CURRENT_BINARY_DIR}/bench_scale_quick.json --plot-dir ${CMAKE_CURRENT_BINARY_DIR})
+add_test(NAME example_bench_scale_bad_flag COMMAND regionmem-bench-scale --no-such-flag)
+add_test(NAME example_bench_scale_bad_repeat COMMAND regionmem-bench-scale --quick --repeat 0)
+set_tests_properties(example_bench_scale_bad_flag example_bench_scale_bad_repeat PROPERTIES WILL_FAIL TRUE)

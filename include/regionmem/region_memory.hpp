@@ -1,0 +1,364 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: RegionMemory — the per-keyframe loop in one object. It owns the map graph, the
+// scattering clusterer, the region predictor with its EMA, and the working memory, and runs them
+// in the order the paper's method needs (Scucchia & Maltoni, §3–§5):
+//
+//   const auto& kf = rm.add_keyframe(node, descriptor);  // graph + odometry link, regions, scores
+//   rm.for_each_candidate(...);                          // the host's loop search over WM only
+//   if (verified) rm.add_loop_closure(best, node.id);    // link + the regions it changes
+//   const auto d = rm.decide(best, verified);            // the memory step: what to load / park
+//
+// The four pieces stay usable one by one (graph(), clusterer(), predictor(), memory()) for hosts
+// that wire them differently; RegionMemory only fixes the order and keeps them consistent.
+//
+// Keyframes. add_keyframe() links the new node to the previous keyframe of the session with an
+// odometry link (ids need not be consecutive); start_session() starts a new chain. Between
+// add_keyframe() and decide() the keyframe is pending: add_loop_closure() folds the clusterer's
+// changes into the pending step; outside a keyframe they reach the memory at once.
+//
+// Region labelling. `clustering` (default): the clusterer places each node and moves nodes when a
+// loop closure joins regions (paper §3). `prediction`: no clusterer runs; a node's region is the
+// argmax of the smoothed prediction, or the region the host names (KeyframeOptions::region) —
+// the paper's evaluation pass, whose predictor knows the regions of an earlier exploration.
+//
+// Predictor. Scores are predictor.predict(descriptor) smoothed by the EMA (paper §4). A predictor
+// that is not ready (dimension() == 0, or size() == 0 for models with a size(), e.g. the
+// continual model before its first sample) gives no scores and leaves the EMA as it was. A
+// predictor with apply(const RegionChanges&) (the continual model) receives every region change.
+//
+// Errors (the object is unchanged — strong guarantee — unless stated):
+//   add_keyframe: duplicate_id, non_finite_value (pose), dimension_mismatch / non_finite_value
+//     (descriptor), invalid_argument (a keyframe is pending; a region option in clustering mode;
+//     scores the EMA refuses);
+//   add_loop_closure: unknown_id, invalid_argument (self-link); returns false, changing nothing,
+//     when the two nodes are already linked (e.g. consecutive keyframes);
+//   decide: invalid_argument (no keyframe pending; accepted without a hypothesis; a hypothesis
+//     that is not a WM candidate), plus what WorkingMemory::step throws. After the memory step a
+//     predictor's apply() runs; if it throws (allocation failure), the step stands.
+// If allocation fails inside add_loop_closure after the clusterer changed, the link stays and
+// the exception propagates (the memory does not see the changes until the next successful call).
+//
+// Complexity per keyframe: the clusterer's O(|C|·degree), the predictor, O(R) for the EMA, the
+// memory step (see memory/working_memory.hpp); independent of the map size for the shipped parts.
+// Thread-safety: one RegionMemory per map; const members may run concurrently.
+// Saving and loading the whole state: regionmem/io/region_memory_json.hpp (save(), load()).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "regionmem/clustering/changes.hpp"
+#include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/graph/map_graph.hpp"
+#include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/metric/distance.hpp"
+#include "regionmem/predict/ema.hpp"
+#include "regionmem/predict/region_predictor.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+
+/// Who gives a new node its region (see the file comment).
+enum class RegionLabelling { clustering, prediction };
+
+/// Parameters of a RegionMemory: the clusterer's, the memory's, the EMA's, the labelling.
+struct RegionMemoryParams {
+  clustering::ScatteringParams clustering{};
+  memory::MemoryParams memory{};
+  float ema_alpha = 0.9f;  ///< weight of the newest prediction, in (0, 1] (paper: 0.9)
+  RegionLabelling labelling = RegionLabelling::clustering;
+  void validate() const {
+    clustering.validate();
+    memory.validate();
+    if (!(ema_alpha > 0.0f && ema_alpha <= 1.0f))
+      throw invalid_argument("RegionMemoryParams: ema_alpha " + std::to_string(ema_alpha) + " is outside (0, 1]");
+  }
+};
+
+/// Options of one add_keyframe() call.
+template <class Id>
+struct KeyframeOptions {
+  /// Link the node to the previous keyframe of the session with an odometry link.
+  bool link_previous = true;
+  /// prediction labelling only: the node's region, known to the host (e.g. a session mapped
+  /// before); none = the argmax of the smoothed prediction.
+  std::optional<RegionId> region{};
+};
+
+namespace detail {
+template <class P>
+[[nodiscard]] bool predictor_ready(const P& p) {
+  if (p.dimension() == 0) return false;
+  if constexpr (requires { { p.size() } -> std::convertible_to<std::size_t>; }) return p.size() > 0;
+  return true;
+}
+inline void append_changes_to(auto& into, const auto& c) {
+  into.created.insert(into.created.end(), c.created.begin(), c.created.end());
+  into.assigned.insert(into.assigned.end(), c.assigned.begin(), c.assigned.end());
+  into.moved.insert(into.moved.end(), c.moved.begin(), c.moved.end());
+  into.removed.insert(into.removed.end(), c.removed.begin(), c.removed.end());
+}
+}  // namespace detail
+
+template <GraphNode Node, predict::RegionPredictor Predictor, class Policy = memory::RegionPolicy,
+          class Metric = Euclidean>
+class RegionMemory {
+ public:
+  using node_type = Node;
+  using id_type = node_id_t<Node>;
+  using graph_type = MapGraph<Node>;
+  using clusterer_type = clustering::ScatteringClusterer<graph_type, Metric>;
+  using memory_type = memory::WorkingMemory<graph_type, Policy>;
+  using predictor_type = Predictor;
+  using policy_type = Policy;
+  using changes_type = RegionChanges<id_type>;
+  using decision_type = memory::Decision<id_type>;
+  using options_type = KeyframeOptions<id_type>;
+
+  /// What add_keyframe() produced (a view: valid until the next call that changes or moves the
+  /// RegionMemory).
+  struct Keyframe {
+    id_type node;                          ///< the new node
+    const changes_type& changes;           ///< region changes of this keyframe so far
+    std::span<const ScoredRegion> scores;  ///< smoothed region scores (empty: predictor not ready)
+  };
+
+  /// An empty map. Throws invalid_argument for invalid parameters.
+  explicit RegionMemory(RegionMemoryParams params = {}, Predictor predictor = {}, Policy policy = {}, Metric metric = {})
+      : params_((params.validate(), params)),
+        graph_(std::make_unique<graph_type>()),
+        clusterer_(std::make_unique<clusterer_type>(*graph_, params.clustering, std::move(metric))),
+        predictor_(std::move(predictor)),
+        ema_(params.ema_alpha),
+        next_ema_(params.ema_alpha),
+        memory_(std::make_unique<memory_type>(*graph_, params.memory, std::move(policy))) {}
+
+  /// Takes over a map built without a working memory (e.g. explored with unbounded search): every
+  /// node of `graph` enters the memory in insertion order with its region in `clusterer` (which
+  /// must be over `graph`) and the smoothed scores of descriptor_of(id), exactly as if it had been
+  /// driven; the next keyframe links to the newest node. Clustering labelling. O(n · step).
+  template <class DescriptorOf>
+  [[nodiscard]] static RegionMemory adopt(RegionMemoryParams params, std::unique_ptr<graph_type> graph,
+                                          std::unique_ptr<clusterer_type> clusterer, Predictor predictor,
+                                          DescriptorOf&& descriptor_of, Policy policy = {}) {
+    params.labelling = RegionLabelling::clustering;
+    params.validate();
+    if (!graph || !clusterer || &clusterer->graph() != graph.get())
+      throw invalid_argument("RegionMemory::adopt: the clusterer must be over the given graph");
+    RegionMemory rm(std::move(params), std::move(graph), std::move(clusterer), std::move(predictor), std::move(policy));
+    std::vector<bool> announced;
+    const graph_type& g = *rm.graph_;
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      const id_type v = g.id_at(static_cast<typename graph_type::index_type>(i));
+      changes_type ch;
+      const RegionId r = rm.clusterer_->region_of(v);
+      if (r >= announced.size()) announced.resize(r + 1, false);
+      if (!announced[r]) {
+        announced[r] = true;
+        ch.created.push_back(r);
+      }
+      ch.assigned.push_back({v, r});
+      std::span<const ScoredRegion> scores;
+      if (detail::predictor_ready(rm.predictor_)) scores = rm.ema_.update(rm.predictor_.predict(descriptor_of(v)));
+      memory::StepInput<id_type> in;
+      in.node = v;
+      in.region_scores = scores;
+      in.region_changes = &ch;
+      (void)rm.memory_->step(in);
+    }
+    if (g.size() > 0) rm.previous_ = g.id_at(static_cast<typename graph_type::index_type>(g.size() - 1));
+    return rm;
+  }
+
+  RegionMemory(RegionMemory&&) noexcept = default;
+  RegionMemory& operator=(RegionMemory&&) noexcept = default;
+
+  /// Adds a keyframe: the node (its pose in the host's current map estimate), an odometry link to
+  /// the previous keyframe of the session, its region(s) and the smoothed prediction of
+  /// `descriptor`. Then search for_each_candidate() and call decide(). Errors: file comment.
+  Keyframe add_keyframe(const Node& node, std::span<const float> descriptor, const options_type& opt = {}) {
+    const id_type id = node_traits<Node>::id(node);
+    if (pending_)
+      throw invalid_argument("RegionMemory::add_keyframe: keyframe " + std::to_string(static_cast<long long>(*pending_)) +
+                             " is still pending (call decide() first)");
+    if (graph_->contains(id)) throw duplicate_id("node", static_cast<std::int64_t>(id));
+    if (opt.region && params_.labelling == RegionLabelling::clustering)
+      throw invalid_argument("RegionMemory::add_keyframe: a region option needs prediction labelling (the clusterer places nodes)");
+    if (opt.region && *opt.region == no_region)
+      throw invalid_argument("RegionMemory::add_keyframe: region option is no_region");
+    const bool ready = detail::predictor_ready(predictor_);
+    if (ready) {
+      next_ema_ = ema_;  // into existing capacity: no allocation once warm
+      next_ema_.update(predictor_.predict(descriptor));
+    }
+    const auto& scores = ready ? next_ema_.scores() : ema_.scores();
+    changes_.created.clear();
+    changes_.assigned.clear();
+    changes_.moved.clear();
+    changes_.removed.clear();
+    graph_->add_node(node);  // duplicate_id / non_finite_value: nothing changed yet
+    try {
+      if (opt.link_previous && previous_ && graph_->contains(*previous_))
+        (void)graph_->add_link(*previous_, id, LinkKind::odometry);
+      if (params_.labelling == RegionLabelling::clustering) {
+        changes_ = clusterer_->add_node(id);
+      } else {
+        std::optional<RegionId> r = opt.region;
+        if (!r && !scores.empty()) r = std::min_element(scores.begin(), scores.end(), more_likely)->region;
+        if (r) {
+          if (*r >= announced_.size()) announced_.resize(*r + 1, false);
+          if (!announced_[*r]) changes_.created.push_back(*r);
+          changes_.assigned.push_back({id, *r});
+        }
+      }
+    } catch (...) {
+      graph_->undo_add_node();
+      throw;
+    }
+    if (ready) std::swap(ema_, next_ema_);
+    pending_ = id;
+    previous_ = id;
+    scored_ = ready;
+    return Keyframe{id, changes_, step_scores()};
+  }
+  Keyframe add_keyframe(const Node& node, const std::vector<float>& descriptor, const options_type& opt = {}) {
+    return add_keyframe(node, std::span<const float>(descriptor), opt);
+  }
+
+  /// Calls f(id) for every loop-closure candidate (the WM), oldest first.
+  template <class F>
+  void for_each_candidate(F&& f) const {
+    memory_->for_each_candidate(std::forward<F>(f));
+  }
+  [[nodiscard]] std::vector<id_type> candidates() const { return memory_->candidates(); }
+
+  /// Adds a verified loop closure a–b (either order): a loop link, and in clustering labelling
+  /// the clusterer's moves (paper §3: the revisit may join the old place's region). Returns false
+  /// and changes nothing when the nodes are already linked. Errors: file comment.
+  bool add_loop_closure(id_type a, id_type b) {
+    if (!graph_->add_link(a, b, LinkKind::loop_closure)) return false;  // unknown_id / self-link: unchanged
+    if (params_.labelling == RegionLabelling::prediction) return true;
+    changes_type ch;
+    try {
+      ch = clusterer_->add_link(a, b);
+    } catch (...) {
+      graph_->undo_add_link(a, b);
+      throw;
+    }
+    if (pending_) detail::append_changes_to(changes_, ch);
+    else {
+      memory_->apply_region_changes(ch);
+      if constexpr (requires { predictor_.apply(ch); }) predictor_.apply(ch);
+    }
+    return true;
+  }
+
+  /// Closes the pending keyframe: the memory step with the host's highest hypothesis (the most
+  /// similar WM candidate, even below the acceptance threshold) and whether a closure was accepted.
+  /// Returns what to load from and park in the host's storage. Errors: file comment.
+  decision_type decide(std::optional<id_type> highest_hypothesis, bool loop_closure_accepted) {
+    if (!pending_) throw invalid_argument("RegionMemory::decide: no keyframe is pending (call add_keyframe first)");
+    if (loop_closure_accepted && !highest_hypothesis)
+      throw invalid_argument("RegionMemory::decide: a loop closure was accepted but no hypothesis is given");
+    memory::StepInput<id_type> in;
+    in.node = *pending_;
+    in.highest_hypothesis = highest_hypothesis;
+    in.region_scores = step_scores();
+    in.region_changes = &changes_;
+    in.loop_closure_accepted = loop_closure_accepted;
+    decision_type d = memory_->step(in);
+    pending_.reset();
+    for (RegionId r : changes_.created) {
+      if (r >= announced_.size()) announced_.resize(r + 1, false);
+      announced_[r] = true;
+    }
+    if constexpr (requires { predictor_.apply(changes_); }) {
+      if (params_.labelling == RegionLabelling::clustering) predictor_.apply(changes_);
+    }
+    return d;
+  }
+
+  /// The next keyframe starts a new odometry chain (a new session, or tracking was lost).
+  void start_session() noexcept { previous_.reset(); }
+  /// Moves every STM node into WM (e.g. when a mapped session ends). Returns them, oldest first.
+  std::vector<id_type> flush_stm() {
+    if (pending_) throw invalid_argument("RegionMemory::flush_stm: a keyframe is pending (call decide() first)");
+    return memory_->flush_stm();
+  }
+
+  [[nodiscard]] bool pending() const noexcept { return pending_.has_value(); }
+  [[nodiscard]] const RegionMemoryParams& params() const noexcept { return params_; }
+  [[nodiscard]] const graph_type& graph() const noexcept { return *graph_; }
+  [[nodiscard]] const clusterer_type& clusterer() const noexcept { return *clusterer_; }
+  [[nodiscard]] const memory_type& memory() const noexcept { return *memory_; }
+  /// The memory's policy: its parts are public tunables (memory.policy.part<...>()).
+  [[nodiscard]] Policy& policy() noexcept { return memory_->policy; }
+  [[nodiscard]] const Predictor& predictor() const noexcept { return predictor_; }
+  /// The predictor, e.g. to fit() it after exploring or to add() samples to a continual model.
+  /// A refit may change the regions it scores; the EMA keeps its state (regions the new model
+  /// does not score leave the EMA at the next keyframe).
+  [[nodiscard]] Predictor& predictor() noexcept { return predictor_; }
+  [[nodiscard]] const predict::EmaFilter& ema() const noexcept { return ema_; }
+  /// The region of a node: the clusterer's, or in prediction labelling the memory's.
+  [[nodiscard]] RegionId region_of(id_type id) const {
+    return params_.labelling == RegionLabelling::clustering ? clusterer_->region_of(id) : memory_->region_of(id);
+  }
+
+  /// Parts for the serialisation (regionmem/io/region_memory_json.hpp); not for hosts.
+  struct Parts {
+    std::unique_ptr<graph_type> graph;
+    std::unique_ptr<clusterer_type> clusterer;
+    Predictor predictor;
+    predict::EmaFilter ema;
+    std::unique_ptr<memory_type> memory;
+  };
+  /// Rebuilds a RegionMemory from loaded parts (clustering labelling; the next keyframe links to
+  /// the newest node). The parts must refer to each other (the loader checks it).
+  [[nodiscard]] static RegionMemory from_parts(Parts p) {
+    RegionMemoryParams prm;
+    prm.clustering = p.clusterer->params();
+    prm.memory = p.memory->params();
+    prm.ema_alpha = p.ema.alpha;
+    RegionMemory rm(prm, std::move(p.graph), std::move(p.clusterer), std::move(p.predictor), Policy{});
+    rm.ema_ = std::move(p.ema);
+    rm.next_ema_ = predict::EmaFilter(prm.ema_alpha);
+    rm.memory_ = std::move(p.memory);
+    const graph_type& g = *rm.graph_;
+    if (g.size() > 0) rm.previous_ = g.id_at(static_cast<typename graph_type::index_type>(g.size() - 1));
+    return rm;
+  }
+
+ private:
+  RegionMemory(RegionMemoryParams params, std::unique_ptr<graph_type> g, std::unique_ptr<clusterer_type> c,
+               Predictor predictor, Policy policy)
+      : params_(std::move(params)),
+        graph_(std::move(g)),
+        clusterer_(std::move(c)),
+        predictor_(std::move(predictor)),
+        ema_(params_.ema_alpha),
+        next_ema_(params_.ema_alpha),
+        memory_(std::make_unique<memory_type>(*graph_, params_.memory, std::move(policy))) {}
+
+  [[nodiscard]] std::span<const ScoredRegion> step_scores() const noexcept {
+    return scored_ ? std::span<const ScoredRegion>(ema_.scores()) : std::span<const ScoredRegion>();
+  }
+
+  RegionMemoryParams params_;
+  std::unique_ptr<graph_type> graph_;          // on the heap: the pieces refer to it across moves
+  std::unique_ptr<clusterer_type> clusterer_;  // over *graph_
+  Predictor predictor_;
+  predict::EmaFilter ema_, next_ema_;
+  std::unique_ptr<memory_type> memory_;        // over *graph_
+  std::optional<id_type> pending_, previous_;
+  changes_type changes_;
+  bool scored_ = false;  // the pending keyframe has scores (the predictor was ready)
+  std::vector<bool> announced_;  // prediction labelling: regions the memory has been told of
+};
+
+REGIONMEM_END_NAMESPACE
