@@ -1,15 +1,16 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem-bench-scale: the full per-node pipeline on the streamed large world (eval/large_world.hpp)
-// at growing map sizes (issue #7), for the `region` policy (WM = N) and `unbounded` (WM = every node
+// at growing map sizes, for the `region` policy (WM = N) and `unbounded` (WM = every node
 // older than STM; its loop search runs on a sample of steps above --full-limit nodes).
 //
 // Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
 // online clustering, accepted closures as loop links, eval/detail/replay_core.hpp), a centroid
 // predictor is fitted once on them (2 views per node), and the explored map enters the memory
-// manager. Each later node is one timed step: add it and its odometry link to the graph, clustering
-// update (ScatteringClusterer::add_node), prediction + EMA, loop search over the WM candidates
-// (replay acceptance: best cosine >= threshold and the geometric check), accepted closure as a loop
-// link + clustering update (add_link), and the memory manager's step with all region changes.
+// manager (RegionMemory::adopt). Each later node is one timed step through the facade
+// (region_memory.hpp): add_keyframe (graph + odometry link, clustering update, prediction + EMA),
+// loop search over the WM candidates (replay acceptance: best cosine >= threshold and the geometric
+// check), add_loop_closure for an accepted closure (loop link + clustering update), and decide (the
+// memory manager's step with all region changes). The four phases are timed apart.
 // Not timed: the node's descriptor (the synthetic appearance model is the camera), the ground
 // truth. Descriptors of every node are kept in a flat table (the host's database, the LTM side;
 // reported apart). As in RTAB-Map, the host keeps the descriptors of the WM nodes in RAM: a compact
@@ -53,6 +54,7 @@
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
+#include "regionmem/region_memory.hpp"
 
 using namespace regionmem;
 using eval::ReplayGraph;
@@ -85,7 +87,7 @@ struct Config {
 // The times of one pass (with --repeat, a result keeps every pass's).
 struct PassTimes {
   double us_p50 = 0, us_p99 = 0, us_mean = 0, seconds = 0;
-  std::array<double, 5> phase_p50{};
+  std::array<double, 4> phase_p50{};
 };
 
 // Everything a pass measures, as plain numbers: a child process sends it back as bytes (same
@@ -93,7 +95,7 @@ struct PassTimes {
 struct Measured {
   std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1, window = 1;
   double us_p50 = 0, us_p99 = 0, us_mean = 0;
-  std::array<double, 5> phase_p50{};  // cluster, predict, search, memory, cache (p50 of each, µs)
+  std::array<double, 4> phase_p50{};  // add_keyframe, search, decide, cache (p50 of each, µs)
   double candidates_per_query = 0;
   std::size_t candidates_max = 0;
   std::size_t events = 0, events_detected = 0, events_detected_sampled = 0;
@@ -179,13 +181,6 @@ class WmDescriptors {
   std::vector<std::uint32_t> slot_;  // by node id (ids are 0, 1, 2, ... here)
 };
 
-void append(RegionChanges<ReplayId>& a, const RegionChanges<ReplayId>& b) {
-  a.created.insert(a.created.end(), b.created.begin(), b.created.end());
-  a.assigned.insert(a.assigned.end(), b.assigned.begin(), b.assigned.end());
-  a.moved.insert(a.moved.end(), b.moved.begin(), b.moved.end());
-  a.removed.insert(a.removed.end(), b.removed.begin(), b.removed.end());
-}
-
 template <class Policy>
 Result run(const std::string& name, std::size_t n, const Config& cfg) {
   const auto wall0 = std::chrono::steady_clock::now();
@@ -223,21 +218,20 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   const auto gt_prefix = eval::ground_truth_events(nodes);
   auto ex = eval::detail::explore(nodes, P, desc, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
                                   [](std::size_t, std::size_t) {});
-  ReplayGraph& graph = *ex.graph;
-  auto& clusterer = *ex.clusterer;
-  graph.reserve(n);
+  ex.graph->reserve(n);
+  const auto& explored = *ex.clusterer;
 
   // Predictor: centroids of the explored regions, fitted once.
   predict::TrainingSet training;
   {
     std::vector<float> d(cfg.dimension);
     for (std::size_t i = 0; i < P; ++i) {
-      training.add(desc.at(i), clusterer.region_of(static_cast<ReplayId>(i)));
+      training.add(desc.at(i), explored.region_of(static_cast<ReplayId>(i)));
       eval::detail::HashStream s{eval::detail::observation_seed(cfg.seed, 3, i)};
       const Eigen::Vector2d jitter((2 * s.uniform() - 1), (2 * s.uniform() - 1));
       model.descriptor(nodes[i].position + jitter, nodes[i].heading + (2 * s.uniform() - 1) * 0.05, 0,
                        eval::detail::observation_seed(cfg.seed, 3, i, 1), d);
-      training.add(d, clusterer.region_of(static_cast<ReplayId>(i)));
+      training.add(d, explored.region_of(static_cast<ReplayId>(i)));
     }
   }
   predict::CentroidRegionPredictor predictor;
@@ -245,42 +239,26 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   training.clear();
   res.predictor_regions = predictor.regions().size();
 
-  // The explored map enters the memory manager node by node (as the replay's sessions protocol),
-  // with N = wm_size already; the drive goes on from the prefix, so its last nodes stay in STM
-  // (no flush_stm(), which would put N + STM nodes in WM for a step).
-  memory::MemoryParams mp;
-  mp.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
-  mp.stm_size = cfg.stm_size;
-  memory::WorkingMemory<ReplayGraph, Policy> wm(graph, mp, Policy{});
-  predict::EmaFilter ema(0.9f);
-  {
-    std::vector<bool> known;
-    for (std::size_t v = 0; v < P; ++v) {
-      RegionChanges<ReplayId> ch;
-      const RegionId r = clusterer.region_of(static_cast<ReplayId>(v));
-      if (r >= known.size()) known.resize(r + 1, false);
-      if (!known[r]) {
-        known[r] = true;
-        ch.created.push_back(r);
-      }
-      ch.assigned.push_back({static_cast<ReplayId>(v), r});
-      const auto& scores = ema.update(predictor.predict(desc.at(v)));
-      memory::StepInput<ReplayId> in;
-      in.node = static_cast<ReplayId>(v);
-      in.region_scores = scores;
-      in.region_changes = &ch;
-      (void)wm.step(in);
-    }
-  }
+  // The explored map enters the memory manager node by node (RegionMemory::adopt, as the replay's
+  // sessions protocol), with N = wm_size already; the drive goes on from the prefix, so its last
+  // nodes stay in STM (no flush_stm(), which would put N + STM nodes in WM for a step).
+  RegionMemoryParams rp;
+  rp.clustering = eval::harness_scattering();
+  rp.memory.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
+  rp.memory.stm_size = cfg.stm_size;
+  rp.ema_alpha = 0.9f;
+  auto rm = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, Policy>::adopt(
+      rp, std::move(ex.graph), std::move(ex.clusterer), std::move(predictor),
+      [&](ReplayId v) { return desc.at(static_cast<std::size_t>(v)); });
   WmDescriptors wm_desc(cfg.dimension);
-  wm.for_each_candidate([&](ReplayId c) { wm_desc.insert(c, desc.at(static_cast<std::size_t>(c))); });
+  rm.for_each_candidate([&](ReplayId c) { wm_desc.insert(c, desc.at(static_cast<std::size_t>(c))); });
 
   // Measured steps.
   std::vector<double> us;
   us.reserve(n - P);
   std::vector<char> detected, detected_sampled;
   std::set<std::pair<std::size_t, std::size_t>> present, found;  // (window, event)
-  std::array<std::vector<double>, 5> phase;
+  std::array<std::vector<double>, 4> phase;
   std::size_t compared_total = 0;
   cli::Progress bar(name + " " + std::to_string(n), n - P);
   for (std::size_t v = P; v < n; ++v) {
@@ -290,45 +268,36 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     if (sample && matched) present.insert({window_id, truth.events().size() - 1});
     const bool search = !sampled_search || sample;
     const auto t0 = std::chrono::steady_clock::now();
-    eval::detail::add_replay_node(graph, nodes, v);
-    RegionChanges<ReplayId> ch = clusterer.add_node(static_cast<ReplayId>(v));
-    const auto t_cluster = std::chrono::steady_clock::now();
-    const auto& scores = ema.update(predictor.predict(desc.at(v)));
-    const auto t_predict = std::chrono::steady_clock::now();
+    PoseNode2d node;
+    node.id = static_cast<ReplayId>(v);
+    node.position = nodes[v].position;
+    node.heading = nodes[v].heading;
+    node.stamp = nodes[v].stamp;
+    (void)rm.add_keyframe(node, desc.at(v));  // graph + odometry link, clustering, prediction + EMA
+    const auto t_keyframe = std::chrono::steady_clock::now();
     eval::detail::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
       wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::detail::dot(q, d)); });
     }
-    bool accepted = false;
-    if (eval::detail::accepts(best, nodes, v, cfg.accept)) {
-      accepted = true;
-      if (graph.add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
-        append(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));
-    }
+    const bool accepted = eval::detail::accepts(best, nodes, v, cfg.accept);
+    if (accepted) (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto t_search = std::chrono::steady_clock::now();
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
-    const auto decision = wm.step(in);
+    const auto decision = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
     const auto t_memory = std::chrono::steady_clock::now();
     // A step may move a node STM -> WM and then WM -> LTM (or LTM -> WM -> LTM): additions first.
     if (decision.entered_wm) wm_desc.insert(*decision.entered_wm, desc.at(static_cast<std::size_t>(*decision.entered_wm)));
     for (const ReplayId r : decision.retrieved) wm_desc.insert(r, desc.at(static_cast<std::size_t>(r)));
     for (const ReplayId t : decision.transferred) wm_desc.erase(t);
     const auto t1 = std::chrono::steady_clock::now();
-    if (sample) wm_desc.check(wm);
+    if (sample) wm_desc.check(rm.memory());
     if (search) {
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
       auto micro = [](auto a, auto b) { return std::chrono::duration<double, std::micro>(b - a).count(); };
-      phase[0].push_back(micro(t0, t_cluster));       // graph insert + clustering update
-      phase[1].push_back(micro(t_cluster, t_predict));  // prediction + EMA
-      phase[2].push_back(micro(t_predict, t_search));   // loop search + acceptance (+ add_link)
-      phase[3].push_back(micro(t_search, t_memory));    // memory manager step
-      phase[4].push_back(micro(t_memory, t1));          // WM descriptor cache upkeep
+      phase[0].push_back(micro(t0, t_keyframe));        // add_keyframe: graph, clustering, prediction + EMA
+      phase[1].push_back(micro(t_keyframe, t_search));  // loop search + acceptance (+ add_loop_closure)
+      phase[2].push_back(micro(t_search, t_memory));    // decide: the memory manager step
+      phase[3].push_back(micro(t_memory, t1));          // WM descriptor cache upkeep
       compared_total += best.compared;
       res.candidates_max = std::max(res.candidates_max, best.compared);
       ++res.searched_steps;
@@ -351,7 +320,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     bar.update(v + 1 - P);
   }
   bar.finish();
-  wm_desc.check(wm);
+  wm_desc.check(rm.memory());
   res.measured_steps = n - P;
   res.us_p50 = percentile(us, 0.5);
   for (std::size_t k = 0; k < phase.size(); ++k) res.phase_p50[k] = percentile(phase[k], 0.5);
@@ -368,20 +337,19 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.event_windows = present.size();
   res.event_windows_detected = found.size();
   for (std::size_t v = P; v < n; ++v) res.loop_nodes += truth.matched(v) ? 1 : 0;
-  res.graph_bytes = graph.memory_bytes();
-  res.clusterer_bytes = clusterer.memory_bytes();
-  res.memory_bytes = wm.memory_bytes();
+  res.graph_bytes = rm.graph().memory_bytes();
+  res.clusterer_bytes = rm.clusterer().memory_bytes();
+  res.memory_bytes = rm.memory().memory_bytes();
   res.descriptor_bytes = desc.data.capacity() * sizeof(float);
-  res.regions = clusterer.region_count();
+  res.regions = rm.clusterer().region_count();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return res;
 }
 
-// The report's names of the five timed phases, in Result::phase_p50's order.
-constexpr std::array<const char*, 5> phase_names{"graph_and_clustering", "prediction_and_ema", "loop_search", "memory_step",
-                                                 "wm_cache_upkeep"};
+// The report's names of the four timed phases, in Result::phase_p50's order.
+constexpr std::array<const char*, 4> phase_names{"add_keyframe", "loop_search", "decide", "wm_cache"};
 
-nlohmann::json phases_json(const std::array<double, 5>& p) {
+nlohmann::json phases_json(const std::array<double, 4>& p) {
   nlohmann::json j = nlohmann::json::object();
   for (std::size_t k = 0; k < p.size(); ++k) j[phase_names[k]] = p[k];
   return j;
