@@ -52,6 +52,9 @@ regionmem_test(test_predict_continual test_predict_continual.cpp)
 regionmem_test(test_memory test_memory.cpp)
 regionmem_test(test_memory_model test_memory_model.cpp)
 
+# The per-keyframe facade: same decisions as the pieces by hand, misuse, save / load, adopt.
+regionmem_test(test_region_memory test_region_memory.cpp)
+
 # Evaluation: ground-truth loop events, synthetic appearance model, replay harness, large world.
 regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp DATA kitti/poses)
 regionmem_test(test_eval_appearance test_eval_appearance.cpp)

@@ -50,6 +50,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -117,6 +118,7 @@ class RegionMemory {
   using memory_type = memory::WorkingMemory<graph_type, Policy>;
   using predictor_type = Predictor;
   using policy_type = Policy;
+  using metric_type = Metric;
   using changes_type = RegionChanges<id_type>;
   using decision_type = memory::Decision<id_type>;
   using options_type = KeyframeOptions<id_type>;
@@ -308,6 +310,14 @@ class RegionMemory {
   /// The region of a node: the clusterer's, or in prediction labelling the memory's.
   [[nodiscard]] RegionId region_of(id_type id) const {
     return params_.labelling == RegionLabelling::clustering ? clusterer_->region_of(id) : memory_->region_of(id);
+  }
+
+  /// Saves the whole state atomically as one "regionmem.session/1" document. Needs
+  /// regionmem/io/region_memory_json.hpp (nlohmann-json); errors are listed there.
+  void save(const std::string& path) const { region_memory_save(*this, path); }
+  /// Loads a state written by save(); needs regionmem/io/region_memory_json.hpp.
+  [[nodiscard]] static RegionMemory load(const std::string& path) {
+    return region_memory_load(path, std::type_identity<RegionMemory>{});
   }
 
   /// Parts for the serialisation (regionmem/io/region_memory_json.hpp); not for hosts.

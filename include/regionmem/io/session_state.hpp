@@ -40,6 +40,7 @@
 #include "regionmem/io/clustering_json.hpp"
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/memory_json.hpp"
+#include "regionmem/io/predict_json.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/ema.hpp"
 
@@ -62,19 +63,28 @@ struct SessionState {
   std::unique_ptr<memory_type> memory;  ///< over *graph
 };
 
+/// The parts of a session as a "regionmem.session/1" document (the clusterer and the memory over
+/// `graph`).
+template <GraphNode Node, class Clusterer, class Predictor, class Memory>
+[[nodiscard]] nlohmann::json session_to_json(const MapGraph<Node>& graph, const Clusterer& clusterer,
+                                             const Predictor& predictor, const predict::EmaFilter& ema,
+                                             const Memory& memory) {
+  nlohmann::json j;
+  j["schema"] = session_schema;
+  j["graph"] = graph_to_json(graph);
+  j["clustering"] = clustering_to_json(clusterer);
+  j["predictor"] = predictor;
+  nlohmann::json scores = nlohmann::json::array();
+  for (const auto& r : ema.scores()) scores.push_back(nlohmann::json::array({r.region, r.score}));
+  j["ema"] = {{"alpha", ema.alpha}, {"scores", std::move(scores)}};
+  j["memory"] = memory_to_json(memory);
+  return j;
+}
+
 /// The session as a "regionmem.session/1" document.
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json session_to_json(const SessionState<Node, Predictor, Policy, Metric>& s) {
-  nlohmann::json j;
-  j["schema"] = session_schema;
-  j["graph"] = graph_to_json(*s.graph);
-  j["clustering"] = clustering_to_json(*s.clusterer);
-  j["predictor"] = s.predictor;
-  nlohmann::json scores = nlohmann::json::array();
-  for (const auto& r : s.ema.scores()) scores.push_back(nlohmann::json::array({r.region, r.score}));
-  j["ema"] = {{"alpha", s.ema.alpha}, {"scores", std::move(scores)}};
-  j["memory"] = memory_to_json(*s.memory);
-  return j;
+  return session_to_json(*s.graph, *s.clusterer, s.predictor, s.ema, *s.memory);
 }
 
 namespace detail {

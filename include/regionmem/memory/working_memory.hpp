@@ -117,6 +117,7 @@ struct Decision {
   std::vector<Id> transferred;    ///< WM -> LTM, in plan order
   std::vector<Id> immune;         ///< WM (or just retrieved) nodes the policy protected this step
   std::optional<Id> entered_wm;   ///< the oldest STM node, pushed into WM by this step (if any)
+  friend bool operator==(const Decision&, const Decision&) = default;
 };
 
 /// Input of one step.
