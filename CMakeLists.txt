@@ -24,10 +24,16 @@ target_include_directories(regionmem INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(regionmem INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json)
+# The evaluation component (regionmem/eval/eval.hpp): same headers, its own target so that a host
+# says what it uses.
+add_library(regionmem_eval INTERFACE)
+add_library(regionmem::eval ALIAS regionmem_eval)
+set_target_properties(regionmem_eval PROPERTIES EXPORT_NAME eval)
+target_link_libraries(regionmem_eval INTERFACE regionmem)
 
 if(REGIONMEM_INSTALL)
   include(CMakePackageConfigHelpers)
-  install(TARGETS regionmem EXPORT regionmemTargets)
+  install(TARGETS regionmem regionmem_eval EXPORT regionmemTargets)
   install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
   set(_cfgdir ${CMAKE_INSTALL_DATADIR}/cmake/regionmem)
   install(EXPORT regionmemTargets NAMESPACE regionmem:: DESTINATION ${_cfgdir})

@@ -8,7 +8,7 @@
 # regionmem_example(NAME src...): an example program, built as regionmem-NAME.
 function(regionmem_example name)
   add_executable(regionmem-${name} ${ARGN})
-  target_link_libraries(regionmem-${name} PRIVATE regionmem::regionmem regionmem_warnings)
+  target_link_libraries(regionmem-${name} PRIVATE regionmem::eval regionmem_warnings)
   target_include_directories(regionmem-${name} PRIVATE ${PROJECT_SOURCE_DIR}/examples)
   set_target_properties(regionmem-${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/examples)
 endfunction()

@@ -21,6 +21,24 @@ echo "== regionmem: tests"
 (cd build && ctest -j "$jobs" --output-on-failure)
 echo "== regionmem: plain build and tests took ${SECONDS} s"
 
+# The same suite without the evaluation data: every data-backed case must report "skipped" (exit
+# 77 from tests/support/if_data.sh), none may fail. The packaging cases read no data: not rerun.
+echo "== regionmem: tests with an empty data folder (data-backed cases must be skipped, not failed)"
+empty="$(mktemp -d)"
+cmake -S . -B build -DREGIONMEM_DATA_DIR="$empty" >/dev/null
+set +e
+(cd build && ctest -j "$jobs" --output-on-failure -E '^package_') > build/ctest_without_data.log 2>&1
+rc=$?
+set -e
+cmake -S . -B build -DREGIONMEM_DATA_DIR="$data" >/dev/null
+rmdir "$empty"
+tail -n 25 build/ctest_without_data.log
+if [ "$rc" -ne 0 ]; then echo "FAIL: the suite fails without the data folder" >&2; exit 1; fi
+if ! grep -q "(Skipped)" build/ctest_without_data.log; then
+  echo "FAIL: no data-backed case reported skipped without the data folder" >&2; exit 1
+fi
+echo "== regionmem: without data: $(grep -c '(Skipped)' build/ctest_without_data.log) cases skipped, none failed (${SECONDS} s)"
+
 if [ "${1:-}" != "--no-sanitizers" ]; then
   echo "== regionmem: build (ASan + UBSan)"
   san="-fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer"

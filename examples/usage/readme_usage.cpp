@@ -7,7 +7,6 @@
 #include <set>
 
 using namespace regionmem;
-using Graph = MapGraph<PoseNode2d>;  // or your own node type (see below)
 
 namespace {
 std::set<std::int64_t> in_ram;  // stand-ins for the host's database and verification
@@ -19,23 +18,17 @@ bool your_verification(std::int64_t, std::int64_t) { return false; }
 }  // namespace
 
 // ---- README excerpt starts ----
-Graph graph;
-clustering::ScatteringClusterer<Graph> clusterer(graph, {.desired_cardinality = 30, .radius_upper_bound = 40});
-memory::WorkingMemory<Graph, memory::RegionPolicy> wm(graph, {.capacity = 50, .stm_size = 10});
-predict::MlpRegionPredictor head;  // trained on (descriptor, region) pairs: head.fit(set)
-predict::EmaFilter ema(0.9f);
+RegionMemory<PoseNode2d, predict::MlpRegionPredictor> rm({.clustering = {.desired_cardinality = 30, .radius_upper_bound = 40},
+                                                          .memory = {.capacity = 50, .stm_size = 10}});
 
 void on_new_keyframe(const PoseNode2d& node, std::span<const float> descriptor) {
-  graph.add_node(node);  // throws duplicate_id / non_finite_value
-  if (node.id > 0) graph.add_link(node.id - 1, node.id, LinkKind::odometry);
-  const auto changes = clusterer.add_node(node.id);  // regions: what changed
-  const auto& scores = ema.update(head.predict(descriptor));
-  std::optional<std::int64_t> h;  // your loop search, over WM candidates only
-  wm.for_each_candidate([&](std::int64_t c) { h = c; /* keep the most similar as h */ });
-  const bool accepted = h && your_verification(node.id, *h);
-  if (accepted) graph.add_link(*h, node.id, LinkKind::loop_closure);
-  const auto d = wm.step({node.id, h, scores, &changes, accepted});
-  for (auto id : d.retrieved) your_db.load(id);  // apply the same decision to your storage
+  rm.add_keyframe(node, descriptor);  // graph + odometry link, regions, smoothed region scores
+  std::optional<std::int64_t> best;   // your loop search, over the WM candidates only
+  rm.for_each_candidate([&](std::int64_t c) { best = c; /* keep the most similar */ });
+  const bool accepted = best && your_verification(node.id, *best);
+  if (accepted) rm.add_loop_closure(*best, node.id);
+  const auto d = rm.decide(best, accepted);      // the memory step
+  for (auto id : d.retrieved) your_db.load(id);  // apply the same moves to your storage
   for (auto id : d.transferred) your_db.park(id);
 }
 // ---- README excerpt ends ----
@@ -51,8 +44,8 @@ int main() {
   predict::MlpConfig cfg;
   cfg.hidden = {16};
   cfg.max_epochs = 5;
-  head = predict::MlpRegionPredictor(cfg);
-  head.fit(set);
+  rm.predictor() = predict::MlpRegionPredictor(cfg);
+  rm.predictor().fit(set);  // after exploring: (descriptor, region) pairs
   for (std::int64_t i = 0; i < 200; ++i) {
     PoseNode2d n;
     n.id = i;
@@ -62,7 +55,7 @@ int main() {
     desc[static_cast<std::size_t>(i / 25)] = 1.0f;
     on_new_keyframe(n, desc);
   }
-  std::printf("readme usage: %zu nodes, %zu regions, %zu WM candidates\n", graph.size(), clusterer.region_count(),
-              wm.wm_size());
-  return wm.wm_size() <= 50 ? 0 : 1;
+  std::printf("readme usage: %zu nodes, %zu regions, %zu WM candidates\n", rm.graph().size(),
+              rm.clusterer().region_count(), rm.memory().wm_size());
+  return rm.memory().wm_size() <= 50 && rm.memory().wm_size() > 0 ? 0 : 1;
 }

@@ -1,8 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: the umbrella header — everything that needs only Eigen and the standard library.
+// regionmem: the library's umbrella header — core, graph, metric, clustering, predict, memory and
+// the per-keyframe facade RegionMemory; it needs only Eigen and the standard library.
 // JSON I/O is separate (regionmem/io/json.hpp, io/clustering_json.hpp, io/predict_json.hpp,
-// io/memory_json.hpp, io/session_state.hpp), so including this header does not pull in
-// nlohmann-json.
+// io/memory_json.hpp, io/session_state.hpp, io/region_memory_json.hpp), so including this header
+// does not pull in nlohmann-json. The evaluation component (ground truth, appearance models,
+// replay protocols, readers) has its own umbrella, regionmem/eval/eval.hpp (CMake target
+// regionmem::eval).
 #pragma once
 
 #include "regionmem/version.hpp"
@@ -17,13 +20,4 @@
 #include "regionmem/predict/predict.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/memory/policies.hpp"
-#include "regionmem/io/trajectory.hpp"
-#include "regionmem/io/descriptors.hpp"
-#include "regionmem/io/svg.hpp"
-#include "regionmem/io/clustering_svg.hpp"
-#include "regionmem/eval/pose_index.hpp"
-#include "regionmem/eval/synthetic_town.hpp"
-#include "regionmem/eval/trajectory_graph.hpp"
-#include "regionmem/eval/ground_truth.hpp"
-#include "regionmem/eval/appearance.hpp"
-#include "regionmem/eval/replay.hpp"
+#include "regionmem/region_memory.hpp"

@@ -24,7 +24,7 @@
 //   Failure modes: an empty set -> invalid_argument; the model is unchanged when fit() throws.
 //
 // A host wraps its own network (TorchScript, ONNX Runtime, TensorRT...) by writing a class with
-// these two const members; see examples/wrap_own_network.cpp and docs/concepts.md.
+// these two const members; see examples/usage/wrap_own_network.cpp and docs/concepts.md.
 #pragma once
 
 #include <algorithm>
