@@ -132,7 +132,8 @@ class RegionMemory {
   };
 
   /// An empty map. Throws invalid_argument for invalid parameters.
-  explicit RegionMemory(RegionMemoryParams params = {}, Predictor predictor = {}, Policy policy = {}, Metric metric = {})
+  explicit RegionMemory(RegionMemoryParams params = {}, Predictor predictor = Predictor(), Policy policy = Policy(),
+                        Metric metric = Metric())
       : params_((params.validate(), params)),
         graph_(std::make_unique<graph_type>()),
         clusterer_(std::make_unique<clusterer_type>(*graph_, params.clustering, std::move(metric))),
@@ -148,7 +149,7 @@ class RegionMemory {
   template <class DescriptorOf>
   [[nodiscard]] static RegionMemory adopt(RegionMemoryParams params, std::unique_ptr<graph_type> graph,
                                           std::unique_ptr<clusterer_type> clusterer, Predictor predictor,
-                                          DescriptorOf&& descriptor_of, Policy policy = {}) {
+                                          DescriptorOf&& descriptor_of, Policy policy = Policy()) {
     params.labelling = RegionLabelling::clustering;
     params.validate();
     if (!graph || !clusterer || &clusterer->graph() != graph.get())
