@@ -60,6 +60,7 @@ regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp DATA kitti/pose
 regionmem_test(test_eval_appearance test_eval_appearance.cpp)
 regionmem_test(test_eval_replay test_eval_replay.cpp)
 regionmem_test(test_eval_large_world test_eval_large_world.cpp)
+regionmem_test(test_eval_lidar test_eval_lidar.cpp DATA kitti/objects/00.txt kitti/poses/00.txt)
 
 # Reliability: kill-during-save, full-disk save, failure injection (allocations, node copies),
 # hostile inputs for every reader and loader, strong guarantee of every predictor's fit().
@@ -69,13 +70,20 @@ regionmem_test(test_reliability_session test_reliability_session.cpp)
 regionmem_test(test_hostile_inputs test_hostile_inputs.cpp)
 regionmem_test(test_reliability_fit test_reliability_fit.cpp)
 
-# A type that is not a GraphNode must be rejected with the concept's name in the error.
-add_executable(compile_fail_graph_node EXCLUDE_FROM_ALL compile_fail/graph_node.cpp)
-target_link_libraries(compile_fail_graph_node PRIVATE regionmem::regionmem)
-add_test(NAME compile_fail_graph_node
-         COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_graph_node)
-set_tests_properties(compile_fail_graph_node PROPERTIES
-  PASS_REGULAR_EXPRESSION "GraphNode.*(not satisfied|constraints)|(not satisfied|constraints).*GraphNode")
+# Node types that are not GraphNodes must be rejected, and the first error must name what is
+# missing (a member, or what the id / position type must be).
+foreach(_case IN ITEMS "graph_node|no public member `id`" "node_pos_member|no public member `position`"
+                       "node_array_position|`position` must be a fixed-size 2-D or 3-D Eigen vector"
+                       "node_string_id|`id` must be an integer type")
+  string(REPLACE "|" ";" _case "${_case}")
+  list(GET _case 0 _name)
+  list(GET _case 1 _expect)
+  add_executable(compile_fail_${_name} EXCLUDE_FROM_ALL compile_fail/${_name}.cpp)
+  target_link_libraries(compile_fail_${_name} PRIVATE regionmem::regionmem)
+  add_test(NAME compile_fail_${_name}
+           COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_${_name})
+  set_tests_properties(compile_fail_${_name} PROPERTIES PASS_REGULAR_EXPRESSION "error: static assertion failed: regionmem: [^\n]*${_expect}")
+endforeach()
 
 # The umbrella header compiles without nlohmann-json being included (build-time check).
 add_executable(umbrella_without_json umbrella_without_json.cpp)

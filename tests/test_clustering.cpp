@@ -439,3 +439,16 @@ TEST_CASE("clustering: from_state refuses inconsistent states", "[clustering]") 
   expect([](auto& st) { st.params.epsilon = -1; }, "epsilon");
   expect([](auto& st) { st.nodes[0].region = st.nodes.back().region; }, "not connected");
 }
+
+namespace {
+// A type without the graph's queries is not a ClusterGraph (the clusterer's requirement).
+struct NotAClusterGraph {
+  using id_type = long;
+  using index_type = unsigned;
+  using position_type = Eigen::Vector2d;
+  using node_type = regionmem::PoseNode2d;
+  std::size_t size() const { return 0; }
+};
+static_assert(!regionmem::clustering::ClusterGraph<NotAClusterGraph>);
+static_assert(regionmem::clustering::ClusterGraph<regionmem::MapGraph<regionmem::PoseNode2d>>);
+}  // namespace

@@ -40,6 +40,7 @@
 #pragma once
 
 #include <algorithm>
+#include <concepts>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -121,8 +122,33 @@ struct ScatteringState {
   friend bool operator==(const ScatteringState&, const ScatteringState&) = default;
 };
 
+/// Concept `ClusterGraph`: what the clusterer reads from the host map (MapGraph models it).
+///   Associated types: node_type (a GraphNode), id_type, position_type, index_type (unsigned,
+///     insertion order).
+///   Valid expressions: g.size(), g.contains(id), g.index_of(id) (throws unknown_id),
+///     g.id_at(i), g.node_at(i), g.position(id), g.degree(id), g.linked(a, b),
+///     g.neighbors(id) (a range of {id, kind}), g.for_each_neighbor_at(i, visit(index, kind)).
+///   Invariants: nodes are never removed; index_of is dense and never changes for a node.
+///   Complexity: every expression O(1) average, except neighbors / for_each_neighbor_at
+///     O(degree).
+template <class G>
+concept ClusterGraph = requires(const G& g, typename G::id_type id, typename G::index_type i) {
+  typename G::node_type;
+  typename G::position_type;
+  { g.size() } -> std::convertible_to<std::size_t>;
+  { g.contains(id) } -> std::convertible_to<bool>;
+  { g.index_of(id) } -> std::convertible_to<typename G::index_type>;
+  { g.id_at(i) } -> std::convertible_to<typename G::id_type>;
+  { g.node_at(i) } -> std::convertible_to<const typename G::node_type&>;
+  { g.position(id) } -> std::convertible_to<const typename G::position_type&>;
+  { g.degree(id) } -> std::convertible_to<std::size_t>;
+  { g.linked(id, id) } -> std::convertible_to<bool>;
+  g.neighbors(id);
+  g.for_each_neighbor_at(i, [](typename G::index_type, LinkKind) {});
+} && GraphNode<typename G::node_type> && std::unsigned_integral<typename G::index_type>;
+
 template <class Graph, class Metric = Euclidean>
-  requires DistanceMetric<Metric, typename Graph::position_type>
+  requires ClusterGraph<Graph> && DistanceMetric<Metric, typename Graph::position_type>
 class ScatteringClusterer {
  public:
   using graph_type = Graph;
@@ -795,6 +821,7 @@ class ScatteringClusterer {
 };
 
 static_assert(DistanceMetric<Euclidean, Eigen::Vector2d>);
+static_assert(ClusterGraph<MapGraph<PoseNode2d>> && ClusterGraph<MapGraph<PointNode<Eigen::Vector3d>>>);
 
 }  // namespace clustering
 REGIONMEM_END_NAMESPACE

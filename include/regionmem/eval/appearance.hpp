@@ -174,6 +174,14 @@ class AppearanceModel {
     return out;
   }
 
+  /// The landmarks that contribute to the view from (position, heading), in the order the
+  /// descriptor visits them.
+  [[nodiscard]] std::vector<Landmark> visible_landmarks(const Eigen::Vector2d& position, double heading) const {
+    std::vector<Landmark> v;
+    for_each_visible(position, heading, [&](const Landmark& l, double, double) { v.push_back(l); });
+    return v;
+  }
+
   /// Number of landmarks that contribute to the view from (position, heading).
   [[nodiscard]] std::size_t landmarks_in_view(const Eigen::Vector2d& position, double heading) const {
     std::size_t n = 0;

@@ -17,5 +17,7 @@
 #include "regionmem/eval/ground_truth.hpp"
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/large_world.hpp"
+#include "regionmem/eval/lidar_objects.hpp"
+#include "regionmem/eval/registration.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/online.hpp"

@@ -69,8 +69,10 @@ enum class LinkMask : std::uint8_t {
   return (static_cast<unsigned>(m) >> static_cast<unsigned>(k)) & 1u;
 }
 
-template <GraphNode Node>
+template <class Node>  // a GraphNode; checked below so that the first error names what is missing
 class MapGraph {
+  static_assert(detail::diagnose_graph_node<Node>(), "regionmem: MapGraph needs a GraphNode (see regionmem/graph/node.hpp)");
+
  public:
   using node_type = Node;
   using id_type = node_id_t<Node>;
