@@ -279,6 +279,34 @@ class ScatteringClusterer {
     return ch;
   }
 
+  /// The graph moved the nodes `moved` (e.g. after pose-graph optimisation): the regions keep
+  /// their members, and the statistics of every region holding a moved node (centroid, each
+  /// member's nearest-member gap, hence mesh and scattering) are recomputed from the graph's
+  /// current positions. The global mesh m_tot keeps the link lengths measured when the links were
+  /// added (it sets the scale of the admission threshold, not a region's shape). Unclustered ids
+  /// are ignored. Throws unknown_id for an id not in the graph (nothing changed).
+  /// O(moved + Σ over touched regions of |C|²).
+  void refresh_positions(std::span<const id_type> moved) {
+    std::vector<RegionId> touched;
+    touched.reserve(moved.size());
+    for (const id_type id : moved) {
+      if (!graph_->contains(id)) throw unknown_id("node", static_cast<std::int64_t>(id));
+      const std::uint32_t sl = slot_of_id(id);
+      if (sl != npos) touched.push_back(region_[sl]);
+    }
+    std::sort(touched.begin(), touched.end());
+    touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+    for (const RegionId r : touched) {  // no allocation from here on
+      Region& R = regions_[r];
+      recompute_sum(R);
+      for (auto sl : R.slots) {
+        const auto nb = nearest_in(R, sl, npos);
+        gap_[sl] = nb.first;
+        nearest_[sl] = nb.second;
+      }
+    }
+  }
+
   // ----- queries -----
   [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
   [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }

@@ -24,6 +24,7 @@
 #include <cstring>
 #include <iterator>
 #include <limits>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -276,6 +277,31 @@ class MapGraph {
       }
     }
     adjacency_.emplace_back();  // capacity reserved; EdgeList() is noexcept
+  }
+
+  /// Moves node `id` to `position` (and `heading`, for node types with one), e.g. after pose-graph
+  /// optimisation; links, ids and ages stay. Needs node_traits<Node>::set_position (and
+  /// set_heading), which the member-based traits provide. Throws unknown_id, non_finite_value
+  /// (nothing changed). Components that cache geometry are told separately
+  /// (ScatteringClusterer::refresh_positions, RegionMemory::update_poses does both).
+  void set_pose(id_type id, const position_type& position, std::optional<double> heading = std::nullopt)
+    requires requires(Node& n, const position_type& p) { node_traits<Node>::set_position(n, p); }
+  {
+    const index_type i = checked_index(id);
+    if (!position.allFinite())
+      throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": position is not finite");
+    if (heading) {
+      if constexpr (node_has_heading_v<Node>) {
+        if (!std::isfinite(*heading))
+          throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": heading is not finite");
+      } else {
+        throw invalid_argument("set_pose: the node type has no heading");
+      }
+    }
+    node_traits<Node>::set_position(nodes_[i], position);
+    if constexpr (node_has_heading_v<Node>) {
+      if (heading) node_traits<Node>::set_heading(nodes_[i], *heading);
+    }
   }
 
   /// Adds an undirected link a–b. Returns false (and changes nothing) when a link between the two

@@ -71,6 +71,15 @@ struct node_traits<N> {
   static constexpr bool has_stamp = detail::has_stamp_member<N>;
   static id_type id(const N& n) noexcept { return n.id; }
   static const position_type& position(const N& n) noexcept { return n.position; }
+  /// Optional in a host's specialisation: lets MapGraph::set_pose move the node.
+  static void set_position(N& n, const position_type& p) noexcept(std::is_nothrow_copy_assignable_v<position_type>) {
+    n.position = p;
+  }
+  static void set_heading(N& n, double h) noexcept
+    requires detail::has_heading_member<N>
+  {
+    n.heading = static_cast<decltype(n.heading)>(h);
+  }
   static double heading(const N& n) noexcept
     requires detail::has_heading_member<N>
   {
