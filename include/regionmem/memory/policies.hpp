@@ -3,23 +3,7 @@
 // parts — the parts regionmem ships, and the three compositions of them: RegionPolicy (the paper's
 // Algorithm 1), RtabmapPolicy (the RTAB-Map baseline) and UnboundedPolicy (nothing leaves WM).
 //
-// Concept `WMPart<P, Graph>` (one rule of a policy)
-//   A copyable type with public tunable members and at least one of these const hooks, each a
-//   template over the context and plan types (Ctx = StepContext<Graph>, Pl = Plan<Graph>):
-//     std::size_t reserved(const Ctx&) const — WM slots the part reserves (Plan::reserved()),
-//                                              summed before any other hook runs;
-//     void retrieve(const Ctx&, Pl&) const   — plan LTM nodes to bring into WM;
-//     void immunize(const Ctx&, Pl&) const   — protect WM (or just retrieved) nodes this step;
-//     void evict(const Ctx&, Pl&) const      — plan WM nodes to move to LTM, usually while
-//                                              plan.excess() > 0.
-//   Optional: `static constexpr bool needs_spatial_index = true` when the part calls
-//   ctx.memory.for_each_near() (the memory then keeps a spatial grid of its nodes).
-//   Semantics: WMPolicy runs, over its parts in order, every reserved(), then every retrieve(),
-//   then every immunize(), then every evict(). The Plan enforces the invariants (only LTM nodes
-//   are retrieved, only WM nodes are transferred, immune or just-retrieved nodes never are), so a
-//   part cannot corrupt the memory; a part that asks for something illegal gets invalid_argument.
-//   Hooks must be deterministic functions of the context and of the part's members.
-//   Complexity: each shipped part states its own; none scans LTM.
+// Parts model the WMPart concept (memory/concepts.hpp: hooks, semantics, invariants).
 //
 // Immunity: a node in Decision::immune is never in Decision::transferred of the same step, and a
 // node retrieved by a step is never transferred by that step.
@@ -35,6 +19,7 @@
 #include <utility>
 #include <vector>
 
+#include "regionmem/memory/concepts.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/metric/distance.hpp"
 
@@ -42,21 +27,6 @@ REGIONMEM_BEGIN_NAMESPACE
 namespace memory {
 
 namespace detail {
-template <class P, class G>
-concept part_has_reserved = requires(const P& p, const StepContext<G>& c) {
-  { p.reserved(c) } -> std::convertible_to<std::size_t>;
-};
-template <class P, class G>
-concept part_has_retrieve = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.retrieve(c, pl); };
-template <class P, class G>
-concept part_has_immunize = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.immunize(c, pl); };
-template <class P, class G>
-concept part_has_evict = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.evict(c, pl); };
-template <class P>
-constexpr bool part_needs_grid() {
-  if constexpr (requires { P::needs_spatial_index; }) return bool(P::needs_spatial_index);
-  else return false;
-}
 /// floor(ratio * n), clamped to [0, n].
 [[nodiscard]] inline std::size_t share(double ratio, std::size_t n) noexcept {
   if (!(ratio > 0)) return 0;
@@ -68,11 +38,6 @@ bool tracked(const Ctx& ctx, typename Ctx::id_type id) {
   return ctx.memory.knows(id);
 }
 }  // namespace detail
-
-template <class P, class Graph>
-concept WMPart = std::copy_constructible<P> &&
-                 (detail::part_has_reserved<P, Graph> || detail::part_has_retrieve<P, Graph> ||
-                  detail::part_has_immunize<P, Graph> || detail::part_has_evict<P, Graph>);
 
 /// Policy composed of parts, run in the order of WMPart's semantics. Parts are public and tunable:
 /// `memory.policy.part<RecentImmunity>().ratio = 0.3` (or `part<I>()` when a type repeats).
@@ -258,7 +223,7 @@ struct RegionEviction {
 };
 
 // ---------------------------------------------------------------------------------------------
-// RTAB-Map's parts (DESIGN.md §5, defaults of RTAB-Map's parameters)
+// RTAB-Map's parts (defaults of RTAB-Map's parameters)
 
 /// RTAB-Map's transfer: when |WM| after retrieval exceeds N (Rtabmap/MemoryThr), transfers
 /// (entered + retrieved) + `extra` (1) WM nodes by ascending (weight, age) — lowest weight, then
@@ -396,7 +361,7 @@ static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
 /// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
 /// retrieval of k3 = N − k1 − k2), region-ranked eviction.
 using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
-/// The RTAB-Map baseline with its default parameters (DESIGN.md §5).
+/// The RTAB-Map baseline with its default parameters.
 using RtabmapPolicy = WMPolicy<HypothesisRetrieval, LocalRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
                                RecentWmImmunity, WeightAgeEviction>;
 /// Nothing ever leaves WM: the recall and cost ceiling.
