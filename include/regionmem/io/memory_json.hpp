@@ -55,6 +55,11 @@ template <class Graph>
 [[nodiscard]] nlohmann::json memory_to_json(const memory::MemoryState<Graph>& m) {
   return memory_snapshot_to_json(m.snapshot());
 }
+/// The memory's state as a "regionmem.memory/1" document (memory_to_json(m.state())).
+template <class Graph, class Policy>
+[[nodiscard]] nlohmann::json memory_to_json(const memory::WorkingMemory<Graph, Policy>& m) {
+  return memory_to_json(m.state());
+}
 
 /// Parses a "regionmem.memory/1" document and cross-checks it against `graph` (see the file
 /// comment). Throws format_error; builds a new value.
@@ -137,6 +142,10 @@ void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& 
 template <class Graph>
 void save_memory_file(const std::string& path, const memory::MemoryState<Graph>& m) {
   write_json_file(path, memory_to_json(m), -1);
+}
+template <class Graph, class Policy>
+void save_memory_file(const std::string& path, const memory::WorkingMemory<Graph, Policy>& m) {
+  save_memory_file(path, m.state());
 }
 template <class Graph, class Policy>
 void load_memory_file(const std::string& path, memory::WorkingMemory<Graph, Policy>& m) {

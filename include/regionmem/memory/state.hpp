@@ -57,8 +57,8 @@ struct MemorySnapshot {
   friend bool operator==(const MemorySnapshot&, const MemorySnapshot&) = default;
 };
 
-/// Policy-independent state and queries of a working memory. WorkingMemory derives from it; policy
-/// parts see it as `ctx.memory`.
+/// Policy-independent state and queries of a working memory. WorkingMemory holds one (state());
+/// policy parts see it as `ctx.memory`. Only WorkingMemory mutates it.
 ///
 /// Layout (what makes a node cheap; docs/performance.md): per graph index a region id, a place
 /// byte and the two links of its region's member list (13 B; 4 B more once a host sets a non-zero
@@ -254,7 +254,10 @@ class MemoryState {
     return b;
   }
 
- protected:
+ private:
+  template <MemoryGraph, class>
+  friend class WorkingMemory;
+
   static constexpr std::uint8_t unknown_place = 0xff;
   using Lists = detail::RegionLists<index_type>;
   using Members = typename Lists::Members;

@@ -79,13 +79,18 @@ REGIONMEM_BEGIN_NAMESPACE
 namespace memory {
 
 /// The working-memory manager. See the file comment for the step order, regions and guarantees.
+/// It holds its MemoryState (state(); policy parts see it as ctx.memory) and forwards the state's
+/// queries, so a host can ask the memory directly (m.candidates(), m.place_of(id), ...).
 template <MemoryGraph Graph, class Policy>
-class WorkingMemory : public MemoryState<Graph> {
+class WorkingMemory {
   static_assert(MemoryPolicy<Policy, Graph>,
                 "WorkingMemory<Graph, Policy>: Policy must model MemoryPolicy (use memory::WMPolicy<Parts...>)");
-  using Base = MemoryState<Graph>;
+  using State = MemoryState<Graph>;
+
+  State state_;  // declared first: plan_ refers to it
 
  public:
+  using graph_type = Graph;
   using id_type = typename Graph::id_type;
   using index_type = typename Graph::index_type;
   using policy_type = Policy;
@@ -93,19 +98,68 @@ class WorkingMemory : public MemoryState<Graph> {
 
   /// Throws invalid_argument when params are invalid.
   explicit WorkingMemory(const Graph& graph, MemoryParams params = {}, Policy p = {})
-      : Base(graph, params, Policy::needs_spatial_index), policy(std::move(p)), plan_(*this) {}
+      : state_(graph, params, Policy::needs_spatial_index), policy(std::move(p)), plan_(state_) {}
 
-  WorkingMemory(const WorkingMemory& o) : Base(o), policy(o.policy), plan_(*this) {}
+  WorkingMemory(const WorkingMemory& o) : state_(o.state_), policy(o.policy), plan_(state_) {}
   WorkingMemory& operator=(const WorkingMemory& o) {
     if (this != &o) {
       WorkingMemory t(o);
-      this->swap_state(t);
+      state_.swap_state(t.state_);
       policy = t.policy;
     }
     return *this;
   }
 
   Policy policy;  ///< public, tunable parts (memory.policy.template part<RecentImmunity>().ratio = ...)
+
+  /// The policy-independent state (what policy parts see as ctx.memory, what io saves).
+  [[nodiscard]] const State& state() const noexcept { return state_; }
+
+  // ---- queries, forwarded to state() (see MemoryState for each one's cost and failure modes) ----
+  [[nodiscard]] const Graph& graph() const noexcept { return state_.graph(); }
+  [[nodiscard]] const MemoryParams& params() const noexcept { return state_.params(); }
+  [[nodiscard]] std::size_t wm_size() const noexcept { return state_.wm_size(); }
+  [[nodiscard]] std::size_t stm_size() const noexcept { return state_.stm_size(); }
+  [[nodiscard]] std::size_t ltm_size() const noexcept { return state_.ltm_size(); }
+  [[nodiscard]] std::size_t size() const noexcept { return state_.size(); }
+  [[nodiscard]] bool knows(id_type id) const { return state_.knows(id); }
+  [[nodiscard]] bool is_in(id_type id, Place p) const noexcept { return state_.is_in(id, p); }
+  [[nodiscard]] Place place_of(id_type id) const { return state_.place_of(id); }
+  [[nodiscard]] RegionId region_of(id_type id) const { return state_.region_of(id); }
+  [[nodiscard]] int weight_of(id_type id) const { return state_.weight_of(id); }
+  template <class F>
+  void for_each_candidate(F&& f) const {
+    state_.for_each_candidate(std::forward<F>(f));
+  }
+  [[nodiscard]] std::vector<id_type> candidates() const { return state_.candidates(); }
+  [[nodiscard]] std::vector<id_type> stm_nodes() const { return state_.stm_nodes(); }
+  [[nodiscard]] std::size_t region_count(RegionId r, Place p) const noexcept { return state_.region_count(r, p); }
+  template <class F>
+  void for_each_in_region(RegionId r, Place p, F&& f) const {
+    state_.for_each_in_region(r, p, std::forward<F>(f));
+  }
+  [[nodiscard]] std::optional<id_type> oldest_in_region(RegionId r, Place p) const {
+    return state_.oldest_in_region(r, p);
+  }
+  template <class F>
+  void for_each_wm_region(F&& f) const {
+    state_.for_each_wm_region(std::forward<F>(f));
+  }
+  template <class F>
+  void for_each_wm_by_weight(F&& f) const {
+    state_.for_each_wm_by_weight(std::forward<F>(f));
+  }
+  template <class F>
+  void for_each_wm_since(id_type id_from, F&& f) const {
+    state_.for_each_wm_since(id_from, std::forward<F>(f));
+  }
+  [[nodiscard]] bool has_spatial_index() const noexcept { return state_.has_spatial_index(); }
+  template <class P, class F>
+  void for_each_near(const P& p, double radius, F&& f) const {
+    state_.for_each_near(p, radius, std::forward<F>(f));
+  }
+  [[nodiscard]] std::optional<id_type> last_loop_closure() const { return state_.last_loop_closure(); }
+  [[nodiscard]] MemorySnapshot<id_type> snapshot() const { return state_.snapshot(); }
 
   /// One step for a new node: STM push, region changes, plan, apply. Returns what moved; the host
   /// applies the same moves. Throws (memory unchanged):
@@ -114,92 +168,81 @@ class WorkingMemory : public MemoryState<Graph> {
   ///   WM, a change set is inconsistent, or scores repeat a region; non_finite_value for a NaN /
   ///   infinite score; anything a policy part throws.
   decision_type step(const StepInput<id_type>& in) {
-    const Graph& g = this->graph();
+    const Graph& g = state_.graph();
     if (!g.contains(in.node)) throw unknown_id("graph node", static_cast<std::int64_t>(in.node));
     const index_type v = g.index_of(in.node);
-    if (this->knows(in.node)) throw duplicate_id("memory node", static_cast<std::int64_t>(in.node));
+    if (state_.knows(in.node)) throw duplicate_id("memory node", static_cast<std::int64_t>(in.node));
     if (in.highest_hypothesis) {
-      const index_type h = this->checked_index(*in.highest_hypothesis);
-      if (this->place_at(h) != Place::wm)
+      const index_type h = state_.checked_index(*in.highest_hypothesis);
+      if (state_.place_at(h) != Place::wm)
         throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis)) +
-                               " is in " + std::string(to_string(this->place_at(h))) + ", not in WM");
+                               " is in " + std::string(to_string(state_.place_at(h))) + ", not in WM");
     }
     prepare_scores(in.region_scores);
-    if (in.region_changes) this->validate_changes(*in.region_changes, v);
+    if (in.region_changes) state_.validate_changes(*in.region_changes, v);
 
-    // Forward phase with an undo log.
-    bool tracked = false;
-    std::vector<RegionId> new_buckets;
-    std::vector<std::pair<index_type, RegionId>> region_undo;  // (node, previous region)
-    std::optional<index_type> entered;
-    std::size_t applied_retrieved = 0;
-    std::size_t applied_transferred = 0;
+    // Forward phase: every change is recorded by the journal, which undoes them all if anything
+    // below throws (and clears the plan in any case).
     plan_.clear();
-    try {
-      if (this->ensure_bucket(no_region)) new_buckets.push_back(no_region);
-      this->track_stm(v, no_region);
-      tracked = true;
-      if (in.region_changes) apply_changes_logged(*in.region_changes, new_buckets, region_undo);
-      if (this->stm_.size() > this->params().stm_size) entered = this->stm_to_wm();
-
-      std::optional<id_type> entered_id;
-      if (entered) entered_id = g.id_at(*entered);
-      const StepContext<Graph> ctx(*this, in, entered_id, ranked_, by_id_);
-      policy.plan(ctx, plan_);
-
-      decision_type d;
-      d.entered_wm = entered_id;
-      d.retrieved.reserve(plan_.retrieved_.size());
-      d.transferred.reserve(plan_.transferred_.size());
-      d.immune.reserve(plan_.immune_.size());
-      for (index_type i : plan_.retrieved_) d.retrieved.push_back(g.id_at(i));
-      for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
-      for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
-
-      for (index_type i : plan_.retrieved_) {
-        this->ltm_to_wm(i);
-        ++applied_retrieved;
-      }
-      for (index_type i : plan_.transferred_) {
-        this->wm_to_ltm(i);
-        ++applied_transferred;
-      }
-      if (in.loop_closure_accepted) this->last_lc_ = v;
-      // Commit: drop buckets emptied by the changes.
-      if (in.region_changes)
-        for (RegionId r : in.region_changes->removed) this->drop_if_empty(r);
-      for (const auto& [i, from] : region_undo) this->drop_if_empty(from);
-      plan_.clear();
-      return d;
-    } catch (...) {
-      rollback(tracked, entered, new_buckets, region_undo, applied_retrieved, applied_transferred);
-      plan_.clear();
-      throw;
+    Journal journal(state_, &plan_);
+    if (in.region_changes) journal.reserve(*in.region_changes);
+    if (state_.ensure_bucket(no_region)) journal.new_bucket(no_region);
+    state_.track_stm(v, no_region);
+    journal.tracked();
+    if (in.region_changes) apply_changes_logged(*in.region_changes, journal);
+    std::optional<id_type> entered_id;
+    if (state_.stm_.size() > state_.params().stm_size) {
+      const index_type e = state_.stm_to_wm();
+      journal.entered(e);
+      entered_id = g.id_at(e);
     }
+
+    const StepContext<Graph> ctx(state_, in, entered_id, ranked_, by_id_);
+    policy.plan(ctx, plan_);
+
+    decision_type d;
+    d.entered_wm = entered_id;
+    d.retrieved.reserve(plan_.retrieved_.size());
+    d.transferred.reserve(plan_.transferred_.size());
+    d.immune.reserve(plan_.immune_.size());
+    for (index_type i : plan_.retrieved_) d.retrieved.push_back(g.id_at(i));
+    for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
+    for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
+
+    for (index_type i : plan_.retrieved_) {
+      state_.ltm_to_wm(i);
+      journal.retrieved();
+    }
+    for (index_type i : plan_.transferred_) {
+      state_.wm_to_ltm(i);
+      journal.transferred();
+    }
+    if (in.loop_closure_accepted) state_.last_lc_ = v;
+    // Commit (nothing below throws): drop the records of regions emptied by the changes.
+    if (in.region_changes)
+      for (RegionId r : in.region_changes->removed) state_.drop_if_empty(r);
+    for (const auto& [i, from] : journal.region_log()) state_.drop_if_empty(from);
+    journal.commit();
+    return d;
   }
 
   /// Applies a change set outside a step (e.g. after a clusterer add_link). Throws unknown_id /
   /// invalid_argument (memory unchanged) when it names untracked nodes or does not match the
   /// current regions.
   void apply_region_changes(const RegionChanges<id_type>& ch) {
-    this->validate_changes(ch, std::nullopt);
-    std::vector<RegionId> new_buckets;
-    std::vector<std::pair<index_type, RegionId>> undo;
-    try {
-      apply_changes_logged(ch, new_buckets, undo);
-    } catch (...) {
-      undo_regions(undo);
-      for (RegionId r : new_buckets) this->drop_if_empty(r);
-      throw;
-    }
-    for (RegionId r : ch.removed) this->drop_if_empty(r);
-    for (const auto& [i, from] : undo) this->drop_if_empty(from);
+    state_.validate_changes(ch, std::nullopt);
+    Journal journal(state_, nullptr);
+    journal.reserve(ch);
+    apply_changes_logged(ch, journal);
+    for (RegionId r : ch.removed) state_.drop_if_empty(r);
+    for (const auto& [i, from] : journal.region_log()) state_.drop_if_empty(from);
+    journal.commit();
   }
 
   /// Bytes held by the memory (MemoryState::memory_bytes()) and by its step buffers: the plan's
   /// per-node marks and lists, the score buffers.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    return Base::memory_bytes() + (sizeof(*this) - sizeof(Base)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
+    return state_.memory_bytes() + (sizeof(*this) - sizeof(State)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
            (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity()) * sizeof(index_type) +
            by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes();
   }
@@ -207,19 +250,19 @@ class WorkingMemory : public MemoryState<Graph> {
   /// Sets a node's rehearsal weight (RTAB-Map). Throws unknown_id, invalid_argument for w < 0, and
   /// std::bad_alloc when the first non-zero weight cannot get its per-node array (memory unchanged).
   void set_weight(id_type id, int w) {
-    const index_type i = this->checked_index(id);
+    const index_type i = state_.checked_index(id);
     if (w < 0) throw invalid_argument("set_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) +
                                       " must be >= 0, got " + std::to_string(w));
-    this->set_weight_at(i, w);
+    state_.set_weight_at(i, w);
   }
 
   /// Moves every STM node into WM (oldest first), e.g. at the end of a session, as RTAB-Map does
   /// when it closes its database. Returns them. O(n) (works on a copy: strong guarantee).
   std::vector<id_type> flush_stm() {
-    std::vector<id_type> out = this->stm_nodes();
-    WorkingMemory t(*this);
+    std::vector<id_type> out = state_.stm_nodes();
+    State t(state_);
     while (!t.stm_.empty()) (void)t.stm_to_wm();
-    this->swap_state(t);
+    state_.swap_state(t);
     return out;
   }
 
@@ -230,20 +273,20 @@ class WorkingMemory : public MemoryState<Graph> {
     std::vector<index_type> want;
     want.reserve(wm.size());
     for (id_type id : wm) {
-      const index_type i = this->checked_index(id);
-      if (this->place_at(i) == Place::stm)
+      const index_type i = state_.checked_index(id);
+      if (state_.place_at(i) == Place::stm)
         throw invalid_argument("set_working_memory: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in STM");
       want.push_back(i);
     }
     std::sort(want.begin(), want.end());
     want.erase(std::unique(want.begin(), want.end()), want.end());
-    WorkingMemory t(*this);
+    State t(state_);
     std::vector<index_type> out;
     std::set_difference(t.wm_.begin(), t.wm_.end(), want.begin(), want.end(), std::back_inserter(out));
     for (index_type i : out) t.wm_to_ltm(i);
     for (index_type i : want)
       if (t.place_at(i) == Place::ltm) t.ltm_to_wm(i);
-    this->swap_state(t);
+    state_.swap_state(t);
   }
 
   /// Replaces the whole state by a snapshot, cross-checked against the graph: every node must be
@@ -252,8 +295,8 @@ class WorkingMemory : public MemoryState<Graph> {
   /// params replace the memory's. Strong guarantee.
   void import_state(const MemorySnapshot<id_type>& s) {
     s.params.validate();
-    const Graph& g = this->graph();
-    WorkingMemory t(g, s.params, policy);
+    const Graph& g = state_.graph();
+    State t(g, s.params, Policy::needs_spatial_index);
     std::size_t n_stm = 0;
     for (const auto& n : s.nodes) {
       if (!g.contains(n.id)) throw unknown_id("graph node", static_cast<std::int64_t>(n.id));
@@ -286,10 +329,63 @@ class WorkingMemory : public MemoryState<Graph> {
     t.stm_.swap(order);
     if (s.last_loop_closure) t.last_lc_ = t.checked_index(*s.last_loop_closure);
     t.link_all();
-    this->swap_state(t);
+    state_.swap_state(t);
   }
 
  private:
+  /// The undo log of one mutating call (strong guarantee), as the clusterer's: each change is
+  /// recorded right after it is made, into buffers reserved before the first change (recording
+  /// never throws), and the destructor undoes every recorded change in reverse order unless
+  /// commit() was called; it then clears the step's plan (if any). Undoing allocates only to put a
+  /// node back at the front of STM (one list node; if that fails the program terminates).
+  class Journal {
+   public:
+    Journal(State& s, Plan<Graph>* plan) noexcept : s_(s), plan_(plan) {}
+    Journal(const Journal&) = delete;
+    Journal& operator=(const Journal&) = delete;
+    ~Journal() {
+      if (!committed_) undo();
+      if (plan_ != nullptr) plan_->clear();
+    }
+
+    /// Room for the records of a change set (call before the first change).
+    void reserve(const RegionChanges<id_type>& ch) {
+      const std::size_t n = ch.assigned.size() + ch.moved.size();
+      regions_.reserve(n);
+      buckets_.reserve(n + 1);
+    }
+    void new_bucket(RegionId r) noexcept { buckets_.push_back(r); }  // within reserve()
+    void region_set(index_type i, RegionId from) noexcept { regions_.emplace_back(i, from); }
+    void tracked() noexcept { tracked_ = true; }
+    void entered(index_type i) noexcept { entered_ = i; }
+    void retrieved() noexcept { ++retrieved_; }
+    void transferred() noexcept { ++transferred_; }
+    void commit() noexcept { committed_ = true; }
+    /// (node, previous region) of every region change, in order.
+    [[nodiscard]] const std::vector<std::pair<index_type, RegionId>>& region_log() const noexcept { return regions_; }
+
+   private:
+    void undo() noexcept {
+      if (plan_ != nullptr) {
+        for (std::size_t k = transferred_; k-- > 0;) s_.ltm_to_wm(plan_->transferred_[k]);
+        for (std::size_t k = retrieved_; k-- > 0;) s_.wm_to_ltm(plan_->retrieved_[k]);
+      }
+      if (entered_) s_.wm_to_stm_front(*entered_);
+      for (auto it = regions_.rbegin(); it != regions_.rend(); ++it) s_.set_region(it->first, it->second);
+      if (tracked_) s_.untrack_newest_stm();
+      for (RegionId r : buckets_) s_.drop_if_empty(r);
+    }
+
+    State& s_;
+    Plan<Graph>* plan_;
+    std::vector<RegionId> buckets_;                         // region records created
+    std::vector<std::pair<index_type, RegionId>> regions_;  // (node, previous region)
+    std::optional<index_type> entered_;                     // node moved STM -> WM
+    std::size_t retrieved_ = 0, transferred_ = 0;           // plan entries applied
+    bool tracked_ = false;                                  // the new node was tracked
+    bool committed_ = false;
+  };
+
   void prepare_scores(std::span<const ScoredRegion> scores) {
     by_id_.assign(scores.begin(), scores.end());
     for (const ScoredRegion& s : by_id_) {
@@ -306,43 +402,27 @@ class WorkingMemory : public MemoryState<Graph> {
     ranked_.reset(by_id_);
   }
 
-  void apply_changes_logged(const RegionChanges<id_type>& ch, std::vector<RegionId>& new_buckets,
-                            std::vector<std::pair<index_type, RegionId>>& undo) {
-    const Graph& g = this->graph();
-    undo.reserve(ch.assigned.size() + ch.moved.size());
+  /// Applies the assignments and moves of a validated change set, recording each in the journal
+  /// (whose buffers reserve() sized). May throw std::bad_alloc creating a region record.
+  void apply_changes_logged(const RegionChanges<id_type>& ch, Journal& journal) {
+    const Graph& g = state_.graph();
     auto target = [&](RegionId r) {
-      if (this->ensure_bucket(r)) new_buckets.push_back(r);
+      if (state_.ensure_bucket(r)) journal.new_bucket(r);
     };
     for (const auto& a : ch.assigned) {
       const index_type i = g.index_of(a.node);
       target(a.region);
-      const RegionId from = this->region_[i];
-      this->set_region(i, a.region);
-      undo.emplace_back(i, from);
+      const RegionId from = state_.region_[i];
+      state_.set_region(i, a.region);
+      journal.region_set(i, from);
     }
     for (const auto& m : ch.moved) {
       const index_type i = g.index_of(m.node);
       target(m.to);
-      const RegionId from = this->region_[i];
-      this->set_region(i, m.to);
-      undo.emplace_back(i, from);
+      const RegionId from = state_.region_[i];
+      state_.set_region(i, m.to);
+      journal.region_set(i, from);
     }
-  }
-
-  void undo_regions(std::vector<std::pair<index_type, RegionId>>& undo) noexcept {
-    for (auto it = undo.rbegin(); it != undo.rend(); ++it) this->set_region(it->first, it->second);
-    undo.clear();
-  }
-
-  void rollback(bool tracked, std::optional<index_type> entered, std::vector<RegionId>& new_buckets,
-                std::vector<std::pair<index_type, RegionId>>& region_undo, std::size_t applied_retrieved,
-                std::size_t applied_transferred) noexcept {
-    for (std::size_t k = applied_transferred; k-- > 0;) this->ltm_to_wm(plan_.transferred_[k]);
-    for (std::size_t k = applied_retrieved; k-- > 0;) this->wm_to_ltm(plan_.retrieved_[k]);
-    if (entered) this->wm_to_stm_front(*entered);
-    undo_regions(region_undo);
-    if (tracked) this->untrack_newest_stm();
-    for (RegionId r : new_buckets) this->drop_if_empty(r);
   }
 
   Plan<Graph> plan_;
