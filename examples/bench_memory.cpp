@@ -126,7 +126,7 @@ Timing run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::
         return false;
       });
     }
-    StepInput<Id> in{id, h, scores, &ch, false};
+    const auto in = StepInput<Id>(id, ch).with_hypothesis(h).with_scores(scores);
     const double c0 = thread_cpu_us();
     const auto t0 = std::chrono::steady_clock::now();
     const auto d = m.step(in);

@@ -265,10 +265,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       }
       ch.assigned.push_back({static_cast<ReplayId>(v), r});
       const auto& scores = ema.update(predictor.predict(desc.at(v)));
-      memory::StepInput<ReplayId> in;
-      in.node = static_cast<ReplayId>(v);
-      in.region_scores = scores;
-      in.region_changes = &ch;
+      memory::StepInput<ReplayId> in(static_cast<ReplayId>(v), ch);
+      in.with_scores(scores);
       (void)wm.step(in);
     }
   }
@@ -307,12 +305,10 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
         append(ch, clusterer.add_link(best.best, static_cast<ReplayId>(v)));
     }
     const auto t_search = std::chrono::steady_clock::now();
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
+    memory::StepInput<ReplayId> in(static_cast<ReplayId>(v), ch);
+    if (best.best >= 0) in.with_hypothesis(best.best);
+    in.with_scores(scores);
+    in.with_loop_closure(accepted);
     const auto decision = wm.step(in);
     const auto t_memory = std::chrono::steady_clock::now();
     // A step may move a node STM -> WM and then WM -> LTM (or LTM -> WM -> LTM): additions first.

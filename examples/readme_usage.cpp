@@ -34,7 +34,8 @@ void on_new_keyframe(const PoseNode2d& node, std::span<const float> descriptor) 
   wm.for_each_candidate([&](std::int64_t c) { h = c; /* keep the most similar as h */ });
   const bool accepted = h && your_verification(node.id, *h);
   if (accepted) graph.add_link(*h, node.id, LinkKind::loop_closure);
-  const auto d = wm.step({node.id, h, scores, &changes, accepted});
+  const auto d = wm.step(memory::StepInput<std::int64_t>(node.id, changes)
+                             .with_hypothesis(h).with_scores(scores).with_loop_closure(accepted));
   for (auto id : d.retrieved) your_db.load(id);  // apply the same decision to your storage
   for (auto id : d.transferred) your_db.park(id);
 }

@@ -192,7 +192,7 @@ SessionReport session2(const std::string& name, const Graph& map, const nlohmann
     // 4. One memory step; 5. apply the same decision to the host's storage.
     db.ram.emplace(id, std::move(desc));
     const auto t0 = std::chrono::steady_clock::now();
-    const auto d = m.step(memory::StepInput<Id>{id, h, scores, &changes, accepted});
+    const auto d = m.step(memory::StepInput<Id>(id, changes).with_hypothesis(h).with_scores(scores).with_loop_closure(accepted));
     total_us += std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
     db.apply(d);
     if (db.ram.size() != m.wm_size() + m.stm_size() || db.disk.size() != m.ltm_size())
@@ -268,7 +268,7 @@ int main(int argc, char** argv) {
       g.add_node(node);
       if (k > 0) g.add_link(static_cast<Id>(k - 1), node.id, LinkKind::odometry);
       const auto changes = clusterer.add_node(node.id);  // may move earlier nodes between regions
-      (void)explore.step(memory::StepInput<Id>{node.id, std::nullopt, {}, &changes});
+      (void)explore.step(memory::StepInput<Id>(node.id, changes));
       descriptors.push_back(look(pose.position, pose.heading, 0.15, noise));
     }
     predict::TrainingSet training;

@@ -201,10 +201,8 @@ DSession small_session() {
       s.predictor.fit(ts);
     }
     if (i >= 30) scores = s.ema.update(s.predictor.predict(predict::descriptor_span(n.descriptor)));
-    memory::StepInput<std::int64_t> in;
-    in.node = 100 + i;
-    in.region_changes = &ch;
-    in.region_scores = scores;
+    memory::StepInput<std::int64_t> in(100 + i, ch);
+    in.with_scores(scores);
     (void)s.memory->step(in);
   }
   return s;
@@ -618,9 +616,8 @@ TEST_CASE("hostile positions: 1e300 m reaches the spatial hashes without undefin
   p.stm_size = 1;
   regionmem::memory::WorkingMemory<Graph, regionmem::memory::RtabmapPolicy> wm(loaded, p);
   for (std::int64_t id = 0; id < static_cast<std::int64_t>(at.size()); ++id) {
-    regionmem::memory::StepInput<std::int64_t> in;
-    in.node = id;
-    if (id >= 2) in.highest_hypothesis = id - 2;
+    regionmem::memory::StepInput<std::int64_t> in(id);
+    if (id >= 2) in.with_hypothesis(id - 2);
     REQUIRE_NOTHROW(wm.step(in));
   }
   std::vector<std::int64_t> near;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <stdexcept>
+#include <type_traits>
 
 #include "regionmem/io/memory_json.hpp"
 #include "regionmem/memory/policies.hpp"
@@ -80,6 +81,12 @@ struct WrongHook {
 static_assert(!WMPart<NoHooks, Graph>, "a type without hooks is not a part");
 static_assert(!WMPart<WrongHook, Graph>, "a hook with the wrong parameters is not a part");
 
+// StepInput: region changes by reference only (a temporary would dangle), the node is explicit.
+static_assert(std::is_constructible_v<StepInput<Id>, Id, const RegionChanges<Id>&>);
+static_assert(!std::is_constructible_v<StepInput<Id>, Id, RegionChanges<Id>>, "no dangling temporary");
+static_assert(!std::is_convertible_v<Id, StepInput<Id>>, "the node-only constructor is explicit");
+static_assert(std::is_trivially_copyable_v<StepInput<Id>>);
+
 /// A part that always throws, to check the strong guarantee of step().
 struct Throwing {
   template <class Ctx, class Pl>
@@ -105,7 +112,7 @@ TEST_CASE("memory: STM pushes into WM and UnboundedPolicy keeps everything", "[m
   for (Id i = 0; i < 20; ++i) {
     g.add_node(node_at(i, static_cast<double>(i)));
     if (i > 0) g.add_link(i - 1, i, LinkKind::odometry);
-    const auto d = m.step(StepInput<Id>{i});
+    const auto d = m.step(StepInput<Id>(i));
     CHECK(d.retrieved.empty());
     CHECK(d.transferred.empty());
     CHECK(d.entered_wm.has_value() == (i >= 3));
@@ -143,7 +150,7 @@ TEST_CASE("memory: Algorithm 1 replayed by hand on a corridor", "[memory][algori
   RegionChanges<Id> ch;
   ch.assigned.push_back({20, 3});
   const std::vector<ScoredRegion> p{{2, 0.1f}, {0, 0.9f}, {1, 0.5f}};
-  const auto d = m.step(StepInput<Id>{20, Id{4}, p, &ch});
+  const auto d = m.step(StepInput<Id>(20, ch).with_hypothesis(Id{4}).with_scores(p));
   // STM {18, 19, 20} > 2: 18 enters WM (|WM| = 9).
   CHECK(d.entered_wm == std::optional<Id>(18));
   // U1: time walk from 4 — depth 1: 5 (LTM), 3 (WM); depth 2: 6 (LTM) -> {5, 6}, immune.
@@ -165,7 +172,7 @@ TEST_CASE("memory: Algorithm 1 replayed by hand on a corridor", "[memory][algori
   RegionChanges<Id> ch2;
   ch2.assigned.push_back({21, 3});
   const std::vector<ScoredRegion> p2{{1, 0.8f}, {0, 0.3f}};
-  const auto d2 = m.step(StepInput<Id>{21, std::nullopt, p2, &ch2});
+  const auto d2 = m.step(StepInput<Id>(21, ch2).with_scores(p2));
   // 19 enters WM (|WM| = 9). U2 from 21: 20 (STM), 19, 18 -> immune. U3 (k3 = 8 - 2 - 2 = 4,
   // reserved counts k1 even without h): r1 has 5, 6 in WM and 7, 8 from LTM.
   CHECK(d2.entered_wm == std::optional<Id>(19));
@@ -182,9 +189,9 @@ TEST_CASE("memory: unplaced nodes are the least likely region", "[memory]") {
   m.policy.part<RecentImmunity>().ratio = 0.0;  // no U2, so eviction order is visible
   RegionChanges<Id> placed;
   placed.assigned.push_back({0, 4});
-  (void)m.step(StepInput<Id>{0, {}, {}, &placed});
-  (void)m.step(StepInput<Id>{1});  // stays unplaced
-  const auto d = m.step(StepInput<Id>{2});
+  (void)m.step(StepInput<Id>(0, placed));
+  (void)m.step(StepInput<Id>(1));  // stays unplaced
+  const auto d = m.step(StepInput<Id>(2));
   // WM {0 (r4), 1, 2 (unplaced)} > 2: the unplaced pseudo-region goes first, oldest first.
   CHECK(d.transferred == Ids{1});
   CHECK(m.place_of(0) == Place::wm);
@@ -202,7 +209,7 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   m.import_state(corridor_state());
   m.set_weight(12, 2);
   m.policy.part<HypothesisTimeImmunity>().max_depth = 2;  // depth 17 would cover the whole corridor
-  const auto d = m.step(StepInput<Id>{20, Id{4}});
+  const auto d = m.step(StepInput<Id>(20).with_hypothesis(Id{4}));
   CHECK(d.entered_wm == std::optional<Id>(18));
   // Retrieval: 5, 6 around h (immune); no LTM node within 10 m of x = 100.
   CHECK(d.retrieved == Ids{5, 6});
@@ -216,7 +223,7 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   // Local retrieval: a node near the robot parked in LTM comes back.
   g.add_node(node_at(21, 71.0));  // near 14 (x = 70)
   g.add_link(20, 21, LinkKind::odometry);
-  const auto d2 = m.step(StepInput<Id>{21});
+  const auto d2 = m.step(StepInput<Id>(21));
   CHECK(d2.retrieved == Ids{14, 15});  // LTM within 10 m of x = 71: 14 (1 m), 15 (4 m), 13, 16
   CHECK(m.place_of(14) == Place::wm);
 }
@@ -226,10 +233,10 @@ TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory
   WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
   m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
-  for (Id i = 0; i < 20; ++i) (void)m.step(StepInput<Id>{i, {}, {}, nullptr, i == 17});
+  for (Id i = 0; i < 20; ++i) (void)m.step(StepInput<Id>(i).with_loop_closure(i == 17));
   // WM = 0..19 (20 = N); 20 enters: |WM| = 21. The loop closure was at 17: 17..20 (4 nodes,
   // fewer than 0.2 * 21 = 4.2) are immune.
-  const auto d = m.step(StepInput<Id>{20});
+  const auto d = m.step(StepInput<Id>(20));
   CHECK(d.immune == Ids{17, 18, 19, 20});
   CHECK(d.transferred == Ids{0, 1});  // entered (20) + 0 retrieved + 1
   CHECK(m.last_loop_closure() == std::optional<Id>(17));
@@ -244,7 +251,7 @@ TEST_CASE("memory: a host-written part composes with the shipped ones", "[memory
   RegionChanges<Id> ch;
   ch.assigned.push_back({20, 3});
   const std::vector<ScoredRegion> p{{2, 0.1f}, {0, 0.9f}, {1, 0.5f}};
-  const auto d = m.step(StepInput<Id>{20, Id{4}, p, &ch});
+  const auto d = m.step(StepInput<Id>(20, ch).with_hypothesis(Id{4}).with_scores(p));
   // Hooks run phase by phase: U1 immunizes while retrieving (5, 6), then PinnedNodes, then U2.
   CHECK(d.immune == Ids{5, 6, 15, 18, 17});
   // Evict 5: r3 -> 16 (15 pinned, 17, 18 immune); r2 -> 12, 13, 14; r0 -> 3 (0, 1 just retrieved).
@@ -262,23 +269,23 @@ TEST_CASE("memory: failed steps leave the memory unchanged", "[memory][errors]")
   ch.assigned.push_back({20, 3});
   ch.moved.push_back({3, 0, 1});
   const std::vector<ScoredRegion> p{{0, 0.9f}};
-  CHECK_THROWS_AS(m.step(StepInput<Id>{20, Id{4}, p, &ch}), std::runtime_error);
+  CHECK_THROWS_AS(m.step(StepInput<Id>(20, ch).with_hypothesis(Id{4}).with_scores(p)), std::runtime_error);
   CHECK(m.snapshot() == before);
 
   WorkingMemory<Graph, WMPolicy<Illegal>> bad(g);
   bad.import_state(corridor_state());
-  CHECK_THROWS_AS(bad.step(StepInput<Id>{20}), invalid_argument);
+  CHECK_THROWS_AS(bad.step(StepInput<Id>(20)), invalid_argument);
   CHECK(bad.snapshot() == before);
 
   WorkingMemory<Graph, RegionPolicy> r(g);
   r.import_state(corridor_state());
-  CHECK_THROWS_AS(r.step(StepInput<Id>{99}), unknown_id);
-  CHECK_THROWS_AS(r.step(StepInput<Id>{19}), duplicate_id);
-  CHECK_THROWS_AS(r.step(StepInput<Id>{20, Id{0}}), invalid_argument);  // h in LTM
-  CHECK_THROWS_AS(r.step(StepInput<Id>{20, Id{21}}), unknown_id);       // h not tracked
+  CHECK_THROWS_AS(r.step(StepInput<Id>(99)), unknown_id);
+  CHECK_THROWS_AS(r.step(StepInput<Id>(19)), duplicate_id);
+  CHECK_THROWS_AS(r.step(StepInput<Id>(20).with_hypothesis(Id{0})), invalid_argument);  // h in LTM
+  CHECK_THROWS_AS(r.step(StepInput<Id>(20).with_hypothesis(Id{21})), unknown_id);       // h not tracked
   RegionChanges<Id> wrong_from;
   wrong_from.moved.push_back({3, 2, 1});
-  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, {}, &wrong_from}), invalid_argument);
+  CHECK_THROWS_AS(r.step(StepInput<Id>(20, wrong_from)), invalid_argument);
   RegionChanges<Id> not_empty;
   not_empty.removed.push_back(0);
   CHECK_THROWS_AS(r.apply_region_changes(not_empty), invalid_argument);
@@ -286,9 +293,9 @@ TEST_CASE("memory: failed steps leave the memory unchanged", "[memory][errors]")
   for (Id i = 15; i < 20; ++i) emptied.moved.push_back({i, 3, 2});
   emptied.removed.push_back(3);
   const std::vector<ScoredRegion> twice{{1, 0.5f}, {1, 0.25f}};
-  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, twice}), invalid_argument);
+  CHECK_THROWS_AS(r.step(StepInput<Id>(20).with_scores(twice)), invalid_argument);
   const std::vector<ScoredRegion> nan{{1, std::numeric_limits<float>::quiet_NaN()}};
-  CHECK_THROWS_AS(r.step(StepInput<Id>{20, {}, nan}), non_finite_value);
+  CHECK_THROWS_AS(r.step(StepInput<Id>(20).with_scores(nan)), non_finite_value);
   CHECK_THROWS_AS(r.set_weight(3, -2), invalid_argument);
   CHECK(r.snapshot() == before);
   r.apply_region_changes(emptied);
@@ -319,7 +326,7 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
   m.set_weight(3, 4);
   RegionChanges<Id> ch;
   ch.assigned.push_back({20, 3});
-  (void)m.step(StepInput<Id>{20, Id{4}, {}, &ch, true});
+  (void)m.step(StepInput<Id>(20, ch).with_hypothesis(Id{4}).with_loop_closure(true));
   const auto j = io::memory_to_json(m);
   CHECK(j["schema"] == "regionmem.memory/1");
 
@@ -384,7 +391,7 @@ TEST_CASE("memory: walks are bounded by max_visits", "[memory]") {
   m.import_state(corridor_state());
   m.policy.part<RecentImmunity>().max_visits = 2;  // 19 (STM), 18 (WM), then stop
   m.policy.part<HypothesisRetrieval>().max_visits = 1;  // each walk from h sees one node
-  const auto d = m.step(StepInput<Id>{20, Id{4}});
+  const auto d = m.step(StepInput<Id>(20).with_hypothesis(Id{4}));
   // Time walk from 4 visits 5 (LTM: retrieved); the all-links walk visits 5 again (already
   // planned) and stops.
   CHECK(d.immune == Ids{5, 18});

@@ -247,7 +247,8 @@ struct AddNode : Cmd<Policy> {
     node.position = pos;
     s.g.add_node(node);
     for (const auto& [a, kind] : links) s.g.add_link(r.nodes[a].id, id, kind);
-    StepInput<Id> in{id, h, scores, with_changes ? &ch : nullptr, lc};
+    auto in = with_changes ? StepInput<Id>(id, ch) : StepInput<Id>(id);
+    in.with_hypothesis(h).with_scores(scores).with_loop_closure(lc);
     const auto d = s.m.step(in);
     const auto d2 = s.twin.step(in);
 
@@ -392,7 +393,8 @@ struct BadStep : Cmd<Policy> {
     PoseNode2d node;
     node.id = id;
     s.g.add_node(node);
-    StepInput<Id> in{id, h, scores, kind == 1 || kind == 4 ? &ch : nullptr, false};
+    auto in = kind == 1 || kind == 4 ? StepInput<Id>(id, ch) : StepInput<Id>(id);
+    in.with_hypothesis(h).with_scores(scores);
     bool threw = false;
     try {
       (void)s.m.step(in);
@@ -402,7 +404,7 @@ struct BadStep : Cmd<Policy> {
     RC_ASSERT(threw);
     compare_state(this->nextState(r), s.m);
     // A tracked node stepped again is a duplicate.
-    if (!s.m.candidates().empty()) RC_ASSERT_THROWS_AS(s.m.step(StepInput<Id>{s.m.candidates().front()}), duplicate_id);
+    if (!s.m.candidates().empty()) RC_ASSERT_THROWS_AS(s.m.step(StepInput<Id>(s.m.candidates().front())), duplicate_id);
   }
   void show(std::ostream& os) const override { os << "BadStep(kind " << kind << ")"; }
 };

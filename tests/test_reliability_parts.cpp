@@ -204,12 +204,10 @@ TEST_CASE("WorkingMemory::step is unchanged by a policy part or an allocation th
       const auto& p = g.position(id);
       const std::vector<float> d{static_cast<float>(p.x()), static_cast<float>(p.y())};
       const auto scores = predictor.predict(d);
-      memory::StepInput<std::int64_t> in;
-      in.node = id;
-      in.region_changes = &changes;
-      in.region_scores = scores;
+      memory::StepInput<std::int64_t> in(id, changes);
+      in.with_scores(scores);
       const auto wm = m.candidates();
-      if (i % 3 == 0 && !wm.empty()) in.highest_hypothesis = wm[i % wm.size()];
+      if (i % 3 == 0 && !wm.empty()) in.with_hypothesis(wm[i % wm.size()]);
       memory::Decision<std::int64_t> got;
       INFO((allocation ? "allocation" : "policy") << " failure, node " << id);
       failures += until_success(
@@ -240,12 +238,10 @@ TEST_CASE("a host predictor that throws or emits NaN leaves the EMA and the work
     const auto changes = clusterer.add_node(id);
     const auto& p = g.position(id);
     const std::vector<float> d{static_cast<float>(p.x()), static_cast<float>(p.y())};
-    memory::StepInput<std::int64_t> in;
-    in.node = id;
-    in.region_changes = &changes;
+    memory::StepInput<std::int64_t> in(id, changes);
     // One host step: predict, smooth, step the memory. A failure anywhere aborts the whole step.
     auto host_step = [&](auto& e, auto& mem) {
-      in.region_scores = e.update(predictor.predict(d));
+      in.with_scores(e.update(predictor.predict(d)));
       return mem.step(in);
     };
     if (rng() % 4 == 0) {

@@ -109,14 +109,12 @@ StepResult host_step(S& s, std::uint64_t seed, int i) {
     r.smoothed = s.ema.update(r.predicted);
   }
   if (i > 0 && mix(seed, 4 * k + 3) % 3 == 0) s.memory->set_weight(id - 1, s.memory->weight_of(id - 1) + 1);
-  memory::StepInput<std::int64_t> in;
-  in.node = id;
-  in.region_changes = &r.changes;
-  in.region_scores = r.smoothed;
+  memory::StepInput<std::int64_t> in(id, r.changes);
+  in.with_scores(r.smoothed);
   const auto wm = s.memory->candidates();
   const std::uint64_t h = mix(seed ^ 0x5bd1e995u, k);
-  if (h % 3 == 0 && !wm.empty()) in.highest_hypothesis = wm[static_cast<std::size_t>((h >> 8) % wm.size())];
-  in.loop_closure_accepted = loop;
+  if (h % 3 == 0 && !wm.empty()) in.with_hypothesis(wm[static_cast<std::size_t>((h >> 8) % wm.size())]);
+  in.with_loop_closure(loop);
   r.decision = s.memory->step(in);
   return r;
 }

@@ -47,11 +47,9 @@ inline Context& context() {
     x->memory = std::make_unique<Memory>(x->graph, mp);
     for (int i = 0; i < n; ++i) {
       const auto ch = x->clusterer->add_node(1000 + i);
-      regionmem::memory::StepInput<std::int64_t> in;
-      in.node = 1000 + i;
-      in.region_changes = &ch;
+      regionmem::memory::StepInput<std::int64_t> in(1000 + i, ch);
       const auto wm = x->memory->candidates();
-      if (i > 30 && !wm.empty()) in.highest_hypothesis = wm[static_cast<std::size_t>(i * 7) % wm.size()];
+      if (i > 30 && !wm.empty()) in.with_hypothesis(wm[static_cast<std::size_t>(i * 7) % wm.size()]);
       (void)x->memory->step(in);
     }
     return x;

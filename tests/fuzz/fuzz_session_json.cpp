@@ -60,10 +60,8 @@ Session example() {
       const std::vector<float> d{static_cast<float>(p.position.x()), static_cast<float>(p.position.y())};
       scores = s.ema.update(s.predictor.predict(d));
     }
-    memory::StepInput<std::int64_t> in;
-    in.node = 5 + i;
-    in.region_changes = &ch;
-    in.region_scores = scores;
+    memory::StepInput<std::int64_t> in(5 + i, ch);
+    in.with_scores(scores);
     (void)s.memory->step(in);
   }
   return s;

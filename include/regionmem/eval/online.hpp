@@ -134,12 +134,10 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
       run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
     model.apply(ch);
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
+    memory::StepInput<ReplayId> in(static_cast<ReplayId>(v), ch);
+    if (best.best >= 0) in.with_hypothesis(best.best);
+    in.with_scores(scores);
+    in.with_loop_closure(accepted);
     (void)wm.step(in);
     if (v >= op.learn_delay) {
       const std::size_t u = v - op.learn_delay;

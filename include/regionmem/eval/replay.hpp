@@ -188,10 +188,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
     const RegionId r = ex.clusterer->region_of(static_cast<ReplayId>(v));
     note_region(ch, r);
     ch.assigned.push_back({static_cast<ReplayId>(v), r});
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    in.region_scores = scores;
-    in.region_changes = &ch;
+    memory::StepInput<ReplayId> in(static_cast<ReplayId>(v), ch);
+    in.with_scores(scores);
     (void)wm.step(in);
   }
   if (start > 0) (void)wm.flush_stm();  // the explored session ends: its STM enters WM
@@ -217,12 +215,10 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
       tally.accepted(gt, v, static_cast<std::size_t>(best.best));
       run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
-    memory::StepInput<ReplayId> in;
-    in.node = static_cast<ReplayId>(v);
-    if (best.best >= 0) in.highest_hypothesis = best.best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
+    memory::StepInput<ReplayId> in(static_cast<ReplayId>(v), ch);
+    if (best.best >= 0) in.with_hypothesis(best.best);
+    in.with_scores(scores);
+    in.with_loop_closure(accepted);
     (void)wm.step(in);
     const auto t1 = std::chrono::steady_clock::now();
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());

@@ -64,14 +64,52 @@ struct Decision {
   std::optional<Id> entered_wm;   ///< the oldest STM node, pushed into WM by this step (if any)
 };
 
-/// Input of one step.
+/// Input of one step: the new node and, optionally, the step's region changes (by reference: the
+/// caller keeps them alive until step() returns; a temporary is refused at compile time), the
+/// highest loop-closure hypothesis, the smoothed region scores and whether a loop closure was
+/// accepted. Built in one expression:
+///   StepInput<Id>(node, changes).with_hypothesis(h).with_scores(scores).with_loop_closure(ok)
+/// Holds views (the scores span, the changes pointer), never copies; trivially copyable.
 template <class Id>
-struct StepInput {
-  Id node{};                                     ///< the new node, already in the graph with its links
-  std::optional<Id> highest_hypothesis{};       ///< WM node most similar to `node` (may be none)
-  std::span<const ScoredRegion> region_scores{};  ///< smoothed region scores (empty = none)
-  const RegionChanges<Id>* region_changes = nullptr;  ///< clusterer/labeller changes of this step
-  bool loop_closure_accepted = false;           ///< a loop closure was accepted this step
+class StepInput {
+ public:
+  /// A step without region changes.
+  explicit StepInput(Id node) noexcept : node_(node) {}
+  /// A step with the clusterer/labeller changes of this step (kept by reference).
+  StepInput(Id node, const RegionChanges<Id>& changes) noexcept : node_(node), changes_(&changes) {}
+  /// Refused: the changes would dangle once the full expression ends.
+  StepInput(Id node, const RegionChanges<Id>&& changes) = delete;
+
+  /// The WM node most similar to the new one (none: std::nullopt).
+  StepInput& with_hypothesis(std::optional<Id> h) noexcept {
+    hypothesis_ = h;
+    return *this;
+  }
+  /// The step's smoothed region scores, each in [0, 1] (viewed, not copied; empty = none).
+  StepInput& with_scores(std::span<const ScoredRegion> s) noexcept {
+    scores_ = s;
+    return *this;
+  }
+  /// Whether the host accepted a loop closure (with the highest hypothesis) this step.
+  StepInput& with_loop_closure(bool accepted) noexcept {
+    loop_closure_ = accepted;
+    return *this;
+  }
+
+  /// The new node, already in the graph with its links.
+  [[nodiscard]] Id node() const noexcept { return node_; }
+  [[nodiscard]] std::optional<Id> highest_hypothesis() const noexcept { return hypothesis_; }
+  [[nodiscard]] std::span<const ScoredRegion> region_scores() const noexcept { return scores_; }
+  /// The step's region changes; nullptr when there are none.
+  [[nodiscard]] const RegionChanges<Id>* region_changes() const noexcept { return changes_; }
+  [[nodiscard]] bool loop_closure_accepted() const noexcept { return loop_closure_; }
+
+ private:
+  Id node_;
+  const RegionChanges<Id>* changes_ = nullptr;
+  std::optional<Id> hypothesis_;
+  std::span<const ScoredRegion> scores_;
+  bool loop_closure_ = false;
 };
 
 }  // namespace memory

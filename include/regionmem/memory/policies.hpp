@@ -117,7 +117,7 @@ struct HypothesisRetrieval {
 
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
-    if (!ctx.input.highest_hypothesis || k1 == 0) return;
+    if (!ctx.input.highest_hypothesis() || k1 == 0) return;
     std::size_t got = 0, visited = 0;
     auto visit = [&](typename Ctx::id_type id, std::size_t) {
       if (ctx.memory.is_in(id, Place::ltm) && plan.retrieve(id)) {
@@ -126,9 +126,9 @@ struct HypothesisRetrieval {
       }
       return got < k1 && ++visited < max_visits;
     };
-    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::time_only, visit);
+    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::time_only, visit);
     visited = 0;
-    if (got < k1) ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::all, visit);
+    if (got < k1) ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::all, visit);
   }
 };
 
@@ -158,7 +158,7 @@ struct RecentImmunity {
     const std::size_t depth = max_depth != 0 ? max_depth : ctx.params().stm_size + k + 1;
     const std::size_t cap = max_visits != 0 ? max_visits : 16 * (ctx.params().stm_size + k) + 256;
     std::size_t got = 0, visited = 0;
-    ctx.graph().walk_neighborhood(ctx.input.node, depth, links, [&](typename Ctx::id_type id, std::size_t) {
+    ctx.graph().walk_neighborhood(ctx.input.node(), depth, links, [&](typename Ctx::id_type id, std::size_t) {
       if (ctx.memory.is_in(id, Place::wm)) {
         plan.immunize(id);
         ++got;
@@ -250,9 +250,9 @@ struct HypothesisTimeImmunity {
 
   template <class Ctx, class Pl>
   void immunize(const Ctx& ctx, Pl& plan) const {
-    if (!ctx.input.highest_hypothesis) return;
-    plan.immunize(*ctx.input.highest_hypothesis);
-    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis, max_depth, LinkMask::time_only,
+    if (!ctx.input.highest_hypothesis()) return;
+    plan.immunize(*ctx.input.highest_hypothesis());
+    ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::time_only,
                                   [&](typename Ctx::id_type id, std::size_t) {
                                     if (detail::tracked(ctx, id)) plan.immunize(id);
                                     return true;
@@ -274,7 +274,7 @@ struct LocalImmunity {
     const std::size_t cap = detail::share(ratio, ctx.memory.wm_size());
     if (cap == 0) return;
     using Id = typename Ctx::id_type;
-    const auto& p = ctx.graph().position(ctx.input.node);
+    const auto& p = ctx.graph().position(ctx.input.node());
     const double r2 = radius * radius;
     std::vector<std::pair<double, Id>> near;
     ctx.memory.for_each_candidate([&](Id id) {
@@ -329,7 +329,7 @@ struct LocalRetrieval {
   void retrieve(const Ctx& ctx, Pl& plan) const {
     if (max_retrieved == 0) return;
     using Id = typename Ctx::id_type;
-    const auto& p = ctx.graph().position(ctx.input.node);
+    const auto& p = ctx.graph().position(ctx.input.node());
     const double r2 = radius * radius;
     std::vector<std::pair<double, Id>> near;
     ctx.memory.for_each_near(p, radius, [&](Id id) {

@@ -163,33 +163,33 @@ class WorkingMemory {
 
   /// One step for a new node: STM push, region changes, plan, apply. Returns what moved; the host
   /// applies the same moves. Throws (memory unchanged):
-  ///   unknown_id when in.node is not in the graph, the hypothesis or a changed node is unknown;
-  ///   duplicate_id when in.node is already tracked; invalid_argument when the hypothesis is not in
+  ///   unknown_id when in.node() is not in the graph, the hypothesis or a changed node is unknown;
+  ///   duplicate_id when in.node() is already tracked; invalid_argument when the hypothesis is not in
   ///   WM, a change set is inconsistent, or scores repeat a region; non_finite_value for a NaN /
   ///   infinite score; anything a policy part throws.
   decision_type step(const StepInput<id_type>& in) {
     const Graph& g = state_.graph();
-    if (!g.contains(in.node)) throw unknown_id("graph node", static_cast<std::int64_t>(in.node));
-    const index_type v = g.index_of(in.node);
-    if (state_.knows(in.node)) throw duplicate_id("memory node", static_cast<std::int64_t>(in.node));
-    if (in.highest_hypothesis) {
-      const index_type h = state_.checked_index(*in.highest_hypothesis);
+    if (!g.contains(in.node())) throw unknown_id("graph node", static_cast<std::int64_t>(in.node()));
+    const index_type v = g.index_of(in.node());
+    if (state_.knows(in.node())) throw duplicate_id("memory node", static_cast<std::int64_t>(in.node()));
+    if (in.highest_hypothesis()) {
+      const index_type h = state_.checked_index(*in.highest_hypothesis());
       if (state_.place_at(h) != Place::wm)
-        throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis)) +
+        throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) +
                                " is in " + std::string(to_string(state_.place_at(h))) + ", not in WM");
     }
-    prepare_scores(in.region_scores);
-    if (in.region_changes) state_.validate_changes(*in.region_changes, v);
+    prepare_scores(in.region_scores());
+    if (in.region_changes()) state_.validate_changes(*in.region_changes(), v);
 
     // Forward phase: every change is recorded by the journal, which undoes them all if anything
     // below throws (and clears the plan in any case).
     plan_.clear();
     Journal journal(state_, &plan_);
-    if (in.region_changes) journal.reserve(*in.region_changes);
+    if (in.region_changes()) journal.reserve(*in.region_changes());
     if (state_.ensure_bucket(no_region)) journal.new_bucket(no_region);
     state_.track_stm(v, no_region);
     journal.tracked();
-    if (in.region_changes) apply_changes_logged(*in.region_changes, journal);
+    if (in.region_changes()) apply_changes_logged(*in.region_changes(), journal);
     std::optional<id_type> entered_id;
     if (state_.stm_.size() > state_.params().stm_size) {
       const index_type e = state_.stm_to_wm();
@@ -217,10 +217,10 @@ class WorkingMemory {
       state_.wm_to_ltm(i);
       journal.transferred();
     }
-    if (in.loop_closure_accepted) state_.last_lc_ = v;
+    if (in.loop_closure_accepted()) state_.last_lc_ = v;
     // Commit (nothing below throws): drop the records of regions emptied by the changes.
-    if (in.region_changes)
-      for (RegionId r : in.region_changes->removed) state_.drop_if_empty(r);
+    if (in.region_changes())
+      for (RegionId r : in.region_changes()->removed) state_.drop_if_empty(r);
     for (const auto& [i, from] : journal.region_log()) state_.drop_if_empty(from);
     journal.commit();
     return d;
