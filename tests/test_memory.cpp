@@ -6,8 +6,11 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cmath>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
+#include <vector>
 
 #include "regionmem/io/memory_json.hpp"
 #include "regionmem/memory/policies.hpp"
@@ -233,7 +236,13 @@ TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory
   WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
   m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
-  for (Id i = 0; i < 20; ++i) (void)m.step(StepInput<Id>(i).with_loop_closure(i == 17));
+  for (Id i = 0; i < 20; ++i) {
+    // The closure at 17 is accepted with h = 16 (a loop closure needs a hypothesis; WM holds
+    // 0..16 and nothing is evicted yet, so h changes no decision).
+    auto in = StepInput<Id>(i);
+    if (i == 17) in.with_hypothesis(Id{16}).with_loop_closure(true);
+    (void)m.step(in);
+  }
   // WM = 0..19 (20 = N); 20 enters: |WM| = 21. The loop closure was at 17: 17..20 (4 nodes,
   // fewer than 0.2 * 21 = 4.2) are immune.
   const auto d = m.step(StepInput<Id>(20));
@@ -330,8 +339,19 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
   const auto j = io::memory_to_json(m);
   CHECK(j["schema"] == "regionmem.memory/1");
 
+  // A memory built with other params keeps them: the document is refused, naming both sets...
   WorkingMemory<Graph, RegionPolicy> second(g, MemoryParams{3, 1});
-  io::load_memory(j, second);
+  const auto empty = second.snapshot();
+  try {
+    io::load_memory(j, second);
+    FAIL("a document with other params was loaded");
+  } catch (const format_error& e) {
+    CHECK_THAT(e.what(), Catch::Contains("capacity 8, stm_size 2") && Catch::Contains("capacity 3, stm_size 1"));
+  }
+  CHECK(second.snapshot() == empty);
+  CHECK(second.params() == MemoryParams{3, 1});
+  // ...unless the caller asks for the document's params.
+  io::load_memory(j, second, io::LoadParams::adopt);
   CHECK(second.snapshot() == m.snapshot());
   CHECK(second.params() == m.params());
   CHECK(second.candidates() == m.candidates());
@@ -340,13 +360,13 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
 
   const std::string path = "test_memory_state.json";
   io::save_memory_file(path, m);
-  WorkingMemory<Graph, RegionPolicy> third(g);
+  WorkingMemory<Graph, RegionPolicy> third(g, m.params());
   io::load_memory_file(path, third);
   CHECK(third.snapshot() == m.snapshot());
   std::remove(path.c_str());
 
   auto expect_format_error = [&](nlohmann::json doc, const std::string& what) {
-    WorkingMemory<Graph, RegionPolicy> t(g);
+    WorkingMemory<Graph, RegionPolicy> t(g, m.params());
     const auto before = t.snapshot();
     try {
       io::load_memory(doc, t);
@@ -396,4 +416,63 @@ TEST_CASE("memory: walks are bounded by max_visits", "[memory]") {
   // planned) and stops.
   CHECK(d.immune == Ids{5, 18});
   CHECK(d.retrieved == Ids{5});
+}
+
+TEST_CASE("memory: silent step inputs are refused before anything changes", "[memory][errors]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());
+  const auto before = m.snapshot();
+  auto refused = [&](const StepInput<Id>& in, const std::string& what) {
+    try {
+      (void)m.step(in);
+      FAIL("no error for " << what);
+    } catch (const invalid_argument& e) {
+      CHECK_THAT(e.what(), Catch::Contains(what));
+    }
+    CHECK(m.snapshot() == before);
+  };
+  SECTION("a score outside [0, 1] names the region and the score") {
+    const std::vector<ScoredRegion> high{{1, 0.5f}, {2, 1.5f}};
+    refused(StepInput<Id>(20).with_scores(high), "score of region 2 is 1.5");
+    const std::vector<ScoredRegion> low{{3, -0.25f}};
+    refused(StepInput<Id>(20).with_scores(low), "score of region 3 is -0.25");
+    const std::vector<ScoredRegion> nan{{1, std::nanf("")}};
+    CHECK_THROWS_AS(m.step(StepInput<Id>(20).with_scores(nan)), non_finite_value);
+    CHECK(m.snapshot() == before);
+    const std::vector<ScoredRegion> edges{{0, 0.0f}, {1, 1.0f}};
+    CHECK_NOTHROW(m.step(StepInput<Id>(20).with_scores(edges)));
+  }
+  SECTION("a loop closure without a hypothesis") {
+    refused(StepInput<Id>(20).with_loop_closure(true), "loop closure accepted at node 20 without a highest hypothesis");
+  }
+  SECTION("the hypothesis is the new node itself") {
+    refused(StepInput<Id>(20).with_hypothesis(Id{20}), "highest hypothesis 20 is the new node itself");
+  }
+  SECTION("scores of regions no node has are allowed (the exploration's regions, scored early)") {
+    const std::vector<ScoredRegion> ahead{{2, 0.25f}, {999, 0.75f}};
+    const auto d = m.step(StepInput<Id>(20).with_scores(ahead));
+    CHECK(m.region_count(999, Place::wm) == 0);
+    CHECK(m.wm_size() <= m.params().capacity);
+    CHECK(d.entered_wm == std::optional<Id>(18));
+  }
+}
+
+TEST_CASE("memory: set_capacity takes effect at the next step", "[memory]") {
+  Graph g = corridor(21);
+  WorkingMemory<Graph, RegionPolicy> m(g);
+  m.import_state(corridor_state());  // N = 8, |WM| = 8, STM = {18, 19}
+  CHECK_THROWS_AS(m.set_capacity(0), invalid_argument);
+  CHECK(m.params().capacity == 8);
+  m.set_capacity(4);
+  CHECK(m.params().capacity == 4);
+  CHECK(m.wm_size() == 8);  // nothing moves now
+  const auto d = m.step(StepInput<Id>(20));
+  // 18 enters WM (9 nodes); k2 = 1 immune (18, nearest 20 through STM); 5 go to LTM.
+  CHECK(d.entered_wm == std::optional<Id>(18));
+  CHECK(d.transferred.size() == 5);
+  CHECK(m.wm_size() == 4);
+  m.set_capacity(50);  // growing: nothing is retrieved by the change itself
+  CHECK(m.wm_size() == 4);
+  CHECK(m.params() == MemoryParams{50, 2});
 }

@@ -210,7 +210,7 @@ struct AddNode : Cmd<Policy> {
       scores.push_back({reg, static_cast<float>(*rc::gen::inRange(0, 5)) * 0.25f});
     }
     if (*rc::gen::inRange(0, 4) == 0) scores.push_back({999, 0.6f});  // a region the memory does not know
-    lc = *rc::gen::inRange(0, 5) == 0;
+    lc = h && *rc::gen::inRange(0, 5) == 0;  // a loop closure needs a hypothesis
   }
 
   void checkPreconditions(const RefMemory& r) const override {

@@ -114,7 +114,7 @@ StepResult host_step(S& s, std::uint64_t seed, int i) {
   const auto wm = s.memory->candidates();
   const std::uint64_t h = mix(seed ^ 0x5bd1e995u, k);
   if (h % 3 == 0 && !wm.empty()) in.with_hypothesis(wm[static_cast<std::size_t>((h >> 8) % wm.size())]);
-  in.with_loop_closure(loop);
+  in.with_loop_closure(loop && in.highest_hypothesis());  // a loop closure needs a hypothesis
   r.decision = s.memory->step(in);
   return r;
 }

@@ -12,8 +12,14 @@
 //
 // Loading cross-checks the document against the graph: every node must be in the graph, listed
 // once, with a weight >= 0; "stm" must list exactly the STM nodes, at most stm_size of them;
-// "last_loop_closure" must be a listed node. Failure modes: format_error naming the JSON path of
-// the first bad value (also for wrong schema/version); the memory is unchanged on any throw.
+// "last_loop_closure" must be a listed node.
+// Params on load: a memory keeps the MemoryParams it was built with. load_memory refuses a
+// document whose capacity, stm_size or grid_cell differ from the memory's (format_error naming
+// both sets), unless the caller passes LoadParams::adopt, which replaces the memory's params by
+// the document's (as WorkingMemory::import_state does). To change only the capacity of a loaded
+// memory, load, then call WorkingMemory::set_capacity().
+// Failure modes: format_error naming the JSON path of the first bad value (also for wrong
+// schema/version); the memory is unchanged on any throw.
 // Complexity: O(n log n) for n saved nodes. Thread-safety: reentrant; load mutates the memory.
 #pragma once
 
@@ -124,11 +130,29 @@ template <class Graph>
   return s;
 }
 
+/// What load_memory does with the document's MemoryParams (see the file comment).
+enum class LoadParams {
+  keep,   ///< the memory's params stay; a document with different params is refused
+  adopt,  ///< the document's params replace the memory's
+};
+
+/// "capacity 50, stm_size 10, grid_cell 10.000000": the params as a load error names them.
+[[nodiscard]] inline std::string describe_params(const memory::MemoryParams& p) {
+  return "capacity " + std::to_string(p.capacity) + ", stm_size " + std::to_string(p.stm_size) + ", grid_cell " +
+         std::to_string(p.grid_cell);
+}
+
 /// Replaces the memory's state by the document's (cross-checked against the memory's graph).
-/// Throws format_error; the memory is unchanged on throw.
+/// With LoadParams::keep (the default) the document's params must equal the memory's, else
+/// format_error naming both; LoadParams::adopt takes the document's. Throws format_error; the
+/// memory is unchanged on throw.
 template <class Graph, class Policy>
-void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& m) {
+void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& m, LoadParams params = LoadParams::keep) {
   const auto s = memory_snapshot_from_json(j, m.graph());
+  if (params == LoadParams::keep && s.params != m.params())
+    throw format_error("memory state: the document's params (" + describe_params(s.params) +
+                       ") differ from the memory's (" + describe_params(m.params()) +
+                       "); load with io::LoadParams::adopt to take the document's");
   try {
     m.import_state(s);
   } catch (const format_error&) {
@@ -148,8 +172,9 @@ void save_memory_file(const std::string& path, const memory::WorkingMemory<Graph
   save_memory_file(path, m.state());
 }
 template <class Graph, class Policy>
-void load_memory_file(const std::string& path, memory::WorkingMemory<Graph, Policy>& m) {
-  load_memory(read_json_file(path), m);
+void load_memory_file(const std::string& path, memory::WorkingMemory<Graph, Policy>& m,
+                      LoadParams params = LoadParams::keep) {
+  load_memory(read_json_file(path), m, params);
 }
 
 }  // namespace io

@@ -162,16 +162,28 @@ class WorkingMemory {
   [[nodiscard]] MemorySnapshot<id_type> snapshot() const { return state_.snapshot(); }
 
   /// One step for a new node: STM push, region changes, plan, apply. Returns what moved; the host
-  /// applies the same moves. Throws (memory unchanged):
+  /// applies the same moves. Every check below runs before anything changes; on any throw the
+  /// memory is unchanged:
   ///   unknown_id when in.node() is not in the graph, the hypothesis or a changed node is unknown;
-  ///   duplicate_id when in.node() is already tracked; invalid_argument when the hypothesis is not in
-  ///   WM, a change set is inconsistent, or scores repeat a region; non_finite_value for a NaN /
-  ///   infinite score; anything a policy part throws.
+  ///   duplicate_id when in.node() is already tracked;
+  ///   invalid_argument when the hypothesis is the new node itself or is not in WM, a loop closure
+  ///   is accepted without a hypothesis, a change set is inconsistent, a score names no_region,
+  ///   scores repeat a region or a score lies outside [0, 1];
+  ///   non_finite_value for a NaN / infinite score; anything a policy part throws.
+  /// Scores may name regions that no node has (yet): they are kept and ranked like the others
+  /// (such a region has nothing to retrieve). The paper's protocol does this: the exploration's
+  /// regions are scored before the evaluated map has nodes in them.
   decision_type step(const StepInput<id_type>& in) {
     const Graph& g = state_.graph();
     if (!g.contains(in.node())) throw unknown_id("graph node", static_cast<std::int64_t>(in.node()));
     const index_type v = g.index_of(in.node());
     if (state_.knows(in.node())) throw duplicate_id("memory node", static_cast<std::int64_t>(in.node()));
+    if (in.highest_hypothesis() && *in.highest_hypothesis() == in.node())
+      throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(in.node())) +
+                             " is the new node itself");
+    if (in.loop_closure_accepted() && !in.highest_hypothesis())
+      throw invalid_argument("step: loop closure accepted at node " + std::to_string(static_cast<std::int64_t>(in.node())) +
+                             " without a highest hypothesis");
     if (in.highest_hypothesis()) {
       const index_type h = state_.checked_index(*in.highest_hypothesis());
       if (state_.place_at(h) != Place::wm)
@@ -256,6 +268,14 @@ class WorkingMemory {
     state_.set_weight_at(i, w);
   }
 
+  /// Sets the WM capacity N (MemoryParams::capacity) to n. Nothing moves now: the next step's
+  /// policy evicts down to n, as it does after any growth (and RegionRetrieval / RecentImmunity
+  /// size their shares from n). Throws invalid_argument for n = 0 (memory unchanged). O(1).
+  void set_capacity(std::size_t n) {
+    if (n < 1) throw invalid_argument("set_capacity: capacity must be >= 1, got 0");
+    state_.params_.capacity = n;
+  }
+
   /// Moves every STM node into WM (oldest first), e.g. at the end of a session, as RTAB-Map does
   /// when it closes its database. Returns them. O(n) (works on a copy: strong guarantee).
   std::vector<id_type> flush_stm() {
@@ -292,7 +312,8 @@ class WorkingMemory {
   /// Replaces the whole state by a snapshot, cross-checked against the graph: every node must be
   /// in the graph (unknown_id), listed once (duplicate_id), `stm` must list exactly the STM nodes
   /// and at most params.stm_size of them, weights >= 0 (format_error otherwise). The snapshot's
-  /// params replace the memory's. Strong guarantee.
+  /// params replace the memory's (io::load_memory refuses a document whose params differ unless
+  /// asked to adopt them). Strong guarantee.
   void import_state(const MemorySnapshot<id_type>& s) {
     s.params.validate();
     const Graph& g = state_.graph();
@@ -392,6 +413,9 @@ class WorkingMemory {
       if (!std::isfinite(s.score))
         throw non_finite_value("step: score of region " + std::to_string(s.region) + " is not finite");
       if (s.region == no_region) throw invalid_argument("step: a score names no_region");
+      if (!(s.score >= 0.0f && s.score <= 1.0f))
+        throw invalid_argument("step: score of region " + std::to_string(s.region) + " is " + std::to_string(s.score) +
+                               ", outside [0, 1]");
     }
     const auto by_region = [](const ScoredRegion& a, const ScoredRegion& b) { return a.region < b.region; };
     if (!std::is_sorted(by_id_.begin(), by_id_.end(), by_region))  // EmaFilter's output already is
