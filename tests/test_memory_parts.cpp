@@ -1,0 +1,165 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Conformance suite of the WMPart concept: the same laws, run over every part shipped in
+// memory/policies.hpp and over a deliberately minimal host-written part. For each part P the
+// policy WMPolicy<P, RegionEviction> (the part alone plus the shipped region-ranked eviction) is
+// stepped over random small maps and random step sequences (RapidCheck); after every step:
+//   - P models WMPart (compile time);
+//   - |WM| <= capacity, unless every WM node left is protected this step (immune or retrieved);
+//   - STM is never touched: no STM node (nor the new node) is retrieved, transferred or immune,
+//     and STM afterwards is STM before, minus the node that entered WM, plus the new node;
+//   - only LTM nodes are retrieved, only WM nodes (or the node entering WM) are transferred;
+//   - no immune or just-retrieved node is transferred;
+//   - determinism: a twin memory fed the same input decides the same and ends in the same state.
+#include <catch2/catch.hpp>
+#include <rapidcheck/catch.h>
+
+#include <algorithm>
+#include <map>
+#include <optional>
+#include <vector>
+
+#include "regionmem/memory/policies.hpp"
+
+using namespace regionmem;
+using namespace regionmem::memory;
+using Graph = MapGraph<PoseNode2d>;
+using Id = std::int64_t;
+using Ids = std::vector<Id>;
+
+namespace {
+
+/// The smallest useful host part: one hook, protecting the oldest WM node.
+struct OldestImmunity {
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    ctx.memory.for_each_candidate([&](Id id) {
+      plan.immunize(id);
+      return false;
+    });
+  }
+};
+
+// Non-models are rejected (tests/compile_fail/wm_part.cpp shows the error a policy gives).
+struct NoHooks {
+  int x = 0;
+};
+struct WrongSignature {
+  void evict(int) const {}
+};
+struct NotCopyable {
+  NotCopyable() = default;
+  NotCopyable(const NotCopyable&) = delete;
+  template <class Ctx, class Pl>
+  void evict(const Ctx&, Pl&) const {}
+};
+static_assert(!WMPart<NoHooks, Graph>);
+static_assert(!WMPart<WrongSignature, Graph>);
+static_assert(!WMPart<NotCopyable, Graph>);
+
+template <class Part>
+using PartPolicy = WMPolicy<Part, RegionEviction>;
+
+bool contains(const Ids& v, Id x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+
+/// Runs one random session with WMPolicy<Part, RegionEviction>, checking the laws after each step.
+template <class Part>
+void check_laws() {
+  static_assert(WMPart<Part, Graph>);
+  const MemoryParams params{*rc::gen::inRange<std::size_t>(1, 7), *rc::gen::inRange<std::size_t>(0, 4), 5.0};
+  Graph g;
+  WorkingMemory<Graph, PartPolicy<Part>> m(g, params), twin(g, params);
+  const int steps = *rc::gen::inRange(1, 40);
+  std::size_t retrieved = 0, transferred = 0;
+  Eigen::Vector2d pos(0, 0);
+  for (int k = 0; k < steps; ++k) {
+    const Id id = 100 + 3 * k;
+    pos += Eigen::Vector2d(*rc::gen::inRange(-4, 5), *rc::gen::inRange(-4, 5));
+    PoseNode2d node;
+    node.id = id;
+    node.position = pos;
+    node.stamp = k;
+    g.add_node(node);
+    if (k > 0) {
+      if (*rc::gen::inRange(0, 10) < 9) g.add_link(id - 3, id, LinkKind::odometry);
+      if (*rc::gen::inRange(0, 4) == 0) {
+        const Id other = 100 + 3 * *rc::gen::inRange(0, k);
+        if (other != id - 3) g.add_link(other, id, *rc::gen::element(LinkKind::proximity, LinkKind::loop_closure));
+      }
+    }
+    RegionChanges<Id> ch;
+    if (*rc::gen::inRange(0, 10) < 8) ch.assigned.push_back({id, *rc::gen::inRange<RegionId>(0, 4)});
+    if (k > 0 && *rc::gen::inRange(0, 4) == 0) {
+      const Id moved = 100 + 3 * *rc::gen::inRange(0, k);
+      const RegionId from = m.region_of(moved);
+      const RegionId to = *rc::gen::inRange<RegionId>(0, 4);
+      if (from != no_region && from != to) ch.moved.push_back({moved, from, to});
+    }
+    std::vector<ScoredRegion> scores;
+    for (RegionId r = 0; r < 4; ++r)
+      if (*rc::gen::inRange(0, 2) == 0) scores.push_back({r, 0.25f * static_cast<float>(*rc::gen::inRange(0, 5))});
+    std::optional<Id> h;
+    const Ids wm_before = m.candidates();
+    if (!wm_before.empty() && *rc::gen::inRange(0, 10) < 7) h = *rc::gen::elementOf(wm_before);
+    const bool lc = h && *rc::gen::inRange(0, 5) == 0;
+
+    std::map<Id, Place> before;
+    const auto snap = m.snapshot();
+    for (const auto& n : snap.nodes) before[n.id] = n.place;
+    const Ids stm_before = m.stm_nodes();
+
+    const auto in = StepInput<Id>(id, ch).with_hypothesis(h).with_scores(scores).with_loop_closure(lc);
+    const auto d = m.step(in);
+    const auto d2 = twin.step(in);
+
+    // Determinism.
+    RC_ASSERT(d.retrieved == d2.retrieved);
+    RC_ASSERT(d.transferred == d2.transferred);
+    RC_ASSERT(d.immune == d2.immune);
+    RC_ASSERT(d.entered_wm == d2.entered_wm);
+    RC_ASSERT(m.snapshot() == twin.snapshot());
+    // STM untouched: STM before plus the new node, minus its oldest node if that entered WM
+    // (with stm_size 0 the new node itself enters WM). RC_ASSERT does not short-circuit &&.
+    Ids stm_want = stm_before;
+    stm_want.push_back(id);
+    if (d.entered_wm) {
+      RC_ASSERT(stm_want.front() == *d.entered_wm);
+      stm_want.erase(stm_want.begin());
+    }
+    RC_ASSERT(m.stm_nodes() == stm_want);
+    for (const Ids* list : {&d.retrieved, &d.transferred, &d.immune})
+      for (Id x : *list) RC_ASSERT(!contains(stm_want, x));
+    // Retrievals only from LTM; transfers only from WM (or the node entering WM now), never of a
+    // protected node.
+    for (Id x : d.retrieved) {
+      RC_ASSERT(before.count(x) == 1u);
+      RC_ASSERT(before[x] == Place::ltm);
+      RC_ASSERT(m.place_of(x) == Place::wm);
+    }
+    for (Id x : d.transferred) {
+      const bool was_wm = before.count(x) == 1 && before[x] == Place::wm;
+      RC_ASSERT(was_wm || d.entered_wm == std::optional<Id>(x));
+      RC_ASSERT(!contains(d.immune, x));
+      RC_ASSERT(!contains(d.retrieved, x));
+      RC_ASSERT(m.place_of(x) == Place::ltm);
+    }
+    // Capacity: over N only when every WM node left is protected this step.
+    if (m.wm_size() > params.capacity)
+      for (Id x : m.candidates()) {
+        const bool protected_now = contains(d.immune, x) || contains(d.retrieved, x);
+        RC_ASSERT(protected_now);
+      }
+    RC_ASSERT(m.size() == static_cast<std::size_t>(k) + 1);  // every node in exactly one place
+    retrieved += d.retrieved.size();
+    transferred += d.transferred.size();
+  }
+  RC_CLASSIFY(retrieved > 0, "retrieves");
+  RC_CLASSIFY(transferred > 0, "transfers");
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("WMPart laws hold for every shipped part and a host part", "[memory][parts]", HypothesisRetrieval,
+                   RecentImmunity, RegionRetrieval, RegionEviction, WeightAgeEviction, HypothesisTimeImmunity,
+                   LocalImmunity<>, RecentWmImmunity, LocalRetrieval<>, OldestImmunity) {
+  rc::prop("capacity, STM untouched, legal moves, protection, determinism", [] { check_laws<TestType>(); });
+}
