@@ -40,14 +40,14 @@
 // Memory (MapGraph, 32-bit indexes): 13 bytes per tracked node (region, place, list links; 4 more
 // once a weight is non-zero; 1 more for the plan's marks), 20 bytes per region slot (table load
 // 7/16 .. 7/8), and O(W + stm_size) tree / list nodes; per-node arrays grow by 1/4.
-// Failure modes: step(), apply_region_changes(), set_weight(), import_state() throw unknown_id /
-// duplicate_id / invalid_argument / non_finite_value on bad input and leave the memory unchanged
-// (strong guarantee); an exception thrown by a policy part also leaves it unchanged. (If memory
-// allocation fails while undoing a failed step the program terminates.)
+// Failure modes: step(), apply_region_changes(), set_weight(), set_capacity(), import_state(),
+// set_working_memory() throw unknown_id / duplicate_id / invalid_argument / non_finite_value /
+// format_error on bad input and leave the memory unchanged (strong guarantee: input is checked
+// before anything changes, and the changes of a step are journaled and undone if a policy part or
+// an allocation throws half-way). (If memory allocation fails while undoing a failed step the
+// program terminates.)
 // Thread-safety: const member functions may run concurrently; mutation needs external locking.
 // The graph must outlive the memory and may grow (the host adds nodes) but never lose nodes.
-#pragma once
-
 //
 // This is the header to include: it includes the memory's other headers (concepts.hpp,
 // params.hpp, plan.hpp, step_context.hpp, state.hpp); policies live in memory/policies.hpp.
