@@ -169,11 +169,7 @@ class RegionMemory {
       ch.assigned.push_back({v, r});
       std::span<const ScoredRegion> scores;
       if (detail::predictor_ready(rm.predictor_)) scores = rm.ema_.update(rm.predictor_.predict(descriptor_of(v)));
-      memory::StepInput<id_type> in;
-      in.node = v;
-      in.region_scores = scores;
-      in.region_changes = &ch;
-      (void)rm.memory_->step(in);
+      (void)rm.memory_->step(memory::StepInput<id_type>(v, ch).with_scores(scores));
     }
     if (g.size() > 0) rm.previous_ = g.id_at(static_cast<typename graph_type::index_type>(g.size() - 1));
     return rm;
@@ -269,13 +265,10 @@ class RegionMemory {
     if (!pending_) throw invalid_argument("RegionMemory::decide: no keyframe is pending (call add_keyframe first)");
     if (loop_closure_accepted && !highest_hypothesis)
       throw invalid_argument("RegionMemory::decide: a loop closure was accepted but no hypothesis is given");
-    memory::StepInput<id_type> in;
-    in.node = *pending_;
-    in.highest_hypothesis = highest_hypothesis;
-    in.region_scores = step_scores();
-    in.region_changes = &changes_;
-    in.loop_closure_accepted = loop_closure_accepted;
-    decision_type d = memory_->step(in);
+    decision_type d = memory_->step(memory::StepInput<id_type>(*pending_, changes_)
+                                        .with_hypothesis(highest_hypothesis)
+                                        .with_scores(step_scores())
+                                        .with_loop_closure(loop_closure_accepted));
     pending_.reset();
     for (RegionId r : changes_.created) {
       if (r >= announced_.size()) announced_.resize(r + 1, false);
