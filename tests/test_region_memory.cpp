@@ -128,13 +128,7 @@ TEST_CASE("region memory: the facade decides as the four pieces wired by hand", 
       ch.removed.insert(ch.removed.end(), more.removed.begin(), more.removed.end());
       ++accepted_total;
     }
-    memory::StepInput<Id> in;
-    in.node = n.id;
-    in.highest_hypothesis = best;
-    in.region_scores = scores;
-    in.region_changes = &ch;
-    in.loop_closure_accepted = accepted;
-    const auto dec = wm.step(in);
+    const auto dec = wm.step(memory::StepInput<Id>(n.id, ch).with_hypothesis(best).with_scores(scores).with_loop_closure(accepted));
     INFO("keyframe " << k);
     REQUIRE(same(dec, facade.decisions[k]));
     REQUIRE(wm.candidates() == facade.candidates[k]);
