@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include <catch2/catch.hpp>
 
-#include "regionmem/eval/detail/replay_core.hpp"
+#include "regionmem/eval/loop_search.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 
 using namespace regionmem;
@@ -13,12 +13,12 @@ TEST_CASE("replay core: exploration with unbounded memory on the synthetic town"
   const auto gt = ground_truth_events(nodes);
   REQUIRE(gt.events.size() >= 2);
   const AppearanceModel model(1);
-  const auto d1 = eval::detail::describe(model, nodes, 1, 1);
-  const auto d2 = eval::detail::describe(model, nodes, 1, 2);
+  const auto d1 = eval::describe(model, nodes, 1, 1);
+  const auto d2 = eval::describe(model, nodes, 1, 2);
   CHECK(d1.at(3)[0] != d2.at(3)[0]);  // fresh observation noise in another pass
   std::size_t calls = 0;
   const AcceptanceRule accept;
-  const auto ex = eval::detail::explore(nodes, nodes.size(), d1, gt, 10, accept, clustering::ScatteringParams{},
+  const auto ex = eval::explore(nodes, nodes.size(), d1, gt, 10, accept, clustering::ScatteringParams{},
                                         [&](std::size_t done, std::size_t total) {
                                           CHECK(done == ++calls);
                                           CHECK(total == nodes.size());
@@ -35,7 +35,7 @@ TEST_CASE("replay core: exploration with unbounded memory on the synthetic town"
   for (const auto& l : ex.graph->links())
     if (l.kind == LinkKind::loop_closure) {
       ++loops;
-      CHECK(eval::detail::verify(nodes[static_cast<std::size_t>(l.a)], nodes[static_cast<std::size_t>(l.b)], accept));
+      CHECK(eval::verify(nodes[static_cast<std::size_t>(l.a)], nodes[static_cast<std::size_t>(l.b)], accept));
     }
   CHECK(loops == ex.tally.closures_accepted);
   // Candidates: every node older than the STM, at each step.

@@ -20,6 +20,8 @@
 #include <vector>
 
 #include "fuzz/fuzz_context.hpp"
+#include "regionmem/eval/appearance.hpp"
+#include "regionmem/eval/large_world.hpp"
 #include "regionmem/eval/pose_index.hpp"
 #include "regionmem/io/clustering_json.hpp"
 #include "regionmem/io/descriptors.hpp"
@@ -631,4 +633,34 @@ TEST_CASE("hostile positions: 1e300 m reaches the spatial hashes without undefin
   for (std::size_t i = 0; i < at.size(); ++i) index.insert(static_cast<std::int64_t>(i), at[i], 0.0, static_cast<double>(i) * 100);
   const auto m = index.matches(at[1], 0.0, 1000.0, regionmem::eval::PoseMatchRule{});
   CHECK(std::any_of(m.begin(), m.end(), [](const auto& e) { return e.id == 1; }));
+}
+
+// The evaluation's grids take their cells from core/grid.hpp (grid_cell saturates): the streamed
+// ground truth (eval/large_world.hpp) and the appearance model's landmark cells
+// (eval/appearance.hpp) must take a 1e300 / -1e300 coordinate without undefined behaviour
+// (float-cast-overflow under the sanitizer build) and still answer.
+TEST_CASE("hostile positions: 1e300 m reaches the evaluation's grids without undefined behaviour", "[hostile][eval]") {
+  const std::vector<Eigen::Vector2d> at{{0, 0}, {1e300, -1e300}, {1e300, -1e300}, {-1e300, 5}, {5, 1e300}, {3, 0}};
+  regionmem::eval::GroundTruthParams gp;
+  gp.match.min_age_s = 0.5;
+  regionmem::eval::StreamedLoopTruth truth(gp);
+  std::vector<bool> matched;
+  for (std::size_t i = 0; i < at.size(); ++i) {
+    regionmem::eval::GroundTruthNode n;
+    n.position = at[i];
+    n.heading = 0;
+    n.stamp = static_cast<double>(i);
+    matched.push_back(truth.add(n));
+  }
+  CHECK(matched == std::vector<bool>{false, false, true, false, false, true});  // the far node finds its twin
+
+  const regionmem::eval::AppearanceModel model(1);
+  for (const Eigen::Vector2d& p : at) {
+    std::vector<float> d;
+    REQUIRE_NOTHROW(d = model.descriptor(p, 0.5, 0, 7));
+    double n2 = 0;
+    for (float x : d) n2 += static_cast<double>(x) * x;
+    CHECK(std::abs(n2 - 1.0) < 1e-4);  // a unit descriptor (no landmark in view far away)
+    if (std::abs(p.x()) > 1e6 || std::abs(p.y()) > 1e6) CHECK(model.landmarks_in_view(p, 0.5) == 0);
+  }
 }

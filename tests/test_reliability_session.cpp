@@ -16,6 +16,7 @@
 #include <random>
 #include <vector>
 
+#include "regionmem/core/random.hpp"
 #include "regionmem/io/predict_json.hpp"
 #include "regionmem/io/session_state.hpp"
 #include "regionmem/memory/policies.hpp"
@@ -31,13 +32,8 @@ constexpr int lap = 80;
 
 /// splitmix64 of (seed, i): every random choice of step i is a function of the run's seed and i
 /// only, so a session and its reloaded copy see the same world.
-std::uint64_t mix(std::uint64_t seed, std::uint64_t i) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (i + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-double unit(std::uint64_t h) { return static_cast<double>(h >> 11) * 0x1.0p-53; }
+std::uint64_t mix(std::uint64_t seed, std::uint64_t i) { return splitmix64(seed).at(i); }
+double unit(std::uint64_t h) { return unit_interval(h); }
 
 /// Node i of a run: laps of a 30 m x 15 m ellipse, drifting per lap, with seeded jitter.
 PoseNode2d node_at(std::uint64_t seed, int i) {

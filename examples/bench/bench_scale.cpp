@@ -4,7 +4,7 @@
 // older than STM; its loop search runs on a sample of steps above --full-limit nodes).
 //
 // Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
-// online clustering, accepted closures as loop links, eval/detail/replay_core.hpp), a centroid
+// online clustering, accepted closures as loop links, eval/loop_search.hpp), a centroid
 // predictor is fitted once on them (2 views per node), and the explored map enters the memory
 // manager (RegionMemory::adopt). Each later node is one timed step through the facade
 // (region_memory.hpp): add_keyframe (graph + odometry link, clustering update, prediction + EMA),
@@ -47,7 +47,8 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
-#include "regionmem/eval/detail/replay_core.hpp"
+#include "regionmem/core/statistics.hpp"
+#include "regionmem/eval/loop_search.hpp"
 #include "regionmem/eval/large_world.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/memory/policies.hpp"
@@ -119,14 +120,6 @@ struct Result : Measured {
   long peak_rss_kib = 0;  // of the pass's own process (max over passes with --repeat)
   std::vector<PassTimes> passes;
 };
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size())));
-  const std::size_t i = k == 0 ? 0 : k - 1;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
-  return v[i];
-}
 
 /// The host's in-RAM copy of the WM nodes' descriptors: contiguous slots (swap-remove keeps them
 /// dense), a slot index per node id. Insert / erase O(D); the scan touches only WM-sized memory.
@@ -202,21 +195,21 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   eval::StreamedLoopTruth truth;
   std::vector<eval::GroundTruthNode> nodes;
   nodes.reserve(n);
-  eval::detail::DescriptorTable desc;
+  eval::DescriptorTable desc;
   desc.dim = cfg.dimension;
   desc.data.reserve(n * cfg.dimension);
   auto next_node = [&](std::size_t i) {
     nodes.push_back(world.next());
     const bool m = truth.add(nodes.back());
     desc.data.resize((i + 1) * desc.dim);
-    model.descriptor(nodes[i].position, nodes[i].heading, 0, eval::detail::observation_seed(cfg.seed, 1, i), desc.at(i));
+    model.descriptor(nodes[i].position, nodes[i].heading, 0, eval::observation_seed(cfg.seed, 1, i), desc.at(i));
     return m;
   };
 
   // Exploration prefix, exactly as the replay harness explores.
   for (std::size_t i = 0; i < P; ++i) (void)next_node(i);
   const auto gt_prefix = eval::ground_truth_events(nodes);
-  auto ex = eval::detail::explore(nodes, P, desc, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
+  auto ex = eval::explore(nodes, P, desc, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
                                   [](std::size_t, std::size_t) {});
   ex.graph->reserve(n);
   const auto& explored = *ex.clusterer;
@@ -227,10 +220,10 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     std::vector<float> d(cfg.dimension);
     for (std::size_t i = 0; i < P; ++i) {
       training.add(desc.at(i), explored.region_of(static_cast<ReplayId>(i)));
-      eval::detail::HashStream s{eval::detail::observation_seed(cfg.seed, 3, i)};
+      HashStream s{eval::observation_seed(cfg.seed, 3, i)};
       const Eigen::Vector2d jitter((2 * s.uniform() - 1), (2 * s.uniform() - 1));
       model.descriptor(nodes[i].position + jitter, nodes[i].heading + (2 * s.uniform() - 1) * 0.05, 0,
-                       eval::detail::observation_seed(cfg.seed, 3, i, 1), d);
+                       eval::observation_seed(cfg.seed, 3, i, 1), d);
       training.add(d, explored.region_of(static_cast<ReplayId>(i)));
     }
   }
@@ -275,12 +268,12 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     node.stamp = nodes[v].stamp;
     (void)rm.add_keyframe(node, desc.at(v));  // graph + odometry link, clustering, prediction + EMA
     const auto t_keyframe = std::chrono::steady_clock::now();
-    eval::detail::SearchResult best;
+    eval::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
-      wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::detail::dot(q, d)); });
+      wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::dot(q, d)); });
     }
-    const bool accepted = eval::detail::accepts(best, nodes, v, cfg.accept);
+    const bool accepted = eval::accepts(best, nodes, v, cfg.accept);
     if (accepted) (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto t_search = std::chrono::steady_clock::now();
     const auto decision = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);

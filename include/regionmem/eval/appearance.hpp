@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: a synthetic appearance model of an unbounded world (DESIGN §7). The public pose files
+// regionmem: a synthetic appearance model of an unbounded world (docs/evaluation.md, "Synthetic appearance model"). The public pose files
 // carry no images, so the replay harness gives each node the descriptor this model computes from
 // its pose; every number measured with it says so.
 //
@@ -47,6 +47,8 @@
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/grid.hpp"
+#include "regionmem/core/random.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
@@ -92,23 +94,6 @@ struct AppearanceParams {
 };
 
 namespace detail {
-[[nodiscard]] constexpr std::uint64_t mix64(std::uint64_t z) noexcept {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-[[nodiscard]] constexpr std::uint64_t hash_combine(std::uint64_t h, std::uint64_t v) noexcept {
-  return mix64(h ^ mix64(v));
-}
-/// A counter-based stream of uniform numbers.
-struct HashStream {
-  std::uint64_t state;
-  std::uint64_t next() noexcept { return mix64(state++); }
-  double uniform() noexcept { return static_cast<double>(next() >> 11) * 0x1.0p-53; }  // [0, 1)
-  /// Uniform in [-1, 1): components of random directions in high dimension.
-  float symmetric() noexcept { return static_cast<float>(2.0 * uniform() - 1.0); }
-};
 /// Fills `out` with a random vector of unit norm from `seed`.
 inline void random_unit(std::uint64_t seed, std::span<float> out) {
   HashStream s{mix64(seed)};
@@ -153,7 +138,7 @@ class AppearanceModel {
 
   /// The template a cell copies, or -1 when the cell is its own (probability 1 - alias_probability).
   [[nodiscard]] long long alias_template(long long cx, long long cy) const noexcept {
-    detail::HashStream s{cell_hash(cx, cy) ^ 0xA11A5ull};
+    HashStream s{cell_hash(cx, cy) ^ 0xA11A5ull};
     if (s.uniform() >= p_.alias_probability) return -1;
     return static_cast<long long>(s.next() % p_.alias_templates);
   }
@@ -163,13 +148,13 @@ class AppearanceModel {
     std::vector<Landmark> out;
     out.reserve(p_.landmarks_per_cell);
     const long long t = alias_template(cx, cy);
-    const std::uint64_t layout = t < 0 ? cell_hash(cx, cy) : detail::hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
-    detail::HashStream s{layout};
+    const std::uint64_t layout = t < 0 ? cell_hash(cx, cy) : hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
+    HashStream s{layout};
     for (std::size_t k = 0; k < p_.landmarks_per_cell; ++k) {
       const double u = s.uniform(), v = s.uniform();
       out.push_back(Landmark{Eigen::Vector2d((static_cast<double>(cx) + u) * p_.cell_size,
                                              (static_cast<double>(cy) + v) * p_.cell_size),
-                             detail::hash_combine(layout, k)});
+                             hash_combine(layout, k)});
     }
     return out;
   }
@@ -196,7 +181,7 @@ class AppearanceModel {
     for_each_visible(position, heading, [&](const Landmark& l, double w, double beta) {
       detail::random_unit(l.appearance_seed, a);
       if (p_.condition_shift > 0) {
-        detail::random_unit(detail::hash_combine(l.appearance_seed ^ 0xC0D1ull, condition), g);
+        detail::random_unit(hash_combine(l.appearance_seed ^ 0xC0D1ull, condition), g);
         for (std::size_t i = 0; i < d; ++i) a[i] += static_cast<float>(p_.condition_shift) * g[i];
       }
       // Bearing -> fractional bin in [0, bins - 1].
@@ -211,13 +196,12 @@ class AppearanceModel {
       any = true;
     });
     if (!any) {
-      const auto cx = static_cast<long long>(std::floor(position.x() / p_.cell_size));
-      const auto cy = static_cast<long long>(std::floor(position.y() / p_.cell_size));
-      detail::random_unit(detail::hash_combine(cell_hash(cx, cy), 0xE3B7ull), acc);
+      const long long cx = cell_of(position.x()), cy = cell_of(position.y());
+      detail::random_unit(hash_combine(cell_hash(cx, cy), 0xE3B7ull), acc);
     }
     normalise(acc);
     if (p_.noise > 0) {
-      detail::random_unit(detail::hash_combine(noise_seed, 0x40153ull), g);
+      detail::random_unit(hash_combine(noise_seed, 0x40153ull), g);
       for (std::size_t i = 0; i < d; ++i) acc[i] += static_cast<float>(p_.noise) * g[i];
       normalise(acc);
     }
@@ -233,8 +217,11 @@ class AppearanceModel {
 
  private:
   [[nodiscard]] std::uint64_t cell_hash(long long cx, long long cy) const noexcept {
-    return detail::hash_combine(detail::hash_combine(seed_, static_cast<std::uint64_t>(cx)), static_cast<std::uint64_t>(cy));
+    return hash_combine(hash_combine(seed_, static_cast<std::uint64_t>(cx)), static_cast<std::uint64_t>(cy));
   }
+  /// The landmark cell of coordinate v (saturated, core/grid.hpp: a position beyond ±2^31 cells
+  /// sees the edge cell, whose landmarks are out of range, so its view is the no-landmark one).
+  [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, p_.cell_size); }
   static void normalise(std::vector<float>& v) {
     double n2 = 0;
     for (float x : v) n2 += static_cast<double>(x) * x;
@@ -247,10 +234,8 @@ class AppearanceModel {
   void for_each_visible(const Eigen::Vector2d& p, double heading, Visit&& visit) const {
     const double r = p_.view_range, r2 = r * r;
     const double fov = p_.field_of_view_deg * std::numbers::pi / 180.0, half = fov / 2;
-    const auto x0 = static_cast<long long>(std::floor((p.x() - r) / p_.cell_size));
-    const auto x1 = static_cast<long long>(std::floor((p.x() + r) / p_.cell_size));
-    const auto y0 = static_cast<long long>(std::floor((p.y() - r) / p_.cell_size));
-    const auto y1 = static_cast<long long>(std::floor((p.y() + r) / p_.cell_size));
+    const long long x0 = cell_of(p.x() - r), x1 = cell_of(p.x() + r);
+    const long long y0 = cell_of(p.y() - r), y1 = cell_of(p.y() + r);
     for (long long cx = x0; cx <= x1; ++cx)
       for (long long cy = y0; cy <= y1; ++cy)
         for (const Landmark& l : landmarks_in_cell(cx, cy)) {

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: ground-truth loop events from poses alone (DESIGN §6).
+// regionmem: ground-truth loop events from poses alone (docs/evaluation.md, "Protocol").
 //
 // A node (1 Hz) has a ground-truth match when an earlier node lies within `match.radius` metres in
 // the ground plane, within `match.max_heading_deg` of heading and more than `match.min_age_s`

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: a streamed, seeded large world for scale benchmarks (issue #7) — a long drive through
+// regionmem: a streamed, seeded large world for scale benchmarks (docs/performance.md) — a long drive through
 // a procedurally generated road network, one node per second, revisits at all time scales.
 //
 // The network: a `grid` x `grid` lattice of intersections `block` metres apart, each moved by a
@@ -32,13 +32,14 @@
 #include <deque>
 #include <numbers>
 #include <string>
-#include <unordered_map>
 #include <utility>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/grid.hpp"
+#include "regionmem/core/random.hpp"
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/ground_truth.hpp"
 #include "regionmem/eval/pose_index.hpp"
@@ -69,7 +70,7 @@ struct LargeWorldParams {
 class LargeWorld {
  public:
   explicit LargeWorld(std::uint64_t seed, LargeWorldParams params = {})
-      : seed_(seed), p_(params), rng_{detail::mix64(seed ^ 0x1A46EULL)} {
+      : seed_(seed), p_(params), rng_{mix64(seed ^ 0x1A46EULL)} {
     p_.validate();
     const auto c = static_cast<int>(p_.grid / 2);
     at_ = {c, c};
@@ -83,7 +84,7 @@ class LargeWorld {
 
   /// Position of intersection (i, j), 0 <= i, j < grid.
   [[nodiscard]] Eigen::Vector2d intersection(int i, int j) const {
-    detail::HashStream s{detail::hash_combine(detail::hash_combine(seed_ ^ 0x1457ULL, static_cast<std::uint64_t>(i)),
+    HashStream s{hash_combine(hash_combine(seed_ ^ 0x1457ULL, static_cast<std::uint64_t>(i)),
                                               static_cast<std::uint64_t>(j))};
     const double dx = (2 * s.uniform() - 1) * p_.jitter, dy = (2 * s.uniform() - 1) * p_.jitter;
     return {i * p_.block + dx, j * p_.block + dy};
@@ -136,7 +137,7 @@ class LargeWorld {
 
   std::uint64_t seed_;
   LargeWorldParams p_;
-  detail::HashStream rng_;
+  HashStream rng_;
   std::pair<int, int> at_{0, 0};            ///< intersection the current road starts at
   std::deque<std::pair<int, int>> path_;    ///< intersections still to reach; front = current road's end
   Eigen::Vector2d from_ = Eigen::Vector2d::Zero(), to_ = Eigen::Vector2d::Zero();
@@ -157,14 +158,14 @@ class LargeWorld {
 /// Ground truth of eval/ground_truth.hpp, on-line: add() nodes in order; events as they close.
 class StreamedLoopTruth {
  public:
-  explicit StreamedLoopTruth(GroundTruthParams params = {}) : p_(params) { p_.validate(); }
+  explicit StreamedLoopTruth(GroundTruthParams params = {}) : p_(params), cells_((p_.validate(), p_.match.radius)) {}
 
   /// Adds node i = size() and returns whether it has a ground-truth match among earlier nodes.
   bool add(const GroundTruthNode& n) {
     const std::size_t i = nodes_.size();
     const bool m = has_match(n);
     nodes_.push_back(n);
-    cells_[key(cell(n.position.x()), cell(n.position.y()))].push_back(static_cast<std::uint32_t>(i));
+    cells_.insert(n.position.x(), n.position.y(), static_cast<std::uint32_t>(i));
     matched_.push_back(m);
     if (m) {
       ++matched_count_;
@@ -195,31 +196,19 @@ class StreamedLoopTruth {
   }
 
  private:
-  [[nodiscard]] long long cell(double x) const { return static_cast<long long>(std::floor(x / p_.match.radius)); }
-  [[nodiscard]] static std::uint64_t key(long long cx, long long cy) noexcept {
-    return (static_cast<std::uint64_t>(cx) << 32) ^ (static_cast<std::uint64_t>(cy) & 0xffffffffULL);
-  }
   [[nodiscard]] bool matches(const GroundTruthNode& a, const GroundTruthNode& b) const {
     return (a.position - b.position).norm() <= p_.match.radius &&
            angle_difference(a.heading, b.heading) <= p_.match.max_heading_deg * std::numbers::pi / 180.0 &&
            a.stamp - b.stamp > p_.match.min_age_s;
   }
   [[nodiscard]] bool has_match(const GroundTruthNode& n) const {
-    const long long cx = cell(n.position.x()), cy = cell(n.position.y());
-    for (long long x = cx - 1; x <= cx + 1; ++x)
-      for (long long y = cy - 1; y <= cy + 1; ++y) {
-        auto it = cells_.find(key(x, y));
-        if (it == cells_.end()) continue;
-        for (std::uint32_t j : it->second)
-          if (matches(n, nodes_[j])) return true;
-      }
-    return false;
+    return cells_.for_each_near(n.position.x(), n.position.y(), 1, [&](std::uint32_t j) { return matches(n, nodes_[j]); });
   }
 
   GroundTruthParams p_;
   std::vector<GroundTruthNode> nodes_;
   std::vector<bool> matched_;
-  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells_;
+  regionmem::detail::SpatialHash<std::uint32_t> cells_;  ///< node indices by cell (cell = match radius)
   std::vector<LoopEvent> events_;
   std::size_t matched_count_ = 0;
 };

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: the one-pass online protocol (issue #9, docs/continual.md). No exploration pass and
+// regionmem: the one-pass online protocol (docs/continual.md, "The online protocol"). No exploration pass and
 // no offline training: every node is seen once, WM = wm_size from the first node, the clusterer
 // runs on the evaluated map (odometry poses, accepted loop links) and a
 // predict::ContinualRegionPredictor learns from the map as it grows.
@@ -66,14 +66,6 @@ struct OnlineResult {
 
 namespace detail {
 
-[[nodiscard]] inline double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size())));
-  const std::size_t idx = k == 0 ? 0 : k - 1;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(idx), v.end());
-  return v[idx];
-}
-
 
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
@@ -98,13 +90,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   using clock = std::chrono::steady_clock;
   for (std::size_t v = 0; v < nodes.size(); ++v) {
     const auto t0 = clock::now();
-    if (v > 0 && nodes[v - 1].session != nodes[v].session) rm.start_session();
-    const auto [p, h] = odo.advance(nodes, v);
-    PoseNode2d n;
-    n.id = static_cast<ReplayId>(v);
-    n.position = p;
-    n.heading = h;
-    n.stamp = nodes[v].stamp;
+    const PoseNode2d n = odometry_keyframe(rm, odo, nodes, v);
     model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
     const auto kf = rm.add_keyframe(n, desc.at(v));
     if (!kf.scores.empty()) {
@@ -115,19 +101,9 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
                rm.clusterer().region_of(static_cast<ReplayId>(gt.matches[v].front()));
       }
     }
-    SearchResult best;
-    rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
-    tally.candidates_compared += best.compared;
-    const bool accepted = accepts(best, nodes, v, prm.accept);
-    if (accepted) {
-      (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
-      const auto& hn = rm.graph().node(best.best);
-      odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
-      tally.accepted(gt, v, static_cast<std::size_t>(best.best));
-      run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
-    }
-    // The memory step; the model takes in the keyframe's region changes (moves relabel samples).
-    (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+    // Loop search, acceptance, the memory step; the model takes in the keyframe's region changes
+    // (moves relabel samples).
+    const SearchResult best = search_and_decide(rm, desc, nodes, v, gt, prm.accept, odo, tally, run);
     if (v >= op.learn_delay) {
       const std::size_t u = v - op.learn_delay;
       const auto ta = clock::now();
@@ -147,16 +123,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     if (v == snapshot) rm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
     if (progress) progress(name, v + 1, nodes.size());
   }
-  run.events_detected = tally.events_detected();
-  run.closures_accepted = tally.closures_accepted;
-  run.false_accepts = tally.false_accepts;
-  run.mean_wm_size = tally.mean_wm();
-  run.max_wm_size = tally.wm_max;
-  run.candidates_compared = tally.candidates_compared;
-  run.us_per_step_p50 = tally.step_percentile(0.5);
-  run.us_per_step_p99 = tally.step_percentile(0.99);
-  run.event_detected = tally.event_detected;
-  std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
+  finish_run(run, tally);
   cost.policy = name;
   cost.add_us_mean = adds ? add_us / static_cast<double>(adds) : 0.0;
   cost.refresh_us_p50 = percentile(refresh_us, 0.5);
@@ -182,10 +149,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
                                                 const std::vector<std::string>& policies, const OnlineParams& op,
                                                 const ReplayProgress& progress = {}) {
   op.validate();
-  const auto known_names = replay_policy_names();
-  for (const auto& p : policies)
-    if (std::find(known_names.begin(), known_names.end(), p) == known_names.end())
-      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, region or unbounded)");
+  detail::check_policy_names(policies);
   OnlineResult out;
   ReplayResult& res = out.replay;
   res.trajectory = trajectory.name;
@@ -195,29 +159,18 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   gtp.earlier_sessions_only = res.nodes.back().session != 0;
   res.ground_truth = ground_truth_events(res.nodes, gtp);
   const AppearanceModel model(op.replay.seed, op.replay.appearance);
-  const auto desc = detail::describe(model, res.nodes, op.replay.seed, 2);
-  std::size_t snap = op.replay.snapshot_step;
-  if (snap >= res.nodes.size()) {
-    snap = res.nodes.size() - 1;
-    std::size_t longest = 0;
-    for (const auto& e : res.ground_truth.events)
-      if (e.last - e.first + 1 > longest) {
-        longest = e.last - e.first + 1;
-        snap = (e.first + e.last) / 2;
-      }
-  }
+  const auto desc = describe(model, res.nodes, op.replay.seed, 2);
+  const std::size_t snap = detail::snapshot_step(op.replay.snapshot_step, res.nodes.size(), res.ground_truth);
   res.snapshot_step = snap;
   res.explored = 0;
   res.evaluated_from = 0;
   for (const auto& name : policies) {
     OnlineCost c;
     std::vector<RegionId>* regions = res.policies.empty() ? &res.region_of : nullptr;
-    if (name == "rtabmap")
-      res.policies.push_back(detail::run_online(name, memory::RtabmapPolicy{}, res.nodes, res.ground_truth, op, desc, snap, progress, c, regions));
-    else if (name == "region")
-      res.policies.push_back(detail::run_online(name, memory::RegionPolicy{}, res.nodes, res.ground_truth, op, desc, snap, progress, c, regions));
-    else
-      res.policies.push_back(detail::run_online(name, memory::UnboundedPolicy{}, res.nodes, res.ground_truth, op, desc, snap, progress, c, regions));
+    detail::with_replay_policy(name, [&](auto policy) {
+      res.policies.push_back(
+          detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, snap, progress, c, regions));
+    });
     out.cost.push_back(c);
   }
   if (!res.policies.empty()) {

@@ -13,7 +13,6 @@
 #include <cstdint>
 #include <numbers>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
@@ -57,7 +56,7 @@ class PoseIndex {
     double stamp;
   };
 
-  explicit PoseIndex(double cell_size = 5.0) : cell_(cell_size) {
+  explicit PoseIndex(double cell_size = 5.0) : cells_(cell_size) {
     if (!(cell_size > 0) || !std::isfinite(cell_size))
       throw invalid_argument("PoseIndex: cell size must be finite and > 0, got " + std::to_string(cell_size));
   }
@@ -65,7 +64,7 @@ class PoseIndex {
   void insert(Id id, const Eigen::Vector2d& p, double heading, double stamp) {
     if (!p.allFinite() || !std::isfinite(heading) || !std::isfinite(stamp))
       throw non_finite_value("PoseIndex: pose of id " + std::to_string(static_cast<long long>(id)) + " is not finite");
-    cells_[key(cell_of(p.x()), cell_of(p.y()))].push_back(Entry{id, p, heading, stamp});
+    cells_.insert(p.x(), p.y(), Entry{id, p, heading, stamp});
     ++size_;
   }
 
@@ -77,17 +76,12 @@ class PoseIndex {
     std::vector<Entry> out;
     const double r2 = rule.radius * rule.radius;
     const double max_h = rule.max_heading_deg * std::numbers::pi / 180.0;
-    const long long span = static_cast<long long>(std::ceil(rule.radius / cell_));
-    const long long cx = cell_of(p.x()), cy = cell_of(p.y());
-    for (long long dx = -span; dx <= span; ++dx)
-      for (long long dy = -span; dy <= span; ++dy) {
-        auto it = cells_.find(key(cx + dx, cy + dy));
-        if (it == cells_.end()) continue;
-        for (const Entry& e : it->second)
-          if ((e.position - p).squaredNorm() <= r2 && stamp - e.stamp > rule.min_age_s &&
-              angle_difference(e.heading, heading) <= max_h && accept(e))
-            out.push_back(e);
-      }
+    const long long span = static_cast<long long>(std::ceil(rule.radius / cells_.cell_size()));
+    cells_.for_each_near(p.x(), p.y(), span, [&](const Entry& e) {
+      if ((e.position - p).squaredNorm() <= r2 && stamp - e.stamp > rule.min_age_s &&
+          angle_difference(e.heading, heading) <= max_h && accept(e))
+        out.push_back(e);
+    });
     std::sort(out.begin(), out.end(), [&](const Entry& a, const Entry& b) {
       const double da = (a.position - p).squaredNorm(), db = (b.position - p).squaredNorm();
       if (da != db) return da < db;
@@ -102,14 +96,11 @@ class PoseIndex {
   }
 
   [[nodiscard]] std::size_t size() const noexcept { return size_; }
-  [[nodiscard]] double cell_size() const noexcept { return cell_; }
+  [[nodiscard]] double cell_size() const noexcept { return cells_.cell_size(); }
 
  private:
-  [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, cell_); }
-  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept { return regionmem::detail::grid_key(x, y); }
-  double cell_;
+  regionmem::detail::SpatialHash<Entry> cells_;
   std::size_t size_ = 0;
-  std::unordered_map<std::uint64_t, std::vector<Entry>> cells_;
 };
 
 }  // namespace eval

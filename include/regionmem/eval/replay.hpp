@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: the replay harness (DESIGN §6). Nodes at 1 Hz from a real trajectory, descriptors from
+// regionmem: the replay harness (docs/evaluation.md, "Protocol"). Nodes at 1 Hz from a real trajectory, descriptors from
 // the synthetic appearance model (eval/appearance.hpp: the images are replaced by a model of the
 // world), loop search over the working-memory candidates only, acceptance by similarity plus a
 // geometric check, accepted closures as loop links, and per-policy detection of ground-truth events.
@@ -33,9 +33,11 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <tuple>
+#include <type_traits>
 #include <vector>
 
-#include "regionmem/eval/detail/replay_core.hpp"
+#include "regionmem/eval/loop_search.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/predict/ema.hpp"
@@ -80,15 +82,15 @@ struct ReplayParams {
   AppearanceParams appearance{};
   AcceptanceRule accept{};
   GroundTruthParams ground_truth{};
-  /// Exploration clustering: n̄ = 30, f = 1, R_ub = 40 m, dynamic mode (the seed paper's §3,
-  /// DESIGN §3: a loop link lets revisited nodes join the old place's region).
+  /// Exploration clustering: n̄ = 30, f = 1, R_ub = 40 m, dynamic mode (nodes may move between
+  /// regions: a loop link lets revisited nodes join the old place's region; docs/clustering.md).
   clustering::ScatteringParams scattering = harness_scattering();
   std::size_t training_views = 4;  ///< noisy views per explored node in the training set
   double view_jitter_m = 1.0;      ///< uniform position jitter of the training views (each axis)
   double view_jitter_deg = 3.0;    ///< uniform heading jitter of the training views
   predict::MlpConfig mlp = harness_mlp_config(1);
   double ema_alpha = 0.9;
-  /// Odometry of the evaluated pass (detail::Odometry): the memory policies see these map poses, not
+  /// Odometry of the evaluated pass (eval::Odometry): the memory policies see these map poses, not
   /// ground truth (verification and ground truth use the true poses). 0 and 0: ground truth.
   double odometry_heading_noise = 0.002;  ///< rad per sqrt(metre) of travel
   double odometry_scale_noise = 0.01;     ///< relative, per step
@@ -146,7 +148,103 @@ struct ReplayResult {
 /// Progress of a replay: (stage, done, total). Stages: "explore", "train", and each policy name.
 using ReplayProgress = std::function<void(std::string_view, std::size_t, std::size_t)>;
 
+/// Names `replay` accepts in `policies`.
+[[nodiscard]] inline std::vector<std::string> replay_policy_names();
+
 namespace detail {
+
+/// A policy the replay protocols run, by name.
+template <class Policy>
+struct NamedPolicy {
+  std::string_view name;
+  using type = Policy;
+};
+/// The one list of the replay's policies (replay(), replay_online() and replay_policy_names()).
+inline constexpr std::tuple replay_policies{NamedPolicy<memory::RtabmapPolicy>{"rtabmap"},
+                                            NamedPolicy<memory::RegionPolicy>{"region"},
+                                            NamedPolicy<memory::UnboundedPolicy>{"unbounded"}};
+
+/// Calls f(Policy{}) for the policy named `name`; invalid_argument for an unknown name.
+template <class F>
+void with_replay_policy(std::string_view name, F&& f) {
+  const bool found = std::apply(
+      [&](const auto&... p) {
+        return ((p.name == name && (f(typename std::remove_cvref_t<decltype(p)>::type{}), true)) || ...);
+      },
+      replay_policies);
+  if (!found) throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, region or unbounded)");
+}
+
+/// Throws invalid_argument for the first name of `policies` that is not a replay policy.
+inline void check_policy_names(const std::vector<std::string>& policies) {
+  const auto known = replay_policy_names();
+  for (const auto& p : policies)
+    if (std::find(known.begin(), known.end(), p) == known.end())
+      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, region or unbounded)");
+}
+
+/// The step whose WM the SVG draws: `requested`, or (npos or past the end) the middle of the
+/// longest ground-truth event (the last node when there is none).
+[[nodiscard]] inline std::size_t snapshot_step(std::size_t requested, std::size_t node_count, const GroundTruth& gt) {
+  if (requested < node_count) return requested;
+  std::size_t snap = node_count - 1, longest = 0;
+  for (const auto& e : gt.events)
+    if (e.last - e.first + 1 > longest) {
+      longest = e.last - e.first + 1;
+      snap = (e.first + e.last) / 2;
+    }
+  return snap;
+}
+
+/// Fills the counts of `run` from a policy's tally and sorts its snapshot WM.
+inline void finish_run(PolicyRun& run, const Tally& tally) {
+  run.events_detected = tally.events_detected();
+  run.closures_accepted = tally.closures_accepted;
+  run.false_accepts = tally.false_accepts;
+  run.mean_wm_size = tally.mean_wm();
+  run.max_wm_size = tally.wm_max;
+  run.candidates_compared = tally.candidates_compared;
+  run.us_per_step_p50 = tally.step_percentile(0.5);
+  run.us_per_step_p99 = tally.step_percentile(0.99);
+  run.event_detected = tally.event_detected;
+  std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
+}
+
+/// Node v as a keyframe at its odometry pose (call in node order); a new session starts a new
+/// odometry chain in rm.
+template <class RM>
+[[nodiscard]] PoseNode2d odometry_keyframe(RM& rm, Odometry& odo, const std::vector<GroundTruthNode>& nodes,
+                                           std::size_t v) {
+  if (v > 0 && nodes[v - 1].session != nodes[v].session) rm.start_session();
+  const auto [p, h] = odo.advance(nodes, v);
+  PoseNode2d n;
+  n.id = static_cast<ReplayId>(v);
+  n.position = p;
+  n.heading = h;
+  n.stamp = nodes[v].stamp;
+  return n;
+}
+
+/// Node v's loop search over rm's WM candidates, the acceptance, an accepted closure (loop link,
+/// odometry re-anchored, booked in `tally` and `run`) and the memory step; returns the search.
+template <class RM>
+SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const std::vector<GroundTruthNode>& nodes,
+                               std::size_t v, const GroundTruth& gt, const AcceptanceRule& accept, Odometry& odo,
+                               Tally& tally, PolicyRun& run) {
+  SearchResult best;
+  rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
+  tally.candidates_compared += best.compared;
+  const bool accepted = accepts(best, nodes, v, accept);
+  if (accepted) {
+    (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
+    const auto& hn = rm.graph().node(best.best);
+    odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
+    tally.accepted(gt, v, static_cast<std::size_t>(best.best));
+    run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+  }
+  (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+  return best;
+}
 
 template <class Policy>
 PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
@@ -161,16 +259,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   rp.labelling = RegionLabelling::prediction;
   RegionMemory<PoseNode2d, predict::MlpRegionPredictor, Policy> rm(rp, predictor, std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
-  auto keyframe = [&](std::size_t v) {  // node v at its odometry pose
-    if (v > 0 && nodes[v - 1].session != nodes[v].session) rm.start_session();
-    const auto [p, h] = odo.advance(nodes, v);
-    PoseNode2d n;
-    n.id = static_cast<ReplayId>(v);
-    n.position = p;
-    n.heading = h;
-    n.stamp = nodes[v].stamp;
-    return n;
-  };
+  auto keyframe = [&](std::size_t v) { return odometry_keyframe(rm, odo, nodes, v); };
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
@@ -188,52 +277,29 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
     (void)rm.add_keyframe(keyframe(v), desc.at(v));
-    SearchResult best;
-    rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
-    tally.candidates_compared += best.compared;
-    const bool accepted = accepts(best, nodes, v, prm.accept);
-    if (accepted) {
-      (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
-      const auto& hn = rm.graph().node(best.best);
-      odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
-      tally.accepted(gt, v, static_cast<std::size_t>(best.best));
-      run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
-    }
-    (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+    const SearchResult best = search_and_decide(rm, desc, nodes, v, gt, prm.accept, odo, tally, run);
     const auto t1 = std::chrono::steady_clock::now();
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     tally.wm(best.compared);
     if (v == snapshot) rm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
     if (progress) progress(name, v + 1 - start, nodes.size() - start);
   }
-  run.events_detected = tally.events_detected();
-  run.closures_accepted = tally.closures_accepted;
-  run.false_accepts = tally.false_accepts;
-  run.mean_wm_size = tally.mean_wm();
-  run.max_wm_size = tally.wm_max;
-  run.candidates_compared = tally.candidates_compared;
-  run.us_per_step_p50 = tally.step_percentile(0.5);
-  run.us_per_step_p99 = tally.step_percentile(0.99);
-  run.event_detected = tally.event_detected;
-  std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
+  finish_run(run, tally);
   return run;
 }
 
 }  // namespace detail
 
-/// Names `replay` accepts in `policies`.
-[[nodiscard]] inline std::vector<std::string> replay_policy_names() { return {"rtabmap", "region", "unbounded"}; }
+[[nodiscard]] inline std::vector<std::string> replay_policy_names() {
+  return std::apply([](const auto&... p) { return std::vector<std::string>{std::string(p.name)...}; }, detail::replay_policies);
+}
 
 /// Replays `sessions` (file session ids, in order; empty = all) of `trajectory`.
 [[nodiscard]] inline ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
                                          const std::vector<std::string>& policies, const ReplayParams& prm,
                                          const ReplayProgress& progress = {}) {
   prm.validate();
-  for (const auto& p : policies) {
-    const auto known = replay_policy_names();
-    if (std::find(known.begin(), known.end(), p) == known.end())
-      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, region or unbounded)");
-  }
+  detail::check_policy_names(policies);
   ReplayResult res;
   res.trajectory = trajectory.name;
   res.nodes = ground_truth_nodes(trajectory, sessions);
@@ -252,8 +318,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   std::size_t explored = nodes.size();
   if (multi)
     explored = static_cast<std::size_t>(std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
-  const auto desc1 = detail::describe(model, nodes, prm.seed, 1);
-  auto ex = detail::explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering,
+  const auto desc1 = describe(model, nodes, prm.seed, 1);
+  auto ex = explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering,
                             [&](std::size_t d, std::size_t t) { if (progress) progress("explore", d, t); });
   res.explored = explored;
   res.evaluated_from = multi ? explored : 0;
@@ -266,11 +332,11 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
     std::vector<float> d(model.dimension());
     for (std::size_t i = 0; i < explored; ++i)
       for (std::size_t k = 0; k < prm.training_views; ++k) {
-        detail::HashStream s{detail::observation_seed(prm.seed, 3, i, k)};
+        HashStream s{observation_seed(prm.seed, 3, i, k)};
         const Eigen::Vector2d jitter((2 * s.uniform() - 1) * prm.view_jitter_m, (2 * s.uniform() - 1) * prm.view_jitter_m);
         const double dh = (2 * s.uniform() - 1) * prm.view_jitter_deg * std::numbers::pi / 180.0;
         model.descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter), nodes[i].heading + (k == 0 ? 0.0 : dh),
-                         static_cast<std::uint32_t>(nodes[i].session), detail::observation_seed(prm.seed, 3, i, k + 1), d);
+                         static_cast<std::uint32_t>(nodes[i].session), observation_seed(prm.seed, 3, i, k + 1), d);
         training.add(d, res.region_of[i]);
       }
   }
@@ -283,7 +349,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   res.training_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   // Evaluation pass: fresh observation noise.
-  const auto desc2 = detail::describe(model, nodes, prm.seed, 2);
+  const auto desc2 = describe(model, nodes, prm.seed, 2);
   {
     predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
     std::size_t hit = 0, known = 0;
@@ -306,25 +372,12 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
     }
     res.exploration_top1 = known ? static_cast<double>(hit) / static_cast<double>(known) : 0.0;
   }
-  std::size_t snap = prm.snapshot_step;
-  if (snap >= nodes.size()) {
-    snap = nodes.size() - 1;
-    std::size_t longest = 0;
-    for (const auto& e : gt.events)
-      if (e.last - e.first + 1 > longest) {
-        longest = e.last - e.first + 1;
-        snap = (e.first + e.last) / 2;
-      }
-  }
+  const std::size_t snap = detail::snapshot_step(prm.snapshot_step, nodes.size(), gt);
   res.snapshot_step = snap;
-  for (const auto& name : policies) {
-    if (name == "rtabmap")
-      res.policies.push_back(detail::run_policy(name, memory::RtabmapPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
-    else if (name == "region")
-      res.policies.push_back(detail::run_policy(name, memory::RegionPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
-    else
-      res.policies.push_back(detail::run_policy(name, memory::UnboundedPolicy{}, nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
-  }
+  for (const auto& name : policies)
+    detail::with_replay_policy(name, [&](auto policy) {
+      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+    });
   return res;
 }
 

@@ -7,7 +7,7 @@
 // by shortest street paths, and ends by driving the first circuit again, so it revisits streets in
 // the same direction at several time scales (and some in the opposite direction). Poses come at
 // `rate_hz` (10 Hz, like KITTI), at constant `speed`; heading is the direction of travel.
-// Deterministic for a seed on every platform (own integer RNG, no std distributions).
+// Deterministic for a seed on every platform (splitmix64 of core/random.hpp, no std distributions).
 // Complexity: O(poses). Throws invalid_argument for impossible parameters.
 #pragma once
 
@@ -20,6 +20,7 @@
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/random.hpp"
 #include "regionmem/io/trajectory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
@@ -45,28 +46,11 @@ struct SyntheticTownParams {
   }
 };
 
-namespace detail {
-/// splitmix64: a small, portable, well-mixed integer generator.
-struct SplitMix64 {
-  std::uint64_t state;
-  std::uint64_t next() noexcept {
-    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
-  /// Uniform integer in [lo, hi] (hi - lo small; modulo bias negligible for our use).
-  int uniform_int(int lo, int hi) noexcept {
-    return lo + static_cast<int>(next() % static_cast<std::uint64_t>(hi - lo + 1));
-  }
-};
-}  // namespace detail
-
 /// The town drive as one session of stamped poses (not yet subsampled: read it at 1 Hz by keeping
 /// every rate_hz-th pose, as the KITTI reader does).
 [[nodiscard]] inline Trajectory synthetic_town(const SyntheticTownParams& p) {
   p.validate();
-  detail::SplitMix64 rng{p.seed};
+  HashStream rng = splitmix64(p.seed);
   using P = Eigen::Vector2i;  // grid intersection
   std::vector<P> corners;     // route as grid intersections, consecutive ones on one street
   auto go_to = [&](const P& target) {
@@ -140,7 +124,7 @@ struct SplitMix64 {
     o.id = s.id;
     double last = 0.0;
     for (std::size_t i = 0; i < s.poses.size(); ++i)
-      if (i == 0 || s.poses[i].stamp >= last + period - 1e-6 * period) {
+      if (io::detail::keeps_pose(i == 0, s.poses[i].stamp, last, period)) {
         o.poses.push_back(s.poses[i]);
         last = s.poses[i].stamp;
       }

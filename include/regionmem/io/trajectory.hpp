@@ -108,6 +108,17 @@ namespace io::detail {
   return std::atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
 }
 
+/// The node-rate rule of every reader and of eval::subsample: a pose is kept when it is the
+/// session's first, when `period` is 0 (keep all), or when it comes at least one period after the
+/// last kept pose (less a relative 1e-6, so that 10 Hz stamps such as 0.1 · k keep every tenth).
+[[nodiscard]] inline bool keeps_pose(bool first, double stamp, double last_kept, double period) noexcept {
+  return first || period == 0.0 || stamp >= last_kept + period - 1e-6 * period;
+}
+/// The period of TrajectoryReadOptions::node_rate_hz (0: keep all).
+[[nodiscard]] inline double node_period(const TrajectoryReadOptions& opt) noexcept {
+  return opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+}
+
 struct SessionBuilder {
   TrajectorySession session;
   double period = 0.0;  // 0: keep all
@@ -121,13 +132,21 @@ struct SessionBuilder {
       throw parse_error(source, line, "timestamp " + std::to_string(p.stamp) +
                                           " does not increase (previous " + std::to_string(last_seen) + ")");
     last_seen = p.stamp;
-    if (!any || period == 0.0 || p.stamp >= last_kept + period - 1e-6 * period) {
+    if (keeps_pose(!any, p.stamp, last_kept, period)) {
       session.poses.push_back(p);
       last_kept = p.stamp;
     }
     any = true;
   }
 };
+
+/// The end of a one-session file: read errors, an empty file, then the session into `t`.
+inline void finish_session(const std::istream& in, const std::string& source, std::size_t line, std::size_t poses,
+                           SessionBuilder& b, Trajectory& t) {
+  if (in.bad()) throw io_error("read error in '" + source + "'");
+  if (poses == 0) throw parse_error(source, line, "no poses (empty file)");
+  t.sessions.push_back(std::move(b.session));
+}
 
 inline void parse_tum_line(std::string_view line_text, const std::string& source, std::size_t line,
                            std::vector<std::string_view>& tok, StampedPose& out) {
@@ -155,7 +174,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   Trajectory t;
   t.name = source;
   io::detail::SessionBuilder b;
-  b.period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  b.period = io::detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, frames = 0;
@@ -178,9 +197,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     b.add(p, source, line);
     ++frames;
   }
-  if (in.bad()) throw io_error("read error in '" + source + "'");
-  if (frames == 0) throw parse_error(source, line, "no poses (empty file)");
-  t.sessions.push_back(std::move(b.session));
+  io::detail::finish_session(in, source, line, frames, b, t);
   return t;
 }
 
@@ -191,7 +208,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   Trajectory t;
   t.name = source;
   io::detail::SessionBuilder b;
-  b.period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  b.period = io::detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, poses = 0;
@@ -204,9 +221,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     b.add(p, source, line);
     ++poses;
   }
-  if (in.bad()) throw io_error("read error in '" + source + "'");
-  if (poses == 0) throw parse_error(source, line, "no poses (empty file)");
-  t.sessions.push_back(std::move(b.session));
+  io::detail::finish_session(in, source, line, poses, b, t);
   return t;
 }
 
@@ -217,7 +232,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   opt.validate();
   Trajectory t;
   t.name = source;
-  const double period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  const double period = io::detail::node_period(opt);
   std::vector<io::detail::SessionBuilder> builders;
   std::string text;
   std::vector<std::string_view> tok;

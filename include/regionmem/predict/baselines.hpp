@@ -91,7 +91,7 @@ class CentroidRegionPredictor {
   /// Installs a model (for deserialisation): ascending distinct regions, one centroid row each,
   /// finite. Rows are normalised. Throws invalid_argument / non_finite_value; unchanged then.
   void set_state(std::vector<RegionId> regions, DescriptorMatrix centroids) {
-    check_regions(regions, "CentroidRegionPredictor::set_state");
+    detail::check_region_list(regions, "CentroidRegionPredictor::set_state");
     if (static_cast<std::size_t>(centroids.rows()) != regions.size() || (centroids.cols() == 0 && !regions.empty()))
       throw invalid_argument("CentroidRegionPredictor::set_state: " + std::to_string(centroids.rows()) +
                              " centroids for " + std::to_string(regions.size()) + " regions");
@@ -99,14 +99,6 @@ class CentroidRegionPredictor {
     detail::normalise_rows(centroids);
     regions_ = std::move(regions);
     centroids_ = std::move(centroids);
-  }
-
-  static void check_regions(const std::vector<RegionId>& regions, const std::string& who) {
-    for (std::size_t i = 0; i < regions.size(); ++i) {
-      if (regions[i] == no_region) throw invalid_argument(who + ": region list holds no_region");
-      if (i > 0 && regions[i] <= regions[i - 1])
-        throw invalid_argument(who + ": regions not strictly ascending at " + std::to_string(regions[i]));
-    }
   }
 
  private:

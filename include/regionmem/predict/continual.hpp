@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: a continual region predictor (beyond the paper, issue #9; docs/continual.md) — learns
+// regionmem: a continual region predictor (beyond the paper; docs/continual.md) — learns
 // while the robot drives, one sample at a time, with a bounded replay memory instead of a
 // training set.
 //
@@ -44,6 +44,7 @@
 
 #include "regionmem/clustering/changes.hpp"
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/random.hpp"
 #include "regionmem/core/types.hpp"
 #include "regionmem/graph/node.hpp"
 #include "regionmem/predict/region_predictor.hpp"
@@ -262,10 +263,7 @@ class ContinualRegionPredictor {
     for (auto it = buckets_.begin(); it != buckets_.end(); ++it)
       if (victim == buckets_.end() || it->second.size() > victim->second.size()) victim = it;
     auto& b = victim->second;
-    std::uint64_t h = config_.seed ^ (0x9E3779B97F4A7C15ull * (seen_ + 1));
-    h ^= h >> 31;
-    h *= 0xBF58476D1CE4E5B9ull;
-    h ^= h >> 29;
+    const std::uint64_t h = light_mix(config_.seed, seen_);
     const std::size_t i = static_cast<std::size_t>(h % b.size());
     b[i] = std::move(b.back());
     b.pop_back();

@@ -49,13 +49,14 @@
 
 #include "regionmem/core/error.hpp"
 #include "regionmem/core/types.hpp"
+#include "regionmem/core/random.hpp"
 #include "regionmem/predict/random.hpp"
 #include "regionmem/predict/region_predictor.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace predict {
 
-/// Training hyper-parameters of MlpRegionPredictor (defaults: the paper's, DESIGN §4).
+/// Training hyper-parameters of MlpRegionPredictor (defaults: the paper's, §4; docs/prediction.md).
 struct MlpConfig {
   std::vector<std::size_t> hidden{1024, 512, 256, 128};  ///< hidden layer widths (may be empty)
   float learning_rate = 1e-3f;                           ///< Adam step size at the start
@@ -203,6 +204,13 @@ template <class S>
   return net;
 }
 
+/// predict()'s scratch (two activation buffers of the widest layer), one per thread. Why per thread
+/// and not owned by the model: the RegionPredictor concept promises concurrent const predict() on
+/// one object (docs/concepts.md), which a mutable member buffer would break without a lock; and
+/// predict(d, out) promises no allocation once warm, which per-call buffers (2 · max width floats,
+/// 10 KiB for the paper's head) would break. Not shared between threads, never read across calls
+/// (every element read is written first in the same call), so no result depends on it. Cost: one
+/// buffer per thread that ever predicted, as large as the widest model it ran; freed at thread exit.
 inline std::vector<float>& inference_workspace() {
   static thread_local std::vector<float> ws;
   return ws;
@@ -404,11 +412,7 @@ class MlpRegionPredictor {
                       Eigen::VectorXf scale = {}, bool l2_normalize = false) {
     const std::string who = "MlpRegionPredictor::set_parameters";
     if (layers.empty()) throw invalid_argument(who + ": no layers");
-    for (std::size_t i = 0; i < regions.size(); ++i) {
-      if (regions[i] == no_region) throw invalid_argument(who + ": region list holds no_region");
-      if (i > 0 && regions[i] <= regions[i - 1])
-        throw invalid_argument(who + ": regions not strictly ascending at " + std::to_string(regions[i]));
-    }
+    detail::check_region_list(regions, who);
     const auto d = layers.front().weight.cols();
     if (d == 0) throw invalid_argument(who + ": input dimension 0");
     for (std::size_t l = 0; l < layers.size(); ++l) {
@@ -468,7 +472,7 @@ class MlpRegionPredictor {
   // Standard normal by Box-Muller from two of our uniforms (portable across standard libraries).
   static float gaussian(Engine& rng) {
     const double u1 = 1.0 - uniform01d(rng), u2 = uniform01d(rng);
-    return static_cast<float>(std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2));
+    return static_cast<float>(box_muller(u1, u2));
   }
   template <class M>
   static void adam(M& p, const M& g, M& m, M& v, float b1, float b2, float eps, float step_size, float sqrt_c2) {

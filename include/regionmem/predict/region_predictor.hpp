@@ -160,6 +160,14 @@ inline void check_descriptor(std::span<const float> d, std::size_t dim, const ch
   for (float v : d)
     if (!std::isfinite(v)) throw non_finite_value(std::string(who) + ": descriptor entry is not finite");
 }
+/// A model's region list: no no_region, strictly ascending; invalid_argument naming `who` otherwise.
+inline void check_region_list(const std::vector<RegionId>& regions, const std::string& who) {
+  for (std::size_t i = 0; i < regions.size(); ++i) {
+    if (regions[i] == no_region) throw invalid_argument(who + ": region list holds no_region");
+    if (i > 0 && regions[i] <= regions[i - 1])
+      throw invalid_argument(who + ": regions not strictly ascending at " + std::to_string(regions[i]));
+  }
+}
 }  // namespace detail
 
 }  // namespace predict

@@ -1,7 +1,15 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: internals of the replay harness (eval/replay.hpp) that need neither a predictor nor a
-// memory manager: the replayed node sequence, the loop search and its verification, the exploration
-// pass (unbounded candidates + clustering), and the per-policy bookkeeping.
+// regionmem::eval: the loop search and its acceptance, the pieces every replay protocol and
+// benchmark shares (docs/evaluation.md, "Protocol"). They need neither a predictor nor a memory
+// manager, so a host measuring its own integration can use them as they are:
+// - DescriptorTable / describe(): the descriptors of a replayed node sequence for one pass, from
+//   the synthetic appearance model (eval/appearance.hpp) with the noise of observation_seed();
+// - SearchResult::consider() + dot(): the best candidate of one loop search (ties: smaller id);
+// - AcceptanceRule, verify(), accepts(): the acceptance test (similarity + geometric check);
+// - Odometry: dead-reckoned map poses with drift, re-anchored by accepted closures;
+// - explore(): the exploration pass (unbounded candidates, on-line clustering, loop links).
+// detail:: holds the replay's own bookkeeping (Tally, add_replay_node).
+// Determinism: every result is a function of the inputs and seeds. Thread-safety: no shared state.
 #pragma once
 
 #include <algorithm>
@@ -16,6 +24,8 @@
 #include <vector>
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/core/random.hpp"
+#include "regionmem/core/statistics.hpp"
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/ground_truth.hpp"
 #include "regionmem/graph/map_graph.hpp"
@@ -45,8 +55,6 @@ struct AcceptanceRule {
 /// The replay graph: node id = index of the node in the replayed sequence.
 using ReplayGraph = MapGraph<PoseNode2d>;
 using ReplayId = std::int64_t;
-
-namespace detail {
 
 /// Result of one loop search: the highest hypothesis (best candidate, even below threshold).
 struct SearchResult {
@@ -78,6 +86,8 @@ struct DescriptorTable {
   return static_cast<double>(s);
 }
 
+/// The noise seed of node `node`'s `view`-th observation in pass `pass` of a run seeded `seed`
+/// (pass 1: exploration, 2: evaluation, 3: training views).
 [[nodiscard]] inline std::uint64_t observation_seed(std::uint64_t seed, std::uint64_t pass, std::uint64_t node,
                                                     std::uint64_t view = 0) noexcept {
   return hash_combine(hash_combine(hash_combine(seed, pass), node), view);
@@ -95,6 +105,7 @@ struct DescriptorTable {
   return t;
 }
 
+/// The geometric check of `r` between two ground-truth poses (the stand-in for registration).
 [[nodiscard]] inline bool verify(const GroundTruthNode& a, const GroundTruthNode& b, const AcceptanceRule& r) {
   return (a.position - b.position).norm() <= r.max_distance &&
          angle_difference(a.heading, b.heading) <= r.max_heading_deg * std::numbers::pi / 180.0;
@@ -107,6 +118,8 @@ struct DescriptorTable {
   return best.best >= 0 && best.similarity >= r.min_similarity &&
          verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], r);
 }
+
+namespace detail {
 
 /// Counts of one policy's run.
 struct Tally {
@@ -143,15 +156,8 @@ struct Tally {
     return static_cast<std::size_t>(std::count(event_detected.begin(), event_detected.end(), true));
   }
   [[nodiscard]] double mean_wm() const { return steps ? wm_sum / static_cast<double>(steps) : 0.0; }
-  /// Percentile q in [0, 1] of the per-step times (nearest rank).
-  [[nodiscard]] double step_percentile(double q) const {
-    if (step_us.empty()) return 0.0;
-    std::vector<double> s = step_us;
-    const auto k = static_cast<std::size_t>(std::ceil(q * static_cast<double>(s.size()))) ;
-    const std::size_t idx = k == 0 ? 0 : k - 1;
-    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(idx), s.end());
-    return s[idx];
-  }
+  /// Percentile q in [0, 1] of the per-step times (nearest rank, core/statistics.hpp).
+  [[nodiscard]] double step_percentile(double q) const { return percentile(step_us, q); }
 };
 
 /// Adds node i of the sequence to `g` with an odometry link to its predecessor in the same session;
@@ -170,6 +176,8 @@ inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& 
 inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& nodes, std::size_t i) {
   add_replay_node(g, nodes, i, nodes[i].position, nodes[i].heading);
 }
+
+}  // namespace detail
 
 /// What the robot's map knows of its poses: dead reckoning from the ground-truth increments with
 /// a heading random walk (`heading_noise` rad per sqrt(metre)) and a per-step scale error
@@ -196,7 +204,7 @@ class Odometry {
       const Eigen::Vector2d body(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
       const double dist = d.norm();
       HashStream rng{hash_combine(seed_ ^ 0x0D0ull, i)};
-      const double n1 = gaussian(rng), n2 = gaussian(rng);
+      const double n1 = rng.normal(), n2 = rng.normal();
       const Eigen::Vector2d step = body * (1 + scale_noise_ * n1);
       const double cc = std::cos(heading_), ss = std::sin(heading_);
       pos_ += Eigen::Vector2d(cc * step.x() - ss * step.y(), ss * step.x() + cc * step.y());
@@ -218,10 +226,6 @@ class Odometry {
   }
 
  private:
-  static double gaussian(HashStream& r) {
-    const double u1 = std::max(r.uniform(), 1e-300), u2 = r.uniform();
-    return std::sqrt(-2 * std::log(u1)) * std::cos(2 * std::numbers::pi * u2);
-  }
   std::uint64_t seed_;
   double heading_noise_, scale_noise_;
   Eigen::Vector2d pos_ = Eigen::Vector2d::Zero();
@@ -230,10 +234,11 @@ class Odometry {
 
 /// The exploration pass: nodes [0, count) with unbounded memory (every node older than the STM is
 /// a candidate), clustering on-line, accepted closures as loop links seen by the clusterer.
+/// explore() builds it; `progress(done, count)` is called after every node.
 struct Exploration {
   std::unique_ptr<ReplayGraph> graph = std::make_unique<ReplayGraph>();
   std::unique_ptr<clustering::ScatteringClusterer<ReplayGraph, Euclidean>> clusterer;
-  Tally tally;
+  detail::Tally tally;  ///< the exploration's own counts
   std::size_t count = 0;
 };
 
@@ -244,11 +249,11 @@ template <class Progress>
                                   Progress&& progress) {
   Exploration ex;
   ex.count = count;
-  ex.tally = Tally(gt.events.size());
+  ex.tally = detail::Tally(gt.events.size());
   ex.clusterer = std::make_unique<clustering::ScatteringClusterer<ReplayGraph, Euclidean>>(*ex.graph, sp);
   ex.graph->reserve(count);
   for (std::size_t v = 0; v < count; ++v) {
-    add_replay_node(*ex.graph, nodes, v);
+    detail::add_replay_node(*ex.graph, nodes, v);
     (void)ex.clusterer->add_node(static_cast<ReplayId>(v));
     SearchResult best;
     for (std::size_t c = 0; c + stm_size < v; ++c) best.consider(static_cast<ReplayId>(c), dot(desc.at(v), desc.at(c)));
@@ -264,6 +269,5 @@ template <class Progress>
   return ex;
 }
 
-}  // namespace detail
 }  // namespace eval
 REGIONMEM_END_NAMESPACE
