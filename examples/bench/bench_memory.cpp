@@ -30,6 +30,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
+
 #include "regionmem/memory/policies.hpp"
 
 using namespace regionmem;
@@ -151,7 +153,7 @@ int usage() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
+  return cli::run("regionmem-bench-memory", "regionmem-bench-memory [--quick] [--steps K]", [&] {
     bool quick = false;
     std::size_t steps = 0;
     for (int i = 1; i < argc; ++i) {
@@ -207,11 +209,5 @@ int main(int argc, char** argv) {
                        {"nodes_per_region", region_size}};
     std::cout << out.dump(1) << "\n";
     return 0;
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-bench-memory: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-bench-memory: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

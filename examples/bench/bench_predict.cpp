@@ -24,6 +24,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
+
 #include "regionmem/predict/mlp.hpp"
 
 using namespace regionmem;
@@ -57,9 +59,9 @@ double seconds_since(Clock::time_point t0) { return std::chrono::duration<double
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::size_t input = 1280, regions = 64, queries = 200, train_n = 5000, seed = 1;
-  std::size_t epochs = 10;  // 100 (the default) takes ~15 min on the 2-core box; per-epoch time is reported
-  try {
+  return cli::run("regionmem-bench-predict", usage_text, [&] {
+    std::size_t input = 1280, regions = 64, queries = 200, train_n = 5000, seed = 1;
+    std::size_t epochs = 10;  // 100 (the default) takes ~15 min on the 2-core box; per-epoch time is reported
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       if (a == "--help" || a == "-h") {
@@ -170,11 +172,5 @@ int main(int argc, char** argv) {
     report[train_n == 5000 ? "train_seconds_5000" : "train_seconds"] = train_s;
     std::cout << report.dump(1) << "\n";
     return 0;
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-bench-predict: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-bench-predict: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -32,6 +32,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
+
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
 #include "regionmem/io/descriptors.hpp"
@@ -93,14 +95,14 @@ std::vector<std::size_t> parse_widths(const std::string& flag, const std::string
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string train_d, train_p, test_d, test_p, report_path, model_name = "mlp", save_model;
-  bool ema = true;
-  float alpha = 0.9f;
-  clustering::ScatteringParams params;
-  params.radius_upper_bound = std::numeric_limits<double>::infinity();
-  predict::MlpConfig cfg;
-  std::size_t k = 5, seeds = 1;
-  try {
+  return cli::run("regionmem-region-accuracy", usage_text, [&] {
+    std::string train_d, train_p, test_d, test_p, report_path, model_name = "mlp", save_model;
+    bool ema = true;
+    float alpha = 0.9f;
+    clustering::ScatteringParams params;
+    params.radius_upper_bound = std::numeric_limits<double>::infinity();
+    predict::MlpConfig cfg;
+    std::size_t k = 5, seeds = 1;
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       if (a == "--help" || a == "-h") {
@@ -303,11 +305,5 @@ int main(int argc, char** argv) {
     std::cerr << model_name << (ema ? " +EMA" : "") << ": top1 " << top1 << " top3 " << top3 << " (" << sizes.size()
               << " regions)\n";
     return 0;
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-region-accuracy: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-region-accuracy: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
 #include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
@@ -379,13 +380,5 @@ int run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    return run(argc, argv);
-  } catch (const regionmem::error& e) {
-    std::cerr << "regionmem-replay: " << e.what() << "\n";
-    return 1;
-  } catch (const std::exception& e) {
-    std::cerr << "regionmem-replay: " << e.what() << "\n";
-    return 1;
-  }
+  return cli::run("regionmem-replay", usage_text, [&] { return run(argc, argv); });
 }

@@ -6,6 +6,8 @@
 #include <optional>
 #include <set>
 
+#include "cli.hpp"
+
 using namespace regionmem;
 
 namespace {
@@ -34,28 +36,30 @@ void on_new_keyframe(const PoseNode2d& node, std::span<const float> descriptor) 
 // ---- README excerpt ends ----
 
 int main() {
-  predict::TrainingSet set;
-  std::vector<float> desc(8, 0.0f);
-  for (std::int64_t i = 0; i < 200; ++i) {
-    desc.assign(8, 0.0f);
-    desc[static_cast<std::size_t>(i / 25)] = 1.0f;
-    set.add(desc, static_cast<RegionId>(i / 25));
-  }
-  predict::MlpConfig cfg;
-  cfg.hidden = {16};
-  cfg.max_epochs = 5;
-  rm.predictor() = predict::MlpRegionPredictor(cfg);
-  rm.predictor().fit(set);  // after exploring: (descriptor, region) pairs
-  for (std::int64_t i = 0; i < 200; ++i) {
-    PoseNode2d n;
-    n.id = i;
-    n.position = {10.0 * static_cast<double>(i), 0.0};
-    n.stamp = static_cast<double>(i);
-    desc.assign(8, 0.0f);
-    desc[static_cast<std::size_t>(i / 25)] = 1.0f;
-    on_new_keyframe(n, desc);
-  }
-  std::printf("readme usage: %zu nodes, %zu regions, %zu WM candidates\n", rm.graph().size(),
-              rm.clusterer().region_count(), rm.memory().wm_size());
-  return rm.memory().wm_size() <= 50 && rm.memory().wm_size() > 0 ? 0 : 1;
+  return cli::run("regionmem-readme-usage", "regionmem-readme-usage", [] {
+    predict::TrainingSet set;
+    std::vector<float> desc(8, 0.0f);
+    for (std::int64_t i = 0; i < 200; ++i) {
+      desc.assign(8, 0.0f);
+      desc[static_cast<std::size_t>(i / 25)] = 1.0f;
+      set.add(desc, static_cast<RegionId>(i / 25));
+    }
+    predict::MlpConfig cfg;
+    cfg.hidden = {16};
+    cfg.max_epochs = 5;
+    rm.predictor() = predict::MlpRegionPredictor(cfg);
+    rm.predictor().fit(set);  // after exploring: (descriptor, region) pairs
+    for (std::int64_t i = 0; i < 200; ++i) {
+      PoseNode2d n;
+      n.id = i;
+      n.position = {10.0 * static_cast<double>(i), 0.0};
+      n.stamp = static_cast<double>(i);
+      desc.assign(8, 0.0f);
+      desc[static_cast<std::size_t>(i / 25)] = 1.0f;
+      on_new_keyframe(n, desc);
+    }
+    std::printf("readme usage: %zu nodes, %zu regions, %zu WM candidates\n", rm.graph().size(),
+                rm.clusterer().region_count(), rm.memory().wm_size());
+    return rm.memory().wm_size() <= 50 && rm.memory().wm_size() > 0 ? 0 : 1;
+  });
 }

@@ -15,6 +15,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cli.hpp"
+
 #include "regionmem/predict/predict.hpp"
 
 using namespace regionmem;
@@ -63,16 +65,18 @@ static_assert(predict::RegionPredictor<HostRegionHead>);  // readable error here
 }  // namespace
 
 int main() {
-  HostRegionHead head(HostEngine{}, {2, 5, 7});
-  predict::EmaFilter ema;  // alpha 0.9, as the paper
-  const std::vector<std::vector<float>> stream{{1, 0, 0, 0}, {0.9f, 0.2f, 0, 0}, {0, 1, 0, 0}};
-  nlohmann::json steps = nlohmann::json::array();
-  for (const auto& d : stream) {
-    const auto& p = ema.update(head.predict(d));
-    nlohmann::json s = nlohmann::json::array();
-    for (const auto& r : ranked(p)) s.push_back({{"region", r.region}, {"score", r.score}});
-    steps.push_back(s);
-  }
-  std::cout << nlohmann::json{{"ranked_smoothed_scores", steps}}.dump(1) << "\n";
-  return predict::top_k_hit(ema.scores(), 5, 1) ? 0 : 1;  // the last images look like region 5
+  return cli::run("regionmem-wrap-own-network", "regionmem-wrap-own-network", [] {
+    HostRegionHead head(HostEngine{}, {2, 5, 7});
+    predict::EmaFilter ema;  // alpha 0.9, as the paper
+    const std::vector<std::vector<float>> stream{{1, 0, 0, 0}, {0.9f, 0.2f, 0, 0}, {0, 1, 0, 0}};
+    nlohmann::json steps = nlohmann::json::array();
+    for (const auto& d : stream) {
+      const auto& p = ema.update(head.predict(d));
+      nlohmann::json s = nlohmann::json::array();
+      for (const auto& r : ranked(p)) s.push_back({{"region", r.region}, {"score", r.score}});
+      steps.push_back(s);
+    }
+    std::cout << nlohmann::json{{"ranked_smoothed_scores", steps}}.dump(1) << "\n";
+    return predict::top_k_hit(ema.scores(), 5, 1) ? 0 : 1;  // the last images look like region 5
+  });
 }
