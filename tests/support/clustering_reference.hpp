@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Test-only: a from-scratch reference of DESIGN.md §3, written for clarity, not speed. Every
+// Test-only: a from-scratch reference of the scattering clustering (paper §3, docs/clustering.md), written for clarity, not speed. Every
 // decision recomputes every statistic from the positions: m_tot from all graph links between
 // clustered nodes (O(map) per call), gaps by all pairs (O(|C|²)), connectivity by a fresh search.
 // It shares no code with include/regionmem/clustering/scattering_clusterer.hpp.

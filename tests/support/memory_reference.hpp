@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // Test-only reference model of the working-memory manager: every query and every policy rule of
-// DESIGN.md §5 written the obvious way (flat vectors, full scans, a breadth-first walk over a link
-// list), with no index to keep consistent. The model-based tests compare WorkingMemory against it.
+// the working-memory update (paper §4.1, Algorithms 1–2; docs/integration.md) written the obvious
+// way (flat vectors, full scans, a breadth-first walk over a link list), with no index to keep
+// consistent. The model-based tests compare WorkingMemory against it.
 #pragma once
 
 #include <algorithm>

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: ScatteringClusterer — online, connected, spatially compact regions of a map graph
-// (Scucchia & Maltoni, eqs. (1)–(2); DESIGN.md §3).
+// (Scucchia & Maltoni, §3, eqs. (1)–(2); docs/clustering.md).
 //
 // Definitions (p_v position of node v, Δ the metric, C a region, c(C) the mean of its positions):
 //   K        = 3^(1/4) / sqrt(2π)                       (disk of |C| points on a hexagonal lattice)
@@ -62,8 +62,10 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace clustering {
 
-/// static_regions: the paper-era implementation (only the predecessor's region is a candidate,
-/// no reassignment). dynamic_regions: the seed paper's §3 (all neighbouring regions, moves).
+/// static_regions: a new node may only join its predecessor's region, and nodes never move.
+/// dynamic_regions: a new node may join the region of any clustered neighbour, and after each
+/// insertion the node and its neighbours move to a neighbouring region when that lowers the
+/// scattering (docs/clustering.md, "Dynamic reassignment").
 enum class ClusteringMode { static_regions, dynamic_regions };
 
 [[nodiscard]] constexpr std::string_view to_string(ClusteringMode m) noexcept {
