@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: BSD-3-Clause
-# The test command: installs missing dependencies, builds everything with warnings as errors and
-# runs the whole suite; then builds the unit tests again under AddressSanitizer + UBSan and runs
+# The test command: installs missing dependencies, checks the headers' format (scripts/format.sh),
+# builds everything with warnings as errors and runs the whole suite; then builds the unit tests again under AddressSanitizer + UBSan and runs
 # them (the example smoke runs are left to the plain pass to keep CI short), then fuzzes.
 # Usage: bash scripts/test.sh [--no-sanitizers]
 # Environment: REGIONMEM_DATA_DIR (default ../shared/data), JOBS (default: nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
+echo "== regionmem: clang-format (scripts/format.sh)"
+bash scripts/format.sh
 jobs="${JOBS:-$(nproc)}"
 data="${REGIONMEM_DATA_DIR:-$(cd .. && pwd)/shared/data}"
 launcher=()

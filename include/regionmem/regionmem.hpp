@@ -8,16 +8,16 @@
 // regionmem::eval).
 #pragma once
 
-#include "regionmem/version.hpp"
+#include "regionmem/clustering/changes.hpp"
+#include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/core/assert.hpp"
 #include "regionmem/core/error.hpp"
 #include "regionmem/core/types.hpp"
-#include "regionmem/graph/node.hpp"
 #include "regionmem/graph/map_graph.hpp"
-#include "regionmem/metric/distance.hpp"
-#include "regionmem/clustering/changes.hpp"
-#include "regionmem/clustering/scattering_clusterer.hpp"
-#include "regionmem/predict/predict.hpp"
-#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/graph/node.hpp"
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/working_memory.hpp"
+#include "regionmem/metric/distance.hpp"
+#include "regionmem/predict/predict.hpp"
 #include "regionmem/region_memory.hpp"
+#include "regionmem/version.hpp"

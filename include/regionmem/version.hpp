@@ -23,6 +23,5 @@ struct version_info {
   int minor;
   int patch;
 };
-inline constexpr version_info version{REGIONMEM_VERSION_MAJOR, REGIONMEM_VERSION_MINOR,
-                                      REGIONMEM_VERSION_PATCH};
+inline constexpr version_info version{REGIONMEM_VERSION_MAJOR, REGIONMEM_VERSION_MINOR, REGIONMEM_VERSION_PATCH};
 REGIONMEM_END_NAMESPACE

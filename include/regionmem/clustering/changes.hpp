@@ -30,10 +30,10 @@ struct RegionMove {
 /// The effect of one clusterer call. Apply in this order: created, assigned, moved, removed.
 template <NodeIdType Id>
 struct RegionChanges {
-  std::vector<RegionId> created;              ///< regions that came into being
-  std::vector<RegionAssignment<Id>> assigned; ///< nodes placed for the first time
-  std::vector<RegionMove<Id>> moved;          ///< existing nodes that changed region, in order
-  std::vector<RegionId> removed;              ///< regions left empty (their ids are retired)
+  std::vector<RegionId> created;               ///< regions that came into being
+  std::vector<RegionAssignment<Id>> assigned;  ///< nodes placed for the first time
+  std::vector<RegionMove<Id>> moved;           ///< existing nodes that changed region, in order
+  std::vector<RegionId> removed;               ///< regions left empty (their ids are retired)
   [[nodiscard]] bool empty() const noexcept {
     return created.empty() && assigned.empty() && moved.empty() && removed.empty();
   }

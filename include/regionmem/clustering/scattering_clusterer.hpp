@@ -87,15 +87,15 @@ struct ScatteringParams {
   double mesh_shape_factor = 1.0;     ///< f (> 0)
   double radius_upper_bound = 40.0;   ///< R_ub, metres (> 0; +inf means no bound)
   ClusteringMode mode = ClusteringMode::static_regions;
-  double epsilon = 1e-9;              ///< ε in s(C) (> 0, finite)
+  double epsilon = 1e-9;  ///< ε in s(C) (> 0, finite)
 
   /// Throws invalid_argument naming the first bad field.
   void validate() const {
     auto bad = [](const char* field, double v) {
-      throw invalid_argument(std::string("ScatteringParams.") + field + " = " + std::to_string(v) +
-                             " is out of range");
+      throw invalid_argument(std::string("ScatteringParams.") + field + " = " + std::to_string(v) + " is out of range");
     };
-    if (!(desired_cardinality > 0) || !std::isfinite(desired_cardinality)) bad("desired_cardinality", desired_cardinality);
+    if (!(desired_cardinality > 0) || !std::isfinite(desired_cardinality))
+      bad("desired_cardinality", desired_cardinality);
     if (!(mesh_shape_factor > 0) || !std::isfinite(mesh_shape_factor)) bad("mesh_shape_factor", mesh_shape_factor);
     if (!(radius_upper_bound > 0)) bad("radius_upper_bound", radius_upper_bound);
     if (!(epsilon > 0) || !std::isfinite(epsilon)) bad("epsilon", epsilon);
@@ -124,7 +124,7 @@ struct ScatteringState {
 };
 
 template <class Graph, class Metric = Euclidean>
-  requires DistanceMetric<Metric, typename Graph::position_type>
+requires DistanceMetric<Metric, typename Graph::position_type>
 class ScatteringClusterer {
  public:
   using graph_type = Graph;
@@ -163,7 +163,7 @@ class ScatteringClusterer {
     }
 
     reserve_slot(gidx);  // capacity only: no observable change
-    Journal txn(*this);   // from here on every change is undone if anything throws
+    Journal txn(*this);  // from here on every change is undone if anything throws
     link_count_ += nb.size();
     link_length_sum_ += len_sum;
 
@@ -192,8 +192,7 @@ class ScatteringClusterer {
       }
       if (best == no_region) {
         if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
-        if (regions_.size() == regions_.capacity())
-          regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
+        if (regions_.size() == regions_.capacity()) regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
       }
     }
 
@@ -234,8 +233,8 @@ class ScatteringClusterer {
     const std::uint32_t sa = checked_slot(a), sb = checked_slot(b);
     if (sa == sb) throw invalid_argument("add_link: self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
     if (!graph_->linked(a, b))
-      throw invalid_argument("add_link: the graph has no link " + std::to_string(static_cast<std::int64_t>(a)) +
-                             "-" + std::to_string(static_cast<std::int64_t>(b)));
+      throw invalid_argument("add_link: the graph has no link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
+                             std::to_string(static_cast<std::int64_t>(b)));
     if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
       throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
                              std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
@@ -315,7 +314,8 @@ class ScatteringClusterer {
                         sizeof(std::uint32_t) +
                     (undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo)) +
                     regions_.capacity() * sizeof(Region);
-    for (const Region& R : regions_) b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
+    for (const Region& R : regions_)
+      b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
     return b;
   }
 
@@ -690,8 +690,12 @@ class ScatteringClusterer {
   class Journal {
    public:
     explicit Journal(ScatteringClusterer& c) noexcept
-        : c_(c), link_count_(c.link_count_), link_length_sum_(c.link_length_sum_),
-          next_region_(c.next_region_), region_count_(c.region_count_), regions_(c.regions_.size()) {
+        : c_(c),
+          link_count_(c.link_count_),
+          link_length_sum_(c.link_length_sum_),
+          next_region_(c.next_region_),
+          region_count_(c.region_count_),
+          regions_(c.regions_.size()) {
       c.undo_slots_.clear();
       c.undo_regions_.clear();
       c.journal_ = true;
@@ -779,12 +783,12 @@ class ScatteringClusterer {
   // Per clustered node, indexed by "slot" (clustering order).
   std::vector<typename Graph::index_type> gidx_;  // the node's graph index (position and id live in the graph)
   std::vector<RegionId> region_;
-  std::vector<double> gap_;               // inf = no non-coincident other member
-  std::vector<std::uint32_t> nearest_;    // slot of the member at gap_, npos if none
+  std::vector<double> gap_;             // inf = no non-coincident other member
+  std::vector<std::uint32_t> nearest_;  // slot of the member at gap_, npos if none
   std::vector<std::uint32_t> known_links_;
-  std::vector<std::uint32_t> mark_;       // BFS marks (epoch_)
+  std::vector<std::uint32_t> mark_;           // BFS marks (epoch_)
   std::vector<std::uint32_t> slot_of_index_;  // graph index -> slot
-  std::vector<Region> regions_;           // indexed by RegionId
+  std::vector<Region> regions_;               // indexed by RegionId
   RegionId next_region_ = 0;
   std::size_t region_count_ = 0;
   std::size_t link_count_ = 0;

@@ -35,8 +35,8 @@ class non_finite_value : public invalid_argument {
 class dimension_mismatch : public invalid_argument {
  public:
   dimension_mismatch(const std::string& what_for, std::size_t expected, std::size_t got)
-      : invalid_argument(what_for + ": expected dimension " + std::to_string(expected) +
-                         ", got " + std::to_string(got)),
+      : invalid_argument(what_for + ": expected dimension " + std::to_string(expected) + ", got " +
+                         std::to_string(got)),
         expected_(expected),
         got_(got) {}
   [[nodiscard]] std::size_t expected() const noexcept { return expected_; }

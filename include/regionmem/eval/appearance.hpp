@@ -54,21 +54,22 @@ REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
 struct AppearanceParams {
-  std::size_t dimension = 256;     ///< D, descriptor length
-  double cell_size = 20.0;         ///< metres; one landmark cell
+  std::size_t dimension = 256;  ///< D, descriptor length
+  double cell_size = 20.0;      ///< metres; one landmark cell
   std::size_t landmarks_per_cell = 6;
-  double view_range = 30.0;        ///< metres
+  double view_range = 30.0;  ///< metres
   double field_of_view_deg = 120.0;
-  std::size_t bearing_bins = 3;    ///< distinct cyclic shifts across the field of view
-  double alias_probability = 0.1;  ///< share of cells that copy a template cell
-  std::size_t alias_templates = 8; ///< number of template cells aliased cells copy
-  double condition_shift = 0.3;    ///< per-landmark appearance change between two conditions
-  double noise = 0.15;             ///< norm of the observation noise added to the unit view
+  std::size_t bearing_bins = 3;     ///< distinct cyclic shifts across the field of view
+  double alias_probability = 0.1;   ///< share of cells that copy a template cell
+  std::size_t alias_templates = 8;  ///< number of template cells aliased cells copy
+  double condition_shift = 0.3;     ///< per-landmark appearance change between two conditions
+  double noise = 0.15;              ///< norm of the observation noise added to the unit view
 
   /// The same world at another scale: lengths (cell_size, view_range) times `s` — e.g. 0.25 for
   /// indoor trajectories, where a walking robot covers a quarter of a car's metres per second.
   [[nodiscard]] AppearanceParams scaled(double s) const {
-    if (!(s > 0) || !std::isfinite(s)) throw invalid_argument("AppearanceParams::scaled: factor must be finite and > 0, got " + std::to_string(s));
+    if (!(s > 0) || !std::isfinite(s))
+      throw invalid_argument("AppearanceParams::scaled: factor must be finite and > 0, got " + std::to_string(s));
     AppearanceParams q = *this;
     q.cell_size *= s;
     q.view_range *= s;
@@ -78,12 +79,15 @@ struct AppearanceParams {
   void validate() const {
     auto bad = [](const std::string& what) { throw invalid_argument("AppearanceParams: " + what); };
     if (dimension < 2) bad("dimension must be >= 2, got " + std::to_string(dimension));
-    if (!(cell_size > 0) || !std::isfinite(cell_size)) bad("cell_size must be finite and > 0, got " + std::to_string(cell_size));
+    if (!(cell_size > 0) || !std::isfinite(cell_size))
+      bad("cell_size must be finite and > 0, got " + std::to_string(cell_size));
     if (landmarks_per_cell == 0) bad("landmarks_per_cell must be >= 1");
-    if (!(view_range > 0) || !std::isfinite(view_range)) bad("view_range must be finite and > 0, got " + std::to_string(view_range));
+    if (!(view_range > 0) || !std::isfinite(view_range))
+      bad("view_range must be finite and > 0, got " + std::to_string(view_range));
     if (!(field_of_view_deg > 0) || !(field_of_view_deg <= 360))
       bad("field_of_view_deg must be in (0, 360], got " + std::to_string(field_of_view_deg));
-    if (bearing_bins == 0 || bearing_bins > dimension) bad("bearing_bins must be in [1, dimension], got " + std::to_string(bearing_bins));
+    if (bearing_bins == 0 || bearing_bins > dimension)
+      bad("bearing_bins must be in [1, dimension], got " + std::to_string(bearing_bins));
     if (!(alias_probability >= 0) || !(alias_probability <= 1))
       bad("alias_probability must be in [0, 1], got " + std::to_string(alias_probability));
     if (alias_templates == 0) bad("alias_templates must be >= 1");
@@ -127,8 +131,7 @@ class AppearanceModel {
     std::uint64_t appearance_seed;  ///< equal seeds = equal appearance (aliased copies)
   };
 
-  explicit AppearanceModel(std::uint64_t world_seed, AppearanceParams params = {})
-      : seed_(world_seed), p_(params) {
+  explicit AppearanceModel(std::uint64_t world_seed, AppearanceParams params = {}) : seed_(world_seed), p_(params) {
     p_.validate();
   }
 
@@ -148,13 +151,14 @@ class AppearanceModel {
     std::vector<Landmark> out;
     out.reserve(p_.landmarks_per_cell);
     const long long t = alias_template(cx, cy);
-    const std::uint64_t layout = t < 0 ? cell_hash(cx, cy) : hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
+    const std::uint64_t layout =
+        t < 0 ? cell_hash(cx, cy) : hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
     HashStream s{layout};
     for (std::size_t k = 0; k < p_.landmarks_per_cell; ++k) {
       const double u = s.uniform(), v = s.uniform();
-      out.push_back(Landmark{Eigen::Vector2d((static_cast<double>(cx) + u) * p_.cell_size,
-                                             (static_cast<double>(cy) + v) * p_.cell_size),
-                             hash_combine(layout, k)});
+      out.push_back(Landmark{
+          Eigen::Vector2d((static_cast<double>(cx) + u) * p_.cell_size, (static_cast<double>(cy) + v) * p_.cell_size),
+          hash_combine(layout, k)});
     }
     return out;
   }
@@ -168,9 +172,10 @@ class AppearanceModel {
 
   /// The descriptor of a view, written to `out` (size D, unit norm). `condition`: the session's
   /// lighting/season; `noise_seed`: this observation's noise (use a fresh one per observation).
-  void descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition,
-                  std::uint64_t noise_seed, std::span<float> out) const {
-    if (out.size() != p_.dimension) throw dimension_mismatch("AppearanceModel::descriptor output", p_.dimension, out.size());
+  void descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition, std::uint64_t noise_seed,
+                  std::span<float> out) const {
+    if (out.size() != p_.dimension)
+      throw dimension_mismatch("AppearanceModel::descriptor output", p_.dimension, out.size());
     if (!position.allFinite() || !std::isfinite(heading))
       throw non_finite_value("AppearanceModel::descriptor: pose is not finite");
     const std::size_t d = p_.dimension;
@@ -185,7 +190,8 @@ class AppearanceModel {
         for (std::size_t i = 0; i < d; ++i) a[i] += static_cast<float>(p_.condition_shift) * g[i];
       }
       // Bearing -> fractional bin in [0, bins - 1].
-      const double t = p_.bearing_bins == 1 ? 0.0 : (beta + half) / (2 * half) * static_cast<double>(p_.bearing_bins - 1);
+      const double t =
+          p_.bearing_bins == 1 ? 0.0 : (beta + half) / (2 * half) * static_cast<double>(p_.bearing_bins - 1);
       const std::size_t k = std::min(static_cast<std::size_t>(t), p_.bearing_bins - 1);
       const double f = t - static_cast<double>(k);
       const auto w0 = static_cast<float>(w * (1 - f)), w1 = static_cast<float>(w * f);
@@ -208,8 +214,8 @@ class AppearanceModel {
     std::copy(acc.begin(), acc.end(), out.begin());
   }
 
-  [[nodiscard]] std::vector<float> descriptor(const Eigen::Vector2d& position, double heading,
-                                              std::uint32_t condition, std::uint64_t noise_seed) const {
+  [[nodiscard]] std::vector<float> descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition,
+                                              std::uint64_t noise_seed) const {
     std::vector<float> out(p_.dimension);
     descriptor(position, heading, condition, noise_seed, out);
     return out;

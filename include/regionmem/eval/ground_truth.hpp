@@ -106,9 +106,8 @@ struct GroundTruth {
     const int session = n.session;
     if (params.earlier_sessions_only) {
       rule.min_age_s = -std::numeric_limits<double>::infinity();
-      for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule, [&](const auto& e) {
-             return session_of[e.id] < session;
-           }))
+      for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule,
+                                         [&](const auto& e) { return session_of[e.id] < session; }))
         gt.matches[i].push_back(e.id);
     } else {
       for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule)) gt.matches[i].push_back(e.id);

@@ -48,12 +48,12 @@ REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
 struct LargeWorldParams {
-  std::size_t grid = 16;        ///< intersections per side (>= 2)
-  double block = 100.0;         ///< metres between neighbouring intersections
-  double jitter = 15.0;         ///< max offset of an intersection from its lattice point (< block / 2)
-  double step = 10.0;           ///< metres of road per node (1 Hz)
-  double lane_offset = 1.5;     ///< metres right of the centre line
-  double levy_exponent = 1.3;   ///< tail exponent of the trip length in blocks (> 0)
+  std::size_t grid = 16;       ///< intersections per side (>= 2)
+  double block = 100.0;        ///< metres between neighbouring intersections
+  double jitter = 15.0;        ///< max offset of an intersection from its lattice point (< block / 2)
+  double step = 10.0;          ///< metres of road per node (1 Hz)
+  double lane_offset = 1.5;    ///< metres right of the centre line
+  double levy_exponent = 1.3;  ///< tail exponent of the trip length in blocks (> 0)
 
   void validate() const {
     auto bad = [](const std::string& w) { throw invalid_argument("LargeWorldParams: " + w); };
@@ -61,8 +61,10 @@ struct LargeWorldParams {
     if (!(block > 0) || !std::isfinite(block)) bad("block must be finite and > 0, got " + std::to_string(block));
     if (!(jitter >= 0) || !(jitter < block / 2)) bad("jitter must be in [0, block / 2), got " + std::to_string(jitter));
     if (!(step > 0) || !(step <= block / 2)) bad("step must be in (0, block / 2], got " + std::to_string(step));
-    if (!(lane_offset >= 0) || !(lane_offset < block / 4)) bad("lane_offset must be in [0, block / 4), got " + std::to_string(lane_offset));
-    if (!(levy_exponent > 0) || !std::isfinite(levy_exponent)) bad("levy_exponent must be finite and > 0, got " + std::to_string(levy_exponent));
+    if (!(lane_offset >= 0) || !(lane_offset < block / 4))
+      bad("lane_offset must be in [0, block / 4), got " + std::to_string(lane_offset));
+    if (!(levy_exponent > 0) || !std::isfinite(levy_exponent))
+      bad("levy_exponent must be finite and > 0, got " + std::to_string(levy_exponent));
   }
 };
 
@@ -84,8 +86,8 @@ class LargeWorld {
 
   /// Position of intersection (i, j), 0 <= i, j < grid.
   [[nodiscard]] Eigen::Vector2d intersection(int i, int j) const {
-    HashStream s{hash_combine(hash_combine(seed_ ^ 0x1457ULL, static_cast<std::uint64_t>(i)),
-                                              static_cast<std::uint64_t>(j))};
+    HashStream s{
+        hash_combine(hash_combine(seed_ ^ 0x1457ULL, static_cast<std::uint64_t>(i)), static_cast<std::uint64_t>(j))};
     const double dx = (2 * s.uniform() - 1) * p_.jitter, dy = (2 * s.uniform() - 1) * p_.jitter;
     return {i * p_.block + dx, j * p_.block + dy};
   }
@@ -129,8 +131,10 @@ class LargeWorld {
     while (c != target) {
       const bool can_x = c.first != target.first, can_y = c.second != target.second;
       const bool go_x = can_x && (!can_y || rng_.uniform() < 0.5);
-      if (go_x) c.first += target.first > c.first ? 1 : -1;
-      else c.second += target.second > c.second ? 1 : -1;
+      if (go_x)
+        c.first += target.first > c.first ? 1 : -1;
+      else
+        c.second += target.second > c.second ? 1 : -1;
       path_.push_back(c);
     }
   }
@@ -138,8 +142,8 @@ class LargeWorld {
   std::uint64_t seed_;
   LargeWorldParams p_;
   HashStream rng_;
-  std::pair<int, int> at_{0, 0};            ///< intersection the current road starts at
-  std::deque<std::pair<int, int>> path_;    ///< intersections still to reach; front = current road's end
+  std::pair<int, int> at_{0, 0};          ///< intersection the current road starts at
+  std::deque<std::pair<int, int>> path_;  ///< intersections still to reach; front = current road's end
   Eigen::Vector2d from_ = Eigen::Vector2d::Zero(), to_ = Eigen::Vector2d::Zero();
   double along_ = 0;
   std::size_t emitted_ = 0;
@@ -189,7 +193,8 @@ class StreamedLoopTruth {
   [[nodiscard]] const GroundTruthNode& node(std::size_t i) const { return nodes_.at(i); }
   /// Index of the event containing node i (binary search), or GroundTruth::no_event.
   [[nodiscard]] std::size_t event_of(std::size_t i) const {
-    auto it = std::upper_bound(events_.begin(), events_.end(), i, [](std::size_t v, const LoopEvent& e) { return v < e.first; });
+    auto it = std::upper_bound(events_.begin(), events_.end(), i,
+                               [](std::size_t v, const LoopEvent& e) { return v < e.first; });
     if (it == events_.begin()) return GroundTruth::no_event;
     --it;
     return i <= it->last ? static_cast<std::size_t>(it - events_.begin()) : GroundTruth::no_event;
@@ -202,7 +207,8 @@ class StreamedLoopTruth {
            a.stamp - b.stamp > p_.match.min_age_s;
   }
   [[nodiscard]] bool has_match(const GroundTruthNode& n) const {
-    return cells_.for_each_near(n.position.x(), n.position.y(), 1, [&](std::uint32_t j) { return matches(n, nodes_[j]); });
+    return cells_.for_each_near(n.position.x(), n.position.y(), 1,
+                                [&](std::uint32_t j) { return matches(n, nodes_[j]); });
   }
 
   GroundTruthParams p_;

@@ -17,8 +17,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <span>
 #include <numbers>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -44,11 +44,14 @@ struct AcceptanceRule {
   double max_heading_deg = 45.0;
   void validate() const {
     if (!(min_similarity >= -1) || !(min_similarity <= 1))
-      throw invalid_argument("AcceptanceRule: min_similarity must be in [-1, 1], got " + std::to_string(min_similarity));
+      throw invalid_argument("AcceptanceRule: min_similarity must be in [-1, 1], got " +
+                             std::to_string(min_similarity));
     if (!(max_distance > 0) || !std::isfinite(max_distance))
-      throw invalid_argument("AcceptanceRule: max_distance must be finite and > 0, got " + std::to_string(max_distance));
+      throw invalid_argument("AcceptanceRule: max_distance must be finite and > 0, got " +
+                             std::to_string(max_distance));
     if (!(max_heading_deg >= 0) || !(max_heading_deg <= 180))
-      throw invalid_argument("AcceptanceRule: max_heading_deg must be in [0, 180], got " + std::to_string(max_heading_deg));
+      throw invalid_argument("AcceptanceRule: max_heading_deg must be in [0, 180], got " +
+                             std::to_string(max_heading_deg));
   }
 };
 

@@ -49,13 +49,13 @@ struct OnlineParams {
 /// Cost of the model's updates in one policy's run.
 struct OnlineCost {
   std::string policy;
-  double add_us_mean = 0;        ///< add() of one sample
+  double add_us_mean = 0;  ///< add() of one sample
   double refresh_us_p50 = 0, refresh_us_p99 = 0;
   double add_keyframe_us_p50 = 0;  ///< add_keyframe (graph, clustering, prediction + EMA) once the model predicts
   std::size_t stored_samples = 0;
   std::size_t model_bytes = 0;
   std::size_t model_regions = 0;
-  double top1 = 0;               ///< top-1 on matched nodes (see above)
+  double top1 = 0;  ///< top-1 on matched nodes (see above)
   std::size_t top1_nodes = 0;
 };
 
@@ -65,7 +65,6 @@ struct OnlineResult {
 };
 
 namespace detail {
-
 
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
@@ -136,7 +135,8 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   cost.top1_nodes = known;
   if (regions_out) {
     regions_out->clear();
-    for (std::size_t i = 0; i < nodes.size(); ++i) regions_out->push_back(rm.clusterer().region_of(static_cast<ReplayId>(i)));
+    for (std::size_t i = 0; i < nodes.size(); ++i)
+      regions_out->push_back(rm.clusterer().region_of(static_cast<ReplayId>(i)));
   }
   return run;
 }
@@ -168,8 +168,8 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     OnlineCost c;
     std::vector<RegionId>* regions = res.policies.empty() ? &res.region_of : nullptr;
     detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(
-          detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, snap, progress, c, regions));
+      res.policies.push_back(detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, snap,
+                                                progress, c, regions));
     });
     out.cost.push_back(c);
   }

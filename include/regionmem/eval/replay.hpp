@@ -38,8 +38,8 @@
 #include <vector>
 
 #include "regionmem/eval/loop_search.hpp"
-#include "regionmem/memory/working_memory.hpp"
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/mlp.hpp"
 #include "regionmem/region_memory.hpp"
@@ -125,8 +125,8 @@ struct PolicyRun {
   std::size_t candidates_compared = 0;
   double us_per_step_p50 = 0;
   double us_per_step_p99 = 0;
-  std::vector<bool> event_detected;         ///< per ground-truth event
-  std::vector<ReplayId> wm_at_snapshot;     ///< WM candidates after the snapshot step
+  std::vector<bool> event_detected;                     ///< per ground-truth event
+  std::vector<ReplayId> wm_at_snapshot;                 ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
 };
 
@@ -134,13 +134,14 @@ struct ReplayResult {
   std::string trajectory;
   std::vector<GroundTruthNode> nodes;
   GroundTruth ground_truth;
-  std::size_t explored = 0;       ///< nodes of the exploration (all for paper, session 1 for sessions)
-  std::size_t evaluated_from = 0; ///< first node index of the evaluated pass
+  std::size_t explored = 0;         ///< nodes of the exploration (all for paper, session 1 for sessions)
+  std::size_t evaluated_from = 0;   ///< first node index of the evaluated pass
   std::vector<RegionId> region_of;  ///< exploration clustering, per explored node
   std::size_t regions = 0;
   std::size_t training_samples = 0;
   double training_seconds = 0;
-  double exploration_top1 = 0;  ///< top-1 accuracy of the smoothed prediction in the evaluated pass (truth: exploration region of the node, or of its nearest ground-truth match)
+  double exploration_top1 =
+      0;  ///< top-1 accuracy of the smoothed prediction in the evaluated pass (truth: exploration region of the node, or of its nearest ground-truth match)
   std::size_t snapshot_step = 0;
   std::vector<PolicyRun> policies;
 };
@@ -172,7 +173,8 @@ void with_replay_policy(std::string_view name, F&& f) {
         return ((p.name == name && (f(typename std::remove_cvref_t<decltype(p)>::type{}), true)) || ...);
       },
       replay_policies);
-  if (!found) throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, region or unbounded)");
+  if (!found)
+    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, region or unbounded)");
 }
 
 /// Throws invalid_argument for the first name of `policies` that is not a replay policy.
@@ -250,7 +252,8 @@ template <class Policy>
 PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
                      const GroundTruth& gt, const Exploration& ex, const ReplayParams& prm,
                      const DescriptorTable& explored_desc, const DescriptorTable& desc,
-                     const predict::MlpRegionPredictor& predictor, std::size_t snapshot, const ReplayProgress& progress) {
+                     const predict::MlpRegionPredictor& predictor, std::size_t snapshot,
+                     const ReplayProgress& progress) {
   // The evaluated pass labels nodes by prediction (the predictor's ids are the exploration's).
   RegionMemoryParams rp;
   rp.memory.capacity = prm.wm_size;
@@ -267,7 +270,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   // Sessions protocol: the explored map enters the memory manager as it was built (its regions,
   // its loop links, no loop search).
   for (std::size_t v = 0; v < start; ++v) {
-    (void)rm.add_keyframe(keyframe(v), explored_desc.at(v), {.region = ex.clusterer->region_of(static_cast<ReplayId>(v))});
+    (void)rm.add_keyframe(keyframe(v), explored_desc.at(v),
+                          {.region = ex.clusterer->region_of(static_cast<ReplayId>(v))});
     for (const auto& nb : ex.graph->neighbors(static_cast<ReplayId>(v)))
       if (nb.kind == LinkKind::loop_closure && nb.id < static_cast<ReplayId>(v))
         (void)rm.add_loop_closure(nb.id, static_cast<ReplayId>(v));
@@ -291,7 +295,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
 }  // namespace detail
 
 [[nodiscard]] inline std::vector<std::string> replay_policy_names() {
-  return std::apply([](const auto&... p) { return std::vector<std::string>{std::string(p.name)...}; }, detail::replay_policies);
+  return std::apply([](const auto&... p) { return std::vector<std::string>{std::string(p.name)...}; },
+                    detail::replay_policies);
 }
 
 /// Replays `sessions` (file session ids, in order; empty = all) of `trajectory`.
@@ -317,10 +322,13 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   const AppearanceModel model(prm.seed, prm.appearance);
   std::size_t explored = nodes.size();
   if (multi)
-    explored = static_cast<std::size_t>(std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
+    explored = static_cast<std::size_t>(
+        std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
   const auto desc1 = describe(model, nodes, prm.seed, 1);
-  auto ex = explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering,
-                            [&](std::size_t d, std::size_t t) { if (progress) progress("explore", d, t); });
+  auto ex =
+      explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering, [&](std::size_t d, std::size_t t) {
+        if (progress) progress("explore", d, t);
+      });
   res.explored = explored;
   res.evaluated_from = multi ? explored : 0;
   for (std::size_t i = 0; i < explored; ++i) res.region_of.push_back(ex.clusterer->region_of(static_cast<ReplayId>(i)));
@@ -333,10 +341,12 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
     for (std::size_t i = 0; i < explored; ++i)
       for (std::size_t k = 0; k < prm.training_views; ++k) {
         HashStream s{observation_seed(prm.seed, 3, i, k)};
-        const Eigen::Vector2d jitter((2 * s.uniform() - 1) * prm.view_jitter_m, (2 * s.uniform() - 1) * prm.view_jitter_m);
+        const Eigen::Vector2d jitter((2 * s.uniform() - 1) * prm.view_jitter_m,
+                                     (2 * s.uniform() - 1) * prm.view_jitter_m);
         const double dh = (2 * s.uniform() - 1) * prm.view_jitter_deg * std::numbers::pi / 180.0;
-        model.descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter), nodes[i].heading + (k == 0 ? 0.0 : dh),
-                         static_cast<std::uint32_t>(nodes[i].session), observation_seed(prm.seed, 3, i, k + 1), d);
+        model.descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter),
+                         nodes[i].heading + (k == 0 ? 0.0 : dh), static_cast<std::uint32_t>(nodes[i].session),
+                         observation_seed(prm.seed, 3, i, k + 1), d);
         training.add(d, res.region_of[i]);
       }
   }
@@ -358,7 +368,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
       // Truth: the node's own exploration region, or (later sessions) that of its nearest
       // ground-truth match in the explored map.
       RegionId truth = no_region;
-      if (v < explored) truth = res.region_of[v];
+      if (v < explored)
+        truth = res.region_of[v];
       else
         for (std::size_t m : gt.matches[v])
           if (m < explored) {
@@ -376,7 +387,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   res.snapshot_step = snap;
   for (const auto& name : policies)
     detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+      res.policies.push_back(
+          detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
     });
   return res;
 }

@@ -17,9 +17,9 @@ namespace eval {
 
 struct TrajectoryGraphOptions {
   bool proximity_links = true;
-  PoseMatchRule proximity{};          ///< 5 m, 20 degrees, more than 10 s older
+  PoseMatchRule proximity{};            ///< 5 m, 20 degrees, more than 10 s older
   std::size_t max_proximity_links = 0;  ///< per new node, nearest first; 0 = all matches
-  std::int64_t first_id = 0;          ///< node i of the session gets id first_id + i
+  std::int64_t first_id = 0;            ///< node i of the session gets id first_id + i
 };
 
 using TrajectoryGraph = MapGraph<PoseNode2d>;

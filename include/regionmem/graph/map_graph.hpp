@@ -44,9 +44,12 @@ enum class LinkKind : std::uint8_t {
 
 [[nodiscard]] constexpr std::string_view to_string(LinkKind k) noexcept {
   switch (k) {
-    case LinkKind::odometry: return "odometry";
-    case LinkKind::loop_closure: return "loop_closure";
-    case LinkKind::proximity: return "proximity";
+    case LinkKind::odometry:
+      return "odometry";
+    case LinkKind::loop_closure:
+      return "loop_closure";
+    case LinkKind::proximity:
+      return "proximity";
   }
   return "unknown";
 }
@@ -236,17 +239,14 @@ class MapGraph {
     const id_type id = T::id(node);
     if (contains(id)) throw duplicate_id("node", static_cast<std::int64_t>(id));
     if (!T::position(node).allFinite())
-      throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
-                             ": position is not finite");
+      throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": position is not finite");
     if constexpr (node_has_heading_v<Node>) {
       if (!std::isfinite(T::heading(node)))
-        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
-                               ": heading is not finite");
+        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": heading is not finite");
     }
     if constexpr (node_has_stamp_v<Node>) {
       if (!std::isfinite(T::stamp(node)))
-        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) +
-                               ": stamp is not finite");
+        throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": stamp is not finite");
     }
     if (nodes_.size() >= max_nodes) throw invalid_argument("MapGraph is full (2^30 - 1 nodes)");
     const auto idx = static_cast<index_type>(nodes_.size());
@@ -282,8 +282,7 @@ class MapGraph {
   bool add_link(id_type a, id_type b, LinkKind kind) {
     const index_type ia = checked_index(a);
     const index_type ib = checked_index(b);
-    if (ia == ib)
-      throw invalid_argument("self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
+    if (ia == ib) throw invalid_argument("self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
     if (has_edge(ia, ib)) return false;
     auto& ea = adjacency_[ia];
     auto& eb = adjacency_[ib];
@@ -352,9 +351,7 @@ class MapGraph {
     if (dense_) return static_cast<id_type>(static_cast<std::uint64_t>(first_id_) + index);
     return node_traits<Node>::id(nodes_[index]);
   }
-  [[nodiscard]] const position_type& position(id_type id) const {
-    return node_traits<Node>::position(node(id));
-  }
+  [[nodiscard]] const position_type& position(id_type id) const { return node_traits<Node>::position(node(id)); }
   /// All nodes in insertion order.
   [[nodiscard]] std::span<const Node> nodes() const noexcept { return nodes_; }
 
@@ -413,9 +410,9 @@ class MapGraph {
   }
 
   /// The nodes walk_neighborhood() visits, up to max_count of them.
-  [[nodiscard]] std::vector<Reached> neighborhood(id_type start, std::size_t max_depth, LinkMask mask,
-                                                  std::size_t max_count =
-                                                      std::numeric_limits<std::size_t>::max()) const {
+  [[nodiscard]] std::vector<Reached> neighborhood(
+      id_type start, std::size_t max_depth, LinkMask mask,
+      std::size_t max_count = std::numeric_limits<std::size_t>::max()) const {
     std::vector<Reached> out;
     if (max_count == 0) {
       (void)checked_index(start);
@@ -494,8 +491,7 @@ class MapGraph {
 
   /// id == (id of the last node) + 1, without overflow. Precondition: !nodes_.empty().
   [[nodiscard]] bool next_in_sequence(id_type id) const noexcept {
-    return id > first_id_ &&
-           static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_) == nodes_.size();
+    return id > first_id_ && static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_) == nodes_.size();
   }
 
   [[nodiscard]] bool find_index(id_type id, index_type& out) const noexcept {

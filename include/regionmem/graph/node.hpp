@@ -35,10 +35,8 @@
 REGIONMEM_BEGIN_NAMESPACE
 
 template <class P>
-concept Position =
-    std::is_base_of_v<Eigen::MatrixBase<P>, P> && (P::ColsAtCompileTime == 1) &&
-    (P::RowsAtCompileTime == 2 || P::RowsAtCompileTime == 3) &&
-    std::floating_point<typename P::Scalar>;
+concept Position = std::is_base_of_v<Eigen::MatrixBase<P>, P> &&(P::ColsAtCompileTime == 1) &&
+                   (P::RowsAtCompileTime == 2 || P::RowsAtCompileTime == 3) && std::floating_point<typename P::Scalar>;
 
 template <class Id>
 concept NodeIdType = std::integral<Id> && !std::same_as<Id, bool> && (sizeof(Id) <= 8);
@@ -71,16 +69,10 @@ struct node_traits<N> {
   static constexpr bool has_stamp = detail::has_stamp_member<N>;
   static id_type id(const N& n) noexcept { return n.id; }
   static const position_type& position(const N& n) noexcept { return n.position; }
-  static double heading(const N& n) noexcept
-    requires detail::has_heading_member<N>
-  {
+  static double heading(const N& n) noexcept requires detail::has_heading_member<N> {
     return static_cast<double>(n.heading);
   }
-  static double stamp(const N& n) noexcept
-    requires detail::has_stamp_member<N>
-  {
-    return static_cast<double>(n.stamp);
-  }
+  static double stamp(const N& n) noexcept requires detail::has_stamp_member<N> { return static_cast<double>(n.stamp); }
 };
 
 template <class N>
@@ -89,7 +81,8 @@ concept GraphNode = requires(const N& n) {
   typename node_traits<N>::position_type;
   { node_traits<N>::id(n) } -> std::same_as<typename node_traits<N>::id_type>;
   { node_traits<N>::position(n) } -> std::convertible_to<const typename node_traits<N>::position_type&>;
-} && NodeIdType<typename node_traits<N>::id_type> && Position<typename node_traits<N>::position_type>;
+}
+&&NodeIdType<typename node_traits<N>::id_type>&& Position<typename node_traits<N>::position_type>;
 
 template <GraphNode N>
 using node_id_t = typename node_traits<N>::id_type;
@@ -99,14 +92,18 @@ using node_position_t = typename node_traits<N>::position_type;
 /// True when the node type carries a heading (radians in the ground plane).
 template <GraphNode N>
 inline constexpr bool node_has_heading_v = [] {
-  if constexpr (requires { node_traits<N>::has_heading; }) return bool(node_traits<N>::has_heading);
-  else return false;
+  if constexpr (requires { node_traits<N>::has_heading; })
+    return bool(node_traits<N>::has_heading);
+  else
+    return false;
 }();
 /// True when the node type carries a timestamp (seconds).
 template <GraphNode N>
 inline constexpr bool node_has_stamp_v = [] {
-  if constexpr (requires { node_traits<N>::has_stamp; }) return bool(node_traits<N>::has_stamp);
-  else return false;
+  if constexpr (requires { node_traits<N>::has_stamp; })
+    return bool(node_traits<N>::has_stamp);
+  else
+    return false;
 }();
 
 /// Marker for "this node carries no descriptor".

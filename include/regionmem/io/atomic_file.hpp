@@ -38,10 +38,14 @@ namespace io {
 /// Complexity: O(|text|) plus two fsyncs (milliseconds on a disk). Thread-safety: may be called
 /// concurrently, also for the same path.
 inline void write_file_atomic(const std::string& path, const std::string& text) {
-  auto fail = [](const std::string& what, int err) { throw io_error(what + ": " + std::system_category().message(err)); };
+  auto fail = [](const std::string& what, int err) {
+    throw io_error(what + ": " + std::system_category().message(err));
+  };
   std::random_device rd;  // per call: no process-wide state (the kernel's entropy, getrandom(2) on Linux)
   const auto slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? std::string(".") : slash == 0 ? std::string("/") : path.substr(0, slash);
+  const std::string dir = slash == std::string::npos ? std::string(".")
+                          : slash == 0               ? std::string("/")
+                                                     : path.substr(0, slash);
   // Closes the temporary file and removes it on every way out (error or exception) but success.
   struct Temporary {
     std::string name;

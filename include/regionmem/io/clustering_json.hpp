@@ -50,7 +50,7 @@ inline constexpr const char* clustering_schema = "regionmem.clustering/1";
 
 /// Reads parameters; format_error naming the field (and validate()'s message for bad values).
 [[nodiscard]] inline clustering::ScatteringParams scattering_params_from_json(const nlohmann::json& j,
-                                                                           const std::string& where = "parameters") {
+                                                                              const std::string& where = "parameters") {
   if (!j.is_object()) throw format_error(where + ": expected an object");
   clustering::ScatteringParams p;
   p.desired_cardinality = detail::number_from_json(j, "desired_cardinality", where);
@@ -100,8 +100,8 @@ template <class Graph, class Metric>
 /// document, checking it against the graph. Throws format_error with the reason.
 template <class Graph, class Metric = Euclidean>
 [[nodiscard]] clustering::ScatteringClusterer<Graph, Metric> clustering_from_json(const nlohmann::json& j,
-                                                                                const Graph& graph,
-                                                                                Metric metric = {}) {
+                                                                                  const Graph& graph,
+                                                                                  Metric metric = {}) {
   using C = clustering::ScatteringClusterer<Graph, Metric>;
   using Id = typename C::id_type;
   check_schema(j, clustering_schema);
@@ -147,8 +147,8 @@ void save_clustering(const std::string& path, const clustering::ScatteringCluste
 }
 
 template <class Graph, class Metric = Euclidean>
-[[nodiscard]] clustering::ScatteringClusterer<Graph, Metric> load_clustering(const std::string& path, const Graph& graph,
-                                                                           Metric metric = {}) {
+[[nodiscard]] clustering::ScatteringClusterer<Graph, Metric> load_clustering(const std::string& path,
+                                                                             const Graph& graph, Metric metric = {}) {
   const auto j = read_json_file(path);
   try {
     return clustering_from_json<Graph, Metric>(j, graph, std::move(metric));

@@ -88,7 +88,8 @@ template <class Graph, class Metric>
   std::vector<SvgCanvas::LegendEntry> legend;
   if (!o.title.empty()) legend.push_back({o.title, ""});
   legend.push_back({"scattering clustering, " + std::string(clustering::to_string(p.mode)) + " mode", ""});
-  legend.push_back({"n\u0304 = " + detail::fmt_num(p.desired_cardinality) + ", f = " + detail::fmt_num(p.mesh_shape_factor) +
+  legend.push_back({"n\u0304 = " + detail::fmt_num(p.desired_cardinality) +
+                        ", f = " + detail::fmt_num(p.mesh_shape_factor) +
                         ", R_ub = " + detail::fmt_num(p.radius_upper_bound) + " m",
                     ""});
   legend.push_back({std::to_string(c.node_count()) + " nodes, " + std::to_string(rs.size()) + " regions (sizes " +

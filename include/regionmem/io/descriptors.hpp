@@ -54,12 +54,14 @@ struct DescriptorSet {
     const std::size_t d = tok.size() - 1;
     if (dim == 0) dim = d;
     if (d != dim)
-      throw parse_error(source, lineno, "descriptor has " + std::to_string(d) + " numbers, expected " + std::to_string(dim));
+      throw parse_error(source, lineno,
+                        "descriptor has " + std::to_string(d) + " numbers, expected " + std::to_string(dim));
     std::vector<float> v(d);
     for (std::size_t j = 0; j < d; ++j) {
       const double x = detail::parse_finite(tok[j + 1], source, lineno, "value " + std::to_string(j + 1));
       if (std::abs(x) > static_cast<double>(std::numeric_limits<float>::max()))
-        throw parse_error(source, lineno, "value " + std::to_string(j + 1) + " '" + std::string(tok[j + 1]) + "' overflows float");
+        throw parse_error(source, lineno,
+                          "value " + std::to_string(j + 1) + " '" + std::string(tok[j + 1]) + "' overflows float");
       v[j] = static_cast<float>(x);
     }
     out.names.emplace_back(tok[0]);

@@ -43,8 +43,8 @@ namespace detail {
 /// or 1e300, not a bool) within T's range. nlohmann's own get<T>() would static_cast a float,
 /// which is undefined behaviour out of range; every integer field of every loader goes through here.
 template <class T>
-  requires std::is_integral_v<T> && (!std::is_same_v<T, bool>)
-T integer_from_json(const nlohmann::json& x, const std::string& where) {
+requires std::is_integral_v<T> &&(!std::is_same_v<T, bool>)T
+    integer_from_json(const nlohmann::json& x, const std::string& where) {
   if (!x.is_number_integer()) throw format_error(where + ": expected an integer, got " + x.dump());
   if (x.is_number_unsigned()) {
     const auto u = x.get<std::uint64_t>();
@@ -62,8 +62,7 @@ T integer_from_json(const nlohmann::json& x, const std::string& where) {
 /// A finite floating-point number of type T read from `x` (an integer is accepted); a value that is
 /// finite as a double but overflows T (1e39 as a float) is refused too.
 template <class T>
-  requires std::is_floating_point_v<T>
-T real_from_json(const nlohmann::json& x, const std::string& where) {
+requires std::is_floating_point_v<T> T real_from_json(const nlohmann::json& x, const std::string& where) {
   if (!x.is_number()) throw format_error(where + ": expected a number, got " + x.dump());
   const double d = x.get<double>();
   if (!std::isfinite(d)) throw format_error(where + ": not finite");
@@ -156,8 +155,8 @@ void node_to_json(nlohmann::json& j, const PointNode<P, Id>& n) {
 }
 template <Position P, class D, NodeIdType Id>
 void node_to_json(nlohmann::json& j, const PoseNode<P, D, Id>& n) {
-  j = nlohmann::json{{"id", n.id}, {"position", detail::vector_to_json(n.position)}, {"heading", n.heading},
-                     {"stamp", n.stamp}};
+  j = nlohmann::json{
+      {"id", n.id}, {"position", detail::vector_to_json(n.position)}, {"heading", n.heading}, {"stamp", n.stamp}};
   detail::descriptor_to_json(j, n.descriptor);
 }
 template <class Node>
@@ -224,8 +223,7 @@ template <GraphNode Node>
   using Id = node_id_t<Node>;
   check_schema(j, graph_schema);
   const auto dim = j.find("dimension");
-  if (dim == j.end() || !dim->is_number_integer() ||
-      dim->get<long long>() != node_position_t<Node>::RowsAtCompileTime)
+  if (dim == j.end() || !dim->is_number_integer() || dim->get<long long>() != node_position_t<Node>::RowsAtCompileTime)
     throw format_error("dimension: expected " + std::to_string(node_position_t<Node>::RowsAtCompileTime));
   const auto nodes = j.find("nodes");
   const auto links = j.find("links");
@@ -246,8 +244,7 @@ template <GraphNode Node>
   for (std::size_t i = 0; i < links->size(); ++i) {
     const std::string where = "links[" + std::to_string(i) + "]";
     const auto& l = (*links)[i];
-    if (!l.is_array() || l.size() != 3 || !l[2].is_string())
-      throw format_error(where + ": expected [id, id, kind]");
+    if (!l.is_array() || l.size() != 3 || !l[2].is_string()) throw format_error(where + ": expected [id, id, kind]");
     const Id a = detail::id_from_json<Id>(l[0], where + "[0]");
     const Id b = detail::id_from_json<Id>(l[1], where + "[1]");
     try {

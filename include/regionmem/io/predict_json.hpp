@@ -57,7 +57,8 @@ inline std::vector<float> float_array(const nlohmann::json& j, const std::string
   if (!j.is_array()) throw format_error(what + " is not an array");
   std::vector<float> v;
   v.reserve(j.size());
-  for (std::size_t i = 0; i < j.size(); ++i) v.push_back(real_from_json<float>(j[i], what + "[" + std::to_string(i) + "]"));
+  for (std::size_t i = 0; i < j.size(); ++i)
+    v.push_back(real_from_json<float>(j[i], what + "[" + std::to_string(i) + "]"));
   return v;
 }
 
@@ -76,8 +77,8 @@ Matrix matrix_of(const nlohmann::json& j, const std::string& what) {
     const std::vector<float> row = float_array(j[static_cast<std::size_t>(r)], what + " row " + std::to_string(r));
     if (r == 0) m.resize(rows, static_cast<Eigen::Index>(row.size()));
     if (static_cast<Eigen::Index>(row.size()) != m.cols())
-      throw format_error(what + " row " + std::to_string(r) + " has " + std::to_string(row.size()) + " values, expected " +
-                         std::to_string(m.cols()));
+      throw format_error(what + " row " + std::to_string(r) + " has " + std::to_string(row.size()) +
+                         " values, expected " + std::to_string(m.cols()));
     for (Eigen::Index c = 0; c < m.cols(); ++c) m(r, c) = row[static_cast<std::size_t>(c)];
   }
   return m;
@@ -167,7 +168,8 @@ inline void from_json(const nlohmann::json& j, MlpConfig& c) {
         if (!it->is_array()) throw format_error(where + ": expected an array of integers");
         T out_v;
         for (std::size_t i = 0; i < it->size(); ++i)
-          out_v.push_back(io::detail::integer_from_json<typename T::value_type>((*it)[i], where + "[" + std::to_string(i) + "]"));
+          out_v.push_back(
+              io::detail::integer_from_json<typename T::value_type>((*it)[i], where + "[" + std::to_string(i) + "]"));
         v = std::move(out_v);
       }
     };
@@ -195,17 +197,14 @@ inline void to_json(nlohmann::json& j, const MlpRegionPredictor& m) {
   nlohmann::json layers = nlohmann::json::array();
   for (const auto& L : m.layers())
     layers.push_back({{"weight", io::detail::rows_of(L.weight)}, {"bias", io::detail::array_of(L.bias)}});
-  j = {{"schema", "regionmem.mlp/1"},
-       {"input_dimension", m.dimension()},
-       {"regions", m.regions()},
-       {"l2_normalize", m.input_l2_normalized()},
-       {"standardize", nullptr},
-       {"activation", "relu"},
-       {"output", "sigmoid"},
-       {"layers", std::move(layers)},
+  j = {{"schema", "regionmem.mlp/1"}, {"input_dimension", m.dimension()},
+       {"regions", m.regions()},      {"l2_normalize", m.input_l2_normalized()},
+       {"standardize", nullptr},      {"activation", "relu"},
+       {"output", "sigmoid"},         {"layers", std::move(layers)},
        {"config", m.config}};
   if (m.input_mean().size() > 0)
-    j["standardize"] = {{"mean", io::detail::array_of(m.input_mean())}, {"scale", io::detail::array_of(m.input_scale())}};
+    j["standardize"] = {{"mean", io::detail::array_of(m.input_mean())},
+                        {"scale", io::detail::array_of(m.input_scale())}};
 }
 
 inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
@@ -261,7 +260,8 @@ inline void from_json(const nlohmann::json& j, CentroidRegionPredictor& m) {
 }
 
 inline void to_json(nlohmann::json& j, const KnnRegionPredictor& m) {
-  j = {{"schema", "regionmem.knn/1"}, {"k", m.k}, {"labels", m.labels()}, {"samples", io::detail::rows_of(m.samples())}};
+  j = {
+      {"schema", "regionmem.knn/1"}, {"k", m.k}, {"labels", m.labels()}, {"samples", io::detail::rows_of(m.samples())}};
 }
 
 inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {

@@ -26,8 +26,7 @@ REGIONMEM_BEGIN_NAMESPACE
 /// The "regionmem.session/1" document of rm (see RegionMemory::save for the errors).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json region_memory_to_json(const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
-  if (rm.pending())
-    throw invalid_argument("RegionMemory::save: a keyframe is pending (call decide() first)");
+  if (rm.pending()) throw invalid_argument("RegionMemory::save: a keyframe is pending (call decide() first)");
   if (rm.params().labelling != RegionLabelling::clustering)
     throw invalid_argument("RegionMemory::save: prediction labelling has no clustering to save");
   return io::session_to_json(rm.graph(), rm.clusterer(), rm.predictor(), rm.ema(), rm.memory());
@@ -38,8 +37,8 @@ template <class RM>
 [[nodiscard]] RM region_memory_from_json(const nlohmann::json& j, typename RM::metric_type metric = {}) {
   auto s = io::session_from_json<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
                                  typename RM::metric_type>(j, std::move(metric));
-  return RM::from_parts({std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema),
-                         std::move(s.memory)});
+  return RM::from_parts(
+      {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
 }
 
 // The hooks RegionMemory::save() / load() find by argument-dependent lookup.

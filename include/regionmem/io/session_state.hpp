@@ -29,8 +29,8 @@
 
 #include <algorithm>
 #include <memory>
-#include <unordered_map>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -109,7 +109,8 @@ inline const nlohmann::json& part_of(const nlohmann::json& j, const char* key) {
 
 /// Rebuilds a session from a "regionmem.session/1" document (see the file comment for the checks).
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
-[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j, Metric metric = {}) {
+[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j,
+                                                                              Metric metric = {}) {
   using S = SessionState<Node, Predictor, Policy, Metric>;
   using Id = node_id_t<Node>;
   check_schema(j, session_schema);
@@ -141,7 +142,7 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
     }
     if (!(alpha > 0.0f && alpha <= 1.0f)) throw format_error("alpha " + std::to_string(alpha) + " is outside (0, 1]");
     predict::EmaFilter f(1.0f);  // with alpha 1 one update sets the state to exactly these scores
-    f.update(v);                  // invalid_argument for a score outside [0, 1]
+    f.update(v);                 // invalid_argument for a score outside [0, 1]
     f.alpha = alpha;
     s.ema = std::move(f);
   });
@@ -155,10 +156,12 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
     const std::size_t dim = s.predictor.dimension();
     for (const auto& n : g.nodes())
       if (dim != 0 && n.descriptor.size() != 0 && static_cast<std::size_t>(n.descriptor.size()) != dim)
-        throw format_error("graph: node " + std::to_string(static_cast<long long>(n.id)) + " has a descriptor of dimension " +
-                           std::to_string(n.descriptor.size()) + ", the predictor takes " + std::to_string(dim));
+        throw format_error("graph: node " + std::to_string(static_cast<long long>(n.id)) +
+                           " has a descriptor of dimension " + std::to_string(n.descriptor.size()) +
+                           ", the predictor takes " + std::to_string(dim));
   }
-  const auto snap = detail::in_part("memory", [&] { return memory_snapshot_from_json(detail::part_of(j, "memory"), g); });
+  const auto snap =
+      detail::in_part("memory", [&] { return memory_snapshot_from_json(detail::part_of(j, "memory"), g); });
   const auto cst = s.clusterer->state();
   std::unordered_map<Id, RegionId> region_of;
   for (const auto& e : cst.nodes) region_of.emplace(e.id, e.region);
@@ -167,9 +170,10 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
     if (n.region == no_region) continue;
     const auto it = region_of.find(n.id);
     if (it == region_of.end() || it->second != n.region)
-      throw format_error("memory: nodes[" + std::to_string(i) + "]: node " + std::to_string(static_cast<long long>(n.id)) +
-                         " is in region " + std::to_string(n.region) + " but the clustering has it " +
-                         (it == region_of.end() ? std::string("unclustered") : "in region " + std::to_string(it->second)));
+      throw format_error(
+          "memory: nodes[" + std::to_string(i) + "]: node " + std::to_string(static_cast<long long>(n.id)) +
+          " is in region " + std::to_string(n.region) + " but the clustering has it " +
+          (it == region_of.end() ? std::string("unclustered") : "in region " + std::to_string(it->second)));
   }
   s.memory = detail::in_part("memory", [&] {
     auto m = std::make_unique<typename S::memory_type>(g, snap.params);

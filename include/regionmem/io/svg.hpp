@@ -31,12 +31,23 @@ namespace io {
   out.reserve(s.size());
   for (char c : s) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default: out += c;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      case '\'':
+        out += "&apos;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -53,9 +64,12 @@ namespace io {
   // Permute so that consecutive region ids get distant hues.
   const std::uint32_t h = (index * 5u) % 12u;
   switch ((index / 12u) % 3u) {
-    case 0: return base[h];
-    case 1: return dark[h];
-    default: return light[h];
+    case 0:
+      return base[h];
+    case 1:
+      return dark[h];
+    default:
+      return light[h];
   }
 }
 
@@ -79,7 +93,8 @@ class SvgCanvas {
   }
 
   [[nodiscard]] Eigen::Vector2d to_px(const Eigen::Vector2d& w) const {
-    return {offset_.x() + (w.x() - origin_.x()) * scale_, offset_.y() + (world_height_ - (w.y() - origin_.y())) * scale_};
+    return {offset_.x() + (w.x() - origin_.x()) * scale_,
+            offset_.y() + (world_height_ - (w.y() - origin_.y())) * scale_};
   }
   [[nodiscard]] double scale() const noexcept { return scale_; }  ///< pixels per metre
   [[nodiscard]] double width() const noexcept { return width_; }
@@ -111,8 +126,8 @@ class SvgCanvas {
   void circle(const Eigen::Vector2d& c, double r_px, std::string_view fill, std::string_view stroke = "none",
               double stroke_px = 1.0, double opacity = 1.0) {
     const auto p = to_px(c);
-    body_ << "<circle cx=\"" << num(p.x()) << "\" cy=\"" << num(p.y()) << "\" r=\"" << num(r_px) << "\" fill=\""
-          << fill << "\"";
+    body_ << "<circle cx=\"" << num(p.x()) << "\" cy=\"" << num(p.y()) << "\" r=\"" << num(r_px) << "\" fill=\"" << fill
+          << "\"";
     if (stroke != "none") body_ << " stroke=\"" << stroke << "\" stroke-width=\"" << num(stroke_px) << "\"";
     if (opacity < 1.0) body_ << " fill-opacity=\"" << num(opacity) << "\"";
     body_ << "/>\n";
@@ -159,7 +174,8 @@ class SvgCanvas {
     if (entries.empty()) return;
     std::size_t longest = 0;
     for (const auto& e : entries) longest = std::max(longest, e.text.size());
-    const double w = 24 + 0.6 * size_px * static_cast<double>(longest), h = (size_px + 4) * static_cast<double>(entries.size()) + 8;
+    const double w = 24 + 0.6 * size_px * static_cast<double>(longest),
+                 h = (size_px + 4) * static_cast<double>(entries.size()) + 8;
     rect_px({8, 8}, {w, h}, "#ffffff", "#999999", 0.85);
     double y = 8 + size_px + 2;
     for (const auto& e : entries) {

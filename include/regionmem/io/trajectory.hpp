@@ -28,9 +28,9 @@ REGIONMEM_BEGIN_NAMESPACE
 
 /// One ground-plane pose with its time.
 struct StampedPose {
-  double stamp = 0.0;                              ///< seconds
+  double stamp = 0.0;                                  ///< seconds
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  ///< metres, ground plane
-  double heading = 0.0;                            ///< radians in (-pi, pi]
+  double heading = 0.0;                                ///< radians in (-pi, pi]
 };
 
 /// A continuous recording. `id` is the file's own session number (OpenLORIS `seq: N`; 1 otherwise).
@@ -58,8 +58,8 @@ struct Trajectory {
       if (s.id == id) return s;
       known += (known.empty() ? "" : ", ") + std::to_string(s.id);
     }
-    throw invalid_argument("trajectory '" + name + "' has no session " + std::to_string(id) +
-                           " (sessions: " + known + ")");
+    throw invalid_argument("trajectory '" + name + "' has no session " + std::to_string(id) + " (sessions: " + known +
+                           ")");
   }
 };
 
@@ -70,8 +70,7 @@ enum class TrajectoryFormat { kitti, tum, openloris };
   if (s == "kitti") return TrajectoryFormat::kitti;
   if (s == "tum") return TrajectoryFormat::tum;
   if (s == "openloris") return TrajectoryFormat::openloris;
-  throw invalid_argument("unknown trajectory format '" + std::string(s) +
-                         "' (expected kitti, tum or openloris)");
+  throw invalid_argument("unknown trajectory format '" + std::string(s) + "' (expected kitti, tum or openloris)");
 }
 
 struct TrajectoryReadOptions {
@@ -85,8 +84,7 @@ struct TrajectoryReadOptions {
     if (!(node_rate_hz >= 0.0) || !std::isfinite(node_rate_hz))
       throw invalid_argument("node_rate_hz must be finite and >= 0, got " + std::to_string(node_rate_hz));
     if (!(kitti_frame_period > 0.0) || !std::isfinite(kitti_frame_period))
-      throw invalid_argument("kitti_frame_period must be finite and > 0, got " +
-                             std::to_string(kitti_frame_period));
+      throw invalid_argument("kitti_frame_period must be finite and > 0, got " + std::to_string(kitti_frame_period));
   }
 };
 
@@ -100,8 +98,8 @@ struct TrajectoryReadOptions {
 namespace io::detail {
 
 /// Yaw (rotation about z) of a unit quaternion; throws parse_error if it is far from unit.
-[[nodiscard]] inline double yaw_of_quaternion(double qx, double qy, double qz, double qw,
-                                              const std::string& source, std::size_t line) {
+[[nodiscard]] inline double yaw_of_quaternion(double qx, double qy, double qz, double qw, const std::string& source,
+                                              std::size_t line) {
   const double n2 = qx * qx + qy * qy + qz * qz + qw * qw;
   if (!(std::abs(n2 - 1.0) <= 1e-2))
     throw parse_error(source, line, "quaternion is not of unit norm (squared norm " + std::to_string(n2) + ")");
@@ -129,8 +127,9 @@ struct SessionBuilder {
 
   void add(const StampedPose& p, const std::string& source, std::size_t line) {
     if (any && !(p.stamp > last_seen))
-      throw parse_error(source, line, "timestamp " + std::to_string(p.stamp) +
-                                          " does not increase (previous " + std::to_string(last_seen) + ")");
+      throw parse_error(
+          source, line,
+          "timestamp " + std::to_string(p.stamp) + " does not increase (previous " + std::to_string(last_seen) + ")");
     last_seen = p.stamp;
     if (keeps_pose(!any, p.stamp, last_kept, period)) {
       session.poses.push_back(p);
@@ -152,8 +151,8 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
                            std::vector<std::string_view>& tok, StampedPose& out) {
   split(line_text, ' ', tok);
   if (tok.size() != 8)
-    throw parse_error(source, line, "expected 8 columns (timestamp tx ty tz qx qy qz qw), got " +
-                                        std::to_string(tok.size()));
+    throw parse_error(source, line,
+                      "expected 8 columns (timestamp tx ty tz qx qy qz qw), got " + std::to_string(tok.size()));
   double v[8];
   static constexpr const char* names[8] = {"timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"};
   for (int i = 0; i < 8; ++i) {
@@ -240,8 +239,9 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   StampedPose p;
   auto close_session = [&](std::size_t at_line) {
     if (!builders.empty() && builders.back().session.poses.empty())
-      throw parse_error(source, at_line, "session " + std::to_string(builders.back().session.id) + " (line " +
-                                             std::to_string(builders.back().first_line) + ") has no poses");
+      throw parse_error(source, at_line,
+                        "session " + std::to_string(builders.back().session.id) + " (line " +
+                            std::to_string(builders.back().first_line) + ") has no poses");
   };
   while (io::detail::get_line(in, text)) {
     ++line;
@@ -286,9 +286,12 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
                                                 const std::string& source = "<stream>",
                                                 const TrajectoryReadOptions& opt = {}) {
   switch (format) {
-    case TrajectoryFormat::kitti: return read_kitti(in, source, opt);
-    case TrajectoryFormat::tum: return read_tum(in, source, opt);
-    case TrajectoryFormat::openloris: return read_openloris(in, source, opt);
+    case TrajectoryFormat::kitti:
+      return read_kitti(in, source, opt);
+    case TrajectoryFormat::tum:
+      return read_tum(in, source, opt);
+    case TrajectoryFormat::openloris:
+      return read_openloris(in, source, opt);
   }
   throw invalid_argument("unknown trajectory format");
 }

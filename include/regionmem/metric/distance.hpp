@@ -34,7 +34,7 @@ concept HasSquaredDistance = DistanceMetric<M, P> && requires(const M& m, const 
 
 /// distance(a, b)^2 through the metric's fast form when it has one.
 template <class M, class P>
-  requires DistanceMetric<M, P>
+requires DistanceMetric<M, P>
 [[nodiscard]] double squared_distance(const M& m, const P& a, const P& b) {
   if constexpr (HasSquaredDistance<M, P>) {
     return static_cast<double>(m.squared_distance(a, b));
@@ -47,12 +47,10 @@ template <class M, class P>
 /// Euclidean distance between fixed-size Eigen positions of any dimension.
 struct Euclidean {
   template <class P>
-    requires std::is_base_of_v<Eigen::MatrixBase<P>, P>
-  [[nodiscard]] double distance(const P& a, const P& b) const {
-    return std::sqrt(squared_distance(a, b));
-  }
+  requires std::is_base_of_v<Eigen::MatrixBase<P>, P>
+  [[nodiscard]] double distance(const P& a, const P& b) const { return std::sqrt(squared_distance(a, b)); }
   template <class P>
-    requires std::is_base_of_v<Eigen::MatrixBase<P>, P>
+  requires std::is_base_of_v<Eigen::MatrixBase<P>, P>
   [[nodiscard]] double squared_distance(const P& a, const P& b) const {
     return static_cast<double>((a - b).squaredNorm());
   }

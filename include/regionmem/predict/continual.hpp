@@ -54,12 +54,12 @@ namespace predict {
 
 /// Tunables of ContinualRegionPredictor (public; validate() before use).
 struct ContinualConfig {
-  std::size_t budget = 4000;              ///< B: stored samples at most (>= 1)
-  std::size_t k = 1;                      ///< neighbours per region averaged into s_r (>= 1)
-  float temperature = 20.0f;              ///< softmax sharpness on cosine similarity (> 0)
-  bool standardize = true;                ///< per-condition standardisation before L2 normalisation
-  std::size_t min_condition_samples = 20; ///< below: the pooled statistics
-  std::uint64_t seed = 0;                 ///< eviction choice
+  std::size_t budget = 4000;               ///< B: stored samples at most (>= 1)
+  std::size_t k = 1;                       ///< neighbours per region averaged into s_r (>= 1)
+  float temperature = 20.0f;               ///< softmax sharpness on cosine similarity (> 0)
+  bool standardize = true;                 ///< per-condition standardisation before L2 normalisation
+  std::size_t min_condition_samples = 20;  ///< below: the pooled statistics
+  std::uint64_t seed = 0;                  ///< eviction choice
   void validate() const {
     if (budget == 0) throw invalid_argument("ContinualConfig: budget must be >= 1");
     if (k == 0) throw invalid_argument("ContinualConfig: k must be >= 1");
@@ -96,10 +96,14 @@ class ContinualRegionPredictor {
   [[nodiscard]] std::uint64_t seen() const noexcept { return seen_; }
   /// The condition new descriptors and queries belong to (default 0).
   [[nodiscard]] std::uint32_t condition() const noexcept { return condition_; }
-  void set_condition(std::uint32_t c) { condition_ = c; (void)stats_for_write(c); }
+  void set_condition(std::uint32_t c) {
+    condition_ = c;
+    (void)stats_for_write(c);
+  }
   /// Bytes held by the stored samples and statistics.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    return stored_ * (sizeof(Sample) + 2 * dim_ * sizeof(float)) + (stats_.size() + 1) * (2 * dim_ * sizeof(double) + sizeof(Stats));
+    return stored_ * (sizeof(Sample) + 2 * dim_ * sizeof(float)) +
+           (stats_.size() + 1) * (2 * dim_ * sizeof(double) + sizeof(Stats));
   }
 
   /// Stores (node, d, region) in the current condition (and updates its statistics). Amortised
@@ -187,7 +191,8 @@ class ContinualRegionPredictor {
       if (b.empty()) continue;
       top.clear();
       for (const auto& s : b)
-        top.push_back(Eigen::Map<const Eigen::VectorXf>(s.unit.data(), static_cast<Eigen::Index>(s.unit.size())).dot(qv));
+        top.push_back(
+            Eigen::Map<const Eigen::VectorXf>(s.unit.data(), static_cast<Eigen::Index>(s.unit.size())).dot(qv));
       const std::size_t k = std::min(config_.k, top.size());
       std::partial_sort(top.begin(), top.begin() + static_cast<std::ptrdiff_t>(k), top.end(), std::greater<>());
       float m = 0;
@@ -220,7 +225,8 @@ class ContinualRegionPredictor {
     if (d.empty()) throw invalid_argument(std::string(who) + ": empty descriptor");
     if (dim_ != 0 && d.size() != dim_) throw dimension_mismatch(who, dim_, d.size());
     for (std::size_t i = 0; i < d.size(); ++i)
-      if (!std::isfinite(d[i])) throw non_finite_value(std::string(who) + ": descriptor entry " + std::to_string(i) + " is not finite");
+      if (!std::isfinite(d[i]))
+        throw non_finite_value(std::string(who) + ": descriptor entry " + std::to_string(i) + " is not finite");
   }
   Stats& stats_for_write(std::uint32_t c) { return stats_[c]; }
   static void welford(Stats& s, std::span<const float> d) {

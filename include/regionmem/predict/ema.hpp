@@ -35,12 +35,11 @@ class EmaFilter {
   const std::vector<ScoredRegion>& update(std::span<const ScoredRegion> scores) {
     check_alpha();
     in_.assign(scores.begin(), scores.end());
-    if (!std::is_sorted(in_.begin(), in_.end(), by_region))
-      std::sort(in_.begin(), in_.end(), by_region);
+    if (!std::is_sorted(in_.begin(), in_.end(), by_region)) std::sort(in_.begin(), in_.end(), by_region);
     for (std::size_t i = 0; i < in_.size(); ++i) {
       if (!(in_[i].score >= 0.0f && in_[i].score <= 1.0f))
-        throw invalid_argument("EmaFilter::update: region " + std::to_string(in_[i].region) +
-                               " has score " + std::to_string(in_[i].score) + " outside [0, 1]");
+        throw invalid_argument("EmaFilter::update: region " + std::to_string(in_[i].region) + " has score " +
+                               std::to_string(in_[i].score) + " outside [0, 1]");
       if (i > 0 && in_[i].region == in_[i - 1].region)
         throw invalid_argument("EmaFilter::update: duplicate region " + std::to_string(in_[i].region));
     }

@@ -48,8 +48,8 @@
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
-#include "regionmem/core/types.hpp"
 #include "regionmem/core/random.hpp"
+#include "regionmem/core/types.hpp"
 #include "regionmem/predict/random.hpp"
 #include "regionmem/predict/region_predictor.hpp"
 
@@ -62,19 +62,19 @@ struct MlpConfig {
   float learning_rate = 1e-3f;                           ///< Adam step size at the start
   std::size_t batch_size = 128;
   std::size_t max_epochs = 100;
-  std::size_t patience = 5;            ///< epochs without a new best loss before the lr decays
-  float lr_decay = 1.0f / 3;           ///< lr multiplier on a plateau, in (0, 1]
-  float min_learning_rate = 1e-5f;     ///< stop once the lr falls below this
-  float plateau_threshold = 1e-4f;     ///< a new best must beat the old by this fraction (PyTorch's
-                                       ///< ReduceLROnPlateau default, relative mode)
-  float focal_gamma = 2;               ///< focal exponent γ >= 0 (0 = weighted binary cross-entropy)
-  float class_balance_beta = 0.999f;   ///< β in [0, 1) (0 = no class balancing)
-  float weight_decay = 0;              ///< L2 coefficient on weight matrices (0 = off)
-  float input_noise = 0;               ///< training-time Gaussian noise σ added to the (normalised)
-                                       ///< inputs of every batch, a regulariser (0 = off)
-  bool l2_normalize = false;           ///< scale every descriptor to unit length first (as cosine does)
-  bool standardize = true;             ///< learn per-dimension mean / deviation from the training set
-  std::uint64_t seed = 0;              ///< initialisation and shuffling
+  std::size_t patience = 5;           ///< epochs without a new best loss before the lr decays
+  float lr_decay = 1.0f / 3;          ///< lr multiplier on a plateau, in (0, 1]
+  float min_learning_rate = 1e-5f;    ///< stop once the lr falls below this
+  float plateau_threshold = 1e-4f;    ///< a new best must beat the old by this fraction (PyTorch's
+                                      ///< ReduceLROnPlateau default, relative mode)
+  float focal_gamma = 2;              ///< focal exponent γ >= 0 (0 = weighted binary cross-entropy)
+  float class_balance_beta = 0.999f;  ///< β in [0, 1) (0 = no class balancing)
+  float weight_decay = 0;             ///< L2 coefficient on weight matrices (0 = off)
+  float input_noise = 0;              ///< training-time Gaussian noise σ added to the (normalised)
+                                      ///< inputs of every batch, a regulariser (0 = off)
+  bool l2_normalize = false;          ///< scale every descriptor to unit length first (as cosine does)
+  bool standardize = true;            ///< learn per-dimension mean / deviation from the training set
+  std::uint64_t seed = 0;             ///< initialisation and shuffling
 };
 
 /// One fully connected layer: y = weight · x + bias; weight is (out × in) like torch's nn.Linear.
@@ -134,8 +134,8 @@ template <class S>
 /// The weighted sigmoid focal loss of a batch (see the file comment) and, when grad != nullptr,
 /// its gradient with respect to the logits z (R × B; column b is sample b, target[b] its class).
 template <class S>
-S sigmoid_focal_loss(const MatX<S>& z, std::span<const std::size_t> target, std::span<const S> sample_weight,
-                     S gamma, MatX<S>* grad) {
+S sigmoid_focal_loss(const MatX<S>& z, std::span<const std::size_t> target, std::span<const S> sample_weight, S gamma,
+                     MatX<S>* grad) {
   const Eigen::Index rows = z.rows(), cols = z.cols();
   if (grad != nullptr) grad->resize(rows, cols);
   const S inv_b = S(1) / static_cast<S>(cols);
@@ -175,8 +175,8 @@ void forward(const std::vector<Dense<S>>& net, const MatX<S>& x, std::vector<Mat
 
 /// Backward pass: given dL/d(logits) in `delta` (consumed), fills grads[l] with dL/dW, dL/db.
 template <class S>
-void backward(const std::vector<Dense<S>>& net, const MatX<S>& x, const std::vector<MatX<S>>& act,
-              MatX<S>& delta, std::vector<Dense<S>>& grads, MatX<S>& scratch) {
+void backward(const std::vector<Dense<S>>& net, const MatX<S>& x, const std::vector<MatX<S>>& act, MatX<S>& delta,
+              std::vector<Dense<S>>& grads, MatX<S>& scratch) {
   grads.resize(net.size());
   for (std::size_t l = net.size(); l-- > 0;) {
     const MatX<S>& in = (l == 0) ? x : act[l - 1];
@@ -198,7 +198,8 @@ template <class S>
     net[l].weight.resize(out, in);
     net[l].bias.resize(out);
     for (Eigen::Index r = 0; r < out; ++r)
-      for (Eigen::Index c = 0; c < in; ++c) net[l].weight(r, c) = bound * (S(2) * static_cast<S>(uniform01(rng)) - S(1));
+      for (Eigen::Index c = 0; c < in; ++c)
+        net[l].weight(r, c) = bound * (S(2) * static_cast<S>(uniform01(rng)) - S(1));
     for (Eigen::Index r = 0; r < out; ++r) net[l].bias(r) = bound * (S(2) * static_cast<S>(uniform01(rng)) - S(1));
   }
   return net;
@@ -235,7 +236,8 @@ class MlpRegionPredictor {
     // Targets and class-balanced weights.
     std::vector<std::size_t> target(n), counts(r, 0);
     for (std::size_t i = 0; i < n; ++i) {
-      target[i] = static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), s.regions[i]) - regions.begin());
+      target[i] =
+          static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), s.regions[i]) - regions.begin());
       ++counts[target[i]];
     }
     const std::vector<float> class_w = detail::class_balanced_weights<float>(counts, config.class_balance_beta);
@@ -243,7 +245,8 @@ class MlpRegionPredictor {
     // Data matrix (D × N), standardised.
     Eigen::MatrixXf x(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(n));
     for (std::size_t i = 0; i < n; ++i)
-      x.col(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::VectorXf>(s.descriptors[i].data(), static_cast<Eigen::Index>(d));
+      x.col(static_cast<Eigen::Index>(i)) =
+          Eigen::Map<const Eigen::VectorXf>(s.descriptors[i].data(), static_cast<Eigen::Index>(d));
     if (config.l2_normalize)
       for (Eigen::Index i = 0; i < x.cols(); ++i) {
         const float nrm = x.col(i).norm();
@@ -394,7 +397,9 @@ class MlpRegionPredictor {
   [[nodiscard]] std::size_t dimension() const noexcept { return dimension_; }
   /// Regions of the outputs, ascending.
   [[nodiscard]] const std::vector<RegionId>& regions() const noexcept { return regions_; }
-  [[nodiscard]] bool knows(RegionId r) const noexcept { return std::binary_search(regions_.begin(), regions_.end(), r); }
+  [[nodiscard]] bool knows(RegionId r) const noexcept {
+    return std::binary_search(regions_.begin(), regions_.end(), r);
+  }
   [[nodiscard]] const std::vector<MlpLayer>& layers() const noexcept { return layers_; }
   /// Whether inputs are scaled to unit length before standardisation.
   [[nodiscard]] bool input_l2_normalized() const noexcept { return l2_normalize_; }
@@ -420,18 +425,22 @@ class MlpRegionPredictor {
       if (L.weight.rows() == 0) throw invalid_argument(who + ": layer " + std::to_string(l) + " has no outputs");
       if (l > 0 && L.weight.cols() != layers[l - 1].weight.rows())
         throw dimension_mismatch(who + ": layer " + std::to_string(l) + " input",
-                                 static_cast<std::size_t>(layers[l - 1].weight.rows()), static_cast<std::size_t>(L.weight.cols()));
+                                 static_cast<std::size_t>(layers[l - 1].weight.rows()),
+                                 static_cast<std::size_t>(L.weight.cols()));
       if (L.bias.size() != L.weight.rows())
-        throw dimension_mismatch(who + ": layer " + std::to_string(l) + " bias", static_cast<std::size_t>(L.weight.rows()),
-                                 static_cast<std::size_t>(L.bias.size()));
+        throw dimension_mismatch(who + ": layer " + std::to_string(l) + " bias",
+                                 static_cast<std::size_t>(L.weight.rows()), static_cast<std::size_t>(L.bias.size()));
       if (!L.weight.allFinite() || !L.bias.allFinite())
         throw non_finite_value(who + ": layer " + std::to_string(l) + " has a non-finite parameter");
     }
     if (static_cast<std::size_t>(layers.back().weight.rows()) != regions.size())
-      throw dimension_mismatch(who + ": outputs vs regions", regions.size(), static_cast<std::size_t>(layers.back().weight.rows()));
+      throw dimension_mismatch(who + ": outputs vs regions", regions.size(),
+                               static_cast<std::size_t>(layers.back().weight.rows()));
     if (mean.size() != scale.size()) throw invalid_argument(who + ": mean and scale differ in size");
     if (mean.size() != 0) {
-      if (mean.size() != d) throw dimension_mismatch(who + ": standardisation", static_cast<std::size_t>(d), static_cast<std::size_t>(mean.size()));
+      if (mean.size() != d)
+        throw dimension_mismatch(who + ": standardisation", static_cast<std::size_t>(d),
+                                 static_cast<std::size_t>(mean.size()));
       if (!mean.allFinite() || !scale.allFinite()) throw non_finite_value(who + ": non-finite standardisation");
       if ((scale.array() <= 0.0f).any()) throw invalid_argument(who + ": standardisation scale <= 0");
     }
@@ -450,7 +459,8 @@ class MlpRegionPredictor {
     auto bad = [](const std::string& what) { throw invalid_argument("MlpConfig: " + what); };
     for (std::size_t h : c.hidden)
       if (h == 0) bad("hidden width 0");
-    if (!(c.learning_rate > 0.0f) || !std::isfinite(c.learning_rate)) bad("learning_rate " + std::to_string(c.learning_rate));
+    if (!(c.learning_rate > 0.0f) || !std::isfinite(c.learning_rate))
+      bad("learning_rate " + std::to_string(c.learning_rate));
     if (c.batch_size == 0) bad("batch_size 0");
     if (c.max_epochs == 0) bad("max_epochs 0");
     if (c.patience == 0) bad("patience 0");
@@ -462,7 +472,8 @@ class MlpRegionPredictor {
     if (!(c.focal_gamma >= 0.0f) || !std::isfinite(c.focal_gamma)) bad("focal_gamma " + std::to_string(c.focal_gamma));
     if (!(c.class_balance_beta >= 0.0f && c.class_balance_beta < 1.0f))
       bad("class_balance_beta " + std::to_string(c.class_balance_beta) + " outside [0, 1)");
-    if (!(c.weight_decay >= 0.0f) || !std::isfinite(c.weight_decay)) bad("weight_decay " + std::to_string(c.weight_decay));
+    if (!(c.weight_decay >= 0.0f) || !std::isfinite(c.weight_decay))
+      bad("weight_decay " + std::to_string(c.weight_decay));
     if (!(c.input_noise >= 0.0f) || !std::isfinite(c.input_noise)) bad("input_noise " + std::to_string(c.input_noise));
   }
 

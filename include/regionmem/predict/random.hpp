@@ -19,9 +19,7 @@ namespace predict {
 using Engine = std::mt19937_64;  // the standard fixes its output sequence for a given seed
 
 /// Uniform float in [0, 1): the top 24 bits of one draw.
-[[nodiscard]] inline float uniform01(Engine& rng) {
-  return static_cast<float>(rng() >> 40) * (1.0f / 16777216.0f);
-}
+[[nodiscard]] inline float uniform01(Engine& rng) { return static_cast<float>(rng() >> 40) * (1.0f / 16777216.0f); }
 
 /// Uniform double in [0, 1): the top 53 bits of one draw.
 [[nodiscard]] inline double uniform01d(Engine& rng) {

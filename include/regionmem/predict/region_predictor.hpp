@@ -52,8 +52,8 @@ concept RegionPredictor = requires(const P& p, std::span<const float> d) {
 
 /// A contiguous float vector seen as a descriptor span (Eigen::VectorXf, VectorXf::Map, ...).
 template <class Derived>
-  requires(std::same_as<typename Derived::Scalar, float> && Derived::ColsAtCompileTime == 1)
-[[nodiscard]] std::span<const float> descriptor_span(const Eigen::PlainObjectBase<Derived>& v) noexcept {
+requires(std::same_as<typename Derived::Scalar, float>&& Derived::ColsAtCompileTime == 1)
+    [[nodiscard]] std::span<const float> descriptor_span(const Eigen::PlainObjectBase<Derived>& v) noexcept {
   return {v.data(), static_cast<std::size_t>(v.size())};
 }
 
@@ -102,9 +102,7 @@ struct TrainingSet {
   [[nodiscard]] std::size_t size() const noexcept { return regions.size(); }
   [[nodiscard]] bool empty() const noexcept { return regions.empty(); }
   /// Descriptor dimension; 0 while empty.
-  [[nodiscard]] std::size_t dimension() const noexcept {
-    return descriptors.empty() ? 0 : descriptors.front().size();
-  }
+  [[nodiscard]] std::size_t dimension() const noexcept { return descriptors.empty() ? 0 : descriptors.front().size(); }
   /// Distinct regions in ascending order. O(N log N).
   [[nodiscard]] std::vector<RegionId> distinct_regions() const {
     std::vector<RegionId> r(regions);
@@ -119,15 +117,17 @@ struct TrainingSet {
 };
 
 template <class P>
-concept TrainableRegionPredictor = RegionPredictor<P> && requires(P& p, const TrainingSet& s) { p.fit(s); };
+concept TrainableRegionPredictor = RegionPredictor<P> && requires(P& p, const TrainingSet& s) {
+  p.fit(s);
+};
 
 /// What a training run reports after every epoch.
 struct TrainingProgress {
-  std::size_t epoch;          ///< 1-based epoch just finished
-  std::size_t max_epochs;     ///< the configured limit
-  float loss;                 ///< mean training loss of this epoch
-  float best_loss;            ///< best epoch loss so far
-  float learning_rate;        ///< learning rate for the next epoch
+  std::size_t epoch;       ///< 1-based epoch just finished
+  std::size_t max_epochs;  ///< the configured limit
+  float loss;              ///< mean training loss of this epoch
+  float best_loss;         ///< best epoch loss so far
+  float learning_rate;     ///< learning rate for the next epoch
 };
 /// Called once per epoch from the training thread. An empty function is allowed.
 using ProgressCallback = std::function<void(const TrainingProgress&)>;
@@ -137,20 +137,18 @@ namespace detail {
 inline void check_training_set(const TrainingSet& s, const char* who) {
   if (s.empty()) throw invalid_argument(std::string(who) + ": empty training set");
   if (s.descriptors.size() != s.regions.size())
-    throw invalid_argument(std::string(who) + ": " + std::to_string(s.descriptors.size()) +
-                           " descriptors but " + std::to_string(s.regions.size()) + " regions");
+    throw invalid_argument(std::string(who) + ": " + std::to_string(s.descriptors.size()) + " descriptors but " +
+                           std::to_string(s.regions.size()) + " regions");
   const std::size_t d = s.descriptors.front().size();
   if (d == 0) throw invalid_argument(std::string(who) + ": empty descriptor");
   for (std::size_t i = 0; i < s.size(); ++i) {
     if (s.descriptors[i].size() != d)
-      throw dimension_mismatch(std::string(who) + ": sample " + std::to_string(i), d,
-                               s.descriptors[i].size());
+      throw dimension_mismatch(std::string(who) + ": sample " + std::to_string(i), d, s.descriptors[i].size());
     if (s.regions[i] == no_region)
       throw invalid_argument(std::string(who) + ": sample " + std::to_string(i) + " has no_region");
     for (float v : s.descriptors[i])
       if (!std::isfinite(v))
-        throw non_finite_value(std::string(who) + ": sample " + std::to_string(i) +
-                               " has a non-finite entry");
+        throw non_finite_value(std::string(who) + ": sample " + std::to_string(i) + " has a non-finite entry");
   }
 }
 

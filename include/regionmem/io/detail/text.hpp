@@ -58,8 +58,8 @@ inline void split(std::string_view s, char sep, std::vector<std::string_view>& o
 }
 
 /// Parses a finite double occupying the whole token; throws parse_error naming source and line.
-[[nodiscard]] inline double parse_finite(std::string_view tok, const std::string& source,
-                                         std::size_t line, std::string_view what) {
+[[nodiscard]] inline double parse_finite(std::string_view tok, const std::string& source, std::size_t line,
+                                         std::string_view what) {
   double v = 0.0;
   const char* b = tok.data();
   const char* e = tok.data() + tok.size();
@@ -83,7 +83,8 @@ inline constexpr double max_abs_coordinate = 1e9;
                                              std::string_view what) {
   const double v = parse_finite(tok, source, line, what);
   if (std::abs(v) > max_abs_coordinate)
-    throw parse_error(source, line, std::string(what) + " '" + std::string(tok) + "' is out of range (|coordinate| > 1e9 m)");
+    throw parse_error(source, line,
+                      std::string(what) + " '" + std::string(tok) + "' is out of range (|coordinate| > 1e9 m)");
   return v;
 }
 
