@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: ScatteringClusterer — online, connected, spatially compact regions of a map graph
-// (Scucchia & Maltoni, eqs. (1)–(2); DESIGN.md §3).
+// (Scucchia & Maltoni, §3, eqs. (1)–(2); docs/clustering.md).
 //
 // Definitions (p_v position of node v, Δ the metric, C a region, c(C) the mean of its positions):
 //   K        = 3^(1/4) / sqrt(2π)                       (disk of |C| points on a hexagonal lattice)
@@ -63,8 +63,10 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace clustering {
 
-/// static_regions: the paper-era implementation (only the predecessor's region is a candidate,
-/// no reassignment). dynamic_regions: the seed paper's §3 (all neighbouring regions, moves).
+/// static_regions: a new node may only join its predecessor's region, and nodes never move.
+/// dynamic_regions: a new node may join the region of any clustered neighbour, and after each
+/// insertion the node and its neighbours move to a neighbouring region when that lowers the
+/// scattering (docs/clustering.md, "Dynamic reassignment").
 enum class ClusteringMode { static_regions, dynamic_regions };
 
 [[nodiscard]] constexpr std::string_view to_string(ClusteringMode m) noexcept {
@@ -86,15 +88,15 @@ struct ScatteringParams {
   double mesh_shape_factor = 1.0;     ///< f (> 0)
   double radius_upper_bound = 40.0;   ///< R_ub, metres (> 0; +inf means no bound)
   ClusteringMode mode = ClusteringMode::static_regions;
-  double epsilon = 1e-9;              ///< ε in s(C) (> 0, finite)
+  double epsilon = 1e-9;  ///< ε in s(C) (> 0, finite)
 
   /// Throws invalid_argument naming the first bad field.
   void validate() const {
     auto bad = [](const char* field, double v) {
-      throw invalid_argument(std::string("ScatteringParams.") + field + " = " + std::to_string(v) +
-                             " is out of range");
+      throw invalid_argument(std::string("ScatteringParams.") + field + " = " + std::to_string(v) + " is out of range");
     };
-    if (!(desired_cardinality > 0) || !std::isfinite(desired_cardinality)) bad("desired_cardinality", desired_cardinality);
+    if (!(desired_cardinality > 0) || !std::isfinite(desired_cardinality))
+      bad("desired_cardinality", desired_cardinality);
     if (!(mesh_shape_factor > 0) || !std::isfinite(mesh_shape_factor)) bad("mesh_shape_factor", mesh_shape_factor);
     if (!(radius_upper_bound > 0)) bad("radius_upper_bound", radius_upper_bound);
     if (!(epsilon > 0) || !std::isfinite(epsilon)) bad("epsilon", epsilon);
@@ -148,7 +150,7 @@ concept ClusterGraph = requires(const G& g, typename G::id_type id, typename G::
 } && GraphNode<typename G::node_type> && std::unsigned_integral<typename G::index_type>;
 
 template <class Graph, class Metric = Euclidean>
-  requires ClusterGraph<Graph> && DistanceMetric<Metric, typename Graph::position_type>
+requires ClusterGraph<Graph> && DistanceMetric<Metric, typename Graph::position_type>
 class ScatteringClusterer {
  public:
   using graph_type = Graph;
@@ -187,7 +189,7 @@ class ScatteringClusterer {
     }
 
     reserve_slot(gidx);  // capacity only: no observable change
-    Journal txn(*this);   // from here on every change is undone if anything throws
+    Journal txn(*this);  // from here on every change is undone if anything throws
     link_count_ += nb.size();
     link_length_sum_ += len_sum;
 
@@ -216,8 +218,7 @@ class ScatteringClusterer {
       }
       if (best == no_region) {
         if (next_region_ == no_region) throw invalid_argument("ScatteringClusterer: region ids exhausted");
-        if (regions_.size() == regions_.capacity())
-          regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
+        if (regions_.size() == regions_.capacity()) regions_.reserve(std::max<std::size_t>(16, 2 * regions_.size()));
       }
     }
 
@@ -258,8 +259,8 @@ class ScatteringClusterer {
     const std::uint32_t sa = checked_slot(a), sb = checked_slot(b);
     if (sa == sb) throw invalid_argument("add_link: self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
     if (!graph_->linked(a, b))
-      throw invalid_argument("add_link: the graph has no link " + std::to_string(static_cast<std::int64_t>(a)) +
-                             "-" + std::to_string(static_cast<std::int64_t>(b)));
+      throw invalid_argument("add_link: the graph has no link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
+                             std::to_string(static_cast<std::int64_t>(b)));
     if (known_links_[sa] >= graph_->degree(a) || known_links_[sb] >= graph_->degree(b))
       throw invalid_argument("add_link: link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
                              std::to_string(static_cast<std::int64_t>(b)) + " was already reported");
@@ -367,7 +368,8 @@ class ScatteringClusterer {
                         sizeof(std::uint32_t) +
                     (undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo)) +
                     regions_.capacity() * sizeof(Region);
-    for (const Region& R : regions_) b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
+    for (const Region& R : regions_)
+      b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
     return b;
   }
 
@@ -742,8 +744,12 @@ class ScatteringClusterer {
   class Journal {
    public:
     explicit Journal(ScatteringClusterer& c) noexcept
-        : c_(c), link_count_(c.link_count_), link_length_sum_(c.link_length_sum_),
-          next_region_(c.next_region_), region_count_(c.region_count_), regions_(c.regions_.size()) {
+        : c_(c),
+          link_count_(c.link_count_),
+          link_length_sum_(c.link_length_sum_),
+          next_region_(c.next_region_),
+          region_count_(c.region_count_),
+          regions_(c.regions_.size()) {
       c.undo_slots_.clear();
       c.undo_regions_.clear();
       c.journal_ = true;
@@ -831,12 +837,12 @@ class ScatteringClusterer {
   // Per clustered node, indexed by "slot" (clustering order).
   std::vector<typename Graph::index_type> gidx_;  // the node's graph index (position and id live in the graph)
   std::vector<RegionId> region_;
-  std::vector<double> gap_;               // inf = no non-coincident other member
-  std::vector<std::uint32_t> nearest_;    // slot of the member at gap_, npos if none
+  std::vector<double> gap_;             // inf = no non-coincident other member
+  std::vector<std::uint32_t> nearest_;  // slot of the member at gap_, npos if none
   std::vector<std::uint32_t> known_links_;
-  std::vector<std::uint32_t> mark_;       // BFS marks (epoch_)
+  std::vector<std::uint32_t> mark_;           // BFS marks (epoch_)
   std::vector<std::uint32_t> slot_of_index_;  // graph index -> slot
-  std::vector<Region> regions_;           // indexed by RegionId
+  std::vector<Region> regions_;               // indexed by RegionId
   RegionId next_region_ = 0;
   std::size_t region_count_ = 0;
   std::size_t link_count_ = 0;

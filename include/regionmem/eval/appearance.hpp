@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: a synthetic appearance model of an unbounded world (DESIGN §7). The public pose files
+// regionmem: a synthetic appearance model of an unbounded world (docs/evaluation.md, "Synthetic appearance model"). The public pose files
 // carry no images, so the replay harness gives each node the descriptor this model computes from
 // its pose; every number measured with it says so.
 //
@@ -47,26 +47,29 @@
 #include <Eigen/Core>
 
 #include "regionmem/core/error.hpp"
+#include "regionmem/core/grid.hpp"
+#include "regionmem/core/random.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
 struct AppearanceParams {
-  std::size_t dimension = 256;     ///< D, descriptor length
-  double cell_size = 20.0;         ///< metres; one landmark cell
+  std::size_t dimension = 256;  ///< D, descriptor length
+  double cell_size = 20.0;      ///< metres; one landmark cell
   std::size_t landmarks_per_cell = 6;
-  double view_range = 30.0;        ///< metres
+  double view_range = 30.0;  ///< metres
   double field_of_view_deg = 120.0;
-  std::size_t bearing_bins = 3;    ///< distinct cyclic shifts across the field of view
-  double alias_probability = 0.1;  ///< share of cells that copy a template cell
-  std::size_t alias_templates = 8; ///< number of template cells aliased cells copy
-  double condition_shift = 0.3;    ///< per-landmark appearance change between two conditions
-  double noise = 0.15;             ///< norm of the observation noise added to the unit view
+  std::size_t bearing_bins = 3;     ///< distinct cyclic shifts across the field of view
+  double alias_probability = 0.1;   ///< share of cells that copy a template cell
+  std::size_t alias_templates = 8;  ///< number of template cells aliased cells copy
+  double condition_shift = 0.3;     ///< per-landmark appearance change between two conditions
+  double noise = 0.15;              ///< norm of the observation noise added to the unit view
 
   /// The same world at another scale: lengths (cell_size, view_range) times `s` — e.g. 0.25 for
   /// indoor trajectories, where a walking robot covers a quarter of a car's metres per second.
   [[nodiscard]] AppearanceParams scaled(double s) const {
-    if (!(s > 0) || !std::isfinite(s)) throw invalid_argument("AppearanceParams::scaled: factor must be finite and > 0, got " + std::to_string(s));
+    if (!(s > 0) || !std::isfinite(s))
+      throw invalid_argument("AppearanceParams::scaled: factor must be finite and > 0, got " + std::to_string(s));
     AppearanceParams q = *this;
     q.cell_size *= s;
     q.view_range *= s;
@@ -76,12 +79,15 @@ struct AppearanceParams {
   void validate() const {
     auto bad = [](const std::string& what) { throw invalid_argument("AppearanceParams: " + what); };
     if (dimension < 2) bad("dimension must be >= 2, got " + std::to_string(dimension));
-    if (!(cell_size > 0) || !std::isfinite(cell_size)) bad("cell_size must be finite and > 0, got " + std::to_string(cell_size));
+    if (!(cell_size > 0) || !std::isfinite(cell_size))
+      bad("cell_size must be finite and > 0, got " + std::to_string(cell_size));
     if (landmarks_per_cell == 0) bad("landmarks_per_cell must be >= 1");
-    if (!(view_range > 0) || !std::isfinite(view_range)) bad("view_range must be finite and > 0, got " + std::to_string(view_range));
+    if (!(view_range > 0) || !std::isfinite(view_range))
+      bad("view_range must be finite and > 0, got " + std::to_string(view_range));
     if (!(field_of_view_deg > 0) || !(field_of_view_deg <= 360))
       bad("field_of_view_deg must be in (0, 360], got " + std::to_string(field_of_view_deg));
-    if (bearing_bins == 0 || bearing_bins > dimension) bad("bearing_bins must be in [1, dimension], got " + std::to_string(bearing_bins));
+    if (bearing_bins == 0 || bearing_bins > dimension)
+      bad("bearing_bins must be in [1, dimension], got " + std::to_string(bearing_bins));
     if (!(alias_probability >= 0) || !(alias_probability <= 1))
       bad("alias_probability must be in [0, 1], got " + std::to_string(alias_probability));
     if (alias_templates == 0) bad("alias_templates must be >= 1");
@@ -92,23 +98,6 @@ struct AppearanceParams {
 };
 
 namespace detail {
-[[nodiscard]] constexpr std::uint64_t mix64(std::uint64_t z) noexcept {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-[[nodiscard]] constexpr std::uint64_t hash_combine(std::uint64_t h, std::uint64_t v) noexcept {
-  return mix64(h ^ mix64(v));
-}
-/// A counter-based stream of uniform numbers.
-struct HashStream {
-  std::uint64_t state;
-  std::uint64_t next() noexcept { return mix64(state++); }
-  double uniform() noexcept { return static_cast<double>(next() >> 11) * 0x1.0p-53; }  // [0, 1)
-  /// Uniform in [-1, 1): components of random directions in high dimension.
-  float symmetric() noexcept { return static_cast<float>(2.0 * uniform() - 1.0); }
-};
 /// Fills `out` with a random vector of unit norm from `seed`.
 inline void random_unit(std::uint64_t seed, std::span<float> out) {
   HashStream s{mix64(seed)};
@@ -142,8 +131,7 @@ class AppearanceModel {
     std::uint64_t appearance_seed;  ///< equal seeds = equal appearance (aliased copies)
   };
 
-  explicit AppearanceModel(std::uint64_t world_seed, AppearanceParams params = {})
-      : seed_(world_seed), p_(params) {
+  explicit AppearanceModel(std::uint64_t world_seed, AppearanceParams params = {}) : seed_(world_seed), p_(params) {
     p_.validate();
   }
 
@@ -153,7 +141,7 @@ class AppearanceModel {
 
   /// The template a cell copies, or -1 when the cell is its own (probability 1 - alias_probability).
   [[nodiscard]] long long alias_template(long long cx, long long cy) const noexcept {
-    detail::HashStream s{cell_hash(cx, cy) ^ 0xA11A5ull};
+    HashStream s{cell_hash(cx, cy) ^ 0xA11A5ull};
     if (s.uniform() >= p_.alias_probability) return -1;
     return static_cast<long long>(s.next() % p_.alias_templates);
   }
@@ -163,13 +151,14 @@ class AppearanceModel {
     std::vector<Landmark> out;
     out.reserve(p_.landmarks_per_cell);
     const long long t = alias_template(cx, cy);
-    const std::uint64_t layout = t < 0 ? cell_hash(cx, cy) : detail::hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
-    detail::HashStream s{layout};
+    const std::uint64_t layout =
+        t < 0 ? cell_hash(cx, cy) : hash_combine(seed_ ^ 0x7E3Bull, static_cast<std::uint64_t>(t));
+    HashStream s{layout};
     for (std::size_t k = 0; k < p_.landmarks_per_cell; ++k) {
       const double u = s.uniform(), v = s.uniform();
-      out.push_back(Landmark{Eigen::Vector2d((static_cast<double>(cx) + u) * p_.cell_size,
-                                             (static_cast<double>(cy) + v) * p_.cell_size),
-                             detail::hash_combine(layout, k)});
+      out.push_back(Landmark{
+          Eigen::Vector2d((static_cast<double>(cx) + u) * p_.cell_size, (static_cast<double>(cy) + v) * p_.cell_size),
+          hash_combine(layout, k)});
     }
     return out;
   }
@@ -191,9 +180,10 @@ class AppearanceModel {
 
   /// The descriptor of a view, written to `out` (size D, unit norm). `condition`: the session's
   /// lighting/season; `noise_seed`: this observation's noise (use a fresh one per observation).
-  void descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition,
-                  std::uint64_t noise_seed, std::span<float> out) const {
-    if (out.size() != p_.dimension) throw dimension_mismatch("AppearanceModel::descriptor output", p_.dimension, out.size());
+  void descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition, std::uint64_t noise_seed,
+                  std::span<float> out) const {
+    if (out.size() != p_.dimension)
+      throw dimension_mismatch("AppearanceModel::descriptor output", p_.dimension, out.size());
     if (!position.allFinite() || !std::isfinite(heading))
       throw non_finite_value("AppearanceModel::descriptor: pose is not finite");
     const std::size_t d = p_.dimension;
@@ -204,11 +194,12 @@ class AppearanceModel {
     for_each_visible(position, heading, [&](const Landmark& l, double w, double beta) {
       detail::random_unit(l.appearance_seed, a);
       if (p_.condition_shift > 0) {
-        detail::random_unit(detail::hash_combine(l.appearance_seed ^ 0xC0D1ull, condition), g);
+        detail::random_unit(hash_combine(l.appearance_seed ^ 0xC0D1ull, condition), g);
         for (std::size_t i = 0; i < d; ++i) a[i] += static_cast<float>(p_.condition_shift) * g[i];
       }
       // Bearing -> fractional bin in [0, bins - 1].
-      const double t = p_.bearing_bins == 1 ? 0.0 : (beta + half) / (2 * half) * static_cast<double>(p_.bearing_bins - 1);
+      const double t =
+          p_.bearing_bins == 1 ? 0.0 : (beta + half) / (2 * half) * static_cast<double>(p_.bearing_bins - 1);
       const std::size_t k = std::min(static_cast<std::size_t>(t), p_.bearing_bins - 1);
       const double f = t - static_cast<double>(k);
       const auto w0 = static_cast<float>(w * (1 - f)), w1 = static_cast<float>(w * f);
@@ -219,21 +210,20 @@ class AppearanceModel {
       any = true;
     });
     if (!any) {
-      const auto cx = static_cast<long long>(std::floor(position.x() / p_.cell_size));
-      const auto cy = static_cast<long long>(std::floor(position.y() / p_.cell_size));
-      detail::random_unit(detail::hash_combine(cell_hash(cx, cy), 0xE3B7ull), acc);
+      const long long cx = cell_of(position.x()), cy = cell_of(position.y());
+      detail::random_unit(hash_combine(cell_hash(cx, cy), 0xE3B7ull), acc);
     }
     normalise(acc);
     if (p_.noise > 0) {
-      detail::random_unit(detail::hash_combine(noise_seed, 0x40153ull), g);
+      detail::random_unit(hash_combine(noise_seed, 0x40153ull), g);
       for (std::size_t i = 0; i < d; ++i) acc[i] += static_cast<float>(p_.noise) * g[i];
       normalise(acc);
     }
     std::copy(acc.begin(), acc.end(), out.begin());
   }
 
-  [[nodiscard]] std::vector<float> descriptor(const Eigen::Vector2d& position, double heading,
-                                              std::uint32_t condition, std::uint64_t noise_seed) const {
+  [[nodiscard]] std::vector<float> descriptor(const Eigen::Vector2d& position, double heading, std::uint32_t condition,
+                                              std::uint64_t noise_seed) const {
     std::vector<float> out(p_.dimension);
     descriptor(position, heading, condition, noise_seed, out);
     return out;
@@ -241,8 +231,11 @@ class AppearanceModel {
 
  private:
   [[nodiscard]] std::uint64_t cell_hash(long long cx, long long cy) const noexcept {
-    return detail::hash_combine(detail::hash_combine(seed_, static_cast<std::uint64_t>(cx)), static_cast<std::uint64_t>(cy));
+    return hash_combine(hash_combine(seed_, static_cast<std::uint64_t>(cx)), static_cast<std::uint64_t>(cy));
   }
+  /// The landmark cell of coordinate v (saturated, core/grid.hpp: a position beyond ±2^31 cells
+  /// sees the edge cell, whose landmarks are out of range, so its view is the no-landmark one).
+  [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, p_.cell_size); }
   static void normalise(std::vector<float>& v) {
     double n2 = 0;
     for (float x : v) n2 += static_cast<double>(x) * x;
@@ -255,10 +248,8 @@ class AppearanceModel {
   void for_each_visible(const Eigen::Vector2d& p, double heading, Visit&& visit) const {
     const double r = p_.view_range, r2 = r * r;
     const double fov = p_.field_of_view_deg * std::numbers::pi / 180.0, half = fov / 2;
-    const auto x0 = static_cast<long long>(std::floor((p.x() - r) / p_.cell_size));
-    const auto x1 = static_cast<long long>(std::floor((p.x() + r) / p_.cell_size));
-    const auto y0 = static_cast<long long>(std::floor((p.y() - r) / p_.cell_size));
-    const auto y1 = static_cast<long long>(std::floor((p.y() + r) / p_.cell_size));
+    const long long x0 = cell_of(p.x() - r), x1 = cell_of(p.x() + r);
+    const long long y0 = cell_of(p.y() - r), y1 = cell_of(p.y() + r);
     for (long long cx = x0; cx <= x1; ++cx)
       for (long long cy = y0; cy <= y1; ++cy)
         for (const Landmark& l : landmarks_in_cell(cx, cy)) {

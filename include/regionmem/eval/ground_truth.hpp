@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: ground-truth loop events from poses alone (DESIGN §6).
+// regionmem: ground-truth loop events from poses alone (docs/evaluation.md, "Protocol").
 //
 // A node (1 Hz) has a ground-truth match when an earlier node lies within `match.radius` metres in
 // the ground plane, within `match.max_heading_deg` of heading and more than `match.min_age_s`
@@ -106,9 +106,8 @@ struct GroundTruth {
     const int session = n.session;
     if (params.earlier_sessions_only) {
       rule.min_age_s = -std::numeric_limits<double>::infinity();
-      for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule, [&](const auto& e) {
-             return session_of[e.id] < session;
-           }))
+      for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule,
+                                         [&](const auto& e) { return session_of[e.id] < session; }))
         gt.matches[i].push_back(e.id);
     } else {
       for (const auto& e : index.matches(n.position, n.heading, n.stamp, rule)) gt.matches[i].push_back(e.id);

@@ -28,9 +28,9 @@ REGIONMEM_BEGIN_NAMESPACE
 
 /// One ground-plane pose with its time.
 struct StampedPose {
-  double stamp = 0.0;                              ///< seconds
+  double stamp = 0.0;                                  ///< seconds
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  ///< metres, ground plane
-  double heading = 0.0;                            ///< radians in (-pi, pi]
+  double heading = 0.0;                                ///< radians in (-pi, pi]
 };
 
 /// A continuous recording. `id` is the file's own session number (OpenLORIS `seq: N`; 1 otherwise).
@@ -58,8 +58,8 @@ struct Trajectory {
       if (s.id == id) return s;
       known += (known.empty() ? "" : ", ") + std::to_string(s.id);
     }
-    throw invalid_argument("trajectory '" + name + "' has no session " + std::to_string(id) +
-                           " (sessions: " + known + ")");
+    throw invalid_argument("trajectory '" + name + "' has no session " + std::to_string(id) + " (sessions: " + known +
+                           ")");
   }
 };
 
@@ -70,8 +70,7 @@ enum class TrajectoryFormat { kitti, tum, openloris };
   if (s == "kitti") return TrajectoryFormat::kitti;
   if (s == "tum") return TrajectoryFormat::tum;
   if (s == "openloris") return TrajectoryFormat::openloris;
-  throw invalid_argument("unknown trajectory format '" + std::string(s) +
-                         "' (expected kitti, tum or openloris)");
+  throw invalid_argument("unknown trajectory format '" + std::string(s) + "' (expected kitti, tum or openloris)");
 }
 
 struct TrajectoryReadOptions {
@@ -85,8 +84,7 @@ struct TrajectoryReadOptions {
     if (!(node_rate_hz >= 0.0) || !std::isfinite(node_rate_hz))
       throw invalid_argument("node_rate_hz must be finite and >= 0, got " + std::to_string(node_rate_hz));
     if (!(kitti_frame_period > 0.0) || !std::isfinite(kitti_frame_period))
-      throw invalid_argument("kitti_frame_period must be finite and > 0, got " +
-                             std::to_string(kitti_frame_period));
+      throw invalid_argument("kitti_frame_period must be finite and > 0, got " + std::to_string(kitti_frame_period));
   }
 };
 
@@ -100,12 +98,23 @@ struct TrajectoryReadOptions {
 namespace io::detail {
 
 /// Yaw (rotation about z) of a unit quaternion; throws parse_error if it is far from unit.
-[[nodiscard]] inline double yaw_of_quaternion(double qx, double qy, double qz, double qw,
-                                              const std::string& source, std::size_t line) {
+[[nodiscard]] inline double yaw_of_quaternion(double qx, double qy, double qz, double qw, const std::string& source,
+                                              std::size_t line) {
   const double n2 = qx * qx + qy * qy + qz * qz + qw * qw;
   if (!(std::abs(n2 - 1.0) <= 1e-2))
     throw parse_error(source, line, "quaternion is not of unit norm (squared norm " + std::to_string(n2) + ")");
   return std::atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
+}
+
+/// The node-rate rule of every reader and of eval::subsample: a pose is kept when it is the
+/// session's first, when `period` is 0 (keep all), or when it comes at least one period after the
+/// last kept pose (less a relative 1e-6, so that 10 Hz stamps such as 0.1 · k keep every tenth).
+[[nodiscard]] inline bool keeps_pose(bool first, double stamp, double last_kept, double period) noexcept {
+  return first || period == 0.0 || stamp >= last_kept + period - 1e-6 * period;
+}
+/// The period of TrajectoryReadOptions::node_rate_hz (0: keep all).
+[[nodiscard]] inline double node_period(const TrajectoryReadOptions& opt) noexcept {
+  return opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
 }
 
 struct SessionBuilder {
@@ -118,10 +127,11 @@ struct SessionBuilder {
 
   void add(const StampedPose& p, const std::string& source, std::size_t line) {
     if (any && !(p.stamp > last_seen))
-      throw parse_error(source, line, "timestamp " + std::to_string(p.stamp) +
-                                          " does not increase (previous " + std::to_string(last_seen) + ")");
+      throw parse_error(
+          source, line,
+          "timestamp " + std::to_string(p.stamp) + " does not increase (previous " + std::to_string(last_seen) + ")");
     last_seen = p.stamp;
-    if (!any || period == 0.0 || p.stamp >= last_kept + period - 1e-6 * period) {
+    if (keeps_pose(!any, p.stamp, last_kept, period)) {
       session.poses.push_back(p);
       last_kept = p.stamp;
     }
@@ -129,12 +139,20 @@ struct SessionBuilder {
   }
 };
 
+/// The end of a one-session file: read errors, an empty file, then the session into `t`.
+inline void finish_session(const std::istream& in, const std::string& source, std::size_t line, std::size_t poses,
+                           SessionBuilder& b, Trajectory& t) {
+  if (in.bad()) throw io_error("read error in '" + source + "'");
+  if (poses == 0) throw parse_error(source, line, "no poses (empty file)");
+  t.sessions.push_back(std::move(b.session));
+}
+
 inline void parse_tum_line(std::string_view line_text, const std::string& source, std::size_t line,
                            std::vector<std::string_view>& tok, StampedPose& out) {
   split(line_text, ' ', tok);
   if (tok.size() != 8)
-    throw parse_error(source, line, "expected 8 columns (timestamp tx ty tz qx qy qz qw), got " +
-                                        std::to_string(tok.size()));
+    throw parse_error(source, line,
+                      "expected 8 columns (timestamp tx ty tz qx qy qz qw), got " + std::to_string(tok.size()));
   double v[8];
   static constexpr const char* names[8] = {"timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"};
   for (int i = 0; i < 8; ++i) {
@@ -155,7 +173,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   Trajectory t;
   t.name = source;
   io::detail::SessionBuilder b;
-  b.period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  b.period = io::detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, frames = 0;
@@ -178,9 +196,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     b.add(p, source, line);
     ++frames;
   }
-  if (in.bad()) throw io_error("read error in '" + source + "'");
-  if (frames == 0) throw parse_error(source, line, "no poses (empty file)");
-  t.sessions.push_back(std::move(b.session));
+  io::detail::finish_session(in, source, line, frames, b, t);
   return t;
 }
 
@@ -191,7 +207,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   Trajectory t;
   t.name = source;
   io::detail::SessionBuilder b;
-  b.period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  b.period = io::detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, poses = 0;
@@ -204,9 +220,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     b.add(p, source, line);
     ++poses;
   }
-  if (in.bad()) throw io_error("read error in '" + source + "'");
-  if (poses == 0) throw parse_error(source, line, "no poses (empty file)");
-  t.sessions.push_back(std::move(b.session));
+  io::detail::finish_session(in, source, line, poses, b, t);
   return t;
 }
 
@@ -217,7 +231,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   opt.validate();
   Trajectory t;
   t.name = source;
-  const double period = opt.node_rate_hz > 0.0 ? 1.0 / opt.node_rate_hz : 0.0;
+  const double period = io::detail::node_period(opt);
   std::vector<io::detail::SessionBuilder> builders;
   std::string text;
   std::vector<std::string_view> tok;
@@ -225,8 +239,9 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   StampedPose p;
   auto close_session = [&](std::size_t at_line) {
     if (!builders.empty() && builders.back().session.poses.empty())
-      throw parse_error(source, at_line, "session " + std::to_string(builders.back().session.id) + " (line " +
-                                             std::to_string(builders.back().first_line) + ") has no poses");
+      throw parse_error(source, at_line,
+                        "session " + std::to_string(builders.back().session.id) + " (line " +
+                            std::to_string(builders.back().first_line) + ") has no poses");
   };
   while (io::detail::get_line(in, text)) {
     ++line;
@@ -271,9 +286,12 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
                                                 const std::string& source = "<stream>",
                                                 const TrajectoryReadOptions& opt = {}) {
   switch (format) {
-    case TrajectoryFormat::kitti: return read_kitti(in, source, opt);
-    case TrajectoryFormat::tum: return read_tum(in, source, opt);
-    case TrajectoryFormat::openloris: return read_openloris(in, source, opt);
+    case TrajectoryFormat::kitti:
+      return read_kitti(in, source, opt);
+    case TrajectoryFormat::tum:
+      return read_tum(in, source, opt);
+    case TrajectoryFormat::openloris:
+      return read_openloris(in, source, opt);
   }
   throw invalid_argument("unknown trajectory format");
 }
