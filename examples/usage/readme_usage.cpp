@@ -21,8 +21,7 @@ bool your_verification(std::int64_t, std::int64_t) { return false; }
 
 // ---- README excerpt starts ----
 RegionMemory<PoseNode2d, predict::MlpRegionPredictor> rm({.clustering = {.desired_cardinality = 30, .radius_upper_bound = 40},
-                                                          .memory = {.capacity = 50, .stm_size = 10}},
-                                                         predict::MlpRegionPredictor{});
+                                                          .memory = {.capacity = 50, .stm_size = 10}});
 
 void on_new_keyframe(const PoseNode2d& node, std::span<const float> descriptor) {
   rm.add_keyframe(node, descriptor);  // graph + odometry link, regions, smoothed region scores

@@ -96,7 +96,10 @@ namespace detail {
 template <class P>
 [[nodiscard]] bool predictor_ready(const P& p) {
   if (p.dimension() == 0) return false;
-  if constexpr (requires { { p.size() } -> std::convertible_to<std::size_t>; }) return p.size() > 0;
+  if constexpr (requires {
+                  { p.size() } -> std::convertible_to<std::size_t>;
+                })
+    return p.size() > 0;
   return true;
 }
 inline void append_changes_to(auto& into, const auto& c) {
@@ -184,11 +187,13 @@ class RegionMemory {
   Keyframe add_keyframe(const Node& node, std::span<const float> descriptor, const options_type& opt = {}) {
     const id_type id = node_traits<Node>::id(node);
     if (pending_)
-      throw invalid_argument("RegionMemory::add_keyframe: keyframe " + std::to_string(static_cast<long long>(*pending_)) +
+      throw invalid_argument("RegionMemory::add_keyframe: keyframe " +
+                             std::to_string(static_cast<long long>(*pending_)) +
                              " is still pending (call decide() first)");
     if (graph_->contains(id)) throw duplicate_id("node", static_cast<std::int64_t>(id));
     if (opt.region && params_.labelling == RegionLabelling::clustering)
-      throw invalid_argument("RegionMemory::add_keyframe: a region option needs prediction labelling (the clusterer places nodes)");
+      throw invalid_argument(
+          "RegionMemory::add_keyframe: a region option needs prediction labelling (the clusterer places nodes)");
     if (opt.region && *opt.region == no_region)
       throw invalid_argument("RegionMemory::add_keyframe: region option is no_region");
     const bool ready = detail::predictor_ready(predictor_);
@@ -250,7 +255,8 @@ class RegionMemory {
       graph_->undo_add_link(a, b);
       throw;
     }
-    if (pending_) detail::append_changes_to(changes_, ch);
+    if (pending_)
+      detail::append_changes_to(changes_, ch);
     else {
       memory_->apply_region_changes(ch);
       if constexpr (requires { predictor_.apply(ch); }) predictor_.apply(ch);
@@ -358,10 +364,10 @@ class RegionMemory {
   std::unique_ptr<clusterer_type> clusterer_;  // over *graph_
   Predictor predictor_;
   predict::EmaFilter ema_, next_ema_;
-  std::unique_ptr<memory_type> memory_;        // over *graph_
+  std::unique_ptr<memory_type> memory_;  // over *graph_
   std::optional<id_type> pending_, previous_;
   changes_type changes_;
-  bool scored_ = false;  // the pending keyframe has scores (the predictor was ready)
+  bool scored_ = false;          // the pending keyframe has scores (the predictor was ready)
   std::vector<bool> announced_;  // prediction labelling: regions the memory has been told of
 };
 

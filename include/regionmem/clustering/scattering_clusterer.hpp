@@ -40,8 +40,8 @@
 #pragma once
 
 #include <algorithm>
-#include <concepts>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -147,7 +147,8 @@ concept ClusterGraph = requires(const G& g, typename G::id_type id, typename G::
   { g.linked(id, id) } -> std::convertible_to<bool>;
   g.neighbors(id);
   g.for_each_neighbor_at(i, [](typename G::index_type, LinkKind) {});
-} && GraphNode<typename G::node_type> && std::unsigned_integral<typename G::index_type>;
+}
+&&GraphNode<typename G::node_type>&& std::unsigned_integral<typename G::index_type>;
 
 template <class Graph, class Metric = Euclidean>
 requires ClusterGraph<Graph> && DistanceMetric<Metric, typename Graph::position_type>

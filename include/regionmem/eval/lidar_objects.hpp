@@ -97,20 +97,23 @@ inline constexpr double max_object_coordinate = 1e4;
     const auto t = io::detail::trim(line);
     if (t.empty() || t.front() == '#') continue;
     io::detail::split(t, ' ', f);
-    if (f.size() != 5) throw parse_error(source, n, "expected 5 fields 'frame class x y z', got " + std::to_string(f.size()));
+    if (f.size() != 5)
+      throw parse_error(source, n, "expected 5 fields 'frame class x y z', got " + std::to_string(f.size()));
     const auto frame = io::detail::parse_integer<std::uint32_t>(f[0], source, n, "frame");
     const auto cls = io::detail::parse_integer<unsigned>(f[1], source, n, "class");
     if (cls >= object_class_count) throw parse_error(source, n, "class " + std::to_string(cls) + " is not 0, 1 or 2");
     if (any && frame < last_frame)
-      throw parse_error(source, n, "frame " + std::to_string(frame) + " goes back (after frame " + std::to_string(last_frame) + ")");
+      throw parse_error(
+          source, n, "frame " + std::to_string(frame) + " goes back (after frame " + std::to_string(last_frame) + ")");
     SemanticObject o;
     o.cls = static_cast<ObjectClass>(cls);
     const char* axis[3] = {"x", "y", "z"};
     for (int k = 0; k < 3; ++k) {
       const double v = io::detail::parse_finite(f[static_cast<std::size_t>(k) + 2], source, n, axis[k]);
       if (std::abs(v) > max_object_coordinate)
-        throw parse_error(source, n, std::string(axis[k]) + " '" + std::string(f[static_cast<std::size_t>(k) + 2]) +
-                                         "' is out of range (|coordinate| > 1e4 m)");
+        throw parse_error(source, n,
+                          std::string(axis[k]) + " '" + std::string(f[static_cast<std::size_t>(k) + 2]) +
+                              "' is out of range (|coordinate| > 1e4 m)");
       o.position[k] = v;
     }
     out.add(frame, o);
@@ -173,10 +176,14 @@ class ObjectPlaceDescriptor {
         const double w_hi = x - lo;
         const std::size_t base = pair_index(objects[a].cls, objects[b].cls) * bins_;
         const auto k = static_cast<std::ptrdiff_t>(lo);
-        if (k >= 0) h[base + static_cast<std::size_t>(k)] += 1.0 - w_hi;
-        else h[base] += 1.0 - w_hi;  // below the first centre: all to bin 0
-        if (k + 1 < static_cast<std::ptrdiff_t>(bins_)) h[base + static_cast<std::size_t>(k + 1)] += w_hi;
-        else h[base + bins_ - 1] += w_hi;
+        if (k >= 0)
+          h[base + static_cast<std::size_t>(k)] += 1.0 - w_hi;
+        else
+          h[base] += 1.0 - w_hi;  // below the first centre: all to bin 0
+        if (k + 1 < static_cast<std::ptrdiff_t>(bins_))
+          h[base + static_cast<std::size_t>(k + 1)] += w_hi;
+        else
+          h[base + bins_ - 1] += w_hi;
       }
     double n2 = 0;
     for (double v : h) n2 += v * v;

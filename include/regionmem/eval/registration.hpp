@@ -38,11 +38,11 @@ REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
 struct RegistrationParams {
-  double inlier_threshold = 0.5;      ///< metres
+  double inlier_threshold = 0.5;  ///< metres
   std::size_t min_inliers = 7;
-  double min_inlier_ratio = 0.7;      ///< of the smaller object set
-  double min_pair_separation = 2.0;   ///< metres: closer pairs give a badly conditioned yaw
-  std::size_t max_hypotheses = 20000; ///< 2-point hypotheses scored at most
+  double min_inlier_ratio = 0.7;       ///< of the smaller object set
+  double min_pair_separation = 2.0;    ///< metres: closer pairs give a badly conditioned yaw
+  std::size_t max_hypotheses = 20000;  ///< 2-point hypotheses scored at most
   void validate() const {
     if (!(inlier_threshold > 0) || !std::isfinite(inlier_threshold))
       throw invalid_argument("RegistrationParams: inlier_threshold must be finite and > 0");
@@ -83,8 +83,8 @@ struct LabelledPoint {
 struct RegistrationResult {
   bool accepted = false;
   std::size_t inliers = 0;
-  double inlier_ratio = 0;   ///< inliers / min(|query|, |candidate|)
-  double rmse = 0;           ///< of the inliers, metres
+  double inlier_ratio = 0;     ///< inliers / min(|query|, |candidate|)
+  double rmse = 0;             ///< of the inliers, metres
   Rigid2d candidate_to_query;  ///< p_query ≈ T · p_candidate
   std::size_t hypotheses = 0;  ///< 2-point hypotheses scored
 };
@@ -97,7 +97,8 @@ struct Inliers {
 /// Greedy one-to-one same-class matching of the transformed candidate objects; `pairs` gets
 /// (query index, candidate index) of the inliers when non-null.
 inline Inliers count_inliers(std::span<const LabelledPoint> q, std::span<const LabelledPoint> c, const Rigid2d& T,
-                             double eps, std::vector<char>& used, std::vector<std::pair<std::size_t, std::size_t>>* pairs) {
+                             double eps, std::vector<char>& used,
+                             std::vector<std::pair<std::size_t, std::size_t>>* pairs) {
   used.assign(q.size(), 0);
   Inliers r;
   const double eps2 = eps * eps;

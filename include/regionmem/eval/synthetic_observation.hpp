@@ -32,8 +32,9 @@ struct ObservationParams {
 };
 
 /// The landmarks the view from (position, heading) sees, in the view's frame.
-[[nodiscard]] inline std::vector<LabelledPoint> observe_landmarks(const AppearanceModel& model, const Eigen::Vector2d& position,
-                                                                  double heading, std::uint64_t noise_seed,
+[[nodiscard]] inline std::vector<LabelledPoint> observe_landmarks(const AppearanceModel& model,
+                                                                  const Eigen::Vector2d& position, double heading,
+                                                                  std::uint64_t noise_seed,
                                                                   const ObservationParams& p = {}) {
   p.validate();
   if (!position.allFinite() || !std::isfinite(heading)) throw non_finite_value("observe_landmarks: pose is not finite");

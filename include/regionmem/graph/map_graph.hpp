@@ -75,7 +75,8 @@ enum class LinkMask : std::uint8_t {
 
 template <class Node>  // a GraphNode; checked below so that the first error names what is missing
 class MapGraph {
-  static_assert(detail::diagnose_graph_node<Node>(), "regionmem: MapGraph needs a GraphNode (see regionmem/graph/node.hpp)");
+  static_assert(detail::diagnose_graph_node<Node>(),
+                "regionmem: MapGraph needs a GraphNode (see regionmem/graph/node.hpp)");
 
  public:
   using node_type = Node;
@@ -284,8 +285,10 @@ class MapGraph {
   /// set_heading), which the member-based traits provide. Throws unknown_id, non_finite_value
   /// (nothing changed). Components that cache geometry are told separately
   /// (ScatteringClusterer::refresh_positions, RegionMemory::update_poses does both).
-  void set_pose(id_type id, const position_type& position, std::optional<double> heading = std::nullopt)
-    requires requires(Node& n, const position_type& p) { node_traits<Node>::set_position(n, p); }
+  void set_pose(id_type id, const position_type& position, std::optional<double> heading = std::nullopt) requires
+      requires(Node& n, const position_type& p) {
+    node_traits<Node>::set_position(n, p);
+  }
   {
     const index_type i = checked_index(id);
     if (!position.allFinite())

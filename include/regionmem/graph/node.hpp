@@ -73,9 +73,7 @@ struct node_traits<N> {
   static void set_position(N& n, const position_type& p) noexcept(std::is_nothrow_copy_assignable_v<position_type>) {
     n.position = p;
   }
-  static void set_heading(N& n, double h) noexcept
-    requires detail::has_heading_member<N>
-  {
+  static void set_heading(N& n, double h) noexcept requires detail::has_heading_member<N> {
     n.heading = static_cast<decltype(n.heading)>(h);
   }
   static double heading(const N& n) noexcept requires detail::has_heading_member<N> {
@@ -98,20 +96,27 @@ namespace detail {
 /// concept's own notes do not name the member). Used by MapGraph; true for every GraphNode.
 template <class N>
 constexpr bool diagnose_graph_node() {
-  if constexpr (requires { typename node_traits<N>::id_type; typename node_traits<N>::position_type; }) {
-    static_assert(NodeIdType<typename node_traits<N>::id_type>,
-                  "regionmem: the node's `id` must be an integer type (not bool, at most 64 bits); see regionmem/graph/node.hpp");
+  if constexpr (requires {
+                  typename node_traits<N>::id_type;
+                  typename node_traits<N>::position_type;
+                }) {
+    static_assert(
+        NodeIdType<typename node_traits<N>::id_type>,
+        "regionmem: the node's `id` must be an integer type (not bool, at most 64 bits); see regionmem/graph/node.hpp");
     static_assert(Position<typename node_traits<N>::position_type>,
                   "regionmem: the node's `position` must be a fixed-size 2-D or 3-D Eigen vector of double "
                   "(Eigen::Vector2d / Eigen::Vector3d); see regionmem/graph/node.hpp");
-    static_assert(GraphNode<N>, "regionmem: node_traits<N> must provide static id(n) and position(n); see regionmem/graph/node.hpp");
+    static_assert(GraphNode<N>,
+                  "regionmem: node_traits<N> must provide static id(n) and position(n); see regionmem/graph/node.hpp");
   } else {
-    static_assert(requires(const N& n) { n.id; },
-                  "regionmem: the node type has no public member `id` and no node_traits<N> specialisation; "
-                  "see regionmem/graph/node.hpp");
-    static_assert(requires(const N& n) { n.position; },
-                  "regionmem: the node type has no public member `position` and no node_traits<N> specialisation; "
-                  "see regionmem/graph/node.hpp");
+    static_assert(
+        requires(const N& n) { n.id; },
+        "regionmem: the node type has no public member `id` and no node_traits<N> specialisation; "
+        "see regionmem/graph/node.hpp");
+    static_assert(
+        requires(const N& n) { n.position; },
+        "regionmem: the node type has no public member `position` and no node_traits<N> specialisation; "
+        "see regionmem/graph/node.hpp");
   }
   return GraphNode<N>;
 }
