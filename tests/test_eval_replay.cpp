@@ -18,7 +18,8 @@ TEST_CASE("replay core: exploration with unbounded memory on the synthetic town"
   CHECK(d1.at(3)[0] != d2.at(3)[0]);  // fresh observation noise in another pass
   std::size_t calls = 0;
   const AcceptanceRule accept;
-  const auto ex = eval::explore(nodes, nodes.size(), d1, gt, 10, accept, clustering::ScatteringParams{},
+  const auto obs = eval::observe(model, nodes, 1, 1, accept.observation);
+  const auto ex = eval::explore(nodes, nodes.size(), d1, obs, gt, 10, accept, clustering::ScatteringParams{},
                                         [&](std::size_t done, std::size_t total) {
                                           CHECK(done == ++calls);
                                           CHECK(total == nodes.size());
@@ -27,7 +28,8 @@ TEST_CASE("replay core: exploration with unbounded memory on the synthetic town"
   CHECK(ex.graph->size() == nodes.size());
   CHECK(ex.clusterer->node_count() == nodes.size());
   CHECK(ex.clusterer->region_count() > 1);
-  // The full search finds every event of the town; every accepted closure passed verification.
+  // The full search finds every event of the town; every accepted closure passed verification
+  // (from the two observations alone).
   CHECK(ex.tally.events_detected() == gt.events.size());
   CHECK(ex.tally.closures_accepted >= gt.events.size());
   CHECK(ex.tally.false_accepts <= ex.tally.closures_accepted);
@@ -35,7 +37,7 @@ TEST_CASE("replay core: exploration with unbounded memory on the synthetic town"
   for (const auto& l : ex.graph->links())
     if (l.kind == LinkKind::loop_closure) {
       ++loops;
-      CHECK(eval::verify(nodes[static_cast<std::size_t>(l.a)], nodes[static_cast<std::size_t>(l.b)], accept));
+      CHECK(eval::verify(obs.at(static_cast<std::size_t>(l.b)), obs.at(static_cast<std::size_t>(l.a)), accept));
     }
   CHECK(loops == ex.tally.closures_accepted);
   // Candidates: every node older than the STM, at each step.
@@ -51,10 +53,11 @@ TEST_CASE("replay core: tally books detections, false accepts and percentiles") 
   const auto gt = ground_truth_events(n);
   REQUIRE(gt.events.size() == 1);
   eval::detail::Tally t(1);
-  t.accepted(gt, 21, 15);  // not a match (15 m away)
+  t.accepted(gt, 21, 15, 14.0);  // not a match (14 m away)
   CHECK(t.false_accepts == 1);
+  CHECK(t.false_accept_m == std::vector<double>{14.0});
   CHECK(t.events_detected() == 0);
-  t.accepted(gt, 22, 2);
+  t.accepted(gt, 22, 2, 0.0);
   CHECK(t.events_detected() == 1);
   CHECK(t.detected_at[0] == 22);
   CHECK(t.closures_accepted == 2);
@@ -93,12 +96,25 @@ TEST_CASE("replay: paper protocol on the synthetic town") {
     CHECK(run.false_accepts <= run.closures_accepted);
     CHECK(run.closures.size() == run.closures_accepted);
     for (auto [v, h] : run.closures) CHECK(v - h > static_cast<eval::ReplayId>(p.stm_size));
+    // Memory's share bounds search's share; every field is in range.
+    CHECK(run.events_detected <= run.wm_hit_events);
+    CHECK(run.wm_hit_events <= events);
+    CHECK(run.correct_closures + run.false_accepts == run.closures_accepted);
+    CHECK(run.false_accepts_beyond_15m <= run.false_accepts);
+    CHECK(run.false_accept_max_m >= run.false_accept_median_m);
+    CHECK(run.predictor_top1 >= 0.0);
+    CHECK(run.predictor_top1 <= 1.0);
+    CHECK(run.closure_share_of_unbounded >= 0.0);
     if (run.name != "unbounded") {
       CHECK(run.max_wm_size <= p.wm_size);
       CHECK(run.wm_at_snapshot.size() <= p.wm_size);
     }
   }
   const auto& unb = r.policies[2];
+  CHECK(unb.closure_share_of_unbounded == 1.0);
+  CHECK(unb.retrieved_per_step == 0.0);
+  CHECK(r.policies[1].retrieved_per_step > 0.0);
+  CHECK(unb.wm_hit_events == events);  // every earlier node is a candidate
   std::size_t expected = 0;
   for (std::size_t v = 0; v < r.nodes.size(); ++v) expected += v > p.stm_size ? v - p.stm_size : 0;
   CHECK(unb.candidates_compared == expected);
@@ -131,4 +147,45 @@ TEST_CASE("replay: sessions protocol and bad input") {
   CHECK_THROWS_AS(eval::replay(t, {1}, {"region"}, p), invalid_argument);
   p.wm_size = 0;
   CHECK_THROWS_AS(eval::replay(t, {1, 2}, {"region"}, p), invalid_argument);
+}
+
+#include "regionmem/memory/policies.hpp"
+#include "regionmem/predict/baselines.hpp"
+#include "regionmem/region_memory.hpp"
+
+TEST_CASE("replay: a wrong loop closure does not corrupt the memory manager's invariants", "[hostile]") {
+  // A drive along a line; at node 60 the host accepts a closure to node 5, 55 m away (what an
+  // aliased facade does). It becomes a loop link: the clusterer may merge regions through it, the
+  // memory sees the moves; the memory's invariants hold afterwards and the drive goes on.
+  using RM = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
+  RegionMemoryParams prm;
+  prm.memory.capacity = 12;
+  prm.memory.stm_size = 3;
+  prm.clustering.desired_cardinality = 6;
+  prm.clustering.radius_upper_bound = 20;
+  prm.clustering.mode = clustering::ClusteringMode::dynamic_regions;
+  RM rm(prm);
+  const std::vector<float> d{1, 0};
+  for (std::int64_t i = 0; i < 120; ++i) {
+    PoseNode2d n;
+    n.id = i;
+    n.position = Eigen::Vector2d(static_cast<double>(i), 0);
+    (void)rm.add_keyframe(n, d);
+    const auto c = rm.candidates();
+    const bool wrong = i == 60 || i == 90;
+    std::optional<std::int64_t> h;
+    if (!c.empty()) h = wrong ? c.front() : c.back();
+    if (wrong) REQUIRE((rm.graph().position(i) - rm.graph().position(*h)).norm() > 15.0);
+    if (wrong) CHECK(rm.add_loop_closure(*h, i));
+    (void)rm.decide(h, wrong);
+    const auto& m = rm.memory();
+    CHECK(m.wm_size() <= prm.memory.capacity);
+    // Every node in exactly one place, in the region the clusterer has it.
+    std::size_t placed = 0;
+    for (std::int64_t k = 0; k <= i; ++k) {
+      CHECK(m.region_of(k) == rm.clusterer().region_of(k));
+      ++placed;
+    }
+    CHECK(placed == m.size());
+  }
 }

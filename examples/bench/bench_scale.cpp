@@ -209,7 +209,14 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   // Exploration prefix, exactly as the replay harness explores.
   for (std::size_t i = 0; i < P; ++i) (void)next_node(i);
   const auto gt_prefix = eval::ground_truth_events(nodes);
-  auto ex = eval::explore(nodes, P, desc, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
+  // What verification sees of node i (eval/synthetic_observation.hpp), computed when asked.
+  auto observation_of = [&](std::size_t i) {
+    return eval::observe_landmarks(model, nodes[i].position, nodes[i].heading, eval::observation_seed(cfg.seed, 1, i, 9),
+                                   cfg.accept.observation);
+  };
+  eval::ObservationTable prefix_obs;
+  for (std::size_t i = 0; i < P; ++i) prefix_obs.views.push_back(observation_of(i));
+  auto ex = eval::explore(nodes, P, desc, prefix_obs, gt_prefix, cfg.stm_size, cfg.accept, eval::harness_scattering(),
                                   [](std::size_t, std::size_t) {});
   ex.graph->reserve(n);
   const auto& explored = *ex.clusterer;
@@ -273,7 +280,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       const auto q = desc.at(v);
       wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::dot(q, d)); });
     }
-    const bool accepted = eval::accepts(best, nodes, v, cfg.accept);
+    const bool accepted = eval::accepts(best, observation_of, v, cfg.accept);
     if (accepted) (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto t_search = std::chrono::steady_clock::now();
     const auto decision = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);

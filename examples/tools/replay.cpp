@@ -31,7 +31,8 @@ constexpr const char* usage_text =
     "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
     "                        [--protocol paper|sessions|online] [--wm-size 50] [--policies rtabmap,region,unbounded]\n"
     "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
-    "  tuning: [--threshold 0.45] [--verify-distance D (default max(view_range/2, 7.5))] [--verify-heading 45] [--noise 0.15]\n"
+    "  tuning: [--threshold 0.45] [--inlier-threshold 1.0 (m, x appearance scale)] [--min-inliers 5] [--inlier-ratio 0.5]\n"
+    "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"
     "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
     "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
     "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
@@ -115,8 +116,11 @@ nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
   j["seed"] = p.seed;
   j["stm_size"] = p.stm_size;
   j["acceptance"] = {{"min_similarity", p.accept.min_similarity},
-                     {"verify_max_distance_m", p.accept.max_distance},
-                     {"verify_max_heading_deg", p.accept.max_heading_deg}};
+                     {"verification", "registration of the landmarks both views see (no pose)"},
+                     {"inlier_threshold_m", p.accept.registration.inlier_threshold},
+                     {"min_inliers", p.accept.registration.min_inliers},
+                     {"min_inlier_ratio", p.accept.registration.min_inlier_ratio},
+                     {"observation_noise_m", p.accept.observation.position_noise}};
   j["ground_truth_rule"] = {{"radius_m", p.ground_truth.match.radius},
                             {"max_heading_deg", p.ground_truth.match.max_heading_deg},
                             {"min_age_s", p.ground_truth.match.min_age_s},
@@ -223,7 +227,8 @@ void print_appearance_profile(const eval::AppearanceParams& p, std::uint64_t see
 
 int run(int argc, char** argv) {
   Options o;
-  bool verify_distance_set = false, profile = false;
+  bool profile = false;
+  double inlier_threshold = 1.0, observation_noise = 0.3;  // metres at the outdoor scale
   std::vector<std::string> args(argv + 1, argv + argc);
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& f = args[i];
@@ -245,11 +250,10 @@ int run(int argc, char** argv) {
     else if (f == "--report") o.report = value();
     else if (f == "--svg") o.svg = value();
     else if (f == "--threshold") o.params.accept.min_similarity = to_double(f, value());
-    else if (f == "--verify-distance") {
-      o.params.accept.max_distance = to_double(f, value());
-      verify_distance_set = true;
-    }
-    else if (f == "--verify-heading") o.params.accept.max_heading_deg = to_double(f, value());
+    else if (f == "--inlier-threshold") inlier_threshold = to_double(f, value());
+    else if (f == "--min-inliers") o.params.accept.registration.min_inliers = to_uint(f, value());
+    else if (f == "--inlier-ratio") o.params.accept.registration.min_inlier_ratio = to_double(f, value());
+    else if (f == "--observation-noise") observation_noise = to_double(f, value());
     else if (f == "--noise") o.params.appearance.noise = to_double(f, value());
     else if (f == "--alias") o.params.appearance.alias_probability = to_double(f, value());
     else if (f == "--condition-shift") o.params.appearance.condition_shift = to_double(f, value());
@@ -294,10 +298,10 @@ int run(int argc, char** argv) {
     return 0;
   }
   o.params.scattering.radius_upper_bound = o.radius_bound > 0 ? o.radius_bound : (indoor ? 5.0 : 40.0);
-  // Verification: images overlap within half the view range, never tighter than 1.5 x the
-  // ground-truth radius (it must stay looser than the ground-truth rule).
-  if (!verify_distance_set)
-    o.params.accept.max_distance = std::max(0.5 * o.params.appearance.view_range, 1.5 * o.params.ground_truth.match.radius);
+  // Verification lengths follow the world's scale (indoors a quarter of the outdoor metres).
+  o.params.accept.registration.inlier_threshold = inlier_threshold * scale;
+  o.params.accept.registration.min_pair_separation *= scale;
+  o.params.accept.observation.position_noise = observation_noise * scale;
   if (o.sessions.empty() && (online || o.params.protocol == eval::ReplayProtocol::paper) && t.sessions.size() > 1)
     o.sessions = {t.sessions.front().id};
   if (o.sessions.empty())
@@ -317,12 +321,15 @@ int run(int argc, char** argv) {
   const std::size_t events = r.ground_truth.events.size();
   std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (synthetic appearance model, not images)\n",
               r.trajectory.c_str(), r.nodes.size(), events, o.params.wm_size, o.protocol.c_str());
-  std::printf("%-10s %9s %9s %7s %8s %7s %11s %9s %9s\n", "policy", "detected", "accepted", "false", "mean_wm",
-              "max_wm", "compared", "us_p50", "us_p99");
+  std::printf("%-10s %9s %9s %8s %7s %6s %8s %6s %6s %8s %11s %9s\n", "policy", "detected", "wm_hit", "correct",
+              "share", "false", ">15m", "retr/s", "top1", "mean_wm", "compared", "us_p50");
   for (const auto& p : r.policies)
-    std::printf("%-10s %5zu/%-3zu %9zu %7zu %8.1f %7zu %11zu %9.1f %9.1f\n", p.name.c_str(), p.events_detected, events,
-                p.closures_accepted, p.false_accepts, p.mean_wm_size, p.max_wm_size, p.candidates_compared,
-                p.us_per_step_p50, p.us_per_step_p99);
+    std::printf("%-10s %5zu/%-3zu %5zu/%-3zu %8zu %7s %6zu %8zu %6.2f %6s %8.1f %11zu %9.1f\n", p.name.c_str(),
+                p.events_detected, events, p.wm_hit_events, events, p.correct_closures,
+                p.closure_share_of_unbounded < 0 ? "-" : std::to_string(p.closure_share_of_unbounded).substr(0, 5).c_str(),
+                p.false_accepts, p.false_accepts_beyond_15m, p.retrieved_per_step,
+                p.predictor_top1 < 0 ? "-" : std::to_string(p.predictor_top1).substr(0, 4).c_str(), p.mean_wm_size,
+                p.candidates_compared, p.us_per_step_p50);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor top-1 %.2f\n", r.regions, r.training_samples,
               r.training_seconds, r.exploration_top1);
   for (const auto& c : on.cost)
@@ -345,7 +352,14 @@ int run(int argc, char** argv) {
                      {"false_accepts", p.false_accepts}, {"mean_wm_size", p.mean_wm_size},
                      {"max_wm_size", p.max_wm_size}, {"candidates_compared", p.candidates_compared},
                      {"us_per_step_p50", p.us_per_step_p50}, {"us_per_step_p99", p.us_per_step_p99},
-                     {"event_detected", det}};
+                     {"event_detected", det}, {"wm_hit_events", p.wm_hit_events},
+                     {"correct_closures", p.correct_closures},
+                     {"closure_share_of_unbounded",
+                      p.closure_share_of_unbounded < 0 ? nlohmann::json() : nlohmann::json(p.closure_share_of_unbounded)},
+                     {"false_accept_distance_m", {{"median", p.false_accept_median_m}, {"max", p.false_accept_max_m}}},
+                     {"false_accepts_beyond_15m", p.false_accepts_beyond_15m},
+                     {"retrieved_per_step", p.retrieved_per_step},
+                     {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
     }
     j["policies"] = pol;
     nlohmann::json evs = nlohmann::json::array();

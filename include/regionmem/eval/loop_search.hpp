@@ -5,7 +5,9 @@
 // - DescriptorTable / describe(): the descriptors of a replayed node sequence for one pass, from
 //   the synthetic appearance model (eval/appearance.hpp) with the noise of observation_seed();
 // - SearchResult::consider() + dot(): the best candidate of one loop search (ties: smaller id);
-// - AcceptanceRule, verify(), accepts(): the acceptance test (similarity + geometric check);
+// - ObservationTable / observe(): what verification sees of each node (the landmarks of its view);
+// - AcceptanceRule, verify(), accepts(): the acceptance test (similarity + registration of the
+//   two observations; never a pose);
 // - Odometry: dead-reckoned map poses with drift, re-anchored by accepted closures;
 // - explore(): the exploration pass (unbounded candidates, on-line clustering, loop links).
 // detail:: holds the replay's own bookkeeping (Tally, add_replay_node).
@@ -14,6 +16,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -28,30 +31,37 @@
 #include "regionmem/core/statistics.hpp"
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/ground_truth.hpp"
+#include "regionmem/eval/registration.hpp"
+#include "regionmem/eval/synthetic_observation.hpp"
 #include "regionmem/graph/map_graph.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
-/// Acceptance of a loop closure: cosine similarity to the best candidate at least `min_similarity`,
-/// and a geometric check standing in for registration (PnP RANSAC): the two poses within
-/// `max_distance` metres and `max_heading_deg` degrees, looser than the ground-truth rule (5 m,
-/// 20 degrees) because images still overlap there. A closure that passes but is not a ground-truth
-/// match is counted as a false accept.
+/// Acceptance of a loop closure: cosine similarity to the best candidate at least
+/// `min_similarity`, then geometric verification from the observations only: the landmarks the two
+/// views see (eval/synthetic_observation.hpp) registered by eval/registration.hpp, accepted at
+/// `registration.min_inliers` inliers and `registration.min_inlier_ratio` of the smaller view.
+/// Ground truth never enters: a closure that passes but is not a ground-truth match is a false
+/// accept, and it becomes a loop link with all its consequences. Defaults chosen on KITTI 00, 02
+/// and 05 with unbounded memory (docs/evaluation.md, "Verification").
 struct AcceptanceRule {
   double min_similarity = 0.45;
-  double max_distance = 15.0;
-  double max_heading_deg = 45.0;
+  RegistrationParams registration = default_registration();
+  ObservationParams observation{};
+  [[nodiscard]] static RegistrationParams default_registration() {
+    RegistrationParams r;
+    r.inlier_threshold = 1.0;
+    r.min_inliers = 5;
+    r.min_inlier_ratio = 0.5;
+    return r;
+  }
   void validate() const {
     if (!(min_similarity >= -1) || !(min_similarity <= 1))
       throw invalid_argument("AcceptanceRule: min_similarity must be in [-1, 1], got " +
                              std::to_string(min_similarity));
-    if (!(max_distance > 0) || !std::isfinite(max_distance))
-      throw invalid_argument("AcceptanceRule: max_distance must be finite and > 0, got " +
-                             std::to_string(max_distance));
-    if (!(max_heading_deg >= 0) || !(max_heading_deg <= 180))
-      throw invalid_argument("AcceptanceRule: max_heading_deg must be in [0, 180], got " +
-                             std::to_string(max_heading_deg));
+    registration.validate();
+    observation.validate();
   }
 };
 
@@ -108,18 +118,42 @@ struct DescriptorTable {
   return t;
 }
 
-/// The geometric check of `r` between two ground-truth poses (the stand-in for registration).
-[[nodiscard]] inline bool verify(const GroundTruthNode& a, const GroundTruthNode& b, const AcceptanceRule& r) {
-  return (a.position - b.position).norm() <= r.max_distance &&
-         angle_difference(a.heading, b.heading) <= r.max_heading_deg * std::numbers::pi / 180.0;
+/// What verification sees of a node: the landmarks of its view, in its own frame (never a pose).
+using Observation = std::vector<LabelledPoint>;
+
+/// The observations of every node for one pass (`pass` selects the noise, as describe() does).
+/// Made at the true poses: the world makes the sensor data; only observations reach verify().
+struct ObservationTable {
+  std::vector<Observation> views;
+  [[nodiscard]] const Observation& at(std::size_t i) const { return views[i]; }
+};
+[[nodiscard]] inline ObservationTable observe(const AppearanceModel& model, const std::vector<GroundTruthNode>& nodes,
+                                              std::uint64_t seed, std::uint64_t pass, const ObservationParams& p) {
+  ObservationTable t;
+  t.views.reserve(nodes.size());
+  for (std::size_t i = 0; i < nodes.size(); ++i)
+    t.views.push_back(observe_landmarks(model, nodes[i].position, nodes[i].heading, observation_seed(seed, pass, i, 9), p));
+  return t;
 }
 
-/// The replay acceptance: a best candidate at or above the similarity threshold whose pose passes
-/// the geometric check.
-[[nodiscard]] inline bool accepts(const SearchResult& best, const std::vector<GroundTruthNode>& nodes, std::size_t v,
-                                  const AcceptanceRule& r) {
+/// Geometric verification of two views from their observations only.
+[[nodiscard]] inline bool verify(const Observation& query, const Observation& candidate, const AcceptanceRule& r) {
+  return register_points(query, candidate, r.registration).accepted;
+}
+
+/// The replay acceptance: a best candidate at or above the similarity threshold whose view
+/// registers with the query's. `observation_of(i)` gives node i's Observation (computed on demand
+/// by hosts that do not keep them; only called when the similarity passes).
+template <class ObservationOf>
+  requires std::invocable<ObservationOf&, std::size_t>
+[[nodiscard]] bool accepts(const SearchResult& best, ObservationOf&& observation_of, std::size_t v,
+                           const AcceptanceRule& r) {
   return best.best >= 0 && best.similarity >= r.min_similarity &&
-         verify(nodes[v], nodes[static_cast<std::size_t>(best.best)], r);
+         verify(observation_of(v), observation_of(static_cast<std::size_t>(best.best)), r);
+}
+[[nodiscard]] inline bool accepts(const SearchResult& best, const ObservationTable& obs, std::size_t v,
+                                  const AcceptanceRule& r) {
+  return accepts(best, [&](std::size_t i) -> const Observation& { return obs.at(i); }, v, r);
 }
 
 namespace detail {
@@ -135,13 +169,19 @@ struct Tally {
   std::size_t wm_max = 0;
   std::size_t steps = 0;
   std::vector<double> step_us;
+  std::vector<bool> wm_hit;                ///< per event: a true match was a WM candidate during it
+  std::vector<double> false_accept_m;      ///< true distance of each false accept (scoring only)
+  std::size_t retrieved = 0;               ///< nodes retrieved from LTM over the run
+  std::size_t top1_hits = 0, top1_nodes = 0;  ///< predictor top-1 on nodes with a known region
 
-  explicit Tally(std::size_t events = 0) : event_detected(events, false), detected_at(events, 0) {}
-  /// Books an accepted closure v -> h.
-  void accepted(const GroundTruth& gt, std::size_t v, std::size_t h) {
+  explicit Tally(std::size_t events = 0)
+      : event_detected(events, false), detected_at(events, 0), wm_hit(events, false) {}
+  /// Books an accepted closure v -> h; `true_distance` (from ground truth) only scores it.
+  void accepted(const GroundTruth& gt, std::size_t v, std::size_t h, double true_distance) {
     ++closures_accepted;
     if (!gt.is_match(v, h)) {
       ++false_accepts;
+      false_accept_m.push_back(true_distance);
       return;
     }
     const std::size_t e = gt.event_of[v];
@@ -154,6 +194,14 @@ struct Tally {
     wm_sum += static_cast<double>(size);
     wm_max = std::max(wm_max, size);
     ++steps;
+  }
+  /// Books that candidate c of node v's search is a ground-truth match of v (memory's share).
+  void candidate(const GroundTruth& gt, std::size_t v, std::size_t c) {
+    const std::size_t e = gt.event_of[v];
+    if (e != GroundTruth::no_event && !wm_hit[e] && gt.is_match(v, c)) wm_hit[e] = true;
+  }
+  [[nodiscard]] std::size_t wm_hit_events() const {
+    return static_cast<std::size_t>(std::count(wm_hit.begin(), wm_hit.end(), true));
   }
   [[nodiscard]] std::size_t events_detected() const {
     return static_cast<std::size_t>(std::count(event_detected.begin(), event_detected.end(), true));
@@ -247,9 +295,9 @@ struct Exploration {
 
 template <class Progress>
 [[nodiscard]] Exploration explore(const std::vector<GroundTruthNode>& nodes, std::size_t count,
-                                  const DescriptorTable& desc, const GroundTruth& gt, std::size_t stm_size,
-                                  const AcceptanceRule& accept, const clustering::ScatteringParams& sp,
-                                  Progress&& progress) {
+                                  const DescriptorTable& desc, const ObservationTable& obs, const GroundTruth& gt,
+                                  std::size_t stm_size, const AcceptanceRule& accept,
+                                  const clustering::ScatteringParams& sp, Progress&& progress) {
   Exploration ex;
   ex.count = count;
   ex.tally = detail::Tally(gt.events.size());
@@ -262,8 +310,9 @@ template <class Progress>
     for (std::size_t c = 0; c + stm_size < v; ++c) best.consider(static_cast<ReplayId>(c), dot(desc.at(v), desc.at(c)));
     ex.tally.candidates_compared += best.compared;
     ex.tally.wm(v > stm_size ? v - stm_size : 0);
-    if (accepts(best, nodes, v, accept)) {
-      ex.tally.accepted(gt, v, static_cast<std::size_t>(best.best));
+    if (accepts(best, obs, v, accept)) {
+      ex.tally.accepted(gt, v, static_cast<std::size_t>(best.best),
+                        (nodes[v].position - nodes[static_cast<std::size_t>(best.best)].position).norm());
       if (ex.graph->add_link(best.best, static_cast<ReplayId>(v), LinkKind::loop_closure))
         (void)ex.clusterer->add_link(best.best, static_cast<ReplayId>(v));
     }

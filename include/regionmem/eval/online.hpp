@@ -68,7 +68,8 @@ namespace detail {
 
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
-                     const GroundTruth& gt, const OnlineParams& op, const DescriptorTable& desc, std::size_t snapshot,
+                     const GroundTruth& gt, const OnlineParams& op, const DescriptorTable& desc,
+                     const ObservationTable& obs, std::size_t snapshot,
                      const ReplayProgress& progress, OnlineCost& cost, std::vector<RegionId>* regions_out) {
   const ReplayParams& prm = op.replay;
   RegionMemoryParams rp;
@@ -96,13 +97,14 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
       keyframe_us.push_back(std::chrono::duration<double, std::micro>(clock::now() - t0).count());
       if (!gt.matches[v].empty()) {
         ++known;
-        hit += std::min_element(kf.scores.begin(), kf.scores.end(), more_likely)->region ==
-               rm.clusterer().region_of(static_cast<ReplayId>(gt.matches[v].front()));
+        const RegionId truth = rm.clusterer().region_of(static_cast<ReplayId>(gt.matches[v].front()));
+        hit += std::min_element(kf.scores.begin(), kf.scores.end(), more_likely)->region == truth;
+        book_top1(tally, kf.scores, truth);
       }
     }
     // Loop search, acceptance, the memory step; the model takes in the keyframe's region changes
     // (moves relabel samples).
-    const SearchResult best = search_and_decide(rm, desc, nodes, v, gt, prm.accept, odo, tally, run);
+    const SearchResult best = search_and_decide(rm, desc, obs, nodes, v, gt, prm.accept, odo, tally, run);
     if (v >= op.learn_delay) {
       const std::size_t u = v - op.learn_delay;
       const auto ta = clock::now();
@@ -160,6 +162,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   res.ground_truth = ground_truth_events(res.nodes, gtp);
   const AppearanceModel model(op.replay.seed, op.replay.appearance);
   const auto desc = describe(model, res.nodes, op.replay.seed, 2);
+  const auto obs = observe(model, res.nodes, op.replay.seed, 2, op.replay.accept.observation);
   const std::size_t snap = detail::snapshot_step(op.replay.snapshot_step, res.nodes.size(), res.ground_truth);
   res.snapshot_step = snap;
   res.explored = 0;
@@ -168,11 +171,12 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     OnlineCost c;
     std::vector<RegionId>* regions = res.policies.empty() ? &res.region_of : nullptr;
     detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, snap,
-                                                progress, c, regions));
+      res.policies.push_back(detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, obs,
+                                                snap, progress, c, regions));
     });
     out.cost.push_back(c);
   }
+  detail::share_of_unbounded(res.policies);
   if (!res.policies.empty()) {
     res.explored = res.nodes.size();  // the SVG colours every node by the online clustering
     std::vector<RegionId> distinct(res.region_of);

@@ -125,6 +125,14 @@ struct PolicyRun {
   std::size_t candidates_compared = 0;
   double us_per_step_p50 = 0;
   double us_per_step_p99 = 0;
+  std::size_t wm_hit_events = 0;     ///< events during which a true match was a WM candidate (memory's share)
+  std::size_t correct_closures = 0;  ///< accepted closures to a ground-truth match
+  /// correct_closures / unbounded's in the same replay (negative when unbounded did not run)
+  double closure_share_of_unbounded = -1;
+  double false_accept_median_m = 0, false_accept_max_m = 0;  ///< true distances of false accepts
+  std::size_t false_accepts_beyond_15m = 0;                  ///< no view overlap at all
+  double retrieved_per_step = 0;                             ///< LTM -> WM moves per evaluated step
+  double predictor_top1 = -1;  ///< top-1 of the smoothed prediction on this run (negative: no prediction)
   std::vector<bool> event_detected;                     ///< per ground-truth event
   std::vector<ReplayId> wm_at_snapshot;                 ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
@@ -209,7 +217,34 @@ inline void finish_run(PolicyRun& run, const Tally& tally) {
   run.us_per_step_p50 = tally.step_percentile(0.5);
   run.us_per_step_p99 = tally.step_percentile(0.99);
   run.event_detected = tally.event_detected;
+  run.wm_hit_events = tally.wm_hit_events();
+  run.correct_closures = tally.closures_accepted - tally.false_accepts;
+  run.false_accept_median_m = percentile(tally.false_accept_m, 0.5);
+  run.false_accept_max_m = tally.false_accept_m.empty()
+                               ? 0.0
+                               : *std::max_element(tally.false_accept_m.begin(), tally.false_accept_m.end());
+  run.false_accepts_beyond_15m = static_cast<std::size_t>(
+      std::count_if(tally.false_accept_m.begin(), tally.false_accept_m.end(), [](double d) { return d > 15.0; }));
+  run.retrieved_per_step = tally.steps ? static_cast<double>(tally.retrieved) / static_cast<double>(tally.steps) : 0.0;
+  run.predictor_top1 = tally.top1_nodes ? static_cast<double>(tally.top1_hits) / static_cast<double>(tally.top1_nodes) : -1.0;
   std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
+}
+
+/// Sets every run's closure_share_of_unbounded from the "unbounded" run, if there is one.
+inline void share_of_unbounded(std::vector<PolicyRun>& runs) {
+  const auto u = std::find_if(runs.begin(), runs.end(), [](const PolicyRun& r) { return r.name == "unbounded"; });
+  if (u == runs.end()) return;
+  for (auto& r : runs)
+    r.closure_share_of_unbounded = u->correct_closures ? static_cast<double>(r.correct_closures) /
+                                                             static_cast<double>(u->correct_closures)
+                                                       : 0.0;
+}
+
+/// Top-1 of the smoothed scores against `truth` (no_region: not counted).
+inline void book_top1(Tally& tally, std::span<const ScoredRegion> scores, RegionId truth) {
+  if (truth == no_region || scores.empty()) return;
+  ++tally.top1_nodes;
+  tally.top1_hits += std::min_element(scores.begin(), scores.end(), more_likely)->region == truth;
 }
 
 /// Node v as a keyframe at its odometry pose (call in node order); a new session starts a new
@@ -229,31 +264,37 @@ template <class RM>
 
 /// Node v's loop search over rm's WM candidates, the acceptance, an accepted closure (loop link,
 /// odometry re-anchored, booked in `tally` and `run`) and the memory step; returns the search.
+/// The observations verify() sees and the ground truth that scores.
 template <class RM>
-SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const std::vector<GroundTruthNode>& nodes,
-                               std::size_t v, const GroundTruth& gt, const AcceptanceRule& accept, Odometry& odo,
-                               Tally& tally, PolicyRun& run) {
+SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const ObservationTable& obs,
+                               const std::vector<GroundTruthNode>& nodes, std::size_t v, const GroundTruth& gt,
+                               const AcceptanceRule& accept, Odometry& odo, Tally& tally, PolicyRun& run) {
   SearchResult best;
-  rm.for_each_candidate([&](ReplayId c) { best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c)))); });
+  rm.for_each_candidate([&](ReplayId c) {
+    best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
+    tally.candidate(gt, v, static_cast<std::size_t>(c));
+  });
   tally.candidates_compared += best.compared;
-  const bool accepted = accepts(best, nodes, v, accept);
+  const bool accepted = accepts(best, obs, v, accept);
   if (accepted) {
     (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto& hn = rm.graph().node(best.best);
     odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
-    tally.accepted(gt, v, static_cast<std::size_t>(best.best));
+    const auto h = static_cast<std::size_t>(best.best);
+    tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
     run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
   }
-  (void)rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+  const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+  tally.retrieved += d.retrieved.size();
   return best;
 }
 
 template <class Policy>
 PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
                      const GroundTruth& gt, const Exploration& ex, const ReplayParams& prm,
-                     const DescriptorTable& explored_desc, const DescriptorTable& desc,
-                     const predict::MlpRegionPredictor& predictor, std::size_t snapshot,
-                     const ReplayProgress& progress) {
+                     const DescriptorTable& explored_desc, const DescriptorTable& desc, const ObservationTable& obs,
+                     const std::vector<RegionId>& truth, const predict::MlpRegionPredictor& predictor,
+                     std::size_t snapshot, const ReplayProgress& progress) {
   // The evaluated pass labels nodes by prediction (the predictor's ids are the exploration's).
   RegionMemoryParams rp;
   rp.memory.capacity = prm.wm_size;
@@ -280,8 +321,9 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   if (start > 0) (void)rm.flush_stm();  // the explored session ends: its STM enters WM
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
-    (void)rm.add_keyframe(keyframe(v), desc.at(v));
-    const SearchResult best = search_and_decide(rm, desc, nodes, v, gt, prm.accept, odo, tally, run);
+    const auto kf = rm.add_keyframe(keyframe(v), desc.at(v));
+    book_top1(tally, kf.scores, truth[v]);
+    const SearchResult best = search_and_decide(rm, desc, obs, nodes, v, gt, prm.accept, odo, tally, run);
     const auto t1 = std::chrono::steady_clock::now();
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     tally.wm(best.compared);
@@ -325,10 +367,11 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
     explored = static_cast<std::size_t>(
         std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
   const auto desc1 = describe(model, nodes, prm.seed, 1);
-  auto ex =
-      explore(nodes, explored, desc1, gt, prm.stm_size, prm.accept, prm.scattering, [&](std::size_t d, std::size_t t) {
-        if (progress) progress("explore", d, t);
-      });
+  const auto obs1 = observe(model, nodes, prm.seed, 1, prm.accept.observation);
+  auto ex = explore(nodes, explored, desc1, obs1, gt, prm.stm_size, prm.accept, prm.scattering,
+                    [&](std::size_t d, std::size_t t) {
+                      if (progress) progress("explore", d, t);
+                    });
   res.explored = explored;
   res.evaluated_from = multi ? explored : 0;
   for (std::size_t i = 0; i < explored; ++i) res.region_of.push_back(ex.clusterer->region_of(static_cast<ReplayId>(i)));
@@ -360,25 +403,28 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
 
   // Evaluation pass: fresh observation noise.
   const auto desc2 = describe(model, nodes, prm.seed, 2);
+  const auto obs2 = observe(model, nodes, prm.seed, 2, prm.accept.observation);
+  // Truth of a node's region: its own exploration region, or (later sessions) that of its nearest
+  // ground-truth match in the explored map; no_region when neither exists.
+  std::vector<RegionId> truth(nodes.size(), no_region);
+  for (std::size_t v = 0; v < nodes.size(); ++v) {
+    if (v < explored)
+      truth[v] = res.region_of[v];
+    else
+      for (std::size_t m : gt.matches[v])
+        if (m < explored) {
+          truth[v] = res.region_of[m];
+          break;
+        }
+  }
   {
     predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
     std::size_t hit = 0, known = 0;
     for (std::size_t v = res.evaluated_from; v < nodes.size(); ++v) {
       const auto sc = ema.update(predictor.predict(desc2.at(v)));
-      // Truth: the node's own exploration region, or (later sessions) that of its nearest
-      // ground-truth match in the explored map.
-      RegionId truth = no_region;
-      if (v < explored)
-        truth = res.region_of[v];
-      else
-        for (std::size_t m : gt.matches[v])
-          if (m < explored) {
-            truth = res.region_of[m];
-            break;
-          }
-      if (truth != no_region && !sc.empty()) {
+      if (truth[v] != no_region && !sc.empty()) {
         ++known;
-        hit += std::min_element(sc.begin(), sc.end(), more_likely)->region == truth;
+        hit += std::min_element(sc.begin(), sc.end(), more_likely)->region == truth[v];
       }
     }
     res.exploration_top1 = known ? static_cast<double>(hit) / static_cast<double>(known) : 0.0;
@@ -388,8 +434,10 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   for (const auto& name : policies)
     detail::with_replay_policy(name, [&](auto policy) {
       res.policies.push_back(
-          detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, predictor, snap, progress));
+          detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, obs2, truth, predictor, snap,
+                             progress));
     });
+  detail::share_of_unbounded(res.policies);
   return res;
 }
 

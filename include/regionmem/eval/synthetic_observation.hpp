@@ -12,11 +12,11 @@
 
 #include <cmath>
 #include <cstdint>
-#include <numbers>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "regionmem/core/random.hpp"
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/registration.hpp"
 
@@ -41,15 +41,14 @@ struct ObservationParams {
   const auto seen = model.visible_landmarks(position, heading);
   std::vector<LabelledPoint> out;
   out.reserve(seen.size());
-  detail::HashStream rng{detail::hash_combine(noise_seed, 0x0B5E7ull)};
+  HashStream rng{hash_combine(noise_seed, 0x0B5E7ull)};
   const double c = std::cos(heading), s = std::sin(heading);
   for (const auto& l : seen) {
     const Eigen::Vector2d d = l.position - position;
     Eigen::Vector2d body(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
     if (p.position_noise > 0) {
-      const double u1 = std::max(rng.uniform(), 1e-300), u2 = rng.uniform();
-      const double r = p.position_noise * std::sqrt(-2 * std::log(u1));
-      body += Eigen::Vector2d(r * std::cos(2 * std::numbers::pi * u2), r * std::sin(2 * std::numbers::pi * u2));
+      const double nx = rng.normal(), ny = rng.normal();
+      body += p.position_noise * Eigen::Vector2d(nx, ny);
     }
     out.push_back({l.appearance_seed, body});
   }
