@@ -595,7 +595,7 @@ TEST_CASE("hostile session documents", "[hostile][json][session]") {
 }
 
 // A graph document may hold positions far beyond any map (1e300 m is finite): the spatial hashes of
-// the memory manager (RtabmapPolicy's local parts) and of the ground-truth index must not turn them
+// the memory manager (ProximityPolicy's grid) and of the ground-truth index must not turn them
 // into an out-of-range float -> integer conversion (undefined behaviour; the sanitizer build checks
 // float-cast-overflow), and the far node must still be found next to itself.
 TEST_CASE("hostile positions: 1e300 m reaches the spatial hashes without undefined behaviour", "[hostile][memory]") {
@@ -614,7 +614,7 @@ TEST_CASE("hostile positions: 1e300 m reaches the spatial hashes without undefin
   regionmem::memory::MemoryParams p;
   p.capacity = 2;
   p.stm_size = 1;
-  regionmem::memory::WorkingMemory<Graph, regionmem::memory::RtabmapPolicy> wm(loaded, p);
+  regionmem::memory::WorkingMemory<Graph, regionmem::memory::ProximityPolicy> wm(loaded, p);
   for (std::int64_t id = 0; id < static_cast<std::int64_t>(at.size()); ++id) {
     regionmem::memory::StepInput<std::int64_t> in(id);
     if (id >= 2) in.with_hypothesis(id - 2);

@@ -235,7 +235,7 @@ TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory
   Graph g = corridor(40);
   WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
-  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  m.policy.part<ProximityRetrieval<>>().max_retrieved = 0;
   for (Id i = 0; i < 20; ++i) {
     // The closure at 17 is accepted with h = 16 (a loop closure needs a hypothesis; WM holds
     // 0..16 and nothing is evicted yet, so h changes no decision).

@@ -429,8 +429,8 @@ TEST_CASE("memory model: RegionPolicy matches the reference", "[memory][model]")
   rc::prop("region", [] { run_model<RegionPolicy>(RefPolicy::region); });
 }
 
-TEST_CASE("memory model: RtabmapPolicy matches the reference", "[memory][model]") {
-  rc::prop("rtabmap", [] { run_model<RtabmapPolicy>(RefPolicy::rtabmap); });
+TEST_CASE("memory model: ProximityPolicy (RtabmapPolicy before the faithful local retrieval) matches the reference", "[memory][model]") {
+  rc::prop("rtabmap", [] { run_model<ProximityPolicy>(RefPolicy::rtabmap); });
 }
 
 TEST_CASE("memory model: UnboundedPolicy matches the reference", "[memory][model]") {

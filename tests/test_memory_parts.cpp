@@ -160,6 +160,97 @@ void check_laws() {
 
 TEMPLATE_TEST_CASE("WMPart laws hold for every shipped part and a host part", "[memory][parts]", HypothesisRetrieval,
                    RecentImmunity, RegionRetrieval, RegionEviction, WeightAgeEviction, HypothesisTimeImmunity,
-                   LocalImmunity<>, RecentWmImmunity, LocalRetrieval<>, OldestImmunity) {
+                   LocalImmunity<>, RecentWmImmunity, ProximityRetrieval<>, OldestImmunity) {
   rc::prop("capacity, STM untouched, legal moves, protection, determinism", [] { check_laws<TestType>(); });
+}
+
+namespace {
+
+/// RtabmapPolicy's local retrieval as it was before it followed RTAB-Map (copied verbatim, the
+/// old composition spelled out): LTM nodes within `radius` of the new node through the spatial
+/// grid, nearest first (ties: newest first), retrieved and immune.
+struct OldLocalRetrieval {
+  std::size_t max_retrieved = 2;
+  double radius = 10.0;
+  Euclidean metric{};
+  static constexpr bool needs_spatial_index = true;
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (max_retrieved == 0) return;
+    const auto& p = ctx.graph().position(ctx.input.node());
+    const double r2 = radius * radius;
+    std::vector<std::pair<double, Id>> near;
+    ctx.memory.for_each_near(p, radius, [&](Id id) {
+      if (ctx.memory.place_of(id) != Place::ltm || plan.is_retrieved(id)) return;
+      const double d2 = squared_distance(metric, p, ctx.graph().position(id));
+      if (d2 <= r2) near.emplace_back(d2, id);
+    });
+    std::sort(near.begin(), near.end(), [&](const auto& a, const auto& b) {
+      if (a.first != b.first) return a.first < b.first;
+      return ctx.graph().index_of(a.second) > ctx.graph().index_of(b.second);
+    });
+    for (std::size_t i = 0; i < near.size() && i < max_retrieved; ++i) {
+      plan.retrieve(near[i].second);
+      plan.immunize(near[i].second);
+    }
+  }
+};
+using OldRtabmapPolicy = WMPolicy<HypothesisRetrieval, OldLocalRetrieval, HypothesisTimeImmunity, LocalImmunity<>,
+                                  RecentWmImmunity, WeightAgeEviction>;
+
+/// A random small map grown node by node (odometry + random loop / proximity links), stepped
+/// through two memories with policies A and B; `check(d_a, d_b, m_a, m_b)` after each step.
+template <class A, class B, class Check>
+void twin_session(Check&& check) {
+  const MemoryParams params{*rc::gen::inRange<std::size_t>(1, 9), *rc::gen::inRange<std::size_t>(0, 4), 5.0};
+  Graph g;
+  WorkingMemory<Graph, A> a(g, params);
+  WorkingMemory<Graph, B> b(g, params);
+  const int steps = *rc::gen::inRange(1, 50);
+  Eigen::Vector2d pos(0, 0);
+  for (int k = 0; k < steps; ++k) {
+    const Id id = 100 + 3 * k;
+    pos += Eigen::Vector2d(*rc::gen::inRange(-6, 7), *rc::gen::inRange(-6, 7));
+    PoseNode2d node;
+    node.id = id;
+    node.position = pos;
+    node.stamp = k;
+    g.add_node(node);
+    if (k > 0) {
+      if (*rc::gen::inRange(0, 10) < 9) g.add_link(id - 3, id, LinkKind::odometry);
+      if (*rc::gen::inRange(0, 3) == 0) {
+        const Id other = 100 + 3 * *rc::gen::inRange(0, k);
+        if (other != id - 3) g.add_link(other, id, *rc::gen::element(LinkKind::proximity, LinkKind::loop_closure));
+      }
+    }
+    std::optional<Id> h;
+    const Ids wm = a.candidates();
+    if (!wm.empty() && *rc::gen::inRange(0, 10) < 7) h = *rc::gen::elementOf(wm);
+    const bool lc = h && *rc::gen::inRange(0, 4) == 0;
+    if (!wm.empty() && *rc::gen::inRange(0, 5) == 0) {
+      const Id w = *rc::gen::elementOf(wm);
+      const int weight = *rc::gen::inRange(0, 4);
+      a.set_weight(w, weight);
+      b.set_weight(w, weight);
+    }
+    const auto in = StepInput<Id>(id).with_hypothesis(h).with_loop_closure(lc);
+    const auto da = a.step(in);
+    const auto db = b.step(in);
+    check(da, db, a, b);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("ProximityPolicy decides exactly as the old RtabmapPolicy composition", "[memory][parts][rtabmap]") {
+  rc::prop("same decisions, same state", [] {
+    twin_session<OldRtabmapPolicy, ProximityPolicy>([](const auto& da, const auto& db, const auto& a, const auto& b) {
+      RC_ASSERT(da.retrieved == db.retrieved);
+      RC_ASSERT(da.transferred == db.transferred);
+      RC_ASSERT(da.immune == db.immune);
+      RC_ASSERT(da.entered_wm == db.entered_wm);
+      RC_ASSERT(a.snapshot() == b.snapshot());
+    });
+  });
 }

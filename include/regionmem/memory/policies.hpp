@@ -315,11 +315,15 @@ struct RecentWmImmunity {
   }
 };
 
-/// RTAB-Map's local retrieval (RGBD/MaxLocalRetrieved, 2): up to `max_retrieved` LTM nodes within
-/// `radius` (RGBD/LocalRadius, 10 m) of the new node, nearest first (ties: newest first); they are
-/// immune. Uses the memory's spatial grid: cost O(nodes stored near the robot), never a scan of LTM.
+/// Proximity retrieval (NOT RTAB-Map): up to `max_retrieved` LTM nodes within `radius` of the new
+/// node's graph position, found through the memory's spatial grid over every tracked node, nearest
+/// first (ties: newest first); they are immune. It retrieves LTM nodes near the robot's estimated
+/// position, so it needs a global position estimate such as GNSS or a prior map: an LTM node
+/// close in space is found even when no WM/STM node links to it, which RTAB-Map's local retrieval
+/// (LocalRetrieval) cannot do. Cost O(nodes stored near the robot), never a scan of LTM. After
+/// moving nodes (MapGraph::set_pose) call WorkingMemory::refresh_positions.
 template <class Metric = Euclidean>
-struct LocalRetrieval {
+struct ProximityRetrieval {
   std::size_t max_retrieved = 2;
   double radius = 10.0;
   Metric metric{};
@@ -356,20 +360,27 @@ static_assert(WMPart<WeightAgeEviction, detail::check_graph>);
 static_assert(WMPart<HypothesisTimeImmunity, detail::check_graph>);
 static_assert(WMPart<LocalImmunity<>, detail::check_graph>);
 static_assert(WMPart<RecentWmImmunity, detail::check_graph>);
-static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
+static_assert(WMPart<ProximityRetrieval<>, detail::check_graph>);
 
 /// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
 /// retrieval of k3 = N − k1 − k2), region-ranked eviction.
 using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
 /// The RTAB-Map baseline with its default parameters.
-using RtabmapPolicy = WMPolicy<HypothesisRetrieval, LocalRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
+using RtabmapPolicy = WMPolicy<HypothesisRetrieval, ProximityRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
                                RecentWmImmunity, WeightAgeEviction>;
+/// RtabmapPolicy's rules with proximity retrieval (LTM nodes near the robot's estimated position,
+/// found through a spatial grid: needs a global position estimate such as GNSS or a prior map;
+/// not RTAB-Map). It is the composition RtabmapPolicy had before LocalRetrieval followed
+/// RTAB-Map: its decisions equal that policy's, bit for bit.
+using ProximityPolicy = WMPolicy<HypothesisRetrieval, ProximityRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
+                                 RecentWmImmunity, WeightAgeEviction>;
 /// Nothing ever leaves WM: the recall and cost ceiling.
 using UnboundedPolicy = WMPolicy<>;
 
 static_assert(MemoryPolicy<RegionPolicy, detail::check_graph> && MemoryPolicy<RtabmapPolicy, detail::check_graph> &&
-              MemoryPolicy<UnboundedPolicy, detail::check_graph>);
-static_assert(!RegionPolicy::needs_spatial_index && RtabmapPolicy::needs_spatial_index);
+              MemoryPolicy<ProximityPolicy, detail::check_graph> && MemoryPolicy<UnboundedPolicy, detail::check_graph>);
+static_assert(!RegionPolicy::needs_spatial_index && RtabmapPolicy::needs_spatial_index &&
+              ProximityPolicy::needs_spatial_index);
 
 }  // namespace memory
 REGIONMEM_END_NAMESPACE
