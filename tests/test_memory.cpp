@@ -206,9 +206,9 @@ TEST_CASE("memory: unplaced nodes are the least likely region", "[memory]") {
   CHECK(m.region_count(no_region, Place::ltm) == 0);
 }
 
-TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
+TEST_CASE("memory: ProximityPolicy (RTAB-Map's rules with proximity retrieval) replayed by hand", "[memory][rtabmap]") {
   Graph g = corridor(21);  // 5 m spacing: node 20 is at x = 100
-  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  WorkingMemory<Graph, ProximityPolicy> m(g);
   m.import_state(corridor_state());
   m.set_weight(12, 2);
   m.policy.part<HypothesisTimeImmunity>().max_depth = 2;  // depth 17 would cover the whole corridor
@@ -223,7 +223,8 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   CHECK(d.transferred == Ids{13, 14, 15, 16});
   CHECK(sorted_candidates(m) == Ids{3, 4, 5, 6, 12, 17, 18});
 
-  // Local retrieval: a node near the robot parked in LTM comes back.
+  // Proximity retrieval: a node near the robot parked in LTM comes back (RTAB-Map's local
+  // retrieval would not reach it: no WM/STM node within 10 m links to it).
   g.add_node(node_at(21, 71.0));  // near 14 (x = 70)
   g.add_link(20, 21, LinkKind::odometry);
   const auto d2 = m.step(StepInput<Id>(21));
@@ -231,11 +232,41 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   CHECK(m.place_of(14) == Place::wm);
 }
 
+TEST_CASE("memory: RTAB-Map local retrieval follows the links of the WM/STM nodes near the robot", "[memory][rtabmap]") {
+  // corridor_state: WM = {3, 4, 12..17}, STM = {18, 19}, LTM = the rest. Node 20 is at x = 100;
+  // within 10 m: 19 (STM, 5 m) and 18 (10 m, entering WM). Node 1 is moved next to the robot but
+  // is linked only to LTM nodes: out of reach of the local retrieval.
+  Graph g = corridor(21);
+  g.set_pose(1, Eigen::Vector2d(98.0, 0.0));
+  g.add_link(19, 8, LinkKind::loop_closure);
+  g.add_link(19, 10, LinkKind::proximity);
+  g.add_link(18, 2, LinkKind::proximity);
+  auto run = [&](std::size_t max_retrieved) {
+    WorkingMemory<Graph, RtabmapPolicy> m(g);
+    m.import_state(corridor_state());
+    m.policy.part<LocalRetrieval<>>().max_retrieved = max_retrieved;
+    return m.step(StepInput<Id>(20));
+  };
+  // Seeds nearest first: 19 (links 18, 20 not LTM; 10 and 8 highest id first), then 18 (2).
+  CHECK(run(2).retrieved == Ids{10, 8});
+  CHECK(run(3).retrieved == Ids{10, 8, 2});
+  // The database step: the queued nodes' LTM neighbours, in queue order, highest id first.
+  CHECK(run(5).retrieved == Ids{10, 8, 2, 11, 9});
+  CHECK(run(6).retrieved == Ids{10, 8, 2, 11, 9, 7});
+  const auto d = run(2);
+  for (Id x : d.retrieved) CHECK(std::find(d.immune.begin(), d.immune.end(), x) != d.immune.end());
+  CHECK(run(0).retrieved.empty());
+  // The proximity variant reaches node 1 (2 m away) through its grid.
+  WorkingMemory<Graph, ProximityPolicy> p(g);
+  p.import_state(corridor_state());
+  CHECK(p.step(StepInput<Id>(20)).retrieved == Ids{1});
+}
+
 TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory][rtabmap]") {
   Graph g = corridor(40);
   WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
-  m.policy.part<ProximityRetrieval<>>().max_retrieved = 0;
+  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
   for (Id i = 0; i < 20; ++i) {
     // The closure at 17 is accepted with h = 16 (a loop closure needs a hypothesis; WM holds
     // 0..16 and nothing is evicted yet, so h changes no decision).

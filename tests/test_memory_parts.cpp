@@ -160,7 +160,8 @@ void check_laws() {
 
 TEMPLATE_TEST_CASE("WMPart laws hold for every shipped part and a host part", "[memory][parts]", HypothesisRetrieval,
                    RecentImmunity, RegionRetrieval, RegionEviction, WeightAgeEviction, HypothesisTimeImmunity,
-                   LocalImmunity<>, RecentWmImmunity, ProximityRetrieval<>, OldestImmunity) {
+                   LocalImmunity<>, RecentWmImmunity, ProximityRetrieval<>, LocalRetrieval<>,
+                   OldestImmunity) {
   rc::prop("capacity, STM untouched, legal moves, protection, determinism", [] { check_laws<TestType>(); });
 }
 
@@ -252,5 +253,63 @@ TEST_CASE("ProximityPolicy decides exactly as the old RtabmapPolicy composition"
       RC_ASSERT(da.entered_wm == db.entered_wm);
       RC_ASSERT(a.snapshot() == b.snapshot());
     });
+  });
+}
+
+TEST_CASE("LocalRetrieval reaches only LTM nodes linked to the WM/STM nodes near the robot", "[memory][parts][rtabmap]") {
+  rc::prop("linked to a seed (or through queued nodes), at most max_retrieved", [] {
+    const std::size_t max_retrieved = *rc::gen::inRange<std::size_t>(0, 5);
+    const double radius = *rc::gen::element(5.0, 10.0, 20.0);
+    const MemoryParams params{*rc::gen::inRange<std::size_t>(1, 7), *rc::gen::inRange<std::size_t>(0, 4), 5.0};
+    Graph g;
+    WorkingMemory<Graph, WMPolicy<LocalRetrieval<>, WeightAgeEviction>> m(g, params);
+    m.policy.part<LocalRetrieval<>>().max_retrieved = max_retrieved;
+    m.policy.part<LocalRetrieval<>>().radius = radius;
+    const int steps = *rc::gen::inRange(1, 50);
+    std::size_t got = 0;
+    for (int k = 0; k < steps; ++k) {
+      const Id id = 100 + 3 * k;
+      PoseNode2d node;
+      node.id = id;
+      // Random places: revisits happen, and LTM nodes lie near the robot unlinked.
+      node.position = Eigen::Vector2d(*rc::gen::inRange(0, 40), *rc::gen::inRange(0, 40));
+      node.stamp = k;
+      g.add_node(node);
+      if (k > 0) {
+        g.add_link(id - 3, id, LinkKind::odometry);
+        for (int e = *rc::gen::inRange(0, 3); e > 0; --e) {
+          const Id a = 100 + 3 * *rc::gen::inRange(0, k + 1), b = 100 + 3 * *rc::gen::inRange(0, k + 1);
+          if (a != b) g.add_link(a, b, *rc::gen::element(LinkKind::proximity, LinkKind::loop_closure));
+        }
+      }
+      Ids seeds;  // WM and STM nodes (before the step) within the radius, the new node excluded
+      const auto near = [&](Id x) { return (g.position(x) - g.position(id)).squaredNorm() <= radius * radius; };
+      for (Id x : m.candidates())
+        if (near(x)) seeds.push_back(x);
+      for (Id x : m.stm_nodes())
+        if (near(x)) seeds.push_back(x);
+      const auto snap = m.snapshot();
+      std::map<Id, Place> before;
+      for (const auto& n : snap.nodes) before[n.id] = n.place;
+      const auto d = m.step(StepInput<Id>(id));
+      RC_ASSERT(d.retrieved.size() <= max_retrieved);
+      std::map<Id, int> depth;  // 1: linked to a seed; 1 + j: through a queued node of depth j
+      for (Id x : d.retrieved) {
+        RC_ASSERT(before.count(x) == 1u);
+        RC_ASSERT(before[x] == Place::ltm);
+        RC_ASSERT(contains(d.immune, x));
+        int dx = 0;
+        for (Id s : seeds)
+          if (g.linked(s, x)) dx = 1;
+        if (dx == 0)
+          for (const auto& [q, dq] : depth)
+            if (g.linked(q, x) && (dx == 0 || dq + 1 < dx)) dx = dq + 1;
+        RC_ASSERT(dx > 0);
+        if (max_retrieved <= 2) RC_ASSERT(dx <= 2);  // directly, or through one queued LTM node
+        depth[x] = dx;
+      }
+      got += d.retrieved.size();
+    }
+    RC_CLASSIFY(got > 0, "retrieves");
   });
 }

@@ -349,6 +349,66 @@ struct ProximityRetrieval {
   }
 };
 
+/// RTAB-Map's local retrieval (RGBD/MaxLocalRetrieved, 2; RGBD/LocalRadius, 10 m; Rtabmap.cpp,
+/// Rtabmap::process, block "RETRIEVAL 2/3"). Seeds: the WM and STM nodes (never LTM) within
+/// `radius` of the new node's graph position, the new node excluded, nearest first (ties: newest
+/// first). For each seed, its graph neighbours over every link kind, highest id first (RTAB-Map
+/// scans the links in reverse key order): each LTM neighbour not yet queued nor retrieved is
+/// queued, until `max_retrieved`. If fewer were queued, one database step: for each queued node in
+/// order (the list grows as it goes), its LTM neighbours highest id first, until `max_retrieved`.
+/// Queued nodes are retrieved and immune. An LTM node close in space but not linked to a WM/STM
+/// node within the radius is out of reach (ProximityRetrieval reaches it, with a global position
+/// estimate). No spatial index. Cost: O((W + stm_size) + seeds · log seeds + the links of the
+/// seeds and of the queued nodes).
+template <class Metric = Euclidean>
+struct LocalRetrieval {
+  std::size_t max_retrieved = 2;
+  double radius = 10.0;
+  Metric metric{};
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (max_retrieved == 0) return;
+    using Id = typename Ctx::id_type;
+    const Id v = ctx.input.node();
+    const auto& p = ctx.graph().position(v);
+    const double r2 = radius * radius;
+    std::vector<std::pair<double, Id>> seeds;
+    auto consider = [&](Id id) {
+      if (id == v) return;
+      const double d2 = squared_distance(metric, p, ctx.graph().position(id));
+      if (d2 <= r2) seeds.emplace_back(d2, id);
+    };
+    ctx.memory.for_each_candidate(consider);
+    ctx.memory.for_each_stm(consider);
+    LocalImmunity<Metric>::sort_near(ctx, seeds);
+
+    std::vector<Id> queued;
+    std::vector<Id> links;
+    // Queues the LTM neighbours of `from`, highest id first, until the cap.
+    auto queue_ltm_neighbours = [&](Id from) {
+      links.clear();
+      for (const auto& nb : ctx.graph().neighbors(from))
+        if (ctx.memory.is_in(nb.id, Place::ltm)) links.push_back(nb.id);
+      std::sort(links.begin(), links.end(), [](Id a, Id b) { return a > b; });
+      for (Id id : links) {
+        if (queued.size() >= max_retrieved) return;
+        if (plan.is_retrieved(id) || std::find(queued.begin(), queued.end(), id) != queued.end()) continue;
+        queued.push_back(id);
+      }
+    };
+    for (const auto& s : seeds) {
+      if (queued.size() >= max_retrieved) break;
+      queue_ltm_neighbours(s.second);
+    }
+    for (std::size_t k = 0; k < queued.size() && queued.size() < max_retrieved; ++k) queue_ltm_neighbours(queued[k]);
+    for (Id id : queued) {
+      plan.retrieve(id);
+      plan.immunize(id);
+    }
+  }
+};
+
 namespace detail {
 using check_graph = MapGraph<PoseNode2d>;
 }
@@ -361,12 +421,14 @@ static_assert(WMPart<HypothesisTimeImmunity, detail::check_graph>);
 static_assert(WMPart<LocalImmunity<>, detail::check_graph>);
 static_assert(WMPart<RecentWmImmunity, detail::check_graph>);
 static_assert(WMPart<ProximityRetrieval<>, detail::check_graph>);
+static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
 
 /// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
 /// retrieval of k3 = N − k1 − k2), region-ranked eviction.
 using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
-/// The RTAB-Map baseline with its default parameters.
-using RtabmapPolicy = WMPolicy<HypothesisRetrieval, ProximityRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
+/// The RTAB-Map baseline with its default parameters. Local ids are retrieved before the
+/// hypothesis' neighbours, as RTAB-Map loads them (Rtabmap::process, "RETRIEVAL 3/3").
+using RtabmapPolicy = WMPolicy<LocalRetrieval<>, HypothesisRetrieval, HypothesisTimeImmunity, LocalImmunity<>,
                                RecentWmImmunity, WeightAgeEviction>;
 /// RtabmapPolicy's rules with proximity retrieval (LTM nodes near the robot's estimated position,
 /// found through a spatial grid: needs a global position estimate such as GNSS or a prior map;
@@ -379,7 +441,7 @@ using UnboundedPolicy = WMPolicy<>;
 
 static_assert(MemoryPolicy<RegionPolicy, detail::check_graph> && MemoryPolicy<RtabmapPolicy, detail::check_graph> &&
               MemoryPolicy<ProximityPolicy, detail::check_graph> && MemoryPolicy<UnboundedPolicy, detail::check_graph>);
-static_assert(!RegionPolicy::needs_spatial_index && RtabmapPolicy::needs_spatial_index &&
+static_assert(!RegionPolicy::needs_spatial_index && !RtabmapPolicy::needs_spatial_index &&
               ProximityPolicy::needs_spatial_index);
 
 }  // namespace memory

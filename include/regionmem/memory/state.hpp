@@ -116,6 +116,11 @@ class MemoryState {
     for_each_candidate([&](id_type id) { out.push_back(id); });
     return out;
   }
+  /// Calls f(id) for every STM node, oldest first. O(|STM|).
+  template <class F>
+  void for_each_stm(F&& f) const {
+    for (index_type i : stm_) f(graph_->id_at(i));
+  }
   /// STM nodes, oldest first.
   [[nodiscard]] std::vector<id_type> stm_nodes() const {
     std::vector<id_type> out;

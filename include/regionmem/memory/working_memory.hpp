@@ -133,6 +133,10 @@ class WorkingMemory {
   }
   [[nodiscard]] std::vector<id_type> candidates() const { return state_.candidates(); }
   [[nodiscard]] std::vector<id_type> stm_nodes() const { return state_.stm_nodes(); }
+  template <class F>
+  void for_each_stm(F&& f) const {
+    state_.for_each_stm(std::forward<F>(f));
+  }
   [[nodiscard]] std::size_t region_count(RegionId r, Place p) const noexcept { return state_.region_count(r, p); }
   template <class F>
   void for_each_in_region(RegionId r, Place p, F&& f) const {
