@@ -262,11 +262,11 @@ TEST_CASE("memory: RTAB-Map local retrieval follows the links of the WM/STM node
   CHECK(p.step(StepInput<Id>(20)).retrieved == Ids{1});
 }
 
-TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory][rtabmap]") {
+TEST_CASE("memory: simplified recent-WM protection after a loop closure (ProximityPolicy)", "[memory][rtabmap]") {
   Graph g = corridor(40);
-  WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+  WorkingMemory<Graph, ProximityPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
-  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  m.policy.part<ProximityRetrieval<>>().max_retrieved = 0;
   for (Id i = 0; i < 20; ++i) {
     // The closure at 17 is accepted with h = 16 (a loop closure needs a hypothesis; WM holds
     // 0..16 and nothing is evicted yet, so h changes no decision).
@@ -280,6 +280,57 @@ TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory
   CHECK(d.immune == Ids{17, 18, 19, 20});
   CHECK(d.transferred == Ids{0, 1});  // entered (20) + 0 retrieved + 1
   CHECK(m.last_loop_closure() == std::optional<Id>(17));
+}
+
+namespace {
+/// Steps 0..19 of a corridor into a memory of N = 20, STM 0, the closure accepted at `lc`; nodes
+/// 0..16 get weight 1. Local parts off. Returns the decision of step 20 (|WM| = 21).
+Decision<Id> recent_wm_session(Id lc, WorkingMemory<Graph, RtabmapPolicy>& m) {
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;
+  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  for (Id i = 0; i < 20; ++i) {
+    auto in = StepInput<Id>(i);
+    if (i == lc) in.with_hypothesis(Id{0}).with_loop_closure(true);
+    (void)m.step(in);
+    if (i <= 16) m.set_weight(i, 1);
+  }
+  return m.step(StepInput<Id>(20));
+}
+}  // namespace
+
+TEST_CASE("memory: RTAB-Map recent-WM rule, fully on and trimmed (RtabmapPolicy)", "[memory][rtabmap]") {
+  Graph g = corridor(40);
+  SECTION("1 < count < floor(0.2 |WM|): every WM node after the closure is immune") {
+    WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+    m.policy.part<HypothesisTimeImmunity>().max_depth = 0;
+    // Closure at 18: 18, 19, 20 = 3 < floor(0.2 * 21) = 4. 17 (weight 0) goes first, then 0.
+    const auto d = recent_wm_session(18, m);
+    CHECK(d.immune == Ids{18, 19, 20});
+    CHECK(d.transferred == Ids{17, 0});
+  }
+  SECTION("count >= floor(0.2 |WM|): the oldest-ranked recent nodes go, max - 1 stay") {
+    WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+    m.policy.part<HypothesisTimeImmunity>().max_depth = 0;
+    // Closure at 17: 17..20 = 4, not < 4. 17 itself is never transferred; of 18, 19, 20 (by
+    // weight, age) the first 4 - 4 + 1 = 1 may go: 18, then the weight-1 node 0.
+    const auto d = recent_wm_session(17, m);
+    CHECK(d.immune == Ids{17, 19, 20});
+    CHECK(d.transferred == Ids{18, 0});
+  }
+}
+
+TEST_CASE("memory: RTAB-Map never transfers a WM node linked to STM", "[memory][rtabmap]") {
+  // corridor_state: WM = {3, 4, 12..17}, STM = {18, 19}; 20 pushes 18 into WM (linked to 19).
+  Graph g = corridor(21);
+  g.add_link(19, 12, LinkKind::loop_closure);
+  g.add_link(20, 13, LinkKind::proximity);
+  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;
+  const auto d = m.step(StepInput<Id>(20));
+  CHECK(d.immune == Ids{18, 12, 13});  // linked to 19 (18, 12, in link order), to the new node 20 (13)
+  // |WM| 9 > 8: transfer 1 (entered) + 1 by (weight, age), skipping 12, 13 and 18.
+  CHECK(d.transferred == Ids{3, 4});
 }
 
 TEST_CASE("memory: a host-written part composes with the shipped ones", "[memory][part]") {

@@ -160,7 +160,7 @@ void check_laws() {
 
 TEMPLATE_TEST_CASE("WMPart laws hold for every shipped part and a host part", "[memory][parts]", HypothesisRetrieval,
                    RecentImmunity, RegionRetrieval, RegionEviction, WeightAgeEviction, HypothesisTimeImmunity,
-                   LocalImmunity<>, RecentWmImmunity, ProximityRetrieval<>, LocalRetrieval<>,
+                   LocalImmunity<>, RecentWmImmunity, ProximityRetrieval<>, LocalRetrieval<>, StmNeighbourImmunity, RecentWmProtection,
                    OldestImmunity) {
   rc::prop("capacity, STM untouched, legal moves, protection, determinism", [] { check_laws<TestType>(); });
 }

@@ -294,9 +294,10 @@ struct LocalImmunity {
   }
 };
 
-/// RTAB-Map's recent-WM protection (Mem/RecentWmRatio, 0.2): after a loop closure, the WM nodes
-/// not older than the node that closed it are immune while there are at least 1 and fewer than
-/// ratio * |WM| of them. Cost: O(those nodes).
+/// A simplified recent-WM protection (ProximityPolicy; RtabmapPolicy uses RecentWmProtection):
+/// after a loop closure, the WM nodes not older than the node that closed it are immune while
+/// there are at least 1 and fewer than ratio * |WM| (not floored) of them, and none otherwise.
+/// Cost: O(those nodes).
 struct RecentWmImmunity {
   double ratio = 0.2;
 
@@ -346,6 +347,60 @@ struct ProximityRetrieval {
       plan.retrieve(near[i].second);
       plan.immunize(near[i].second);
     }
+  }
+};
+
+/// RTAB-Map's structural exclusions from transfer (Memory.cpp, Memory::getRemovableSignatures):
+/// a WM node linked (any link kind) to any STM node is never transferred, nor the last
+/// loop-closure node itself while it is in WM. Both are immune. Cost: O(links of the STM nodes).
+struct StmNeighbourImmunity {
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    using Id = typename Ctx::id_type;
+    if (const auto lc = ctx.memory.last_loop_closure(); lc && ctx.memory.is_in(*lc, Place::wm)) plan.immunize(*lc);
+    ctx.memory.for_each_stm([&](Id s) {
+      for (const auto& nb : ctx.graph().neighbors(s))
+        if (ctx.memory.is_in(nb.id, Place::wm)) plan.immunize(nb.id);
+    });
+  }
+};
+
+/// RTAB-Map's recent-WM rule as RTAB-Map applies it (Mem/RecentWmRatio, 0.2; Memory.cpp,
+/// Memory::getRemovableSignatures). Let lc be the last loop-closure node, off while there is none
+/// or it is in STM; count = the WM nodes from lc on (lc included, "recent" by age, i.e. creation
+/// order); max = floor(ratio · (|WM| + retrieved this step)). When 1 < count < max, every WM node
+/// newer than lc is immune. When count >= max the protection is trimmed, not dropped: in transfer
+/// order (weight, age), the first count − max + 1 recent nodes not otherwise protected stay
+/// transferable and the rest are immune, so that max − 1 recent nodes (lc included) stay. (lc
+/// itself: StmNeighbourImmunity.) Cost: O(recent nodes) when fully on, else O(W).
+struct RecentWmProtection {
+  double ratio = 0.2;
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    using Id = typename Ctx::id_type;
+    const auto lc = ctx.memory.last_loop_closure();
+    if (!lc || ctx.memory.is_in(*lc, Place::stm)) return;
+    const auto lci = ctx.graph().index_of(*lc);
+    const std::size_t max = detail::share(ratio, ctx.memory.wm_size() + plan.retrieved_count());
+    std::size_t count = 0;
+    ctx.memory.for_each_wm_since(*lc, [&](Id) { ++count; });
+    if (count <= 1) return;
+    if (count < max) {
+      ctx.memory.for_each_wm_since(*lc, [&](Id id) {
+        if (ctx.graph().index_of(id) > lci) plan.immunize(id);
+      });
+      return;
+    }
+    std::size_t go = count - max + 1;
+    ctx.memory.for_each_wm_by_weight([&](Id id) {
+      if (ctx.graph().index_of(id) <= lci) return;
+      if (go > 0) {
+        if (!plan.is_immune(id) && !plan.is_retrieved(id)) --go;
+        return;
+      }
+      plan.immunize(id);
+    });
   }
 };
 
@@ -422,6 +477,8 @@ static_assert(WMPart<LocalImmunity<>, detail::check_graph>);
 static_assert(WMPart<RecentWmImmunity, detail::check_graph>);
 static_assert(WMPart<ProximityRetrieval<>, detail::check_graph>);
 static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
+static_assert(WMPart<StmNeighbourImmunity, detail::check_graph>);
+static_assert(WMPart<RecentWmProtection, detail::check_graph>);
 
 /// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
 /// retrieval of k3 = N − k1 − k2), region-ranked eviction.
@@ -429,7 +486,7 @@ using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetriev
 /// The RTAB-Map baseline with its default parameters. Local ids are retrieved before the
 /// hypothesis' neighbours, as RTAB-Map loads them (Rtabmap::process, "RETRIEVAL 3/3").
 using RtabmapPolicy = WMPolicy<LocalRetrieval<>, HypothesisRetrieval, HypothesisTimeImmunity, LocalImmunity<>,
-                               RecentWmImmunity, WeightAgeEviction>;
+                               StmNeighbourImmunity, RecentWmProtection, WeightAgeEviction>;
 /// RtabmapPolicy's rules with proximity retrieval (LTM nodes near the robot's estimated position,
 /// found through a spatial grid: needs a global position estimate such as GNSS or a prior map;
 /// not RTAB-Map). It is the composition RtabmapPolicy had before LocalRetrieval followed
