@@ -333,6 +333,49 @@ TEST_CASE("memory: RTAB-Map never transfers a WM node linked to STM", "[memory][
   CHECK(d.transferred == Ids{3, 4});
 }
 
+TEST_CASE("memory: refresh_positions re-files moved nodes for ProximityRetrieval", "[memory][rtabmap]") {
+  Graph g = corridor(22);
+  WorkingMemory<Graph, ProximityPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<ProximityRetrieval<>>().max_retrieved = 3;
+  using Moved = std::pair<Id, Eigen::Vector2d>;
+  // Unknown ids, stale old positions and repeats change nothing.
+  const Eigen::Vector2d old1 = g.position(1), old10 = g.position(10), old19 = g.position(19);
+  g.set_pose(1, Eigen::Vector2d(103.0, 0.0));    // LTM, next to node 20 (x = 100)
+  g.set_pose(10, Eigen::Vector2d(300.0, 0.0));   // LTM, away from node 21 (x = 51)
+  g.set_pose(19, Eigen::Vector2d(400.0, 0.0));   // STM
+  const std::vector<Moved> bad_id{{1, old1}, {999, old10}};
+  CHECK_THROWS_AS(m.refresh_positions(bad_id), unknown_id);
+  const std::vector<Moved> bad_old{{1, old1}, {10, Eigen::Vector2d(7.0, 7.0)}};
+  CHECK_THROWS_AS(m.refresh_positions(bad_old), invalid_argument);
+  const std::vector<Moved> twice{{1, old1}, {1, old1}};
+  CHECK_THROWS_AS(m.refresh_positions(twice), invalid_argument);
+  const std::vector<Moved> moved{{1, old1}, {10, old10}, {19, old19}};
+  m.refresh_positions(moved);
+  // A step that fails in its policy tracks node 20 (filed in the grid) and untracks it again:
+  // its grid no longer holds it.
+  {
+    WorkingMemory<Graph, WMPolicy<ProximityRetrieval<>, Throwing>> t(g);
+    t.import_state(corridor_state());  // imported after the moves: filed at the new positions
+    CHECK_THROWS_AS(t.step(StepInput<Id>(20)), std::runtime_error);
+    CHECK(t.snapshot() == corridor_state());
+    Ids near;
+    t.for_each_near(g.position(20), 1.0, [&](Id x) { near.push_back(x); });
+    CHECK(std::find(near.begin(), near.end(), Id{20}) == near.end());
+  }
+  const auto d = m.step(StepInput<Id>(20));
+  CHECK(d.retrieved == Ids{1});  // 3 m away now; nothing else in LTM within 10 m of x = 100
+  g.set_pose(21, Eigen::Vector2d(51.0, 0.0));
+  const auto d2 = m.step(StepInput<Id>(21));
+  CHECK(std::find(d2.retrieved.begin(), d2.retrieved.end(), Id{10}) == d2.retrieved.end());  // not at x = 50
+  CHECK(d2.retrieved.front() == 11);  // x = 55, 4 m
+  // Without a grid the call only checks its input.
+  WorkingMemory<Graph, RtabmapPolicy> r(g);
+  r.import_state(corridor_state());
+  CHECK_THROWS_AS(r.refresh_positions(bad_id), unknown_id);
+  r.refresh_positions(bad_old);
+}
+
 TEST_CASE("memory: a host-written part composes with the shipped ones", "[memory][part]") {
   using Pinned = WMPolicy<PinnedNodes, HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
   Graph g = corridor(21);

@@ -13,12 +13,14 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
 #include <list>
 #include <optional>
 #include <set>
+#include <span>
 #include <string>
 #include <type_traits>
 #include <unordered_map>
@@ -330,7 +332,8 @@ class MemoryState {
     place_[i] = static_cast<std::uint8_t>(Place::stm);
     if (!weights_.empty()) weights_[i] = 0;
   }
-  /// Undoes track_stm of the newest STM node. Never throws.
+  /// Undoes track_stm of the newest STM node (within the same step, so the graph position it was
+  /// filed at is still its current one). Never throws.
   void untrack_newest_stm() noexcept {
     const index_type i = stm_.back();
     stm_.pop_back();
@@ -495,6 +498,49 @@ class MemoryState {
       wm_by_weight_.insert(std::move(nh));
     }
     weights_[i] = w;
+  }
+
+  /// Re-files moved nodes in the spatial grid, from their old graph position to their current one
+  /// (no-op without a grid, after the checks). Throws unknown_id for an untracked node,
+  /// non_finite_value for a non-finite old position, invalid_argument for a node listed twice or
+  /// whose old position is not where the grid filed it; std::bad_alloc. Nothing changes on throw.
+  template <class P>
+  void refresh_positions(std::span<const std::pair<id_type, P>> old_positions) {
+    std::vector<index_type> idx;
+    idx.reserve(old_positions.size());
+    for (const auto& [id, old] : old_positions) {
+      const index_type i = checked_index(id);
+      for (int c = 0; c < 2; ++c)
+        if (!std::isfinite(static_cast<double>(old[c])))
+          throw non_finite_value("refresh_positions: old position of node " + std::to_string(static_cast<std::int64_t>(id)) +
+                                 " is not finite");
+      if (std::find(idx.begin(), idx.end(), i) != idx.end())
+        throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) + " listed twice");
+      if (use_grid_ && !grid_.contains(i, static_cast<double>(old[0]), static_cast<double>(old[1])))
+        throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) +
+                               " is not filed at the old position given");
+      idx.push_back(i);
+    }
+    if (!use_grid_) return;
+    // File every node at its new place first (may allocate: undone on throw), then drop the old
+    // entries (never throws). When both are in one cell, either occurrence may go.
+    std::size_t k = 0;
+    try {
+      for (; k < idx.size(); ++k) {
+        const auto& p = graph_->position(graph_->id_at(idx[k]));
+        grid_.insert(idx[k], static_cast<double>(p[0]), static_cast<double>(p[1]));
+      }
+    } catch (...) {
+      while (k-- > 0) {
+        const auto& p = graph_->position(graph_->id_at(idx[k]));
+        grid_.erase(idx[k], static_cast<double>(p[0]), static_cast<double>(p[1]));
+      }
+      throw;
+    }
+    for (std::size_t j = 0; j < idx.size(); ++j) {
+      const auto& old = old_positions[j].second;
+      grid_.erase(idx[j], static_cast<double>(old[0]), static_cast<double>(old[1]));
+    }
   }
 
   void swap_state(MemoryState& o) noexcept {

@@ -63,6 +63,7 @@
 #include <set>
 #include <span>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -261,6 +262,20 @@ class WorkingMemory {
     return state_.memory_bytes() + (sizeof(*this) - sizeof(State)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
            (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity()) * sizeof(index_type) +
            by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes();
+  }
+
+  /// Position type of the graph's nodes.
+  using position_type = std::remove_cvref_t<decltype(std::declval<const Graph&>().position(std::declval<id_type>()))>;
+
+  /// Tells the memory that nodes moved (MapGraph::set_pose, e.g. after pose-graph optimisation):
+  /// each (id, old graph position) is re-filed in the spatial grid at the node's current graph
+  /// position, so ProximityRetrieval finds it where it is now. A no-op (after the checks) when the
+  /// policy keeps no grid. Throws unknown_id for a node the memory does not track,
+  /// non_finite_value for a non-finite old position, invalid_argument for a node listed twice or
+  /// an old position other than the one the memory filed; nothing changes on throw.
+  /// O(moved nodes · (nodes per cell + moved nodes)).
+  void refresh_positions(std::span<const std::pair<id_type, position_type>> old_positions) {
+    state_.refresh_positions(old_positions);
   }
 
   /// Sets a node's rehearsal weight (RTAB-Map). Throws unknown_id, invalid_argument for w < 0, and

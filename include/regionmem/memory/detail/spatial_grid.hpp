@@ -32,6 +32,12 @@ class SpatialGrid {
     ++size_;
   }
 
+  /// True when i is filed in the cell of (x, y). O(nodes in that cell).
+  [[nodiscard]] bool contains(Index i, double x, double y) const noexcept {
+    auto it = cells_.find(key(cell_of(x), cell_of(y)));
+    return it != cells_.end() && std::find(it->second.begin(), it->second.end(), i) != it->second.end();
+  }
+
   /// Removes one occurrence of i from its cell; no-op when absent. Never allocates.
   void erase(Index i, double x, double y) noexcept {
     auto it = cells_.find(key(cell_of(x), cell_of(y)));
