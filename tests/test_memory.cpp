@@ -206,9 +206,9 @@ TEST_CASE("memory: unplaced nodes are the least likely region", "[memory]") {
   CHECK(m.region_count(no_region, Place::ltm) == 0);
 }
 
-TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
+TEST_CASE("memory: ProximityPolicy (RTAB-Map's rules with proximity retrieval) replayed by hand", "[memory][rtabmap]") {
   Graph g = corridor(21);  // 5 m spacing: node 20 is at x = 100
-  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  WorkingMemory<Graph, ProximityPolicy> m(g);
   m.import_state(corridor_state());
   m.set_weight(12, 2);
   m.policy.part<HypothesisTimeImmunity>().max_depth = 2;  // depth 17 would cover the whole corridor
@@ -223,7 +223,8 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   CHECK(d.transferred == Ids{13, 14, 15, 16});
   CHECK(sorted_candidates(m) == Ids{3, 4, 5, 6, 12, 17, 18});
 
-  // Local retrieval: a node near the robot parked in LTM comes back.
+  // Proximity retrieval: a node near the robot parked in LTM comes back (RTAB-Map's local
+  // retrieval would not reach it: no WM/STM node within 10 m links to it).
   g.add_node(node_at(21, 71.0));  // near 14 (x = 70)
   g.add_link(20, 21, LinkKind::odometry);
   const auto d2 = m.step(StepInput<Id>(21));
@@ -231,11 +232,41 @@ TEST_CASE("memory: RTAB-Map rules replayed by hand", "[memory][rtabmap]") {
   CHECK(m.place_of(14) == Place::wm);
 }
 
-TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory][rtabmap]") {
+TEST_CASE("memory: RTAB-Map local retrieval follows the links of the WM/STM nodes near the robot", "[memory][rtabmap]") {
+  // corridor_state: WM = {3, 4, 12..17}, STM = {18, 19}, LTM = the rest. Node 20 is at x = 100;
+  // within 10 m: 19 (STM, 5 m) and 18 (10 m, entering WM). Node 1 is moved next to the robot but
+  // is linked only to LTM nodes: out of reach of the local retrieval.
+  Graph g = corridor(21);
+  g.set_pose(1, Eigen::Vector2d(98.0, 0.0));
+  g.add_link(19, 8, LinkKind::loop_closure);
+  g.add_link(19, 10, LinkKind::proximity);
+  g.add_link(18, 2, LinkKind::proximity);
+  auto run = [&](std::size_t max_retrieved) {
+    WorkingMemory<Graph, RtabmapPolicy> m(g);
+    m.import_state(corridor_state());
+    m.policy.part<LocalRetrieval<>>().max_retrieved = max_retrieved;
+    return m.step(StepInput<Id>(20));
+  };
+  // Seeds nearest first: 19 (links 18, 20 not LTM; 10 and 8 highest id first), then 18 (2).
+  CHECK(run(2).retrieved == Ids{10, 8});
+  CHECK(run(3).retrieved == Ids{10, 8, 2});
+  // The database step: the queued nodes' LTM neighbours, in queue order, highest id first.
+  CHECK(run(5).retrieved == Ids{10, 8, 2, 11, 9});
+  CHECK(run(6).retrieved == Ids{10, 8, 2, 11, 9, 7});
+  const auto d = run(2);
+  for (Id x : d.retrieved) CHECK(std::find(d.immune.begin(), d.immune.end(), x) != d.immune.end());
+  CHECK(run(0).retrieved.empty());
+  // The proximity variant reaches node 1 (2 m away) through its grid.
+  WorkingMemory<Graph, ProximityPolicy> p(g);
+  p.import_state(corridor_state());
+  CHECK(p.step(StepInput<Id>(20)).retrieved == Ids{1});
+}
+
+TEST_CASE("memory: simplified recent-WM protection after a loop closure (ProximityPolicy)", "[memory][rtabmap]") {
   Graph g = corridor(40);
-  WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+  WorkingMemory<Graph, ProximityPolicy> m(g, MemoryParams{20, 0});
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
-  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  m.policy.part<ProximityRetrieval<>>().max_retrieved = 0;
   for (Id i = 0; i < 20; ++i) {
     // The closure at 17 is accepted with h = 16 (a loop closure needs a hypothesis; WM holds
     // 0..16 and nothing is evicted yet, so h changes no decision).
@@ -249,6 +280,100 @@ TEST_CASE("memory: RTAB-Map recent-WM protection after a loop closure", "[memory
   CHECK(d.immune == Ids{17, 18, 19, 20});
   CHECK(d.transferred == Ids{0, 1});  // entered (20) + 0 retrieved + 1
   CHECK(m.last_loop_closure() == std::optional<Id>(17));
+}
+
+namespace {
+/// Steps 0..19 of a corridor into a memory of N = 20, STM 0, the closure accepted at `lc`; nodes
+/// 0..16 get weight 1. Local parts off. Returns the decision of step 20 (|WM| = 21).
+Decision<Id> recent_wm_session(Id lc, WorkingMemory<Graph, RtabmapPolicy>& m) {
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;
+  m.policy.part<LocalRetrieval<>>().max_retrieved = 0;
+  for (Id i = 0; i < 20; ++i) {
+    auto in = StepInput<Id>(i);
+    if (i == lc) in.with_hypothesis(Id{0}).with_loop_closure(true);
+    (void)m.step(in);
+    if (i <= 16) m.set_weight(i, 1);
+  }
+  return m.step(StepInput<Id>(20));
+}
+}  // namespace
+
+TEST_CASE("memory: RTAB-Map recent-WM rule, fully on and trimmed (RtabmapPolicy)", "[memory][rtabmap]") {
+  Graph g = corridor(40);
+  SECTION("1 < count < floor(0.2 |WM|): every WM node after the closure is immune") {
+    WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+    m.policy.part<HypothesisTimeImmunity>().max_depth = 0;
+    // Closure at 18: 18, 19, 20 = 3 < floor(0.2 * 21) = 4. 17 (weight 0) goes first, then 0.
+    const auto d = recent_wm_session(18, m);
+    CHECK(d.immune == Ids{18, 19, 20});
+    CHECK(d.transferred == Ids{17, 0});
+  }
+  SECTION("count >= floor(0.2 |WM|): the oldest-ranked recent nodes go, max - 1 stay") {
+    WorkingMemory<Graph, RtabmapPolicy> m(g, MemoryParams{20, 0});
+    m.policy.part<HypothesisTimeImmunity>().max_depth = 0;
+    // Closure at 17: 17..20 = 4, not < 4. 17 itself is never transferred; of 18, 19, 20 (by
+    // weight, age) the first 4 - 4 + 1 = 1 may go: 18, then the weight-1 node 0.
+    const auto d = recent_wm_session(17, m);
+    CHECK(d.immune == Ids{17, 19, 20});
+    CHECK(d.transferred == Ids{18, 0});
+  }
+}
+
+TEST_CASE("memory: RTAB-Map never transfers a WM node linked to STM", "[memory][rtabmap]") {
+  // corridor_state: WM = {3, 4, 12..17}, STM = {18, 19}; 20 pushes 18 into WM (linked to 19).
+  Graph g = corridor(21);
+  g.add_link(19, 12, LinkKind::loop_closure);
+  g.add_link(20, 13, LinkKind::proximity);
+  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;
+  const auto d = m.step(StepInput<Id>(20));
+  CHECK(d.immune == Ids{18, 12, 13});  // linked to 19 (18, 12, in link order), to the new node 20 (13)
+  // |WM| 9 > 8: transfer 1 (entered) + 1 by (weight, age), skipping 12, 13 and 18.
+  CHECK(d.transferred == Ids{3, 4});
+}
+
+TEST_CASE("memory: refresh_positions re-files moved nodes for ProximityRetrieval", "[memory][rtabmap]") {
+  Graph g = corridor(22);
+  WorkingMemory<Graph, ProximityPolicy> m(g);
+  m.import_state(corridor_state());
+  m.policy.part<ProximityRetrieval<>>().max_retrieved = 3;
+  using Moved = std::pair<Id, Eigen::Vector2d>;
+  // Unknown ids, stale old positions and repeats change nothing.
+  const Eigen::Vector2d old1 = g.position(1), old10 = g.position(10), old19 = g.position(19);
+  g.set_pose(1, Eigen::Vector2d(103.0, 0.0));    // LTM, next to node 20 (x = 100)
+  g.set_pose(10, Eigen::Vector2d(300.0, 0.0));   // LTM, away from node 21 (x = 51)
+  g.set_pose(19, Eigen::Vector2d(400.0, 0.0));   // STM
+  const std::vector<Moved> bad_id{{1, old1}, {999, old10}};
+  CHECK_THROWS_AS(m.refresh_positions(bad_id), unknown_id);
+  const std::vector<Moved> bad_old{{1, old1}, {10, Eigen::Vector2d(7.0, 7.0)}};
+  CHECK_THROWS_AS(m.refresh_positions(bad_old), invalid_argument);
+  const std::vector<Moved> twice{{1, old1}, {1, old1}};
+  CHECK_THROWS_AS(m.refresh_positions(twice), invalid_argument);
+  const std::vector<Moved> moved{{1, old1}, {10, old10}, {19, old19}};
+  m.refresh_positions(moved);
+  // A step that fails in its policy tracks node 20 (filed in the grid) and untracks it again:
+  // its grid no longer holds it.
+  {
+    WorkingMemory<Graph, WMPolicy<ProximityRetrieval<>, Throwing>> t(g);
+    t.import_state(corridor_state());  // imported after the moves: filed at the new positions
+    CHECK_THROWS_AS(t.step(StepInput<Id>(20)), std::runtime_error);
+    CHECK(t.snapshot() == corridor_state());
+    Ids near;
+    t.for_each_near(g.position(20), 1.0, [&](Id x) { near.push_back(x); });
+    CHECK(std::find(near.begin(), near.end(), Id{20}) == near.end());
+  }
+  const auto d = m.step(StepInput<Id>(20));
+  CHECK(d.retrieved == Ids{1});  // 3 m away now; nothing else in LTM within 10 m of x = 100
+  g.set_pose(21, Eigen::Vector2d(51.0, 0.0));
+  const auto d2 = m.step(StepInput<Id>(21));
+  CHECK(std::find(d2.retrieved.begin(), d2.retrieved.end(), Id{10}) == d2.retrieved.end());  // not at x = 50
+  CHECK(d2.retrieved.front() == 11);  // x = 55, 4 m
+  // Without a grid the call only checks its input.
+  WorkingMemory<Graph, RtabmapPolicy> r(g);
+  r.import_state(corridor_state());
+  CHECK_THROWS_AS(r.refresh_positions(bad_id), unknown_id);
+  r.refresh_positions(bad_old);
 }
 
 TEST_CASE("memory: a host-written part composes with the shipped ones", "[memory][part]") {

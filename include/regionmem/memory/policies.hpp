@@ -294,9 +294,10 @@ struct LocalImmunity {
   }
 };
 
-/// RTAB-Map's recent-WM protection (Mem/RecentWmRatio, 0.2): after a loop closure, the WM nodes
-/// not older than the node that closed it are immune while there are at least 1 and fewer than
-/// ratio * |WM| of them. Cost: O(those nodes).
+/// A simplified recent-WM protection (ProximityPolicy; RtabmapPolicy uses RecentWmProtection):
+/// after a loop closure, the WM nodes not older than the node that closed it are immune while
+/// there are at least 1 and fewer than ratio * |WM| (not floored) of them, and none otherwise.
+/// Cost: O(those nodes).
 struct RecentWmImmunity {
   double ratio = 0.2;
 
@@ -315,11 +316,15 @@ struct RecentWmImmunity {
   }
 };
 
-/// RTAB-Map's local retrieval (RGBD/MaxLocalRetrieved, 2): up to `max_retrieved` LTM nodes within
-/// `radius` (RGBD/LocalRadius, 10 m) of the new node, nearest first (ties: newest first); they are
-/// immune. Uses the memory's spatial grid: cost O(nodes stored near the robot), never a scan of LTM.
+/// Proximity retrieval (NOT RTAB-Map): up to `max_retrieved` LTM nodes within `radius` of the new
+/// node's graph position, found through the memory's spatial grid over every tracked node, nearest
+/// first (ties: newest first); they are immune. It retrieves LTM nodes near the robot's estimated
+/// position, so it needs a global position estimate such as GNSS or a prior map: an LTM node
+/// close in space is found even when no WM/STM node links to it, which RTAB-Map's local retrieval
+/// (LocalRetrieval) cannot do. Cost O(nodes stored near the robot), never a scan of LTM. After
+/// moving nodes (MapGraph::set_pose) call WorkingMemory::refresh_positions.
 template <class Metric = Euclidean>
-struct LocalRetrieval {
+struct ProximityRetrieval {
   std::size_t max_retrieved = 2;
   double radius = 10.0;
   Metric metric{};
@@ -345,6 +350,120 @@ struct LocalRetrieval {
   }
 };
 
+/// RTAB-Map's structural exclusions from transfer (Memory.cpp, Memory::getRemovableSignatures):
+/// a WM node linked (any link kind) to any STM node is never transferred, nor the last
+/// loop-closure node itself while it is in WM. Both are immune. Cost: O(links of the STM nodes).
+struct StmNeighbourImmunity {
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    using Id = typename Ctx::id_type;
+    if (const auto lc = ctx.memory.last_loop_closure(); lc && ctx.memory.is_in(*lc, Place::wm)) plan.immunize(*lc);
+    ctx.memory.for_each_stm([&](Id s) {
+      for (const auto& nb : ctx.graph().neighbors(s))
+        if (ctx.memory.is_in(nb.id, Place::wm)) plan.immunize(nb.id);
+    });
+  }
+};
+
+/// RTAB-Map's recent-WM rule as RTAB-Map applies it (Mem/RecentWmRatio, 0.2; Memory.cpp,
+/// Memory::getRemovableSignatures). Let lc be the last loop-closure node, off while there is none
+/// or it is in STM; count = the WM nodes from lc on (lc included, "recent" by age, i.e. creation
+/// order); max = floor(ratio · (|WM| + retrieved this step)). When 1 < count < max, every WM node
+/// newer than lc is immune. When count >= max the protection is trimmed, not dropped: in transfer
+/// order (weight, age), the first count − max + 1 recent nodes not otherwise protected stay
+/// transferable and the rest are immune, so that max − 1 recent nodes (lc included) stay. (lc
+/// itself: StmNeighbourImmunity.) Cost: O(recent nodes) when fully on, else O(W).
+struct RecentWmProtection {
+  double ratio = 0.2;
+
+  template <class Ctx, class Pl>
+  void immunize(const Ctx& ctx, Pl& plan) const {
+    using Id = typename Ctx::id_type;
+    const auto lc = ctx.memory.last_loop_closure();
+    if (!lc || ctx.memory.is_in(*lc, Place::stm)) return;
+    const auto lci = ctx.graph().index_of(*lc);
+    const std::size_t max = detail::share(ratio, ctx.memory.wm_size() + plan.retrieved_count());
+    std::size_t count = 0;
+    ctx.memory.for_each_wm_since(*lc, [&](Id) { ++count; });
+    if (count <= 1) return;
+    if (count < max) {
+      ctx.memory.for_each_wm_since(*lc, [&](Id id) {
+        if (ctx.graph().index_of(id) > lci) plan.immunize(id);
+      });
+      return;
+    }
+    std::size_t go = count - max + 1;
+    ctx.memory.for_each_wm_by_weight([&](Id id) {
+      if (ctx.graph().index_of(id) <= lci) return;
+      if (go > 0) {
+        if (!plan.is_immune(id) && !plan.is_retrieved(id)) --go;
+        return;
+      }
+      plan.immunize(id);
+    });
+  }
+};
+
+/// RTAB-Map's local retrieval (RGBD/MaxLocalRetrieved, 2; RGBD/LocalRadius, 10 m; Rtabmap.cpp,
+/// Rtabmap::process, block "RETRIEVAL 2/3"). Seeds: the WM and STM nodes (never LTM) within
+/// `radius` of the new node's graph position, the new node excluded, nearest first (ties: newest
+/// first). For each seed, its graph neighbours over every link kind, highest id first (RTAB-Map
+/// scans the links in reverse key order): each LTM neighbour not yet queued nor retrieved is
+/// queued, until `max_retrieved`. If fewer were queued, one database step: for each queued node in
+/// order (the list grows as it goes), its LTM neighbours highest id first, until `max_retrieved`.
+/// Queued nodes are retrieved and immune. An LTM node close in space but not linked to a WM/STM
+/// node within the radius is out of reach (ProximityRetrieval reaches it, with a global position
+/// estimate). No spatial index. Cost: O((W + stm_size) + seeds · log seeds + the links of the
+/// seeds and of the queued nodes).
+template <class Metric = Euclidean>
+struct LocalRetrieval {
+  std::size_t max_retrieved = 2;
+  double radius = 10.0;
+  Metric metric{};
+
+  template <class Ctx, class Pl>
+  void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (max_retrieved == 0) return;
+    using Id = typename Ctx::id_type;
+    const Id v = ctx.input.node();
+    const auto& p = ctx.graph().position(v);
+    const double r2 = radius * radius;
+    std::vector<std::pair<double, Id>> seeds;
+    auto consider = [&](Id id) {
+      if (id == v) return;
+      const double d2 = squared_distance(metric, p, ctx.graph().position(id));
+      if (d2 <= r2) seeds.emplace_back(d2, id);
+    };
+    ctx.memory.for_each_candidate(consider);
+    ctx.memory.for_each_stm(consider);
+    LocalImmunity<Metric>::sort_near(ctx, seeds);
+
+    std::vector<Id> queued;
+    std::vector<Id> links;
+    // Queues the LTM neighbours of `from`, highest id first, until the cap.
+    auto queue_ltm_neighbours = [&](Id from) {
+      links.clear();
+      for (const auto& nb : ctx.graph().neighbors(from))
+        if (ctx.memory.is_in(nb.id, Place::ltm)) links.push_back(nb.id);
+      std::sort(links.begin(), links.end(), [](Id a, Id b) { return a > b; });
+      for (Id id : links) {
+        if (queued.size() >= max_retrieved) return;
+        if (plan.is_retrieved(id) || std::find(queued.begin(), queued.end(), id) != queued.end()) continue;
+        queued.push_back(id);
+      }
+    };
+    for (const auto& s : seeds) {
+      if (queued.size() >= max_retrieved) break;
+      queue_ltm_neighbours(s.second);
+    }
+    for (std::size_t k = 0; k < queued.size() && queued.size() < max_retrieved; ++k) queue_ltm_neighbours(queued[k]);
+    for (Id id : queued) {
+      plan.retrieve(id);
+      plan.immunize(id);
+    }
+  }
+};
+
 namespace detail {
 using check_graph = MapGraph<PoseNode2d>;
 }
@@ -356,20 +475,31 @@ static_assert(WMPart<WeightAgeEviction, detail::check_graph>);
 static_assert(WMPart<HypothesisTimeImmunity, detail::check_graph>);
 static_assert(WMPart<LocalImmunity<>, detail::check_graph>);
 static_assert(WMPart<RecentWmImmunity, detail::check_graph>);
+static_assert(WMPart<ProximityRetrieval<>, detail::check_graph>);
 static_assert(WMPart<LocalRetrieval<>, detail::check_graph>);
+static_assert(WMPart<StmNeighbourImmunity, detail::check_graph>);
+static_assert(WMPart<RecentWmProtection, detail::check_graph>);
 
 /// The paper's Algorithm 1: U1 (k1 = 2 around h), U2 (k2 = 25 % of N around v), U3 (region-ranked
 /// retrieval of k3 = N − k1 − k2), region-ranked eviction.
 using RegionPolicy = WMPolicy<HypothesisRetrieval, RecentImmunity, RegionRetrieval, RegionEviction>;
-/// The RTAB-Map baseline with its default parameters.
-using RtabmapPolicy = WMPolicy<HypothesisRetrieval, LocalRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
-                               RecentWmImmunity, WeightAgeEviction>;
+/// The RTAB-Map baseline with its default parameters. Local ids are retrieved before the
+/// hypothesis' neighbours, as RTAB-Map loads them (Rtabmap::process, "RETRIEVAL 3/3").
+using RtabmapPolicy = WMPolicy<LocalRetrieval<>, HypothesisRetrieval, HypothesisTimeImmunity, LocalImmunity<>,
+                               StmNeighbourImmunity, RecentWmProtection, WeightAgeEviction>;
+/// RtabmapPolicy's rules with proximity retrieval (LTM nodes near the robot's estimated position,
+/// found through a spatial grid: needs a global position estimate such as GNSS or a prior map;
+/// not RTAB-Map). It is the composition RtabmapPolicy had before LocalRetrieval followed
+/// RTAB-Map: its decisions equal that policy's, bit for bit.
+using ProximityPolicy = WMPolicy<HypothesisRetrieval, ProximityRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
+                                 RecentWmImmunity, WeightAgeEviction>;
 /// Nothing ever leaves WM: the recall and cost ceiling.
 using UnboundedPolicy = WMPolicy<>;
 
 static_assert(MemoryPolicy<RegionPolicy, detail::check_graph> && MemoryPolicy<RtabmapPolicy, detail::check_graph> &&
-              MemoryPolicy<UnboundedPolicy, detail::check_graph>);
-static_assert(!RegionPolicy::needs_spatial_index && RtabmapPolicy::needs_spatial_index);
+              MemoryPolicy<ProximityPolicy, detail::check_graph> && MemoryPolicy<UnboundedPolicy, detail::check_graph>);
+static_assert(!RegionPolicy::needs_spatial_index && !RtabmapPolicy::needs_spatial_index &&
+              ProximityPolicy::needs_spatial_index);
 
 }  // namespace memory
 REGIONMEM_END_NAMESPACE
