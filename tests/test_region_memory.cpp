@@ -235,3 +235,40 @@ TEST_CASE("region memory: adopt takes over a map explored without a working memo
   for (const auto& d : log.decisions) retrieved += d.retrieved.size();
   CHECK(retrieved > 0);  // the second lap brings the first lap's regions back from LTM
 }
+
+TEST_CASE("region memory: update_poses moves nodes, keeps regions, and refreshes their statistics", "[facade]") {
+  Memory rm(params(), trained_on_first_lap());
+  StepLog log;
+  drive(rm, 0, 100, log);
+  std::vector<RegionId> regions_before;
+  for (std::size_t k = 0; k < 100; ++k) regions_before.push_back(rm.clusterer().region_of(pose(k).id));
+  // The optimiser shifts the first 50 keyframes by 3 m in y.
+  std::vector<Memory::PoseUpdate> up;
+  for (std::size_t k = 0; k < 50; ++k) up.push_back({pose(k).id, pose(k).position + Eigen::Vector2d(0, 3), std::nullopt});
+  rm.update_poses(up);
+  for (std::size_t k = 0; k < 100; ++k) {
+    CHECK(rm.clusterer().region_of(pose(k).id) == regions_before[k]);  // regions keep their members
+    const Eigen::Vector2d expect = pose(k).position + (k < 50 ? Eigen::Vector2d(0, 3) : Eigen::Vector2d::Zero());
+    CHECK((rm.graph().position(pose(k).id) - expect).norm() < 1e-12);
+  }
+  // Statistics follow the new positions: every centroid is the mean of its members' new positions.
+  for (const RegionId r : rm.clusterer().regions()) {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (Id id : rm.clusterer().members(r)) mean += rm.graph().position(id);
+    mean /= static_cast<double>(rm.clusterer().region_size(r));
+    CHECK((rm.clusterer().centroid(r) - mean).norm() < 1e-9);
+  }
+  // Bad updates change nothing.
+  const auto before = rm.graph().position(pose(3).id);
+  std::vector<Memory::PoseUpdate> bad{{pose(3).id, Eigen::Vector2d(1, 1), std::nullopt},
+                                      {99999, Eigen::Vector2d(1, 1), std::nullopt}};
+  CHECK_THROWS_AS(rm.update_poses(bad), unknown_id);
+  bad[1] = {pose(4).id, Eigen::Vector2d(NAN, 1), std::nullopt};
+  CHECK_THROWS_AS(rm.update_poses(bad), non_finite_value);
+  bad[1] = {pose(3).id, Eigen::Vector2d(2, 2), std::nullopt};
+  CHECK_THROWS_WITH(rm.update_poses(bad), Catch::Contains("twice"));
+  CHECK(rm.graph().position(pose(3).id) == before);
+  // The drive goes on with the optimised map.
+  drive(rm, 100, 240, log);
+  CHECK(rm.memory().wm_size() <= params().memory.capacity + params().memory.stm_size);
+}

@@ -29,7 +29,7 @@ namespace {
 
 constexpr const char* usage_text =
     "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
-    "                        [--protocol paper|sessions|online] [--wm-size 50] [--policies rtabmap,region,unbounded]\n"
+    "                        [--protocol paper|sessions|online] [--wm-size 50] [--policies rtabmap,proximity,region,unbounded]\n"
     "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
     "  tuning: [--threshold 0.45] [--inlier-threshold 1.0 (m, x appearance scale)] [--min-inliers 5] [--inlier-ratio 0.5]\n"
     "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"

@@ -45,6 +45,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <optional>
@@ -284,6 +285,68 @@ class RegionMemory {
       if (params_.labelling == RegionLabelling::clustering) predictor_.apply(changes_);
     }
     return d;
+  }
+
+  /// A node's new pose in the host's map estimate (after pose-graph optimisation).
+  struct PoseUpdate {
+    id_type id;
+    typename graph_type::position_type position;
+    std::optional<double> heading{};  ///< for node types with a heading
+  };
+  /// Gives regionmem the host's optimised poses: the graph moves the nodes, the regions keep their
+  /// members while their statistics follow the new positions (ScatteringClusterer::
+  /// refresh_positions), and the memory's position-based parts see the new poses (its spatial
+  /// index is re-filed). Allowed while a keyframe is pending (a host may optimise right after a
+  /// closure). Errors, nothing changed: unknown_id, non_finite_value, invalid_argument (an id
+  /// twice, a heading for a node type without one). O(updates + Σ over touched regions of |C|²).
+  void update_poses(std::span<const PoseUpdate> updates) {
+    using P = typename graph_type::position_type;
+    std::vector<std::pair<id_type, P>> old;
+    std::vector<id_type> ids;
+    old.reserve(updates.size());
+    ids.reserve(updates.size());
+    for (const auto& u : updates) {
+      const auto& n = graph_->node(u.id);  // unknown_id
+      if (!u.position.allFinite())
+        throw non_finite_value("RegionMemory::update_poses: node " + std::to_string(static_cast<long long>(u.id)) +
+                               ": position is not finite");
+      if (u.heading && !std::isfinite(*u.heading))
+        throw non_finite_value("RegionMemory::update_poses: node " + std::to_string(static_cast<long long>(u.id)) +
+                               ": heading is not finite");
+      if (u.heading && !node_has_heading_v<Node>)
+        throw invalid_argument("RegionMemory::update_poses: the node type has no heading");
+      old.emplace_back(u.id, node_traits<Node>::position(n));
+      ids.push_back(u.id);
+    }
+    {
+      auto sorted = ids;
+      std::sort(sorted.begin(), sorted.end());
+      if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
+        throw invalid_argument("RegionMemory::update_poses: a node is updated twice");
+    }
+    std::vector<std::optional<double>> old_heading(updates.size());
+    if constexpr (node_has_heading_v<Node>)
+      for (std::size_t i = 0; i < updates.size(); ++i) old_heading[i] = node_traits<Node>::heading(graph_->node(updates[i].id));
+    std::vector<std::pair<id_type, P>> now;
+    now.reserve(updates.size());
+    for (const auto& u : updates) now.emplace_back(u.id, u.position);
+    auto revert_graph = [&] {
+      for (std::size_t i = 0; i < updates.size(); ++i) graph_->set_pose(old[i].first, old[i].second, old_heading[i]);
+    };
+    for (const auto& u : updates) graph_->set_pose(u.id, u.position, u.heading);  // validated: cannot throw
+    try {
+      memory_->refresh_positions(old);  // strong guarantee of its own
+    } catch (...) {
+      revert_graph();
+      throw;
+    }
+    try {
+      clusterer_->refresh_positions(ids);  // throws only before changing anything
+    } catch (...) {
+      revert_graph();
+      memory_->refresh_positions(now);  // files the nodes back at their old positions
+      throw;
+    }
   }
 
   /// The next keyframe starts a new odometry chain (a new session, or tracking was lost).

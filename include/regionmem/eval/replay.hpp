@@ -170,6 +170,7 @@ struct NamedPolicy {
 };
 /// The one list of the replay's policies (replay(), replay_online() and replay_policy_names()).
 inline constexpr std::tuple replay_policies{NamedPolicy<memory::RtabmapPolicy>{"rtabmap"},
+                                            NamedPolicy<memory::ProximityPolicy>{"proximity"},
                                             NamedPolicy<memory::RegionPolicy>{"region"},
                                             NamedPolicy<memory::UnboundedPolicy>{"unbounded"}};
 
@@ -182,7 +183,7 @@ void with_replay_policy(std::string_view name, F&& f) {
       },
       replay_policies);
   if (!found)
-    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, region or unbounded)");
+    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, proximity, region or unbounded)");
 }
 
 /// Throws invalid_argument for the first name of `policies` that is not a replay policy.
@@ -190,7 +191,7 @@ inline void check_policy_names(const std::vector<std::string>& policies) {
   const auto known = replay_policy_names();
   for (const auto& p : policies)
     if (std::find(known.begin(), known.end(), p) == known.end())
-      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, region or unbounded)");
+      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, proximity, region or unbounded)");
 }
 
 /// The step whose WM the SVG draws: `requested`, or (npos or past the end) the middle of the
