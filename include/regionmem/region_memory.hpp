@@ -326,7 +326,8 @@ class RegionMemory {
     }
     std::vector<std::optional<double>> old_heading(updates.size());
     if constexpr (node_has_heading_v<Node>)
-      for (std::size_t i = 0; i < updates.size(); ++i) old_heading[i] = node_traits<Node>::heading(graph_->node(updates[i].id));
+      for (std::size_t i = 0; i < updates.size(); ++i)
+        old_heading[i] = node_traits<Node>::heading(graph_->node(updates[i].id));
     std::vector<std::pair<id_type, P>> now;
     now.reserve(updates.size());
     for (const auto& u : updates) now.emplace_back(u.id, u.position);

@@ -132,7 +132,8 @@ struct ObservationTable {
   ObservationTable t;
   t.views.reserve(nodes.size());
   for (std::size_t i = 0; i < nodes.size(); ++i)
-    t.views.push_back(observe_landmarks(model, nodes[i].position, nodes[i].heading, observation_seed(seed, pass, i, 9), p));
+    t.views.push_back(
+        observe_landmarks(model, nodes[i].position, nodes[i].heading, observation_seed(seed, pass, i, 9), p));
   return t;
 }
 
@@ -145,7 +146,7 @@ struct ObservationTable {
 /// registers with the query's. `observation_of(i)` gives node i's Observation (computed on demand
 /// by hosts that do not keep them; only called when the similarity passes).
 template <class ObservationOf>
-  requires std::invocable<ObservationOf&, std::size_t>
+requires std::invocable<ObservationOf&, std::size_t>
 [[nodiscard]] bool accepts(const SearchResult& best, ObservationOf&& observation_of, std::size_t v,
                            const AcceptanceRule& r) {
   return best.best >= 0 && best.similarity >= r.min_similarity &&
@@ -153,7 +154,8 @@ template <class ObservationOf>
 }
 [[nodiscard]] inline bool accepts(const SearchResult& best, const ObservationTable& obs, std::size_t v,
                                   const AcceptanceRule& r) {
-  return accepts(best, [&](std::size_t i) -> const Observation& { return obs.at(i); }, v, r);
+  return accepts(
+      best, [&](std::size_t i) -> const Observation& { return obs.at(i); }, v, r);
 }
 
 namespace detail {
@@ -169,9 +171,9 @@ struct Tally {
   std::size_t wm_max = 0;
   std::size_t steps = 0;
   std::vector<double> step_us;
-  std::vector<bool> wm_hit;                ///< per event: a true match was a WM candidate during it
-  std::vector<double> false_accept_m;      ///< true distance of each false accept (scoring only)
-  std::size_t retrieved = 0;               ///< nodes retrieved from LTM over the run
+  std::vector<bool> wm_hit;                   ///< per event: a true match was a WM candidate during it
+  std::vector<double> false_accept_m;         ///< true distance of each false accept (scoring only)
+  std::size_t retrieved = 0;                  ///< nodes retrieved from LTM over the run
   std::size_t top1_hits = 0, top1_nodes = 0;  ///< predictor top-1 on nodes with a known region
 
   explicit Tally(std::size_t events = 0)

@@ -69,8 +69,8 @@ namespace detail {
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
                      const GroundTruth& gt, const OnlineParams& op, const DescriptorTable& desc,
-                     const ObservationTable& obs, std::size_t snapshot,
-                     const ReplayProgress& progress, OnlineCost& cost, std::vector<RegionId>* regions_out) {
+                     const ObservationTable& obs, std::size_t snapshot, const ReplayProgress& progress,
+                     OnlineCost& cost, std::vector<RegionId>* regions_out) {
   const ReplayParams& prm = op.replay;
   RegionMemoryParams rp;
   rp.clustering = prm.scattering;

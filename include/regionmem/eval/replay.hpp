@@ -132,9 +132,9 @@ struct PolicyRun {
   double false_accept_median_m = 0, false_accept_max_m = 0;  ///< true distances of false accepts
   std::size_t false_accepts_beyond_15m = 0;                  ///< no view overlap at all
   double retrieved_per_step = 0;                             ///< LTM -> WM moves per evaluated step
-  double predictor_top1 = -1;  ///< top-1 of the smoothed prediction on this run (negative: no prediction)
-  std::vector<bool> event_detected;                     ///< per ground-truth event
-  std::vector<ReplayId> wm_at_snapshot;                 ///< WM candidates after the snapshot step
+  double predictor_top1 = -1;            ///< top-1 of the smoothed prediction on this run (negative: no prediction)
+  std::vector<bool> event_detected;      ///< per ground-truth event
+  std::vector<ReplayId> wm_at_snapshot;  ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
 };
 
@@ -169,10 +169,9 @@ struct NamedPolicy {
   using type = Policy;
 };
 /// The one list of the replay's policies (replay(), replay_online() and replay_policy_names()).
-inline constexpr std::tuple replay_policies{NamedPolicy<memory::RtabmapPolicy>{"rtabmap"},
-                                            NamedPolicy<memory::ProximityPolicy>{"proximity"},
-                                            NamedPolicy<memory::RegionPolicy>{"region"},
-                                            NamedPolicy<memory::UnboundedPolicy>{"unbounded"}};
+inline constexpr std::tuple replay_policies{
+    NamedPolicy<memory::RtabmapPolicy>{"rtabmap"}, NamedPolicy<memory::ProximityPolicy>{"proximity"},
+    NamedPolicy<memory::RegionPolicy>{"region"}, NamedPolicy<memory::UnboundedPolicy>{"unbounded"}};
 
 /// Calls f(Policy{}) for the policy named `name`; invalid_argument for an unknown name.
 template <class F>
@@ -183,7 +182,8 @@ void with_replay_policy(std::string_view name, F&& f) {
       },
       replay_policies);
   if (!found)
-    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected rtabmap, proximity, region or unbounded)");
+    throw invalid_argument("unknown policy '" + std::string(name) +
+                           "' (expected rtabmap, proximity, region or unbounded)");
 }
 
 /// Throws invalid_argument for the first name of `policies` that is not a replay policy.
@@ -221,13 +221,13 @@ inline void finish_run(PolicyRun& run, const Tally& tally) {
   run.wm_hit_events = tally.wm_hit_events();
   run.correct_closures = tally.closures_accepted - tally.false_accepts;
   run.false_accept_median_m = percentile(tally.false_accept_m, 0.5);
-  run.false_accept_max_m = tally.false_accept_m.empty()
-                               ? 0.0
-                               : *std::max_element(tally.false_accept_m.begin(), tally.false_accept_m.end());
+  run.false_accept_max_m =
+      tally.false_accept_m.empty() ? 0.0 : *std::max_element(tally.false_accept_m.begin(), tally.false_accept_m.end());
   run.false_accepts_beyond_15m = static_cast<std::size_t>(
       std::count_if(tally.false_accept_m.begin(), tally.false_accept_m.end(), [](double d) { return d > 15.0; }));
   run.retrieved_per_step = tally.steps ? static_cast<double>(tally.retrieved) / static_cast<double>(tally.steps) : 0.0;
-  run.predictor_top1 = tally.top1_nodes ? static_cast<double>(tally.top1_hits) / static_cast<double>(tally.top1_nodes) : -1.0;
+  run.predictor_top1 =
+      tally.top1_nodes ? static_cast<double>(tally.top1_hits) / static_cast<double>(tally.top1_nodes) : -1.0;
   std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
 }
 
@@ -236,9 +236,8 @@ inline void share_of_unbounded(std::vector<PolicyRun>& runs) {
   const auto u = std::find_if(runs.begin(), runs.end(), [](const PolicyRun& r) { return r.name == "unbounded"; });
   if (u == runs.end()) return;
   for (auto& r : runs)
-    r.closure_share_of_unbounded = u->correct_closures ? static_cast<double>(r.correct_closures) /
-                                                             static_cast<double>(u->correct_closures)
-                                                       : 0.0;
+    r.closure_share_of_unbounded =
+        u->correct_closures ? static_cast<double>(r.correct_closures) / static_cast<double>(u->correct_closures) : 0.0;
 }
 
 /// Top-1 of the smoothed scores against `truth` (no_region: not counted).
@@ -434,9 +433,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   res.snapshot_step = snap;
   for (const auto& name : policies)
     detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(
-          detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, obs2, truth, predictor, snap,
-                             progress));
+      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, obs2, truth,
+                                                predictor, snap, progress));
     });
   detail::share_of_unbounded(res.policies);
   return res;
