@@ -650,7 +650,6 @@ int body(int argc, char** argv) {
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
   c.repeat = positive(a, "--repeat", c.repeat);
   c.world.validate();
-  c.accept.max_distance = std::max(0.5 * eval::AppearanceParams{}.view_range, 1.5 * eval::PoseMatchRule{}.radius);
   for (std::size_t n : c.sizes)
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
 
@@ -665,8 +664,12 @@ int body(int argc, char** argv) {
                        {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
                        {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
                                   {"levy_exponent", c.world.levy_exponent}}},
-                       {"acceptance", {{"min_similarity", c.accept.min_similarity}, {"max_distance_m", c.accept.max_distance},
-                                       {"max_heading_deg", c.accept.max_heading_deg}}}};
+                       {"acceptance", {{"min_similarity", c.accept.min_similarity},
+                                       {"verification", "registration of the landmarks both views see (no pose)"},
+                                       {"inlier_threshold_m", c.accept.registration.inlier_threshold},
+                                       {"min_inliers", c.accept.registration.min_inliers},
+                                       {"min_inlier_ratio", c.accept.registration.min_inlier_ratio},
+                                       {"observation_noise_m", c.accept.observation.position_noise}}}};
     j["results"] = nlohmann::json::array();
     for (const auto& r : results) j["results"].push_back(to_json(r));
     if (!a.has("--report")) return j;
