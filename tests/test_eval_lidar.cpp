@@ -28,11 +28,6 @@ std::vector<SemanticObject> transformed(std::span<const SemanticObject> objs, co
   for (auto& o : out) o.position.head<2>() = T(o.position.head<2>());
   return out;
 }
-double dot(const std::vector<float>& a, const std::vector<float>& b) {
-  double s = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) s += static_cast<double>(a[i]) * b[i];
-  return s;
-}
 // A street-like scene: n objects of mixed classes within 40 m.
 std::vector<SemanticObject> scene(std::uint64_t seed, std::size_t n) {
   std::vector<SemanticObject> v;
@@ -137,7 +132,6 @@ TEST_CASE("registration: real KITTI 00 revisits are registered to their true rel
   REQUIRE(objs.objects() == 87219);
   // Sensor frame of scan i in the ground plane: x forward = camera z, y left = -camera x.
   auto yaw = [&](std::size_t i) { return std::numbers::pi / 2 - P[i].heading; };
-  const ObjectPlaceDescriptor desc;
   std::size_t revisits = 0, accepted = 0, accurate = 0;
   for (std::size_t i = 1500; i < P.size(); i += 41) {
     for (std::size_t j = 0; j + 1000 < i; ++j) {
@@ -159,6 +153,7 @@ TEST_CASE("registration: real KITTI 00 revisits are registered to their true rel
     }
   }
   INFO(revisits << " revisits, " << accepted << " accepted, " << accurate << " accurate");
+  SUCCEED(revisits << " revisits, " << accepted << " accepted, " << accurate << " within 1 m and 0.05 rad");
   CHECK(revisits >= 10);
   CHECK(accepted >= revisits * 8 / 10);
   CHECK(accurate >= accepted * 9 / 10);
@@ -171,6 +166,7 @@ TEST_CASE("registration: real KITTI 00 revisits are registered to their true rel
     false_accepts += register_objects(objs.frame(i), objs.frame(j)).accepted;
   }
   INFO(far << " far pairs, " << false_accepts << " accepted");
+  SUCCEED(far << " far pairs, " << false_accepts << " accepted");
   CHECK(far >= 50);
   CHECK(false_accepts == 0);
 }
