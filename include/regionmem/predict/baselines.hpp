@@ -52,9 +52,14 @@ inline float inverse_norm(std::span<const float> d) noexcept {
 }
 }  // namespace detail
 
-class CentroidRegionPredictor {
+/// A class template only so that its member functions are compiled where they are used: a
+/// translation unit that includes the umbrella header without using this model does not pay for
+/// them (they instantiate Eigen's products; measured in docs/performance.md, "Compile time").
+/// Use the alias below; the parameter has no other meaning.
+template <class Lazy = void>
+class BasicCentroidRegionPredictor {
  public:
-  CentroidRegionPredictor() = default;
+  BasicCentroidRegionPredictor() = default;
 
   void fit(const TrainingSet& s, const ProgressCallback& progress = {}) {
     detail::check_training_set(s, "CentroidRegionPredictor::fit");
@@ -106,9 +111,10 @@ class CentroidRegionPredictor {
   DescriptorMatrix centroids_;
 };
 
-class KnnRegionPredictor {
+template <class Lazy = void>
+class BasicKnnRegionPredictor {
  public:
-  explicit KnnRegionPredictor(std::size_t k_ = 5) : k(k_) {}
+  explicit BasicKnnRegionPredictor(std::size_t k_ = 5) : k(k_) {}
 
   void fit(const TrainingSet& s, const ProgressCallback& progress = {}) {
     detail::check_training_set(s, "KnnRegionPredictor::fit");
@@ -117,7 +123,7 @@ class KnnRegionPredictor {
     DescriptorMatrix x(n, d);
     for (Eigen::Index i = 0; i < n; ++i)
       x.row(i) = Eigen::Map<const Eigen::RowVectorXf>(s.descriptors[static_cast<std::size_t>(i)].data(), d);
-    KnnRegionPredictor fitted(k);  // fit into a temporary, then move: a throw changes nothing
+    BasicKnnRegionPredictor fitted(k);  // fit into a temporary, then move: a throw changes nothing
     fitted.set_state(s.regions, std::move(x));
     if (progress) progress({1, 1, 0.0f, 0.0f, 0.0f});
     *this = std::move(fitted);
@@ -185,6 +191,8 @@ class KnnRegionPredictor {
   DescriptorMatrix samples_;
 };
 
+using CentroidRegionPredictor = BasicCentroidRegionPredictor<>;
+using KnnRegionPredictor = BasicKnnRegionPredictor<>;
 static_assert(TrainableRegionPredictor<CentroidRegionPredictor>);
 static_assert(TrainableRegionPredictor<KnnRegionPredictor>);
 

@@ -219,9 +219,14 @@ inline std::vector<float>& inference_workspace() {
 
 }  // namespace detail
 
-class MlpRegionPredictor {
+/// A class template only so that its member functions are compiled where they are used: a
+/// translation unit that includes the umbrella header without using this model does not pay for
+/// them (they instantiate Eigen's products; measured in docs/performance.md, "Compile time").
+/// Use the alias below; the parameter has no other meaning.
+template <class Lazy = void>
+class BasicMlpRegionPredictor {
  public:
-  explicit MlpRegionPredictor(MlpConfig config_ = {}) : config(std::move(config_)) {}
+  explicit BasicMlpRegionPredictor(MlpConfig config_ = {}) : config(std::move(config_)) {}
 
   /// Trains a fresh network on `s` with `config` (previous weights are discarded). Throws
   /// invalid_argument for an empty/inconsistent set or a config value outside its domain;
@@ -505,6 +510,7 @@ class MlpRegionPredictor {
   MlpTrainingSummary summary_;
 };
 
+using MlpRegionPredictor = BasicMlpRegionPredictor<>;
 static_assert(TrainableRegionPredictor<MlpRegionPredictor>);
 
 }  // namespace predict
