@@ -358,10 +358,17 @@ struct StmNeighbourImmunity {
   void immunize(const Ctx& ctx, Pl& plan) const {
     using Id = typename Ctx::id_type;
     if (const auto lc = ctx.memory.last_loop_closure(); lc && ctx.memory.is_in(*lc, Place::wm)) plan.immunize(*lc);
+    // Oldest first, whatever order the graph stores its links in (a loaded graph may store them
+    // in another order than the one that was saved): the decision must not depend on it.
+    std::vector<Id> linked;
     ctx.memory.for_each_stm([&](Id s) {
       for (const auto& nb : ctx.graph().neighbors(s))
-        if (ctx.memory.is_in(nb.id, Place::wm)) plan.immunize(nb.id);
+        if (ctx.memory.is_in(nb.id, Place::wm)) linked.push_back(nb.id);
     });
+    std::sort(linked.begin(), linked.end(),
+              [&](Id a, Id b) { return ctx.graph().index_of(a) < ctx.graph().index_of(b); });
+    linked.erase(std::unique(linked.begin(), linked.end()), linked.end());
+    for (const Id id : linked) plan.immunize(id);
   }
 };
 
