@@ -328,7 +328,7 @@ TEST_CASE("memory: RTAB-Map never transfers a WM node linked to STM", "[memory][
   m.import_state(corridor_state());
   m.policy.part<LocalImmunity<>>().ratio = 0.0;
   const auto d = m.step(StepInput<Id>(20));
-  CHECK(d.immune == Ids{18, 12, 13});  // linked to 19 (18, 12, in link order), to the new node 20 (13)
+  CHECK(d.immune == Ids{12, 13, 18});  // linked to 19 (18, 12) or to the new node 20 (13): oldest first
   // |WM| 9 > 8: transfer 1 (entered) + 1 by (weight, age), skipping 12, 13 and 18.
   CHECK(d.transferred == Ids{3, 4});
 }
