@@ -262,6 +262,61 @@ TEST_CASE("memory: RTAB-Map local retrieval follows the links of the WM/STM node
   CHECK(p.step(StepInput<Id>(20)).retrieved == Ids{1});
 }
 
+TEST_CASE("memory: RTAB-Map transfers by weight, then the step a node entered WM, then age", "[memory][rtabmap]") {
+  // corridor_state's WM {3, 4, 12..17}, all weight 0. Stamps as if 3 and 4 had been retrieved at
+  // step 6 and 12..17 had entered WM at steps 0..5: the oldest by entry are 12, 13, not 3, 4.
+  Graph g = corridor(21);
+  auto s = corridor_state();
+  s.clock = 7;
+  for (auto& n : s.nodes)
+    if (n.place == Place::wm) n.entered = n.id < 10 ? 6 : static_cast<std::uint64_t>(n.id - 12);
+  WorkingMemory<Graph, WMPolicy<WeightAgeEviction>> m(g);
+  m.import_state(s);
+  CHECK(m.state().entered_wm_at(3) == 6);
+  CHECK(m.state().clock() == 7);
+  // |WM| 8 + 18 entering > 8: transfer entered (1) + 1 = 2, lowest (weight, entered, age).
+  auto d = m.step(StepInput<Id>(20));
+  CHECK(d.entered_wm == std::optional<Id>(18));
+  CHECK(d.transferred == Ids{12, 13});
+  CHECK(m.state().entered_wm_at(18) == 7);  // stamped with the step it entered
+  CHECK(m.state().clock() == 8);
+  // The weight still comes first: 14 (entered at 2, weight 1) stays; 15, 16 go.
+  m.set_weight(14, 1);
+  m.set_capacity(6);
+  g.add_node(node_at(21, 105.0));
+  g.add_link(20, 21, LinkKind::odometry);
+  d = m.step(StepInput<Id>(21));
+  CHECK(d.transferred == Ids{15, 16});
+  // Loaded as it was saved: the stamps and the clock survive the JSON round trip.
+  WorkingMemory<Graph, WMPolicy<WeightAgeEviction>> copy(g);
+  io::load_memory(io::memory_to_json(m), copy, io::LoadParams::adopt);
+  CHECK(copy.snapshot() == m.snapshot());
+  CHECK(copy.state().entered_wm_at(18) == 7);
+  CHECK_THROWS_AS(m.state().entered_wm_at(12), invalid_argument);  // in LTM
+}
+
+TEST_CASE("memory: RTAB-Map's local retrieval refreshes the age of the WM nodes near the robot", "[memory][rtabmap]") {
+  // Node 20 at x = 100; the oldest WM nodes 3 and 4 are moved within 10 m of it (x = 97, 96).
+  Graph g = corridor(21);
+  g.set_pose(3, Eigen::Vector2d(97.0, 0.0));
+  g.set_pose(4, Eigen::Vector2d(96.0, 0.0));
+  auto s = corridor_state();
+  s.clock = 10;
+  WorkingMemory<Graph, RtabmapPolicy> m(g);
+  m.import_state(s);  // every WM node entered at step 0
+  m.policy.part<LocalImmunity<>>().ratio = 0.0;  // no local immunity: only the ages protect 3, 4
+  const auto d = m.step(StepInput<Id>(20));
+  // Seeds nearest first 3, 4, 19 (STM), 18 (entering WM, 10 m): LTM neighbours 2 and 5 come back.
+  CHECK(d.retrieved == Ids{2, 5});
+  // Transfer 18 entered + 2 retrieved + 1 = 4 by (weight, entered, age): 3, 4 (and 18) now carry
+  // step 10, so 12..15 leave — by age alone 3, 4, 12, 13 would have.
+  CHECK(d.transferred == Ids{12, 13, 14, 15});
+  CHECK(m.state().entered_wm_at(3) == 10);
+  CHECK(m.state().entered_wm_at(4) == 10);
+  CHECK(m.state().entered_wm_at(16) == 0);
+  CHECK(m.state().entered_wm_at(2) == 10);  // retrieved: stamped with the step it came back
+}
+
 TEST_CASE("memory: simplified recent-WM protection after a loop closure (ProximityPolicy)", "[memory][rtabmap]") {
   Graph g = corridor(40);
   WorkingMemory<Graph, ProximityPolicy> m(g, MemoryParams{20, 0});
@@ -528,6 +583,37 @@ TEST_CASE("memory JSON: round trip and cross-checks against the graph", "[memory
   doc = j;
   doc["last_loop_closure"] = 999;
   expect_format_error(doc, "last_loop_closure");
+  // The WM-entry steps: only on WM nodes, never after the clock, unsigned.
+  std::size_t wm_entry = 0, ltm_entry = 0;
+  for (std::size_t k = 0; k < j["nodes"].size(); ++k) {
+    if (j["nodes"][k][1] == "wm") wm_entry = k;
+    if (j["nodes"][k][1] == "ltm") ltm_entry = k;
+  }
+  REQUIRE(j["nodes"][wm_entry].size() == 5u);
+  REQUIRE(j["nodes"][ltm_entry].size() == 4u);
+  doc = j;
+  doc["nodes"][ltm_entry].push_back(0);
+  expect_format_error(doc, "only a WM node has an entry step");
+  doc = j;
+  doc["nodes"][wm_entry][4] = j["clock"].get<std::uint64_t>() + 1;
+  expect_format_error(doc, "<= clock");
+  doc = j;
+  doc["nodes"][wm_entry][4] = -1;
+  expect_format_error(doc, "entered WM");
+  doc = j;
+  doc["clock"] = "soon";
+  expect_format_error(doc, "clock");
+  // A document written before the stamps existed (no clock, four fields per node) still loads:
+  // clock 0, every WM node entered at step 0.
+  doc = j;
+  doc.erase("clock");
+  for (auto& n : doc["nodes"])
+    if (n.size() == 5) n.erase(4);
+  WorkingMemory<Graph, RegionPolicy> old(g, m.params());
+  io::load_memory(doc, old);
+  CHECK(old.state().clock() == 0);
+  CHECK(old.candidates() == m.candidates());
+  CHECK(old.state().entered_wm_at(old.candidates().front()) == 0);
 }
 
 TEST_CASE("memory: walks are bounded by max_visits", "[memory]") {

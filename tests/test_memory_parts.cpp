@@ -291,8 +291,18 @@ TEST_CASE("LocalRetrieval reaches only LTM nodes linked to the WM/STM nodes near
       const auto snap = m.snapshot();
       std::map<Id, Place> before;
       for (const auto& n : snap.nodes) before[n.id] = n.place;
+      const std::uint64_t clock = m.state().clock();
+      std::map<Id, std::uint64_t> stamp_before;
+      for (Id x : m.candidates()) stamp_before[x] = m.state().entered_wm_at(x);
       const auto d = m.step(StepInput<Id>(id));
       RC_ASSERT(d.retrieved.size() <= max_retrieved);
+      // Ages: a WM seed (Memory::updateAge), a node entering or coming back carries this step;
+      // every other WM node keeps its stamp.
+      for (Id x : m.candidates()) {
+        const bool fresh = (max_retrieved > 0 && contains(seeds, x) && stamp_before.count(x) == 1u) ||
+                           d.entered_wm == std::optional<Id>(x) || contains(d.retrieved, x);
+        RC_ASSERT(m.state().entered_wm_at(x) == (fresh ? clock : stamp_before.at(x)));
+      }
       std::map<Id, int> depth;  // 1: linked to a seed; 1 + j: through a queued node of depth j
       for (Id x : d.retrieved) {
         RC_ASSERT(before.count(x) == 1u);

@@ -37,6 +37,7 @@ struct RefNode {
   Place place = Place::stm;
   RegionId region = no_region;
   int weight = 0;
+  std::uint64_t entered = 0;  // WM: the step it entered WM
 };
 
 struct RefLink {
@@ -56,6 +57,7 @@ struct RefMemory {
   std::vector<RefNode> nodes;  // index = age
   std::vector<RefLink> links;
   std::optional<std::size_t> last_lc;  // age
+  std::uint64_t clock = 0;             // steps taken
 
   // ---- plain queries ----
   [[nodiscard]] std::size_t age_of(std::int64_t id) const {
@@ -162,6 +164,7 @@ struct RefMemory {
     if (count(Place::stm) > stm_size) {
       const std::size_t oldest = age_of(in_place(Place::stm).front());
       nodes[oldest].place = Place::wm;
+      nodes[oldest].entered = clock;
       d.entered_wm = nodes[oldest].id;
     }
     Plan p{this, {}, {}, {}};
@@ -264,14 +267,16 @@ struct RefMemory {
         if (!recent.empty() && static_cast<double>(recent.size()) < 0.2 * static_cast<double>(wm_now))
           for (std::size_t a : recent) p.immunize(a);
       }
-      // transfer (new + retrieved) + 1 by (weight, age)
+      // transfer (new + retrieved) + 1 by (weight, step it entered WM, age)
       if (p.wm_after() > n) {
         std::size_t k = (d.entered_wm ? 1u : 0u) + p.retrieved.size() + 1;
         std::vector<std::size_t> order;
         for (std::size_t a = 0; a < nodes.size(); ++a)
           if (nodes[a].tracked && nodes[a].place == Place::wm) order.push_back(a);
-        std::stable_sort(order.begin(), order.end(),
-                         [&](std::size_t a, std::size_t b) { return nodes[a].weight < nodes[b].weight; });
+        std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+          return nodes[a].weight != nodes[b].weight ? nodes[a].weight < nodes[b].weight
+                                                    : nodes[a].entered < nodes[b].entered;
+        });
         for (std::size_t a : order) {
           if (k == 0) break;
           if (p.transfer(a)) --k;
@@ -280,6 +285,7 @@ struct RefMemory {
     }
     for (std::size_t a : p.retrieved) {
       nodes[a].place = Place::wm;
+      nodes[a].entered = clock;
       d.retrieved.push_back(nodes[a].id);
     }
     for (std::size_t a : p.transferred) {
@@ -288,6 +294,7 @@ struct RefMemory {
     }
     for (std::size_t a : p.immune) d.immune.push_back(nodes[a].id);
     if (lc) last_lc = v;
+    ++clock;
     return d;
   }
 

@@ -4,14 +4,19 @@
 // WorkingMemory::set_working_memory(), with a chosen set.
 //
 // Document:
-//   {"schema": "regionmem.memory/1", "capacity": 50, "stm_size": 10, "grid_cell": 10.0,
-//    "nodes": [[id, "stm" | "wm" | "ltm", region | null, weight], ...],   // oldest first
+//   {"schema": "regionmem.memory/1", "capacity": 50, "stm_size": 10, "grid_cell": 10.0, "clock": 812,
+//    "nodes": [[id, "stm" | "wm" | "ltm", region | null, weight], ...,    // oldest first
+//              [id, "wm", region | null, weight, entered], ...],          // a WM node: + the step it entered WM
 //    "stm": [id, ...],                                                    // STM order, oldest first
 //    "last_loop_closure": id | null}
 // Region null = not placed yet (no_region). The graph itself is saved separately (io/json.hpp).
+// "clock" (steps taken) and a WM node's "entered" (the step it entered WM: RTAB-Map's age, which
+// orders transfers among equal weights) are optional: documents written before they existed load
+// as clock 0 with every WM node entered at step 0 (transfer order = weight, then age, as then).
 //
 // Loading cross-checks the document against the graph: every node must be in the graph, listed
-// once, with a weight >= 0; "stm" must list exactly the STM nodes, at most stm_size of them;
+// once, with a weight >= 0 (and, for a WM node, an entry step <= clock; other nodes have none);
+// "stm" must list exactly the STM nodes, at most stm_size of them;
 // "last_loop_closure" must be a listed node.
 // Params on load: a memory keeps the MemoryParams it was built with. load_memory refuses a
 // document whose capacity, stm_size or grid_cell differ from the memory's (format_error naming
@@ -44,11 +49,14 @@ template <class Id>
   j["capacity"] = s.params.capacity;
   j["stm_size"] = s.params.stm_size;
   j["grid_cell"] = s.params.grid_cell;
+  j["clock"] = s.clock;
   nlohmann::json nodes = nlohmann::json::array();
   for (const auto& n : s.nodes) {
     nlohmann::json region = nullptr;
     if (n.region != no_region) region = n.region;
-    nodes.push_back(nlohmann::json::array({n.id, std::string(memory::to_string(n.place)), region, n.weight}));
+    auto entry = nlohmann::json::array({n.id, std::string(memory::to_string(n.place)), region, n.weight});
+    if (n.place == memory::Place::wm) entry.push_back(n.entered);
+    nodes.push_back(std::move(entry));
   }
   j["nodes"] = std::move(nodes);
   j["stm"] = s.stm;
@@ -88,6 +96,10 @@ template <class Graph>
   } catch (const error& e) {
     throw format_error(std::string("document: ") + e.what());
   }
+  if (const auto c = j.find("clock"); c != j.end()) {
+    if (!c->is_number_unsigned()) throw format_error("clock: expected an unsigned integer");
+    s.clock = c->get<std::uint64_t>();
+  }
   const auto nodes = j.find("nodes");
   if (nodes == j.end() || !nodes->is_array()) throw format_error("nodes: expected an array");
   std::unordered_set<Id> seen;
@@ -95,8 +107,8 @@ template <class Graph>
   for (std::size_t i = 0; i < nodes->size(); ++i) {
     const std::string where = "nodes[" + std::to_string(i) + "]";
     const auto& n = (*nodes)[i];
-    if (!n.is_array() || n.size() != 4 || !n[1].is_string())
-      throw format_error(where + ": expected [id, place, region | null, weight]");
+    if (!n.is_array() || n.size() < 4 || n.size() > 5 || !n[1].is_string())
+      throw format_error(where + ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, weight, entered]");
     typename memory::MemorySnapshot<Id>::Node node{};
     node.id = detail::id_from_json<Id>(n[0], where + "[0]");
     if (!graph.contains(node.id))
@@ -114,6 +126,15 @@ template <class Graph>
     if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
       throw format_error(where + "[3]: expected a weight >= 0");
     node.weight = n[3].get<int>();
+    if (n.size() == 5) {
+      if (node.place != memory::Place::wm)
+        throw format_error(where + "[4]: only a WM node has an entry step (this one is in " +
+                           std::string(memory::to_string(node.place)) + ")");
+      if (!n[4].is_number_unsigned() || n[4].get<std::uint64_t>() > s.clock)
+        throw format_error(where + "[4]: expected the step the node entered WM, an unsigned integer <= clock " +
+                           std::to_string(s.clock));
+      node.entered = n[4].get<std::uint64_t>();
+    }
     s.nodes.push_back(node);
   }
   const auto stm = j.find("stm");

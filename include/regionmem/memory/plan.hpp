@@ -85,7 +85,23 @@ class Plan {
     return true;
   }
 
+  /// Plans to re-stamp a WM node's age (the step it entered WM) with this step's, as RTAB-Map's
+  /// Memory::updateAge does for the local map's nodes: among equal weights it then leaves WM
+  /// last. Returns false when it is already planned. Throws invalid_argument for a node not in WM.
+  /// A node this plan also transfers is not re-stamped.
+  bool refresh(id_type id) {
+    const index_type i = m_->checked_index(id);
+    if (m_->place_at(i) != Place::wm)
+      throw invalid_argument("Plan::refresh: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in " +
+                             std::string(to_string(m_->place_at(i))) + ", not in WM");
+    if (has(i, refreshed_bit)) return false;
+    mark(i, refreshed_bit, refreshed_);
+    return true;
+  }
+
   [[nodiscard]] bool is_retrieved(id_type id) const { return has(m_->checked_index(id), retrieved_bit); }
+  [[nodiscard]] bool is_refreshed(id_type id) const { return has(m_->checked_index(id), refreshed_bit); }
+  [[nodiscard]] std::size_t refreshed_count() const noexcept { return refreshed_.size(); }
   [[nodiscard]] bool is_immune(id_type id) const { return has(m_->checked_index(id), immune_bit); }
   [[nodiscard]] bool is_transferred(id_type id) const { return has(m_->checked_index(id), transferred_bit); }
   [[nodiscard]] std::size_t retrieved_count() const noexcept { return retrieved_.size(); }
@@ -95,6 +111,7 @@ class Plan {
   // Index-level variants for parts that iterate the memory's indexes (no id lookup).
   [[nodiscard]] bool is_retrieved_at(index_type i) const noexcept { return has(i, retrieved_bit); }
   [[nodiscard]] bool is_immune_at(index_type i) const noexcept { return has(i, immune_bit); }
+  [[nodiscard]] bool is_refreshed_at(index_type i) const noexcept { return has(i, refreshed_bit); }
 
  private:
   template <MemoryGraph>
@@ -102,7 +119,7 @@ class Plan {
   template <MemoryGraph, class>
   friend class WorkingMemory;
 
-  static constexpr std::uint8_t retrieved_bit = 1, immune_bit = 2, transferred_bit = 4;
+  static constexpr std::uint8_t retrieved_bit = 1, immune_bit = 2, transferred_bit = 4, refreshed_bit = 8;
   [[nodiscard]] bool has(index_type i, std::uint8_t bit) const noexcept {
     return i < marks_.size() && (marks_[i] & bit) != 0;
   }
@@ -121,15 +138,17 @@ class Plan {
     for (index_type i : retrieved_) marks_[i] = 0;
     for (index_type i : immune_) marks_[i] = 0;
     for (index_type i : transferred_) marks_[i] = 0;
+    for (index_type i : refreshed_) marks_[i] = 0;
     retrieved_.clear();
     immune_.clear();
     transferred_.clear();
+    refreshed_.clear();
     reserved_ = 0;
   }
 
   const MemoryState<Graph>* m_;
   std::vector<std::uint8_t> marks_;  // by graph index
-  std::vector<index_type> retrieved_, immune_, transferred_;
+  std::vector<index_type> retrieved_, immune_, transferred_, refreshed_;
   std::size_t reserved_ = 0;
 };
 

@@ -236,7 +236,7 @@ struct WeightAgeEviction {
     if (plan.wm_after() <= plan.capacity()) return;
     std::size_t count = (ctx.entered_wm ? 1u : 0u) + plan.retrieved_count() + extra;
     if (count == 0) return;
-    ctx.memory.for_each_wm_by_weight([&](typename Ctx::id_type id) {
+    ctx.memory.for_each_wm_by_weight(plan, [&](typename Ctx::id_type id) {
       if (plan.transfer(id)) --count;
       return count > 0;
     });
@@ -400,7 +400,7 @@ struct RecentWmProtection {
       return;
     }
     std::size_t go = count - max + 1;
-    ctx.memory.for_each_wm_by_weight([&](Id id) {
+    ctx.memory.for_each_wm_by_weight(plan, [&](Id id) {
       if (ctx.graph().index_of(id) <= lci) return;
       if (go > 0) {
         if (!plan.is_immune(id) && !plan.is_retrieved(id)) --go;
@@ -468,6 +468,9 @@ struct LocalRetrieval {
       plan.retrieve(id);
       plan.immunize(id);
     }
+    // Memory::updateAge on every seed: the local map's WM nodes become the youngest.
+    for (const auto& s : seeds)
+      if (ctx.memory.is_in(s.second, Place::wm)) plan.refresh(s.second);
   }
 };
 

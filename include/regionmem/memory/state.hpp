@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <limits>
 #include <list>
+#include <map>
 #include <optional>
 #include <set>
 #include <span>
@@ -50,9 +51,11 @@ struct MemorySnapshot {
     Place place;
     RegionId region = no_region;
     int weight = 0;
+    std::uint64_t entered = 0;  ///< WM node: the step it entered WM (its RTAB-Map age); else 0
     friend bool operator==(const Node&, const Node&) = default;
   };
   MemoryParams params;
+  std::uint64_t clock = 0;  ///< steps taken (the stamp the next node entering WM gets)
   std::vector<Node> nodes;
   std::vector<Id> stm;                   ///< STM order, oldest first (exactly the nodes with place stm)
   std::optional<Id> last_loop_closure;   ///< node of the step that last accepted a loop closure
@@ -65,7 +68,7 @@ struct MemorySnapshot {
 /// Layout (what makes a node cheap; docs/performance.md): per graph index a region id, a place
 /// byte and the two links of its region's member list (13 B; 4 B more once a host sets a non-zero
 /// weight); per region one 20-byte slot of an open-addressing table (head of its member list,
-/// its WM / LTM / STM counts); per WM node three tree nodes (age, (weight, age), (region, age)),
+/// its WM / LTM / STM counts); per WM node three tree nodes (age → WM-entry step, (weight, entry step, age), (region, age)),
 /// per STM node one list node. A region's member list is circular, doubly linked and sorted by
 /// age, and holds its nodes of every place, so moving a node between WM and LTM never touches it.
 template <MemoryGraph Graph>
@@ -110,7 +113,7 @@ class MemoryState {
   /// Calls f(id) for every WM node (the loop-closure candidates), oldest first.
   template <class F>
   void for_each_candidate(F&& f) const {
-    for (index_type i : wm_) f(graph_->id_at(i));
+    for (const auto& e : wm_) f(graph_->id_at(e.first));
   }
   [[nodiscard]] std::vector<id_type> candidates() const {
     std::vector<id_type> out;
@@ -185,19 +188,52 @@ class MemoryState {
       it = wm_by_region_.upper_bound({r, std::numeric_limits<index_type>::max()});
     }
   }
-  /// Calls f(id) for WM nodes by ascending (weight, age) — RTAB-Map's transfer order — while f
-  /// returns true.
+  /// Calls f(id) for WM nodes by ascending (weight, WM-entry step, age) — RTAB-Map's transfer
+  /// order (Memory.cpp, WeightAgeIdKey: weight, then the time the node entered WM in whole
+  /// seconds, then id; one step is one second at 1 Hz keyframes) — while f returns true.
   template <class F>
   void for_each_wm_by_weight(F&& f) const {
-    for (const auto& [w, i] : wm_by_weight_)
-      if (!call_continue(f, graph_->id_at(i))) return;
+    for (const TransferKey& k : wm_by_weight_)
+      if (!call_continue(f, graph_->id_at(k.index))) return;
   }
+  /// The same order as it will be once `plan` is applied: the WM nodes the plan refreshes
+  /// (Plan::refresh, RTAB-Map's Memory::updateAge) take this step's stamp. O(W + r log r) for r
+  /// refreshed nodes; allocates (r keys).
+  template <class P, class F>
+  void for_each_wm_by_weight(const P& plan, F&& f) const {
+    if (plan.refreshed_count() == 0) return for_each_wm_by_weight(std::forward<F>(f));
+    std::vector<TransferKey> fresh;
+    fresh.reserve(plan.refreshed_count());
+    for (index_type i : plan.refreshed_) fresh.push_back({weight_at(i), clock_, i});
+    std::sort(fresh.begin(), fresh.end());
+    std::size_t next = 0;
+    for (const TransferKey& k : wm_by_weight_) {
+      if (plan.is_refreshed_at(k.index)) continue;
+      for (; next < fresh.size() && fresh[next] < k; ++next)
+        if (!call_continue(f, graph_->id_at(fresh[next].index))) return;
+      if (!call_continue(f, graph_->id_at(k.index))) return;
+    }
+    for (; next < fresh.size(); ++next)
+      if (!call_continue(f, graph_->id_at(fresh[next].index))) return;
+  }
+  /// The step a WM node entered WM (or was last refreshed); throws unknown_id for an untracked
+  /// node, invalid_argument for a node not in WM.
+  [[nodiscard]] std::uint64_t entered_wm_at(id_type id) const {
+    const index_type i = checked_index(id);
+    const auto it = wm_.find(i);
+    if (it == wm_.end())
+      throw invalid_argument("entered_wm_at: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in " +
+                             std::string(to_string(place_at(i))) + ", not in WM");
+    return it->second;
+  }
+  /// Steps taken: the stamp a node entering WM in the current step gets.
+  [[nodiscard]] std::uint64_t clock() const noexcept { return clock_; }
   /// Calls f(id) for WM nodes not older than `id_from` (age >= its age), oldest first, while f
   /// returns true.
   template <class F>
   void for_each_wm_since(id_type id_from, F&& f) const {
     for (auto it = wm_.lower_bound(graph_->index_of(id_from)); it != wm_.end(); ++it)
-      if (!call_continue(f, graph_->id_at(*it))) return;
+      if (!call_continue(f, graph_->id_at(it->first))) return;
   }
   /// True when a spatial index of the nodes is kept (the policy asked for one).
   [[nodiscard]] bool has_spatial_index() const noexcept { return use_grid_; }
@@ -234,11 +270,13 @@ class MemoryState {
   [[nodiscard]] MemorySnapshot<id_type> snapshot() const {
     MemorySnapshot<id_type> s;
     s.params = params_;
+    s.clock = clock_;
     s.nodes.reserve(size());
     for (std::size_t k = 0; k < place_.size(); ++k) {
       if (place_[k] == unknown_place) continue;
       const auto i = static_cast<index_type>(k);
-      s.nodes.push_back({graph_->id_at(i), static_cast<Place>(place_[k]), region_[k], weight_at(i)});
+      const auto p = static_cast<Place>(place_[k]);
+      s.nodes.push_back({graph_->id_at(i), p, region_[k], weight_at(i), p == Place::wm ? wm_.find(i)->second : 0});
     }
     s.stm = stm_nodes();
     s.last_loop_closure = last_loop_closure();
@@ -252,8 +290,8 @@ class MemoryState {
     std::size_t b = sizeof(*this);
     b += region_.capacity() * sizeof(RegionId) + place_.capacity() * sizeof(std::uint8_t) +
          lists_.memory_bytes() + weights_.capacity() * sizeof(int);
-    b += wm_.size() * detail::tree_node_bytes<index_type>() +
-         wm_by_weight_.size() * detail::tree_node_bytes<std::pair<int, index_type>>() +
+    b += wm_.size() * detail::tree_node_bytes<std::pair<const index_type, std::uint64_t>>() +
+         wm_by_weight_.size() * detail::tree_node_bytes<TransferKey>() +
          wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>();
     b += stm_.size() * detail::list_node_bytes<index_type>();
     b += regions_.memory_bytes();
@@ -266,6 +304,13 @@ class MemoryState {
   friend class WorkingMemory;
 
   static constexpr std::uint8_t unknown_place = 0xff;
+  /// A WM node's key in RTAB-Map's transfer order.
+  struct TransferKey {
+    int weight;
+    std::uint64_t entered;
+    index_type index;
+    friend auto operator<=>(const TransferKey&, const TransferKey&) = default;
+  };
   using Lists = detail::RegionLists<index_type>;
   using Members = typename Lists::Members;
   void link(Members& b, index_type i) noexcept { lists_.link(b, i); }
@@ -352,7 +397,7 @@ class MemoryState {
   /// Import: adds node i in place p without linking it into its region's list (link_all() does,
   /// in age order) and, for STM, without queueing it in stm_ (the caller sets the order).
   /// Allocates; a throw leaves the object inconsistent (import works on a scratch copy).
-  void track_unlinked(index_type i, RegionId r, int weight, Place p) {
+  void track_unlinked(index_type i, RegionId r, int weight, Place p, std::uint64_t entered) {
     cover(i);
     if (weight != 0) ensure_weights();
     Members* b = ensure_members(r);
@@ -366,8 +411,8 @@ class MemoryState {
     switch (p) {
       case Place::stm: ++b->stm; break;
       case Place::wm:
-        wm_.insert(i);
-        wm_by_weight_.insert({weight, i});
+        wm_.emplace(i, entered);
+        wm_by_weight_.insert({weight, entered, i});
         wm_by_region_.insert({r, i});
         ++b->wm;
         break;
@@ -423,11 +468,12 @@ class MemoryState {
     region_[i] = to;
   }
 
-  /// Inserts WM node i into the three WM indexes. Allocates; on throw nothing changed.
-  void insert_wm_indexes(index_type i) {
-    auto a = wm_.insert(i).first;  // may throw: nothing changed yet
+  /// Inserts WM node i, entered at step `entered`, into the three WM indexes. Allocates; on throw
+  /// nothing changed.
+  void insert_wm_indexes(index_type i, std::uint64_t entered) {
+    auto a = wm_.emplace(i, entered).first;  // may throw: nothing changed yet
     try {
-      auto c = wm_by_weight_.insert({weight_at(i), i}).first;
+      auto c = wm_by_weight_.insert({weight_at(i), entered, i}).first;
       try {
         wm_by_region_.insert({region_[i], i});
       } catch (...) {
@@ -439,16 +485,32 @@ class MemoryState {
       throw;
     }
   }
-  void erase_wm_indexes(index_type i) noexcept {
+  /// Erases WM node i from the three WM indexes; returns the step it entered WM.
+  std::uint64_t erase_wm_indexes(index_type i) noexcept {
+    const auto it = wm_.find(i);
+    const std::uint64_t entered = it->second;
     wm_by_region_.erase({region_[i], i});
-    wm_by_weight_.erase({weight_at(i), i});
-    wm_.erase(i);
+    wm_by_weight_.erase({weight_at(i), entered, i});
+    wm_.erase(it);
+    return entered;
+  }
+  /// Re-stamps WM node i as entered at step s (RTAB-Map's Memory::updateAge); returns its old
+  /// stamp. Never allocates (node handles).
+  std::uint64_t restamp(index_type i, std::uint64_t s) noexcept {
+    const auto it = wm_.find(i);
+    const std::uint64_t old = it->second;
+    auto nh = wm_by_weight_.extract({weight_at(i), old, i});
+    nh.value().entered = s;
+    wm_by_weight_.insert(std::move(nh));
+    it->second = s;
+    return old;
   }
 
-  /// Pops the oldest STM node into WM. Allocates (sets); on throw nothing changed.
+  /// Pops the oldest STM node into WM, stamped with the current step. Allocates (sets); on throw
+  /// nothing changed.
   index_type stm_to_wm() {
     const index_type i = stm_.front();
-    insert_wm_indexes(i);
+    insert_wm_indexes(i, clock_);
     Members& b = *members(region_[i]);
     --b.stm;
     ++b.wm;
@@ -466,18 +528,21 @@ class MemoryState {
     place_[i] = static_cast<std::uint8_t>(Place::stm);
   }
 
-  /// Moves a WM node to LTM or back. WM -> LTM never allocates; LTM -> WM allocates (on throw
-  /// nothing changed). Neither touches the region's member list.
-  void wm_to_ltm(index_type i) noexcept {
-    erase_wm_indexes(i);
+  /// Moves a WM node to LTM (returns the step it had entered WM) or back (stamped `entered`, by
+  /// default the current step). WM -> LTM never allocates; LTM -> WM allocates (on throw nothing
+  /// changed). Neither touches the region's member list.
+  std::uint64_t wm_to_ltm(index_type i) noexcept {
+    const std::uint64_t entered = erase_wm_indexes(i);
     Members& b = *members(region_[i]);
     --b.wm;
     ++b.ltm;
     ++ltm_count_;
     place_[i] = static_cast<std::uint8_t>(Place::ltm);
+    return entered;
   }
-  void ltm_to_wm(index_type i) {
-    insert_wm_indexes(i);
+  void ltm_to_wm(index_type i) { ltm_to_wm(i, clock_); }
+  void ltm_to_wm(index_type i, std::uint64_t entered) {
+    insert_wm_indexes(i, entered);
     Members& b = *members(region_[i]);
     --b.ltm;
     ++b.wm;
@@ -493,8 +558,8 @@ class MemoryState {
       ensure_weights();
     }
     if (place_[i] == static_cast<std::uint8_t>(Place::wm)) {
-      auto nh = wm_by_weight_.extract({weights_[i], i});
-      nh.value().first = w;
+      auto nh = wm_by_weight_.extract({weights_[i], wm_.find(i)->second, i});
+      nh.value().weight = w;
       wm_by_weight_.insert(std::move(nh));
     }
     weights_[i] = w;
@@ -559,6 +624,7 @@ class MemoryState {
     regions_.swap(o.regions_);
     std::swap(unplaced_, o.unplaced_);
     std::swap(last_lc_, o.last_lc_);
+    std::swap(clock_, o.clock_);
     std::swap(grid_, o.grid_);
   }
 
@@ -622,8 +688,9 @@ class MemoryState {
   Lists lists_;                                  // region member lists
   std::vector<int> weights_;                     // empty while every weight is 0
   std::list<index_type> stm_;                    // oldest first
-  std::set<index_type> wm_;                      // by age
-  std::set<std::pair<int, index_type>> wm_by_weight_;
+  std::map<index_type, std::uint64_t> wm_;       // by age: the step each node entered WM
+  std::set<TransferKey> wm_by_weight_;           // RTAB-Map's transfer order
+  std::uint64_t clock_ = 0;                      // steps taken
   std::set<std::pair<RegionId, index_type>> wm_by_region_;
   std::size_t ltm_count_ = 0;
   detail::RegionTable<Members> regions_;         // every region but no_region

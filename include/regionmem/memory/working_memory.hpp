@@ -226,15 +226,16 @@ class WorkingMemory {
     for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
     for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
 
+    journal.reserve_stamps(plan_.transferred_.size() + plan_.refreshed_.size());
     for (index_type i : plan_.retrieved_) {
       state_.ltm_to_wm(i);
       journal.retrieved();
     }
-    for (index_type i : plan_.transferred_) {
-      state_.wm_to_ltm(i);
-      journal.transferred();
-    }
+    for (index_type i : plan_.transferred_) journal.transferred(state_.wm_to_ltm(i));
+    for (index_type i : plan_.refreshed_)
+      if (state_.place_at(i) == Place::wm) journal.restamped(i, state_.restamp(i, state_.clock_));
     if (in.loop_closure_accepted()) state_.last_lc_ = v;
+    ++state_.clock_;
     // Commit (nothing below throws): drop the records of regions emptied by the changes.
     if (in.region_changes())
       for (RegionId r : in.region_changes()->removed) state_.drop_if_empty(r);
@@ -260,7 +261,9 @@ class WorkingMemory {
   /// per-node marks and lists, the score buffers.
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
     return state_.memory_bytes() + (sizeof(*this) - sizeof(State)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
-           (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity()) * sizeof(index_type) +
+           (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity() +
+            plan_.refreshed_.capacity()) *
+               sizeof(index_type) +
            by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes();
   }
 
@@ -321,7 +324,8 @@ class WorkingMemory {
     want.erase(std::unique(want.begin(), want.end()), want.end());
     State t(state_);
     std::vector<index_type> out;
-    std::set_difference(t.wm_.begin(), t.wm_.end(), want.begin(), want.end(), std::back_inserter(out));
+    for (const auto& e : t.wm_)
+      if (!std::binary_search(want.begin(), want.end(), e.first)) out.push_back(e.first);
     for (index_type i : out) t.wm_to_ltm(i);
     for (index_type i : want)
       if (t.place_at(i) == Place::ltm) t.ltm_to_wm(i);
@@ -337,6 +341,7 @@ class WorkingMemory {
     s.params.validate();
     const Graph& g = state_.graph();
     State t(g, s.params, Policy::needs_spatial_index);
+    t.clock_ = s.clock;
     std::size_t n_stm = 0;
     for (const auto& n : s.nodes) {
       if (!g.contains(n.id)) throw unknown_id("graph node", static_cast<std::int64_t>(n.id));
@@ -344,8 +349,14 @@ class WorkingMemory {
       if (n.weight < 0)
         throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " has weight " +
                            std::to_string(n.weight));
+      if (n.place != Place::wm && n.entered != 0)
+        throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " is in " +
+                           std::string(to_string(n.place)) + " but has a WM-entry step (only WM nodes have one)");
+      if (n.entered > s.clock)
+        throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " entered WM at step " +
+                           std::to_string(n.entered) + ", after the clock " + std::to_string(s.clock));
       const index_type i = g.index_of(n.id);
-      t.track_unlinked(i, n.region, n.weight, n.place);  // STM order and region lists set below
+      t.track_unlinked(i, n.region, n.weight, n.place, n.entered);  // STM order and region lists set below
       if (n.place == Place::stm) ++n_stm;
     }
     if (n_stm != s.stm.size())
@@ -399,15 +410,25 @@ class WorkingMemory {
     void tracked() noexcept { tracked_ = true; }
     void entered(index_type i) noexcept { entered_ = i; }
     void retrieved() noexcept { ++retrieved_; }
-    void transferred() noexcept { ++transferred_; }
+    /// Room for the stamps of the plan's transfers and refreshes (call before the first).
+    void reserve_stamps(std::size_t n) {
+      stamps_.reserve(n);
+      restamped_.reserve(n);
+    }
+    void transferred(std::uint64_t entered) noexcept {
+      stamps_.push_back(entered);
+      ++transferred_;
+    }
+    void restamped(index_type i, std::uint64_t old) noexcept { restamped_.emplace_back(i, old); }
     void commit() noexcept { committed_ = true; }
     /// (node, previous region) of every region change, in order.
     [[nodiscard]] const std::vector<std::pair<index_type, RegionId>>& region_log() const noexcept { return regions_; }
 
    private:
     void undo() noexcept {
+      for (auto it = restamped_.rbegin(); it != restamped_.rend(); ++it) s_.restamp(it->first, it->second);
       if (plan_ != nullptr) {
-        for (std::size_t k = transferred_; k-- > 0;) s_.ltm_to_wm(plan_->transferred_[k]);
+        for (std::size_t k = transferred_; k-- > 0;) s_.ltm_to_wm(plan_->transferred_[k], stamps_[k]);
         for (std::size_t k = retrieved_; k-- > 0;) s_.wm_to_ltm(plan_->retrieved_[k]);
       }
       if (entered_) s_.wm_to_stm_front(*entered_);
@@ -420,6 +441,8 @@ class WorkingMemory {
     Plan<Graph>* plan_;
     std::vector<RegionId> buckets_;                         // region records created
     std::vector<std::pair<index_type, RegionId>> regions_;  // (node, previous region)
+    std::vector<std::uint64_t> stamps_;                     // WM-entry step of each transferred node
+    std::vector<std::pair<index_type, std::uint64_t>> restamped_;  // (node, previous WM-entry step)
     std::optional<index_type> entered_;                     // node moved STM -> WM
     std::size_t retrieved_ = 0, transferred_ = 0;           // plan entries applied
     bool tracked_ = false;                                  // the new node was tracked
