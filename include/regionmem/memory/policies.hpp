@@ -226,8 +226,10 @@ struct RegionEviction {
 // RTAB-Map's parts (defaults of RTAB-Map's parameters)
 
 /// RTAB-Map's transfer: when |WM| after retrieval exceeds N (Rtabmap/MemoryThr), transfers
-/// (entered + retrieved) + `extra` (1) WM nodes by ascending (weight, age) — lowest weight, then
-/// oldest — skipping immune and just-retrieved nodes. Cost: O((transferred + skipped) · log W).
+/// (entered + retrieved) + `extra` (1) WM nodes by ascending (weight, WM-entry step, age) —
+/// lowest weight, then the longest in WM (a node retrieved or refreshed this step counts as this
+/// step's), then oldest — skipping immune and just-retrieved nodes (MemoryState::
+/// for_each_wm_by_weight with the plan). Cost: O((transferred + skipped) · log W + refreshed).
 struct WeightAgeEviction {
   std::size_t extra = 1;
 
@@ -418,7 +420,8 @@ struct RecentWmProtection {
 /// scans the links in reverse key order): each LTM neighbour not yet queued nor retrieved is
 /// queued, until `max_retrieved`. If fewer were queued, one database step: for each queued node in
 /// order (the list grows as it goes), its LTM neighbours highest id first, until `max_retrieved`.
-/// Queued nodes are retrieved and immune. An LTM node close in space but not linked to a WM/STM
+/// Queued nodes are retrieved and immune; every WM seed gets this step's age (Plan::refresh, as
+/// RTAB-Map's Memory::updateAge at the end of the block). An LTM node close in space but not linked to a WM/STM
 /// node within the radius is out of reach (ProximityRetrieval reaches it, with a global position
 /// estimate). No spatial index. Cost: O((W + stm_size) + seeds · log seeds + the links of the
 /// seeds and of the queued nodes).
@@ -500,7 +503,8 @@ using RtabmapPolicy = WMPolicy<LocalRetrieval<>, HypothesisRetrieval, Hypothesis
 /// RtabmapPolicy's rules with proximity retrieval (LTM nodes near the robot's estimated position,
 /// found through a spatial grid: needs a global position estimate such as GNSS or a prior map;
 /// not RTAB-Map). It is the composition RtabmapPolicy had before LocalRetrieval followed
-/// RTAB-Map: its decisions equal that policy's, bit for bit.
+/// RTAB-Map: its decisions equal that composition's, bit for bit (both rank transfers by the step
+/// a node entered WM).
 using ProximityPolicy = WMPolicy<HypothesisRetrieval, ProximityRetrieval<>, HypothesisTimeImmunity, LocalImmunity<>,
                                  RecentWmImmunity, WeightAgeEviction>;
 /// Nothing ever leaves WM: the recall and cost ceiling.
