@@ -4,6 +4,7 @@
 // table (stdout), a "regionmem.replay/1" JSON report and an SVG. See docs/evaluation.md.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -17,9 +18,11 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
+#include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/svg.hpp"
 
@@ -38,6 +41,7 @@ constexpr const char* usage_text =
     "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
     "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
     "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
+    "Real image embeddings: regionmem-replay --gardens-point DIR --session day_right|night_right (--help with it).\n"
     "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
     "Descriptors come from a synthetic appearance model of the world, not from images.\n";
 
@@ -108,6 +112,8 @@ class ProgressBar {
   std::string last_;
   std::size_t last_filled_ = 0;
 };
+
+#include "replay_gardens_point.hpp"
 
 nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
   const auto& a = p.appearance;
@@ -230,6 +236,7 @@ int run(int argc, char** argv) {
   bool profile = false;
   double inlier_threshold = 1.0, observation_noise = 0.3;  // metres at the outdoor scale
   std::vector<std::string> args(argv + 1, argv + argc);
+  if (std::find(args.begin(), args.end(), "--gardens-point") != args.end()) return run_gardens_point(args);
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& f = args[i];
     auto value = [&]() -> std::string {

@@ -357,6 +357,15 @@ class RegionMemory {
     if (pending_) throw invalid_argument("RegionMemory::flush_stm: a keyframe is pending (call decide() first)");
     return memory_->flush_stm();
   }
+  /// Makes WM exactly `wm` (WorkingMemory::set_working_memory: every other WM node goes to LTM,
+  /// listed LTM nodes come to WM), e.g. to start a session with the previous one's last N nodes.
+  /// Throws invalid_argument while a keyframe is pending or for an STM node, unknown_id for a node
+  /// the memory does not track; strong guarantee.
+  void set_working_memory(std::span<const id_type> wm) {
+    if (pending_)
+      throw invalid_argument("RegionMemory::set_working_memory: a keyframe is pending (call decide() first)");
+    memory_->set_working_memory(wm);
+  }
 
   [[nodiscard]] bool pending() const noexcept { return pending_.has_value(); }
   [[nodiscard]] const RegionMemoryParams& params() const noexcept { return params_; }

@@ -7,6 +7,7 @@
 #pragma once
 
 #include "regionmem/eval/appearance.hpp"
+#include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/ground_truth.hpp"
 #include "regionmem/eval/large_world.hpp"
 #include "regionmem/eval/lidar_objects.hpp"
