@@ -69,6 +69,7 @@ regionmem_test(test_eval_appearance test_eval_appearance.cpp)
 regionmem_test(test_eval_replay test_eval_replay.cpp)
 regionmem_test(test_eval_large_world test_eval_large_world.cpp)
 regionmem_test(test_eval_lidar test_eval_lidar.cpp DATA kitti/objects/00.txt kitti/poses/00.txt)
+regionmem_test(test_eval_object_replay test_eval_object_replay.cpp DATA kitti/objects/00.txt kitti/poses/00.txt)
 
 # Reliability: kill-during-save, full-disk save, failure injection (allocations, node copies),
 # hostile inputs for every reader and loader, strong guarantee of every predictor's fit().

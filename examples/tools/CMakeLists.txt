@@ -33,6 +33,16 @@ regionmem_data_test(NAME example_replay_kitti_sessions_error DATA kitti/poses/00
 set_tests_properties(example_replay_kitti_sessions_error PROPERTIES WILL_FAIL TRUE)
 add_test(NAME example_replay_bad_flag COMMAND regionmem-replay --no-such-flag)
 set_tests_properties(example_replay_bad_flag PROPERTIES WILL_FAIL TRUE)
+# Real appearance (--objects): a missing objects file, and one that covers fewer frames than the
+# trajectory has poses, are refused (exit status 1, one stderr line naming the problem).
+file(WRITE ${_out}/objects_poses.txt "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1 1\n1 0 0 0 0 1 0 0 0 0 1 2\n")
+file(WRITE ${_out}/objects_two_frames.txt "# frame class x y z\n0 0 1 2 0\n1 2 3 4 0\n")
+regionmem_expect_error(example_replay_objects_missing regionmem-replay
+  "--trajectory|${_out}/objects_poses.txt|--format|kitti|--objects|${_out}/no_such_objects.txt|--no-progress"
+  "^regionmem-replay: error: .*cannot open '.*no_such_objects.txt' for reading")
+regionmem_expect_error(example_replay_objects_frame_mismatch regionmem-replay
+  "--trajectory|${_out}/objects_poses.txt|--format|kitti|--objects|${_out}/objects_two_frames.txt|--no-progress"
+  "^regionmem-replay: error: .*objects_two_frames.txt' covers 2 frames but the trajectory '.*objects_poses.txt' has 3 poses")
 
 # cluster
 regionmem_data_test(NAME example_cluster DATA kitti/poses/09.txt

@@ -1,13 +1,16 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem-replay: replays a trajectory (or the built-in synthetic town) with a synthetic
-// appearance model, compares working-memory policies on ground-truth loop events, and prints a
-// table (stdout), a "regionmem.replay/1" JSON report and an SVG. See docs/evaluation.md.
+// appearance model, or KITTI's real LiDAR objects (--objects), compares working-memory policies on
+// ground-truth loop events, and prints a table (stdout), a "regionmem.replay/1" JSON report and an
+// SVG. See docs/evaluation.md.
 #include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
-#include <numbers>
 #include <cstdlib>
+#include <memory>
+#include <numbers>
+#include <optional>
 #include <exception>
 #include <iostream>
 #include <sstream>
@@ -17,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "regionmem/eval/object_appearance.hpp"
 #include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
@@ -29,9 +33,12 @@ namespace {
 
 constexpr const char* usage_text =
     "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
-    "                        [--protocol paper|sessions|online] [--wm-size 50] [--policies rtabmap,proximity,region,unbounded]\n"
-    "                        [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
-    "  tuning: [--threshold 0.45] [--inlier-threshold 1.0 (m, x appearance scale)] [--min-inliers 5] [--inlier-ratio 0.5]\n"
+    "                        [--protocol paper|sessions|prefix|online] [--wm-size 50] [--policies rtabmap,proximity,region,unbounded]\n"
+    "                        [--objects OBJECTS.txt] [--seed S] [--report OUT.json] [--svg OUT.svg]\n"
+    "  --objects: real appearance, the LiDAR objects of every frame of a KITTI trajectory (kitti/objects/00.txt);\n"
+    "             descriptor = eval::ObjectPlaceDescriptor, verification = registration of the two scans' objects\n"
+    "  tuning: [--threshold 0.45 (objects 0.85)] [--inlier-threshold 1.0 (m, x appearance scale; objects 0.5)]\n"
+    "          [--min-inliers 5 (objects 7)] [--inlier-ratio 0.5 (objects 0.7)]\n"
     "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"
     "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
     "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
@@ -39,7 +46,8 @@ constexpr const char* usage_text =
     "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
     "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
     "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
-    "Descriptors come from a synthetic appearance model of the world, not from images.\n";
+    "Without --objects, descriptors come from a synthetic appearance model of the world, not from images.\n"
+    "paper is in-sample (the predictor trained on the replayed drive); prefix and sessions are out-of-sample.\n";
 
 [[noreturn]] void usage_error(const std::string& msg) {
   std::cerr << "regionmem-replay: " << msg << "\n" << usage_text;
@@ -78,7 +86,7 @@ unsigned long long to_uint(const std::string& flag, const std::string& v) {
 }
 
 struct Options {
-  std::string trajectory, format = "kitti", protocol = "paper", report, svg;
+  std::string trajectory, format = "kitti", protocol = "paper", report, svg, objects;
   std::vector<int> sessions;
   std::vector<std::string> policies{"rtabmap", "region", "unbounded"};
   eval::ReplayParams params;
@@ -142,6 +150,84 @@ nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
   return j;
 }
 
+// --- Real appearance: KITTI's LiDAR objects (--objects) -------------------------------------
+
+/// "in-sample" (paper: the predictor is trained on the drive it is scored on), "out-of-sample"
+/// (prefix, sessions), "online" (one pass, the model learns as it goes).
+const char* sample_label(const std::string& protocol) {
+  if (protocol == "paper") return "in-sample";
+  if (protocol == "online") return "online";
+  return "out-of-sample";
+}
+
+/// Reads the KITTI poses (every frame, to check the objects file covers the same sequence) and
+/// the objects file; sets t to the trajectory at 1 Hz and returns the objects appearance.
+eval::AppearanceSource kitti_objects_source(const Options& o, Trajectory& t) {
+  if (o.trajectory.empty())
+    throw invalid_argument("--objects needs --trajectory (the KITTI poses of the objects' sequence)");
+  if (trajectory_format_from_string(o.format) != TrajectoryFormat::kitti)
+    throw invalid_argument("--objects needs --format kitti (the objects are frame-aligned with KITTI poses)");
+  const Trajectory full = read_trajectory_file(o.trajectory, TrajectoryFormat::kitti, TrajectoryReadOptions{});
+  auto frames = std::make_shared<const eval::ObjectFrames>(eval::read_objects_file(o.objects));
+  if (frames->frames() != full.pose_count())
+    throw invalid_argument("--objects '" + o.objects + "' covers " + std::to_string(frames->frames()) +
+                           " frames but the trajectory '" + o.trajectory + "' has " +
+                           std::to_string(full.pose_count()) + " poses: not the same sequence");
+  t = eval::subsample(full, 1.0);
+  return [frames](const std::vector<eval::GroundTruthNode>& nodes, const eval::ReplayParams&) {
+    return eval::object_appearance(frames, eval::kitti_frames_of_nodes(nodes));
+  };
+}
+
+/// The acceptance on real objects: similarity >= 0.85, registration eps 0.5 m, >= 7 inliers and
+/// >= 70 % of the smaller scan (chosen on KITTI 00 with unbounded memory, docs/evaluation.md);
+/// each flag overrides its value.
+void objects_acceptance(eval::AcceptanceRule& a, std::optional<double> threshold,
+                        std::optional<double> inlier_threshold, std::optional<std::size_t> min_inliers,
+                        std::optional<double> inlier_ratio) {
+  a.min_similarity = threshold.value_or(0.85);
+  a.registration = eval::RegistrationParams{};
+  a.registration.inlier_threshold = inlier_threshold.value_or(a.registration.inlier_threshold);
+  a.registration.min_inliers = min_inliers.value_or(a.registration.min_inliers);
+  a.registration.min_inlier_ratio = inlier_ratio.value_or(a.registration.min_inlier_ratio);
+}
+
+/// The report's parameters for the objects appearance (no synthetic model).
+void objects_params_json(nlohmann::json& j, const Options& o) {
+  const eval::ObjectAppearanceParams op;
+  const eval::ObjectPlaceDescriptor d(op.descriptor);
+  j.erase("appearance_model");
+  j["acceptance"].erase("observation_noise_m");
+  j["acceptance"]["verification"] =
+      "registration of the two scans' semantic objects (2-point RANSAC over class-consistent pairs; no pose)";
+  j["acceptance"]["min_pair_separation_m"] = o.params.accept.registration.min_pair_separation;
+  j["object_descriptor"] = {{"objects_file", o.objects},
+                            {"class_pairs", eval::ObjectPlaceDescriptor::class_pairs},
+                            {"bins", d.bins()},
+                            {"bin_m", op.descriptor.bin},
+                            {"max_range_m", op.descriptor.max_range},
+                            {"normalisation", "L2"},
+                            {"similarity", "cosine"}};
+  j["training"]["views"] = "neighbouring scans at frame offsets (cyclic)";
+  j["training"]["view_frame_offsets"] = op.training_offsets;
+}
+
+/// Accepted closures of every policy: a dot per query node, one row per policy above the track
+/// (green: a ground-truth match, red: a false accept, drawn with a line to the wrong node).
+void draw_closures(io::SvgCanvas& svg, const eval::ReplayResult& r, double scale) {
+  for (std::size_t k = 0; k < r.policies.size(); ++k) {
+    const Eigen::Vector2d off(0, (4.0 + 3.5 * static_cast<double>(k)) / scale);
+    for (const auto& [q, c] : r.policies[k].closures) {
+      const auto qi = static_cast<std::size_t>(q), ci = static_cast<std::size_t>(c);
+      const bool ok = r.ground_truth.is_match(qi, ci);
+      if (!ok) svg.line(r.nodes[qi].position, r.nodes[ci].position, "#d22", 0.8, 0.8);
+      svg.circle(r.nodes[qi].position + off, 1.4, ok ? "#1a1" : "#d22");
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
 void write_svg(const std::string& path, const eval::ReplayResult& r) {
   Eigen::AlignedBox2d box;
   for (const auto& n : r.nodes) box.extend(n.position);
@@ -174,6 +260,7 @@ void write_svg(const std::string& path, const eval::ReplayResult& r) {
   if (shown)
     for (auto id : shown->wm_at_snapshot) svg.circle(r.nodes[static_cast<std::size_t>(id)].position, 5, "none", "#000", 1.0);
   svg.cross(r.nodes[r.snapshot_step].position, 8, "#000", 2.0);
+  draw_closures(svg, r, scale);
   // Events: detected (green) or missed (red) by each policy, one marker row per policy.
   for (std::size_t e = 0; e < r.ground_truth.events.size(); ++e) {
     const auto& ev = r.ground_truth.events[e];
@@ -186,9 +273,10 @@ void write_svg(const std::string& path, const eval::ReplayResult& r) {
                  r.policies[k].event_detected[e] ? "#2a2" : "#d22", "#000", 0.5);
   }
   std::vector<io::SvgCanvas::LegendEntry> legend{
-      {r.trajectory + ": " + std::to_string(r.regions) + " regions (colours), synthetic appearance", ""},
+      {r.trajectory + ": " + std::to_string(r.regions) + " regions (colours), " + r.appearance + " appearance", ""},
       {"black rings: WM of '" + (shown ? shown->name : std::string("-")) + "' at node " + std::to_string(r.snapshot_step) + " (cross)", ""},
-      {"event markers: green = detected, red = missed; label: policy+ / policy-", ""}};
+      {"event markers: green = detected, red = missed; label: policy+ / policy-", ""},
+      {"dots above the track, one row per policy (legend order, bottom up): accepted closures, green = true, red = false (line to the wrong node)", ""}};
   for (const auto& p : r.policies)
     legend.push_back({p.name + ": " + std::to_string(p.events_detected) + "/" + std::to_string(r.ground_truth.events.size()) + " events", ""});
   svg.legend(legend);
@@ -228,7 +316,10 @@ void print_appearance_profile(const eval::AppearanceParams& p, std::uint64_t see
 int run(int argc, char** argv) {
   Options o;
   bool profile = false;
-  double inlier_threshold = 1.0, observation_noise = 0.3;  // metres at the outdoor scale
+  double observation_noise = 0.3;  // metres at the outdoor scale
+  // Acceptance flags: their defaults depend on the appearance (synthetic or --objects).
+  std::optional<double> threshold, inlier_threshold, inlier_ratio;
+  std::optional<std::size_t> min_inliers;
   std::vector<std::string> args(argv + 1, argv + argc);
   for (std::size_t i = 0; i < args.size(); ++i) {
     const std::string& f = args[i];
@@ -249,10 +340,11 @@ int run(int argc, char** argv) {
     else if (f == "--seed") o.params.seed = to_uint(f, value());
     else if (f == "--report") o.report = value();
     else if (f == "--svg") o.svg = value();
-    else if (f == "--threshold") o.params.accept.min_similarity = to_double(f, value());
+    else if (f == "--objects") o.objects = value();
+    else if (f == "--threshold") threshold = to_double(f, value());
     else if (f == "--inlier-threshold") inlier_threshold = to_double(f, value());
-    else if (f == "--min-inliers") o.params.accept.registration.min_inliers = to_uint(f, value());
-    else if (f == "--inlier-ratio") o.params.accept.registration.min_inlier_ratio = to_double(f, value());
+    else if (f == "--min-inliers") min_inliers = to_uint(f, value());
+    else if (f == "--inlier-ratio") inlier_ratio = to_double(f, value());
     else if (f == "--observation-noise") observation_noise = to_double(f, value());
     else if (f == "--noise") o.params.appearance.noise = to_double(f, value());
     else if (f == "--alias") o.params.appearance.alias_probability = to_double(f, value());
@@ -283,7 +375,11 @@ int run(int argc, char** argv) {
 
   Trajectory t;
   bool indoor = false;
-  if (o.trajectory.empty()) {
+  const bool objects = !o.objects.empty();
+  eval::AppearanceSource source = eval::synthetic_appearance;
+  if (objects) {
+    source = kitti_objects_source(o, t);
+  } else if (o.trajectory.empty()) {
     t = eval::subsample(eval::synthetic_town(o.town_seed), 1.0);
   } else {
     const auto fmt = trajectory_format_from_string(o.format);
@@ -299,9 +395,16 @@ int run(int argc, char** argv) {
   }
   o.params.scattering.radius_upper_bound = o.radius_bound > 0 ? o.radius_bound : (indoor ? 5.0 : 40.0);
   // Verification lengths follow the world's scale (indoors a quarter of the outdoor metres).
-  o.params.accept.registration.inlier_threshold = inlier_threshold * scale;
-  o.params.accept.registration.min_pair_separation *= scale;
-  o.params.accept.observation.position_noise = observation_noise * scale;
+  if (objects) {
+    objects_acceptance(o.params.accept, threshold, inlier_threshold, min_inliers, inlier_ratio);
+  } else {
+    o.params.accept.min_similarity = threshold.value_or(o.params.accept.min_similarity);
+    o.params.accept.registration.min_inliers = min_inliers.value_or(o.params.accept.registration.min_inliers);
+    o.params.accept.registration.min_inlier_ratio = inlier_ratio.value_or(o.params.accept.registration.min_inlier_ratio);
+    o.params.accept.registration.inlier_threshold = inlier_threshold.value_or(1.0) * scale;
+    o.params.accept.registration.min_pair_separation *= scale;
+    o.params.accept.observation.position_noise = observation_noise * scale;
+  }
   if (o.sessions.empty() && (online || o.params.protocol == eval::ReplayProtocol::paper) && t.sessions.size() > 1)
     o.sessions = {t.sessions.front().id};
   if (o.sessions.empty())
@@ -313,14 +416,15 @@ int run(int argc, char** argv) {
   if (online) {
     o.online.replay = o.params;
     o.online.learn_delay = o.params.stm_size;
-    on = eval::replay_online(t, o.sessions, o.policies, o.online, show);
+    on = eval::replay_online(t, o.sessions, o.policies, o.online, source, show);
   }
-  const auto r = online ? on.replay : eval::replay(t, o.sessions, o.policies, o.params, show);
+  const auto r = online ? on.replay : eval::replay(t, o.sessions, o.policies, o.params, source, show);
 
   // Table.
   const std::size_t events = r.ground_truth.events.size();
-  std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (synthetic appearance model, not images)\n",
-              r.trajectory.c_str(), r.nodes.size(), events, o.params.wm_size, o.protocol.c_str());
+  std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (%s), %s\n", r.trajectory.c_str(),
+              r.nodes.size(), events, o.params.wm_size, o.protocol.c_str(), sample_label(o.protocol),
+              objects ? "real LiDAR objects (kitti-objects)" : "synthetic appearance model, not images");
   std::printf("%-10s %9s %9s %8s %7s %6s %8s %6s %6s %8s %11s %9s\n", "policy", "detected", "wm_hit", "correct",
               "share", "false", ">15m", "retr/s", "top1", "mean_wm", "compared", "us_p50");
   for (const auto& p : r.policies)
@@ -341,7 +445,8 @@ int run(int argc, char** argv) {
     nlohmann::json j;
     j["schema"] = "regionmem.replay/1";
     j["trajectory"] = r.trajectory;
-    j["appearance"] = "synthetic";
+    j["appearance"] = r.appearance;
+    j["protocol_sample"] = sample_label(o.protocol);
     j["nodes"] = r.nodes.size();
     j["wm_size"] = o.params.wm_size;
     j["ground_truth_events"] = events;
@@ -371,6 +476,7 @@ int run(int argc, char** argv) {
     j["training_seconds"] = r.training_seconds;
     j["predictor_top1"] = r.exploration_top1;
     j["parameters"] = params_json(o, o.params);
+    if (objects) objects_params_json(j["parameters"], o);
     if (online) {
       j["parameters"]["protocol"] = "online";
       j["parameters"]["continual"] = {{"budget", o.online.continual.budget}, {"k", o.online.continual.k},

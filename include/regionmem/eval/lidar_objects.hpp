@@ -63,7 +63,6 @@ class ObjectFrames {
     if (!offsets_.empty() && f + 2 < offsets_.size())
       throw invalid_argument("ObjectFrames::add: frame " + std::to_string(f) + " is before the last frame " +
                              std::to_string(frames() - 1));
-    objects_.reserve(objects_.size() + 1);
     if (offsets_.empty()) offsets_.push_back(0);
     if (offsets_.size() < f + 2) offsets_.resize(f + 2, offsets_.back());  // frames in between: empty
     objects_.push_back(o);

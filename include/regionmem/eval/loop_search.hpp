@@ -19,6 +19,7 @@
 #include <concepts>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <numbers>
 #include <span>
@@ -157,6 +158,31 @@ requires std::invocable<ObservationOf&, std::size_t>
   return accepts(
       best, [&](std::size_t i) -> const Observation& { return obs.at(i); }, v, r);
 }
+
+/// What a replay sees of its nodes (the pluggable appearance of the replay protocols): the
+/// descriptors the loop search compares and the observations verify() registers, for the
+/// exploration pass and for the evaluated pass, and the training views of an explored node.
+/// Built by eval::synthetic_appearance() (replay.hpp: the synthetic model, fresh noise per pass) or
+/// eval::object_appearance() (object_appearance.hpp: KITTI's real LiDAR objects, one scan per
+/// node, the same in both passes). Ground truth never enters a table.
+struct ReplayAppearance {
+  std::string name = "synthetic";  ///< the report's "appearance": "synthetic" | "kitti-objects"
+  DescriptorTable explore_descriptors, evaluate_descriptors;
+  ObservationTable explore_observations, evaluate_observations;
+  /// Writes the descriptor of training view `view` (0, 1, ...) of explored node `node` into `out`
+  /// (size dimension()).
+  std::function<void(std::size_t node, std::size_t view, std::span<float> out)> training_view;
+  [[nodiscard]] std::size_t dimension() const noexcept { return evaluate_descriptors.dim; }
+  /// Throws invalid_argument unless every table covers `nodes` nodes.
+  void check(std::size_t nodes) const {
+    const auto rows = [](const DescriptorTable& t) { return t.dim ? t.data.size() / t.dim : 0; };
+    if (rows(explore_descriptors) != nodes || rows(evaluate_descriptors) != nodes ||
+        explore_observations.views.size() != nodes || evaluate_observations.views.size() != nodes ||
+        explore_descriptors.dim != evaluate_descriptors.dim || !training_view)
+      throw invalid_argument("ReplayAppearance '" + name + "': its tables do not cover the " + std::to_string(nodes) +
+                             " replayed nodes");
+  }
+};
 
 namespace detail {
 

@@ -145,11 +145,12 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
 
 }  // namespace detail
 
-/// The online protocol over `sessions` of `trajectory` (empty = all); `op.replay.protocol` is
+/// The online protocol over `sessions` of `trajectory` (empty = all) with the appearance `source`
+/// makes of its nodes (its evaluation tables: the protocol has one pass); `op.replay.protocol` is
 /// ignored. Policies as replay().
 [[nodiscard]] inline OnlineResult replay_online(const Trajectory& trajectory, const std::vector<int>& sessions,
                                                 const std::vector<std::string>& policies, const OnlineParams& op,
-                                                const ReplayProgress& progress = {}) {
+                                                const AppearanceSource& source, const ReplayProgress& progress = {}) {
   op.validate();
   detail::check_policy_names(policies);
   OnlineResult out;
@@ -160,9 +161,11 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   GroundTruthParams gtp = op.replay.ground_truth;
   gtp.earlier_sessions_only = res.nodes.back().session != 0;
   res.ground_truth = ground_truth_events(res.nodes, gtp);
-  const AppearanceModel model(op.replay.seed, op.replay.appearance);
-  const auto desc = describe(model, res.nodes, op.replay.seed, 2);
-  const auto obs = observe(model, res.nodes, op.replay.seed, 2, op.replay.accept.observation);
+  const ReplayAppearance app = source(res.nodes, op.replay);
+  app.check(res.nodes.size());
+  res.appearance = app.name;
+  const auto& desc = app.evaluate_descriptors;
+  const auto& obs = app.evaluate_observations;
   const std::size_t snap = detail::snapshot_step(op.replay.snapshot_step, res.nodes.size(), res.ground_truth);
   res.snapshot_step = snap;
   res.explored = 0;
@@ -185,6 +188,13 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     res.exploration_top1 = out.cost.front().top1;
   }
   return out;
+}
+
+/// The online protocol with the synthetic appearance model.
+[[nodiscard]] inline OnlineResult replay_online(const Trajectory& trajectory, const std::vector<int>& sessions,
+                                                const std::vector<std::string>& policies, const OnlineParams& op,
+                                                const ReplayProgress& progress = {}) {
+  return replay_online(trajectory, sessions, policies, op, AppearanceSource(synthetic_appearance), progress);
 }
 
 }  // namespace eval

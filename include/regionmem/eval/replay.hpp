@@ -1,8 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: the replay harness (docs/evaluation.md, "Protocol"). Nodes at 1 Hz from a real trajectory, descriptors from
-// the synthetic appearance model (eval/appearance.hpp: the images are replaced by a model of the
-// world), loop search over the working-memory candidates only, acceptance by similarity plus a
-// geometric check, accepted closures as loop links, and per-policy detection of ground-truth events.
+// regionmem: the replay harness (docs/evaluation.md, "Protocol"). Nodes at 1 Hz from a real trajectory; the
+// appearance is pluggable (eval::ReplayAppearance, loop_search.hpp): by default descriptors and
+// observations from the synthetic appearance model (eval/appearance.hpp: the images are replaced
+// by a model of the world, synthetic_appearance() below), or KITTI's real LiDAR objects
+// (eval/object_appearance.hpp). Loop search over the working-memory candidates only, acceptance
+// by similarity plus a geometric check of the observations, accepted closures as loop links, and
+// per-policy detection of ground-truth events.
 //
 // Protocols:
 // - paper: pass 1 explores the whole sequence with unbounded memory, clusters on-line and records
@@ -14,6 +17,10 @@
 //   in that map node by node (its clustered regions, no loop search), and the later sessions run with
 //   WM = wm_size against it (condition = session index in the appearance model). Ground truth:
 //   matches against earlier sessions only (relocalisation events).
+// - prefix: one session; the exploration covers the nodes before the first ground-truth revisit
+//   (the first node of the first event), the predictor is trained on it, the memory manager takes
+//   in that map as the sessions protocol does (no STM flush: the drive goes on), and the drive
+//   continues at WM = wm_size: every revisit is out-of-sample (paper is in-sample).
 //
 // One step of pass 2 (timed per step, in microseconds): add the node and its odometry link; its
 // descriptor; prediction + EMA; loop search over the WM candidates (the highest hypothesis is the
@@ -31,6 +38,8 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
+#include <numbers>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -47,15 +56,24 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
-enum class ReplayProtocol { paper, sessions };
+enum class ReplayProtocol { paper, sessions, prefix };
 
 [[nodiscard]] inline ReplayProtocol replay_protocol_from_string(std::string_view s) {
   if (s == "paper") return ReplayProtocol::paper;
   if (s == "sessions") return ReplayProtocol::sessions;
-  throw invalid_argument("unknown protocol '" + std::string(s) + "' (expected paper or sessions)");
+  if (s == "prefix") return ReplayProtocol::prefix;
+  throw invalid_argument("unknown protocol '" + std::string(s) + "' (expected paper, sessions or prefix)");
 }
 [[nodiscard]] inline std::string_view to_string(ReplayProtocol p) noexcept {
-  return p == ReplayProtocol::paper ? "paper" : "sessions";
+  switch (p) {
+    case ReplayProtocol::paper:
+      return "paper";
+    case ReplayProtocol::sessions:
+      return "sessions";
+    case ReplayProtocol::prefix:
+      return "prefix";
+  }
+  return "paper";
 }
 
 /// The MLP the harness trains (the predictor's own defaults are the paper's 1280-1024-512-256-128
@@ -140,9 +158,10 @@ struct PolicyRun {
 
 struct ReplayResult {
   std::string trajectory;
+  std::string appearance = "synthetic";  ///< ReplayAppearance::name
   std::vector<GroundTruthNode> nodes;
   GroundTruth ground_truth;
-  std::size_t explored = 0;         ///< nodes of the exploration (all for paper, session 1 for sessions)
+  std::size_t explored = 0;         ///< nodes of the exploration (all for paper, session 1 for sessions, the prefix)
   std::size_t evaluated_from = 0;   ///< first node index of the evaluated pass
   std::vector<RegionId> region_of;  ///< exploration clustering, per explored node
   std::size_t regions = 0;
@@ -308,8 +327,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   PolicyRun run;
   run.name = name;
   const std::size_t start = prm.protocol == ReplayProtocol::paper ? 0 : ex.count;
-  // Sessions protocol: the explored map enters the memory manager as it was built (its regions,
-  // its loop links, no loop search).
+  // Sessions and prefix protocols: the explored map enters the memory manager as it was built
+  // (its regions, its loop links, no loop search).
   for (std::size_t v = 0; v < start; ++v) {
     (void)rm.add_keyframe(keyframe(v), explored_desc.at(v),
                           {.region = ex.clusterer->region_of(static_cast<ReplayId>(v))});
@@ -318,7 +337,8 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
         (void)rm.add_loop_closure(nb.id, static_cast<ReplayId>(v));
     (void)rm.decide(std::nullopt, false);
   }
-  if (start > 0) (void)rm.flush_stm();  // the explored session ends: its STM enters WM
+  if (start > 0 && prm.protocol == ReplayProtocol::sessions)
+    (void)rm.flush_stm();  // the explored session ends: its STM enters WM
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto kf = rm.add_keyframe(keyframe(v), desc.at(v));
@@ -341,10 +361,39 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
                     detail::replay_policies);
 }
 
-/// Replays `sessions` (file session ids, in order; empty = all) of `trajectory`.
+/// The synthetic appearance of `nodes` (eval/appearance.hpp, seeded by prm.seed): pass 1
+/// (exploration) and pass 2 (evaluation) with independent observation noise; training view k > 0
+/// of a node is a view from a pose jittered by prm.view_jitter_m / view_jitter_deg.
+[[nodiscard]] inline ReplayAppearance synthetic_appearance(const std::vector<GroundTruthNode>& nodes,
+                                                           const ReplayParams& prm) {
+  auto model = std::make_shared<const AppearanceModel>(prm.seed, prm.appearance);
+  ReplayAppearance a;
+  a.name = "synthetic";
+  a.explore_descriptors = describe(*model, nodes, prm.seed, 1);
+  a.explore_observations = observe(*model, nodes, prm.seed, 1, prm.accept.observation);
+  a.evaluate_descriptors = describe(*model, nodes, prm.seed, 2);
+  a.evaluate_observations = observe(*model, nodes, prm.seed, 2, prm.accept.observation);
+  a.training_view = [model, nodes, seed = prm.seed, jm = prm.view_jitter_m, jd = prm.view_jitter_deg](
+                        std::size_t i, std::size_t k, std::span<float> out) {
+    HashStream s{observation_seed(seed, 3, i, k)};
+    const Eigen::Vector2d jitter((2 * s.uniform() - 1) * jm, (2 * s.uniform() - 1) * jm);
+    const double dh = (2 * s.uniform() - 1) * jd * std::numbers::pi / 180.0;
+    model->descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter),
+                      nodes[i].heading + (k == 0 ? 0.0 : dh), static_cast<std::uint32_t>(nodes[i].session),
+                      observation_seed(seed, 3, i, k + 1), out);
+  };
+  return a;
+}
+
+/// Makes the appearance of the replayed nodes (synthetic_appearance, object_appearance(...)).
+using AppearanceSource =
+    std::function<ReplayAppearance(const std::vector<GroundTruthNode>& nodes, const ReplayParams& prm)>;
+
+/// Replays `sessions` (file session ids, in order; empty = all) of `trajectory` with the
+/// appearance `source` makes of its nodes.
 [[nodiscard]] inline ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
                                          const std::vector<std::string>& policies, const ReplayParams& prm,
-                                         const ReplayProgress& progress = {}) {
+                                         const AppearanceSource& source, const ReplayProgress& progress = {}) {
   prm.validate();
   detail::check_policy_names(policies);
   ReplayResult res;
@@ -352,44 +401,45 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   res.nodes = ground_truth_nodes(trajectory, sessions);
   if (res.nodes.empty()) throw invalid_argument("replay: trajectory '" + trajectory.name + "' has no node");
   const bool multi = prm.protocol == ReplayProtocol::sessions;
+  const bool prefix = prm.protocol == ReplayProtocol::prefix;
   if (multi && (res.nodes.back().session == 0))
     throw invalid_argument("replay: the sessions protocol needs at least two sessions");
+  if (prefix && res.nodes.back().session != 0)
+    throw invalid_argument("replay: the prefix protocol replays one session");
   GroundTruthParams gtp = prm.ground_truth;
   gtp.earlier_sessions_only = multi;
   res.ground_truth = ground_truth_events(res.nodes, gtp);
   const auto& nodes = res.nodes;
   const auto& gt = res.ground_truth;
+  if (prefix && (gt.events.empty() || gt.events.front().first == 0))
+    throw invalid_argument("replay: the prefix protocol needs a ground-truth revisit after the first node");
+
+  const ReplayAppearance app = source(nodes, prm);
+  app.check(nodes.size());
+  res.appearance = app.name;
 
   // Exploration.
-  const AppearanceModel model(prm.seed, prm.appearance);
   std::size_t explored = nodes.size();
   if (multi)
     explored = static_cast<std::size_t>(
         std::find_if(nodes.begin(), nodes.end(), [](const auto& n) { return n.session != 0; }) - nodes.begin());
-  const auto desc1 = describe(model, nodes, prm.seed, 1);
-  const auto obs1 = observe(model, nodes, prm.seed, 1, prm.accept.observation);
-  auto ex = explore(nodes, explored, desc1, obs1, gt, prm.stm_size, prm.accept, prm.scattering,
-                    [&](std::size_t d, std::size_t t) {
+  if (prefix) explored = gt.events.front().first;  // just before the first revisit
+  auto ex = explore(nodes, explored, app.explore_descriptors, app.explore_observations, gt, prm.stm_size, prm.accept,
+                    prm.scattering, [&](std::size_t d, std::size_t t) {
                       if (progress) progress("explore", d, t);
                     });
   res.explored = explored;
-  res.evaluated_from = multi ? explored : 0;
+  res.evaluated_from = multi || prefix ? explored : 0;
   for (std::size_t i = 0; i < explored; ++i) res.region_of.push_back(ex.clusterer->region_of(static_cast<ReplayId>(i)));
   res.regions = ex.clusterer->region_count();
 
   // Training set: views of every explored node, labelled with its final region.
   predict::TrainingSet training;
   {
-    std::vector<float> d(model.dimension());
+    std::vector<float> d(app.dimension());
     for (std::size_t i = 0; i < explored; ++i)
       for (std::size_t k = 0; k < prm.training_views; ++k) {
-        HashStream s{observation_seed(prm.seed, 3, i, k)};
-        const Eigen::Vector2d jitter((2 * s.uniform() - 1) * prm.view_jitter_m,
-                                     (2 * s.uniform() - 1) * prm.view_jitter_m);
-        const double dh = (2 * s.uniform() - 1) * prm.view_jitter_deg * std::numbers::pi / 180.0;
-        model.descriptor(nodes[i].position + (k == 0 ? Eigen::Vector2d::Zero() : jitter),
-                         nodes[i].heading + (k == 0 ? 0.0 : dh), static_cast<std::uint32_t>(nodes[i].session),
-                         observation_seed(prm.seed, 3, i, k + 1), d);
+        app.training_view(i, k, d);
         training.add(d, res.region_of[i]);
       }
   }
@@ -401,11 +451,11 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   });
   res.training_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  // Evaluation pass: fresh observation noise.
-  const auto desc2 = describe(model, nodes, prm.seed, 2);
-  const auto obs2 = observe(model, nodes, prm.seed, 2, prm.accept.observation);
-  // Truth of a node's region: its own exploration region, or (later sessions) that of its nearest
-  // ground-truth match in the explored map; no_region when neither exists.
+  // Evaluation pass.
+  const auto& desc2 = app.evaluate_descriptors;
+  const auto& obs2 = app.evaluate_observations;
+  // Truth of a node's region: its own exploration region, or (nodes after the exploration) that of
+  // its nearest ground-truth match in the explored map; no_region when neither exists.
   std::vector<RegionId> truth(nodes.size(), no_region);
   for (std::size_t v = 0; v < nodes.size(); ++v) {
     if (v < explored)
@@ -433,11 +483,19 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   res.snapshot_step = snap;
   for (const auto& name : policies)
     detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, desc1, desc2, obs2, truth,
-                                                predictor, snap, progress));
+      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, app.explore_descriptors,
+                                                desc2, obs2, truth, predictor, snap, progress));
     });
   detail::share_of_unbounded(res.policies);
   return res;
+}
+
+/// Replays `sessions` (file session ids, in order; empty = all) of `trajectory` with the
+/// synthetic appearance model.
+[[nodiscard]] inline ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
+                                         const std::vector<std::string>& policies, const ReplayParams& prm,
+                                         const ReplayProgress& progress = {}) {
+  return replay(trajectory, sessions, policies, prm, AppearanceSource(synthetic_appearance), progress);
 }
 
 }  // namespace eval
