@@ -37,7 +37,7 @@ for protocol in ['online', 'prefix', 'paper']:
         j = json.load(open(base + '.json'))
         secs = open(base + '.seconds').read().strip()
         ev = j['ground_truth_events']
-        label = f"{protocol} ({j['protocol_sample']})"
+        label = protocol if j['protocol_sample'] == protocol else f"{protocol} ({j['protocol_sample']})"
         for name in sorted(j['policies'], key=lambda k: order.index(k) if k in order else 9):
             p = j['policies'][name]
             share = p['closure_share_of_unbounded']
