@@ -160,6 +160,10 @@ TEST_CASE("object replay: scans past the objects file and stamps off the frame g
   ReplayParams prefix;
   prefix.protocol = ReplayProtocol::prefix;
   CHECK_THROWS_WITH(replay(t, {}, {"unbounded"}, prefix), Catch::Contains("prefix protocol needs a ground-truth revisit"));
+  Trajectory two = t;
+  two.sessions.push_back(t.sessions.front());
+  two.sessions.back().id = 2;
+  CHECK_THROWS_WITH(replay(two, {}, {"unbounded"}, prefix), Catch::Contains("prefix protocol replays one session"));
 }
 
 TEST_CASE("object replay: KITTI 00's real objects, online, WM = 20", "[eval][lidar][data]") {
