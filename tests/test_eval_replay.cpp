@@ -1,6 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include <catch2/catch.hpp>
 
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/loop_search.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 
@@ -188,4 +193,128 @@ TEST_CASE("replay: a wrong loop closure does not corrupt the memory manager's in
     }
     CHECK(placed == m.size());
   }
+}
+
+namespace {
+/// A GardensPoint-like data set: `n` places around a closed route; a map walk and a second walk
+/// that see each place as its own random unit vector plus independent noise (and, for the second
+/// walk, a shift of condition).
+struct WalkSet {
+  std::vector<std::vector<float>> map, walk;
+  std::vector<Eigen::Vector2d> route;
+};
+WalkSet walk_set(std::size_t n, std::size_t dim, float noise, float shift) {
+  WalkSet w;
+  HashStream rng{77};
+  std::vector<std::vector<float>> place(n, std::vector<float>(dim)), cond(n, std::vector<float>(dim));
+  for (std::size_t i = 0; i < n; ++i) {
+    // Consecutive places share part of their look (as consecutive images do).
+    for (std::size_t d = 0; d < dim; ++d) {
+      place[i][d] = static_cast<float>(rng.normal()) + (i > 0 ? 0.5f * place[i - 1][d] : 0.0f);
+      cond[i][d] = static_cast<float>(rng.normal());
+    }
+    const double a = 2 * std::numbers::pi * static_cast<double>(i) / static_cast<double>(n);
+    w.route.emplace_back(0.5 + 0.5 * std::cos(a), 0.5 + 0.5 * std::sin(a));
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    std::vector<float> a(dim), b(dim);
+    for (std::size_t d = 0; d < dim; ++d) {
+      a[d] = std::abs(place[i][d] + noise * static_cast<float>(rng.normal()));  // non-negative, like pooled CNN features
+      b[d] = std::abs(place[i][d] + shift * cond[i][d] + noise * static_cast<float>(rng.normal()));
+    }
+    w.map.push_back(a);
+    w.walk.push_back(b);
+  }
+  return w;
+}
+GardensPointParams small_gp_params() {
+  GardensPointParams p;
+  p.wm_size = 8;
+  p.stm_size = 3;
+  p.mlp.hidden = {32};
+  p.mlp.max_epochs = 80;
+  p.similarity_threshold = 0.9;
+  p.scattering.desired_cardinality = 8;
+  return p;
+}
+}  // namespace
+
+TEST_CASE("replay: GardensPoint-style relocalisation against a map walk") {
+  const auto w = walk_set(60, 32, 0.2f, 0.2f);
+  const auto prm = small_gp_params();
+  std::size_t progress_calls = 0;
+  const auto r = replay_gardens_point(w.map, w.walk, w.route, "walk", {"rtabmap", "region", "unbounded"}, prm,
+                                      [&](std::string_view, std::size_t done, std::size_t total) {
+                                        CHECK(done <= total);
+                                        ++progress_calls;
+                                      });
+  CHECK(progress_calls > 0);
+  REQUIRE(r.policies.size() == 3u);
+  INFO("predictor top-1 " << r.predictor_top1 << ", regions " << r.regions << ", rtabmap " << r.policies[0].wm_top1_true
+                          << ", region " << r.policies[1].wm_top1_true << ", unbounded " << r.policies[2].wm_top1_true);
+  CHECK(r.map_images == 60u);
+  CHECK(r.walk_images == 60u);
+  CHECK(r.regions > 1u);
+  CHECK(r.region_of.size() == 60u);
+  const auto& unbounded = r.policies[2];
+  CHECK(unbounded.run.name == "unbounded");
+  // Unbounded compares every map node at every image: its best candidate is the ceiling.
+  CHECK(unbounded.run.candidates_compared == 60u * 60u);
+  CHECK(unbounded.wm_top1_true >= 50u);
+  for (const auto& p : r.policies) {
+    REQUIRE(p.images.size() == 60u);
+    std::size_t true_best = 0, accepted = 0;
+    for (std::size_t i = 0; i < p.images.size(); ++i) {
+      const auto& im = p.images[i];
+      CHECK(im.best < 60);  // only the map's nodes are compared
+      const bool truly = im.best >= 0 && std::abs(im.best - static_cast<std::int64_t>(i)) <= 2;
+      CHECK(im.best_true == truly);
+      CHECK(im.accepted == (im.best >= 0 && im.best_similarity >= prm.similarity_threshold));
+      if (im.best_true) CHECK(im.match_in_wm);
+      true_best += im.best_true;
+      accepted += im.accepted;
+    }
+    CHECK(p.wm_top1_true == true_best);
+    CHECK(p.run.closures_accepted == accepted);
+    CHECK(p.run.correct_closures + p.run.false_accepts == accepted);
+    if (p.run.name == "region") CHECK(p.run.max_wm_size <= prm.wm_size + 1);
+    CHECK(p.wm_top1_true <= unbounded.wm_top1_true + 2);
+  }
+  // The region policy keeps the predicted region's map nodes in a WM of 8: far above RTAB-Map's,
+  // whose local retrieval has no link from the walk to the map before a first closure.
+  CHECK(r.policies[1].wm_top1_true >= unbounded.wm_top1_true * 7 / 10);
+  CHECK(r.policies[1].wm_top1_true > r.policies[0].wm_top1_true);
+  // Deterministic for a seed.
+  const auto again = replay_gardens_point(w.map, w.walk, w.route, "walk", {"region"}, prm);
+  CHECK(again.policies[0].wm_top1_true == r.policies[1].wm_top1_true);
+  CHECK(again.policies[0].run.closures == r.policies[1].run.closures);
+}
+
+TEST_CASE("replay: GardensPoint replay refuses bad input", "[hostile]") {
+  const auto w = walk_set(20, 8, 0.3f, 0.4f);
+  const auto prm = small_gp_params();
+  const std::vector<std::string> pol{"region"};
+  auto route = w.route;
+  route.pop_back();
+  CHECK_THROWS_WITH(replay_gardens_point(w.map, w.walk, route, "x", pol, prm), Catch::Contains("19 route positions for 20"));
+  route = w.route;
+  route[3].x() = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(replay_gardens_point(w.map, w.walk, route, "x", pol, prm), non_finite_value);
+  auto walk = w.walk;
+  walk[5].pop_back();
+  CHECK_THROWS_WITH(replay_gardens_point(w.map, walk, w.route, "x", pol, prm), Catch::Contains("expected 8"));
+  walk = w.walk;
+  walk[2][1] = std::numeric_limits<float>::infinity();
+  CHECK_THROWS_AS(replay_gardens_point(w.map, walk, w.route, "x", pol, prm), non_finite_value);
+  walk = w.walk;
+  walk.push_back(walk.back());
+  CHECK_THROWS_WITH(replay_gardens_point(w.map, walk, w.route, "x", pol, prm), Catch::Contains("more than the map"));
+  CHECK_THROWS_AS(replay_gardens_point(w.map, w.walk, w.route, "x", {"lru"}, prm), invalid_argument);
+  CHECK_THROWS_AS(replay_gardens_point({}, w.walk, w.route, "x", pol, prm), invalid_argument);
+  auto bad = prm;
+  bad.similarity_threshold = 1.5;
+  CHECK_THROWS_AS(replay_gardens_point(w.map, w.walk, w.route, "x", pol, bad), invalid_argument);
+  bad = prm;
+  bad.metres_per_unit = 0;
+  CHECK_THROWS_AS(replay_gardens_point(w.map, w.walk, w.route, "x", pol, bad), invalid_argument);
 }

@@ -7,7 +7,7 @@
 constexpr const char* gardens_point_usage =
     "usage: regionmem-replay --gardens-point DIR --session day_right|night_right [--protocol sessions]\n"
     "                        [--map day_left] [--wm-size 20] [--policies rtabmap,proximity,region,unbounded]\n"
-    "                        [--seed S] [--threshold 0.74] [--match-window 2] [--metres-per-unit 100]\n"
+    "                        [--seed S] [--threshold 0.80] [--match-window 2] [--metres-per-unit 100]\n"
     "                        [--epochs E] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n"
     "DIR holds embeddings/WALK.txt and gp_pos.csv (../shared/data/gardens_point).\n"
     "Acceptance is the cosine similarity alone: these images have no geometry to verify.\n";

@@ -62,7 +62,7 @@ struct GardensPointParams {
   std::uint64_t seed = 1;  ///< predictor training and odometry noise
   /// Cosine similarity (L2-normalised embeddings) at which the best candidate is accepted. Chosen
   /// on day_right images 0-99 with unbounded memory (docs/evaluation.md).
-  double similarity_threshold = 0.74;
+  double similarity_threshold = 0.80;
   std::size_t match_window = 2;    ///< walk image i matches map images i ± match_window
   double metres_per_unit = 100.0;  ///< scale of the normalised route positions (an assumption)
   /// Regions: the scattering clusterer on the normalised route positions, no radius bound (as
@@ -197,7 +197,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
       (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
       const auto& hn = rm.graph().node(best.best);
       const auto h = static_cast<std::size_t>(best.best);
-      odo.relocalise(nodes, v, h, hn.position, hn.heading);
+      odo.reanchor(hn.position);
       tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
       out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }

@@ -261,9 +261,9 @@ inline void add_replay_node(ReplayGraph& g, const std::vector<GroundTruthNode>& 
 /// What the robot's map knows of its poses: dead reckoning from the ground-truth increments with
 /// a heading random walk (`heading_noise` rad per sqrt(metre)) and a per-step scale error
 /// (`scale_noise`, relative), each session starting at the origin of its own odometry frame. An
-/// accepted loop closure v -> h re-anchors the estimate: v's pose becomes h's map pose composed with
-/// the true relative pose (what registration would give), and dead reckoning continues from there
-/// (a stand-in for graph optimisation; poses of earlier nodes are not revised).
+/// accepted loop closure v -> h re-anchors the estimate: the robot is placed at h's map position
+/// (reanchor(); no ground truth: a wrong closure misplaces it) and dead reckoning continues from
+/// there (a stand-in for graph optimisation; poses of earlier nodes are not revised).
 class Odometry {
  public:
   Odometry(std::uint64_t seed, double heading_noise, double scale_noise)
@@ -291,18 +291,12 @@ class Odometry {
     }
     return {pos_, heading_};
   }
-  /// Re-anchors at node v after a closure to h (map pose hp, hh).
-  void relocalise(const std::vector<GroundTruthNode>& nodes, std::size_t v, std::size_t h, const Eigen::Vector2d& hp,
-                  double hh) {
-    const auto& a = nodes[h];
-    const auto& b = nodes[v];
-    const Eigen::Vector2d d = b.position - a.position;
-    const double c = std::cos(a.heading), s = std::sin(a.heading);
-    const Eigen::Vector2d body(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
-    const double cc = std::cos(hh), ss = std::sin(hh);
-    pos_ = hp + Eigen::Vector2d(cc * body.x() - ss * body.y(), ss * body.x() + cc * body.y());
-    heading_ = hh + std::remainder(b.heading - a.heading, 2 * std::numbers::pi);
-  }
+  /// Re-anchors after an accepted closure: the robot is at the matched node's map position hp
+  /// (nothing else is known without a pose estimate from the verifier; the heading keeps its
+  /// dead-reckoned value). Ground truth never enters: a wrong closure moves the estimate to the
+  /// wrong place, as it would on a robot.
+  void reanchor(const Eigen::Vector2d& hp) noexcept { pos_ = hp; }
+
 
  private:
   std::uint64_t seed_;

@@ -298,7 +298,7 @@ SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const Observ
   if (accepted) {
     (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto& hn = rm.graph().node(best.best);
-    odo.relocalise(nodes, v, static_cast<std::size_t>(best.best), hn.position, hn.heading);
+    odo.reanchor(hn.position);
     const auto h = static_cast<std::size_t>(best.best);
     tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
     run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
