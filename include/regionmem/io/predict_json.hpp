@@ -22,9 +22,18 @@
 //   the last Linear has R outputs and no activation (the sigmoid is applied by regionmem).
 // Centroid: {"schema": "regionmem.centroid/1", "regions": [...], "centroids": [[D floats] per region]}.
 // kNN:      {"schema": "regionmem.knn/1", "k": k, "labels": [region per sample], "samples": [[D floats]...]}.
+// Adaptive (the default model, predict/adaptive.hpp), read strictly (an unknown or missing field is
+// a format_error):
+//   {"schema": "regionmem.adaptive/1",
+//    "config": {"k": k, "temperature": T, "prior_weight": w},
+//    "labels": [region per sample], "samples": [[D floats] per sample],   // standardised, unit rows
+//    "training_mean": [D], "training_scale": [D],                         // doubles, scale > 0
+//    "condition": {"count": n, "sum": [D], "sum_squares": [D]}}            // the current condition
 #pragma once
 
+#include <cstdint>
 #include <fstream>
+#include <initializer_list>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -35,6 +44,7 @@
 #include "regionmem/core/error.hpp"
 #include "regionmem/io/detail/text.hpp"
 #include "regionmem/io/json.hpp"
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/mlp.hpp"
 
@@ -124,6 +134,30 @@ void as_format_error(const char* what, F&& f) {
   } catch (const nlohmann::json::exception& e) {
     throw format_error(std::string(what) + ": " + e.what());
   }
+}
+
+/// Throws format_error when `j` is not an object or holds a key outside `allowed`.
+inline void only_keys(const nlohmann::json& j, std::initializer_list<const char*> allowed, const std::string& what) {
+  if (!j.is_object()) throw format_error(what + " is not an object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || it.key() == a;
+    if (!ok) throw format_error(what + ": unknown field \"" + it.key() + "\"");
+  }
+}
+
+inline Eigen::VectorXd double_vector_of(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_array()) throw format_error(what + " is not an array");
+  Eigen::VectorXd v(static_cast<Eigen::Index>(j.size()));
+  for (std::size_t i = 0; i < j.size(); ++i)
+    v(static_cast<Eigen::Index>(i)) = real_from_json<double>(j[i], what + "[" + std::to_string(i) + "]");
+  return v;
+}
+
+inline nlohmann::json array_of(const Eigen::VectorXd& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v(i));
+  return a;
 }
 
 }  // namespace io::detail
@@ -271,6 +305,56 @@ inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
     if (out.k == 0) throw format_error("k is 0");
     out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
                   io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples"));
+    m = std::move(out);
+  });
+}
+
+inline void to_json(nlohmann::json& j, const AdaptiveConfig& c) {
+  j = {{"k", c.k}, {"temperature", c.temperature}, {"prior_weight", c.prior_weight}};
+}
+
+inline void from_json(const nlohmann::json& j, AdaptiveConfig& c) {
+  io::detail::as_format_error("AdaptiveConfig", [&] {
+    io::detail::only_keys(j, {"k", "temperature", "prior_weight"}, "config");
+    AdaptiveConfig out;
+    out.k = io::detail::integer_from_json<std::size_t>(io::detail::field(j, "k"), "config.k");
+    out.temperature = io::detail::real_from_json<float>(io::detail::field(j, "temperature"), "config.temperature");
+    out.prior_weight = io::detail::real_from_json<double>(io::detail::field(j, "prior_weight"), "config.prior_weight");
+    out.validate();
+    c = out;
+  });
+}
+
+inline void to_json(nlohmann::json& j, const AdaptiveRegionPredictor& m) {
+  j = {{"schema", "regionmem.adaptive/1"},
+       {"config", m.config()},
+       {"labels", m.labels()},
+       {"samples", io::detail::rows_of(m.samples())},
+       {"training_mean", io::detail::array_of(m.training_mean())},
+       {"training_scale", io::detail::array_of(m.training_scale())},
+       {"condition",
+        {{"count", m.condition().count},
+         {"sum", io::detail::array_of(m.condition().sum)},
+         {"sum_squares", io::detail::array_of(m.condition().sum_squares)}}}};
+}
+
+inline void from_json(const nlohmann::json& j, AdaptiveRegionPredictor& m) {
+  io::detail::expect_schema(j, "regionmem.adaptive/1");
+  io::detail::as_format_error("regionmem.adaptive/1", [&] {
+    io::detail::only_keys(j, {"schema", "config", "labels", "samples", "training_mean", "training_scale", "condition"},
+                          "regionmem.adaptive/1");
+    AdaptiveRegionPredictor out(io::detail::field(j, "config").get<AdaptiveConfig>());
+    const auto& cj = io::detail::field(j, "condition");
+    io::detail::only_keys(cj, {"count", "sum", "sum_squares"}, "condition");
+    ConditionStatistics cond;
+    cond.count = io::detail::integer_from_json<std::uint64_t>(io::detail::field(cj, "count"), "condition.count");
+    cond.sum = io::detail::double_vector_of(io::detail::field(cj, "sum"), "condition.sum");
+    cond.sum_squares = io::detail::double_vector_of(io::detail::field(cj, "sum_squares"), "condition.sum_squares");
+    out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
+                  io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples"),
+                  io::detail::double_vector_of(io::detail::field(j, "training_mean"), "training_mean"),
+                  io::detail::double_vector_of(io::detail::field(j, "training_scale"), "training_scale"),
+                  std::move(cond));
     m = std::move(out);
   });
 }

@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: everything of region prediction (concepts, MLP, baselines, EMA, metrics).
+// regionmem: everything of region prediction (concepts, default adaptive model, MLP, baselines,
+// EMA, metrics).
 // JSON save/load lives apart in regionmem/io/predict_json.hpp.
 #pragma once
 
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/metrics.hpp"
