@@ -3,18 +3,22 @@
 // and training time, printed as JSON on stdout.
 //
 //   regionmem-bench-predict [--input D] [--regions R] [--queries Q] [--train-samples N]
-//                           [--epochs E] [--seed S] [--quick]
+//                           [--epochs E] [--seed S] [--reps K] [--quick]
 //
 // Inference: the default head (1024-512-256-128) at input D (1280, MobileNetV2's feature) with R
 // (64) outputs, random PyTorch-style initial weights; mlp_us_per_prediction is
 // MlpRegionPredictor::predict (standardisation on, output vector included);
-// floor_us_per_prediction is the same matrix-vector products (W·x + b, ReLU) on the same
-// matrices, written directly with Eigen into preallocated vectors, in the same run. Best of 5
-// rounds of Q queries each.
+// predict(d, out) into a warm output vector (standardisation on); the floor is the same
+// matrix-vector products on the same matrices, a plain chain of noalias() GEMVs + bias + ReLU
+// into warm preallocated vectors. Both are timed the same way in the same run: one call per
+// sample after an untimed warm-up pass, head and floor interleaved, K samples each (default
+// 400, at least 200, cycling over the Q queries); median and best in µs.
+// The default model (DefaultRegionPredictor, adaptive.hpp) fitted on the N training samples is
+// timed the same way against its floor (standardise, normalise, one GEMV over the samples).
 // Training: N (5000) random descriptors in R clusters (cluster centre + noise), default MlpConfig
 // except max_epochs = E (default 10, the per-epoch time is reported too); train_seconds_5000 is
 // the fit() time.
-// --quick: a few-second smoke run (N = 300, E = 2, Q = 50).
+// --quick: a few-second smoke run (N = 300, E = 2, Q = 50, K = 200).
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
@@ -26,6 +30,7 @@
 
 #include "cli.hpp"
 
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/mlp.hpp"
 
 using namespace regionmem;
@@ -36,7 +41,7 @@ namespace {
 
 constexpr const char* usage_text =
     "usage: regionmem-bench-predict [--input D] [--regions R] [--queries Q] [--train-samples N]\n"
-    "                               [--epochs E] [--seed S] [--quick]\n";
+    "                               [--epochs E] [--seed S] [--reps K] [--quick]\n";
 
 [[noreturn]] void usage(const std::string& why) {
   std::cerr << "regionmem-bench-predict: " << why << "\n" << usage_text;
@@ -60,7 +65,7 @@ double seconds_since(Clock::time_point t0) { return std::chrono::duration<double
 
 int main(int argc, char** argv) {
   return cli::run("regionmem-bench-predict", usage_text, [&] {
-    std::size_t input = 1280, regions = 64, queries = 200, train_n = 5000, seed = 1;
+    std::size_t input = 1280, regions = 64, queries = 200, train_n = 5000, seed = 1, reps = 400;
     std::size_t epochs = 10;  // 100 (the default) takes ~15 min on the 2-core box; per-epoch time is reported
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -72,6 +77,7 @@ int main(int argc, char** argv) {
         train_n = 300;
         epochs = 2;
         queries = 50;
+        reps = 200;
         continue;
       }
       if (i + 1 >= argc) usage("missing value after " + a);
@@ -82,6 +88,7 @@ int main(int argc, char** argv) {
       else if (a == "--train-samples") train_n = parse_count(a, v);
       else if (a == "--epochs") epochs = parse_count(a, v);
       else if (a == "--seed") seed = parse_count(a, v);
+      else if (a == "--reps") reps = std::max<std::size_t>(parse_count(a, v), 200);
       else usage("unknown flag " + a);
     }
 
@@ -107,32 +114,50 @@ int main(int argc, char** argv) {
       for (Eigen::Index j = 0; j < x.size(); ++j) x(j) = 2.0f * uniform01(rng);
     }
     double sink = 0;
-    auto time_mlp = [&] {
-      const auto t0 = Clock::now();
-      for (const auto& x : q) sink += mlp.predict(descriptor_span(x)).back().score;
-      return seconds_since(t0) * 1e6 / static_cast<double>(queries);
-    };
+    // Head and floor are timed the same way: one call per sample, warm (one untimed pass over the
+    // queries first), interleaved query by query, `reps` samples each (>= 200); median and best.
+    std::vector<ScoredRegion> out;  // predict(d, out): the head's no-allocation path once warm
     std::vector<Eigen::VectorXf> h(layers.size());
     for (std::size_t l = 0; l < layers.size(); ++l) h[l].resize(layers[l].weight.rows());
-    auto time_floor = [&] {
-      const auto t0 = Clock::now();
-      for (const auto& x : q) {
-        h[0].noalias() = layers[0].weight * x;
-        h[0] = (h[0] + layers[0].bias).cwiseMax(0.0f);
-        for (std::size_t l = 1; l < layers.size(); ++l) {
-          h[l].noalias() = layers[l].weight * h[l - 1];
-          h[l] += layers[l].bias;
-          if (l + 1 < layers.size()) h[l] = h[l].cwiseMax(0.0f);
-        }
-        sink += static_cast<double>(h.back()(0));
-      }
-      return seconds_since(t0) * 1e6 / static_cast<double>(queries);
+    auto head_once = [&](const Eigen::VectorXf& x) {
+      mlp.predict(descriptor_span(x), out);
+      sink += static_cast<double>(out.back().score);
     };
-    double best_mlp = 1e300, best_floor = 1e300;
-    for (int round = 0; round < 5; ++round) {  // interleaved, best of 5
-      best_mlp = std::min(best_mlp, time_mlp());
-      best_floor = std::min(best_floor, time_floor());
-    }
+    // The floor: a plain chain of noalias() float GEMVs + bias + ReLU on warm preallocated
+    // vectors (the head also standardises its input and applies the sigmoid).
+    auto floor_once = [&](const Eigen::VectorXf& x) {
+      h[0].noalias() = layers[0].weight * x;
+      for (std::size_t l = 0;; ++l) {
+        h[l] += layers[l].bias;
+        if (l + 1 == layers.size()) break;
+        h[l] = h[l].cwiseMax(0.0f);
+        h[l + 1].noalias() = layers[l + 1].weight * h[l];
+      }
+      sink += static_cast<double>(h.back()(0));
+    };
+    auto time_pair = [&](auto&& a_once, auto&& b_once, const std::vector<Eigen::VectorXf>& xs,
+                         std::vector<double>& ta, std::vector<double>& tb) {
+      for (const auto& x : xs) {  // warm-up
+        a_once(x);
+        b_once(x);
+      }
+      for (std::size_t i = 0; i < reps; ++i) {
+        const auto& x = xs[i % xs.size()];
+        auto t0 = Clock::now();
+        a_once(x);
+        ta.push_back(seconds_since(t0) * 1e6);
+        t0 = Clock::now();
+        b_once(x);
+        tb.push_back(seconds_since(t0) * 1e6);
+      }
+    };
+    auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+    };
+    auto best = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
+    std::vector<double> t_head, t_floor;
+    time_pair(head_once, floor_once, q, t_head, t_floor);
 
     // ---- training ----
     TrainingSet s;
@@ -158,13 +183,45 @@ int main(int argc, char** argv) {
     const double train_s = seconds_since(t0);
     std::cerr << "\n";
 
+    // ---- the default (adaptive) model on the same training set ----
+    // Fitted on the N training samples, one condition observed (the queries); its floor: the
+    // standardisation, normalisation and the one GEMV against the N stored samples, preallocated.
+    DefaultRegionPredictor adaptive;
+    const auto t1 = Clock::now();
+    adaptive.fit(s);
+    const double adaptive_train_s = seconds_since(t1);
+    for (const auto& xq : q) adaptive.observe(descriptor_span(xq));
+    Eigen::VectorXf y(static_cast<Eigen::Index>(input)), sims(adaptive.samples().rows());
+    auto adaptive_once = [&](const Eigen::VectorXf& xq) {
+      sink += static_cast<double>(adaptive.predict(descriptor_span(xq)).back().score);
+    };
+    auto adaptive_floor_once = [&](const Eigen::VectorXf& xq) {
+      y = (xq - adaptive.query_mean()).cwiseQuotient(adaptive.query_scale());
+      y /= y.norm();
+      sims.noalias() = adaptive.samples() * y;
+      sink += static_cast<double>(sims(0));
+    };
+    std::vector<double> t_adaptive, t_adaptive_floor;
+    time_pair(adaptive_once, adaptive_floor_once, q, t_adaptive, t_adaptive_floor);
+
     nlohmann::json report = {{"input", input},
                              {"regions", regions},
                              {"hidden", defaults.hidden},
                              {"queries", queries},
-                             {"mlp_us_per_prediction", best_mlp},
-                             {"floor_us_per_prediction", best_floor},
-                             {"mlp_over_floor", best_mlp / best_floor},
+                             {"repetitions", reps},
+                             {"mlp_us_median", median(t_head)},
+                             {"mlp_us_best", best(t_head)},
+                             {"floor_us_median", median(t_floor)},
+                             {"floor_us_best", best(t_floor)},
+                             {"mlp_over_floor_median", median(t_head) / median(t_floor)},
+                             {"mlp_over_floor_best", best(t_head) / best(t_floor)},
+                             {"adaptive_samples", adaptive.samples().rows()},
+                             {"adaptive_train_seconds", adaptive_train_s},
+                             {"adaptive_us_median", median(t_adaptive)},
+                             {"adaptive_us_best", best(t_adaptive)},
+                             {"adaptive_floor_us_median", median(t_adaptive_floor)},
+                             {"adaptive_floor_us_best", best(t_adaptive_floor)},
+                             {"adaptive_over_floor_median", median(t_adaptive) / median(t_adaptive_floor)},
                              {"train_samples", train_n},
                              {"train_epochs", trained.training_summary().epochs},
                              {"train_seconds_per_epoch", train_s / static_cast<double>(trained.training_summary().epochs)},
