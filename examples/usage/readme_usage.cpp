@@ -20,10 +20,11 @@ bool your_verification(std::int64_t, std::int64_t) { return false; }
 }  // namespace
 
 // ---- README excerpt starts ----
-RegionMemory<PoseNode2d, predict::MlpRegionPredictor> rm({.clustering = {.desired_cardinality = 30, .radius_upper_bound = 40},
-                                                          .memory = {.capacity = 50, .stm_size = 10}});
+RegionMemory<PoseNode2d, predict::DefaultRegionPredictor> rm({.clustering = {.desired_cardinality = 30, .radius_upper_bound = 40},
+                                                              .memory = {.capacity = 50, .stm_size = 10}});
 
 void on_new_keyframe(const PoseNode2d& node, std::span<const float> descriptor) {
+  if (rm.predictor().dimension() > 0) rm.predictor().observe(descriptor);  // unlabelled: adapts to the lighting
   rm.add_keyframe(node, descriptor);  // graph + odometry link, regions, smoothed region scores
   std::optional<std::int64_t> best;   // your loop search, over the WM candidates only
   rm.for_each_candidate([&](std::int64_t c) { best = c; /* keep the most similar */ });
@@ -44,10 +45,6 @@ int main() {
       desc[static_cast<std::size_t>(i / 25)] = 1.0f;
       set.add(desc, static_cast<RegionId>(i / 25));
     }
-    predict::MlpConfig cfg;
-    cfg.hidden = {16};
-    cfg.max_epochs = 5;
-    rm.predictor() = predict::MlpRegionPredictor(cfg);
     rm.predictor().fit(set);  // after exploring: (descriptor, region) pairs
     for (std::int64_t i = 0; i < 200; ++i) {
       PoseNode2d n;
