@@ -78,6 +78,11 @@ TEST_CASE("adaptive: conforms to TrainableRegionPredictor, scores are a softmax 
   CHECK(score_of(m.predict(s.descriptors[0]), 99) == 0.0f);
   CHECK_THROWS_AS(m.predict(std::vector<float>(9, 0.0f)), dimension_mismatch);
   CHECK_THROWS_AS(m.predict(std::vector<float>(8, std::nanf(""))), non_finite_value);
+  for (const auto& o : m.predict(std::vector<float>(8, 3e38f))) CHECK(std::isfinite(o.score));  // huge but finite
+  TrainingSet huge;
+  huge.add(std::vector<float>(8, 3e38f), 1);
+  huge.add(std::vector<float>(8, -3e38f), 2);
+  CHECK_THROWS_AS(AdaptiveRegionPredictor().fit(huge), invalid_argument);
   const Eigen::VectorXf v = Eigen::Map<const Eigen::VectorXf>(s.descriptors[1].data(), 8);
   CHECK(predict::predict(m, v) == m.predict(s.descriptors[1]));
   // A region with fewer samples than k averages the ones it has.
@@ -155,7 +160,7 @@ TEST_CASE("adaptive: observing a relit condition recovers the day-time predictio
   m.new_condition();
   CHECK(m.condition().count == 0);
   CHECK(hits(m, s, true) == unadapted);
-  CHECK(m.query_mean() == m.training_mean().cast<float>());
+  CHECK(m.query_mean() == m.training_mean());
 }
 
 TEST_CASE("adaptive: the prior weight shrinks the condition statistics towards the training ones", "[predict][adaptive]") {
@@ -236,6 +241,9 @@ TEST_CASE("adaptive: malformed documents are rejected with format_error, the tar
   { auto j = good; j["training_mean"].push_back(0.0); rejects(j); }
   { auto j = good; j["training_scale"][0] = 0.0; rejects(j); }
   { auto j = good; j["training_scale"][0] = -2.0; rejects(j); }
+  { auto j = good; j["training_scale"][0] = 1e-7; rejects(j); }      // below fit()'s floor
+  { auto j = good; j["training_mean"][0] = 1e31; rejects(j); }
+  { auto j = good; j["condition"]["sum"][0] = 1e300; rejects(j); }     // query mean out of range
   { auto j = good; j["condition"]["count"] = -1; rejects(j); }
   { auto j = good; j["condition"]["count"] = 1.5; rejects(j); }
   { auto j = good; j["condition"]["sum"].push_back(1.0); rejects(j); }

@@ -191,13 +191,14 @@ int main(int argc, char** argv) {
     adaptive.fit(s);
     const double adaptive_train_s = seconds_since(t1);
     for (const auto& xq : q) adaptive.observe(descriptor_span(xq));
+    Eigen::VectorXd yd(static_cast<Eigen::Index>(input));
     Eigen::VectorXf y(static_cast<Eigen::Index>(input)), sims(adaptive.samples().rows());
     auto adaptive_once = [&](const Eigen::VectorXf& xq) {
       sink += static_cast<double>(adaptive.predict(descriptor_span(xq)).back().score);
     };
     auto adaptive_floor_once = [&](const Eigen::VectorXf& xq) {
-      y = (xq - adaptive.query_mean()).cwiseQuotient(adaptive.query_scale());
-      y /= y.norm();
+      yd = (xq.cast<double>() - adaptive.query_mean()).cwiseQuotient(adaptive.query_scale());
+      y = (yd / yd.norm()).cast<float>();
       sims.noalias() = adaptive.samples() * y;
       sink += static_cast<double>(sims(0));
     };

@@ -121,7 +121,7 @@ void write_rank_svg(const std::string& path, const std::vector<std::size_t>& ran
     << "<text x=\"" << left << "\" y=\"20\">" << io::escape_xml(title) << ": rank of the true region per image</text>\n"
     << "<rect x=\"" << X(static_cast<double>(begin)) << "\" y=\"" << top << "\" width=\"" << X(static_cast<double>(end)) - X(static_cast<double>(begin))
     << "\" height=\"" << ph << "\" fill=\"#f4f4f4\"/>\n"
-    << "<rect x=\"" << left << "\" y=\"" << Y(-0.5) << "\" width=\"" << pw << "\" height=\"" << Y(2.5) - Y(-0.5)
+    << "<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << pw << "\" height=\"" << Y(2.5) - top
     << "\" fill=\"#dff0d8\" opacity=\"0.6\"/>\n";
   for (std::size_t r = 0; r <= static_cast<std::size_t>(rmax); r += 2)
     o << "<text x=\"" << left - 8 << "\" y=\"" << Y(static_cast<double>(r)) + 4 << "\" text-anchor=\"end\">" << r << "</text>\n";

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: the predictor loaders (j.get<Model>() for MlpRegionPredictor,
-// CentroidRegionPredictor, KnnRegionPredictor; io/predict_json.hpp) on the fuzz input parsed by
+// CentroidRegionPredictor, KnnRegionPredictor, AdaptiveRegionPredictor; io/predict_json.hpp) on the fuzz input parsed by
 // io::parse_json. An accepted model must predict finite scores for a descriptor of its dimension
 // and save/reload to the same document.
 #include <cmath>
@@ -11,6 +11,7 @@
 
 #include <regionmem/io/json.hpp>
 #include <regionmem/io/predict_json.hpp>
+#include <regionmem/predict/adaptive.hpp>
 #include <regionmem/predict/baselines.hpp>
 #include <regionmem/predict/mlp.hpp>
 
@@ -61,6 +62,10 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   regionmem_fuzz::write_seed("mlp.json", nlohmann::json(mlp).dump());
   regionmem_fuzz::write_seed("centroid.json", nlohmann::json(centroid).dump());
   regionmem_fuzz::write_seed("knn.json", nlohmann::json(knn).dump());
+  AdaptiveRegionPredictor adaptive;
+  adaptive.fit(s);
+  adaptive.observe(s.descriptors[0]);
+  regionmem_fuzz::write_seed("adaptive.json", nlohmann::json(adaptive).dump());
   return 0;
 }
 
@@ -74,5 +79,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   one<MlpRegionPredictor>(j);
   one<CentroidRegionPredictor>(j);
   one<KnnRegionPredictor>(j);
+  one<AdaptiveRegionPredictor>(j);
   return 0;
 }

@@ -24,7 +24,8 @@
 // Complexity: fit O(N·D); observe O(D); predict O(N·D + N·k + R) time, N + R·k floats of scratch
 //   (allocated per call, besides the output); memory N·D floats + 4D doubles.
 // Failure modes: wrong dimension -> dimension_mismatch; non-finite entries -> non_finite_value;
-//   predict/observe before fit -> invalid_argument; a config value outside its domain ->
+//   predict/observe before fit -> invalid_argument; training mean or deviation beyond 1e30 ->
+//   invalid_argument; a config value outside its domain ->
 //   invalid_argument (constructor, set_config). Strong guarantee: nothing changes when a member
 //   throws (fit also when the progress callback throws).
 // Thread-safety: predict() is const and safe to call concurrently; observe(), new_condition(),
@@ -102,6 +103,9 @@ class BasicAdaptiveRegionPredictor {
     Eigen::VectorXd sd = (sq / static_cast<double>(n)).cwiseSqrt();
     for (Eigen::Index j = 0; j < d; ++j)
       if (sd(j) < 1e-6) sd(j) = 1.0;
+    if ((mean.array().abs() > 1e30).any() || (sd.array() > 1e30).any())
+      throw invalid_argument(
+          "AdaptiveRegionPredictor::fit: training statistics beyond 1e30 (descriptor values too large)");
     DescriptorMatrix samples(n, d);
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::Map<const Eigen::VectorXf> v(s.descriptors[static_cast<std::size_t>(i)].data(), d);
@@ -132,8 +136,8 @@ class BasicAdaptiveRegionPredictor {
     condition_.count = 0;
     condition_.sum.setZero();
     condition_.sum_squares.setZero();
-    query_mean_ = train_mean_.cast<float>();
-    query_scale_ = train_scale_.cast<float>();
+    query_mean_ = train_mean_;
+    query_scale_ = train_scale_;
   }
 
   /// Scores of every known region (ascending id), softmax in [0, 1].
@@ -141,9 +145,11 @@ class BasicAdaptiveRegionPredictor {
     detail::check_descriptor(d, dimension(), "AdaptiveRegionPredictor::predict");
     const auto dim = static_cast<Eigen::Index>(d.size());
     const Eigen::Map<const Eigen::VectorXf> x(d.data(), dim);
-    Eigen::VectorXf y = (x - query_mean_).cwiseQuotient(query_scale_);
-    const float nrm = y.norm();
-    if (nrm > 0.0f) y /= nrm;
+    // In double: any finite float descriptor stays finite through the standardisation.
+    const Eigen::VectorXd yd = (x.cast<double>() - query_mean_).cwiseQuotient(query_scale_);
+    const double nrm = yd.norm();
+    const Eigen::VectorXf y = (nrm > 0.0 && std::isfinite(nrm)) ? Eigen::VectorXf((yd / nrm).cast<float>())
+                                                                : Eigen::VectorXf(Eigen::VectorXf::Zero(dim));
     Eigen::VectorXf sim(samples_.rows());
     sim.noalias() = samples_ * y;
     const std::size_t r = regions_.size(), k = config_.k;
@@ -153,8 +159,10 @@ class BasicAdaptiveRegionPredictor {
       const std::size_t c = label_index_[static_cast<std::size_t>(i)];
       float* t = top.data() + c * k;
       float v = sim(i);
-      if (filled[c] < k) ++filled[c];
-      else if (!(v > t[k - 1])) continue;
+      if (filled[c] < k)
+        ++filled[c];
+      else if (!(v > t[k - 1]))
+        continue;
       std::size_t p = filled[c] - 1;  // insertion into the sorted top-k of region c
       while (p > 0 && t[p - 1] < v) {
         t[p] = t[p - 1];
@@ -188,8 +196,8 @@ class BasicAdaptiveRegionPredictor {
   [[nodiscard]] const Eigen::VectorXd& training_scale() const noexcept { return train_scale_; }
   [[nodiscard]] const ConditionStatistics& condition() const noexcept { return condition_; }
   /// The standardisation a query gets now: y = (d − query_mean) / query_scale.
-  [[nodiscard]] const Eigen::VectorXf& query_mean() const noexcept { return query_mean_; }
-  [[nodiscard]] const Eigen::VectorXf& query_scale() const noexcept { return query_scale_; }
+  [[nodiscard]] const Eigen::VectorXd& query_mean() const noexcept { return query_mean_; }
+  [[nodiscard]] const Eigen::VectorXd& query_scale() const noexcept { return query_scale_; }
   [[nodiscard]] const AdaptiveConfig& config() const noexcept { return config_; }
 
   /// Replaces the tunables (validated; throws invalid_argument, unchanged then).
@@ -204,9 +212,10 @@ class BasicAdaptiveRegionPredictor {
   }
 
   /// Installs a model (deserialisation): one label per sample row (no no_region), finite rows
-  /// (normalised here), training mean / scale of size D (scale finite and > 0), condition sums of
-  /// size D (or both empty with count 0), finite, sum_squares >= 0. Throws invalid_argument /
-  /// dimension_mismatch / non_finite_value; unchanged then.
+  /// (normalised here), training mean of size D with |mean| <= 1e30, training scale of size D in
+  /// [1e-6, 1e30] (fit() never makes a smaller one), condition sums of size D (or both empty with
+  /// count 0), finite, sum_squares >= 0, giving a query mean and scale within the same bounds.
+  /// Throws invalid_argument / dimension_mismatch / non_finite_value; unchanged then.
   void set_state(std::vector<RegionId> labels, DescriptorMatrix samples, Eigen::VectorXd training_mean,
                  Eigen::VectorXd training_scale, ConditionStatistics condition) {
     const std::string who = "AdaptiveRegionPredictor::set_state";
@@ -220,13 +229,15 @@ class BasicAdaptiveRegionPredictor {
     for (RegionId r : labels)
       if (r == no_region) throw invalid_argument(who + ": label no_region");
     auto check_vec = [&](const Eigen::VectorXd& v, const char* what) {
-      if (v.size() != d) throw dimension_mismatch(who + ": " + what, static_cast<std::size_t>(d),
-                                                  static_cast<std::size_t>(v.size()));
+      if (v.size() != d)
+        throw dimension_mismatch(who + ": " + what, static_cast<std::size_t>(d), static_cast<std::size_t>(v.size()));
       if (!v.allFinite()) throw non_finite_value(who + ": non-finite " + what);
     };
     check_vec(training_mean, "training mean");
     check_vec(training_scale, "training scale");
-    if ((training_scale.array() <= 0.0).any()) throw invalid_argument(who + ": training scale <= 0");
+    if ((training_scale.array() < 1e-6).any() || (training_scale.array() > 1e30).any())
+      throw invalid_argument(who + ": training scale outside [1e-6, 1e30]");
+    if ((training_mean.array().abs() > 1e30).any()) throw invalid_argument(who + ": |training mean| > 1e30");
     if (condition.sum.size() == 0 && condition.sum_squares.size() == 0) {
       if (condition.count != 0) throw invalid_argument(who + ": condition count without sums");
     } else {
@@ -263,23 +274,25 @@ class BasicAdaptiveRegionPredictor {
       condition.sum_squares = Eigen::VectorXd::Zero(d);
       condition.count = 0;
     }
+    auto [qm, qs] = metric_for(condition, config_);
+    if (!qm.allFinite() || !qs.allFinite() || (qm.array().abs() > 1e30).any() || (qs.array() > 1e30).any())
+      throw invalid_argument("AdaptiveRegionPredictor: condition statistics out of range (|mean| or scale > 1e30)");
     condition_ = std::move(condition);
-    auto [qm, qs] = metric_for(condition_, config_);
     query_mean_ = std::move(qm);
     query_scale_ = std::move(qs);
   }
 
   // The query standardisation from condition sums shrunk towards the training statistics.
-  [[nodiscard]] std::pair<Eigen::VectorXf, Eigen::VectorXf> metric_for(const ConditionStatistics& c,
+  [[nodiscard]] std::pair<Eigen::VectorXd, Eigen::VectorXd> metric_for(const ConditionStatistics& c,
                                                                        const AdaptiveConfig& cfg) const {
     const double n = static_cast<double>(c.count), w = cfg.prior_weight;
-    if (c.count == 0) return {train_mean_.cast<float>(), train_scale_.cast<float>()};
+    if (c.count == 0) return {train_mean_, train_scale_};
     const Eigen::VectorXd m = (c.sum + w * train_mean_) / (n + w);
     const Eigen::VectorXd ex2 = (c.sum_squares + w * (train_scale_.cwiseAbs2() + train_mean_.cwiseAbs2())) / (n + w);
     Eigen::VectorXd sd = (ex2 - m.cwiseAbs2()).cwiseMax(0.0).cwiseSqrt();
     for (Eigen::Index j = 0; j < sd.size(); ++j)
       if (!(sd(j) >= 1e-6)) sd(j) = 1.0;
-    return {m.cast<float>(), sd.cast<float>()};
+    return {m, sd};
   }
 
   AdaptiveConfig config_;
@@ -288,7 +301,7 @@ class BasicAdaptiveRegionPredictor {
   DescriptorMatrix samples_;
   Eigen::VectorXd train_mean_, train_scale_;
   ConditionStatistics condition_;
-  Eigen::VectorXf query_mean_, query_scale_;
+  Eigen::VectorXd query_mean_, query_scale_;
 };
 
 using AdaptiveRegionPredictor = BasicAdaptiveRegionPredictor<>;
