@@ -83,6 +83,16 @@ regionmem_data_test(NAME example_region_accuracy_knn DATA gardens_point
                     COMMAND regionmem-region-accuracy --train-descriptors ${_gp}/embeddings/day_left.txt
                             --train-positions ${_gp}/gp_pos.csv --test-descriptors ${_gp}/embeddings/night_right.txt
                             --test-positions ${_gp}/gp_pos.csv --model knn --no-ema --report ${_out}/gp_accuracy_knn.json)
+# The default model (adaptive, observes the test walk): acceptance half scored, 2 seeds, rank SVG.
+regionmem_data_test(NAME example_region_accuracy_default DATA gardens_point
+                    COMMAND regionmem-region-accuracy --train-descriptors ${_gp}/embeddings/day_left.txt
+                            --train-positions ${_gp}/gp_pos.csv --test-descriptors ${_gp}/embeddings/night_right.txt
+                            --test-range 100:200 --seeds 2 --svg ${_out}/gp_ranks.svg
+                            --save-model ${_out}/gp_adaptive.json --report ${_out}/gp_accuracy_default.json)
+set_tests_properties(example_region_accuracy_default PROPERTIES
+                     PASS_REGULAR_EXPRESSION "adaptive \\+EMA, test images 100\\.\\.199, 2 seed\\(s\\): top1 mean")
+add_test(NAME example_region_accuracy_bad_range COMMAND regionmem-region-accuracy --test-range 5:5 --report x.json)
+set_tests_properties(example_region_accuracy_bad_range PROPERTIES WILL_FAIL TRUE)
 add_test(NAME example_region_accuracy_bad_flag COMMAND regionmem-region-accuracy --no-such-flag 1)
 set_tests_properties(example_region_accuracy_bad_flag PROPERTIES WILL_FAIL TRUE)
 # Positions given as descriptors: refused (exit status 1, one line naming the file).
