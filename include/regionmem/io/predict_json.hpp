@@ -325,7 +325,10 @@ inline void from_json(const nlohmann::json& j, AdaptiveConfig& c) {
   });
 }
 
-inline void to_json(nlohmann::json& j, const AdaptiveRegionPredictor& m) {
+// Templates (like the model), so that a translation unit that does not save or load the adaptive
+// model does not compile its members.
+template <class Lazy>
+void to_json(nlohmann::json& j, const BasicAdaptiveRegionPredictor<Lazy>& m) {
   j = {{"schema", "regionmem.adaptive/1"},
        {"config", m.config()},
        {"labels", m.labels()},
@@ -338,12 +341,13 @@ inline void to_json(nlohmann::json& j, const AdaptiveRegionPredictor& m) {
          {"sum_squares", io::detail::array_of(m.condition().sum_squares)}}}};
 }
 
-inline void from_json(const nlohmann::json& j, AdaptiveRegionPredictor& m) {
+template <class Lazy>
+void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
   io::detail::expect_schema(j, "regionmem.adaptive/1");
   io::detail::as_format_error("regionmem.adaptive/1", [&] {
     io::detail::only_keys(j, {"schema", "config", "labels", "samples", "training_mean", "training_scale", "condition"},
                           "regionmem.adaptive/1");
-    AdaptiveRegionPredictor out(io::detail::field(j, "config").get<AdaptiveConfig>());
+    BasicAdaptiveRegionPredictor<Lazy> out(io::detail::field(j, "config").get<AdaptiveConfig>());
     const auto& cj = io::detail::field(j, "condition");
     io::detail::only_keys(cj, {"count", "sum", "sum_squares"}, "condition");
     ConditionStatistics cond;
