@@ -113,8 +113,8 @@ struct GardensPointResult {
   std::size_t map_images = 0, walk_images = 0, regions = 0;
   std::size_t training_samples = 0;
   double training_seconds = 0;
-  double predictor_top1 = 0;        ///< smoothed prediction on the walk (truth: region of map image i)
-  std::vector<RegionId> region_of;  ///< per map image
+  double predictor_top1 = 0;           ///< smoothed prediction on the walk (truth: region of map image i)
+  std::vector<RegionId> region_of;     ///< per map image
   std::vector<Eigen::Vector2d> route;  ///< map image positions (metres)
   std::vector<GardensPointRun> policies;
 };
@@ -130,8 +130,8 @@ namespace detail {
   t.data.reserve(rows.size() * dim);
   for (std::size_t i = 0; i < rows.size(); ++i) {
     if (rows[i].size() != dim)
-      throw invalid_argument(std::string("replay_gardens_point: ") + what + " descriptor " + std::to_string(i) + " has " +
-                             std::to_string(rows[i].size()) + " values, expected " + std::to_string(dim));
+      throw invalid_argument(std::string("replay_gardens_point: ") + what + " descriptor " + std::to_string(i) +
+                             " has " + std::to_string(rows[i].size()) + " values, expected " + std::to_string(dim));
     double n2 = 0;
     for (float x : rows[i]) {
       if (!std::isfinite(x))
@@ -148,8 +148,7 @@ namespace detail {
 template <class Policy>
 GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
                                          const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt,
-                                         std::size_t map_count, const DescriptorTable& raw,
-                                         const DescriptorTable& desc,
+                                         std::size_t map_count, const DescriptorTable& raw, const DescriptorTable& desc,
                                          const std::vector<RegionId>& region_of, const std::vector<RegionId>& truth,
                                          const GardensPointPredictor& predictor, const GardensPointParams& prm,
                                          const ReplayProgress& progress) {
@@ -217,13 +216,10 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
 /// The GardensPoint sessions replay (see the file comment). `map` / `walk`: one descriptor per
 /// image (same dimension); `route`: the normalised position of image i (map and walk alike).
 /// `policies`: names from replay_policy_names().
-[[nodiscard]] inline GardensPointResult replay_gardens_point(const std::vector<std::vector<float>>& map,
-                                                             const std::vector<std::vector<float>>& walk,
-                                                             const std::vector<Eigen::Vector2d>& route,
-                                                             const std::string& session_name,
-                                                             const std::vector<std::string>& policies,
-                                                             const GardensPointParams& prm,
-                                                             const ReplayProgress& progress = {}) {
+[[nodiscard]] inline GardensPointResult replay_gardens_point(
+    const std::vector<std::vector<float>>& map, const std::vector<std::vector<float>>& walk,
+    const std::vector<Eigen::Vector2d>& route, const std::string& session_name,
+    const std::vector<std::string>& policies, const GardensPointParams& prm, const ReplayProgress& progress = {}) {
   prm.validate();
   detail::check_policy_names(policies);
   if (map.empty() || walk.empty()) throw invalid_argument("replay_gardens_point: no map or no walk image");
@@ -254,8 +250,8 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   };
   for (int s = 0; s < 2; ++s)
     for (std::size_t i = 0; i < (s == 0 ? m : w); ++i)
-      nodes.push_back(GroundTruthNode{route[i] * prm.metres_per_unit, m > 1 ? heading_at(i) : 0.0,
-                                      static_cast<double>(i), s});
+      nodes.push_back(
+          GroundTruthNode{route[i] * prm.metres_per_unit, m > 1 ? heading_at(i) : 0.0, static_cast<double>(i), s});
   for (std::size_t i = 0; i < m; ++i) res.route.push_back(nodes[i].position);
 
   // Ground truth: walk image i matches map images i ± window (nearest first); one event.

@@ -297,7 +297,6 @@ class Odometry {
   /// wrong place, as it would on a robot.
   void reanchor(const Eigen::Vector2d& hp) noexcept { pos_ = hp; }
 
-
  private:
   std::uint64_t seed_;
   double heading_noise_, scale_noise_;
