@@ -8,7 +8,9 @@ constexpr const char* gardens_point_usage =
     "usage: regionmem-replay --gardens-point DIR --session day_right|night_right [--protocol sessions]\n"
     "                        [--map day_left] [--wm-size 20] [--policies rtabmap,proximity,region,unbounded]\n"
     "                        [--seed S] [--threshold 0.80] [--match-window 2] [--metres-per-unit 100]\n"
-    "                        [--epochs E] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n"
+    "                        [--epochs E] [--predictor mlp|default] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n"
+    "--predictor default: the shipped default (nearest neighbours over every map descriptor, adapting to the\n"
+    "walk's condition): an unbounded search in disguise, an extra row; the headline rows use the MLP.\n"
     "DIR holds embeddings/WALK.txt and gp_pos.csv (../shared/data/gardens_point).\n"
     "Acceptance is the cosine similarity alone: these images have no geometry to verify.\n";
 
@@ -56,7 +58,7 @@ void write_gardens_point_svg(const std::string& path, const eval::GardensPointRe
 }
 
 int run_gardens_point(const std::vector<std::string>& args) {
-  std::string dir, session, map_walk = "day_left", report, svg, protocol = "sessions";
+  std::string dir, session, map_walk = "day_left", report, svg, protocol = "sessions", predictor = "mlp";
   std::vector<std::string> policies{"rtabmap", "proximity", "region", "unbounded"};
   eval::GardensPointParams prm;
   bool progress = true;
@@ -80,12 +82,15 @@ int run_gardens_point(const std::vector<std::string>& args) {
     else if (f == "--match-window") prm.match_window = to_uint(f, value());
     else if (f == "--metres-per-unit") prm.metres_per_unit = to_double(f, value());
     else if (f == "--epochs") prm.mlp.max_epochs = to_uint(f, value());
+    else if (f == "--predictor") predictor = value();
     else if (f == "--report") report = value();
     else if (f == "--svg") svg = value();
     else if (f == "--no-progress") progress = false;
     else usage_error("--gardens-point: unknown or unsupported argument '" + f + "'\n" + gardens_point_usage);
   }
   if (protocol != "sessions") usage_error("--gardens-point supports --protocol sessions only, got '" + protocol + "'");
+  if (predictor != "mlp" && predictor != "default")
+    usage_error("--predictor expects mlp or default, got '" + predictor + "'");
   if (session.empty()) usage_error("--gardens-point needs --session (day_right or night_right)");
   if (session == map_walk) usage_error("--session must be another walk than the map (" + map_walk + ")");
   const io::DescriptorSet map = io::read_descriptor_file(dir + "/embeddings/" + map_walk + ".txt");
@@ -94,7 +99,11 @@ int run_gardens_point(const std::vector<std::string>& args) {
 
   ProgressBar bar(progress);
   const eval::ReplayProgress show = [&](std::string_view s, std::size_t d, std::size_t n) { bar(s, d, n); };
-  const auto r = eval::replay_gardens_point(map.descriptors, walk.descriptors, route, session, policies, prm, show);
+  const auto r =
+      predictor == "mlp"
+          ? eval::replay_gardens_point(map.descriptors, walk.descriptors, route, session, policies, prm, show)
+          : eval::replay_gardens_point<predict::DefaultRegionPredictor>(map.descriptors, walk.descriptors, route,
+                                                                         session, policies, prm, show);
 
   std::printf("GardensPoint %s against %s: %zu map images, %zu walk images, WM = %zu, protocol sessions "
               "(real MobileNetV1 embeddings; acceptance = cosine >= %.2f, no geometry)\n",
@@ -109,8 +118,8 @@ int run_gardens_point(const std::vector<std::string>& args) {
                 p.run.retrieved_per_step,
                 p.run.predictor_top1 < 0 ? "-" : std::to_string(p.run.predictor_top1).substr(0, 4).c_str(),
                 p.run.candidates_compared, p.run.us_per_step_p50);
-  std::printf("regions %zu, training %zu samples in %.2f s, predictor top-1 on the walk %.2f\n", r.regions,
-              r.training_samples, r.training_seconds, r.predictor_top1);
+  std::printf("regions %zu, training %zu samples in %.2f s, predictor %s, top-1 on the walk %.2f\n", r.regions,
+              r.training_samples, r.training_seconds, predictor.c_str(), r.predictor_top1);
 
   if (!report.empty()) {
     nlohmann::json j;
@@ -153,6 +162,9 @@ int run_gardens_point(const std::vector<std::string>& args) {
     j["training_samples"] = r.training_samples;
     j["training_seconds"] = r.training_seconds;
     j["predictor_top1"] = r.predictor_top1;
+    j["predictor"] = predictor == "mlp" ? "mlp (the paper's head; cost independent of the map size)"
+                                        : "default (nearest neighbours over every map descriptor, adapting to the walk's "
+                                          "condition: an unbounded search in disguise)";
     j["parameters"] = {{"protocol", "sessions"},
                        {"seed", prm.seed},
                        {"stm_size", prm.stm_size},

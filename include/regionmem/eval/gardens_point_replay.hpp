@@ -40,7 +40,9 @@
 #include <limits>
 #include <numbers>
 #include <optional>
+#include <span>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -53,7 +55,11 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
-/// The predictor the GardensPoint replay trains on the map walk.
+/// The predictor the GardensPoint replay trains on the map walk by default: the paper's head, a
+/// cost independent of the map size. replay_gardens_point<predict::DefaultRegionPredictor> runs
+/// the shipped default instead (nearest neighbours over every map descriptor: an unbounded search
+/// in disguise, an extra row), observing each walk image before predicting it (unlabelled
+/// adaptation to the walk's condition, a new condition at the walk's start).
 using GardensPointPredictor = predict::MlpRegionPredictor;
 
 struct GardensPointParams {
@@ -145,19 +151,37 @@ namespace detail {
   return t;
 }
 
-template <class Policy>
+/// A fitted predictor of type P for the map's training set.
+template <class P>
+[[nodiscard]] P gardens_point_predictor(const GardensPointParams& prm) {
+  if constexpr (std::is_same_v<P, predict::MlpRegionPredictor>) {
+    predict::MlpConfig mc = prm.mlp;
+    mc.seed = prm.seed;
+    return P(mc);
+  } else {
+    return P{};
+  }
+}
+
+/// Observes an unlabelled walk descriptor when the model adapts to conditions.
+template <class P>
+void observe_condition(P& predictor, std::span<const float> d) {
+  if constexpr (requires { predictor.observe(d); }) predictor.observe(d);
+}
+
+template <class Predictor, class Policy>
 GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
                                          const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt,
                                          std::size_t map_count, const DescriptorTable& raw, const DescriptorTable& desc,
                                          const std::vector<RegionId>& region_of, const std::vector<RegionId>& truth,
-                                         const GardensPointPredictor& predictor, const GardensPointParams& prm,
+                                         const Predictor& predictor, const GardensPointParams& prm,
                                          const ReplayProgress& progress) {
   RegionMemoryParams rp;
   rp.memory.capacity = prm.wm_size;
   rp.memory.stm_size = prm.stm_size;
   rp.ema_alpha = static_cast<float>(prm.ema_alpha);
   rp.labelling = RegionLabelling::prediction;
-  RegionMemory<PoseNode2d, GardensPointPredictor, Policy> rm(rp, predictor, std::move(policy));
+  RegionMemory<PoseNode2d, Predictor, Policy> rm(rp, predictor, std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
   Tally tally(gt.events.size());
   GardensPointRun out;
@@ -174,8 +198,10 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
       last.push_back(static_cast<ReplayId>(v));
     rm.set_working_memory(last);
   }
+  if constexpr (requires { rm.predictor().new_condition(); }) rm.predictor().new_condition();
   for (std::size_t v = map_count; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
+    observe_condition(rm.predictor(), raw.at(v));
     const auto kf = rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v));
     book_top1(tally, kf.scores, truth[v]);
     GardensPointImage img;
@@ -215,8 +241,9 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
 
 /// The GardensPoint sessions replay (see the file comment). `map` / `walk`: one descriptor per
 /// image (same dimension); `route`: the normalised position of image i (map and walk alike).
-/// `policies`: names from replay_policy_names().
-[[nodiscard]] inline GardensPointResult replay_gardens_point(
+/// `policies`: names from replay_policy_names(). `Predictor`: see GardensPointPredictor.
+template <class Predictor = GardensPointPredictor>
+[[nodiscard]] GardensPointResult replay_gardens_point(
     const std::vector<std::vector<float>>& map, const std::vector<std::vector<float>>& walk,
     const std::vector<Eigen::Vector2d>& route, const std::string& session_name,
     const std::vector<std::string>& policies, const GardensPointParams& prm, const ReplayProgress& progress = {}) {
@@ -299,9 +326,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   predict::TrainingSet training;
   for (std::size_t i = 0; i < m; ++i) training.add(map[i], res.region_of[i]);
   res.training_samples = training.size();
-  predict::MlpConfig mc = prm.mlp;
-  mc.seed = prm.seed;
-  GardensPointPredictor predictor(mc);
+  Predictor predictor = detail::gardens_point_predictor<Predictor>(prm);
   const auto t0 = std::chrono::steady_clock::now();
   predictor.fit(training, [&](const predict::TrainingProgress& tp) {
     if (progress) progress("train", tp.epoch, tp.max_epochs);
@@ -310,8 +335,11 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   {
     predict::EmaFilter ema(static_cast<float>(prm.ema_alpha));
     std::size_t hit = 0;
+    Predictor adapted = predictor;
+    if constexpr (requires { adapted.new_condition(); }) adapted.new_condition();
     for (std::size_t i = 0; i < w; ++i) {
-      const auto sc = ema.update(predictor.predict(walk[i]));
+      detail::observe_condition(adapted, walk[i]);
+      const auto sc = ema.update(adapted.predict(walk[i]));
       hit += !sc.empty() && std::min_element(sc.begin(), sc.end(), more_likely)->region == res.region_of[i];
     }
     res.predictor_top1 = static_cast<double>(hit) / static_cast<double>(w);
