@@ -121,6 +121,23 @@ class ProgressBar {
   std::size_t last_filled_ = 0;
 };
 
+/// One policy's row of a "regionmem.replay/1" report.
+nlohmann::json policy_run_json(const eval::PolicyRun& p) {
+  const std::vector<bool> det = p.event_detected;
+  return {{"events_detected", p.events_detected}, {"closures_accepted", p.closures_accepted},
+          {"false_accepts", p.false_accepts}, {"mean_wm_size", p.mean_wm_size},
+          {"max_wm_size", p.max_wm_size}, {"candidates_compared", p.candidates_compared},
+          {"us_per_step_p50", p.us_per_step_p50}, {"us_per_step_p99", p.us_per_step_p99},
+          {"event_detected", det}, {"wm_hit_events", p.wm_hit_events},
+          {"correct_closures", p.correct_closures},
+          {"closure_share_of_unbounded",
+           p.closure_share_of_unbounded < 0 ? nlohmann::json() : nlohmann::json(p.closure_share_of_unbounded)},
+          {"false_accept_distance_m", {{"median", p.false_accept_median_m}, {"max", p.false_accept_max_m}}},
+          {"false_accepts_beyond_15m", p.false_accepts_beyond_15m},
+          {"retrieved_per_step", p.retrieved_per_step},
+          {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
+}
+
 #include "replay_gardens_point.hpp"
 
 nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
@@ -459,19 +476,7 @@ int run(int argc, char** argv) {
     j["ground_truth_events"] = events;
     nlohmann::json pol = nlohmann::json::object();
     for (const auto& p : r.policies) {
-      std::vector<bool> det = p.event_detected;
-      pol[p.name] = {{"events_detected", p.events_detected}, {"closures_accepted", p.closures_accepted},
-                     {"false_accepts", p.false_accepts}, {"mean_wm_size", p.mean_wm_size},
-                     {"max_wm_size", p.max_wm_size}, {"candidates_compared", p.candidates_compared},
-                     {"us_per_step_p50", p.us_per_step_p50}, {"us_per_step_p99", p.us_per_step_p99},
-                     {"event_detected", det}, {"wm_hit_events", p.wm_hit_events},
-                     {"correct_closures", p.correct_closures},
-                     {"closure_share_of_unbounded",
-                      p.closure_share_of_unbounded < 0 ? nlohmann::json() : nlohmann::json(p.closure_share_of_unbounded)},
-                     {"false_accept_distance_m", {{"median", p.false_accept_median_m}, {"max", p.false_accept_max_m}}},
-                     {"false_accepts_beyond_15m", p.false_accepts_beyond_15m},
-                     {"retrieved_per_step", p.retrieved_per_step},
-                     {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
+      pol[p.name] = policy_run_json(p);
     }
     j["policies"] = pol;
     nlohmann::json evs = nlohmann::json::array();

@@ -2,7 +2,7 @@
 // regionmem-replay --gardens-point D --session day_right|night_right --protocol sessions: the
 // GardensPoint relocalisation replay on real image embeddings (eval/gardens_point_replay.hpp,
 // docs/evaluation.md "Real appearance"). Included by replay.cpp after its helpers (usage_error,
-// to_uint, to_double, split_list, ProgressBar), inside its anonymous namespace.
+// to_uint, to_double, split_list, ProgressBar, policy_run_json), inside its anonymous namespace.
 
 constexpr const char* gardens_point_usage =
     "usage: regionmem-replay --gardens-point DIR --session day_right|night_right [--protocol sessions]\n"
@@ -138,24 +138,10 @@ int run_gardens_point(const std::vector<std::string>& args) {
       for (const auto& im : g.images)
         images.push_back({{"best", im.best}, {"similarity", im.best_similarity}, {"best_true", im.best_true},
                           {"match_in_wm", im.match_in_wm}, {"accepted", im.accepted}});
-      pol[p.name] = {{"wm_top1_true", g.wm_top1_true},
-                     {"events_detected", p.events_detected},
-                     {"closures_accepted", p.closures_accepted},
-                     {"false_accepts", p.false_accepts},
-                     {"correct_closures", p.correct_closures},
-                     {"wm_hit_events", p.wm_hit_events},
-                     {"closure_share_of_unbounded",
-                      p.closure_share_of_unbounded < 0 ? nlohmann::json() : nlohmann::json(p.closure_share_of_unbounded)},
-                     {"false_accept_distance_m", {{"median", p.false_accept_median_m}, {"max", p.false_accept_max_m}}},
-                     {"false_accepts_beyond_15m", p.false_accepts_beyond_15m},
-                     {"retrieved_per_step", p.retrieved_per_step},
-                     {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)},
-                     {"mean_wm_size", p.mean_wm_size},
-                     {"max_wm_size", p.max_wm_size},
-                     {"candidates_compared", p.candidates_compared},
-                     {"us_per_step_p50", p.us_per_step_p50},
-                     {"us_per_step_p99", p.us_per_step_p99},
-                     {"images", images}};
+      nlohmann::json row = policy_run_json(p);
+      row["wm_top1_true"] = g.wm_top1_true;
+      row["images"] = std::move(images);
+      pol[p.name] = std::move(row);
     }
     j["policies"] = pol;
     j["regions"] = r.regions;
