@@ -9,6 +9,9 @@
 //                      with no statistics yet (the pooled day statistics),
 //   continual_after    the same after adaptation on the labelled night prefix [0, prefix): the
 //                      prefix images are added (condition 1) and refresh() runs once.
+//   default            the shipped DefaultRegionPredictor (predict/adaptive.hpp) fitted on day_left,
+//                      new_condition() for the night, then as a host drives it: every night image
+//                      is observe()d (unlabelled) before it is predicted, the prefix included.
 // The prefix images' places are mostly not in the evaluated rest: what carries over is the
 // night condition's statistics (and night samples of the regions the prefix covers).
 //
@@ -29,6 +32,7 @@
 #include "regionmem/graph/map_graph.hpp"
 #include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/json.hpp"
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/continual.hpp"
 #include "regionmem/predict/predict.hpp"
 
@@ -44,16 +48,23 @@ struct Accuracy {
   double top1 = 0, top3 = 0;
 };
 
-template <class Model>
-Accuracy evaluate(const Model& m, const io::DescriptorSet& night, const std::vector<RegionId>& truth, std::size_t from) {
+// before_each(i) runs before image i is predicted (the default model observes it there).
+template <class Model, class BeforeEach>
+Accuracy evaluate(const Model& m, const io::DescriptorSet& night, const std::vector<RegionId>& truth, std::size_t from,
+                  BeforeEach before_each) {
   std::vector<std::vector<ScoredRegion>> p;
   std::vector<RegionId> t;
   predict::EmaFilter ema(0.9f);
   for (std::size_t i = from; i < night.size(); ++i) {
+    before_each(i);
     p.push_back(ema.update(m.predict(night[i])));
     t.push_back(truth[i]);
   }
   return {predict::top_k_accuracy(p, t, 1), predict::top_k_accuracy(p, t, 3)};
+}
+template <class Model>
+Accuracy evaluate(const Model& m, const io::DescriptorSet& night, const std::vector<RegionId>& truth, std::size_t from) {
+  return evaluate(m, night, truth, from, [](std::size_t) {});
 }
 
 int body(int argc, char** argv) {
@@ -129,11 +140,19 @@ int body(int argc, char** argv) {
   const double adapt_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
   const Accuracy after = evaluate(cont, night, truth, prefix);
 
+  predict::DefaultRegionPredictor def;
+  def.fit(set);
+  def.new_condition();
+  for (std::size_t i = 0; i < prefix; ++i) def.observe(night[i]);
+  const Accuracy adaptive = evaluate(def, night, truth, prefix, [&](std::size_t i) { def.observe(night[i]); });
+
   std::cout << "GardensPoint day_left -> night_right, prefix " << prefix << ", evaluated on " << night.size() - prefix
             << " night images, " << clusterer.region_count() << " regions\n";
   std::printf("%-18s top-1 %.3f  top-3 %.3f\n", "offline_mlp", offline.top1, offline.top3);
   std::printf("%-18s top-1 %.3f  top-3 %.3f\n", "continual_before", before.top1, before.top3);
   std::printf("%-18s top-1 %.3f  top-3 %.3f  (adaptation %.0f us)\n", "continual_after", after.top1, after.top3, adapt_us);
+  std::printf("%-18s top-1 %.3f  top-3 %.3f  (unlabelled night images observed)\n", "default", adaptive.top1,
+              adaptive.top3);
   if (a.has("--report")) {
     nlohmann::json j;
     j["schema"] = "regionmem.gp_adapt/1";
@@ -145,6 +164,7 @@ int body(int argc, char** argv) {
                         {"max_epochs", mc.max_epochs}};
     j["continual_before"] = {{"top1", before.top1}, {"top3", before.top3}, {"fit_seconds", fit_s}};
     j["continual_after"] = {{"top1", after.top1}, {"top3", after.top3}, {"adaptation_us", adapt_us}};
+    j["default"] = {{"top1", adaptive.top1}, {"top3", adaptive.top3}};
     j["continual_config"] = {{"budget", cc.budget}, {"k", cc.k}, {"temperature", cc.temperature}, {"standardize", cc.standardize}};
     io::write_json_file(a.get("--report"), j);
   }
