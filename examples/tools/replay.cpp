@@ -174,33 +174,24 @@ const char* sample_label(const std::string& protocol) {
   return "out-of-sample";
 }
 
-/// Reads the KITTI poses (every frame, to check the objects file covers the same sequence) and
-/// the objects file; sets t to the trajectory at 1 Hz and returns the objects appearance.
+/// The KITTI poses and objects (eval::kitti_objects_replay): sets t to the trajectory at 1 Hz and
+/// returns the objects appearance.
 eval::AppearanceSource kitti_objects_source(const Options& o, Trajectory& t) {
   if (o.trajectory.empty())
     throw invalid_argument("--objects needs --trajectory (the KITTI poses of the objects' sequence)");
   if (trajectory_format_from_string(o.format) != TrajectoryFormat::kitti)
     throw invalid_argument("--objects needs --format kitti (the objects are frame-aligned with KITTI poses)");
-  const Trajectory full = read_trajectory_file(o.trajectory, TrajectoryFormat::kitti, TrajectoryReadOptions{});
-  auto frames = std::make_shared<const eval::ObjectFrames>(eval::read_objects_file(o.objects));
-  if (frames->frames() != full.pose_count())
-    throw invalid_argument("--objects '" + o.objects + "' covers " + std::to_string(frames->frames()) +
-                           " frames but the trajectory '" + o.trajectory + "' has " +
-                           std::to_string(full.pose_count()) + " poses: not the same sequence");
-  t = eval::subsample(full, 1.0);
-  return [frames](const std::vector<eval::GroundTruthNode>& nodes, const eval::ReplayParams&) {
-    return eval::object_appearance(frames, eval::kitti_frames_of_nodes(nodes));
-  };
+  auto k = eval::kitti_objects_replay(o.trajectory, o.objects);
+  t = std::move(k.trajectory);
+  return std::move(k.source);
 }
 
-/// The acceptance on real objects: similarity >= 0.85, registration eps 0.5 m, >= 7 inliers and
-/// >= 70 % of the smaller scan (chosen on KITTI 00 with unbounded memory, docs/evaluation.md);
-/// each flag overrides its value.
+/// The acceptance on real objects (eval::use_objects_acceptance); each flag overrides its value.
 void objects_acceptance(eval::AcceptanceRule& a, std::optional<double> threshold,
                         std::optional<double> inlier_threshold, std::optional<std::size_t> min_inliers,
                         std::optional<double> inlier_ratio) {
-  a.min_similarity = threshold.value_or(0.85);
-  a.registration = eval::RegistrationParams{};
+  eval::use_objects_acceptance(a);
+  a.min_similarity = threshold.value_or(a.min_similarity);
   a.registration.inlier_threshold = inlier_threshold.value_or(a.registration.inlier_threshold);
   a.registration.min_inliers = min_inliers.value_or(a.registration.min_inliers);
   a.registration.min_inlier_ratio = inlier_ratio.value_or(a.registration.min_inlier_ratio);
@@ -468,23 +459,9 @@ int run(int argc, char** argv) {
   if (!o.report.empty()) {
     nlohmann::json j = eval::replay_result_json(r, o.params.wm_size);
     j["protocol_sample"] = sample_label(o.protocol);
-    if (online) j["predictor"] = "continual";
     j["parameters"] = params_json(o, o.params);
     if (objects) objects_params_json(j["parameters"], o);
-    if (online) {
-      j["parameters"]["protocol"] = "online";
-      j["parameters"]["continual"] = {{"budget", o.online.continual.budget}, {"k", o.online.continual.k},
-                                      {"temperature", o.online.continual.temperature},
-                                      {"standardize", o.online.continual.standardize},
-                                      {"learn_delay", o.online.learn_delay}, {"refresh_every", o.online.refresh_every}};
-      nlohmann::json cj = nlohmann::json::object();
-      for (const auto& c : on.cost)
-        cj[c.policy] = {{"top1", c.top1}, {"top1_nodes", c.top1_nodes}, {"add_us_mean", c.add_us_mean},
-                        {"refresh_us_p50", c.refresh_us_p50}, {"refresh_us_p99", c.refresh_us_p99},
-                        {"add_keyframe_us_p50", c.add_keyframe_us_p50}, {"stored_samples", c.stored_samples},
-                        {"model_bytes", c.model_bytes}, {"model_regions", c.model_regions}};
-      j["online"] = cj;
-    }
+    if (online) eval::add_online_json(j, on, o.online);
     io::write_json_file(o.report, j);
   }
   if (!o.svg.empty()) write_svg(o.svg, r);

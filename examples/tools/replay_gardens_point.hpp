@@ -122,53 +122,8 @@ int run_gardens_point(const std::vector<std::string>& args) {
   std::printf("regions %zu, training %zu samples in %.2f s, predictor %s, top-1 on the walk %.2f\n", r.regions,
               r.training_samples, r.training_seconds, predictor.c_str(), r.predictor_top1);
 
-  if (!report.empty()) {
-    nlohmann::json j;
-    j["schema"] = "regionmem.replay/1";
-    j["trajectory"] = "gardens_point/" + session;
-    j["appearance"] = "gardens-point";
-    j["map"] = map_walk;
-    j["session"] = session;
-    j["nodes"] = r.map_images + r.walk_images;
-    j["wm_size"] = prm.wm_size;
-    j["ground_truth_events"] = 1;
-    nlohmann::json pol = nlohmann::json::object();
-    for (const auto& g : r.policies) {
-      const auto& p = g.run;
-      nlohmann::json images = nlohmann::json::array();
-      for (const auto& im : g.images)
-        images.push_back({{"best", im.best}, {"similarity", im.best_similarity}, {"best_true", im.best_true},
-                          {"match_in_wm", im.match_in_wm}, {"accepted", im.accepted}});
-      nlohmann::json row = policy_run_json(p);
-      row["wm_top1_true"] = g.wm_top1_true;
-      row["images"] = std::move(images);
-      pol[p.name] = std::move(row);
-    }
-    j["policies"] = pol;
-    j["regions"] = r.regions;
-    j["training_samples"] = r.training_samples;
-    j["training_seconds"] = r.training_seconds;
-    j["predictor_top1"] = r.predictor_top1;
-    j["predictor"] = predictor == "mlp" ? "mlp (the paper's head)"
-                                        : "default (predict/adaptive.hpp: per-region nearest neighbours within a fixed "
-                                          "budget of samples, adapting to the walk's condition without labels)";
-    j["parameters"] = {{"protocol", "sessions"},
-                       {"seed", prm.seed},
-                       {"stm_size", prm.stm_size},
-                       {"acceptance", {{"min_similarity", prm.similarity_threshold},
-                                       {"verification", "none: cosine similarity of L2-normalised embeddings only"}}},
-                       {"ground_truth_rule", {{"match_window_images", prm.match_window}}},
-                       {"metres_per_unit", prm.metres_per_unit},
-                       {"clustering", {{"desired_cardinality", prm.scattering.desired_cardinality},
-                                       {"mesh_shape_factor", prm.scattering.mesh_shape_factor},
-                                       {"radius_upper_bound", "inf"},
-                                       {"mode", std::string(clustering::to_string(prm.scattering.mode))}}},
-                       {"training", {{"mlp_hidden", prm.mlp.hidden}, {"mlp_max_epochs", prm.mlp.max_epochs},
-                                     {"ema_alpha", prm.ema_alpha}}},
-                       {"odometry", {{"heading_noise_rad_per_sqrt_m", prm.odometry_heading_noise},
-                                     {"scale_noise", prm.odometry_scale_noise}}}};
-    io::write_json_file(report, j);
-  }
+  if (!report.empty())
+    io::write_json_file(report, eval::gardens_point_result_json(r, prm, map_walk, session, predictor == "mlp"));
   if (!svg.empty()) write_gardens_point_svg(svg, r);
   return 0;
 }

@@ -13,7 +13,9 @@
 // list reuse it cyclically), i.e. the same place a few metres along the drive.
 //
 // kitti_frames_of_nodes(): KITTI stamps are frame · 0.1 s (io/trajectory.hpp), so the scan of a
-// 1 Hz node is stamp / period rounded.
+// 1 Hz node is stamp / period rounded. kitti_objects_replay() reads a KITTI sequence's poses and
+// objects file into what replay() takes (regionmem-replay --objects and the Python bindings);
+// use_objects_acceptance() sets the acceptance chosen for real objects.
 // Failure modes: invalid_argument when a node's scan is past the objects file or a stamp is not a
 // frame time; invalid descriptor parameters -> invalid_argument.
 // Cost: O(n · k²) descriptors (k objects per scan), memory O(n · D). Thread-safety: pure functions.
@@ -32,6 +34,9 @@
 #include "regionmem/eval/lidar_objects.hpp"
 #include "regionmem/eval/loop_search.hpp"
 #include "regionmem/eval/registration.hpp"
+#include "regionmem/eval/replay.hpp"
+#include "regionmem/eval/synthetic_town.hpp"
+#include "regionmem/io/trajectory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
@@ -100,6 +105,42 @@ struct ObjectAppearanceParams {
     describer->compute(frames->frame(static_cast<std::size_t>(f)), out);
   };
   return a;
+}
+
+/// The acceptance on real objects: similarity >= 0.85, registration with RegistrationParams'
+/// defaults (eps 0.5 m, >= 7 inliers, >= 70 % of the smaller scan), chosen on KITTI 00 with
+/// unbounded memory (docs/evaluation.md). The other fields of `a` are kept.
+inline void use_objects_acceptance(AcceptanceRule& a) {
+  a.min_similarity = 0.85;
+  a.registration = RegistrationParams{};
+}
+
+/// A KITTI sequence replayed on its real LiDAR objects: the trajectory at 1 Hz and the appearance
+/// source replay() takes.
+struct KittiObjectsReplay {
+  Trajectory trajectory;
+  AppearanceSource source;
+};
+
+/// Reads the KITTI poses of every frame of a sequence (`poses_path`) and its objects file
+/// (`objects_path`, eval/lidar_objects.hpp). Throws invalid_argument when the objects file does not
+/// cover the poses' frames (not the same sequence); the readers' io_error / format_error otherwise.
+[[nodiscard]] inline KittiObjectsReplay kitti_objects_replay(const std::string& poses_path,
+                                                             const std::string& objects_path,
+                                                             const ObjectAppearanceParams& p = {}) {
+  p.validate();
+  const Trajectory full = read_trajectory_file(poses_path, TrajectoryFormat::kitti, TrajectoryReadOptions{});
+  auto frames = std::make_shared<const ObjectFrames>(read_objects_file(objects_path));
+  if (frames->frames() != full.pose_count())
+    throw invalid_argument("kitti_objects_replay: '" + objects_path + "' covers " + std::to_string(frames->frames()) +
+                           " frames but the trajectory '" + poses_path + "' has " + std::to_string(full.pose_count()) +
+                           " poses: not the same sequence");
+  KittiObjectsReplay out;
+  out.trajectory = subsample(full, 1.0);
+  out.source = [frames, p](const std::vector<GroundTruthNode>& nodes, const ReplayParams&) {
+    return object_appearance(frames, kitti_frames_of_nodes(nodes), p);
+  };
+  return out;
 }
 
 }  // namespace eval

@@ -2,13 +2,19 @@
 // regionmem: the "regionmem.replay/1" report of a replay (eval/replay.hpp), the one writer that
 // regionmem-replay and the Python bindings share. replay_result_json() gives the fields every
 // replay report has; a caller adds its own (the CLI: protocol_sample, parameters, ...).
+// online_json() adds the online protocol's fields (eval/online.hpp), gardens_point_result_json()
+// writes the GardensPoint replay's whole report (eval/gardens_point_replay.hpp).
 #pragma once
 
 #include <cstddef>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/eval/gardens_point_replay.hpp"
+#include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
@@ -61,6 +67,89 @@ namespace eval {
   j["predictor_top1"] = r.exploration_top1;
   j["predictor"] = r.predictor;
   j["model_samples"] = r.model_samples;
+  return j;
+}
+
+/// The report fields of the online protocol (on top of replay_result_json(r.replay, ...)):
+/// "predictor": "continual", "protocol_sample": "online", parameters.protocol / parameters.continual
+/// (into j["parameters"], created if absent) and "online" (the model's cost per policy).
+inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const OnlineParams& p) {
+  j["predictor"] = "continual";
+  j["protocol_sample"] = "online";
+  j["parameters"]["protocol"] = "online";
+  j["parameters"]["continual"] = {{"budget", p.continual.budget},           {"k", p.continual.k},
+                                  {"temperature", p.continual.temperature}, {"standardize", p.continual.standardize},
+                                  {"learn_delay", p.learn_delay},           {"refresh_every", p.refresh_every}};
+  nlohmann::json cj = nlohmann::json::object();
+  for (const auto& c : r.cost)
+    cj[c.policy] = {{"top1", c.top1},
+                    {"top1_nodes", c.top1_nodes},
+                    {"add_us_mean", c.add_us_mean},
+                    {"refresh_us_p50", c.refresh_us_p50},
+                    {"refresh_us_p99", c.refresh_us_p99},
+                    {"add_keyframe_us_p50", c.add_keyframe_us_p50},
+                    {"stored_samples", c.stored_samples},
+                    {"model_bytes", c.model_bytes},
+                    {"model_regions", c.model_regions}};
+  j["online"] = cj;
+}
+
+/// The "regionmem.replay/1" report of a GardensPoint replay of walk `session` against the map walk
+/// `map_walk` with `prm`; `mlp`: the predictor was the paper's head (else the default model).
+[[nodiscard]] inline nlohmann::json gardens_point_result_json(const GardensPointResult& r,
+                                                              const GardensPointParams& prm,
+                                                              const std::string& map_walk, const std::string& session,
+                                                              bool mlp) {
+  nlohmann::json j;
+  j["schema"] = "regionmem.replay/1";
+  j["trajectory"] = "gardens_point/" + session;
+  j["appearance"] = "gardens-point";
+  j["map"] = map_walk;
+  j["session"] = session;
+  j["nodes"] = r.map_images + r.walk_images;
+  j["wm_size"] = prm.wm_size;
+  j["ground_truth_events"] = 1;
+  nlohmann::json pol = nlohmann::json::object();
+  for (const auto& g : r.policies) {
+    const auto& p = g.run;
+    nlohmann::json images = nlohmann::json::array();
+    for (const auto& im : g.images)
+      images.push_back({{"best", im.best},
+                        {"similarity", im.best_similarity},
+                        {"best_true", im.best_true},
+                        {"match_in_wm", im.match_in_wm},
+                        {"accepted", im.accepted}});
+    nlohmann::json row = policy_run_json(p);
+    row["wm_top1_true"] = g.wm_top1_true;
+    row["images"] = std::move(images);
+    pol[p.name] = std::move(row);
+  }
+  j["policies"] = pol;
+  j["regions"] = r.regions;
+  j["training_samples"] = r.training_samples;
+  j["training_seconds"] = r.training_seconds;
+  j["predictor_top1"] = r.predictor_top1;
+  j["predictor"] = mlp ? "mlp (the paper's head)"
+                       : "default (predict/adaptive.hpp: per-region nearest neighbours within a fixed "
+                         "budget of samples, adapting to the walk's condition without labels)";
+  j["parameters"] = {
+      {"protocol", "sessions"},
+      {"seed", prm.seed},
+      {"stm_size", prm.stm_size},
+      {"acceptance",
+       {{"min_similarity", prm.similarity_threshold},
+        {"verification", "none: cosine similarity of L2-normalised embeddings only"}}},
+      {"ground_truth_rule", {{"match_window_images", prm.match_window}}},
+      {"metres_per_unit", prm.metres_per_unit},
+      {"clustering",
+       {{"desired_cardinality", prm.scattering.desired_cardinality},
+        {"mesh_shape_factor", prm.scattering.mesh_shape_factor},
+        {"radius_upper_bound", "inf"},
+        {"mode", std::string(clustering::to_string(prm.scattering.mode))}}},
+      {"training",
+       {{"mlp_hidden", prm.mlp.hidden}, {"mlp_max_epochs", prm.mlp.max_epochs}, {"ema_alpha", prm.ema_alpha}}},
+      {"odometry",
+       {{"heading_noise_rad_per_sqrt_m", prm.odometry_heading_noise}, {"scale_noise", prm.odometry_scale_noise}}}};
   return j;
 }
 
