@@ -1,13 +1,14 @@
 # SPDX-License-Identifier: BSD-3-Clause
-# regionmem's Python bindings (REGIONMEM_PYTHON): the extension `regionmem._regionmem` (one
-# translation unit, src/regionmem_py.cpp) and the package `regionmem` (regionmem/__init__.py).
+# regionmem's Python bindings (REGIONMEM_PYTHON): the extension `regionmem._regionmem` (three
+# translation units that compile in parallel: src/regionmem_py.cpp, src/replay_py.cpp,
+# src/replay_more_py.cpp) and the package `regionmem` (regionmem/__init__.py).
 # In the build tree the package is assembled in ${CMAKE_BINARY_DIR}/python: put that folder on
 # PYTHONPATH. `cmake --install` copies it into ${REGIONMEM_PYTHON_INSTALL_DIR} (relative to the
 # install prefix; default lib/pythonX.Y/dist-packages on Debian, site-packages elsewhere).
 set(REGIONMEM_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/regionmem)
 
 # NO_EXTRAS: no LTO (its serial link cost minutes on the CI machine) and no strip.
-pybind11_add_module(_regionmem MODULE NO_EXTRAS src/regionmem_py.cpp src/replay_py.cpp)
+pybind11_add_module(_regionmem MODULE NO_EXTRAS src/regionmem_py.cpp src/replay_py.cpp src/replay_more_py.cpp)
 target_link_libraries(_regionmem PRIVATE regionmem::regionmem)
 if(TARGET regionmem_warnings)
   target_link_libraries(_regionmem PRIVATE regionmem_warnings)
@@ -35,10 +36,14 @@ endif()
 if(REGIONMEM_BUILD_TESTS)
   # pytest: the cases marked `data` need REGIONMEM_DATA_DIR and form their own ctest case.
   set(_env "PYTHONPATH=${CMAKE_BINARY_DIR}/python;REGIONMEM_DATA_DIR=${REGIONMEM_DATA_DIR};PYTHONDONTWRITEBYTECODE=1")
+  # A session file written by a C++ program (the toy host) must load in Python (test_session.py).
+  if(TARGET regionmem-toy-host)
+    list(APPEND _env "REGIONMEM_TOY_HOST=$<TARGET_FILE:regionmem-toy-host>")
+  endif()
   add_test(NAME python_pytest
            COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider -m "not data" ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_pytest PROPERTIES ENVIRONMENT "${_env}")
-  regionmem_data_test(NAME python_pytest_data DATA kitti/poses/00.txt gardens_point
+  regionmem_data_test(NAME python_pytest_data DATA kitti/poses/00.txt kitti/objects/00.txt gardens_point
                       COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider -m data ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_pytest_data PROPERTIES ENVIRONMENT "${_env}")
 endif()

@@ -6,10 +6,15 @@
 //   graph / clusterer / JSON:  MapGraph<PoseNode2d>, MapGraph<PoseNode3d> and their clusterers;
 //   predictors:                Default (= Adaptive), Mlp, Centroid, Knn, Continual<int64>;
 //   facade:                    RegionMemory<PoseNode2d, AnyPredictor, P> for P in
-//                              {RegionPolicy, RtabmapPolicy, UnboundedPolicy}.
+//                              {RegionPolicy, RtabmapPolicy, ProximityPolicy, UnboundedPolicy},
+//                              with its regionmem.session/1 save / load.
 // AnyPredictor is a type-erased RegionPredictor: it holds one of the bound predictor objects
 // (shared with Python, so `rm.predictor.fit(...)` refits the model the memory uses) or a Python
 // callable (CallablePredictor), so each policy is instantiated once, not once per predictor.
+// AnyPredictor's JSON is the held model's own document (regionmem.adaptive/1, mlp/1, centroid/1,
+// knn/1); loading dispatches on the document's schema, so a session saved here loads in C++ as
+// RegionMemory<PoseNode2d, ThatPredictor, Policy> and the other way round. A CallablePredictor and
+// the continual model have no document: saving them is refused (ValueError naming the reason).
 //
 // Errors: regionmem::format_error / parse_error -> regionmem.FormatError (a ValueError),
 // io_error -> OSError, every other regionmem::error -> ValueError. Descriptors are float32
@@ -25,6 +30,8 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <type_traits>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -37,6 +44,7 @@
 #include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/predict_json.hpp"
+#include "regionmem/io/region_memory_json.hpp"
 #include "regionmem/io/trajectory.hpp"
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
@@ -51,7 +59,8 @@ namespace py = pybind11;
 namespace rm = regionmem;
 using Id = std::int64_t;
 
-void bind_replay(py::module_& m);  // replay_py.cpp
+void bind_replay(py::module_& m);       // replay_py.cpp
+void bind_replay_more(py::module_& m);  // replay_more_py.cpp
 
 namespace {
 
@@ -179,12 +188,17 @@ struct PredictorIface {
   [[nodiscard]] virtual bool ready() const { return dimension() > 0; }
   [[nodiscard]] virtual std::vector<rm::ScoredRegion> predict(std::span<const float> d) const = 0;
   virtual void apply(const rm::RegionChanges<Id>&) {}
+  /// The model's own JSON document; invalid_argument when it has none.
+  [[nodiscard]] virtual nlohmann::json document() const = 0;
+  /// The Python object of the model (the same object Python passed in, or a new one after a load).
+  [[nodiscard]] virtual py::object object() const = 0;
 };
 
 template <class T>
 struct Held final : PredictorIface {
-  explicit Held(std::shared_ptr<T> m) : model(std::move(m)) {}
+  Held(std::shared_ptr<T> m, const char* n) : model(std::move(m)), name(n) {}
   std::shared_ptr<T> model;
+  const char* name;
   [[nodiscard]] std::size_t dimension() const override { return model->dimension(); }
   [[nodiscard]] bool ready() const override { return rm::detail::predictor_ready(*model); }
   [[nodiscard]] std::vector<rm::ScoredRegion> predict(std::span<const float> d) const override {
@@ -193,6 +207,24 @@ struct Held final : PredictorIface {
   void apply(const rm::RegionChanges<Id>& c) override {
     if constexpr (requires { model->apply(c); }) model->apply(c);
   }
+  [[nodiscard]] nlohmann::json document() const override {
+    if constexpr (!std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>) {
+      // The documents of an unfitted default model or MLP do not load (io/predict_json.hpp asks for
+      // samples / layers), in C++ neither: refuse the save rather than write a file that cannot load.
+      if constexpr (std::is_same_v<T, rm::predict::DefaultRegionPredictor> ||
+                    std::is_same_v<T, rm::predict::MlpRegionPredictor>)
+        if (model->dimension() == 0)
+          throw rm::invalid_argument(std::string("RegionMemory.save: the ") + name +
+                                     " is not fitted and its document would not load; fit it first, or save "
+                                     "the memory with predictor=None");
+      return nlohmann::json(*model);
+    } else
+      throw rm::invalid_argument(std::string("RegionMemory.save: the predictor is a ") + name +
+                                 ", which has no JSON document (regionmem ships none for it); use a model with "
+                                 "one (DefaultRegionPredictor, MlpRegionPredictor, CentroidRegionPredictor, "
+                                 "KnnRegionPredictor)");
+  }
+  [[nodiscard]] py::object object() const override { return py::cast(model); }
 };
 
 /// A Python callable as a RegionPredictor: fn(descriptor float32 (D,)) -> scores.
@@ -213,6 +245,14 @@ struct CallablePredictor final : PredictorIface {
     std::copy(d.begin(), d.end(), a.mutable_data());
     return scores_from_python(fn(a), "CallablePredictor");
   }
+  [[nodiscard]] nlohmann::json document() const override {
+    throw rm::invalid_argument(
+        "RegionMemory.save: the predictor is a CallablePredictor (a Python function), which has no JSON "
+        "document; save the memory with a bound model and pass your function again with "
+        "RegionMemory.load(path, predictor=CallablePredictor(fn, D))");
+  }
+  // Never asked: a loaded memory holds a model rebuilt from its document, not a callable.
+  [[nodiscard]] py::object object() const override { return py::none(); }
 };
 
 class AnyPredictor {
@@ -227,6 +267,14 @@ class AnyPredictor {
   void apply(const rm::RegionChanges<Id>& c) {
     if (impl_) impl_->apply(c);
   }
+  /// The Python object of the held model (None without one).
+  [[nodiscard]] py::object object() const { return impl_ ? impl_->object() : py::none(); }
+
+  // JSON: the held model's own document. Without a model: an empty regionmem.centroid/1 (the one
+  // shipped model whose unfitted document loads; a C++ host reads the file as
+  // RegionMemory<PoseNode2d, CentroidRegionPredictor>), loaded back as an unfitted centroid model.
+  friend void to_json(nlohmann::json& j, const AnyPredictor& p);
+  friend void from_json(const nlohmann::json& j, AnyPredictor& p);
 
  private:
   std::shared_ptr<PredictorIface> impl_;
@@ -239,14 +287,40 @@ using Centroid = rm::predict::CentroidRegionPredictor;
 using Knn = rm::predict::KnnRegionPredictor;
 using Continual = rm::predict::ContinualRegionPredictor<Id>;
 
+
+void to_json(nlohmann::json& j, const AnyPredictor& p) {
+  j = p.impl_ ? p.impl_->document() : nlohmann::json(Centroid{});
+}
+
+// Dispatches on the document's schema (io/predict_json.hpp) to rebuild the model it describes.
+void from_json(const nlohmann::json& j, AnyPredictor& p) {
+  if (!j.is_object() || !j.contains("schema") || !j["schema"].is_string())
+    throw rm::format_error("expected a predictor document (a JSON object with a \"schema\" string)");
+  const auto schema = j["schema"].get<std::string>();
+  if (schema == "regionmem.adaptive/1")
+    p.impl_ = std::make_shared<Held<Adaptive>>(std::make_shared<Adaptive>(j.get<Adaptive>()), "DefaultRegionPredictor");
+  else if (schema == "regionmem.mlp/1")
+    p.impl_ = std::make_shared<Held<Mlp>>(std::make_shared<Mlp>(j.get<Mlp>()), "MlpRegionPredictor");
+  else if (schema == "regionmem.centroid/1")
+    p.impl_ = std::make_shared<Held<Centroid>>(std::make_shared<Centroid>(j.get<Centroid>()), "CentroidRegionPredictor");
+  else if (schema == "regionmem.knn/1")
+    p.impl_ = std::make_shared<Held<Knn>>(std::make_shared<Knn>(j.get<Knn>()), "KnnRegionPredictor");
+  else
+    throw rm::format_error("unknown predictor schema \"" + schema +
+                           "\" (expected regionmem.adaptive/1, regionmem.mlp/1, regionmem.centroid/1 or "
+                           "regionmem.knn/1)");
+}
+
 AnyPredictor any_predictor(const py::object& o) {
   if (o.is_none()) return {};
-  if (py::isinstance<Adaptive>(o)) return AnyPredictor(std::make_shared<Held<Adaptive>>(o.cast<std::shared_ptr<Adaptive>>()));
-  if (py::isinstance<Mlp>(o)) return AnyPredictor(std::make_shared<Held<Mlp>>(o.cast<std::shared_ptr<Mlp>>()));
-  if (py::isinstance<Centroid>(o)) return AnyPredictor(std::make_shared<Held<Centroid>>(o.cast<std::shared_ptr<Centroid>>()));
-  if (py::isinstance<Knn>(o)) return AnyPredictor(std::make_shared<Held<Knn>>(o.cast<std::shared_ptr<Knn>>()));
-  if (py::isinstance<Continual>(o))
-    return AnyPredictor(std::make_shared<Held<Continual>>(o.cast<std::shared_ptr<Continual>>()));
+  auto held = [&]<class T>(std::type_identity<T>, const char* name) {
+    return AnyPredictor(std::make_shared<Held<T>>(o.cast<std::shared_ptr<T>>(), name));
+  };
+  if (py::isinstance<Adaptive>(o)) return held(std::type_identity<Adaptive>{}, "DefaultRegionPredictor");
+  if (py::isinstance<Mlp>(o)) return held(std::type_identity<Mlp>{}, "MlpRegionPredictor");
+  if (py::isinstance<Centroid>(o)) return held(std::type_identity<Centroid>{}, "CentroidRegionPredictor");
+  if (py::isinstance<Knn>(o)) return held(std::type_identity<Knn>{}, "KnnRegionPredictor");
+  if (py::isinstance<Continual>(o)) return held(std::type_identity<Continual>{}, "ContinualRegionPredictor");
   if (py::isinstance<CallablePredictor>(o)) return AnyPredictor(o.cast<std::shared_ptr<CallablePredictor>>());
   throw rm::invalid_argument(
       "predictor: expected a regionmem predictor (DefaultRegionPredictor, MlpRegionPredictor, "
@@ -534,7 +608,8 @@ void bind_graph(py::module_& m, const char* name, const char* cname) {
 using Node2 = rm::PoseNode2d;
 template <class Policy>
 using RM = rm::RegionMemory<Node2, AnyPredictor, Policy>;
-using AnyRM = std::variant<RM<rm::memory::RegionPolicy>, RM<rm::memory::RtabmapPolicy>, RM<rm::memory::UnboundedPolicy>>;
+using AnyRM = std::variant<RM<rm::memory::RegionPolicy>, RM<rm::memory::RtabmapPolicy>, RM<rm::memory::ProximityPolicy>,
+                           RM<rm::memory::UnboundedPolicy>>;
 
 struct PyKeyframe {
   Id node;
@@ -546,6 +621,85 @@ class PyRegionMemory {
  public:
   PyRegionMemory(const rm::RegionMemoryParams& params, py::object predictor, const std::string& policy)
       : predictor_(std::move(predictor)), policy_(policy), rm_(make(params, any_predictor(predictor_), policy)) {}
+
+  // ----- the whole state as one regionmem.session/1 document (io/region_memory_json.hpp)
+  void save(const std::string& path) const {
+    std::visit([&](const auto& r) { r.save(path); }, rm_);
+  }
+  std::string to_json() const {
+    return std::visit([](const auto& r) { return rm::region_memory_to_json(r).dump(); }, rm_);
+  }
+  /// A memory rebuilt from a document (`from` reads it: a path or a text) under `policy` (policy
+  /// tunables are code, not state). `predictor`, when given, replaces the saved model.
+  template <class From>
+  static std::unique_ptr<PyRegionMemory> load_with(From&& from, const std::string& policy, const py::object& predictor) {
+    // The replacement is checked before anything is read: a bad one fails fast.
+    std::optional<AnyPredictor> replacement;
+    if (!predictor.is_none()) replacement = any_predictor(predictor);
+    auto r = loaded(from, policy);
+    py::object object;
+    std::visit(
+        [&](auto& m) {
+          if (replacement)
+            m.predictor() = std::move(*replacement);
+          object = replacement ? predictor : std::as_const(m).predictor().object();
+        },
+        r);
+    return std::unique_ptr<PyRegionMemory>(new PyRegionMemory(std::move(object), policy, std::move(r)));
+  }
+
+  // ----- the memory's state
+  py::array_t<Id> ids_in(const std::string& place) const {
+    return std::visit(
+        [&](const auto& r) {
+          const auto& mem = r.memory();
+          if (place == "stm") return ids_to_numpy(mem.stm_nodes());
+          rm::memory::Place want{};
+          if (place == "wm")
+            want = rm::memory::Place::wm;
+          else if (place == "ltm")
+            want = rm::memory::Place::ltm;
+          else
+            throw rm::invalid_argument("unknown place '" + place + "' (expected stm, wm or ltm)");
+          std::vector<Id> out;
+          const auto& g = r.graph();
+          for (std::size_t i = 0; i < g.size(); ++i) {
+            const Id id = g.id_at(static_cast<std::uint32_t>(i));
+            if (mem.knows(id) && mem.is_in(id, want)) out.push_back(id);
+          }
+          return ids_to_numpy(out);
+        },
+        rm_);
+  }
+  int weight_of(Id id) const {
+    return std::visit([&](const auto& r) { return r.memory().weight_of(id); }, rm_);
+  }
+  std::optional<Id> last_loop_closure() const {
+    return std::visit([](const auto& r) { return r.memory().last_loop_closure(); }, rm_);
+  }
+  py::object memory_state() const {
+    const std::string text = std::visit([](const auto& r) { return rm::io::memory_to_json(r.memory()).dump(); }, rm_);
+    return py::module_::import("json").attr("loads")(text);
+  }
+  py::dict params() const {
+    return std::visit(
+        [](const auto& r) {
+          const auto& p = r.params();
+          py::dict d;
+          d["capacity"] = p.memory.capacity;
+          d["stm_size"] = p.memory.stm_size;
+          d["grid_cell"] = p.memory.grid_cell;
+          d["desired_cardinality"] = p.clustering.desired_cardinality;
+          d["mesh_shape_factor"] = p.clustering.mesh_shape_factor;
+          d["radius_upper_bound"] = p.clustering.radius_upper_bound;
+          d["mode"] = std::string(rm::clustering::to_string(p.clustering.mode));
+          d["epsilon"] = p.clustering.epsilon;
+          d["ema_alpha"] = p.ema_alpha;
+          d["labelling"] = p.labelling == rm::RegionLabelling::clustering ? "clustering" : "prediction";
+          return d;
+        },
+        rm_);
+  }
 
   PyKeyframe add_keyframe(Id id, const DoubleIn& position, double heading, double stamp, const py::object& descriptor,
                           bool link_previous, std::optional<long long> region) {
@@ -665,11 +819,41 @@ class PyRegionMemory {
   const std::string& policy() const noexcept { return policy_; }
 
  private:
+  PyRegionMemory(py::object predictor, std::string policy, AnyRM r)
+      : predictor_(std::move(predictor)), policy_(std::move(policy)), rm_(std::move(r)) {}
+
+  static std::size_t policy_index(const std::string& policy) {
+    if (policy == "region") return 0;
+    if (policy == "rtabmap") return 1;
+    if (policy == "proximity") return 2;
+    if (policy == "unbounded") return 3;
+    throw rm::invalid_argument("unknown policy '" + policy + "' (expected region, rtabmap, proximity or unbounded)");
+  }
   static AnyRM make(const rm::RegionMemoryParams& p, AnyPredictor pred, const std::string& policy) {
-    if (policy == "region") return AnyRM(std::in_place_index<0>, p, std::move(pred));
-    if (policy == "rtabmap") return AnyRM(std::in_place_index<1>, p, std::move(pred));
-    if (policy == "unbounded") return AnyRM(std::in_place_index<2>, p, std::move(pred));
-    throw rm::invalid_argument("unknown policy '" + policy + "' (expected region, rtabmap or unbounded)");
+    switch (policy_index(policy)) {
+      case 0: return AnyRM(std::in_place_index<0>, p, std::move(pred));
+      case 1: return AnyRM(std::in_place_index<1>, p, std::move(pred));
+      case 2: return AnyRM(std::in_place_index<2>, p, std::move(pred));
+      default: return AnyRM(std::in_place_index<3>, p, std::move(pred));
+    }
+  }
+  // From a file path (RegionMemory::load: errors prefixed with the path) or a parsed document.
+  template <std::size_t I>
+  static AnyRM loaded_as(const std::string& path) {
+    return AnyRM(std::in_place_index<I>, std::variant_alternative_t<I, AnyRM>::load(path));
+  }
+  template <std::size_t I>
+  static AnyRM loaded_as(const nlohmann::json& j) {
+    return AnyRM(std::in_place_index<I>, rm::region_memory_from_json<std::variant_alternative_t<I, AnyRM>>(j));
+  }
+  template <class From>
+  static AnyRM loaded(const From& from, const std::string& policy) {
+    switch (policy_index(policy)) {
+      case 0: return loaded_as<0>(from);
+      case 1: return loaded_as<1>(from);
+      case 2: return loaded_as<2>(from);
+      default: return loaded_as<3>(from);
+    }
   }
   py::object predictor_;
   std::string policy_;
@@ -1074,6 +1258,7 @@ PYBIND11_MODULE(_regionmem, m) {
       "match is an earlier node within radius metres and max_heading_deg, more than min_age_s older.");
 
   bind_replay(m);
+  bind_replay_more(m);
 
   // --- facade
   py::class_<PyKeyframe>(m, "Keyframe", "What add_keyframe produced.")
@@ -1087,7 +1272,9 @@ PYBIND11_MODULE(_regionmem, m) {
       .def_readonly("entered_wm", &rm::memory::Decision<Id>::entered_wm);
   py::class_<PyRegionMemory>(m, "RegionMemory",
                              "The per-keyframe loop (region_memory.hpp) over 2-D pose nodes: graph, clusterer, "
-                             "predictor + EMA, working memory with policy region | rtabmap | unbounded.")
+                             "predictor + EMA, working memory with policy region | rtabmap | proximity | unbounded "
+                             "(proximity retrieves LTM nodes near the keyframe's position: give positions in a "
+                             "global frame, e.g. GNSS or a prior map).")
       .def(py::init([](py::object predictor, const std::string& policy, const py::handle& capacity,
                        const py::handle& stm_size, double grid_cell, double desired_cardinality,
                        double mesh_shape_factor, double radius_upper_bound, const std::string& mode, double epsilon,
@@ -1136,5 +1323,36 @@ PYBIND11_MODULE(_regionmem, m) {
       .def("ids", &PyRegionMemory::ids)
       .def("positions", &PyRegionMemory::positions)
       .def_property_readonly("predictor", &PyRegionMemory::predictor)
-      .def_property_readonly("policy", &PyRegionMemory::policy);
+      .def_property_readonly("policy", &PyRegionMemory::policy)
+      .def_property_readonly("params", &PyRegionMemory::params, "The parameters in force (a loaded memory: the saved ones).")
+      .def("memory_ids", &PyRegionMemory::ids_in, py::arg("place"),
+           "Ids of the nodes in 'stm' (oldest first), 'wm' or 'ltm' (graph order), int64.")
+      .def("weight_of", &PyRegionMemory::weight_of, py::arg("id"))
+      .def_property_readonly("last_loop_closure", &PyRegionMemory::last_loop_closure,
+                             "Node of the step that last accepted a loop closure (None before any).")
+      .def("memory_state", &PyRegionMemory::memory_state,
+           "The working memory's state as its regionmem.memory/1 document (a dict).")
+      .def("save", &PyRegionMemory::save, py::arg("path"),
+           "Writes the whole state (graph, regions, predictor + EMA, working memory) atomically as one "
+           "regionmem.session/1 document, the file C++ RegionMemory::save writes. ValueError while a keyframe "
+           "is pending, for prediction labelling, or for a predictor without a JSON document "
+           "(CallablePredictor, ContinualRegionPredictor); OSError when the file cannot be written.")
+      .def("to_json", &PyRegionMemory::to_json, "The regionmem.session/1 document of save() as a str.")
+      .def_static(
+          "load",
+          [](const std::string& path, const std::string& policy, const py::object& predictor) {
+            return PyRegionMemory::load_with(path, policy, predictor);
+          },
+          py::arg("path"), py::kw_only(), py::arg("policy") = "region", py::arg("predictor") = py::none(),
+          "Reads a regionmem.session/1 file (written by save() or by C++ RegionMemory::save) under `policy` "
+          "(policies are code, not state). The predictor is rebuilt from its document's schema "
+          "(adaptive -> DefaultRegionPredictor, mlp, centroid, knn) unless `predictor` is given: it then "
+          "replaces the saved model (e.g. a CallablePredictor). OSError / FormatError (path: part: ...).")
+      .def_static(
+          "from_json",
+          [](const std::string& text, const std::string& policy, const py::object& predictor) {
+            return PyRegionMemory::load_with(rm::io::parse_json(text), policy, predictor);
+          },
+          py::arg("text"), py::kw_only(), py::arg("policy") = "region", py::arg("predictor") = py::none(),
+          "load() from a document in a str.");
 }

@@ -1,0 +1,71 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem's Python bindings: what the replay translation units (replay_py.cpp,
+// replay_more_py.cpp) share: the progress callback, regionmem-replay's outdoor parameters, the
+// session defaults and the report as a dict. Binding glue only; the replays are eval/*.hpp's.
+#pragma once
+
+#include <pybind11/pybind11.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "regionmem/eval/replay.hpp"
+#include "regionmem/io/trajectory.hpp"
+
+namespace regionmem_py {
+
+namespace py = pybind11;
+namespace rm = regionmem;
+
+/// progress(stage, done, total) from Python; an exception it raises (or Ctrl-C) stops the replay.
+inline rm::eval::ReplayProgress replay_progress(const py::object& progress) {
+  if (progress.is_none()) return [](std::string_view, std::size_t, std::size_t) {
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+  };
+  return [progress](std::string_view stage, std::size_t done, std::size_t total) {
+    progress(std::string(stage), done, total);
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+  };
+}
+
+/// regionmem-replay's parameters for an outdoor trajectory with the synthetic appearance at
+/// `scale` (examples/tools/replay.cpp): appearance, clustering radius bound, verification lengths.
+inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
+                                                      std::optional<std::size_t> epochs, std::size_t training_views,
+                                                      double observation_noise, double scale,
+                                                      double radius_upper_bound) {
+  rm::eval::ReplayParams p;
+  p.wm_size = wm_size;
+  p.stm_size = stm_size;
+  p.seed = seed;
+  p.training_views = training_views;
+  p.mlp = rm::eval::harness_mlp_config(seed);
+  if (epochs) p.mlp.max_epochs = *epochs;
+  p.appearance = p.appearance.scaled(scale);
+  p.scattering.radius_upper_bound = radius_upper_bound;
+  p.accept.registration.inlier_threshold = 1.0 * scale;
+  p.accept.registration.min_pair_separation *= scale;
+  p.accept.observation.position_noise = observation_noise * scale;
+  return p;
+}
+
+/// regionmem-replay's session default: the first session alone when `first_only` (the paper and
+/// online protocols) and the trajectory has several, else all of them.
+inline std::vector<int> default_sessions(std::vector<int> sessions, const rm::Trajectory& t, bool first_only) {
+  if (sessions.empty() && first_only && t.sessions.size() > 1) sessions = {t.sessions.front().id};
+  if (sessions.empty())
+    for (const auto& s : t.sessions) sessions.push_back(s.id);
+  return sessions;
+}
+
+inline py::object json_to_python(const nlohmann::json& j) {
+  return py::module_::import("json").attr("loads")(j.dump());
+}
+
+}  // namespace regionmem_py
