@@ -287,7 +287,6 @@ using Centroid = rm::predict::CentroidRegionPredictor;
 using Knn = rm::predict::KnnRegionPredictor;
 using Continual = rm::predict::ContinualRegionPredictor<Id>;
 
-
 void to_json(nlohmann::json& j, const AnyPredictor& p) {
   j = p.impl_ ? p.impl_->document() : nlohmann::json(Centroid{});
 }
