@@ -119,6 +119,7 @@ struct TimedStore final : Memory::Store {
     us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
   }
   [[nodiscard]] Memory restore() override { return inner->restore(); }
+  void flush() override { inner->flush(); }
   void adopt(const Memory& rm) override { inner->adopt(rm); }
 };
 

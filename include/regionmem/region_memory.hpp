@@ -508,6 +508,9 @@ class RegionMemory {
     /// attach_store(..., already_equal): the store checks that it holds rm's state (as far as it
     /// can cheaply: counts) and takes rm as its last commit. Throws invalid_argument otherwise.
     virtual void adopt(const RegionMemory& rm) = 0;
+    /// A store that batches several commits per durable transaction makes them all durable
+    /// (sync()); on throw it is at its last durable state. No-op for a store that does not batch.
+    virtual void flush() {}
   };
   /// Opens the store at `path` (io/sqlite_store.hpp, component regionmem::sqlite_store): an
   /// existing store restores its state exactly (params, predictor and all; `params` and
@@ -520,8 +523,9 @@ class RegionMemory {
   }
   /// Attaches a store: from now on every step (decide(), and a call outside a keyframe that
   /// changes the state) commits what it changed before it returns. If the commit fails, the
-  /// RegionMemory is rebuilt from the store — memory and disk are both at the previous commit —
-  /// and the exception propagates (for decide(): the keyframe is gone, add it again). If that
+  /// RegionMemory is rebuilt from the store — memory and disk are both at the previous commit
+  /// (a store batching steps per transaction: at the previous step, or at its last durable
+  /// transaction when the batch itself failed; io/sqlite_store.hpp) — and the exception propagates (for decide(): the keyframe is gone, add it again). If that
   /// rebuild fails too, the store is detached and the RegionMemory keeps the unsaved state.
   /// attach_store writes the whole current state first (throws, nothing attached, if it fails),
   /// unless `sync` says the store already holds exactly this state (it was just restored from it).
@@ -545,10 +549,12 @@ class RegionMemory {
     return std::move(store_);
   }
   [[nodiscard]] bool has_store() const noexcept { return store_ != nullptr; }
-  /// Commits what changed since the last commit (e.g. after a fit through predictor()). Errors
-  /// and guarantee: attach_store(). No-op without a store or while a keyframe is pending.
+  /// Commits what changed since the last commit (e.g. after a fit through predictor()) and makes
+  /// every commit durable (a store that batches steps ends its batch). Errors and guarantee:
+  /// attach_store(); a failed batch leaves memory and store at the store's last durable state.
+  /// No-op without a store or while a keyframe is pending.
   void sync() {
-    if (!pending_) commit_step();
+    if (!pending_) commit_step(true);
   }
 
   /// Parts for the serialisation (regionmem/io/region_memory_json.hpp); not for hosts.
@@ -595,10 +601,11 @@ class RegionMemory {
       journal_.full = true;
     }
   }
-  void commit_step() {
+  void commit_step(bool durable = false) {
     if (!store_) return;
     try {
       store_->commit(*this, journal_);
+      if (durable) store_->flush();
     } catch (...) {
       try {
         RegionMemory previous = store_->restore();

@@ -74,11 +74,14 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* store_schema = "regionmem.store/1";
+inline constexpr const char* store_schema = "regionmem.store/2";
 
 /// How a store opens (see the file comment).
 struct StoreOptions {
   bool sync_every_step = true;  ///< fsync every commit (power-cut safe); false: process-crash safe
+  /// Steps per SQLite transaction (>= 1; see "Batching" in the file comment). 1: every step is
+  /// durable when the call returns.
+  std::size_t steps_per_transaction = 1;
 };
 
 namespace detail {
@@ -91,7 +94,8 @@ class Fnv32 {
     for (std::size_t i = 0; i < n; ++i) h_ = (h_ ^ b[i]) * 16777619u;
   }
   void add(std::int64_t v) noexcept { add(&v, sizeof v); }
-  [[nodiscard]] std::int64_t value() const noexcept { return static_cast<std::int64_t>(h_); }
+  /// As a signed 32-bit value (SQLite stores it in 4 bytes, an unsigned one would take 6).
+  [[nodiscard]] std::int64_t value() const noexcept { return static_cast<std::int32_t>(h_); }
 
  private:
   std::uint32_t h_ = 2166136261u;
@@ -194,6 +198,95 @@ struct MemoryRow {
   return r == no_region ? std::nullopt : std::optional<std::int64_t>(static_cast<std::int64_t>(r));
 }
 
+/// A node's row body: the shipped node types as fixed-layout native-endian bytes (PointNode: the
+/// position's scalars; PoseNode: position, heading, stamp, then a float-vector descriptor's
+/// scalars, or a host descriptor's JSON as MessagePack); a host node type as its JSON (its own
+/// to_json) in MessagePack. The id is the row's id column (host types: also in the body).
+template <class N>
+struct NodeCodec {
+  static constexpr bool typed = false;
+  static std::string layout() { return "host-json-msgpack"; }
+  static void encode(const N& n, std::string& out) {
+    nlohmann::json j;
+    node_to_json(j, n);
+    out.clear();
+    nlohmann::json::to_msgpack(j, nlohmann::detail::output_adapter<char>(out));
+  }
+  /// Decodes into n; throws format_error (what without the row's name) or a json exception.
+  static void decode(std::string_view b, std::int64_t, N& n) {
+    node_from_json(nlohmann::json::from_msgpack(b.begin(), b.end()), n, "body");
+  }
+};
+template <class P>
+constexpr std::size_t position_bytes = sizeof(typename P::Scalar) * static_cast<std::size_t>(P::RowsAtCompileTime);
+template <class P>
+std::string position_layout() {
+  return std::to_string(P::RowsAtCompileTime) + "x" + (std::is_same_v<typename P::Scalar, float> ? "f32" : "f64");
+}
+template <class T>
+inline void put_raw(std::string& out, const T& v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+template <Position P, NodeIdType Id>
+struct NodeCodec<PointNode<P, Id>> {
+  using N = PointNode<P, Id>;
+  static constexpr bool typed = true;
+  static std::string layout() { return "point:" + position_layout<P>(); }
+  static void encode(const N& n, std::string& out) {
+    out.assign(reinterpret_cast<const char*>(n.position.data()), position_bytes<P>);
+  }
+  static void decode(std::string_view b, std::int64_t id, N& n) {
+    if (b.size() != position_bytes<P>)
+      throw format_error("body: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(position_bytes<P>));
+    n.id = static_cast<Id>(id);
+    std::memcpy(n.position.data(), b.data(), position_bytes<P>);
+  }
+};
+template <Position P, class D, NodeIdType Id>
+struct NodeCodec<PoseNode<P, D, Id>> {
+  using N = PoseNode<P, D, Id>;
+  static constexpr bool typed = true;
+  static constexpr std::size_t fixed = position_bytes<P> + 2 * sizeof(double);
+  static std::string layout() {
+    std::string d = "none";
+    if constexpr (io::detail::is_float_vector_v<D>)
+      d = sizeof(std::remove_cvref_t<decltype(std::declval<const D&>()[0])>) == 4 ? "f32" : "f64";
+    else if constexpr (!std::is_same_v<D, no_descriptor>)
+      d = "json-msgpack";
+    return "pose:" + position_layout<P>() + "+heading+stamp,descriptor:" + d;
+  }
+  static void encode(const N& n, std::string& out) {
+    out.assign(reinterpret_cast<const char*>(n.position.data()), position_bytes<P>);
+    put_raw(out, n.heading);
+    put_raw(out, n.stamp);
+    if constexpr (io::detail::is_float_vector_v<D>) {
+      using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
+      out.append(reinterpret_cast<const char*>(n.descriptor.data()),
+                 sizeof(S) * static_cast<std::size_t>(n.descriptor.size()));
+    } else if constexpr (!std::is_same_v<D, no_descriptor>) {
+      nlohmann::json::to_msgpack(nlohmann::json(n.descriptor), nlohmann::detail::output_adapter<char>(out));
+    }
+  }
+  static void decode(std::string_view b, std::int64_t id, N& n) {
+    if (b.size() < fixed || (std::is_same_v<D, no_descriptor> && b.size() != fixed))
+      throw format_error("body: " + std::to_string(b.size()) + " bytes, expected " +
+                         (std::is_same_v<D, no_descriptor> ? "" : "at least ") + std::to_string(fixed));
+    n.id = static_cast<Id>(id);
+    std::memcpy(n.position.data(), b.data(), position_bytes<P>);
+    std::memcpy(&n.heading, b.data() + position_bytes<P>, sizeof(double));
+    std::memcpy(&n.stamp, b.data() + position_bytes<P> + sizeof(double), sizeof(double));
+    const std::string_view rest = b.substr(fixed);
+    if constexpr (io::detail::is_float_vector_v<D>) {
+      using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
+      if (rest.size() % sizeof(S) != 0) throw format_error("body: the descriptor is not a whole number of scalars");
+      n.descriptor.resize(static_cast<decltype(n.descriptor.size())>(rest.size() / sizeof(S)));
+      std::memcpy(n.descriptor.data(), rest.data(), rest.size());
+    } else if constexpr (!std::is_same_v<D, no_descriptor>) {
+      n.descriptor = nlohmann::json::from_msgpack(rest.begin(), rest.end()).template get<D>();
+    }
+  }
+};
+
 }  // namespace detail
 
 /// The SQLite store of a RegionMemory type RM (see the file comment). Opening it takes the
@@ -206,7 +299,9 @@ class SqliteStore final : public RM::Store {
   using journal_type = StepJournal<id_type>;
 
   /// Opens (creating when missing) the store at `path`. Errors: file comment.
-  explicit SqliteStore(std::string path, StoreOptions options = {}) : path_(std::move(path)) {
+  explicit SqliteStore(std::string path, StoreOptions options = {})
+      : path_(std::move(path)), per_transaction_(options.steps_per_transaction) {
+    if (per_transaction_ == 0) throw invalid_argument("store '" + path_ + "': steps_per_transaction is 0");
     struct stat st {};
     const bool existed = ::stat(path_.c_str(), &st) == 0 && st.st_size > 0;
     const int rc =
@@ -245,9 +340,10 @@ class SqliteStore final : public RM::Store {
             "NULL, crc INTEGER NOT NULL)",
             "create table links");
         prepare();
-        put_meta("store",
-                 nlohmann::json{{"schema", store_schema}, {"dimension", node_position_t<node_type>::RowsAtCompileTime}}
-                     .dump());
+        put_meta("store", nlohmann::json{{"schema", store_schema},
+                                         {"dimension", node_position_t<node_type>::RowsAtCompileTime},
+                                         {"node_layout", detail::NodeCodec<node_type>::layout()}}
+                              .dump());
         exec("COMMIT", "create the tables");
       } else {
         prepare();
@@ -311,7 +407,15 @@ class SqliteStore final : public RM::Store {
     const bool write_predictor = ch.full || ch.predictor;
     const bool write_condition = !write_predictor && ch.condition;
     std::int64_t links = links_;
-    exec("BEGIN IMMEDIATE", "begin a step");
+    // A batch (steps_per_transaction > 1) keeps one transaction open over several steps, each
+    // step in a savepoint; a full rewrite always ends the batch.
+    const bool batched = per_transaction_ > 1 && !ch.full;
+    if (!in_transaction_) {
+      exec("BEGIN IMMEDIATE", "begin a step");
+      in_transaction_ = true;
+      batch_steps_ = 0;
+    }
+    if (batched) exec("SAVEPOINT step", "begin a step");
     try {
       if (ch.full) {
         exec("DELETE FROM nodes", "clear the nodes");
@@ -335,11 +439,18 @@ class SqliteStore final : public RM::Store {
         put_meta("condition", condition_json(rm.predictor()).dump());
       }
       put_meta("counts", nlohmann::json{{"nodes", g.size()}, {"links", links}, {"steps", steps_ + 1}}.dump());
-      exec("COMMIT", "commit a step");
+      if (batched) exec("RELEASE step", "end a step");
+    } catch (const io_error& e) {
+      undo_step(batched);
+      throw io_error(std::string(e.what()) + lost_note());
+    } catch (const format_error& e) {
+      undo_step(batched);
+      throw format_error(std::string(e.what()) + lost_note());
     } catch (...) {
-      (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+      undo_step(batched);
       throw;
     }
+    if (!batched || ++batch_steps_ >= per_transaction_) end_transaction();
     // Committed: the caches follow (no throw from here).
     mirror_.swap(mirror);
     if (write_ema) ema_.swap(ema);
@@ -347,6 +458,15 @@ class SqliteStore final : public RM::Store {
     ++steps_;
     fresh_ = false;
   }
+
+  /// Ends an open batch: its steps are durable when this returns. On throw (io_error) the batch
+  /// is rolled back: the store is at its last committed transaction (RegionMemory::sync()
+  /// then rebuilds the map from it). No-op when no batch is open.
+  void flush() override {
+    if (in_transaction_) end_transaction();
+  }
+  /// Steps committed to the open batch, not yet durable (0: none open).
+  [[nodiscard]] std::size_t open_batch_steps() const noexcept { return in_transaction_ ? batch_steps_ : 0; }
 
   /// The state of the last commit. Errors: format_error (file comment), io_error.
   [[nodiscard]] RM restore() override {
@@ -374,11 +494,17 @@ class SqliteStore final : public RM::Store {
     };
     try {
       const auto& st = part("store");
-      if (st.at("schema").template get<std::string>() != store_schema)
-        throw fail("schema is \"" + st.at("schema").template get<std::string>() + "\", expected \"" + store_schema +
-                   "\"");
+      if (const auto schema = st.at("schema").template get<std::string>(); schema != store_schema)
+        throw fail("schema is \"" + schema + "\", expected \"" + store_schema + "\"" +
+                   (schema == "regionmem.store/1"
+                        ? " (a store of an older regionmem: export it to JSON with that version, then import)"
+                        : ""));
       if (st.at("dimension").template get<int>() != node_position_t<node_type>::RowsAtCompileTime)
         throw fail("the store's nodes have dimension " + st.at("dimension").dump());
+      const auto layout = st.at("node_layout").template get<std::string>();
+      if (layout != detail::NodeCodec<node_type>::layout())
+        throw fail("the store's nodes are \"" + layout + "\", this map's node type is \"" +
+                   detail::NodeCodec<node_type>::layout() + "\"");
     } catch (const nlohmann::json::exception& e) {
       throw fail(std::string("meta 'store': ") + e.what());
     }
@@ -407,47 +533,46 @@ class SqliteStore final : public RM::Store {
              "ORDER BY gseq");
          q.next("read the nodes");) {
       const std::int64_t gseq = q.integer(0);
-      const std::string where = "nodes[" + std::to_string(gseq) + "]";
-      if (gseq != next_gseq) throw fail(where + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
+      const auto where = [gseq] { return "nodes[" + std::to_string(gseq) + "]"; };  // built on errors only
+      if (gseq != next_gseq) throw fail(where() + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
       ++next_gseq;
-      if (row_crc(q) != q.integer(10)) throw fail(where + ": checksum mismatch (corrupted)");
+      if (row_crc(q) != q.integer(10)) throw fail(where() + ": checksum mismatch (corrupted)");
       node_type n{};
       try {
-        const auto body = q.bytes(2);
-        node_from_json(nlohmann::json::from_msgpack(body.begin(), body.end()), n, where);
+        detail::NodeCodec<node_type>::decode(q.bytes(2), q.integer(1), n);
       } catch (const nlohmann::json::exception& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       } catch (const format_error& e) {
-        throw fail(e.what());
+        throw fail(where() + "." + e.what());
       }
       const id_type id = node_traits<node_type>::id(n);
-      if (static_cast<std::int64_t>(id) != q.integer(1)) throw fail(where + ": the body's id differs from the row's");
+      if (static_cast<std::int64_t>(id) != q.integer(1)) throw fail(where() + ": the body's id differs from the row's");
       try {
         g.add_node(std::move(n));
       } catch (const error& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       }
       if (const auto cs = q.maybe(3)) {
         const auto r = q.maybe(4), k = q.maybe(5);
         if (!r || !k || *r < 0 || *r >= no_region || *k < 0 || *k > std::numeric_limits<std::uint32_t>::max())
-          throw fail(where + ": bad clustering columns");
+          throw fail(where() + ": bad clustering columns");
         cseqs.push_back(*cs);
         clustered.push_back({id, static_cast<RegionId>(*r), static_cast<std::uint32_t>(*k)});
       }
       if (const auto p = q.maybe(6)) {
         typename memory::MemorySnapshot<id_type>::Node m{};
         m.id = id;
-        if (*p < 0 || *p > 2) throw fail(where + ": bad memory place " + std::to_string(*p));
+        if (*p < 0 || *p > 2) throw fail(where() + ": bad memory place " + std::to_string(*p));
         m.place = static_cast<memory::Place>(*p);
         const auto r = q.maybe(7);
-        if (r && (*r < 0 || *r >= no_region)) throw fail(where + ": bad memory region");
+        if (r && (*r < 0 || *r >= no_region)) throw fail(where() + ": bad memory region");
         m.region = r ? static_cast<RegionId>(*r) : no_region;
         const auto w = q.integer(8);
-        if (w < 0 || w > std::numeric_limits<int>::max()) throw fail(where + ": bad weight");
+        if (w < 0 || w > std::numeric_limits<int>::max()) throw fail(where() + ": bad weight");
         m.weight = static_cast<int>(w);
         const auto e = q.maybe(9);
         if (e.has_value() != (m.place == memory::Place::wm) || (e && *e < 0))
-          throw fail(where + ": a WM node has an entry step, other nodes have none");
+          throw fail(where() + ": a WM node has an entry step, other nodes have none");
         m.entered = e ? static_cast<std::uint64_t>(*e) : 0;
         snap.nodes.push_back(m);
       }
@@ -458,22 +583,22 @@ class SqliteStore final : public RM::Store {
     std::int64_t next_seq = 0;
     for (detail::Statement q(db_, path_, "SELECT seq, a, b, kind, crc FROM links ORDER BY seq");
          q.next("read the links");) {
-      const std::string where = "links[" + std::to_string(q.integer(0)) + "]";
+      const auto where = [&q] { return "links[" + std::to_string(q.integer(0)) + "]"; };
       if (q.integer(0) != next_seq)
-        throw fail(where + ": expected row " + std::to_string(next_seq) + " (rows missing)");
+        throw fail(where() + ": expected row " + std::to_string(next_seq) + " (rows missing)");
       ++next_seq;
       if (link_crc(q.integer(0), q.integer(1), q.integer(2), q.integer(3)) != q.integer(4))
-        throw fail(where + ": checksum mismatch (corrupted)");
+        throw fail(where() + ": checksum mismatch (corrupted)");
       const auto kind = q.integer(3);
-      if (kind < 0 || kind > static_cast<std::int64_t>(LinkKind::loop_closure)) throw fail(where + ": bad kind");
+      if (kind < 0 || kind > static_cast<std::int64_t>(LinkKind::loop_closure)) throw fail(where() + ": bad kind");
       try {
         if (!g.add_link(static_cast<id_type>(q.integer(1)), static_cast<id_type>(q.integer(2)),
                         static_cast<LinkKind>(kind)))
-          throw fail(where + ": duplicate link");
+          throw fail(where() + ": duplicate link");
       } catch (const format_error&) {
         throw;
       } catch (const error& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       }
     }
     if (next_seq != n_links)
@@ -573,7 +698,47 @@ class SqliteStore final : public RM::Store {
     steps_ = steps;
     fresh_ = false;
   }
+  // COMMIT of the open transaction; on failure rolled back (the store at its last committed one).
+  void end_transaction() {
+    const std::size_t steps = batch_steps_;
+    in_transaction_ = false;
+    batch_steps_ = 0;
+    const int rc = sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr);
+    if (rc == SQLITE_OK) return;
+    if (!sqlite3_get_autocommit(db_)) (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    try {
+      detail::sqlite_fail(db_, rc, path_, "commit");
+    } catch (const io_error& e) {
+      throw io_error(std::string(e.what()) + (steps > 1 ? " (the batch of " + std::to_string(steps) +
+                                                              " steps is rolled back: the store is at its last "
+                                                              "committed transaction)"
+                                                        : ""));
+    }
+  }
+  // Undoes a failed step: back to its savepoint when SQLite kept the batch open, otherwise (a
+  // step of its own, or SQLite rolled the whole transaction back) to the last committed one.
+  void undo_step(bool batched) noexcept {
+    lost_ = 0;
+    if (batched && !sqlite3_get_autocommit(db_) &&
+        sqlite3_exec(db_, "ROLLBACK TO step", nullptr, nullptr, nullptr) == SQLITE_OK &&
+        sqlite3_exec(db_, "RELEASE step", nullptr, nullptr, nullptr) == SQLITE_OK)
+      return;  // the open batch stays, at the previous step
+    if (!sqlite3_get_autocommit(db_)) (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    lost_ = in_transaction_ ? batch_steps_ : 0;
+    in_transaction_ = false;
+    batch_steps_ = 0;
+  }
+  [[nodiscard]] std::string lost_note() const {
+    return lost_ > 0 ? " (the open batch of " + std::to_string(lost_) +
+                           " earlier steps is rolled back too: the store is at its last committed transaction)"
+                     : "";
+  }
   void close() noexcept {
+    // An open batch is committed (best effort: RegionMemory::sync() first reports its errors).
+    if (db_ && in_transaction_ && sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK &&
+        !sqlite3_get_autocommit(db_))
+      (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    in_transaction_ = false;
     upsert_node_ = {};
     insert_link_ = {};
     put_meta_ = {};
@@ -679,13 +844,11 @@ class SqliteStore final : public RM::Store {
   }
   struct RowValues {
     std::int64_t gseq, id;
-    std::vector<std::uint8_t> body;
+    std::string_view body;
     std::optional<std::int64_t> col[7];
     [[nodiscard]] bool is_null(int c) const { return !col[c - 3].has_value(); }
     [[nodiscard]] std::int64_t integer(int c) const { return c == 0 ? gseq : c == 1 ? id : *col[c - 3]; }
-    [[nodiscard]] std::string_view bytes(int) const {
-      return {reinterpret_cast<const char*>(body.data()), body.size()};
-    }
+    [[nodiscard]] std::string_view bytes(int) const { return body; }
   };
   void write_node(const RM& rm, id_type v) {
     const auto& g = rm.graph();
@@ -694,9 +857,8 @@ class SqliteStore final : public RM::Store {
     RowValues r;
     r.gseq = static_cast<std::int64_t>(g.index_of(v));
     r.id = static_cast<std::int64_t>(v);
-    nlohmann::json j;
-    node_to_json(j, g.node(v));
-    r.body = nlohmann::json::to_msgpack(j);
+    detail::NodeCodec<node_type>::encode(g.node(v), body_);
+    r.body = body_;
     if (c.contains(v)) {
       r.col[0] = static_cast<std::int64_t>(c.clustered_index(v));
       r.col[1] = static_cast<std::int64_t>(c.region_of(v));
@@ -732,12 +894,17 @@ class SqliteStore final : public RM::Store {
   }
 
   std::string path_;
+  std::string body_;  // a node's encoded body (reused)
   sqlite3* db_ = nullptr;
   bool fresh_ = false;
   detail::Statement upsert_node_, insert_link_, put_meta_;
   std::unordered_map<id_type, detail::MemoryRow> mirror_;  // WM + STM rows of the last commit
   std::vector<ScoredRegion> ema_;                          // EMA scores of the last commit
   std::int64_t links_ = 0, steps_ = 0;
+  std::size_t per_transaction_ = 1;  // StoreOptions::steps_per_transaction
+  bool in_transaction_ = false;      // a batch is open
+  std::size_t batch_steps_ = 0;      // steps in the open batch
+  std::size_t lost_ = 0;             // steps of a batch the last failed step rolled back
 };
 
 /// The hook RegionMemory::open() finds by argument-dependent lookup (see there).
