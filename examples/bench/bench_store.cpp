@@ -45,7 +45,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr const char* usage =
-    "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--row 200] [--dir DIR]\n"
+    "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--batch 16] [--row 200] [--dir DIR]\n"
     "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick]";
 
 using Id = std::int64_t;
@@ -110,9 +110,9 @@ void step(Memory& rm, const Survey& s, std::size_t i) {
 
 /// Times each commit of the wrapped store.
 struct TimedStore final : Memory::Store {
-  std::unique_ptr<Store> inner;
+  std::unique_ptr<io::SqliteStore<Memory>> inner;  // (Store here would be Memory::Store)
   std::vector<double> us;
-  explicit TimedStore(std::unique_ptr<Store> s) : inner(std::move(s)) {}
+  explicit TimedStore(std::unique_ptr<io::SqliteStore<Memory>> s) : inner(std::move(s)) {}
   void commit(const Memory& rm, const StepJournal<Id>& ch) override {
     const auto t0 = Clock::now();
     inner->commit(rm, ch);
@@ -138,11 +138,32 @@ long proc_kib(const char* key) {
 }
 
 nlohmann::json timing(const std::vector<double>& us) {
-  return {{"steps", us.size()}, {"p50_us", quantile(us, 0.5)}, {"p99_us", quantile(us, 0.99)},
-          {"max_us", quantile(us, 1.0)}};
+  double sum = 0;
+  for (const double x : us) sum += x;
+  return {{"steps", us.size()},
+          {"p50_us", quantile(us, 0.5)},
+          {"p99_us", quantile(us, 0.99)},
+          {"max_us", quantile(us, 1.0)},
+          {"mean_us", us.empty() ? 0.0 : sum / static_cast<double>(us.size())}};
 }
 
-nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::path& dir, std::size_t verify_limit) {
+/// --steps keyframes with the store at `path` (holding rm's state) attached with `o`.
+nlohmann::json attached_steps(Memory& rm, const std::string& path, io::StoreOptions o, const Survey& s,
+                              std::size_t steps) {
+  auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
+  TimedStore* t = timed.get();
+  rm.attach_store(std::move(timed), Memory::StoreSync::already_equal);  // the file holds this state
+  const std::size_t first = rm.graph().size();
+  for (std::size_t i = first; i < first + steps; ++i) step(rm, s, i);
+  if (t->inner->open_batch_steps() != 0) throw io_error("the batch did not end with the run");  // steps % batch
+  auto out = timing(t->us);
+  out["steps_per_transaction"] = o.steps_per_transaction;
+  (void)rm.detach_store();
+  return out;
+}
+
+nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Survey& s, const fs::path& dir,
+                   std::size_t verify_limit) {
   const std::string path = (dir / ("bench-" + std::to_string(n) + ".rmdb")).string();
   fs::remove(path);
   fs::remove(path + "-wal");
@@ -171,16 +192,13 @@ nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::
     out["step_sync_full"] = timing(t->us);
     (void)rm.detach_store();
   }
-  {
-    io::StoreOptions o;
-    o.sync_every_step = false;
-    auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
-    TimedStore* t = timed.get();
-    rm.attach_store(std::move(timed), Memory::StoreSync::already_equal);  // the file holds this state
-    for (std::size_t i = n + steps; i < n + 2 * steps; ++i) step(rm, s, i);
-    out["step_sync_normal"] = timing(t->us);
-    (void)rm.detach_store();
-  }
+  io::StoreOptions o;
+  o.sync_every_step = false;
+  out["step_sync_normal"] = attached_steps(rm, path, o, s, steps);
+  o.steps_per_transaction = batch;
+  out["step_sync_normal_batched"] = attached_steps(rm, path, o, s, steps);
+  o.sync_every_step = true;
+  out["step_sync_full_batched"] = attached_steps(rm, path, o, s, steps);
   const std::size_t total = rm.graph().size();
   out["nodes_at_end"] = total;
   out["file_bytes"] = fs::file_size(path);
@@ -238,7 +256,8 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
 int main(int argc, char** argv) {
   return cli::run("regionmem-bench-store", usage, [&] {
     cli::Args a(argc, argv,
-                {"--nodes", "--steps", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore", "--expect"},
+                {"--nodes", "--steps", "--batch", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore",
+                 "--expect"},
                 {"--quick"});
     if (a.help()) {
       std::cout << usage << "\n";
@@ -255,20 +274,22 @@ int main(int argc, char** argv) {
       }
     }
     std::size_t steps = static_cast<std::size_t>(a.integer("--steps", 2000));
-    if (a.has("--quick")) sizes = {3000}, steps = 200;
+    const auto batch = static_cast<std::size_t>(a.integer("--batch", 16));
+    if (a.has("--quick")) sizes = {3000}, steps = 192;
     Survey s;
     s.row = static_cast<std::size_t>(a.integer("--row", 200));
     s.seed = static_cast<std::uint64_t>(a.integer("--seed", 1));
     const fs::path dir = a.get("--dir", fs::temp_directory_path().string());
     const auto verify = static_cast<std::size_t>(a.integer("--verify-limit", 100000));
     if (a.has("--restore")) return restore_only(a.get("--restore"), a.get("--expect"), s);
-    if (steps == 0 || s.row < 2) throw cli::Args::usage_error("--steps and --row must be positive (row >= 2)");
+    if (steps == 0 || s.row < 2 || batch == 0 || steps % batch != 0)
+      throw cli::Args::usage_error("--steps, --batch and --row must be positive (row >= 2), --steps a multiple of --batch");
     nlohmann::json report;
     report["program"] = "regionmem-bench-store";
     report["commit_cost"] = "the store's commit alone, per step (decide() and friends excluded)";
     report["runs"] = nlohmann::json::array();
     for (const std::size_t n : sizes) {
-      report["runs"].push_back(run(n, steps, s, dir, verify));
+      report["runs"].push_back(run(n, steps, batch, s, dir, verify));
       std::cerr << report["runs"].back().dump() << "\n";
     }
     const std::string text = report.dump(2);

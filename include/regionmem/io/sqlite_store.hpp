@@ -348,7 +348,7 @@ class SqliteStore final : public RM::Store {
       } else {
         prepare();
       }
-      fresh_ = query_text("SELECT count(*) FROM meta WHERE key='counts'") == "0";
+      fresh_ = query_text("SELECT count(*) FROM meta WHERE key='step'") == "0";
     } catch (...) {
       close();
       throw;
@@ -381,11 +381,7 @@ class SqliteStore final : public RM::Store {
     const auto& g = rm.graph();
     const auto& mem = rm.memory();
     std::vector<id_type> dirty;
-    std::unordered_map<id_type, detail::MemoryRow> mirror;  // this commit's WM + STM rows
-    mirror.reserve(mem.wm_size() + mem.stm_size());
-    auto add_live = [&](id_type v) { mirror.emplace(v, memory_row(mem, v)); };
-    mem.for_each_candidate(add_live);
-    for (const id_type v : mem.stm_nodes()) add_live(v);
+    Mirror mirror = live_rows(mem);  // this commit's WM + STM rows
     if (ch.full) {
       dirty.reserve(g.size());
       for (std::size_t i = 0; i < g.size(); ++i)
@@ -393,16 +389,23 @@ class SqliteStore final : public RM::Store {
     } else {
       dirty = ch.nodes;
       dirty.insert(dirty.end(), ch.touched.begin(), ch.touched.end());
-      for (const auto& [v, row] : mirror) {
-        const auto it = mirror_.find(v);
-        if (it == mirror_.end() || !(it->second == row)) dirty.push_back(v);
+      // Both sorted by id: a node new in WM / STM, changed there, or gone from there.
+      auto a = mirror.begin(), b = mirror_.begin();
+      while (a != mirror.end() || b != mirror_.end()) {
+        if (b == mirror_.end() || (a != mirror.end() && a->first < b->first)) {
+          dirty.push_back((a++)->first);
+        } else if (a == mirror.end() || b->first < a->first) {
+          dirty.push_back((b++)->first);
+        } else {
+          if (!(a->second == b->second)) dirty.push_back(a->first);
+          ++a, ++b;
+        }
       }
-      for (const auto& [v, row] : mirror_)
-        if (mirror.find(v) == mirror.end()) dirty.push_back(v);  // left WM / STM
       std::sort(dirty.begin(), dirty.end());
       dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
     }
-    std::vector<ScoredRegion> ema(rm.ema().scores().begin(), rm.ema().scores().end());
+    ema_scratch_.assign(rm.ema().scores().begin(), rm.ema().scores().end());
+    std::vector<ScoredRegion>& ema = ema_scratch_;
     const bool write_ema = ch.full || ema != ema_;
     const bool write_predictor = ch.full || ch.predictor;
     const bool write_condition = !write_predictor && ch.condition;
@@ -411,11 +414,11 @@ class SqliteStore final : public RM::Store {
     // step in a savepoint; a full rewrite always ends the batch.
     const bool batched = per_transaction_ > 1 && !ch.full;
     if (!in_transaction_) {
-      exec("BEGIN IMMEDIATE", "begin a step");
+      begin_.run("begin a step");
       in_transaction_ = true;
       batch_steps_ = 0;
     }
-    if (batched) exec("SAVEPOINT step", "begin a step");
+    if (batched) savepoint_.run("begin a step");
     try {
       if (ch.full) {
         exec("DELETE FROM nodes", "clear the nodes");
@@ -426,20 +429,16 @@ class SqliteStore final : public RM::Store {
         for (const auto& l : ch.links) write_link(links++, l.a, l.b, l.kind);
       }
       for (const id_type v : dirty) write_node(rm, v);
-      write_headers(rm);
-      if (write_ema) {
-        nlohmann::json sc = nlohmann::json::array();
-        for (const auto& r : ema) sc.push_back(nlohmann::json::array({r.region, r.score}));
-        put_meta("ema", nlohmann::json{{"alpha", rm.ema().alpha}, {"scores", std::move(sc)}}.dump());
-      }
+      if (ch.full) write_parameters(rm);
+      write_step(rm, links);
+      if (write_ema) write_ema_row(rm.ema().alpha, ema);
       if (write_predictor) {
         put_meta("predictor", nlohmann::json(rm.predictor()).dump());
         put_meta("condition", "null");  // the predictor's document holds its condition
       } else if (write_condition) {
         put_meta("condition", condition_json(rm.predictor()).dump());
       }
-      put_meta("counts", nlohmann::json{{"nodes", g.size()}, {"links", links}, {"steps", steps_ + 1}}.dump());
-      if (batched) exec("RELEASE step", "end a step");
+      if (batched) release_.run("end a step");
     } catch (const io_error& e) {
       undo_step(batched);
       throw io_error(std::string(e.what()) + lost_note());
@@ -477,10 +476,17 @@ class SqliteStore final : public RM::Store {
       return format_error("store '" + path_ + "': " + what);
     };
     std::unordered_map<std::string, nlohmann::json> meta;
+    std::string ema_bytes;
+    bool has_ema = false;
     for (detail::Statement q(db_, path_, "SELECT key, value, crc FROM meta"); q.next("read meta");) {
       const auto key = std::string(q.bytes(0));
       const auto value = q.bytes(1);
       if (meta_crc(key, value) != q.integer(2)) throw fail("meta '" + key + "': checksum mismatch (corrupted)");
+      if (key == "ema") {  // binary (write_ema_row)
+        ema_bytes.assign(value.data(), value.size());
+        has_ema = true;
+        continue;
+      }
       try {
         meta[key] = nlohmann::json::parse(value);
       } catch (const nlohmann::json::exception& e) {
@@ -510,12 +516,12 @@ class SqliteStore final : public RM::Store {
     }
     std::int64_t n_nodes = 0, n_links = 0, n_steps = 0;
     try {
-      const auto& c = part("counts");
+      const auto& c = part("step");
       n_nodes = c.at("nodes").template get<std::int64_t>();
       n_links = c.at("links").template get<std::int64_t>();
       n_steps = c.at("steps").template get<std::int64_t>();
     } catch (const nlohmann::json::exception& e) {
-      throw fail(std::string("meta 'counts': ") + e.what());
+      throw fail(std::string("meta 'step': ") + e.what());
     }
     S s;
     s.graph = std::make_unique<typename S::graph_type>();
@@ -619,16 +625,19 @@ class SqliteStore final : public RM::Store {
       std::vector<Entry>().swap(clustered);
     }
     try {
-      const auto& c = part("clustering");
-      cst.params = scattering_params_from_json(c.at("parameters"));
+      const auto& prm = part("parameters");
+      const auto& c = part("step");
+      cst.params = scattering_params_from_json(prm.at("clustering"));
       cst.next_region = c.at("next_region").template get<RegionId>();
       cst.link_count = c.at("link_count").template get<std::size_t>();
-      cst.link_length_sum = c.at("link_length_sum").template get<double>();
-      const auto& m = part("memory");
-      snap.params.capacity = m.at("capacity").template get<std::size_t>();
-      snap.params.stm_size = m.at("stm_size").template get<std::size_t>();
-      snap.params.grid_cell = m.at("grid_cell").template get<double>();
+      const auto bits = c.at("link_length_sum_bits").template get<std::int64_t>();
+      std::memcpy(&cst.link_length_sum, &bits, sizeof bits);
+      const auto& mp = prm.at("memory");
+      snap.params.capacity = mp.at("capacity").template get<std::size_t>();
+      snap.params.stm_size = mp.at("stm_size").template get<std::size_t>();
+      snap.params.grid_cell = mp.at("grid_cell").template get<double>();
       snap.params.validate();
+      const auto& m = c;
       snap.clock = m.at("clock").template get<std::uint64_t>();
       snap.stm = m.at("stm").template get<std::vector<id_type>>();
       if (!m.at("last_loop_closure").is_null())
@@ -650,11 +659,19 @@ class SqliteStore final : public RM::Store {
           apply_condition(s.predictor, c->second);
       });
       io::detail::in_part("ema", [&] {
-        const auto& e = part("ema");
-        std::vector<ScoredRegion> v;
-        for (const auto& x : e.at("scores"))
-          v.push_back({x.at(0).template get<RegionId>(), x.at(1).template get<float>()});
-        s.ema = ema_from_state(e.at("alpha").template get<float>(), v);
+        if (!has_ema) throw fail("meta 'ema' is missing (no state committed?)");
+        if (ema_bytes.size() < sizeof(float) || (ema_bytes.size() - sizeof(float)) % 8 != 0)
+          throw format_error("meta 'ema': " + std::to_string(ema_bytes.size()) + " bytes (damaged)");
+        float alpha = 0;
+        std::memcpy(&alpha, ema_bytes.data(), sizeof alpha);
+        std::vector<ScoredRegion> v((ema_bytes.size() - sizeof(float)) / 8);
+        for (std::size_t k = 0; k < v.size(); ++k) {
+          std::uint32_t r = 0;
+          std::memcpy(&r, ema_bytes.data() + sizeof(float) + 8 * k, 4);
+          std::memcpy(&v[k].score, ema_bytes.data() + sizeof(float) + 8 * k + 4, 4);
+          v[k].region = static_cast<RegionId>(r);
+        }
+        s.ema = ema_from_state(alpha, v);
       });
       finish_session(s, snap);
     } catch (const format_error& e) {
@@ -671,7 +688,7 @@ class SqliteStore final : public RM::Store {
   void adopt(const RM& rm) override {
     nlohmann::json c;
     {
-      detail::Statement q(db_, path_, "SELECT value FROM meta WHERE key='counts'");
+      detail::Statement q(db_, path_, "SELECT value FROM meta WHERE key='step'");
       if (!q.next("read meta")) throw invalid_argument("store '" + path_ + "': holds no state to adopt");
       c = nlohmann::json::parse(q.bytes(0));
       while (q.next("read meta")) {
@@ -687,10 +704,7 @@ class SqliteStore final : public RM::Store {
 
  private:
   void set_caches(const RM& rm, std::int64_t links, std::int64_t steps) {
-    std::unordered_map<id_type, detail::MemoryRow> mirror;
-    auto add_live = [&](id_type v) { mirror.emplace(v, memory_row(rm.memory(), v)); };
-    rm.memory().for_each_candidate(add_live);
-    for (const id_type v : rm.memory().stm_nodes()) add_live(v);
+    Mirror mirror = live_rows(rm.memory());
     std::vector<ScoredRegion> ema(rm.ema().scores().begin(), rm.ema().scores().end());
     mirror_.swap(mirror);
     ema_.swap(ema);
@@ -742,6 +756,9 @@ class SqliteStore final : public RM::Store {
     upsert_node_ = {};
     insert_link_ = {};
     put_meta_ = {};
+    begin_ = {};
+    savepoint_ = {};
+    release_ = {};
     if (db_) sqlite3_close_v2(db_);
     db_ = nullptr;
   }
@@ -764,6 +781,9 @@ class SqliteStore final : public RM::Store {
     upsert_node_ =
         detail::Statement(db_, path_, "INSERT OR REPLACE INTO nodes VALUES (?1,?2,?3,?4,?5,?6,?7,?8,?9,?10,?11)");
     insert_link_ = detail::Statement(db_, path_, "INSERT INTO links VALUES (?1,?2,?3,?4,?5)");
+    begin_ = detail::Statement(db_, path_, "BEGIN IMMEDIATE");
+    savepoint_ = detail::Statement(db_, path_, "SAVEPOINT step");
+    release_ = detail::Statement(db_, path_, "RELEASE step");
     put_meta_ = detail::Statement(db_, path_, "INSERT OR REPLACE INTO meta VALUES (?1,?2,?3)");
   }
   static std::int64_t meta_crc(std::string_view key, std::string_view value) {
@@ -800,8 +820,14 @@ class SqliteStore final : public RM::Store {
     }
   }
 
-  void put_meta(const std::string& key, const std::string& value) {
-    put_meta_.bind_text(1, key).bind_text(2, value).bind(3, meta_crc(key, value)).run("write meta");
+  void put_meta(const std::string& key, const std::string& value) { put_meta_bytes(key, value, false); }
+  void put_meta_bytes(const std::string& key, const std::string& value, bool blob) {
+    put_meta_.bind_text(1, key);
+    if (blob)
+      put_meta_.bind_blob(2, value.data(), value.size());
+    else
+      put_meta_.bind_text(2, value);
+    put_meta_.bind(3, meta_crc(key, value)).run("write meta");
   }
   static std::int64_t link_crc(std::int64_t seq, std::int64_t a, std::int64_t b, std::int64_t kind) {
     detail::Fnv32 h;
@@ -875,31 +901,78 @@ class SqliteStore final : public RM::Store {
     for (int k = 0; k < 7; ++k) upsert_node_.bind(4 + k, r.col[k]);
     upsert_node_.bind(11, row_crc(r)).run("write a node");
   }
-  void write_headers(const RM& rm) {
+  // The parts that do not change after construction (written with the whole state).
+  void write_parameters(const RM& rm) {
+    const auto& m = rm.memory().params();
+    nlohmann::json j{{"clustering", scattering_params_to_json(rm.clusterer().params())},
+                     {"memory", {{"capacity", m.capacity}, {"stm_size", m.stm_size}, {"grid_cell", m.grid_cell}}}};
+    put_meta("parameters", j.dump());
+  }
+  // The small per-step header: counts, clusterer counters, memory clock / STM / last closure (a
+  // compact JSON object written by hand: it is rewritten every step; the double as its bits).
+  void write_step(const RM& rm, std::int64_t links) {
     const auto& c = rm.clusterer();
-    nlohmann::json cj{{"parameters", scattering_params_to_json(c.params())},
-                      {"next_region", c.next_region()},
-                      {"link_count", c.link_count()},
-                      {"link_length_sum", c.link_length_sum()}};
-    put_meta("clustering", cj.dump());
-    const auto& m = rm.memory();
-    const auto llc = m.state().last_loop_closure();
-    nlohmann::json mj{{"capacity", m.params().capacity},
-                      {"stm_size", m.params().stm_size},
-                      {"grid_cell", m.params().grid_cell},
-                      {"clock", m.state().clock()},
-                      {"stm", m.stm_nodes()},
-                      {"last_loop_closure", llc ? nlohmann::json(*llc) : nlohmann::json(nullptr)}};
-    put_meta("memory", mj.dump());
+    const auto& st = rm.memory().state();
+    const double sum = c.link_length_sum();
+    std::int64_t bits = 0;
+    std::memcpy(&bits, &sum, sizeof bits);
+    std::string& t = text_;
+    t.clear();
+    auto field = [&t](const char* key, auto v) {
+      t += t.empty() ? "{\"" : ",\"";
+      t += key;
+      t += "\":";
+      t += std::to_string(v);
+    };
+    field("nodes", rm.graph().size());
+    field("links", links);
+    field("steps", steps_ + 1);
+    field("next_region", c.next_region());
+    field("link_count", c.link_count());
+    field("link_length_sum_bits", bits);
+    field("clock", st.clock());
+    t += ",\"stm\":[";
+    bool first = true;
+    for (const id_type v : rm.memory().stm_nodes()) {
+      if (!first) t += ',';
+      first = false;
+      t += std::to_string(v);
+    }
+    t += "],\"last_loop_closure\":";
+    const auto llc = st.last_loop_closure();
+    t += llc ? std::to_string(*llc) : std::string("null");
+    t += '}';
+    put_meta_bytes("step", t, false);
+  }
+  // The EMA as bytes: alpha (float), then (region uint32, score float) pairs; rewritten each step.
+  void write_ema_row(float alpha, const std::vector<ScoredRegion>& scores) {
+    std::string& t = text_;
+    t.clear();
+    detail::put_raw(t, alpha);
+    for (const auto& r : scores) {
+      detail::put_raw(t, static_cast<std::uint32_t>(r.region));
+      detail::put_raw(t, r.score);
+    }
+    put_meta_bytes("ema", t, true);
+  }
+  using Mirror = std::vector<std::pair<id_type, detail::MemoryRow>>;  // sorted by id
+  static Mirror live_rows(const typename RM::memory_type& mem) {
+    Mirror m;
+    m.reserve(mem.wm_size() + mem.stm_size());
+    mem.for_each_candidate([&](id_type v) { m.emplace_back(v, memory_row(mem, v)); });
+    for (const id_type v : mem.stm_nodes()) m.emplace_back(v, memory_row(mem, v));
+    std::sort(m.begin(), m.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    return m;
   }
 
   std::string path_;
   std::string body_;  // a node's encoded body (reused)
   sqlite3* db_ = nullptr;
   bool fresh_ = false;
-  detail::Statement upsert_node_, insert_link_, put_meta_;
-  std::unordered_map<id_type, detail::MemoryRow> mirror_;  // WM + STM rows of the last commit
-  std::vector<ScoredRegion> ema_;                          // EMA scores of the last commit
+  detail::Statement upsert_node_, insert_link_, put_meta_, begin_, savepoint_, release_;
+  Mirror mirror_;                                // WM + STM rows of the last commit, by id
+  std::vector<ScoredRegion> ema_, ema_scratch_;  // EMA scores of the last commit; this commit's
+  std::string text_;                             // a meta row being written (reused)
   std::int64_t links_ = 0, steps_ = 0;
   std::size_t per_transaction_ = 1;  // StoreOptions::steps_per_transaction
   bool in_transaction_ = false;      // a batch is open
