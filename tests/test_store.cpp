@@ -2,21 +2,27 @@
 // The SQLite store (io/sqlite_store.hpp): a store reopened after any number of steps holds exactly
 // the in-memory state (the "regionmem.session/1" documents are compared, byte for byte), and the
 // reopened map goes on deciding like one that never stopped; a failed write (SQLite's page limit:
-// a full disk) leaves memory and disk at the previous step; export / import to and from the JSON
-// session format both ways; clear errors for a second opener (another process), a corrupted or
-// truncated file, a read-only directory; and the kill test: a child process drives a replay
-// writing the store and is killed with SIGKILL at seeded random points, each reopened store passes
-// PRAGMA integrity_check and equals an independently computed in-memory replay at the last step
-// the child reported committed or the one after it (committed, killed before reporting).
+// a full disk) leaves memory and disk at the previous step, or with several steps per
+// transaction at the last committed batch when SQLite rolls the transaction back; a COMMIT that
+// fails (a file size limit) leaves both at the last committed batch; export / import to and from
+// the JSON session format both ways; the node bodies of the shipped node types are exact; clear
+// errors for a second opener (another process), a corrupted or truncated file, an older schema,
+// a read-only directory; and the kill test: a child process drives a replay writing the store
+// (every step a transaction, or 8 steps per transaction) and is killed with SIGKILL at seeded
+// random points, each reopened store passes PRAGMA integrity_check and equals an independently
+// computed in-memory replay at the last durable point the child reported or the next one
+// (committed, killed before reporting it).
 #include <catch2/catch.hpp>
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -159,26 +165,38 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
   CHECK(act.pose_updates > 3);
 }
 
-TEST_CASE("store: a failed write leaves memory and disk at the previous step", "[store][reliability]") {
+TEST_CASE("store: a failed write leaves memory and disk at the previous step (batched: or the last committed batch)",
+          "[store][reliability]") {
   // REGIONMEM_STORE_FULL_DIR: a small file system (e.g. a 256 KiB tmpfs) to fill for real
   // (docs/reliability.md); by default SQLite's page limit stands in for it.
+  // Each step in a transaction of its own, and 4 steps per transaction (the failed step's
+  // savepoint is rolled back, the open batch stays at the previous step).
+  const std::size_t batch = GENERATE(1u, 4u);
+  INFO("steps per transaction: " << batch);
   const char* full_dir = std::getenv("REGIONMEM_STORE_FULL_DIR");
   const TempDir tmp("full");
   const std::string path = full_dir ? (fs::path(full_dir) / "map.rmdb").string() : tmp.file("map.rmdb");
+  if (full_dir) fs::remove(path), fs::remove(path + "-wal"), fs::remove(path + "-shm");
   const std::uint64_t seed = 77;
   Memory rm(params());
-  auto store = std::make_unique<Store>(path);
+  io::StoreOptions opt;
+  opt.steps_per_transaction = batch;
+  auto store = std::make_unique<Store>(path, opt);
   Store* raw = store.get();
   rm.attach_store(std::move(store));
   int i = 0;
-  while (i < (full_dir ? 10 : 100)) host_step(rm, seed, i++);
+  while (i < (full_dir ? 10 : 102)) host_step(rm, seed, i++);  // with batches of 4: 2 steps open
   // SQLite's page limit at the current size: the first step that needs a new page fails with
   // SQLITE_FULL, exactly as a full disk would.
   if (!full_dir) {
     const auto pages = raw->page_count();
     REQUIRE(raw->set_max_page_count(pages) == pages);
   }
-  int failures = 0, first_failure = -1;
+  // Each step in its own transaction: a refused step leaves memory and disk at the previous
+  // step. In a batch: SQLite either undoes the step's statement (the savepoint: the previous
+  // step, the batch stays open) or rolls the whole transaction back, as it may on SQLITE_FULL;
+  // then memory and disk are at the last committed batch and the message says so.
+  int failures = 0, failed_step = -1, back_at = -1;
   std::string at_failure;
   for (int tries = 0; tries < 100000 && failures < 3; ++tries) {
     const std::string before = doc(rm);
@@ -190,16 +208,151 @@ TEST_CASE("store: a failed write leaves memory and disk at the previous step", "
       if (failures == 0) WARN("step " << i << " refused: " << e.what());
       CHECK(!rm.pending());
       REQUIRE(rm.has_store());
-      REQUIRE(doc(rm) == before);  // memory at the previous step
-      if (failures++ == 0) first_failure = i, at_failure = before;
+      const int now = static_cast<int>(rm.graph().size());
+      if (batch == 1) REQUIRE(now == i);
+      REQUIRE(now <= i);
+      REQUIRE(now > i - static_cast<int>(batch));  // at most the open batch is lost
+      if (now < i) REQUIRE_THAT(e.what(), Catch::Contains("rolled back"));
+      REQUIRE(doc(rm) == (now == i ? before : doc(Reference(seed).at(now))));
+      if (failures++ == 0) failed_step = i;
+      REQUIRE(i == failed_step);  // the same step is refused each time
+      back_at = now, at_failure = doc(rm);
+      i = now;  // the host replays the steps that were lost
     }
   }
-  REQUIRE(failures == 3);  // the same step, refused each time
-  REQUIRE(i == first_failure);
-  (void)rm.detach_store();
+  REQUIRE(failures == 3);
+  (void)rm.detach_store();  // closing commits an open batch
   const Memory reopened = Memory::open(path);
-  REQUIRE(doc(reopened) == at_failure);  // disk at the previous step
-  REQUIRE(doc(reopened) == doc(Reference(seed).at(first_failure)));
+  REQUIRE(doc(reopened) == at_failure);  // disk where memory is
+  REQUIRE(doc(reopened) == doc(Reference(seed).at(back_at)));
+}
+
+TEST_CASE("store: a batch whose COMMIT fails leaves memory and disk at the last committed batch",
+          "[store][reliability]") {
+  // The file size limit (RLIMIT_FSIZE, in a child) stops the WAL from growing: with 8 steps per
+  // transaction the steps' own writes stay in SQLite's cache and the first write to the file is
+  // the batch's COMMIT, which fails; the batch is rolled back and the map rebuilt from the store.
+  const TempDir tmp("commitfail");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 31;
+  constexpr int committed = 64;  // 8 batches of 8
+  const pid_t child = ::fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    // Exit codes: 0 as expected; 10 + k: check k failed; 3: an unexpected exception.
+    try {
+      std::signal(SIGXFSZ, SIG_IGN);  // a write past the limit then fails with EFBIG
+      io::StoreOptions opt;
+      opt.sync_every_step = false;
+      opt.steps_per_transaction = 8;
+      auto store = std::make_unique<Store>(path, opt);
+      Store* raw = store.get();
+      Memory rm(params());
+      rm.attach_store(std::move(store));
+      int i = 0;
+      while (i < committed) host_step(rm, seed, i++);
+      if (raw->open_batch_steps() != 0) ::_exit(10);
+      const auto size = std::max(fs::file_size(path), fs::file_size(path + "-wal"));
+      const rlimit lim{static_cast<rlim_t>(size), static_cast<rlim_t>(size)};
+      if (::setrlimit(RLIMIT_FSIZE, &lim) != 0) ::_exit(11);
+      for (; i < committed + 8; ++i) {
+        try {
+          host_step(rm, seed, i);
+        } catch (const io_error& e) {
+          const std::string m = e.what();
+          if (i != committed + 7) ::_exit(12);  // the batch's last step, whose COMMIT writes
+          if (m.find("rolled back") == std::string::npos || m.find(path) == std::string::npos) ::_exit(13);
+          if (!rm.has_store() || rm.pending() || raw->open_batch_steps() != 0) ::_exit(14);
+          if (doc(rm) != doc(Reference(seed).at(committed))) ::_exit(15);  // memory at the last batch
+          ::_exit(0);
+        }
+      }
+      ::_exit(16);  // nothing failed
+    } catch (...) {
+      ::_exit(3);
+    }
+  }
+  int status = 0;
+  REQUIRE(::waitpid(child, &status, 0) == child);
+  REQUIRE(WIFEXITED(status));
+  REQUIRE(WEXITSTATUS(status) == 0);
+  const Memory reopened = Memory::open(path);
+  REQUIRE(doc(reopened) == doc(Reference(seed).at(committed)));  // disk at the last batch too
+}
+
+TEST_CASE("store: node bodies are exact for the shipped node types, and a wrong length is refused", "[store][io]") {
+  using Pose3 = PoseNode<Eigen::Vector3d, Eigen::VectorXf>;
+  Pose3 a;
+  a.id = -42;
+  a.position = Eigen::Vector3d(1.0 / 3.0, -0.0, 1e300);
+  a.heading = -3.125;
+  a.stamp = 1.7e9 + 0.123456789;
+  a.descriptor = Eigen::VectorXf::LinSpaced(7, -1.0f, 2.0f);
+  std::string b;
+  io::detail::NodeCodec<Pose3>::encode(a, b);
+  CHECK(b.size() == 3 * 8 + 2 * 8 + 7 * 4);
+  Pose3 back;
+  io::detail::NodeCodec<Pose3>::decode(b, -42, back);
+  CHECK(back.id == -42);
+  CHECK(back.position == a.position);
+  CHECK(std::signbit(back.position.y()));
+  CHECK(back.heading == a.heading);
+  CHECK(back.stamp == a.stamp);
+  CHECK(back.descriptor == a.descriptor);
+  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
+  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
+  using Point = PointNode<Eigen::Vector3f, int>;
+  Point p;
+  p.id = 7;
+  p.position = Eigen::Vector3f(0.1f, -2.5f, 3e30f);
+  io::detail::NodeCodec<Point>::encode(p, b);
+  CHECK(b.size() == 12);
+  Point q;
+  io::detail::NodeCodec<Point>::decode(b, 7, q);
+  CHECK((q.id == 7 && q.position == p.position));
+  CHECK_THROWS_AS(io::detail::NodeCodec<Point>::decode(b + "x", 7, q), format_error);
+  const PoseNode2d n = node_at(1, 5);
+  io::detail::NodeCodec<PoseNode2d>::encode(n, b);
+  CHECK(b.size() == 32);
+  PoseNode2d m;
+  io::detail::NodeCodec<PoseNode2d>::decode(b, n.id, m);
+  CHECK((m.id == n.id && m.position == n.position && m.heading == n.heading && m.stamp == n.stamp));
+  CHECK_THROWS_AS(io::detail::NodeCodec<PoseNode2d>::decode(b + "x", n.id, m), format_error);
+  // The layouts differ, so a store of one node type refuses to open as another.
+  CHECK(io::detail::NodeCodec<Pose3>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
+  CHECK(io::detail::NodeCodec<PoseNode2d>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
+}
+
+TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with a clear error", "[store][io]") {
+  const TempDir tmp("schema1");
+  const std::string path = tmp.file("map.rmdb");
+  {
+    Memory rm = Memory::open(path, params());
+    for (int i = 0; i < 5; ++i) host_step(rm, 2, i);
+  }
+  {  // the meta row rewritten as a /1 store's, with a valid checksum
+    sqlite3* db = nullptr;
+    REQUIRE(sqlite3_open(path.c_str(), &db) == SQLITE_OK);
+    sqlite3_stmt* q = nullptr;
+    REQUIRE(sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key='store'", -1, &q, nullptr) == SQLITE_OK);
+    REQUIRE(sqlite3_step(q) == SQLITE_ROW);
+    std::string value(reinterpret_cast<const char*>(sqlite3_column_text(q, 0)));
+    sqlite3_finalize(q);
+    const auto at = value.find("regionmem.store/2");
+    REQUIRE(at != std::string::npos);
+    value.replace(at, 17, "regionmem.store/1");
+    io::detail::Fnv32 h;
+    h.add("store", 5);
+    h.add(value.data(), value.size());
+    REQUIRE(sqlite3_prepare_v2(db, "UPDATE meta SET value=?1, crc=?2 WHERE key='store'", -1, &q, nullptr) == SQLITE_OK);
+    sqlite3_bind_text(q, 1, value.c_str(), -1, SQLITE_TRANSIENT);
+    sqlite3_bind_int64(q, 2, h.value());
+    REQUIRE(sqlite3_step(q) == SQLITE_DONE);
+    sqlite3_finalize(q);
+    sqlite3_close(db);
+  }
+  REQUIRE_THROWS_WITH(Memory::open(path), Catch::Contains("regionmem.store/1") && Catch::Contains("older regionmem") &&
+                                              Catch::Contains(path));
 }
 
 TEST_CASE("store: export to and import from the JSON session document, both ways", "[store][io]") {
@@ -438,26 +591,37 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
   const std::string path = tmp.file("map.rmdb"), side = tmp.file("committed.txt");
   const std::uint64_t seed = 424242;
   constexpr int last_step = 20000;
-  io::StoreOptions opt;
-  opt.sync_every_step = false;  // synchronous=NORMAL: the mode whose promise is "survives a kill"
   std::mt19937_64 rng(20261216);  // the kill points
   Reference ref(seed);
-  int restored = 0, at_reported = 0, one_after = 0, done = 0;
+  int restored = 0, at_reported = 0, one_after = 0, done = 0, batched_kills = 0;
   for (int k = 0; k < kills; ++k) {
+    // Odd kills: the child batches 8 steps per transaction (its durable points are every 8th
+    // step after its open); even kills: every step is a transaction.
+    io::StoreOptions opt;
+    opt.sync_every_step = false;  // synchronous=NORMAL: the mode whose promise is "survives a kill"
+    opt.steps_per_transaction = k % 2 == 1 ? 8 : 1;
+    const int batch = static_cast<int>(opt.steps_per_transaction);
+    batched_kills += batch > 1;
     const pid_t child = ::fork();
     REQUIRE(child >= 0);
     if (child == 0) {
-      // The child opens (restores) the store and goes on with the replay. After each commit it
-      // appends the step count to the side file, so the store may be one step ahead of it.
+      // The child opens (restores) the store and goes on with the replay (one commit per step).
+      // After each durable commit (every `batch` steps after the open) it appends the step count
+      // to the side file, so the store may be one transaction ahead of it.
       int code = 0;
       try {
         Memory rm = io::region_memory_open_store<Memory>(path, params(), {}, {}, opt);
         const int fd = ::open(side.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
         if (fd < 0) ::_exit(4);
-        for (int i = static_cast<int>(rm.graph().size()); i < last_step; ++i) {
-          host_step(rm, seed, i);
-          const std::string line = std::to_string(i + 1) + "\n";
+        const int opened_at = static_cast<int>(rm.graph().size());
+        auto report = [&](int steps) {  // the state it opened is durable too; with its batch size
+          const std::string line = std::to_string(steps) + " " + std::to_string(batch) + "\n";
           if (::write(fd, line.data(), line.size()) != static_cast<::ssize_t>(line.size())) ::_exit(5);
+        };
+        report(opened_at);
+        for (int i = opened_at; i < last_step; ++i) {
+          host_step(rm, seed, i);
+          if ((i + 1 - opened_at) % batch == 0) report(i + 1);
         }
       } catch (...) {
         code = 3;
@@ -472,11 +636,11 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
       INFO("child exit status " << status);
       REQUIRE((WIFEXITED(status) && WEXITSTATUS(status) == 0));  // finished the replay
     }
-    int reported = 0;
+    int reported = 0, reporter_batch = 1;  // the last durable point reported, by a child batching this many
     {
       std::ifstream in(side);
       for (std::string l; std::getline(in, l);)
-        if (!l.empty()) reported = std::stoi(l);
+        if (!l.empty()) std::istringstream(l) >> reported >> reporter_batch;
     }
     Store store(path, opt);
     REQUIRE(store.integrity_check() == "ok");
@@ -488,16 +652,20 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
     }
     const Memory back = store.restore();
     const int n = static_cast<int>(back.graph().size());
-    INFO("kill " << k << ": store at step " << n << ", child reported " << reported);
+    INFO("kill " << k << ": store at step " << n << ", child reported " << reported << " (" << reporter_batch
+                  << " steps per transaction)");
     REQUIRE(n >= restored);  // nothing committed is ever lost
-    REQUIRE((n == reported || n == reported + 1));
-    REQUIRE(doc(back) == doc(ref.at(n)));  // exactly that step's state
+    // The last reported durable point, or the next one (committed, killed before reporting it);
+    // a child that finished committed its last batch when it closed the store.
+    REQUIRE((n == reported || n == reported + reporter_batch || n == last_step));
+    REQUIRE(doc(back) == doc(ref.at(n)));  // exactly that step's state, never a mix
     (n == reported ? at_reported : one_after) += 1;
     restored = n;
     if (n >= last_step) ++done;
   }
   INFO(at_reported << " kills at the reported step, " << one_after << " one after; reached step " << restored);
   CHECK(restored > kills);  // the replay did advance across the kills
-  WARN("kill test: " << kills << " kills, " << at_reported << " at the reported step, " << one_after
-                     << " one step ahead, reached step " << restored);
+  WARN("kill test: " << kills << " kills (" << batched_kills << " with 8 steps per transaction), " << at_reported
+                     << " at the reported step, " << one_after << " one transaction ahead, reached step "
+                     << restored);
 }

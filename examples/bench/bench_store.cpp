@@ -247,6 +247,9 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
   const auto t1 = Clock::now();
   step(back, s, back.graph().size());
   r["first_step_after_open_us"] = std::chrono::duration<double, std::micro>(Clock::now() - t1).count();
+  const auto t2 = Clock::now();
+  step(back, s, back.graph().size());
+  r["second_step_after_open_us"] = std::chrono::duration<double, std::micro>(Clock::now() - t2).count();
   std::cout << r.dump() << "\n";
   return 0;
 }

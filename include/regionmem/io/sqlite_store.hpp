@@ -86,14 +86,26 @@ struct StoreOptions {
 
 namespace detail {
 
-/// FNV-1a, 32 bits: the row checksum (catches bit rot SQLite itself does not check).
+/// The row checksum (catches bit rot SQLite itself does not check): FNV-1a's step over 32-bit
+/// words instead of bytes (4x fewer multiplications; each step is a bijection of the hash, so
+/// any change confined to one word always changes the result).
 class Fnv32 {
  public:
   void add(const void* p, std::size_t n) noexcept {
     const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < n; ++i) h_ = (h_ ^ b[i]) * 16777619u;
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+      std::uint32_t w;
+      std::memcpy(&w, b + i, 4);
+      h_ = (h_ ^ w) * 16777619u;
+    }
+    for (; i < n; ++i) h_ = (h_ ^ b[i]) * 16777619u;
   }
-  void add(std::int64_t v) noexcept { add(&v, sizeof v); }
+  void add(std::int64_t v) noexcept {
+    const auto u = static_cast<std::uint64_t>(v);
+    h_ = (h_ ^ static_cast<std::uint32_t>(u)) * 16777619u;
+    h_ = (h_ ^ static_cast<std::uint32_t>(u >> 32)) * 16777619u;
+  }
   /// As a signed 32-bit value (SQLite stores it in 4 bytes, an unsigned one would take 6).
   [[nodiscard]] std::int64_t value() const noexcept { return static_cast<std::int32_t>(h_); }
 
@@ -532,6 +544,10 @@ class SqliteStore final : public RM::Store {
     std::vector<Entry> clustered;
     std::vector<std::int64_t> cseqs;
     memory::MemorySnapshot<id_type> snap;
+    if (n_nodes < 0) throw fail("meta 'step': negative node count");
+    clustered.reserve(static_cast<std::size_t>(n_nodes));  // exactly: no regrowth peak
+    cseqs.reserve(static_cast<std::size_t>(n_nodes));
+    snap.nodes.reserve(static_cast<std::size_t>(n_nodes));
     std::int64_t next_gseq = 0;
     for (detail::Statement q(
              db_, path_,
@@ -542,41 +558,44 @@ class SqliteStore final : public RM::Store {
       const auto where = [gseq] { return "nodes[" + std::to_string(gseq) + "]"; };  // built on errors only
       if (gseq != next_gseq) throw fail(where() + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
       ++next_gseq;
-      if (row_crc(q) != q.integer(10)) throw fail(where() + ": checksum mismatch (corrupted)");
+      RowValues r{gseq, q.integer(1), q.bytes(2), {}};  // each column read once
+      for (int c = 0; c < 7; ++c) r.col[c] = q.maybe(3 + c);
+      if (row_crc(r) != q.integer(10)) throw fail(where() + ": checksum mismatch (corrupted)");
       node_type n{};
       try {
-        detail::NodeCodec<node_type>::decode(q.bytes(2), q.integer(1), n);
+        detail::NodeCodec<node_type>::decode(r.body, r.id, n);
       } catch (const nlohmann::json::exception& e) {
         throw fail(where() + ": " + e.what());
       } catch (const format_error& e) {
         throw fail(where() + "." + e.what());
       }
       const id_type id = node_traits<node_type>::id(n);
-      if (static_cast<std::int64_t>(id) != q.integer(1)) throw fail(where() + ": the body's id differs from the row's");
+      if (static_cast<std::int64_t>(id) != r.id) throw fail(where() + ": the body's id differs from the row's");
       try {
         g.add_node(std::move(n));
       } catch (const error& e) {
         throw fail(where() + ": " + e.what());
       }
-      if (const auto cs = q.maybe(3)) {
-        const auto r = q.maybe(4), k = q.maybe(5);
-        if (!r || !k || *r < 0 || *r >= no_region || *k < 0 || *k > std::numeric_limits<std::uint32_t>::max())
+      if (const auto cs = r.col[0]) {
+        const auto cr = r.col[1], k = r.col[2];
+        if (!cr || !k || *cr < 0 || *cr >= no_region || *k < 0 || *k > std::numeric_limits<std::uint32_t>::max())
           throw fail(where() + ": bad clustering columns");
         cseqs.push_back(*cs);
-        clustered.push_back({id, static_cast<RegionId>(*r), static_cast<std::uint32_t>(*k)});
+        clustered.push_back({id, static_cast<RegionId>(*cr), static_cast<std::uint32_t>(*k)});
       }
-      if (const auto p = q.maybe(6)) {
+      if (const auto p = r.col[3]) {
         typename memory::MemorySnapshot<id_type>::Node m{};
         m.id = id;
         if (*p < 0 || *p > 2) throw fail(where() + ": bad memory place " + std::to_string(*p));
         m.place = static_cast<memory::Place>(*p);
-        const auto r = q.maybe(7);
-        if (r && (*r < 0 || *r >= no_region)) throw fail(where() + ": bad memory region");
-        m.region = r ? static_cast<RegionId>(*r) : no_region;
-        const auto w = q.integer(8);
+        const auto mr = r.col[4];
+        if (mr && (*mr < 0 || *mr >= no_region)) throw fail(where() + ": bad memory region");
+        m.region = mr ? static_cast<RegionId>(*mr) : no_region;
+        if (!r.col[5]) throw fail(where() + ": no weight");
+        const auto w = *r.col[5];
         if (w < 0 || w > std::numeric_limits<int>::max()) throw fail(where() + ": bad weight");
         m.weight = static_cast<int>(w);
-        const auto e = q.maybe(9);
+        const auto e = r.col[6];
         if (e.has_value() != (m.place == memory::Place::wm) || (e && *e < 0))
           throw fail(where() + ": a WM node has an entry step, other nodes have none");
         m.entered = e ? static_cast<std::uint64_t>(*e) : 0;
