@@ -5,17 +5,23 @@
 // the previous row with probability 1/8) is driven through RegionMemory (dynamic clustering,
 // RegionPolicy WM of 50 + STM 10, a centroid predictor fitted once on the first 2,000 nodes) to N
 // nodes without a store (untimed). Then a store is attached (the whole state written once: "bulk
-// write") and --steps more keyframes are driven with it attached, first with sync_every_step
-// (synchronous=FULL: an fsync per commit), then reopened with synchronous=NORMAL (WAL: durable
-// against a process kill, not a power cut). The per-step store cost is the commit alone (a timing
-// wrapper around the store's commit; the facade's own work is not counted); p50 / p99 over the
-// steps. B/node = the database file after closing (WAL checkpointed) / nodes.
+// write") and --steps more keyframes are driven with it attached, four times, reopening the store
+// each time: sync_every_step with a transaction per step (step_sync_full: synchronous=FULL, an
+// fsync per commit), synchronous=NORMAL with a transaction per step (step_sync_normal: durable
+// against a process kill, not a power cut), then both with --batch steps per transaction
+// (step_sync_normal_batched, step_sync_full_batched). The per-step store cost is the commit alone
+// (a timing wrapper around the store's commit; the facade's own work is not counted): p50 / p99 /
+// max / mean over the steps — with batching, one step in --batch also commits the transaction, so
+// the mean is the amortised cost and p99 the committing steps'. B/node = the database file after
+// closing (WAL checkpointed) / nodes.
 // Open + restore: in a new process (this program, --restore PATH), so that its RSS is its own:
-// VmRSS before, then Memory::open, then VmHWM (peak) and VmRSS (the restored state) from
-// /proc/self/status, reported as MiB above the before-value; then the first keyframe after the
-// open is timed. For N <= --verify-limit the parent writes its session document and the child
-// checks that the restored state's equals it byte for byte (a mismatch fails the run).
+// VmRSS before, then Memory::open (wall and CPU seconds), then VmHWM (peak) and VmRSS (the
+// restored state) from /proc/self/status, reported as MiB above the before-value; then the first
+// and the second keyframe after the open are timed. For N <= --verify-limit the parent writes its
+// session document and the child checks that the restored state's equals it byte for byte (a
+// mismatch fails the run).
 // Output: JSON report (stdout or --report). POSIX / Linux only.
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -137,6 +143,14 @@ long proc_kib(const char* key) {
   return -1;
 }
 
+/// User + system CPU seconds of this process (the machine is shared: wall time includes waits).
+double cpu_seconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 nlohmann::json timing(const std::vector<double>& us) {
   double sum = 0;
   for (const double x : us) sum += x;
@@ -228,9 +242,11 @@ nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Su
 int restore_only(const std::string& path, const std::string& expect, const Survey& s) {
   nlohmann::json r;
   const long before = proc_kib("VmRSS:");
+  const double cpu0 = cpu_seconds();
   const auto t0 = Clock::now();
   Memory back = Memory::open(path);
   const double open_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  r["open_restore_cpu_s"] = cpu_seconds() - cpu0;
   const long hwm = proc_kib("VmHWM:"), rss = proc_kib("VmRSS:");
   r["open_restore_s"] = open_s;
   r["rss_before_mib"] = static_cast<double>(before) / 1024.0;

@@ -8,32 +8,62 @@
 //   io::export_store_json<Memory>("map.rmdb", "map.json");  // the "regionmem.session/1" document
 //   io::import_store_json<Memory>("map.json", "copy.rmdb");
 //
-// Steps. A commit is one SQLite transaction (WAL mode, prepared statements). RegionMemory commits
-// at the end of every decide() and after each state-changing call outside a keyframe
-// (add_loop_closure, update_poses, flush_stm, set_working_memory, sync()). A commit writes only
-// what changed: the rows of the new nodes and of the nodes whose pose, region, link count or
-// memory place / weight / WM stamp changed (RegionMemory's StepJournal names the first ones; the
-// memory's are found by comparing the WM and STM — at most capacity + stm_size nodes — with their
-// rows of the last commit, since a LTM node changes only through a region move or a retrieval),
-// the new links, the small headers (clusterer counts, memory clock / STM / last loop closure), the
-// EMA scores when they changed, and the predictor when it may have changed (a fit through
-// RegionMemory::predictor(), a continual model's apply()).
+// Steps. A commit writes one step (RegionMemory commits at the end of every decide() and after
+// each state-changing call outside a keyframe: add_loop_closure, update_poses, flush_stm,
+// set_working_memory, sync()). It writes only what changed: the rows of the new nodes and of the
+// nodes whose pose, region, link count or memory place / weight / WM stamp changed
+// (RegionMemory's StepJournal names the first ones; the memory's are found by comparing the WM and
+// STM — at most capacity + stm_size nodes — with their rows of the last commit, since a LTM node
+// changes only through a region move or a retrieval), the new links, one small "step" row
+// (counts, clusterer counters, memory clock / STM / last loop closure), the EMA scores when they
+// changed, and the predictor when it may have changed (a fit through the non-const
+// RegionMemory::predictor() — which marks it changed even if the host only reads it: read
+// through std::as_const(rm).predictor() —, a continual model's apply()).
 //
-// Layout (schema "regionmem.store/1"):
+// Batching and durability. StoreOptions::steps_per_transaction = B (default 1). B = 1: every
+// commit is its own SQLite transaction (WAL mode, prepared statements), durable when the call
+// returns. B > 1: B consecutive commits share one transaction, each in a SAVEPOINT; the
+// transaction commits at the B-th step (counted from the open or the last durable point),
+// at sync(), at a whole-state write (attach_store), and when the store closes (best effort:
+// call sync() first to see an error). The durability window: after a crash the store reopens at
+// the last committed transaction — at most B - 1 completed steps (plus the step in progress)
+// behind the last step that returned, never a state between two steps. B = 16 at one keyframe a
+// second loses at most the last 15 s of mapping in a crash; it cuts the per-step cost (the
+// COMMIT, its WAL write and fsync, are paid once per batch; docs/performance.md).
+// StoreOptions::sync_every_step (default true): synchronous=FULL, every transaction is fsynced
+// and survives a power cut; false: synchronous=NORMAL — a transaction survives the process being
+// killed at any point, a power cut may lose the last ones (never consistency).
+//
+// A failed commit (the strong guarantee, including the store). Each step is all or nothing and
+// RegionMemory rebuilds itself from the store after a failure (region_memory.hpp attach_store()),
+// so memory and store always agree:
+//   B = 1: the transaction is rolled back — memory and store at the previous step.
+//   B > 1, the step's own writes fail: the step's savepoint is undone, the batch stays open —
+//     memory and store at the previous step; unless SQLite rolled the whole transaction back
+//     (it may on SQLITE_FULL, I/O errors, out of memory; it does on SQLITE_FULL when a table
+//     needs a new page), then both are at the last committed transaction and the io_error says
+//     "the open batch of k earlier steps is rolled back too".
+//   B > 1, the batch's COMMIT fails (e.g. the disk fills as the WAL grows): the batch is rolled
+//     back — memory and store at the last committed transaction; the io_error says "the batch of
+//     B steps is rolled back".
+// The host then replays the lost steps (the graph size says where the map is).
+//
+// Layout (schema "regionmem.store/2"; a "regionmem.store/1" file is refused with a format_error
+// naming it — export it to JSON with the regionmem that wrote it, then import):
 //   nodes(gseq INTEGER PRIMARY KEY,  -- graph index (insertion order)
-//         id, body BLOB,             -- the node's JSON (io/json.hpp node_to_json) as MessagePack
+//         id, body BLOB,             -- the node (detail::NodeCodec: PointNode / PoseNode as
+//                                    --   native-endian scalars: position, heading, stamp, a
+//                                    --   float-vector descriptor; host types as JSON MessagePack)
 //         cseq, region, known,       -- clusterer: order clustered, region, counted links (or NULL)
 //         place, mregion, weight, entered,  -- memory (NULL: a node the memory does not know)
-//         crc)                       -- FNV-1a of the row
+//         crc)                       -- checksum of the row (detail::Fnv32, 4 bytes)
 //   links(seq INTEGER PRIMARY KEY, a, b, kind, crc)   -- in the order added
-//   meta(key TEXT PRIMARY KEY, value TEXT, crc)       -- store, clustering, memory, ema, predictor, counts
-// Restoring rebuilds the graph from the rows (links in the order added, so every adjacency list is
-// as it was), the clusterer with ScatteringClusterer::from_state, the memory with import_state, and
-// runs the session loader's cross-checks (io::finish_session). The graph reserves 25 % growth room.
-//
-// Durability. StoreOptions::sync_every_step (default true): SQLite synchronous=FULL, every commit
-// is fsynced and survives a power cut. false: synchronous=NORMAL (WAL) — a commit survives the
-// process being killed at any point, a power cut may lose the last commits (never consistency).
+//   meta(key TEXT PRIMARY KEY, value, crc)            -- store (schema, dimension, node layout),
+//        parameters, step, ema (bytes: alpha, then region / score pairs), predictor, condition
+// A store is not portable across byte orders (the interchange format is the JSON export).
+// Restoring reads the rows once (no JSON per node) and rebuilds the graph, the clusterer with
+// ScatteringClusterer::from_state, the memory with import_state, and runs the session loader's
+// cross-checks (io::finish_session). The graph reserves 25 % growth room.
 //
 // Errors (every one names the file):
 //   io_error: the file cannot be created or opened (e.g. a read-only or missing directory), the
@@ -41,12 +71,14 @@
 //     open: the second opener gets "is in use", never a shared write), the disk or the store's
 //     page limit is full, any other SQLite failure while writing;
 //   format_error: not a SQLite database or a corrupted one (SQLite's check), a row whose checksum
-//     or sequence does not match, counts that differ from the rows (a truncated file), a state
-//     the session checks refuse ("clustering: ...", "memory: ...").
-// A failed commit rolls its transaction back: the store stays at the previous commit, and
-// RegionMemory rebuilds itself from it (region_memory.hpp attach_store()).
-// Prediction labelling is not stored (there is no clustering), as for RegionMemory::save().
-// Complexity: commit O(changed rows · log n) plus O(capacity + stm_size); open O(n log n).
+//     or sequence does not match, counts that differ from the rows (a truncated file), an older
+//     schema or another node type's layout, a state the session checks refuse ("clustering: ...",
+//     "memory: ...").
+// Not stored: prediction labelling (there is no clustering), as for RegionMemory::save(); and
+// start_session() — a reopened map links its next keyframe to the newest node (call
+// start_session() again after open() if the host had started a new chain).
+// Complexity: commit O(changed rows · log n) plus O(capacity + stm_size + regions scored); open
+// O(n log n).
 // Thread-safety: one store per RegionMemory; not shared between threads.
 #pragma once
 
