@@ -158,6 +158,22 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
     REQUIRE(doc(*rm) == before);
     REQUIRE(rm->has_store());
   }
+  REQUIRE(rm->previous_keyframe() == std::optional<Id>(node_at(seed, i - 1).id));  // the chain goes on
+  // start_session() stored by sync(): the reopened map starts a new chain, as the reference does.
+  rm->start_session();
+  rm->sync();
+  rm.reset();
+  rm.emplace(Memory::open(path));
+  CHECK(!rm->previous_keyframe());
+  ref.at(i);
+  ref.rm.start_session();
+  host_step(*rm, seed, i);
+  host_step(ref.rm, seed, i);
+  ++i, ++ref.next;
+  const Id newest = node_at(seed, i - 1).id;
+  CHECK(rm->graph().degree(newest) == ref.rm.graph().degree(newest));
+  CHECK(!rm->graph().linked(newest - 1, newest));  // no odometry link to the previous chain
+  REQUIRE(doc(*rm) == doc(ref.rm));
   // The WM <-> LTM moves, region moves, refits and pose updates did happen in the run.
   CHECK(act.memory_moves > 0);
   CHECK(act.region_moves > 0);

@@ -425,8 +425,11 @@ class RegionMemory {
     }
   }
 
-  /// The next keyframe starts a new odometry chain (a new session, or tracking was lost).
+  /// The next keyframe starts a new odometry chain (a new session, or tracking was lost). With a
+  /// store attached it is written at the next commit.
   void start_session() noexcept { previous_.reset(); }
+  /// The keyframe the next one links to (none: a new chain starts).
+  [[nodiscard]] std::optional<id_type> previous_keyframe() const noexcept { return previous_; }
   /// Moves every STM node into WM (e.g. when a mapped session ends). Returns them, oldest first.
   std::vector<id_type> flush_stm() {
     if (pending_) throw invalid_argument("RegionMemory::flush_stm: a keyframe is pending (call decide() first)");

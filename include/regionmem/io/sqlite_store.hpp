@@ -74,9 +74,10 @@
 //     or sequence does not match, counts that differ from the rows (a truncated file), an older
 //     schema or another node type's layout, a state the session checks refuse ("clustering: ...",
 //     "memory: ...").
-// Not stored: prediction labelling (there is no clustering), as for RegionMemory::save(); and
-// start_session() — a reopened map links its next keyframe to the newest node (call
-// start_session() again after open() if the host had started a new chain).
+// Not stored: prediction labelling (there is no clustering), as for RegionMemory::save().
+// start_session() is stored by the next commit (sync() stores it at once); a reopened map then
+// starts a new chain too (the session JSON does not keep it: a map exported and loaded links its
+// next keyframe to the newest node).
 // Complexity: commit O(changed rows · log n) plus O(capacity + stm_size + regions scored); open
 // O(n log n).
 // Thread-safety: one store per RegionMemory; not shared between threads.
@@ -730,6 +731,11 @@ class SqliteStore final : public RM::Store {
     }
     RM rm = RM::from_parts(
         {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
+    try {
+      if (part("step").at("chained").template get<int>() == 0) rm.start_session();
+    } catch (const nlohmann::json::exception& e) {
+      throw fail(std::string("meta 'step': ") + e.what());
+    }
     set_caches(rm, n_links, n_steps);
     return rm;
   }
@@ -982,6 +988,7 @@ class SqliteStore final : public RM::Store {
     field("link_count", c.link_count());
     field("link_length_sum_bits", bits);
     field("clock", st.clock());
+    field("chained", rm.previous_keyframe() ? 1 : 0);  // 0: start_session() since the last keyframe
     t += ",\"stm\":[";
     bool first = true;
     for (const id_type v : rm.memory().stm_nodes()) {
