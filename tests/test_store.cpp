@@ -316,6 +316,16 @@ TEST_CASE("store: node bodies are exact for the shipped node types, and a wrong 
   CHECK(back.stamp == a.stamp);
   CHECK(back.descriptor == a.descriptor);
   CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
+  {  // an empty descriptor
+    Pose3 e = a, e_back;
+    e.descriptor.resize(0);
+    std::string eb;
+    io::detail::NodeCodec<Pose3>::encode(e, eb);
+    CHECK(eb.size() == 40);
+    e_back.descriptor = Eigen::VectorXf::Ones(3);
+    io::detail::NodeCodec<Pose3>::decode(eb, -42, e_back);
+    CHECK((e_back.descriptor.size() == 0 && e_back.position == a.position));
+  }
   CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
   using Point = PointNode<Eigen::Vector3f, int>;
   Point p;

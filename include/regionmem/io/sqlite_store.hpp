@@ -93,6 +93,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <unordered_map>
 #include <utility>
@@ -249,7 +250,6 @@ struct MemoryRow {
 /// to_json) in MessagePack. The id is the row's id column (host types: also in the body).
 template <class N>
 struct NodeCodec {
-  static constexpr bool typed = false;
   static std::string layout() { return "host-json-msgpack"; }
   static void encode(const N& n, std::string& out) {
     nlohmann::json j;
@@ -275,7 +275,6 @@ inline void put_raw(std::string& out, const T& v) {
 template <Position P, NodeIdType Id>
 struct NodeCodec<PointNode<P, Id>> {
   using N = PointNode<P, Id>;
-  static constexpr bool typed = true;
   static std::string layout() { return "point:" + position_layout<P>(); }
   static void encode(const N& n, std::string& out) {
     out.assign(reinterpret_cast<const char*>(n.position.data()), position_bytes<P>);
@@ -290,7 +289,6 @@ struct NodeCodec<PointNode<P, Id>> {
 template <Position P, class D, NodeIdType Id>
 struct NodeCodec<PoseNode<P, D, Id>> {
   using N = PoseNode<P, D, Id>;
-  static constexpr bool typed = true;
   static constexpr std::size_t fixed = position_bytes<P> + 2 * sizeof(double);
   static std::string layout() {
     std::string d = "none";
@@ -306,8 +304,9 @@ struct NodeCodec<PoseNode<P, D, Id>> {
     put_raw(out, n.stamp);
     if constexpr (io::detail::is_float_vector_v<D>) {
       using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
-      out.append(reinterpret_cast<const char*>(n.descriptor.data()),
-                 sizeof(S) * static_cast<std::size_t>(n.descriptor.size()));
+      if (n.descriptor.size() > 0)
+        out.append(reinterpret_cast<const char*>(n.descriptor.data()),
+                   sizeof(S) * static_cast<std::size_t>(n.descriptor.size()));
     } else if constexpr (!std::is_same_v<D, no_descriptor>) {
       nlohmann::json::to_msgpack(nlohmann::json(n.descriptor), nlohmann::detail::output_adapter<char>(out));
     }
@@ -325,7 +324,7 @@ struct NodeCodec<PoseNode<P, D, Id>> {
       using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
       if (rest.size() % sizeof(S) != 0) throw format_error("body: the descriptor is not a whole number of scalars");
       n.descriptor.resize(static_cast<decltype(n.descriptor.size())>(rest.size() / sizeof(S)));
-      std::memcpy(n.descriptor.data(), rest.data(), rest.size());
+      if (!rest.empty()) std::memcpy(n.descriptor.data(), rest.data(), rest.size());
     } else if constexpr (!std::is_same_v<D, no_descriptor>) {
       n.descriptor = nlohmann::json::from_msgpack(rest.begin(), rest.end()).template get<D>();
     }
