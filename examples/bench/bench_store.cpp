@@ -5,17 +5,23 @@
 // the previous row with probability 1/8) is driven through RegionMemory (dynamic clustering,
 // RegionPolicy WM of 50 + STM 10, a centroid predictor fitted once on the first 2,000 nodes) to N
 // nodes without a store (untimed). Then a store is attached (the whole state written once: "bulk
-// write") and --steps more keyframes are driven with it attached, first with sync_every_step
-// (synchronous=FULL: an fsync per commit), then reopened with synchronous=NORMAL (WAL: durable
-// against a process kill, not a power cut). The per-step store cost is the commit alone (a timing
-// wrapper around the store's commit; the facade's own work is not counted); p50 / p99 over the
-// steps. B/node = the database file after closing (WAL checkpointed) / nodes.
+// write") and --steps more keyframes are driven with it attached, four times, reopening the store
+// each time: sync_every_step with a transaction per step (step_sync_full: synchronous=FULL, an
+// fsync per commit), synchronous=NORMAL with a transaction per step (step_sync_normal: durable
+// against a process kill, not a power cut), then both with --batch steps per transaction
+// (step_sync_normal_batched, step_sync_full_batched). The per-step store cost is the commit alone
+// (a timing wrapper around the store's commit; the facade's own work is not counted): p50 / p99 /
+// max / mean over the steps — with batching, one step in --batch also commits the transaction, so
+// the mean is the amortised cost and p99 the committing steps'. B/node = the database file after
+// closing (WAL checkpointed) / nodes.
 // Open + restore: in a new process (this program, --restore PATH), so that its RSS is its own:
-// VmRSS before, then Memory::open, then VmHWM (peak) and VmRSS (the restored state) from
-// /proc/self/status, reported as MiB above the before-value; then the first keyframe after the
-// open is timed. For N <= --verify-limit the parent writes its session document and the child
-// checks that the restored state's equals it byte for byte (a mismatch fails the run).
+// VmRSS before, then Memory::open (wall and CPU seconds), then VmHWM (peak) and VmRSS (the
+// restored state) from /proc/self/status, reported as MiB above the before-value; then the first
+// and the second keyframe after the open are timed. For N <= --verify-limit the parent writes its
+// session document and the child checks that the restored state's equals it byte for byte (a
+// mismatch fails the run).
 // Output: JSON report (stdout or --report). POSIX / Linux only.
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -45,7 +51,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr const char* usage =
-    "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--row 200] [--dir DIR]\n"
+    "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--batch 16] [--row 200] [--dir DIR]\n"
     "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick]";
 
 using Id = std::int64_t;
@@ -110,15 +116,16 @@ void step(Memory& rm, const Survey& s, std::size_t i) {
 
 /// Times each commit of the wrapped store.
 struct TimedStore final : Memory::Store {
-  std::unique_ptr<Store> inner;
+  std::unique_ptr<io::SqliteStore<Memory>> inner;  // (Store here would be Memory::Store)
   std::vector<double> us;
-  explicit TimedStore(std::unique_ptr<Store> s) : inner(std::move(s)) {}
+  explicit TimedStore(std::unique_ptr<io::SqliteStore<Memory>> s) : inner(std::move(s)) {}
   void commit(const Memory& rm, const StepJournal<Id>& ch) override {
     const auto t0 = Clock::now();
     inner->commit(rm, ch);
     us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
   }
   [[nodiscard]] Memory restore() override { return inner->restore(); }
+  void flush() override { inner->flush(); }
   void adopt(const Memory& rm) override { inner->adopt(rm); }
 };
 
@@ -136,12 +143,41 @@ long proc_kib(const char* key) {
   return -1;
 }
 
-nlohmann::json timing(const std::vector<double>& us) {
-  return {{"steps", us.size()}, {"p50_us", quantile(us, 0.5)}, {"p99_us", quantile(us, 0.99)},
-          {"max_us", quantile(us, 1.0)}};
+/// User + system CPU seconds of this process (the machine is shared: wall time includes waits).
+double cpu_seconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
-nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::path& dir, std::size_t verify_limit) {
+nlohmann::json timing(const std::vector<double>& us) {
+  double sum = 0;
+  for (const double x : us) sum += x;
+  return {{"steps", us.size()},
+          {"p50_us", quantile(us, 0.5)},
+          {"p99_us", quantile(us, 0.99)},
+          {"max_us", quantile(us, 1.0)},
+          {"mean_us", us.empty() ? 0.0 : sum / static_cast<double>(us.size())}};
+}
+
+/// --steps keyframes with the store at `path` (holding rm's state) attached with `o`.
+nlohmann::json attached_steps(Memory& rm, const std::string& path, io::StoreOptions o, const Survey& s,
+                              std::size_t steps) {
+  auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
+  TimedStore* t = timed.get();
+  rm.attach_store(std::move(timed), Memory::StoreSync::already_equal);  // the file holds this state
+  const std::size_t first = rm.graph().size();
+  for (std::size_t i = first; i < first + steps; ++i) step(rm, s, i);
+  if (t->inner->open_batch_steps() != 0) throw io_error("the batch did not end with the run");  // steps % batch
+  auto out = timing(t->us);
+  out["steps_per_transaction"] = o.steps_per_transaction;
+  (void)rm.detach_store();
+  return out;
+}
+
+nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Survey& s, const fs::path& dir,
+                   std::size_t verify_limit) {
   const std::string path = (dir / ("bench-" + std::to_string(n) + ".rmdb")).string();
   fs::remove(path);
   fs::remove(path + "-wal");
@@ -170,16 +206,13 @@ nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::
     out["step_sync_full"] = timing(t->us);
     (void)rm.detach_store();
   }
-  {
-    io::StoreOptions o;
-    o.sync_every_step = false;
-    auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
-    TimedStore* t = timed.get();
-    rm.attach_store(std::move(timed), Memory::StoreSync::already_equal);  // the file holds this state
-    for (std::size_t i = n + steps; i < n + 2 * steps; ++i) step(rm, s, i);
-    out["step_sync_normal"] = timing(t->us);
-    (void)rm.detach_store();
-  }
+  io::StoreOptions o;
+  o.sync_every_step = false;
+  out["step_sync_normal"] = attached_steps(rm, path, o, s, steps);
+  o.steps_per_transaction = batch;
+  out["step_sync_normal_batched"] = attached_steps(rm, path, o, s, steps);
+  o.sync_every_step = true;
+  out["step_sync_full_batched"] = attached_steps(rm, path, o, s, steps);
   const std::size_t total = rm.graph().size();
   out["nodes_at_end"] = total;
   out["file_bytes"] = fs::file_size(path);
@@ -209,9 +242,11 @@ nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::
 int restore_only(const std::string& path, const std::string& expect, const Survey& s) {
   nlohmann::json r;
   const long before = proc_kib("VmRSS:");
+  const double cpu0 = cpu_seconds();
   const auto t0 = Clock::now();
   Memory back = Memory::open(path);
   const double open_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  r["open_restore_cpu_s"] = cpu_seconds() - cpu0;
   const long hwm = proc_kib("VmHWM:"), rss = proc_kib("VmRSS:");
   r["open_restore_s"] = open_s;
   r["rss_before_mib"] = static_cast<double>(before) / 1024.0;
@@ -228,6 +263,9 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
   const auto t1 = Clock::now();
   step(back, s, back.graph().size());
   r["first_step_after_open_us"] = std::chrono::duration<double, std::micro>(Clock::now() - t1).count();
+  const auto t2 = Clock::now();
+  step(back, s, back.graph().size());
+  r["second_step_after_open_us"] = std::chrono::duration<double, std::micro>(Clock::now() - t2).count();
   std::cout << r.dump() << "\n";
   return 0;
 }
@@ -237,7 +275,8 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
 int main(int argc, char** argv) {
   return cli::run("regionmem-bench-store", usage, [&] {
     cli::Args a(argc, argv,
-                {"--nodes", "--steps", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore", "--expect"},
+                {"--nodes", "--steps", "--batch", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore",
+                 "--expect"},
                 {"--quick"});
     if (a.help()) {
       std::cout << usage << "\n";
@@ -254,20 +293,22 @@ int main(int argc, char** argv) {
       }
     }
     std::size_t steps = static_cast<std::size_t>(a.integer("--steps", 2000));
-    if (a.has("--quick")) sizes = {3000}, steps = 200;
+    const auto batch = static_cast<std::size_t>(a.integer("--batch", 16));
+    if (a.has("--quick")) sizes = {3000}, steps = 192;
     Survey s;
     s.row = static_cast<std::size_t>(a.integer("--row", 200));
     s.seed = static_cast<std::uint64_t>(a.integer("--seed", 1));
     const fs::path dir = a.get("--dir", fs::temp_directory_path().string());
     const auto verify = static_cast<std::size_t>(a.integer("--verify-limit", 100000));
     if (a.has("--restore")) return restore_only(a.get("--restore"), a.get("--expect"), s);
-    if (steps == 0 || s.row < 2) throw cli::Args::usage_error("--steps and --row must be positive (row >= 2)");
+    if (steps == 0 || s.row < 2 || batch == 0 || steps % batch != 0)
+      throw cli::Args::usage_error("--steps, --batch and --row must be positive (row >= 2), --steps a multiple of --batch");
     nlohmann::json report;
     report["program"] = "regionmem-bench-store";
     report["commit_cost"] = "the store's commit alone, per step (decide() and friends excluded)";
     report["runs"] = nlohmann::json::array();
     for (const std::size_t n : sizes) {
-      report["runs"].push_back(run(n, steps, s, dir, verify));
+      report["runs"].push_back(run(n, steps, batch, s, dir, verify));
       std::cerr << report["runs"].back().dump() << "\n";
     }
     const std::string text = report.dump(2);

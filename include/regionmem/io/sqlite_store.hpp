@@ -8,32 +8,62 @@
 //   io::export_store_json<Memory>("map.rmdb", "map.json");  // the "regionmem.session/1" document
 //   io::import_store_json<Memory>("map.json", "copy.rmdb");
 //
-// Steps. A commit is one SQLite transaction (WAL mode, prepared statements). RegionMemory commits
-// at the end of every decide() and after each state-changing call outside a keyframe
-// (add_loop_closure, update_poses, flush_stm, set_working_memory, sync()). A commit writes only
-// what changed: the rows of the new nodes and of the nodes whose pose, region, link count or
-// memory place / weight / WM stamp changed (RegionMemory's StepJournal names the first ones; the
-// memory's are found by comparing the WM and STM — at most capacity + stm_size nodes — with their
-// rows of the last commit, since a LTM node changes only through a region move or a retrieval),
-// the new links, the small headers (clusterer counts, memory clock / STM / last loop closure), the
-// EMA scores when they changed, and the predictor when it may have changed (a fit through
-// RegionMemory::predictor(), a continual model's apply()).
+// Steps. A commit writes one step (RegionMemory commits at the end of every decide() and after
+// each state-changing call outside a keyframe: add_loop_closure, update_poses, flush_stm,
+// set_working_memory, sync()). It writes only what changed: the rows of the new nodes and of the
+// nodes whose pose, region, link count or memory place / weight / WM stamp changed
+// (RegionMemory's StepJournal names the first ones; the memory's are found by comparing the WM and
+// STM — at most capacity + stm_size nodes — with their rows of the last commit, since a LTM node
+// changes only through a region move or a retrieval), the new links, one small "step" row
+// (counts, clusterer counters, memory clock / STM / last loop closure), the EMA scores when they
+// changed, and the predictor when it may have changed (a fit through the non-const
+// RegionMemory::predictor() — which marks it changed even if the host only reads it: read
+// through std::as_const(rm).predictor() —, a continual model's apply()).
 //
-// Layout (schema "regionmem.store/1"):
+// Batching and durability. StoreOptions::steps_per_transaction = B (default 1). B = 1: every
+// commit is its own SQLite transaction (WAL mode, prepared statements), durable when the call
+// returns. B > 1: B consecutive commits share one transaction, each in a SAVEPOINT; the
+// transaction commits at the B-th step (counted from the open or the last durable point),
+// at sync(), at a whole-state write (attach_store), and when the store closes (best effort:
+// call sync() first to see an error). The durability window: after a crash the store reopens at
+// the last committed transaction — at most B - 1 completed steps (plus the step in progress)
+// behind the last step that returned, never a state between two steps. B = 16 at one keyframe a
+// second loses at most the last 15 s of mapping in a crash; it cuts the per-step cost (the
+// COMMIT, its WAL write and fsync, are paid once per batch; docs/performance.md).
+// StoreOptions::sync_every_step (default true): synchronous=FULL, every transaction is fsynced
+// and survives a power cut; false: synchronous=NORMAL — a transaction survives the process being
+// killed at any point, a power cut may lose the last ones (never consistency).
+//
+// A failed commit (the strong guarantee, including the store). Each step is all or nothing and
+// RegionMemory rebuilds itself from the store after a failure (region_memory.hpp attach_store()),
+// so memory and store always agree:
+//   B = 1: the transaction is rolled back — memory and store at the previous step.
+//   B > 1, the step's own writes fail: the step's savepoint is undone, the batch stays open —
+//     memory and store at the previous step; unless SQLite rolled the whole transaction back
+//     (it may on SQLITE_FULL, I/O errors, out of memory; it does on SQLITE_FULL when a table
+//     needs a new page), then both are at the last committed transaction and the io_error says
+//     "the open batch of k earlier steps is rolled back too".
+//   B > 1, the batch's COMMIT fails (e.g. the disk fills as the WAL grows): the batch is rolled
+//     back — memory and store at the last committed transaction; the io_error says "the batch of
+//     B steps is rolled back".
+// The host then replays the lost steps (the graph size says where the map is).
+//
+// Layout (schema "regionmem.store/2"; a "regionmem.store/1" file is refused with a format_error
+// naming it — export it to JSON with the regionmem that wrote it, then import):
 //   nodes(gseq INTEGER PRIMARY KEY,  -- graph index (insertion order)
-//         id, body BLOB,             -- the node's JSON (io/json.hpp node_to_json) as MessagePack
+//         id, body BLOB,             -- the node (detail::NodeCodec: PointNode / PoseNode as
+//                                    --   native-endian scalars: position, heading, stamp, a
+//                                    --   float-vector descriptor; host types as JSON MessagePack)
 //         cseq, region, known,       -- clusterer: order clustered, region, counted links (or NULL)
 //         place, mregion, weight, entered,  -- memory (NULL: a node the memory does not know)
-//         crc)                       -- FNV-1a of the row
+//         crc)                       -- checksum of the row (detail::Fnv32, 4 bytes)
 //   links(seq INTEGER PRIMARY KEY, a, b, kind, crc)   -- in the order added
-//   meta(key TEXT PRIMARY KEY, value TEXT, crc)       -- store, clustering, memory, ema, predictor, counts
-// Restoring rebuilds the graph from the rows (links in the order added, so every adjacency list is
-// as it was), the clusterer with ScatteringClusterer::from_state, the memory with import_state, and
-// runs the session loader's cross-checks (io::finish_session). The graph reserves 25 % growth room.
-//
-// Durability. StoreOptions::sync_every_step (default true): SQLite synchronous=FULL, every commit
-// is fsynced and survives a power cut. false: synchronous=NORMAL (WAL) — a commit survives the
-// process being killed at any point, a power cut may lose the last commits (never consistency).
+//   meta(key TEXT PRIMARY KEY, value, crc)            -- store (schema, dimension, node layout),
+//        parameters, step, ema (bytes: alpha, then region / score pairs), predictor, condition
+// A store is not portable across byte orders (the interchange format is the JSON export).
+// Restoring reads the rows once (no JSON per node) and rebuilds the graph, the clusterer with
+// ScatteringClusterer::from_state, the memory with import_state, and runs the session loader's
+// cross-checks (io::finish_session). The graph reserves 25 % growth room.
 //
 // Errors (every one names the file):
 //   io_error: the file cannot be created or opened (e.g. a read-only or missing directory), the
@@ -41,12 +71,15 @@
 //     open: the second opener gets "is in use", never a shared write), the disk or the store's
 //     page limit is full, any other SQLite failure while writing;
 //   format_error: not a SQLite database or a corrupted one (SQLite's check), a row whose checksum
-//     or sequence does not match, counts that differ from the rows (a truncated file), a state
-//     the session checks refuse ("clustering: ...", "memory: ...").
-// A failed commit rolls its transaction back: the store stays at the previous commit, and
-// RegionMemory rebuilds itself from it (region_memory.hpp attach_store()).
-// Prediction labelling is not stored (there is no clustering), as for RegionMemory::save().
-// Complexity: commit O(changed rows · log n) plus O(capacity + stm_size); open O(n log n).
+//     or sequence does not match, counts that differ from the rows (a truncated file), an older
+//     schema or another node type's layout, a state the session checks refuse ("clustering: ...",
+//     "memory: ...").
+// Not stored: prediction labelling (there is no clustering), as for RegionMemory::save().
+// start_session() is stored by the next commit (sync() stores it at once); a reopened map then
+// starts a new chain too (the session JSON does not keep it: a map exported and loaded links its
+// next keyframe to the newest node).
+// Complexity: commit O(changed rows · log n) plus O(capacity + stm_size + regions scored); open
+// O(n log n).
 // Thread-safety: one store per RegionMemory; not shared between threads.
 #pragma once
 
@@ -60,6 +93,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <unordered_map>
 #include <utility>
@@ -74,24 +108,40 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* store_schema = "regionmem.store/1";
+inline constexpr const char* store_schema = "regionmem.store/2";
 
 /// How a store opens (see the file comment).
 struct StoreOptions {
   bool sync_every_step = true;  ///< fsync every commit (power-cut safe); false: process-crash safe
+  /// Steps per SQLite transaction (>= 1; see "Batching" in the file comment). 1: every step is
+  /// durable when the call returns.
+  std::size_t steps_per_transaction = 1;
 };
 
 namespace detail {
 
-/// FNV-1a, 32 bits: the row checksum (catches bit rot SQLite itself does not check).
+/// The row checksum (catches bit rot SQLite itself does not check): FNV-1a's step over 32-bit
+/// words instead of bytes (4x fewer multiplications; each step is a bijection of the hash, so
+/// any change confined to one word always changes the result).
 class Fnv32 {
  public:
   void add(const void* p, std::size_t n) noexcept {
     const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < n; ++i) h_ = (h_ ^ b[i]) * 16777619u;
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+      std::uint32_t w;
+      std::memcpy(&w, b + i, 4);
+      h_ = (h_ ^ w) * 16777619u;
+    }
+    for (; i < n; ++i) h_ = (h_ ^ b[i]) * 16777619u;
   }
-  void add(std::int64_t v) noexcept { add(&v, sizeof v); }
-  [[nodiscard]] std::int64_t value() const noexcept { return static_cast<std::int64_t>(h_); }
+  void add(std::int64_t v) noexcept {
+    const auto u = static_cast<std::uint64_t>(v);
+    h_ = (h_ ^ static_cast<std::uint32_t>(u)) * 16777619u;
+    h_ = (h_ ^ static_cast<std::uint32_t>(u >> 32)) * 16777619u;
+  }
+  /// As a signed 32-bit value (SQLite stores it in 4 bytes, an unsigned one would take 6).
+  [[nodiscard]] std::int64_t value() const noexcept { return static_cast<std::int32_t>(h_); }
 
  private:
   std::uint32_t h_ = 2166136261u;
@@ -194,6 +244,93 @@ struct MemoryRow {
   return r == no_region ? std::nullopt : std::optional<std::int64_t>(static_cast<std::int64_t>(r));
 }
 
+/// A node's row body: the shipped node types as fixed-layout native-endian bytes (PointNode: the
+/// position's scalars; PoseNode: position, heading, stamp, then a float-vector descriptor's
+/// scalars, or a host descriptor's JSON as MessagePack); a host node type as its JSON (its own
+/// to_json) in MessagePack. The id is the row's id column (host types: also in the body).
+template <class N>
+struct NodeCodec {
+  static std::string layout() { return "host-json-msgpack"; }
+  static void encode(const N& n, std::string& out) {
+    nlohmann::json j;
+    node_to_json(j, n);
+    out.clear();
+    nlohmann::json::to_msgpack(j, nlohmann::detail::output_adapter<char>(out));
+  }
+  /// Decodes into n; throws format_error (what without the row's name) or a json exception.
+  static void decode(std::string_view b, std::int64_t, N& n) {
+    node_from_json(nlohmann::json::from_msgpack(b.begin(), b.end()), n, "body");
+  }
+};
+template <class P>
+constexpr std::size_t position_bytes = sizeof(typename P::Scalar) * static_cast<std::size_t>(P::RowsAtCompileTime);
+template <class P>
+std::string position_layout() {
+  return std::to_string(P::RowsAtCompileTime) + "x" + (std::is_same_v<typename P::Scalar, float> ? "f32" : "f64");
+}
+template <class T>
+inline void put_raw(std::string& out, const T& v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+template <Position P, NodeIdType Id>
+struct NodeCodec<PointNode<P, Id>> {
+  using N = PointNode<P, Id>;
+  static std::string layout() { return "point:" + position_layout<P>(); }
+  static void encode(const N& n, std::string& out) {
+    out.assign(reinterpret_cast<const char*>(n.position.data()), position_bytes<P>);
+  }
+  static void decode(std::string_view b, std::int64_t id, N& n) {
+    if (b.size() != position_bytes<P>)
+      throw format_error("body: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(position_bytes<P>));
+    n.id = static_cast<Id>(id);
+    std::memcpy(n.position.data(), b.data(), position_bytes<P>);
+  }
+};
+template <Position P, class D, NodeIdType Id>
+struct NodeCodec<PoseNode<P, D, Id>> {
+  using N = PoseNode<P, D, Id>;
+  static constexpr std::size_t fixed = position_bytes<P> + 2 * sizeof(double);
+  static std::string layout() {
+    std::string d = "none";
+    if constexpr (io::detail::is_float_vector_v<D>)
+      d = sizeof(std::remove_cvref_t<decltype(std::declval<const D&>()[0])>) == 4 ? "f32" : "f64";
+    else if constexpr (!std::is_same_v<D, no_descriptor>)
+      d = "json-msgpack";
+    return "pose:" + position_layout<P>() + "+heading+stamp,descriptor:" + d;
+  }
+  static void encode(const N& n, std::string& out) {
+    out.assign(reinterpret_cast<const char*>(n.position.data()), position_bytes<P>);
+    put_raw(out, n.heading);
+    put_raw(out, n.stamp);
+    if constexpr (io::detail::is_float_vector_v<D>) {
+      using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
+      if (n.descriptor.size() > 0)
+        out.append(reinterpret_cast<const char*>(n.descriptor.data()),
+                   sizeof(S) * static_cast<std::size_t>(n.descriptor.size()));
+    } else if constexpr (!std::is_same_v<D, no_descriptor>) {
+      nlohmann::json::to_msgpack(nlohmann::json(n.descriptor), nlohmann::detail::output_adapter<char>(out));
+    }
+  }
+  static void decode(std::string_view b, std::int64_t id, N& n) {
+    if (b.size() < fixed || (std::is_same_v<D, no_descriptor> && b.size() != fixed))
+      throw format_error("body: " + std::to_string(b.size()) + " bytes, expected " +
+                         (std::is_same_v<D, no_descriptor> ? "" : "at least ") + std::to_string(fixed));
+    n.id = static_cast<Id>(id);
+    std::memcpy(n.position.data(), b.data(), position_bytes<P>);
+    std::memcpy(&n.heading, b.data() + position_bytes<P>, sizeof(double));
+    std::memcpy(&n.stamp, b.data() + position_bytes<P> + sizeof(double), sizeof(double));
+    const std::string_view rest = b.substr(fixed);
+    if constexpr (io::detail::is_float_vector_v<D>) {
+      using S = std::remove_cvref_t<decltype(n.descriptor[0])>;
+      if (rest.size() % sizeof(S) != 0) throw format_error("body: the descriptor is not a whole number of scalars");
+      n.descriptor.resize(static_cast<decltype(n.descriptor.size())>(rest.size() / sizeof(S)));
+      if (!rest.empty()) std::memcpy(n.descriptor.data(), rest.data(), rest.size());
+    } else if constexpr (!std::is_same_v<D, no_descriptor>) {
+      n.descriptor = nlohmann::json::from_msgpack(rest.begin(), rest.end()).template get<D>();
+    }
+  }
+};
+
 }  // namespace detail
 
 /// The SQLite store of a RegionMemory type RM (see the file comment). Opening it takes the
@@ -206,7 +343,9 @@ class SqliteStore final : public RM::Store {
   using journal_type = StepJournal<id_type>;
 
   /// Opens (creating when missing) the store at `path`. Errors: file comment.
-  explicit SqliteStore(std::string path, StoreOptions options = {}) : path_(std::move(path)) {
+  explicit SqliteStore(std::string path, StoreOptions options = {})
+      : path_(std::move(path)), per_transaction_(options.steps_per_transaction) {
+    if (per_transaction_ == 0) throw invalid_argument("store '" + path_ + "': steps_per_transaction is 0");
     struct stat st {};
     const bool existed = ::stat(path_.c_str(), &st) == 0 && st.st_size > 0;
     const int rc =
@@ -245,14 +384,15 @@ class SqliteStore final : public RM::Store {
             "NULL, crc INTEGER NOT NULL)",
             "create table links");
         prepare();
-        put_meta("store",
-                 nlohmann::json{{"schema", store_schema}, {"dimension", node_position_t<node_type>::RowsAtCompileTime}}
-                     .dump());
+        put_meta("store", nlohmann::json{{"schema", store_schema},
+                                         {"dimension", node_position_t<node_type>::RowsAtCompileTime},
+                                         {"node_layout", detail::NodeCodec<node_type>::layout()}}
+                              .dump());
         exec("COMMIT", "create the tables");
       } else {
         prepare();
       }
-      fresh_ = query_text("SELECT count(*) FROM meta WHERE key='counts'") == "0";
+      fresh_ = query_text("SELECT count(*) FROM meta WHERE key='step'") == "0";
     } catch (...) {
       close();
       throw;
@@ -285,11 +425,7 @@ class SqliteStore final : public RM::Store {
     const auto& g = rm.graph();
     const auto& mem = rm.memory();
     std::vector<id_type> dirty;
-    std::unordered_map<id_type, detail::MemoryRow> mirror;  // this commit's WM + STM rows
-    mirror.reserve(mem.wm_size() + mem.stm_size());
-    auto add_live = [&](id_type v) { mirror.emplace(v, memory_row(mem, v)); };
-    mem.for_each_candidate(add_live);
-    for (const id_type v : mem.stm_nodes()) add_live(v);
+    Mirror mirror = live_rows(mem);  // this commit's WM + STM rows
     if (ch.full) {
       dirty.reserve(g.size());
       for (std::size_t i = 0; i < g.size(); ++i)
@@ -297,21 +433,36 @@ class SqliteStore final : public RM::Store {
     } else {
       dirty = ch.nodes;
       dirty.insert(dirty.end(), ch.touched.begin(), ch.touched.end());
-      for (const auto& [v, row] : mirror) {
-        const auto it = mirror_.find(v);
-        if (it == mirror_.end() || !(it->second == row)) dirty.push_back(v);
+      // Both sorted by id: a node new in WM / STM, changed there, or gone from there.
+      auto a = mirror.begin(), b = mirror_.begin();
+      while (a != mirror.end() || b != mirror_.end()) {
+        if (b == mirror_.end() || (a != mirror.end() && a->first < b->first)) {
+          dirty.push_back((a++)->first);
+        } else if (a == mirror.end() || b->first < a->first) {
+          dirty.push_back((b++)->first);
+        } else {
+          if (!(a->second == b->second)) dirty.push_back(a->first);
+          ++a, ++b;
+        }
       }
-      for (const auto& [v, row] : mirror_)
-        if (mirror.find(v) == mirror.end()) dirty.push_back(v);  // left WM / STM
       std::sort(dirty.begin(), dirty.end());
       dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
     }
-    std::vector<ScoredRegion> ema(rm.ema().scores().begin(), rm.ema().scores().end());
+    ema_scratch_.assign(rm.ema().scores().begin(), rm.ema().scores().end());
+    std::vector<ScoredRegion>& ema = ema_scratch_;
     const bool write_ema = ch.full || ema != ema_;
     const bool write_predictor = ch.full || ch.predictor;
     const bool write_condition = !write_predictor && ch.condition;
     std::int64_t links = links_;
-    exec("BEGIN IMMEDIATE", "begin a step");
+    // A batch (steps_per_transaction > 1) keeps one transaction open over several steps, each
+    // step in a savepoint; a full rewrite always ends the batch.
+    const bool batched = per_transaction_ > 1 && !ch.full;
+    if (!in_transaction_) {
+      begin_.run("begin a step");
+      in_transaction_ = true;
+      batch_steps_ = 0;
+    }
+    if (batched) savepoint_.run("begin a step");
     try {
       if (ch.full) {
         exec("DELETE FROM nodes", "clear the nodes");
@@ -322,24 +473,27 @@ class SqliteStore final : public RM::Store {
         for (const auto& l : ch.links) write_link(links++, l.a, l.b, l.kind);
       }
       for (const id_type v : dirty) write_node(rm, v);
-      write_headers(rm);
-      if (write_ema) {
-        nlohmann::json sc = nlohmann::json::array();
-        for (const auto& r : ema) sc.push_back(nlohmann::json::array({r.region, r.score}));
-        put_meta("ema", nlohmann::json{{"alpha", rm.ema().alpha}, {"scores", std::move(sc)}}.dump());
-      }
+      if (ch.full) write_parameters(rm);
+      write_step(rm, links);
+      if (write_ema) write_ema_row(rm.ema().alpha, ema);
       if (write_predictor) {
         put_meta("predictor", nlohmann::json(rm.predictor()).dump());
         put_meta("condition", "null");  // the predictor's document holds its condition
       } else if (write_condition) {
         put_meta("condition", condition_json(rm.predictor()).dump());
       }
-      put_meta("counts", nlohmann::json{{"nodes", g.size()}, {"links", links}, {"steps", steps_ + 1}}.dump());
-      exec("COMMIT", "commit a step");
+      if (batched) release_.run("end a step");
+    } catch (const io_error& e) {
+      undo_step(batched);
+      throw io_error(std::string(e.what()) + lost_note());
+    } catch (const format_error& e) {
+      undo_step(batched);
+      throw format_error(std::string(e.what()) + lost_note());
     } catch (...) {
-      (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+      undo_step(batched);
       throw;
     }
+    if (!batched || ++batch_steps_ >= per_transaction_) end_transaction();
     // Committed: the caches follow (no throw from here).
     mirror_.swap(mirror);
     if (write_ema) ema_.swap(ema);
@@ -347,6 +501,15 @@ class SqliteStore final : public RM::Store {
     ++steps_;
     fresh_ = false;
   }
+
+  /// Ends an open batch: its steps are durable when this returns. On throw (io_error) the batch
+  /// is rolled back: the store is at its last committed transaction (RegionMemory::sync()
+  /// then rebuilds the map from it). No-op when no batch is open.
+  void flush() override {
+    if (in_transaction_) end_transaction();
+  }
+  /// Steps committed to the open batch, not yet durable (0: none open).
+  [[nodiscard]] std::size_t open_batch_steps() const noexcept { return in_transaction_ ? batch_steps_ : 0; }
 
   /// The state of the last commit. Errors: format_error (file comment), io_error.
   [[nodiscard]] RM restore() override {
@@ -357,10 +520,17 @@ class SqliteStore final : public RM::Store {
       return format_error("store '" + path_ + "': " + what);
     };
     std::unordered_map<std::string, nlohmann::json> meta;
+    std::string ema_bytes;
+    bool has_ema = false;
     for (detail::Statement q(db_, path_, "SELECT key, value, crc FROM meta"); q.next("read meta");) {
       const auto key = std::string(q.bytes(0));
       const auto value = q.bytes(1);
       if (meta_crc(key, value) != q.integer(2)) throw fail("meta '" + key + "': checksum mismatch (corrupted)");
+      if (key == "ema") {  // binary (write_ema_row)
+        ema_bytes.assign(value.data(), value.size());
+        has_ema = true;
+        continue;
+      }
       try {
         meta[key] = nlohmann::json::parse(value);
       } catch (const nlohmann::json::exception& e) {
@@ -374,22 +544,28 @@ class SqliteStore final : public RM::Store {
     };
     try {
       const auto& st = part("store");
-      if (st.at("schema").template get<std::string>() != store_schema)
-        throw fail("schema is \"" + st.at("schema").template get<std::string>() + "\", expected \"" + store_schema +
-                   "\"");
+      if (const auto schema = st.at("schema").template get<std::string>(); schema != store_schema)
+        throw fail("schema is \"" + schema + "\", expected \"" + store_schema + "\"" +
+                   (schema == "regionmem.store/1"
+                        ? " (a store of an older regionmem: export it to JSON with that version, then import)"
+                        : ""));
       if (st.at("dimension").template get<int>() != node_position_t<node_type>::RowsAtCompileTime)
         throw fail("the store's nodes have dimension " + st.at("dimension").dump());
+      const auto layout = st.at("node_layout").template get<std::string>();
+      if (layout != detail::NodeCodec<node_type>::layout())
+        throw fail("the store's nodes are \"" + layout + "\", this map's node type is \"" +
+                   detail::NodeCodec<node_type>::layout() + "\"");
     } catch (const nlohmann::json::exception& e) {
       throw fail(std::string("meta 'store': ") + e.what());
     }
     std::int64_t n_nodes = 0, n_links = 0, n_steps = 0;
     try {
-      const auto& c = part("counts");
+      const auto& c = part("step");
       n_nodes = c.at("nodes").template get<std::int64_t>();
       n_links = c.at("links").template get<std::int64_t>();
       n_steps = c.at("steps").template get<std::int64_t>();
     } catch (const nlohmann::json::exception& e) {
-      throw fail(std::string("meta 'counts': ") + e.what());
+      throw fail(std::string("meta 'step': ") + e.what());
     }
     S s;
     s.graph = std::make_unique<typename S::graph_type>();
@@ -400,6 +576,10 @@ class SqliteStore final : public RM::Store {
     std::vector<Entry> clustered;
     std::vector<std::int64_t> cseqs;
     memory::MemorySnapshot<id_type> snap;
+    if (n_nodes < 0) throw fail("meta 'step': negative node count");
+    clustered.reserve(static_cast<std::size_t>(n_nodes));  // exactly: no regrowth peak
+    cseqs.reserve(static_cast<std::size_t>(n_nodes));
+    snap.nodes.reserve(static_cast<std::size_t>(n_nodes));
     std::int64_t next_gseq = 0;
     for (detail::Statement q(
              db_, path_,
@@ -407,47 +587,49 @@ class SqliteStore final : public RM::Store {
              "ORDER BY gseq");
          q.next("read the nodes");) {
       const std::int64_t gseq = q.integer(0);
-      const std::string where = "nodes[" + std::to_string(gseq) + "]";
-      if (gseq != next_gseq) throw fail(where + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
+      const auto where = [gseq] { return "nodes[" + std::to_string(gseq) + "]"; };  // built on errors only
+      if (gseq != next_gseq) throw fail(where() + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
       ++next_gseq;
-      if (row_crc(q) != q.integer(10)) throw fail(where + ": checksum mismatch (corrupted)");
+      RowValues r{gseq, q.integer(1), q.bytes(2), {}};  // each column read once
+      for (int c = 0; c < 7; ++c) r.col[c] = q.maybe(3 + c);
+      if (row_crc(r) != q.integer(10)) throw fail(where() + ": checksum mismatch (corrupted)");
       node_type n{};
       try {
-        const auto body = q.bytes(2);
-        node_from_json(nlohmann::json::from_msgpack(body.begin(), body.end()), n, where);
+        detail::NodeCodec<node_type>::decode(r.body, r.id, n);
       } catch (const nlohmann::json::exception& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       } catch (const format_error& e) {
-        throw fail(e.what());
+        throw fail(where() + "." + e.what());
       }
       const id_type id = node_traits<node_type>::id(n);
-      if (static_cast<std::int64_t>(id) != q.integer(1)) throw fail(where + ": the body's id differs from the row's");
+      if (static_cast<std::int64_t>(id) != r.id) throw fail(where() + ": the body's id differs from the row's");
       try {
         g.add_node(std::move(n));
       } catch (const error& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       }
-      if (const auto cs = q.maybe(3)) {
-        const auto r = q.maybe(4), k = q.maybe(5);
-        if (!r || !k || *r < 0 || *r >= no_region || *k < 0 || *k > std::numeric_limits<std::uint32_t>::max())
-          throw fail(where + ": bad clustering columns");
+      if (const auto cs = r.col[0]) {
+        const auto cr = r.col[1], k = r.col[2];
+        if (!cr || !k || *cr < 0 || *cr >= no_region || *k < 0 || *k > std::numeric_limits<std::uint32_t>::max())
+          throw fail(where() + ": bad clustering columns");
         cseqs.push_back(*cs);
-        clustered.push_back({id, static_cast<RegionId>(*r), static_cast<std::uint32_t>(*k)});
+        clustered.push_back({id, static_cast<RegionId>(*cr), static_cast<std::uint32_t>(*k)});
       }
-      if (const auto p = q.maybe(6)) {
+      if (const auto p = r.col[3]) {
         typename memory::MemorySnapshot<id_type>::Node m{};
         m.id = id;
-        if (*p < 0 || *p > 2) throw fail(where + ": bad memory place " + std::to_string(*p));
+        if (*p < 0 || *p > 2) throw fail(where() + ": bad memory place " + std::to_string(*p));
         m.place = static_cast<memory::Place>(*p);
-        const auto r = q.maybe(7);
-        if (r && (*r < 0 || *r >= no_region)) throw fail(where + ": bad memory region");
-        m.region = r ? static_cast<RegionId>(*r) : no_region;
-        const auto w = q.integer(8);
-        if (w < 0 || w > std::numeric_limits<int>::max()) throw fail(where + ": bad weight");
+        const auto mr = r.col[4];
+        if (mr && (*mr < 0 || *mr >= no_region)) throw fail(where() + ": bad memory region");
+        m.region = mr ? static_cast<RegionId>(*mr) : no_region;
+        if (!r.col[5]) throw fail(where() + ": no weight");
+        const auto w = *r.col[5];
+        if (w < 0 || w > std::numeric_limits<int>::max()) throw fail(where() + ": bad weight");
         m.weight = static_cast<int>(w);
-        const auto e = q.maybe(9);
+        const auto e = r.col[6];
         if (e.has_value() != (m.place == memory::Place::wm) || (e && *e < 0))
-          throw fail(where + ": a WM node has an entry step, other nodes have none");
+          throw fail(where() + ": a WM node has an entry step, other nodes have none");
         m.entered = e ? static_cast<std::uint64_t>(*e) : 0;
         snap.nodes.push_back(m);
       }
@@ -458,22 +640,22 @@ class SqliteStore final : public RM::Store {
     std::int64_t next_seq = 0;
     for (detail::Statement q(db_, path_, "SELECT seq, a, b, kind, crc FROM links ORDER BY seq");
          q.next("read the links");) {
-      const std::string where = "links[" + std::to_string(q.integer(0)) + "]";
+      const auto where = [&q] { return "links[" + std::to_string(q.integer(0)) + "]"; };
       if (q.integer(0) != next_seq)
-        throw fail(where + ": expected row " + std::to_string(next_seq) + " (rows missing)");
+        throw fail(where() + ": expected row " + std::to_string(next_seq) + " (rows missing)");
       ++next_seq;
       if (link_crc(q.integer(0), q.integer(1), q.integer(2), q.integer(3)) != q.integer(4))
-        throw fail(where + ": checksum mismatch (corrupted)");
+        throw fail(where() + ": checksum mismatch (corrupted)");
       const auto kind = q.integer(3);
-      if (kind < 0 || kind > static_cast<std::int64_t>(LinkKind::loop_closure)) throw fail(where + ": bad kind");
+      if (kind < 0 || kind > static_cast<std::int64_t>(LinkKind::loop_closure)) throw fail(where() + ": bad kind");
       try {
         if (!g.add_link(static_cast<id_type>(q.integer(1)), static_cast<id_type>(q.integer(2)),
                         static_cast<LinkKind>(kind)))
-          throw fail(where + ": duplicate link");
+          throw fail(where() + ": duplicate link");
       } catch (const format_error&) {
         throw;
       } catch (const error& e) {
-        throw fail(where + ": " + e.what());
+        throw fail(where() + ": " + e.what());
       }
     }
     if (next_seq != n_links)
@@ -494,16 +676,19 @@ class SqliteStore final : public RM::Store {
       std::vector<Entry>().swap(clustered);
     }
     try {
-      const auto& c = part("clustering");
-      cst.params = scattering_params_from_json(c.at("parameters"));
+      const auto& prm = part("parameters");
+      const auto& c = part("step");
+      cst.params = scattering_params_from_json(prm.at("clustering"));
       cst.next_region = c.at("next_region").template get<RegionId>();
       cst.link_count = c.at("link_count").template get<std::size_t>();
-      cst.link_length_sum = c.at("link_length_sum").template get<double>();
-      const auto& m = part("memory");
-      snap.params.capacity = m.at("capacity").template get<std::size_t>();
-      snap.params.stm_size = m.at("stm_size").template get<std::size_t>();
-      snap.params.grid_cell = m.at("grid_cell").template get<double>();
+      const auto bits = c.at("link_length_sum_bits").template get<std::int64_t>();
+      std::memcpy(&cst.link_length_sum, &bits, sizeof bits);
+      const auto& mp = prm.at("memory");
+      snap.params.capacity = mp.at("capacity").template get<std::size_t>();
+      snap.params.stm_size = mp.at("stm_size").template get<std::size_t>();
+      snap.params.grid_cell = mp.at("grid_cell").template get<double>();
       snap.params.validate();
+      const auto& m = c;
       snap.clock = m.at("clock").template get<std::uint64_t>();
       snap.stm = m.at("stm").template get<std::vector<id_type>>();
       if (!m.at("last_loop_closure").is_null())
@@ -525,11 +710,19 @@ class SqliteStore final : public RM::Store {
           apply_condition(s.predictor, c->second);
       });
       io::detail::in_part("ema", [&] {
-        const auto& e = part("ema");
-        std::vector<ScoredRegion> v;
-        for (const auto& x : e.at("scores"))
-          v.push_back({x.at(0).template get<RegionId>(), x.at(1).template get<float>()});
-        s.ema = ema_from_state(e.at("alpha").template get<float>(), v);
+        if (!has_ema) throw fail("meta 'ema' is missing (no state committed?)");
+        if (ema_bytes.size() < sizeof(float) || (ema_bytes.size() - sizeof(float)) % 8 != 0)
+          throw format_error("meta 'ema': " + std::to_string(ema_bytes.size()) + " bytes (damaged)");
+        float alpha = 0;
+        std::memcpy(&alpha, ema_bytes.data(), sizeof alpha);
+        std::vector<ScoredRegion> v((ema_bytes.size() - sizeof(float)) / 8);
+        for (std::size_t k = 0; k < v.size(); ++k) {
+          std::uint32_t r = 0;
+          std::memcpy(&r, ema_bytes.data() + sizeof(float) + 8 * k, 4);
+          std::memcpy(&v[k].score, ema_bytes.data() + sizeof(float) + 8 * k + 4, 4);
+          v[k].region = static_cast<RegionId>(r);
+        }
+        s.ema = ema_from_state(alpha, v);
       });
       finish_session(s, snap);
     } catch (const format_error& e) {
@@ -537,6 +730,11 @@ class SqliteStore final : public RM::Store {
     }
     RM rm = RM::from_parts(
         {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
+    try {
+      if (part("step").at("chained").template get<int>() == 0) rm.start_session();
+    } catch (const nlohmann::json::exception& e) {
+      throw fail(std::string("meta 'step': ") + e.what());
+    }
     set_caches(rm, n_links, n_steps);
     return rm;
   }
@@ -546,7 +744,7 @@ class SqliteStore final : public RM::Store {
   void adopt(const RM& rm) override {
     nlohmann::json c;
     {
-      detail::Statement q(db_, path_, "SELECT value FROM meta WHERE key='counts'");
+      detail::Statement q(db_, path_, "SELECT value FROM meta WHERE key='step'");
       if (!q.next("read meta")) throw invalid_argument("store '" + path_ + "': holds no state to adopt");
       c = nlohmann::json::parse(q.bytes(0));
       while (q.next("read meta")) {
@@ -562,10 +760,7 @@ class SqliteStore final : public RM::Store {
 
  private:
   void set_caches(const RM& rm, std::int64_t links, std::int64_t steps) {
-    std::unordered_map<id_type, detail::MemoryRow> mirror;
-    auto add_live = [&](id_type v) { mirror.emplace(v, memory_row(rm.memory(), v)); };
-    rm.memory().for_each_candidate(add_live);
-    for (const id_type v : rm.memory().stm_nodes()) add_live(v);
+    Mirror mirror = live_rows(rm.memory());
     std::vector<ScoredRegion> ema(rm.ema().scores().begin(), rm.ema().scores().end());
     mirror_.swap(mirror);
     ema_.swap(ema);
@@ -573,10 +768,53 @@ class SqliteStore final : public RM::Store {
     steps_ = steps;
     fresh_ = false;
   }
+  // COMMIT of the open transaction; on failure rolled back (the store at its last committed one).
+  void end_transaction() {
+    const std::size_t steps = batch_steps_;
+    in_transaction_ = false;
+    batch_steps_ = 0;
+    const int rc = sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr);
+    if (rc == SQLITE_OK) return;
+    if (!sqlite3_get_autocommit(db_)) (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    try {
+      detail::sqlite_fail(db_, rc, path_, "commit");
+    } catch (const io_error& e) {
+      throw io_error(std::string(e.what()) + (steps > 1 ? " (the batch of " + std::to_string(steps) +
+                                                              " steps is rolled back: the store is at its last "
+                                                              "committed transaction)"
+                                                        : ""));
+    }
+  }
+  // Undoes a failed step: back to its savepoint when SQLite kept the batch open, otherwise (a
+  // step of its own, or SQLite rolled the whole transaction back) to the last committed one.
+  void undo_step(bool batched) noexcept {
+    lost_ = 0;
+    if (batched && !sqlite3_get_autocommit(db_) &&
+        sqlite3_exec(db_, "ROLLBACK TO step", nullptr, nullptr, nullptr) == SQLITE_OK &&
+        sqlite3_exec(db_, "RELEASE step", nullptr, nullptr, nullptr) == SQLITE_OK)
+      return;  // the open batch stays, at the previous step
+    if (!sqlite3_get_autocommit(db_)) (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    lost_ = in_transaction_ ? batch_steps_ : 0;
+    in_transaction_ = false;
+    batch_steps_ = 0;
+  }
+  [[nodiscard]] std::string lost_note() const {
+    return lost_ > 0 ? " (the open batch of " + std::to_string(lost_) +
+                           " earlier steps is rolled back too: the store is at its last committed transaction)"
+                     : "";
+  }
   void close() noexcept {
+    // An open batch is committed (best effort: RegionMemory::sync() first reports its errors).
+    if (db_ && in_transaction_ && sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK &&
+        !sqlite3_get_autocommit(db_))
+      (void)sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    in_transaction_ = false;
     upsert_node_ = {};
     insert_link_ = {};
     put_meta_ = {};
+    begin_ = {};
+    savepoint_ = {};
+    release_ = {};
     if (db_) sqlite3_close_v2(db_);
     db_ = nullptr;
   }
@@ -599,6 +837,9 @@ class SqliteStore final : public RM::Store {
     upsert_node_ =
         detail::Statement(db_, path_, "INSERT OR REPLACE INTO nodes VALUES (?1,?2,?3,?4,?5,?6,?7,?8,?9,?10,?11)");
     insert_link_ = detail::Statement(db_, path_, "INSERT INTO links VALUES (?1,?2,?3,?4,?5)");
+    begin_ = detail::Statement(db_, path_, "BEGIN IMMEDIATE");
+    savepoint_ = detail::Statement(db_, path_, "SAVEPOINT step");
+    release_ = detail::Statement(db_, path_, "RELEASE step");
     put_meta_ = detail::Statement(db_, path_, "INSERT OR REPLACE INTO meta VALUES (?1,?2,?3)");
   }
   static std::int64_t meta_crc(std::string_view key, std::string_view value) {
@@ -635,8 +876,14 @@ class SqliteStore final : public RM::Store {
     }
   }
 
-  void put_meta(const std::string& key, const std::string& value) {
-    put_meta_.bind_text(1, key).bind_text(2, value).bind(3, meta_crc(key, value)).run("write meta");
+  void put_meta(const std::string& key, const std::string& value) { put_meta_bytes(key, value, false); }
+  void put_meta_bytes(const std::string& key, const std::string& value, bool blob) {
+    put_meta_.bind_text(1, key);
+    if (blob)
+      put_meta_.bind_blob(2, value.data(), value.size());
+    else
+      put_meta_.bind_text(2, value);
+    put_meta_.bind(3, meta_crc(key, value)).run("write meta");
   }
   static std::int64_t link_crc(std::int64_t seq, std::int64_t a, std::int64_t b, std::int64_t kind) {
     detail::Fnv32 h;
@@ -679,13 +926,11 @@ class SqliteStore final : public RM::Store {
   }
   struct RowValues {
     std::int64_t gseq, id;
-    std::vector<std::uint8_t> body;
+    std::string_view body;
     std::optional<std::int64_t> col[7];
     [[nodiscard]] bool is_null(int c) const { return !col[c - 3].has_value(); }
     [[nodiscard]] std::int64_t integer(int c) const { return c == 0 ? gseq : c == 1 ? id : *col[c - 3]; }
-    [[nodiscard]] std::string_view bytes(int) const {
-      return {reinterpret_cast<const char*>(body.data()), body.size()};
-    }
+    [[nodiscard]] std::string_view bytes(int) const { return body; }
   };
   void write_node(const RM& rm, id_type v) {
     const auto& g = rm.graph();
@@ -694,9 +939,8 @@ class SqliteStore final : public RM::Store {
     RowValues r;
     r.gseq = static_cast<std::int64_t>(g.index_of(v));
     r.id = static_cast<std::int64_t>(v);
-    nlohmann::json j;
-    node_to_json(j, g.node(v));
-    r.body = nlohmann::json::to_msgpack(j);
+    detail::NodeCodec<node_type>::encode(g.node(v), body_);
+    r.body = body_;
     if (c.contains(v)) {
       r.col[0] = static_cast<std::int64_t>(c.clustered_index(v));
       r.col[1] = static_cast<std::int64_t>(c.region_of(v));
@@ -713,31 +957,84 @@ class SqliteStore final : public RM::Store {
     for (int k = 0; k < 7; ++k) upsert_node_.bind(4 + k, r.col[k]);
     upsert_node_.bind(11, row_crc(r)).run("write a node");
   }
-  void write_headers(const RM& rm) {
+  // The parts that do not change after construction (written with the whole state).
+  void write_parameters(const RM& rm) {
+    const auto& m = rm.memory().params();
+    nlohmann::json j{{"clustering", scattering_params_to_json(rm.clusterer().params())},
+                     {"memory", {{"capacity", m.capacity}, {"stm_size", m.stm_size}, {"grid_cell", m.grid_cell}}}};
+    put_meta("parameters", j.dump());
+  }
+  // The small per-step header: counts, clusterer counters, memory clock / STM / last closure (a
+  // compact JSON object written by hand: it is rewritten every step; the double as its bits).
+  void write_step(const RM& rm, std::int64_t links) {
     const auto& c = rm.clusterer();
-    nlohmann::json cj{{"parameters", scattering_params_to_json(c.params())},
-                      {"next_region", c.next_region()},
-                      {"link_count", c.link_count()},
-                      {"link_length_sum", c.link_length_sum()}};
-    put_meta("clustering", cj.dump());
-    const auto& m = rm.memory();
-    const auto llc = m.state().last_loop_closure();
-    nlohmann::json mj{{"capacity", m.params().capacity},
-                      {"stm_size", m.params().stm_size},
-                      {"grid_cell", m.params().grid_cell},
-                      {"clock", m.state().clock()},
-                      {"stm", m.stm_nodes()},
-                      {"last_loop_closure", llc ? nlohmann::json(*llc) : nlohmann::json(nullptr)}};
-    put_meta("memory", mj.dump());
+    const auto& st = rm.memory().state();
+    const double sum = c.link_length_sum();
+    std::int64_t bits = 0;
+    std::memcpy(&bits, &sum, sizeof bits);
+    std::string& t = text_;
+    t.clear();
+    auto field = [&t](const char* key, auto v) {
+      t += t.empty() ? "{\"" : ",\"";
+      t += key;
+      t += "\":";
+      t += std::to_string(v);
+    };
+    field("nodes", rm.graph().size());
+    field("links", links);
+    field("steps", steps_ + 1);
+    field("next_region", c.next_region());
+    field("link_count", c.link_count());
+    field("link_length_sum_bits", bits);
+    field("clock", st.clock());
+    field("chained", rm.previous_keyframe() ? 1 : 0);  // 0: start_session() since the last keyframe
+    t += ",\"stm\":[";
+    bool first = true;
+    for (const id_type v : rm.memory().stm_nodes()) {
+      if (!first) t += ',';
+      first = false;
+      t += std::to_string(v);
+    }
+    t += "],\"last_loop_closure\":";
+    const auto llc = st.last_loop_closure();
+    t += llc ? std::to_string(*llc) : std::string("null");
+    t += '}';
+    put_meta_bytes("step", t, false);
+  }
+  // The EMA as bytes: alpha (float), then (region uint32, score float) pairs; rewritten each step.
+  void write_ema_row(float alpha, const std::vector<ScoredRegion>& scores) {
+    std::string& t = text_;
+    t.clear();
+    detail::put_raw(t, alpha);
+    for (const auto& r : scores) {
+      detail::put_raw(t, static_cast<std::uint32_t>(r.region));
+      detail::put_raw(t, r.score);
+    }
+    put_meta_bytes("ema", t, true);
+  }
+  using Mirror = std::vector<std::pair<id_type, detail::MemoryRow>>;  // sorted by id
+  static Mirror live_rows(const typename RM::memory_type& mem) {
+    Mirror m;
+    m.reserve(mem.wm_size() + mem.stm_size());
+    mem.for_each_candidate([&](id_type v) { m.emplace_back(v, memory_row(mem, v)); });
+    for (const id_type v : mem.stm_nodes()) m.emplace_back(v, memory_row(mem, v));
+    std::sort(m.begin(), m.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    return m;
   }
 
   std::string path_;
+  std::string body_;  // a node's encoded body (reused)
   sqlite3* db_ = nullptr;
   bool fresh_ = false;
-  detail::Statement upsert_node_, insert_link_, put_meta_;
-  std::unordered_map<id_type, detail::MemoryRow> mirror_;  // WM + STM rows of the last commit
-  std::vector<ScoredRegion> ema_;                          // EMA scores of the last commit
+  detail::Statement upsert_node_, insert_link_, put_meta_, begin_, savepoint_, release_;
+  Mirror mirror_;                                // WM + STM rows of the last commit, by id
+  std::vector<ScoredRegion> ema_, ema_scratch_;  // EMA scores of the last commit; this commit's
+  std::string text_;                             // a meta row being written (reused)
   std::int64_t links_ = 0, steps_ = 0;
+  std::size_t per_transaction_ = 1;  // StoreOptions::steps_per_transaction
+  bool in_transaction_ = false;      // a batch is open
+  std::size_t batch_steps_ = 0;      // steps in the open batch
+  std::size_t lost_ = 0;             // steps of a batch the last failed step rolled back
 };
 
 /// The hook RegionMemory::open() finds by argument-dependent lookup (see there).
