@@ -375,7 +375,8 @@ TEST_CASE("hostile JSON text: parse_json and read_json_file", "[hostile][json]")
 }
 
 TEST_CASE("hostile graph documents", "[hostile][json][graph]") {
-  const nlohmann::json g = io::graph_to_json(regionmem_fuzz::context().graph);
+  // "regionmem.graph/1" (node objects, still read); the compact /2 has its own table below.
+  const nlohmann::json g = io::graph_to_json(regionmem_fuzz::context().graph, io::GraphEncoding::objects);
   const JsonLoader load = [](const nlohmann::json& j) { (void)io::graph_from_json<PoseNode2d>(j); };
   REQUIRE_NOTHROW(load(g));
   run_json_table(
@@ -398,17 +399,47 @@ TEST_CASE("hostile graph documents", "[hostile][json][graph]") {
        row<format_error>("duplicate link", with(g, "/links/1", g["links"][0]), "links[1]: duplicate link"),
        row<format_error>("unknown link kind", with(g, "/links/0/2", "wormhole"), "links[0]"),
        row<format_error>("wrong dimension", with(g, "/dimension", 3), "dimension: expected 2"),
-       row<format_error>("future schema", with(g, "/schema", "regionmem.graph/2"), "regionmem.graph/2"),
+       row<format_error>("future schema", with(g, "/schema", "regionmem.graph/3"), "regionmem.graph/3"),
        row<format_error>("missing nodes", without(g, "/nodes"), "nodes: expected an array"),
        row<format_error>("empty document", "{}", "no \"schema\""),
        row<format_error>("not an object", "[1, 2]", "expected a JSON object")});
+  SECTION("regionmem.graph/2: node arrays") {
+    const nlohmann::json c = io::graph_to_json(regionmem_fuzz::context().graph);
+    REQUIRE(c["schema"] == "regionmem.graph/2");
+    REQUIRE_NOTHROW(load(c));
+    run_json_table(
+        "graph_from_json (/2)", load,
+        {row<parse_error>("truncated", truncated(c), "doc.json:"),
+         row<parse_error>("1e400 position", with_raw(c, "/nodes/3/1", "1e400"), "malformed JSON"),
+         row<format_error>("1e300 id", with_raw(c, "/nodes/3/0", "1e300"), "nodes[3][0] (id): expected an integer id"),
+         row<format_error>("id overflows int64", with_raw(c, "/nodes/3/0", "9223372036854775808"),
+                           "nodes[3][0] (id): id 9223372036854775808 overflows the id type"),
+         row<format_error>("link id overflows", with_raw(c, "/links/0/1", "18446744073709551615"), "links[0][1]: id"),
+         row<parse_error>("NaN heading", with_raw(c, "/nodes/0/3", "NaN"), "malformed JSON"),
+         row<format_error>("node of 4 columns", with(c, "/nodes/1", {1000, 1.0, 2.0, 3.0}), "nodes[1]: expected [\"id\",\"x\",\"y\",\"heading\",\"stamp\"]"),
+         row<format_error>("node object in /2", with(c, "/nodes/1", {{"id", 1}}), "nodes[1]: expected"),
+         row<format_error>("link of 2", with(c, "/links/0", {1000, 1001}), "links[0]: expected [id, id, kind]"),
+         row<format_error>("string for a number", with(c, "/nodes/2/4", "12"), "nodes[2][4] (stamp): expected a number"),
+         row<format_error>("duplicate id", with(c, "/nodes/2/0", 1000), "nodes[2]"),
+         row<format_error>("link to an unknown id", with(c, "/links/0/1", 5), "links[0]"),
+         row<format_error>("self-link", with(c, "/links/0/1", 1000), "links[0]"),
+         row<format_error>("duplicate link", with(c, "/links/1", c["links"][0]), "links[1]: duplicate link"),
+         row<format_error>("link kind code beyond the table", with(c, "/links/0/2", 7), "links[0][2]: expected a link kind"),
+         row<format_error>("negative link kind code", with(c, "/links/0/2", -1), "links[0][2]"),
+         row<format_error>("unknown link kind name", with(c, "/link_kinds/2", "wormhole"), "link_kinds[2]: unknown link kind"),
+         row<format_error>("no link kind table", without(c, "/link_kinds"), "link_kinds: expected an array"),
+         row<format_error>("other fields", with(c, "/fields/3", "theta"), "fields: expected"),
+         row<format_error>("missing fields", without(c, "/fields"), "fields: expected"),
+         row<format_error>("wrong dimension", with(c, "/dimension", 3), "dimension: expected 2"),
+         row<format_error>("missing links", without(c, "/links"), "links: expected an array")});
+  }
   SECTION("descriptors: beyond float, wrong type") {
     MapGraph<DNode> dg;
     DNode n;
     n.id = 1;
     n.descriptor = Eigen::VectorXf::Ones(3);
     dg.add_node(n);
-    const nlohmann::json d = io::graph_to_json(dg);
+    const nlohmann::json d = io::graph_to_json(dg, io::GraphEncoding::objects);
     const JsonLoader dload = [](const nlohmann::json& j) { (void)io::graph_from_json<DNode>(j); };
     REQUIRE_NOTHROW(dload(d));
     run_json_table("graph_from_json (descriptors)", dload,
@@ -416,6 +447,13 @@ TEST_CASE("hostile graph documents", "[hostile][json][graph]") {
                                       "nodes[0].descriptor[1]: 1e+300 is out of range"),
                     row<format_error>("descriptor not an array", with(d, "/nodes/0/descriptor", 3), "nodes[0].descriptor"),
                     row<format_error>("missing descriptor", without(d, "/nodes/0/descriptor"), "nodes[0].descriptor: missing")});
+    const nlohmann::json d2 = io::graph_to_json(dg);
+    REQUIRE_NOTHROW(dload(d2));
+    run_json_table("graph_from_json (/2 descriptors)", dload,
+                   {row<format_error>("1e300 in a float descriptor", with_raw(d2, "/nodes/0/5/1", "1e300"),
+                                      "nodes[0][5] (descriptor)[1]: 1e+300 is out of range"),
+                    row<format_error>("descriptor not an array", with(d2, "/nodes/0/5", 3), "nodes[0][5] (descriptor)"),
+                    row<format_error>("missing descriptor", with(d2, "/nodes/0", {1, 0.0, 0.0, 0.0, 0.0}), "nodes[0]: expected")});
   }
   SECTION("empty graphs are valid") { REQUIRE(io::graph_from_json<PoseNode2d>(io::graph_to_json(MapGraph<PoseNode2d>())).size() == 0); }
 }
@@ -575,11 +613,13 @@ TEST_CASE("hostile session documents", "[hostile][json][session]") {
        row<format_error>("EMA regions not ascending", with(j, "/ema/scores/1/0", 0), "ema: scores[1]: regions must ascend"),
        row<parse_error>("NaN alpha", with_raw(j, "/ema/alpha", "NaN"), "malformed JSON"),
        row<format_error>("alpha 0", with(j, "/ema/alpha", 0), "ema: alpha"),
-       row<format_error>("node id overflows in the graph", with_raw(j, "/graph/nodes/0/id", "9223372036854775808"),
-                         "graph: nodes[0].id"),
-       row<format_error>("descriptor of the wrong dimension", with(j, "/graph/nodes/4/descriptor", {1.0, 2.0}),
+       row<format_error>("node id overflows in the graph", with_raw(j, "/graph/nodes/0/0", "9223372036854775808"),
+                         "graph: nodes[0][0] (id)"),
+       row<format_error>("descriptor of the wrong dimension", with(j, "/graph/nodes/4/5", {1.0, 2.0}),
                          "graph: node 104 has a descriptor of dimension 2, the predictor takes 3"),
-       row<format_error>("1e300 descriptor value (float)", with_raw(j, "/graph/nodes/4/descriptor/0", "1e300"), "graph: nodes[4].descriptor[0]"),
+       row<format_error>("1e300 descriptor value (float)", with_raw(j, "/graph/nodes/4/5/0", "1e300"),
+                         "graph: nodes[4][5] (descriptor)[0]"),
+       row<format_error>("graph part of another schema", with(j, "/graph/schema", "regionmem.graph/9"), "graph: document schema"),
        row<format_error>("clustered node unknown", with(j, "/clustering/nodes/0/0", 999999), "clustering: "),
        row<format_error>("memory node unknown", with(j, "/memory/nodes/0/0", 999999), "memory: nodes[0]: node 999999 is not in the graph"),
        row<format_error>("memory region differs from the clustering", with(j, "/memory/nodes/0/2", 77),
@@ -587,12 +627,24 @@ TEST_CASE("hostile session documents", "[hostile][json][session]") {
        row<format_error>("predictor of the wrong dimension", with(j, "/predictor/centroids/0", {1.0}), "predictor: "),
        row<format_error>("missing part", without(j, "/clustering"), "clustering: missing"),
        row<format_error>("empty document", "{}", "no \"schema\""),
-       row<format_error>("future schema", with(j, "/schema", "regionmem.session/2"), "regionmem.session/2")});
+       row<format_error>("future schema", with(j, "/schema", "regionmem.session/3"), "regionmem.session/3")});
+  SECTION("a regionmem.session/1 document (graph part /1) still loads, to the same state") {
+    nlohmann::json v1 = j;
+    v1["schema"] = "regionmem.session/1";
+    v1["graph"] = io::graph_to_json(*s.graph, io::GraphEncoding::objects);
+    const auto back = io::session_from_json<DNode, predict::CentroidRegionPredictor, memory::RegionPolicy>(v1);
+    REQUIRE(io::session_to_json(back) == j);
+  }
   SECTION("files: the path is named") {
     const std::string path = temp_file("session.json", with(j, "/ema/alpha", 2));
     REQUIRE_THROWS_WITH((io::load_session<DNode, predict::CentroidRegionPredictor, memory::RegionPolicy>(path)),
                         Catch::StartsWith(path + ": ema: alpha"));
     fs::remove(path);
+    const std::string cut = temp_file("session-cut.json", "{\"clustering\":\n" + truncated(j));
+    REQUIRE_THROWS_AS((io::load_session<DNode, predict::CentroidRegionPredictor, memory::RegionPolicy>(cut)), parse_error);
+    REQUIRE_THROWS_WITH((io::load_session<DNode, predict::CentroidRegionPredictor, memory::RegionPolicy>(cut)),
+                        Catch::StartsWith(cut + ":") && Catch::Contains("malformed JSON"));
+    fs::remove(cut);
   }
 }
 

@@ -3,8 +3,11 @@
 #include <catch2/catch.hpp>
 #include <rapidcheck/catch.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include "regionmem/eval/pose_index.hpp"
@@ -148,42 +151,134 @@ TEST_CASE("json: graph round trip and refusals", "[io][json]") {
   g.add_link(10, 7, LinkKind::odometry);
   g.add_link(7, 4, LinkKind::odometry);
   g.add_link(1, 10, LinkKind::loop_closure);
-  const auto j = io::graph_to_json(g);
-  const auto h = io::graph_from_json<PoseNode2d>(io::parse_json(j.dump()));
-  REQUIRE(h.size() == 4);
-  CHECK(h.links() == g.links());
-  CHECK(h.index_of(1) == 3);
-  CHECK(h.node(4).position == g.node(4).position);
-  CHECK(io::graph_to_json(h) == j);
+  SECTION("regionmem.graph/1 (node objects): still read, same refusals") {
+    const auto j = io::graph_to_json(g, io::GraphEncoding::objects);
+    REQUIRE(j["schema"] == "regionmem.graph/1");
+    REQUIRE(j["nodes"][0].is_object());
+    const auto h = io::graph_from_json<PoseNode2d>(io::parse_json(j.dump()));
+    REQUIRE(h.size() == 4);
+    CHECK(h.links() == g.links());
+    CHECK(h.index_of(1) == 3);
+    CHECK(h.node(4).position == g.node(4).position);
+    CHECK(io::graph_to_json(h, io::GraphEncoding::objects) == j);
+    CHECK(io::graph_to_json(h) == io::graph_to_json(g));  // read as /1, written as /2: the same graph
 
-  auto bad = j;
-  bad["schema"] = "regionmem.graph/2";
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("regionmem.graph/2"));
-  bad = j;
-  bad["links"].push_back({10, 99, "odometry"});
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[3]") && Catch::Contains("99"));
-  bad = j;
-  bad["links"].push_back({7, 10, "proximity"});
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("duplicate link"));
-  bad = j;
-  bad["nodes"][2]["id"] = 10;
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[2]") && Catch::Contains("duplicate"));
-  bad = j;
-  bad["nodes"][1]["position"] = {1.0};
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].position"));
-  bad = j;
-  bad["nodes"][1]["heading"] = nullptr;  // what nlohmann writes for NaN
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].heading"));
-  bad = j;
-  bad["nodes"][0]["id"] = 1e30;
-  CHECK_THROWS_AS(io::graph_from_json<PoseNode2d>(bad), format_error);
-  bad = j;
-  bad["dimension"] = 3;
-  CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("dimension"));
-  bad = j;
-  bad["nodes"][0]["id"] = 99999999999LL;
-  using IntNode = PoseNode<Eigen::Vector2d, no_descriptor, int>;
-  CHECK_THROWS_WITH(io::graph_from_json<IntNode>(bad), Catch::Contains("overflows"));
+    auto bad = j;
+    bad["schema"] = "regionmem.graph/3";
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("regionmem.graph/3"));
+    bad = j;
+    bad["links"].push_back({10, 99, "odometry"});
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[3]") && Catch::Contains("99"));
+    bad = j;
+    bad["links"].push_back({7, 10, "proximity"});
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("duplicate link"));
+    bad = j;
+    bad["nodes"][2]["id"] = 10;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[2]") && Catch::Contains("duplicate"));
+    bad = j;
+    bad["nodes"][1]["position"] = {1.0};
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].position"));
+    bad = j;
+    bad["nodes"][1]["heading"] = nullptr;  // what nlohmann writes for NaN
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1].heading"));
+    bad = j;
+    bad["nodes"][0]["id"] = 1e30;
+    CHECK_THROWS_AS(io::graph_from_json<PoseNode2d>(bad), format_error);
+    bad = j;
+    bad["dimension"] = 3;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("dimension"));
+    bad = j;
+    bad["nodes"][0]["id"] = 99999999999LL;
+    using IntNode = PoseNode<Eigen::Vector2d, no_descriptor, int>;
+    CHECK_THROWS_WITH(io::graph_from_json<IntNode>(bad), Catch::Contains("overflows"));
+  }
+  SECTION("regionmem.graph/2 (node arrays): round trip and refusals") {
+    const auto j = io::graph_to_json(g);
+    REQUIRE(j["schema"] == "regionmem.graph/2");
+    CHECK(j["fields"] == nlohmann::json({"id", "x", "y", "heading", "stamp"}));
+    CHECK(j["nodes"][1] == nlohmann::json({7, 1.5, -0.25, 0.1, 1.0}));
+    CHECK(std::count(j["links"].begin(), j["links"].end(), nlohmann::json({1, 10, 1})) +
+              std::count(j["links"].begin(), j["links"].end(), nlohmann::json({10, 1, 1})) ==
+          1);  // kind 1: link_kinds[1], loop_closure
+    const auto h = io::graph_from_json<PoseNode2d>(io::parse_json(j.dump()));
+    REQUIRE(h.size() == 4);
+    CHECK(h.links() == g.links());
+    CHECK(h.index_of(1) == 3);
+    CHECK(h.node(4).position == g.node(4).position);
+    CHECK(h.node(4).heading == g.node(4).heading);
+    CHECK(io::graph_to_json(h) == j);
+    CHECK(j.dump().size() < io::graph_to_json(g, io::GraphEncoding::objects).dump().size());
+
+    auto bad = j;
+    bad["links"].push_back({10, 99, 0});
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[3]") && Catch::Contains("99"));
+    bad = j;
+    bad["links"].push_back({7, 10, 2});
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[3]: duplicate link"));
+    bad = j;
+    bad["links"][0][2] = 3;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[0][2]: expected a link kind"));
+    bad = j;
+    bad["links"][0][2] = "odometry";
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("links[0][2]"));
+    bad = j;
+    bad["link_kinds"][1] = "wormhole";
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("link_kinds[1]: unknown link kind"));
+    bad = j;
+    bad["link_kinds"] = {"proximity", "odometry", "loop_closure"};  // the table defines the codes
+    const auto remapped = io::graph_from_json<PoseNode2d>(bad).links();
+    CHECK(std::count_if(remapped.begin(), remapped.end(), [](const auto& l) { return l.kind == LinkKind::proximity; }) == 2);
+    CHECK(std::count_if(remapped.begin(), remapped.end(), [](const auto& l) { return l.kind == LinkKind::odometry; }) == 1);
+    bad = j;
+    bad["nodes"][2][0] = 10;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[2]") && Catch::Contains("duplicate"));
+    bad = j;
+    bad["nodes"][1] = {7, 1.5, -0.25, 0.1};
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1]: expected [\"id\",\"x\",\"y\",\"heading\",\"stamp\"]"));
+    bad = j;
+    bad["nodes"][1][3] = nullptr;  // what nlohmann writes for NaN
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1][3] (heading): expected a number"));
+    bad = j;
+    bad["nodes"][1][2] = "12";
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[1][2] (y): expected a number"));
+    bad = j;
+    bad["nodes"][0][0] = 1e30;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("nodes[0][0] (id): expected an integer"));
+    bad = j;
+    bad["fields"] = {"id", "x", "y"};
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("fields: expected"));
+    CHECK_THROWS_WITH(io::graph_from_json<PointNode<Eigen::Vector2d>>(j), Catch::Contains("fields: expected [\"id\",\"x\",\"y\"]"));
+    bad = j;
+    bad["dimension"] = 3;
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(bad), Catch::Contains("dimension"));
+    bad = j;
+    bad["nodes"][0][0] = 99999999999LL;
+    using IntNode = PoseNode<Eigen::Vector2d, no_descriptor, int>;
+    CHECK_THROWS_WITH(io::graph_from_json<IntNode>(bad), Catch::Contains("nodes[0][0] (id): id 99999999999 overflows"));
+  }
+  SECTION("files: save_graph streams the text of graph_to_json; save -> load -> save is the identity") {
+    const auto dir = fs::temp_directory_path() / "regionmem_test_io";
+    fs::create_directories(dir);
+    const std::string path = (dir / "graph2.json").string(), again = (dir / "graph2b.json").string();
+    for (const auto enc : {io::GraphEncoding::compact, io::GraphEncoding::objects}) {
+      io::save_graph(path, g, enc);
+      std::ifstream in(path);
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      CHECK(text == io::graph_to_json(g, enc).dump() + "\n");
+      const auto h = io::load_graph<PoseNode2d>(path);
+      io::save_graph(again, h, enc);
+      std::ifstream in2(again);
+      CHECK(std::string((std::istreambuf_iterator<char>(in2)), std::istreambuf_iterator<char>()) == text);
+      std::ofstream(path) << text.substr(0, text.size() / 2);  // truncated
+      CHECK_THROWS_AS(io::load_graph<PoseNode2d>(path), parse_error);
+      CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), Catch::StartsWith(path + ":1: malformed JSON"));
+    }
+    std::ofstream(path) << "{\"dimension\": 2,\n \"nodes\": [], \"links\": [],\n \"schema\": \"regionmem.graph/0\"}";
+    CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), Catch::StartsWith(path + ": document schema is \"regionmem.graph/0\""));
+    CHECK_THROWS_AS(io::load_graph<PoseNode2d>((dir / "none.json").string()), io_error);
+    fs::remove(path);
+    fs::remove(again);
+  }
   CHECK_THROWS_AS(io::parse_json("{\"schema\": \n tru"), parse_error);
   CHECK_THROWS_WITH(io::parse_json("{\n\n]", "x.json"), Catch::Contains("x.json:3"));
 }
@@ -209,6 +304,8 @@ TEST_CASE("json: round trip is the identity on random graphs", "[io][json][prope
       if (ia != ib) g.add_link(g.id_at(ia), g.id_at(ib), static_cast<LinkKind>(std::abs((static_cast<long long>(a) + b) % 3)));
     }
     const auto h = io::graph_from_json<Node>(io::parse_json(io::graph_to_json(g).dump()));
+    RC_ASSERT(io::graph_to_json(h).dump() == io::graph_to_json(g).dump());
+    RC_ASSERT(io::graph_from_json<Node>(io::graph_to_json(g, io::GraphEncoding::objects)).links() == g.links());
     RC_ASSERT(h.size() == g.size());
     RC_ASSERT(h.links() == g.links());
     for (std::uint32_t i = 0; i < g.size(); ++i) {
@@ -219,6 +316,62 @@ TEST_CASE("json: round trip is the identity on random graphs", "[io][json][prope
       RC_ASSERT(h.node_at(i).descriptor == g.node_at(i).descriptor);
     }
   });
+}
+
+TEST_CASE("json: the streaming reader across chunk boundaries, deep nesting, odd numbers", "[io][json]") {
+  const auto dir = fs::temp_directory_path() / "regionmem_test_io";
+  fs::create_directories(dir);
+  const std::string path = (dir / "big.json").string();
+  using Node = PoseNode<Eigen::Vector3d, std::vector<float>>;
+  MapGraph<Node> g;  // ~4 MB of text: the reader refills its 1 MiB buffer inside tokens
+  for (int i = 0; i < 30000; ++i) {
+    Node n;
+    n.id = 3 * i - 7;
+    n.position = Eigen::Vector3d(i / 7.0, -i / 3.0, 1e-5 * i);
+    n.heading = i * 1e-7;
+    n.stamp = 1e20 + i;
+    n.descriptor = {static_cast<float>(i) / 9.0f};
+    g.add_node(n);
+    if (i > 0) g.add_link(n.id - 3, n.id, LinkKind::odometry);
+  }
+  io::save_graph(path, g);
+  REQUIRE(fs::file_size(path) > (std::size_t{3} << 20));
+  auto h = io::load_graph<Node>(path);
+  REQUIRE(h.size() == g.size());
+  CHECK(h.links() == g.links());
+  for (std::uint32_t i = 0; i < g.size(); ++i) {
+    REQUIRE(h.node_at(i).position == g.node_at(i).position);
+    REQUIRE(h.node_at(i).stamp == g.node_at(i).stamp);
+    REQUIRE(h.node_at(i).descriptor == g.node_at(i).descriptor);
+  }
+  // The next node fits the reserved growth room (25 %): no array of the graph is reallocated
+  // (a reallocation would add 30,000 x sizeof(Node) bytes at once).
+  const std::size_t bytes = h.memory_bytes();
+  Node next;
+  next.id = 1000000;
+  h.add_node(next);
+  CHECK(h.memory_bytes() - bytes < 1000);
+
+  // 200,000 nested arrays in an unknown member: validated without recursion, then ignored.
+  std::string deep = "{\"deep\": " + std::string(200000, '[') + std::string(200000, ']') + ", " +
+                     io::graph_to_json(MapGraph<Node>()).dump().substr(1);
+  std::ofstream(path) << deep;
+  CHECK(io::load_graph<Node>(path).size() == 0);
+  // Numbers as nlohmann reads them: -0, 1e-400 (underflow: 0), integers beyond 64 bits (doubles).
+  std::ofstream(path) << "{\"dimension\": 2, \"links\": [], \"link_kinds\": [], \"fields\": [\"id\", \"x\", \"y\", "
+                         "\"heading\", \"stamp\"], \"schema\": \"regionmem.graph/2\", \"nodes\": "
+                         "[[-0, 1e-400, -2E+2, 18446744073709551616, 0.5e1]]}";
+  const auto odd = io::load_graph<PoseNode2d>(path);
+  REQUIRE(odd.size() == 1);
+  CHECK(odd.node(0).position == Eigen::Vector2d(0.0, -200.0));
+  CHECK(odd.node(0).heading == 18446744073709551616.0);
+  CHECK(odd.node(0).stamp == 5.0);
+  for (const char* bad : {"01", "1.", "-", "1e", ".5", "+1", "1e400", "NaN", "tru", "\"\\x\""}) {
+    INFO(bad);
+    std::ofstream(path) << "{\"a\":\n[" << bad << "]}";
+    CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), Catch::StartsWith(path + ":2: malformed JSON"));
+  }
+  fs::remove(path);
 }
 
 TEST_CASE("json: atomic file write replaces the file whole", "[io][json]") {

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <random>
 #include <vector>
 
@@ -117,7 +118,18 @@ std::size_t round_trip_case(std::uint64_t seed, int saved_at, const Predictor& u
   const std::string path = temp_path(file);
   io::save_session(path, a);
   S b = io::load_session<PoseNode2d, Predictor, Policy>(path);
+  // The streamed file is the document's dump(), and save -> load -> save gives the same bytes.
+  const std::string again = path + ".again";
+  io::save_session(again, b);
+  const auto text = [](const std::string& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  const std::string saved = text(path);
+  RC_ASSERT(saved == io::session_to_json(a).dump() + "\n");
+  RC_ASSERT(text(again) == saved);
   fs::remove(path);
+  fs::remove(again);
   RC_ASSERT(io::session_to_json(b) == io::session_to_json(a));
   std::size_t moves = 0;
   for (int i = saved_at + 1; i <= saved_at + 100; ++i) {
@@ -187,8 +199,8 @@ TEST_CASE("inconsistent session documents are refused, naming the part and the p
   };
   {
     auto j = good;
-    j["schema"] = "regionmem.session/2";
-    refused(j, "regionmem.session/2");
+    j["schema"] = "regionmem.session/3";
+    refused(j, "regionmem.session/3");
   }
   {
     auto j = good;

@@ -37,6 +37,7 @@
 #include "regionmem/core/random.hpp"
 #include "regionmem/io/sqlite_store.hpp"
 #include "regionmem/predict/baselines.hpp"
+#include "session_json_bench.hpp"
 
 using namespace regionmem;
 namespace fs = std::filesystem;
@@ -46,7 +47,7 @@ namespace {
 
 constexpr const char* usage =
     "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--row 200] [--dir DIR]\n"
-    "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick]";
+    "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick] [--no-json]";
 
 using Id = std::int64_t;
 using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
@@ -141,7 +142,8 @@ nlohmann::json timing(const std::vector<double>& us) {
           {"max_us", quantile(us, 1.0)}};
 }
 
-nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::path& dir, std::size_t verify_limit) {
+nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::path& dir, std::size_t verify_limit,
+                   bool json) {
   const std::string path = (dir / ("bench-" + std::to_string(n) + ".rmdb")).string();
   fs::remove(path);
   fs::remove(path + "-wal");
@@ -156,6 +158,7 @@ nlohmann::json run(std::size_t n, std::size_t steps, const Survey& s, const fs::
   }
   prog.finish();
   out["build_s"] = std::chrono::duration<double>(Clock::now() - tb).count();
+  if (json) out["session_json"] = session_json_bench::measure(rm, dir, n, fs::read_symlink("/proc/self/exe").string());
   // Bulk write: the whole state into a new store.
   {
     io::StoreOptions o;
@@ -237,8 +240,9 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
 int main(int argc, char** argv) {
   return cli::run("regionmem-bench-store", usage, [&] {
     cli::Args a(argc, argv,
-                {"--nodes", "--steps", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore", "--expect"},
-                {"--quick"});
+                {"--nodes", "--steps", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore", "--expect",
+                 "--json-load"},
+                {"--quick", "--no-json"});
     if (a.help()) {
       std::cout << usage << "\n";
       return 0;
@@ -261,13 +265,15 @@ int main(int argc, char** argv) {
     const fs::path dir = a.get("--dir", fs::temp_directory_path().string());
     const auto verify = static_cast<std::size_t>(a.integer("--verify-limit", 100000));
     if (a.has("--restore")) return restore_only(a.get("--restore"), a.get("--expect"), s);
+    if (a.has("--json-load"))
+      return session_json_bench::child<Memory>(a.get("--json-load"), [&](Memory& m) { step(m, s, m.graph().size()); });
     if (steps == 0 || s.row < 2) throw cli::Args::usage_error("--steps and --row must be positive (row >= 2)");
     nlohmann::json report;
     report["program"] = "regionmem-bench-store";
     report["commit_cost"] = "the store's commit alone, per step (decide() and friends excluded)";
     report["runs"] = nlohmann::json::array();
     for (const std::size_t n : sizes) {
-      report["runs"].push_back(run(n, steps, s, dir, verify));
+      report["runs"].push_back(run(n, steps, s, dir, verify, !a.has("--no-json")));
       std::cerr << report["runs"].back().dump() << "\n";
     }
     const std::string text = report.dump(2);

@@ -37,7 +37,12 @@ namespace io {
 /// the rename: it throws io_error too, and `path` then already holds the new document.
 /// Complexity: O(|text|) plus two fsyncs (milliseconds on a disk). Thread-safety: may be called
 /// concurrently, also for the same path.
-inline void write_file_atomic(const std::string& path, const std::string& text) {
+/// write_file_atomic with the content produced in pieces (the whole-state JSON savers: the text is
+/// never whole in memory): `produce(write)` calls `write(const char* data, std::size_t size)` as
+/// often as it likes, in order; everything above holds (an exception from `produce` removes the
+/// temporary file and leaves `path` untouched, as a failed write does).
+template <class Produce>
+void write_file_atomic_streamed(const std::string& path, Produce&& produce) {
   auto fail = [](const std::string& what, int err) {
     throw io_error(what + ": " + std::system_category().message(err));
   };
@@ -74,18 +79,19 @@ inline void write_file_atomic(const std::string& path, const std::string& text) 
       fail("cannot create '" + name + "' for writing '" + path + "'", err);
     }
   }
-  const char* p = text.data();
-  std::size_t left = text.size();
-  while (left > 0) {
-    const ::ssize_t w = ::write(tmp.fd, p, left);
-    if (w < 0) {
-      const int err = errno;
-      if (err == EINTR) continue;
-      fail("write to '" + tmp.name + "' (saving '" + path + "') failed", err);
+  const auto write = [&](const char* p, std::size_t left) {
+    while (left > 0) {
+      const ::ssize_t w = ::write(tmp.fd, p, left);
+      if (w < 0) {
+        const int err = errno;
+        if (err == EINTR) continue;
+        fail("write to '" + tmp.name + "' (saving '" + path + "') failed", err);
+      }
+      p += w;
+      left -= static_cast<std::size_t>(w);
     }
-    p += w;
-    left -= static_cast<std::size_t>(w);
-  }
+  };
+  produce(write);
   if (::fsync(tmp.fd) != 0) {
     const int err = errno;
     fail("fsync of '" + tmp.name + "' (saving '" + path + "') failed", err);
@@ -109,6 +115,10 @@ inline void write_file_atomic(const std::string& path, const std::string& text) 
   ::close(dfd);
   if (synced != 0 && err != EINVAL)  // EINVAL: the file system cannot sync directories
     fail("saved '" + path + "' but fsync of its directory '" + dir + "' failed", err);
+}
+
+inline void write_file_atomic(const std::string& path, const std::string& text) {
+  write_file_atomic_streamed(path, [&](const auto& write) { write(text.data(), text.size()); });
 }
 
 }  // namespace io

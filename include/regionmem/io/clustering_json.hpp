@@ -17,6 +17,8 @@
 // ScatteringClusterer::from_state detects (unknown or repeated node, region id out of range,
 // link counts that do not add up, a region not connected in the graph). parse_error / io_error
 // for files. A failed load returns nothing. Complexity: O(nodes + Σ|C|² + links). Reentrant.
+// Streamed (io/detail/json_stream.hpp): save_clustering writes the text without a nlohmann tree
+// (the same bytes as clustering_to_json(c).dump()), load_clustering reads the file in chunks.
 #pragma once
 
 #include <cmath>
@@ -81,19 +83,89 @@ inline std::optional<std::uint64_t> unsigned_from_json(const nlohmann::json& j) 
 }
 }  // namespace detail
 
+namespace detail {
+
+/// Appends the clusterer's "regionmem.clustering/1" document to `out` (streamed; the text is
+/// clustering_to_json(c).dump()).
+template <class Graph, class Metric>
+void append_clustering(TextOut& out, const clustering::ScatteringClusterer<Graph, Metric>& c) {
+  const auto st = c.state();
+  out += "{\"link_count\":";
+  append_integer(out, st.link_count);
+  out += ",\"link_length_sum\":";
+  append_double(out, st.link_length_sum);
+  out += ",\"next_region\":";
+  append_integer(out, st.next_region);
+  out += ",\"nodes\":[";
+  bool first = true;
+  for (const auto& e : st.nodes) {
+    out.flush_if_full();
+    out += first ? "[" : ",[";
+    first = false;
+    append_integer(out, e.id);
+    out += ',';
+    append_integer(out, e.region);
+    out += ',';
+    append_integer(out, e.known_links);
+    out += ']';
+  }
+  out += "],\"parameters\":";
+  out += scattering_params_to_json(st.params).dump();
+  out += ",\"schema\":\"";
+  out += clustering_schema;
+  out += "\"}";
+}
+
+/// The clusterer state of the document indexed at `doc` (checked field by field; the checks
+/// against the graph are C::from_state's).
+template <class C>
+[[nodiscard]] typename C::state_type read_clustering_state(JsonReader& in, const JsonPlace& doc) {
+  using Id = typename C::id_type;
+  const std::string schema = schema_at(in, doc, clustering_schema);
+  if (schema != clustering_schema)
+    throw format_error("document schema is \"" + schema + "\", expected \"" + clustering_schema + "\"");
+  typename C::state_type st;
+  if (!doc.find("parameters")) throw format_error("parameters: missing");
+  st.params = scattering_params_from_json(member_value(in, doc, "parameters"));
+  auto count = [&](const char* key) -> std::uint64_t {
+    const auto v = unsigned_from_json(member_value(in, doc, key));
+    if (!v) throw format_error(std::string(key) + ": expected a non-negative integer");
+    return *v;
+  };
+  const std::uint64_t next = count("next_region");
+  if (next >= no_region) throw format_error("next_region: " + std::to_string(next) + " is out of range");
+  st.next_region = static_cast<RegionId>(next);
+  st.link_count = static_cast<std::size_t>(count("link_count"));
+  const nlohmann::json sum = member_value(in, doc, "link_length_sum");
+  if (!sum.is_number() || !std::isfinite(sum.get<double>()) || sum.get<double>() < 0)
+    throw format_error("link_length_sum: expected a finite non-negative number");
+  st.link_length_sum = sum.get<double>();
+  const JsonPlace* nodes = doc.find("nodes");
+  if (!nodes || !nodes->is_array()) throw format_error("nodes: expected an array");
+  st.nodes.reserve(nodes->size);
+  std::vector<nlohmann::json> e;
+  in.seek(*nodes);
+  in.expect('[');
+  for (std::size_t i = 0; in.next(']', i == 0); ++i) {
+    const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
+    if (!in.row(e) || e.size() != 3) throw format_error(where() + ": expected [id, region, known_links]");
+    const Id id = id_at<Id>(e[0], [&] { return where() + "[0]"; });
+    const auto region = unsigned_from_json(e[1]);
+    const auto known = unsigned_from_json(e[2]);
+    if (!region || *region >= no_region) throw format_error(where() + "[1]: expected a region id");
+    if (!known || *known > std::numeric_limits<std::uint32_t>::max())
+      throw format_error(where() + "[2]: expected a link count");
+    st.nodes.push_back({id, static_cast<RegionId>(*region), static_cast<std::uint32_t>(*known)});
+  }
+  return st;
+}
+
+}  // namespace detail
+
+/// The clusterer's state as a "regionmem.clustering/1" document.
 template <class Graph, class Metric>
 [[nodiscard]] nlohmann::json clustering_to_json(const clustering::ScatteringClusterer<Graph, Metric>& c) {
-  const auto st = c.state();
-  nlohmann::json j;
-  j["schema"] = clustering_schema;
-  j["parameters"] = scattering_params_to_json(st.params);
-  j["next_region"] = st.next_region;
-  j["link_count"] = st.link_count;
-  j["link_length_sum"] = st.link_length_sum;
-  nlohmann::json nodes = nlohmann::json::array();
-  for (const auto& e : st.nodes) nodes.push_back(nlohmann::json::array({e.id, e.region, e.known_links}));
-  j["nodes"] = std::move(nodes);
-  return j;
+  return detail::json_of([&](detail::TextOut& out) { detail::append_clustering(out, c); });
 }
 
 /// Rebuilds a clusterer over `graph` (which must outlive it) from a "regionmem.clustering/1"
@@ -103,55 +175,25 @@ template <class Graph, class Metric = Euclidean>
                                                                                   const Graph& graph,
                                                                                   Metric metric = {}) {
   using C = clustering::ScatteringClusterer<Graph, Metric>;
-  using Id = typename C::id_type;
-  check_schema(j, clustering_schema);
-  typename C::state_type st;
-  const auto params = j.find("parameters");
-  if (params == j.end()) throw format_error("parameters: missing");
-  st.params = scattering_params_from_json(*params);
-  auto count = [&](const char* key) -> std::uint64_t {
-    const auto it = j.find(key);
-    const auto v = it == j.end() ? std::nullopt : detail::unsigned_from_json(*it);
-    if (!v) throw format_error(std::string(key) + ": expected a non-negative integer");
-    return *v;
-  };
-  const std::uint64_t next = count("next_region");
-  if (next >= no_region) throw format_error("next_region: " + std::to_string(next) + " is out of range");
-  st.next_region = static_cast<RegionId>(next);
-  st.link_count = static_cast<std::size_t>(count("link_count"));
-  const auto sum = j.find("link_length_sum");
-  if (sum == j.end() || !sum->is_number() || !std::isfinite(sum->get<double>()) || sum->get<double>() < 0)
-    throw format_error("link_length_sum: expected a finite non-negative number");
-  st.link_length_sum = sum->get<double>();
-  const auto nodes = j.find("nodes");
-  if (nodes == j.end() || !nodes->is_array()) throw format_error("nodes: expected an array");
-  st.nodes.reserve(nodes->size());
-  for (std::size_t i = 0; i < nodes->size(); ++i) {
-    const std::string where = "nodes[" + std::to_string(i) + "]";
-    const auto& e = (*nodes)[i];
-    if (!e.is_array() || e.size() != 3) throw format_error(where + ": expected [id, region, known_links]");
-    const Id id = detail::id_from_json<Id>(e[0], where + "[0]");
-    const auto region = detail::unsigned_from_json(e[1]);
-    const auto known = detail::unsigned_from_json(e[2]);
-    if (!region || *region >= no_region) throw format_error(where + "[1]: expected a region id");
-    if (!known || *known > std::numeric_limits<std::uint32_t>::max())
-      throw format_error(where + "[2]: expected a link count");
-    st.nodes.push_back({id, static_cast<RegionId>(*region), static_cast<std::uint32_t>(*known)});
-  }
-  return C::from_state(graph, st, std::move(metric));
+  const std::string text = j.dump();
+  detail::JsonReader in(text, "<json>");
+  const detail::JsonPlace doc = in.index(1);
+  return C::from_state(graph, detail::read_clustering_state<C>(in, doc), std::move(metric));
 }
 
 template <class Graph, class Metric>
 void save_clustering(const std::string& path, const clustering::ScatteringClusterer<Graph, Metric>& c) {
-  write_json_file(path, clustering_to_json(c), -1);
+  detail::save_streamed(path, [&](detail::TextOut& out) { detail::append_clustering(out, c); });
 }
 
 template <class Graph, class Metric = Euclidean>
 [[nodiscard]] clustering::ScatteringClusterer<Graph, Metric> load_clustering(const std::string& path,
                                                                              const Graph& graph, Metric metric = {}) {
-  const auto j = read_json_file(path);
+  using C = clustering::ScatteringClusterer<Graph, Metric>;
+  detail::JsonReader in(path);
+  const detail::JsonPlace doc = in.index(1);
   try {
-    return clustering_from_json<Graph, Metric>(j, graph, std::move(metric));
+    return C::from_state(graph, detail::read_clustering_state<C>(in, doc), std::move(metric));
   } catch (const format_error& e) {
     throw format_error(path + ": " + e.what());
   }

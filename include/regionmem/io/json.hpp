@@ -1,19 +1,34 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: JSON I/O of the map graph (schema "regionmem.graph/1") and JSON file helpers.
+// regionmem: JSON I/O of the map graph (schema "regionmem.graph/2"; "regionmem.graph/1" is still
+// read) and JSON file helpers.
 //
-// Document:
+// Document "regionmem.graph/2" (written; compact: the shipped node types are arrays, no key names):
+//   {"dimension": 2, "fields": ["id", "x", "y", "heading", "stamp"],
+//    "link_kinds": ["odometry", "loop_closure", "proximity"],
+//    "links": [[a, b, kind], ...],                  // kind: an index into "link_kinds"
+//    "nodes": [[7, x, y, h, t], ...], "schema": "regionmem.graph/2"}
+// "fields" names a node array's columns: "id", "x", "y" (, "z" in 3-D), then "heading", "stamp" for a
+// PoseNode and "descriptor" (an array) for a PoseNode with one. A host node type is written as its
+// own nlohmann `to_json` object instead (no "fields"), and read with its `from_json` (ADL or
+// adl_serializer), which must write/read "id" and "position" as in /1.
+// Document "regionmem.graph/1" (read; written with GraphEncoding::objects):
 //   {"schema": "regionmem.graph/1", "dimension": 2,
 //    "nodes": [{"id": 7, "position": [x, y], "heading": h, "stamp": t, "descriptor": [...]}, ...],
 //    "links": [[a, b, "odometry" | "loop_closure" | "proximity"], ...]}
-// Nodes are listed in insertion order (so ages survive a round trip); "heading", "stamp" and
-// "descriptor" appear when the node type has them. Node types: PointNode and PoseNode are handled
-// here; a host type is serialised through its own nlohmann `to_json`/`from_json` (ADL or
-// adl_serializer), which must write/read "id" and "position" as above.
+// Nodes are listed in insertion order (so ages survive a round trip). /2 is /1 without the key
+// names (81 % of a 10^6-node session was /1 graph text, issue 19): 40 % fewer bytes per node.
+//
+// Streaming (io/detail/json_stream.hpp): the savers write the text directly (no nlohmann tree), with
+// nlohmann's number formatting, so the text equals graph_to_json(g).dump() and save -> load -> save
+// is the identity; load_graph reads a file in chunks (never the whole text in memory) and decodes
+// the arrays value by value. The tree functions (graph_to_json / graph_from_json) go through the
+// same writer and reader. The loaded graph reserves 25 % growth room (n + n / 4), so the first
+// add_node after a load does not reallocate the node arrays.
 //
 // Failure modes: format_error naming the JSON path of the first bad value (wrong schema or
-// version, wrong dimension, non-numbers, duplicate ids, links to unknown ids, self-links, duplicate
-// links); parse_error for text that is not JSON; io_error for files. Loading builds a new graph, so a
-// failed load changes nothing. Thread-safety: reentrant.
+// version, wrong dimension or fields, non-numbers, duplicate ids, links to unknown ids, self-links,
+// duplicate links); parse_error for text that is not JSON; io_error for files. Loading builds a new
+// graph, so a failed load changes nothing. Thread-safety: reentrant.
 #pragma once
 
 #include <cmath>
@@ -31,11 +46,19 @@
 #include "regionmem/core/error.hpp"
 #include "regionmem/graph/map_graph.hpp"
 #include "regionmem/io/atomic_file.hpp"
+#include "regionmem/io/detail/json_stream.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* graph_schema = "regionmem.graph/1";
+inline constexpr const char* graph_schema = "regionmem.graph/2";     ///< written
+inline constexpr const char* graph_schema_v1 = "regionmem.graph/1";  ///< still read
+
+/// How graph_to_json / save_graph write the nodes.
+enum class GraphEncoding {
+  compact,  ///< "regionmem.graph/2": node arrays (the default)
+  objects,  ///< "regionmem.graph/1": node objects with key names (for readers of /1)
+};
 
 namespace detail {
 
@@ -123,6 +146,21 @@ void descriptor_to_json(nlohmann::json& j, const D& d) {
   }
 }
 
+/// The descriptor from its JSON value `x`; `where` names the value ("nodes[3].descriptor").
+template <class D>
+void descriptor_value_from_json(const nlohmann::json& x, D& d, const std::string& where) {
+  if constexpr (is_float_vector_v<D>) {
+    if (!x.is_array()) throw format_error(where + ": expected an array of numbers");
+    d.resize(static_cast<decltype(d.size())>(x.size()));
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      using Scalar = std::remove_cvref_t<decltype(d[0])>;
+      d[static_cast<decltype(d.size())>(i)] = real_from_json<Scalar>(x[i], where + "[" + std::to_string(i) + "]");
+    }
+  } else {
+    d = x.template get<D>();
+  }
+}
+
 template <class D>
 void descriptor_from_json(const nlohmann::json& j, D& d, const std::string& where) {
   if constexpr (std::is_same_v<D, no_descriptor>) {
@@ -132,17 +170,63 @@ void descriptor_from_json(const nlohmann::json& j, D& d, const std::string& wher
   } else {
     auto it = j.find("descriptor");
     if (it == j.end()) throw format_error(where + ".descriptor: missing");
-    if constexpr (is_float_vector_v<D>) {
-      if (!it->is_array()) throw format_error(where + ".descriptor: expected an array of numbers");
-      d.resize(static_cast<decltype(d.size())>(it->size()));
-      for (std::size_t i = 0; i < it->size(); ++i) {
-        using Scalar = std::remove_cvref_t<decltype(d[0])>;
-        d[static_cast<decltype(d.size())>(i)] =
-            real_from_json<Scalar>((*it)[i], where + ".descriptor[" + std::to_string(i) + "]");
-      }
-    } else {
-      d = it->template get<D>();
+    descriptor_value_from_json(*it, d, where + ".descriptor");
+  }
+}
+
+/// Fast paths of id_from_json / real_from_json for the big arrays: the message (and `where`, a
+/// callable) is built only when the value is refused.
+template <class Id, class Where>
+Id id_at(const nlohmann::json& x, Where&& where) {
+  if (x.is_number_unsigned()) {
+    const auto u = x.get<std::uint64_t>();
+    if (u <= static_cast<std::uint64_t>(std::numeric_limits<Id>::max())) return static_cast<Id>(u);
+  }
+  return id_from_json<Id>(x, where());
+}
+template <class T, class Where>
+T real_at(const nlohmann::json& x, Where&& where) {
+  if (x.is_number_float()) {
+    const double d = x.get<double>();
+    if (std::fabs(d) <= static_cast<double>(std::numeric_limits<T>::max())) return static_cast<T>(d);
+  }
+  return real_from_json<T>(x, where());
+}
+
+/// True for the node types written as arrays in "regionmem.graph/2" (PointNode, PoseNode).
+template <class Node>
+struct compact_node : std::false_type {};
+template <Position P, NodeIdType Id>
+struct compact_node<PointNode<P, Id>> : std::true_type {};
+template <Position P, class D, NodeIdType Id>
+struct compact_node<PoseNode<P, D, Id>> : std::true_type {};
+
+template <class Node>
+struct has_descriptor : std::false_type {};
+template <Position P, class D, NodeIdType Id>
+struct has_descriptor<PoseNode<P, D, Id>> : std::bool_constant<!std::is_same_v<D, no_descriptor>> {};
+
+/// The "fields" of a compact node type, as JSON text (`["id","x","y","heading","stamp"]`).
+template <class Node>
+std::string compact_fields() {
+  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
+  std::string f = dim == 3 ? "[\"id\",\"x\",\"y\",\"z\"" : "[\"id\",\"x\",\"y\"";
+  if constexpr (node_has_heading_v<Node>) f += ",\"heading\",\"stamp\"";
+  if constexpr (has_descriptor<Node>::value) f += ",\"descriptor\"";
+  return f + "]";
+}
+
+template <class D>
+void append_descriptor(TextOut& out, const D& d) {
+  if constexpr (is_float_vector_v<D>) {
+    out += '[';
+    for (std::size_t i = 0; i < static_cast<std::size_t>(d.size()); ++i) {
+      if (i > 0) out += ',';
+      append_double(out, static_cast<double>(d[static_cast<decltype(d.size())>(i)]));
     }
+    out += ']';
+  } else {
+    out += nlohmann::json(d).dump();
   }
 }
 
@@ -188,23 +272,219 @@ void node_from_json(const nlohmann::json& j, Node& n, const std::string& where) 
   }
 }
 
-/// The graph as a "regionmem.graph/1" document.
+namespace detail {
+
+/// Appends the graph's document (see the file comment) to `out`, keys in nlohmann's (sorted) order.
 template <GraphNode Node>
-[[nodiscard]] nlohmann::json graph_to_json(const MapGraph<Node>& g) {
-  nlohmann::json j;
-  j["schema"] = graph_schema;
-  j["dimension"] = node_position_t<Node>::RowsAtCompileTime;
-  nlohmann::json nodes = nlohmann::json::array();
+void append_graph(TextOut& out, const MapGraph<Node>& g, GraphEncoding encoding = GraphEncoding::compact) {
+  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
+  const bool compact = encoding == GraphEncoding::compact;
+  out += "{\"dimension\":";
+  append_integer(out, dim);
+  if (compact && compact_node<Node>::value) out += ",\"fields\":" + compact_fields<Node>();
+  if (compact) out += ",\"link_kinds\":[\"odometry\",\"loop_closure\",\"proximity\"]";
+  out += ",\"links\":[";
+  bool first = true;
+  using Index = typename MapGraph<Node>::index_type;
+  // g.links()'s order, without its copy of every link.
+  for (Index i = 0; i < static_cast<Index>(g.size()); ++i) {
+    g.for_each_neighbor_at(i, [&](Index to, LinkKind kind) {
+      if (!(i < to)) return;
+      out.flush_if_full();
+      out += first ? "[" : ",[";
+      first = false;
+      append_integer(out, g.id_at(i));
+      out += ',';
+      append_integer(out, g.id_at(to));
+      if (compact) {
+        out += ',';
+        append_integer(out, static_cast<int>(kind));
+        out += ']';
+      } else {
+        out += ",\"";
+        out += to_string(kind);
+        out += "\"]";
+      }
+    });
+  }
+  out += "],\"nodes\":[";
+  first = true;
   for (const auto& n : g.nodes()) {
+    out.flush_if_full();
+    if (!first) out += ',';
+    first = false;
+    if constexpr (compact_node<Node>::value) {
+      if (compact) {
+        out += '[';
+        append_integer(out, n.id);
+        for (int k = 0; k < dim; ++k) {
+          out += ',';
+          append_double(out, static_cast<double>(n.position[k]));
+        }
+        if constexpr (node_has_heading_v<Node>) {
+          out += ',';
+          append_double(out, n.heading);
+          out += ',';
+          append_double(out, n.stamp);
+        }
+        if constexpr (has_descriptor<Node>::value) {
+          out += ',';
+          append_descriptor(out, n.descriptor);
+        }
+        out += ']';
+        continue;
+      }
+    }
     nlohmann::json x;
     node_to_json(x, n);
-    nodes.push_back(std::move(x));
+    out += x.dump();
   }
-  j["nodes"] = std::move(nodes);
-  nlohmann::json links = nlohmann::json::array();
-  for (const auto& l : g.links()) links.push_back(nlohmann::json::array({l.a, l.b, std::string(to_string(l.kind))}));
-  j["links"] = std::move(links);
-  return j;
+  out += "],\"schema\":\"";
+  out += compact ? graph_schema : graph_schema_v1;
+  out += "\"}";
+}
+
+/// The schema string of the object at `doc` (format_error as check_schema words it); the reader is
+/// left anywhere.
+inline std::string schema_at(JsonReader& in, const JsonPlace& doc, const std::string& expected) {
+  if (!doc.is_object()) throw format_error("document: expected a JSON object");
+  const JsonPlace* s = doc.find("schema");
+  nlohmann::json v;
+  if (s) {
+    in.seek(*s);
+    v = in.value();
+  }
+  if (!v.is_string()) throw format_error("document has no \"schema\" string (expected \"" + expected + "\")");
+  return v.get<std::string>();
+}
+
+/// The value of member `key` of the object at `doc` (null when absent): for the small fields.
+inline nlohmann::json member_value(JsonReader& in, const JsonPlace& doc, const char* key) {
+  const JsonPlace* p = doc.find(key);
+  if (!p) return nlohmann::json();
+  in.seek(*p);
+  return in.value();
+}
+
+/// Reads a graph document ("regionmem.graph/2" or /1) indexed at `doc`. Strong guarantee.
+template <GraphNode Node>
+[[nodiscard]] MapGraph<Node> read_graph(JsonReader& in, const JsonPlace& doc) {
+  using Id = node_id_t<Node>;
+  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
+  const std::string schema = schema_at(in, doc, graph_schema);
+  const bool v2 = schema == graph_schema;
+  if (!v2 && schema != graph_schema_v1)
+    throw format_error("document schema is \"" + schema + "\", expected \"" + graph_schema + "\" (or \"" +
+                       graph_schema_v1 + "\")");
+  const nlohmann::json d = member_value(in, doc, "dimension");
+  if (!d.is_number_integer() || d.get<long long>() != dim)
+    throw format_error("dimension: expected " + std::to_string(dim));
+  const JsonPlace* nodes = doc.find("nodes");
+  const JsonPlace* links = doc.find("links");
+  if (!nodes || !nodes->is_array()) throw format_error("nodes: expected an array");
+  if (!links || !links->is_array()) throw format_error("links: expected an array");
+  std::vector<LinkKind> kinds{LinkKind::odometry, LinkKind::loop_closure, LinkKind::proximity};
+  bool arrays = false;  // compact node rows
+  if (v2) {
+    const nlohmann::json f = member_value(in, doc, "fields");
+    if constexpr (compact_node<Node>::value) {
+      const nlohmann::json want = nlohmann::json::parse(compact_fields<Node>());
+      if (f != want) throw format_error("fields: expected " + want.dump() + " for this node type, got " + f.dump());
+      arrays = true;
+    } else {
+      if (!f.is_null())
+        throw format_error("fields: this node type is written as objects (its own to_json), the document has " +
+                           f.dump());
+    }
+    const nlohmann::json k = member_value(in, doc, "link_kinds");
+    if (!k.is_array()) throw format_error("link_kinds: expected an array of link kind names");
+    kinds.clear();
+    for (std::size_t i = 0; i < k.size(); ++i) {
+      if (!k[i].is_string()) throw format_error("link_kinds[" + std::to_string(i) + "]: expected a link kind name");
+      try {
+        kinds.push_back(link_kind_from_string(k[i].get<std::string>()));
+      } catch (const error& e) {
+        throw format_error("link_kinds[" + std::to_string(i) + "]: " + e.what());
+      }
+    }
+  }
+  MapGraph<Node> g;
+  g.reserve(nodes->size + nodes->size / 4);  // growth room: the next add_node does not reallocate
+  std::vector<nlohmann::json> row;
+  in.seek(*nodes);
+  in.expect('[');
+  const std::size_t width =
+      static_cast<std::size_t>(1 + dim) + (node_has_heading_v<Node> ? 2 : 0) + (has_descriptor<Node>::value ? 1 : 0);
+  for (std::size_t i = 0; in.next(']', i == 0); ++i) {
+    const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
+    Node n{};
+    if (arrays) {
+      if constexpr (compact_node<Node>::value) {
+        if (!in.row(row) || row.size() != width)
+          throw format_error(where() + ": expected " + compact_fields<Node>() + " (see \"fields\")");
+        n.id = id_at<Id>(row[0], [&] { return where() + "[0] (id)"; });
+        for (int k = 0; k < dim; ++k)
+          n.position[k] = real_at<typename node_position_t<Node>::Scalar>(row[static_cast<std::size_t>(1 + k)], [&] {
+            return where() + "[" + std::to_string(1 + k) + "] (" + "xyz"[k] + ")";
+          });
+        if constexpr (node_has_heading_v<Node>) {
+          n.heading = real_at<double>(row[static_cast<std::size_t>(1 + dim)],
+                                      [&] { return where() + "[" + std::to_string(1 + dim) + "] (heading)"; });
+          n.stamp = real_at<double>(row[static_cast<std::size_t>(2 + dim)],
+                                    [&] { return where() + "[" + std::to_string(2 + dim) + "] (stamp)"; });
+        }
+        if constexpr (has_descriptor<Node>::value)
+          descriptor_value_from_json(row[width - 1], n.descriptor,
+                                     where() + "[" + std::to_string(width - 1) + "] (descriptor)");
+      }
+    } else {
+      node_from_json(in.value(), n, where());
+    }
+    try {
+      g.add_node(std::move(n));
+    } catch (const error& e) {
+      throw format_error(where() + ": " + e.what());
+    }
+  }
+  in.seek(*links);
+  in.expect('[');
+  for (std::size_t i = 0; in.next(']', i == 0); ++i) {
+    const auto where = [&] { return "links[" + std::to_string(i) + "]"; };
+    const bool is_row = in.row(row);
+    LinkKind kind = LinkKind::odometry;
+    if (v2) {
+      if (!is_row || row.size() != 3) throw format_error(where() + ": expected [id, id, kind]");
+      const auto code = row[2].is_number_unsigned() ? row[2].get<std::uint64_t>() : kinds.size();
+      if (code >= kinds.size())
+        throw format_error(where() + "[2]: expected a link kind, an index into link_kinds (0.." +
+                           std::to_string(kinds.size()) + "), got " + row[2].dump());
+      kind = kinds[static_cast<std::size_t>(code)];
+    } else {
+      if (!is_row || row.size() != 3 || !row[2].is_string()) throw format_error(where() + ": expected [id, id, kind]");
+    }
+    const Id a = id_at<Id>(row[0], [&] { return where() + "[0]"; });
+    const Id b = id_at<Id>(row[1], [&] { return where() + "[1]"; });
+    try {
+      if (!v2) kind = link_kind_from_string(row[2].get<std::string>());
+      if (!g.add_link(a, b, kind))
+        throw format_error(where() + ": duplicate link " + std::to_string(static_cast<long long>(a)) + "-" +
+                           std::to_string(static_cast<long long>(b)));
+    } catch (const format_error&) {
+      throw;
+    } catch (const error& e) {
+      throw format_error(where() + ": " + e.what());
+    }
+  }
+  return g;
+}
+
+}  // namespace detail
+
+/// The graph as a "regionmem.graph/2" document (GraphEncoding::objects: "regionmem.graph/1"). Its
+/// dump() is the text save_graph writes.
+template <GraphNode Node>
+[[nodiscard]] nlohmann::json graph_to_json(const MapGraph<Node>& g, GraphEncoding encoding = GraphEncoding::compact) {
+  return detail::json_of([&](detail::TextOut& out) { detail::append_graph(out, g, encoding); });
 }
 
 /// Throws format_error unless `j` is an object whose "schema" is `expected`.
@@ -217,47 +497,33 @@ inline void check_schema(const nlohmann::json& j, const std::string& expected) {
     throw format_error("document schema is \"" + it->get<std::string>() + "\", expected \"" + expected + "\"");
 }
 
-/// Rebuilds a graph from a "regionmem.graph/1" document. Strong guarantee (returns a new graph).
+/// Rebuilds a graph from a "regionmem.graph/2" or "/1" document. Strong guarantee (returns a new
+/// graph).
 template <GraphNode Node>
 [[nodiscard]] MapGraph<Node> graph_from_json(const nlohmann::json& j) {
-  using Id = node_id_t<Node>;
-  check_schema(j, graph_schema);
-  const auto dim = j.find("dimension");
-  if (dim == j.end() || !dim->is_number_integer() || dim->get<long long>() != node_position_t<Node>::RowsAtCompileTime)
-    throw format_error("dimension: expected " + std::to_string(node_position_t<Node>::RowsAtCompileTime));
-  const auto nodes = j.find("nodes");
-  const auto links = j.find("links");
-  if (nodes == j.end() || !nodes->is_array()) throw format_error("nodes: expected an array");
-  if (links == j.end() || !links->is_array()) throw format_error("links: expected an array");
-  MapGraph<Node> g;
-  g.reserve(nodes->size());
-  for (std::size_t i = 0; i < nodes->size(); ++i) {
-    const std::string where = "nodes[" + std::to_string(i) + "]";
-    Node n{};
-    node_from_json((*nodes)[i], n, where);
-    try {
-      g.add_node(std::move(n));
-    } catch (const error& e) {
-      throw format_error(where + ": " + e.what());
-    }
+  const std::string text = j.dump();
+  detail::JsonReader in(text, "<json>");
+  const detail::JsonPlace doc = in.index(1);
+  return detail::read_graph<Node>(in, doc);
+}
+
+/// Saves a graph document atomically (io_error; the previous file is intact on failure).
+template <GraphNode Node>
+void save_graph(const std::string& path, const MapGraph<Node>& g, GraphEncoding encoding = GraphEncoding::compact) {
+  detail::save_streamed(path, [&](detail::TextOut& out) { detail::append_graph(out, g, encoding); });
+}
+
+/// Loads a graph file (/2 or /1), streaming: io_error, parse_error, or format_error prefixed with
+/// the path.
+template <GraphNode Node>
+[[nodiscard]] MapGraph<Node> load_graph(const std::string& path) {
+  detail::JsonReader in(path);
+  const detail::JsonPlace doc = in.index(1);
+  try {
+    return detail::read_graph<Node>(in, doc);
+  } catch (const format_error& e) {
+    throw format_error(path + ": " + e.what());
   }
-  for (std::size_t i = 0; i < links->size(); ++i) {
-    const std::string where = "links[" + std::to_string(i) + "]";
-    const auto& l = (*links)[i];
-    if (!l.is_array() || l.size() != 3 || !l[2].is_string()) throw format_error(where + ": expected [id, id, kind]");
-    const Id a = detail::id_from_json<Id>(l[0], where + "[0]");
-    const Id b = detail::id_from_json<Id>(l[1], where + "[1]");
-    try {
-      if (!g.add_link(a, b, link_kind_from_string(l[2].get<std::string>())))
-        throw format_error(where + ": duplicate link " + std::to_string(static_cast<long long>(a)) + "-" +
-                           std::to_string(static_cast<long long>(b)));
-    } catch (const format_error&) {
-      throw;
-    } catch (const error& e) {
-      throw format_error(where + ": " + e.what());
-    }
-  }
-  return g;
 }
 
 /// Parses JSON text; throws parse_error (source and line) on malformed text, including numbers

@@ -25,6 +25,8 @@
 // memory, load, then call WorkingMemory::set_capacity().
 // Failure modes: format_error naming the JSON path of the first bad value (also for wrong
 // schema/version); the memory is unchanged on any throw.
+// Streamed (io/detail/json_stream.hpp): save_memory_file writes the text without a nlohmann tree
+// (the same bytes as memory_to_json(m).dump()); the loaders decode the node array value by value.
 // Complexity: O(n log n) for n saved nodes. Thread-safety: reentrant; load mutates the memory.
 #pragma once
 
@@ -41,27 +43,152 @@ namespace io {
 
 inline constexpr const char* memory_schema = "regionmem.memory/1";
 
+namespace detail {
+
+/// Appends the snapshot's "regionmem.memory/1" document to `out` (streamed; the text is
+/// memory_snapshot_to_json(s).dump()).
+template <class Id>
+void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
+  out += "{\"capacity\":";
+  append_integer(out, s.params.capacity);
+  out += ",\"clock\":";
+  append_integer(out, s.clock);
+  out += ",\"grid_cell\":";
+  append_double(out, s.params.grid_cell);
+  out += ",\"last_loop_closure\":";
+  if (s.last_loop_closure) append_integer(out, *s.last_loop_closure);
+  else out += "null";
+  out += ",\"nodes\":[";
+  bool first = true;
+  for (const auto& n : s.nodes) {
+    out.flush_if_full();
+    out += first ? "[" : ",[";
+    first = false;
+    append_integer(out, n.id);
+    out += ",\"";
+    out += memory::to_string(n.place);
+    out += "\",";
+    if (n.region != no_region) append_integer(out, n.region);
+    else out += "null";
+    out += ',';
+    append_integer(out, n.weight);
+    if (n.place == memory::Place::wm) {
+      out += ',';
+      append_integer(out, n.entered);
+    }
+    out += ']';
+  }
+  out += "],\"schema\":\"";
+  out += memory_schema;
+  out += "\",\"stm\":[";
+  first = true;
+  for (const auto& id : s.stm) {
+    if (!first) out += ',';
+    first = false;
+    append_integer(out, id);
+  }
+  out += "],\"stm_size\":";
+  append_integer(out, s.params.stm_size);
+  out += '}';
+}
+
+/// Reads a "regionmem.memory/1" document indexed at `doc`, cross-checked against `graph` (see the
+/// file comment). Throws format_error; builds a new value.
+template <class Graph>
+[[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> read_memory_snapshot(JsonReader& in, const JsonPlace& doc,
+                                                                                  const Graph& graph) {
+  using Id = typename Graph::id_type;
+  const std::string schema = schema_at(in, doc, memory_schema);
+  if (schema != memory_schema)
+    throw format_error("document schema is \"" + schema + "\", expected \"" + memory_schema + "\"");
+  memory::MemorySnapshot<Id> s;
+  auto size_field = [&](const char* key) -> std::size_t {
+    const nlohmann::json v = member_value(in, doc, key);
+    if (!v.is_number_unsigned()) throw format_error(std::string(key) + ": expected an unsigned integer");
+    return v.get<std::size_t>();
+  };
+  s.params.capacity = size_field("capacity");
+  s.params.stm_size = size_field("stm_size");
+  {
+    const nlohmann::json g = member_value(in, doc, "grid_cell");
+    if (!g.is_number()) throw format_error("document.grid_cell: expected a number");
+    s.params.grid_cell = real_from_json<double>(g, "document.grid_cell");
+  }
+  try {
+    s.params.validate();
+  } catch (const error& e) {
+    throw format_error(std::string("document: ") + e.what());
+  }
+  if (doc.find("clock")) {
+    const nlohmann::json c = member_value(in, doc, "clock");
+    if (!c.is_number_unsigned()) throw format_error("clock: expected an unsigned integer");
+    s.clock = c.get<std::uint64_t>();
+  }
+  const JsonPlace* nodes = doc.find("nodes");
+  if (!nodes || !nodes->is_array()) throw format_error("nodes: expected an array");
+  std::vector<char> seen(graph.size(), 0);  // by graph index
+  s.nodes.reserve(nodes->size);
+  std::vector<nlohmann::json> n;
+  in.seek(*nodes);
+  in.expect('[');
+  for (std::size_t i = 0; in.next(']', i == 0); ++i) {
+    const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
+    if (!in.row(n) || n.size() < 4 || n.size() > 5 || !n[1].is_string())
+      throw format_error(where() + ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, weight, entered]");
+    typename memory::MemorySnapshot<Id>::Node node{};
+    node.id = id_at<Id>(n[0], [&] { return where() + "[0]"; });
+    if (!graph.contains(node.id))
+      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " is not in the graph");
+    const auto gi = graph.index_of(node.id);
+    if (seen[static_cast<std::size_t>(gi)])
+      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
+    seen[static_cast<std::size_t>(gi)] = 1;
+    try {
+      node.place = memory::place_from_string(n[1].get_ref<const std::string&>());
+    } catch (const error& e) {
+      throw format_error(where() + "[1]: " + e.what());
+    }
+    if (n[2].is_null()) node.region = no_region;
+    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region) node.region = n[2].get<RegionId>();
+    else throw format_error(where() + "[2]: expected a region id or null");
+    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
+      throw format_error(where() + "[3]: expected a weight >= 0");
+    node.weight = n[3].get<int>();
+    if (n.size() == 5) {
+      if (node.place != memory::Place::wm)
+        throw format_error(where() + "[4]: only a WM node has an entry step (this one is in " +
+                           std::string(memory::to_string(node.place)) + ")");
+      if (!n[4].is_number_unsigned() || n[4].get<std::uint64_t>() > s.clock)
+        throw format_error(where() + "[4]: expected the step the node entered WM, an unsigned integer <= clock " +
+                           std::to_string(s.clock));
+      node.entered = n[4].get<std::uint64_t>();
+    }
+    s.nodes.push_back(node);
+  }
+  const JsonPlace* stm = doc.find("stm");
+  if (!stm || !stm->is_array()) throw format_error("stm: expected an array");
+  in.seek(*stm);
+  in.expect('[');
+  for (std::size_t i = 0; in.next(']', i == 0); ++i)
+    s.stm.push_back(id_from_json<Id>(in.value(), "stm[" + std::to_string(i) + "]"));
+  if (!doc.find("last_loop_closure")) throw format_error("last_loop_closure: missing (null when none)");
+  const nlohmann::json lc = member_value(in, doc, "last_loop_closure");
+  if (!lc.is_null()) {
+    s.last_loop_closure = id_from_json<Id>(lc, "last_loop_closure");
+    if (!graph.contains(*s.last_loop_closure) ||
+        !seen[static_cast<std::size_t>(graph.index_of(*s.last_loop_closure))])
+      throw format_error("last_loop_closure: node " + std::to_string(static_cast<long long>(*s.last_loop_closure)) +
+                         " is not listed");
+  }
+  return s;
+}
+
+}  // namespace detail
+
 /// A snapshot as a "regionmem.memory/1" document.
 template <class Id>
 [[nodiscard]] nlohmann::json memory_snapshot_to_json(const memory::MemorySnapshot<Id>& s) {
-  nlohmann::json j;
-  j["schema"] = memory_schema;
-  j["capacity"] = s.params.capacity;
-  j["stm_size"] = s.params.stm_size;
-  j["grid_cell"] = s.params.grid_cell;
-  j["clock"] = s.clock;
-  nlohmann::json nodes = nlohmann::json::array();
-  for (const auto& n : s.nodes) {
-    nlohmann::json region = nullptr;
-    if (n.region != no_region) region = n.region;
-    auto entry = nlohmann::json::array({n.id, std::string(memory::to_string(n.place)), region, n.weight});
-    if (n.place == memory::Place::wm) entry.push_back(n.entered);
-    nodes.push_back(std::move(entry));
-  }
-  j["nodes"] = std::move(nodes);
-  j["stm"] = s.stm;
-  j["last_loop_closure"] = s.last_loop_closure ? nlohmann::json(*s.last_loop_closure) : nlohmann::json(nullptr);
-  return j;
+  return detail::json_of([&](detail::TextOut& out) { detail::append_memory_snapshot(out, s); });
 }
 
 /// The memory's state as a "regionmem.memory/1" document.
@@ -80,75 +207,10 @@ template <class Graph, class Policy>
 template <class Graph>
 [[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> memory_snapshot_from_json(const nlohmann::json& j,
                                                                                        const Graph& graph) {
-  using Id = typename Graph::id_type;
-  check_schema(j, memory_schema);
-  memory::MemorySnapshot<Id> s;
-  auto size_field = [&](const char* key) -> std::size_t {
-    auto it = j.find(key);
-    if (it == j.end() || !it->is_number_unsigned()) throw format_error(std::string(key) + ": expected an unsigned integer");
-    return it->get<std::size_t>();
-  };
-  s.params.capacity = size_field("capacity");
-  s.params.stm_size = size_field("stm_size");
-  s.params.grid_cell = detail::number_from_json(j, "grid_cell", "document");
-  try {
-    s.params.validate();
-  } catch (const error& e) {
-    throw format_error(std::string("document: ") + e.what());
-  }
-  if (const auto c = j.find("clock"); c != j.end()) {
-    if (!c->is_number_unsigned()) throw format_error("clock: expected an unsigned integer");
-    s.clock = c->get<std::uint64_t>();
-  }
-  const auto nodes = j.find("nodes");
-  if (nodes == j.end() || !nodes->is_array()) throw format_error("nodes: expected an array");
-  std::unordered_set<Id> seen;
-  s.nodes.reserve(nodes->size());
-  for (std::size_t i = 0; i < nodes->size(); ++i) {
-    const std::string where = "nodes[" + std::to_string(i) + "]";
-    const auto& n = (*nodes)[i];
-    if (!n.is_array() || n.size() < 4 || n.size() > 5 || !n[1].is_string())
-      throw format_error(where + ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, weight, entered]");
-    typename memory::MemorySnapshot<Id>::Node node{};
-    node.id = detail::id_from_json<Id>(n[0], where + "[0]");
-    if (!graph.contains(node.id))
-      throw format_error(where + ": node " + std::to_string(static_cast<long long>(node.id)) + " is not in the graph");
-    if (!seen.insert(node.id).second)
-      throw format_error(where + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
-    try {
-      node.place = memory::place_from_string(n[1].get<std::string>());
-    } catch (const error& e) {
-      throw format_error(where + "[1]: " + e.what());
-    }
-    if (n[2].is_null()) node.region = no_region;
-    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region) node.region = n[2].get<RegionId>();
-    else throw format_error(where + "[2]: expected a region id or null");
-    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
-      throw format_error(where + "[3]: expected a weight >= 0");
-    node.weight = n[3].get<int>();
-    if (n.size() == 5) {
-      if (node.place != memory::Place::wm)
-        throw format_error(where + "[4]: only a WM node has an entry step (this one is in " +
-                           std::string(memory::to_string(node.place)) + ")");
-      if (!n[4].is_number_unsigned() || n[4].get<std::uint64_t>() > s.clock)
-        throw format_error(where + "[4]: expected the step the node entered WM, an unsigned integer <= clock " +
-                           std::to_string(s.clock));
-      node.entered = n[4].get<std::uint64_t>();
-    }
-    s.nodes.push_back(node);
-  }
-  const auto stm = j.find("stm");
-  if (stm == j.end() || !stm->is_array()) throw format_error("stm: expected an array");
-  for (std::size_t i = 0; i < stm->size(); ++i) s.stm.push_back(detail::id_from_json<Id>((*stm)[i], "stm[" + std::to_string(i) + "]"));
-  const auto lc = j.find("last_loop_closure");
-  if (lc == j.end()) throw format_error("last_loop_closure: missing (null when none)");
-  if (!lc->is_null()) {
-    s.last_loop_closure = detail::id_from_json<Id>(*lc, "last_loop_closure");
-    if (seen.count(*s.last_loop_closure) == 0)
-      throw format_error("last_loop_closure: node " + std::to_string(static_cast<long long>(*s.last_loop_closure)) +
-                         " is not listed");
-  }
-  return s;
+  const std::string text = j.dump();
+  detail::JsonReader in(text, "<json>");
+  const detail::JsonPlace doc = in.index(1);
+  return detail::read_memory_snapshot(in, doc, graph);
 }
 
 /// What load_memory does with the document's MemoryParams (see the file comment).
@@ -186,7 +248,8 @@ void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& 
 /// Saves / loads through a file (atomic write; io_error, parse_error, format_error).
 template <class Graph>
 void save_memory_file(const std::string& path, const memory::MemoryState<Graph>& m) {
-  write_json_file(path, memory_to_json(m), -1);
+  const auto s = m.snapshot();
+  detail::save_streamed(path, [&](detail::TextOut& out) { detail::append_memory_snapshot(out, s); });
 }
 template <class Graph, class Policy>
 void save_memory_file(const std::string& path, const memory::WorkingMemory<Graph, Policy>& m) {

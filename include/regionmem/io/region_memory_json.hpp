@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: saving and loading a whole RegionMemory (graph, regions, predictor + EMA, working
-// memory) as one "regionmem.session/1" document (io/session_state.hpp describes it and its load
+// memory) as one "regionmem.session/2" document (io/session_state.hpp describes it and its load
 // checks). Include this header to use RegionMemory::save() and RegionMemory::load():
 //
 //   rm.save("map.json");                         // atomic: the old file or the new, never a mix
@@ -13,6 +13,8 @@
 // Errors: save throws invalid_argument while a keyframe is pending or for prediction labelling
 // (no clustering to save), io_error when the file cannot be written (the previous file is intact);
 // load throws io_error, parse_error, or format_error naming the path and the part.
+// save and load stream (io/detail/json_stream.hpp): no nlohmann tree of the whole document is built
+// (the file's text is region_memory_to_json(rm).dump() + "\n"), and the file is read in chunks.
 #pragma once
 
 #include <string>
@@ -23,37 +25,48 @@
 
 REGIONMEM_BEGIN_NAMESPACE
 
-/// The "regionmem.session/1" document of rm (see RegionMemory::save for the errors).
+namespace detail {
+/// Appends rm's session document to `out` (see RegionMemory::save for the errors).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
-[[nodiscard]] nlohmann::json region_memory_to_json(const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
+void append_region_memory(io::detail::TextOut& out, const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
   if (rm.pending()) throw invalid_argument("RegionMemory::save: a keyframe is pending (call decide() first)");
   if (rm.params().labelling != RegionLabelling::clustering)
     throw invalid_argument("RegionMemory::save: prediction labelling has no clustering to save");
-  return io::session_to_json(rm.graph(), rm.clusterer(), rm.predictor(), rm.ema(), rm.memory());
+  io::detail::append_session(out, rm.graph(), rm.clusterer(), rm.predictor(), rm.ema(), rm.memory());
 }
-
-/// Rebuilds a RegionMemory from a "regionmem.session/1" document (io::session_from_json's checks).
 template <class RM>
-[[nodiscard]] RM region_memory_from_json(const nlohmann::json& j, typename RM::metric_type metric = {}) {
-  auto s = io::session_from_json<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
-                                 typename RM::metric_type>(j, std::move(metric));
+[[nodiscard]] RM region_memory_from_session(io::SessionState<typename RM::node_type, typename RM::predictor_type,
+                                                             typename RM::policy_type, typename RM::metric_type>&& s) {
   return RM::from_parts(
       {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
+}
+}  // namespace detail
+
+/// The "regionmem.session/2" document of rm (see RegionMemory::save for the errors).
+template <GraphNode Node, class Predictor, class Policy, class Metric>
+[[nodiscard]] nlohmann::json region_memory_to_json(const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
+  return io::detail::json_of([&](io::detail::TextOut& out) { detail::append_region_memory(out, rm); });
+}
+
+/// Rebuilds a RegionMemory from a "regionmem.session/2" or /1 document (io::session_from_json's
+/// checks).
+template <class RM>
+[[nodiscard]] RM region_memory_from_json(const nlohmann::json& j, typename RM::metric_type metric = {}) {
+  return detail::region_memory_from_session<RM>(
+      io::session_from_json<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
+                            typename RM::metric_type>(j, std::move(metric)));
 }
 
 // The hooks RegionMemory::save() / load() find by argument-dependent lookup.
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 void region_memory_save(const RegionMemory<Node, Predictor, Policy, Metric>& rm, const std::string& path) {
-  io::write_json_file(path, region_memory_to_json(rm), -1);
+  io::detail::save_streamed(path, [&](io::detail::TextOut& out) { detail::append_region_memory(out, rm); });
 }
 template <class RM>
 [[nodiscard]] RM region_memory_load(const std::string& path, std::type_identity<RM>) {
-  const auto j = io::read_json_file(path);
-  try {
-    return region_memory_from_json<RM>(j);
-  } catch (const format_error& e) {
-    throw format_error(path + ": " + e.what());
-  }
+  return detail::region_memory_from_session<RM>(
+      io::load_session<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
+                       typename RM::metric_type>(path));  // format_error names the path
 }
 
 REGIONMEM_END_NAMESPACE

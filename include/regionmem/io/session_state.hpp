@@ -1,15 +1,28 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: one saved state for a whole session — map graph, regions, predictor, EMA and working
-// memory — as one versioned JSON document (schema "regionmem.session/1"), written atomically.
+// memory — as one versioned JSON document (schema "regionmem.session/2"; /1 is still read), written
+// atomically.
 //
 // Document:
-//   {"schema": "regionmem.session/1",
-//    "graph": <regionmem.graph/1>, "clustering": <regionmem.clustering/1>,
+//   {"schema": "regionmem.session/2",
+//    "graph": <regionmem.graph/2>, "clustering": <regionmem.clustering/1>,
 //    "predictor": <the predictor's own document, e.g. regionmem.mlp/1>,
 //    "ema": {"alpha": 0.9, "scores": [[region, score], ...]},   // ascending region
 //    "memory": <regionmem.memory/1>}
 // Each part is the document of its own loader (io/json.hpp, io/clustering_json.hpp,
 // io/predict_json.hpp, io/memory_json.hpp); policy tunables are code, not state, and are not saved.
+// /2 differs from /1 only in its graph part (/2, node arrays, instead of /1, node objects); the
+// loader takes either graph version in either session version.
+//
+// Streaming (io/detail/json_stream.hpp; issue 19): save_session writes the document straight into
+// the file, 1 MiB at a time (no nlohmann tree: the savers append the big arrays value by value and
+// only the small parts, predictor and EMA, go through nlohmann), with nlohmann's number formatting,
+// so the file is session_to_json(s).dump() + "\n" and save -> load -> save is the identity.
+// load_session reads the file in chunks: a first pass validates the JSON and records where each
+// part and each part's fields start, then the parts are decoded from the file in the order of the
+// checks below, value by value. Peak memory while saving or loading is the state plus about 2 MiB
+// of buffers plus the parts' intermediate states (clusterer and memory snapshots, as before);
+// measured 1.25x the loaded state at 10^6 nodes (docs/performance.md, "Whole-state JSON").
 //
 // Loading checks the schema version, then every part with its own loader, then the references
 // between parts: clustering and memory nodes exist in the graph (their loaders), every placed
@@ -47,7 +60,8 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* session_schema = "regionmem.session/1";
+inline constexpr const char* session_schema = "regionmem.session/2";     ///< written
+inline constexpr const char* session_schema_v1 = "regionmem.session/1";  ///< still read
 
 /// The objects of one session. The graph lives on the heap so that the clusterer and the memory,
 /// which refer to it, stay valid when the SessionState moves.
@@ -63,25 +77,45 @@ struct SessionState {
   std::unique_ptr<memory_type> memory;  ///< over *graph
 };
 
-/// The parts of a session as a "regionmem.session/1" document (the clusterer and the memory over
+namespace detail {
+/// Appends the session's "regionmem.session/2" document to `out`, streamed: the graph, clustering
+/// and memory arrays are written value by value, the small parts (predictor, EMA) through
+/// nlohmann. The text is session_to_json(...).dump().
+template <GraphNode Node, class Clusterer, class Predictor, class Memory>
+void append_session(TextOut& out, const MapGraph<Node>& graph, const Clusterer& clusterer, const Predictor& predictor,
+                    const predict::EmaFilter& ema, const Memory& memory) {
+  out += "{\"clustering\":";
+  append_clustering(out, clusterer);
+  nlohmann::json scores = nlohmann::json::array();
+  for (const auto& r : ema.scores()) scores.push_back(nlohmann::json::array({r.region, r.score}));
+  out += ",\"ema\":";
+  out += nlohmann::json{{"alpha", ema.alpha}, {"scores", std::move(scores)}}.dump();
+  out += ",\"graph\":";
+  append_graph(out, graph);
+  out += ",\"memory\":";
+  if constexpr (requires { memory.state(); })
+    append_memory_snapshot(out, memory.state().snapshot());
+  else
+    append_memory_snapshot(out, memory.snapshot());
+  out += ",\"predictor\":";
+  out += nlohmann::json(predictor).dump();
+  out += ",\"schema\":\"";
+  out += session_schema;
+  out += "\"}";
+}
+}  // namespace detail
+
+/// The parts of a session as a "regionmem.session/2" document (the clusterer and the memory over
 /// `graph`).
 template <GraphNode Node, class Clusterer, class Predictor, class Memory>
 [[nodiscard]] nlohmann::json session_to_json(const MapGraph<Node>& graph, const Clusterer& clusterer,
                                              const Predictor& predictor, const predict::EmaFilter& ema,
                                              const Memory& memory) {
-  nlohmann::json j;
-  j["schema"] = session_schema;
-  j["graph"] = graph_to_json(graph);
-  j["clustering"] = clustering_to_json(clusterer);
-  j["predictor"] = predictor;
-  nlohmann::json scores = nlohmann::json::array();
-  for (const auto& r : ema.scores()) scores.push_back(nlohmann::json::array({r.region, r.score}));
-  j["ema"] = {{"alpha", ema.alpha}, {"scores", std::move(scores)}};
-  j["memory"] = memory_to_json(memory);
-  return j;
+  return detail::json_of(
+      [&](detail::TextOut& out) { detail::append_session(out, graph, clusterer, predictor, ema, memory); });
 }
 
-/// The session as a "regionmem.session/1" document.
+/// The session as a "regionmem.session/2" document.
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json session_to_json(const SessionState<Node, Predictor, Policy, Metric>& s) {
   return session_to_json(*s.graph, *s.clusterer, s.predictor, s.ema, *s.memory);
@@ -104,6 +138,11 @@ inline const nlohmann::json& part_of(const nlohmann::json& j, const char* key) {
   const auto it = j.find(key);
   if (it == j.end()) throw format_error(std::string(key) + ": missing");
   return *it;
+}
+inline const JsonPlace& part_at(const JsonPlace& doc, const char* key) {
+  const JsonPlace* p = doc.find(key);
+  if (!p) throw format_error(std::string(key) + ": missing");
+  return *p;
 }
 }  // namespace detail
 
@@ -160,57 +199,81 @@ void finish_session(SessionState<Node, Predictor, Policy, Metric>& s,
   });
 }
 
-/// Rebuilds a session from a "regionmem.session/1" document (see the file comment for the checks).
+namespace detail {
+/// Reads a session document ("regionmem.session/2" or /1) indexed at `doc` (two levels), part by
+/// part in the order of the checks (see the file comment).
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
-[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j,
-                                                                              Metric metric = {}) {
+[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> read_session(JsonReader& in, const JsonPlace& doc,
+                                                                         Metric metric = {}) {
   using S = SessionState<Node, Predictor, Policy, Metric>;
-  check_schema(j, session_schema);
+  const std::string schema = schema_at(in, doc, session_schema);
+  if (schema != session_schema && schema != session_schema_v1)
+    throw format_error("document schema is \"" + schema + "\", expected \"" + session_schema + "\" (or \"" +
+                       session_schema_v1 + "\")");
   S s;
-  s.graph = detail::in_part("graph", [&] {
-    return std::make_unique<typename S::graph_type>(graph_from_json<Node>(detail::part_of(j, "graph")));
-  });
+  s.graph = in_part(
+      "graph", [&] { return std::make_unique<typename S::graph_type>(read_graph<Node>(in, part_at(doc, "graph"))); });
   const auto& g = *s.graph;
-  s.clusterer = detail::in_part("clustering", [&] {
-    return std::make_unique<typename S::clusterer_type>(
-        clustering_from_json<typename S::graph_type, Metric>(detail::part_of(j, "clustering"), g, std::move(metric)));
+  s.clusterer = in_part("clustering", [&] {
+    auto st = read_clustering_state<typename S::clusterer_type>(in, part_at(doc, "clustering"));
+    return std::make_unique<typename S::clusterer_type>(S::clusterer_type::from_state(g, st, std::move(metric)));
   });
-  detail::in_part("predictor", [&] { s.predictor = detail::part_of(j, "predictor").template get<Predictor>(); });
-  detail::in_part("ema", [&] {
-    const auto& e = detail::part_of(j, "ema");
+  in_part("predictor", [&] {
+    in.seek(part_at(doc, "predictor"));
+    s.predictor = in.value().template get<Predictor>();
+  });
+  in_part("ema", [&] {
+    in.seek(part_at(doc, "ema"));
+    const nlohmann::json e = in.value();
     if (!e.is_object()) throw format_error("expected an object");
-    const float alpha = static_cast<float>(detail::number_from_json(e, "alpha", "ema"));
-    const auto& sc = detail::part_of(e, "scores");
+    const float alpha = static_cast<float>(number_from_json(e, "alpha", "ema"));
+    const auto& sc = part_of(e, "scores");
     if (!sc.is_array()) throw format_error("scores: expected an array");
     std::vector<ScoredRegion> v;
     for (std::size_t i = 0; i < sc.size(); ++i) {
       const auto& x = sc[i];
       const std::string where = "scores[" + std::to_string(i) + "]";
       if (!x.is_array() || x.size() != 2) throw format_error(where + ": expected [region, score]");
-      const auto r = detail::unsigned_from_json(x[0]);
+      const auto r = unsigned_from_json(x[0]);
       if (!r || *r >= no_region) throw format_error(where + "[0]: expected a region id");
       if (i > 0 && static_cast<RegionId>(*r) <= v.back().region) throw format_error(where + ": regions must ascend");
-      v.push_back({static_cast<RegionId>(*r), detail::real_from_json<float>(x[1], where + "[1]")});
+      v.push_back({static_cast<RegionId>(*r), real_from_json<float>(x[1], where + "[1]")});
     }
     s.ema = ema_from_state(alpha, v);
   });
-  auto snap = detail::in_part("memory", [&] { return memory_snapshot_from_json(detail::part_of(j, "memory"), g); });
+  auto snap = in_part("memory", [&] { return read_memory_snapshot(in, part_at(doc, "memory"), g); });
   finish_session(s, snap);
   return s;
 }
+}  // namespace detail
 
-/// Saves atomically (io_error; the previous file is intact on failure).
-template <GraphNode Node, class Predictor, class Policy, class Metric>
-void save_session(const std::string& path, const SessionState<Node, Predictor, Policy, Metric>& s) {
-  write_json_file(path, session_to_json(s), -1);
+/// Rebuilds a session from a "regionmem.session/2" or /1 document (see the file comment for the
+/// checks).
+template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
+[[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j,
+                                                                              Metric metric = {}) {
+  const std::string text = j.dump();
+  detail::JsonReader in(text, "<json>");
+  const detail::JsonPlace doc = in.index(2);
+  return detail::read_session<Node, Predictor, Policy, Metric>(in, doc, std::move(metric));
 }
 
-/// Loads a session file: io_error, parse_error, or format_error prefixed with the path.
+/// Saves atomically (io_error; the previous file is intact on failure). Streamed: no nlohmann tree.
+template <GraphNode Node, class Predictor, class Policy, class Metric>
+void save_session(const std::string& path, const SessionState<Node, Predictor, Policy, Metric>& s) {
+  detail::save_streamed(path, [&](detail::TextOut& out) {
+    detail::append_session(out, *s.graph, *s.clusterer, s.predictor, s.ema, *s.memory);
+  });
+}
+
+/// Loads a session file, streaming (the text is read in chunks, never whole): io_error,
+/// parse_error, or format_error prefixed with the path.
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
 [[nodiscard]] SessionState<Node, Predictor, Policy, Metric> load_session(const std::string& path, Metric metric = {}) {
-  const auto j = read_json_file(path);
+  detail::JsonReader in(path);
+  const detail::JsonPlace doc = in.index(2);
   try {
-    return session_from_json<Node, Predictor, Policy, Metric>(j, std::move(metric));
+    return detail::read_session<Node, Predictor, Policy, Metric>(in, doc, std::move(metric));
   } catch (const format_error& e) {
     throw format_error(path + ": " + e.what());
   }
