@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// libFuzzer target: io::session_from_json ("regionmem.session/1": graph, clustering, centroid
+// libFuzzer target: io::session_from_json ("regionmem.session/2" or /1: graph, clustering, centroid
 // predictor, EMA, memory with their cross-references) on the fuzz input parsed by io::parse_json.
 // An accepted document must save and reload to the same document.
 #include <cmath>

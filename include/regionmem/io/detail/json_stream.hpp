@@ -129,7 +129,7 @@ nlohmann::json json_of(Append&& append) {
 struct JsonPlace {
   std::uint64_t offset = 0;
   std::size_t line = 1;
-  char first = 0;  ///< the value's first character: '{', '[', '"', 't', 'f', 'n', '-' or a digit
+  char first = 0;        ///< the value's first character: '{', '[', '"', 't', 'f', 'n', '-' or a digit
   std::size_t size = 0;  ///< an array's element count
   std::vector<std::pair<std::string, JsonPlace>> members;
   [[nodiscard]] bool is_object() const noexcept { return first == '{'; }
@@ -144,7 +144,8 @@ struct JsonPlace {
 class JsonReader {
  public:
   /// Reads `text` (which must outlive the reader); `source` names it in errors.
-  JsonReader(std::string_view text, std::string source) : source_(std::move(source)), data_(text.data()), end_(text.size()) {}
+  JsonReader(std::string_view text, std::string source)
+      : source_(std::move(source)), data_(text.data()), end_(text.size()) {}
 
   /// Reads the file at `path` in chunks; io_error when it cannot be opened.
   explicit JsonReader(const std::string& path) : source_(path), file_(std::fopen(path.c_str(), "rb"), &std::fclose) {
@@ -447,7 +448,9 @@ class JsonReader {
       (void)read_string();
     } else if (c == '-' || (c >= '0' && c <= '9')) {
       const std::string_view tok = number_token();
-      if (!integral_ || tok.size() > 19) (void)reread(tok);
+      // Only a number with an exponent or of more than 300 characters can exceed the double range
+      // (an integer beyond 64 bits is a double too, as nlohmann reads it).
+      if (exponent_ || tok.size() > 300) (void)reread(tok);
     } else if (c == 't' || c == 'f' || c == 'n') {
       (void)read_literal();
     } else {
@@ -533,10 +536,12 @@ class JsonReader {
       integral_ = false;
       if (digits() == 0) fail("invalid number: expected a digit after '.'");
     }
+    exponent_ = false;
     const int e = at(i);
     if (e == 'e' || e == 'E') {
       ++i;
       integral_ = false;
+      exponent_ = true;
       const int s = at(i);
       if (s == '+' || s == '-') ++i;
       if (digits() == 0) fail("invalid number: expected a digit in the exponent");
@@ -585,6 +590,7 @@ class JsonReader {
   std::string* capture_ = nullptr;
   std::size_t cap_from_ = 0;
   bool integral_ = true;
+  bool exponent_ = false;
 };
 
 }  // namespace io::detail
