@@ -371,6 +371,18 @@ TEST_CASE("json: the streaming reader across chunk boundaries, deep nesting, odd
     std::ofstream(path) << "{\"a\":\n[" << bad << "]}";
     CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), Catch::StartsWith(path + ":2: malformed JSON"));
   }
+  for (const char* bad : {"", " \n ", "{} {}", "[1, 2] x", "{\"a\" 1}", "{\"a\": [1 2]}", "{\"a\": \"\x01\"}"}) {
+    INFO(bad);
+    std::ofstream(path) << bad;
+    CHECK_THROWS_AS(io::load_graph<PoseNode2d>(path), parse_error);
+  }
+  std::ofstream(path) << "[1, 2]";
+  CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), Catch::Contains("document: expected a JSON object"));
+  // Escaped and non-ASCII strings are decoded (by nlohmann): the schema written with an escape.
+  std::ofstream(path) << "{\"dimension\": 2, \"links\": [], \"nodes\": [], \"sch\\u0065ma\": \"regionmem.graph/1\", \"x\": \"\xc3\xa9\"}";
+  CHECK(io::load_graph<PoseNode2d>(path).size() == 0);
+  std::ofstream(path) << "{\"x\": \"\xc3\"}";  // invalid UTF-8
+  CHECK_THROWS_AS(io::load_graph<PoseNode2d>(path), parse_error);
   fs::remove(path);
 }
 
