@@ -15,7 +15,8 @@
 // /proc/self/status, reported as MiB above the before-value; then the first keyframe after the
 // open is timed. For N <= --verify-limit the parent writes its session document and the child
 // checks that the restored state's equals it byte for byte (a mismatch fails the run).
-// Output: JSON report (stdout or --report). POSIX / Linux only.
+// Whole-state JSON (rm.save / Memory::load) is measured right after the build, "session_json"
+// (session_json_bench.hpp); --no-json skips it. Output: JSON report (stdout or --report). POSIX / Linux only.
 #include <unistd.h>
 
 #include <algorithm>
