@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The SQLite store (io/sqlite_store.hpp): a store reopened after any number of steps holds exactly
-// the in-memory state (the "regionmem.session/1" documents are compared, byte for byte), and the
+// the in-memory state (the "regionmem.session/2" documents are compared, byte for byte), and the
 // reopened map goes on deciding like one that never stopped; a failed write (SQLite's page limit:
 // a full disk) leaves memory and disk at the previous step, or with several steps per
 // transaction at the last committed batch when SQLite rolls the transaction back; a COMMIT that

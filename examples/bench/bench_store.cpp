@@ -20,7 +20,9 @@
 // and the second keyframe after the open are timed. For N <= --verify-limit the parent writes its
 // session document and the child checks that the restored state's equals it byte for byte (a
 // mismatch fails the run).
-// Output: JSON report (stdout or --report). POSIX / Linux only.
+// Whole-state JSON (rm.save / Memory::load) is measured right after the build, "session_json"
+// (session_json_bench.hpp); --no-json skips it. Output: JSON report (stdout or --report). POSIX /
+// Linux only.
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -43,6 +45,7 @@
 #include "regionmem/core/random.hpp"
 #include "regionmem/io/sqlite_store.hpp"
 #include "regionmem/predict/baselines.hpp"
+#include "session_json_bench.hpp"
 
 using namespace regionmem;
 namespace fs = std::filesystem;
@@ -52,7 +55,7 @@ namespace {
 
 constexpr const char* usage =
     "regionmem-bench-store [--nodes 10000,100000,1000000] [--steps 2000] [--batch 16] [--row 200] [--dir DIR]\n"
-    "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick]";
+    "       [--verify-limit 100000] [--seed 1] [--report OUT.json] [--quick] [--no-json]";
 
 using Id = std::int64_t;
 using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
@@ -177,7 +180,7 @@ nlohmann::json attached_steps(Memory& rm, const std::string& path, io::StoreOpti
 }
 
 nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Survey& s, const fs::path& dir,
-                   std::size_t verify_limit) {
+                   std::size_t verify_limit, bool json) {
   const std::string path = (dir / ("bench-" + std::to_string(n) + ".rmdb")).string();
   fs::remove(path);
   fs::remove(path + "-wal");
@@ -192,6 +195,7 @@ nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Su
   }
   prog.finish();
   out["build_s"] = std::chrono::duration<double>(Clock::now() - tb).count();
+  if (json) out["session_json"] = session_json_bench::measure(rm, dir, n, fs::read_symlink("/proc/self/exe").string());
   // Bulk write: the whole state into a new store.
   {
     io::StoreOptions o;
@@ -276,8 +280,8 @@ int main(int argc, char** argv) {
   return cli::run("regionmem-bench-store", usage, [&] {
     cli::Args a(argc, argv,
                 {"--nodes", "--steps", "--batch", "--row", "--dir", "--verify-limit", "--seed", "--report", "--restore",
-                 "--expect"},
-                {"--quick"});
+                 "--expect", "--json-load"},
+                {"--quick", "--no-json"});
     if (a.help()) {
       std::cout << usage << "\n";
       return 0;
@@ -301,6 +305,8 @@ int main(int argc, char** argv) {
     const fs::path dir = a.get("--dir", fs::temp_directory_path().string());
     const auto verify = static_cast<std::size_t>(a.integer("--verify-limit", 100000));
     if (a.has("--restore")) return restore_only(a.get("--restore"), a.get("--expect"), s);
+    if (a.has("--json-load"))
+      return session_json_bench::child<Memory>(a.get("--json-load"), [&](Memory& m) { step(m, s, m.graph().size()); });
     if (steps == 0 || s.row < 2 || batch == 0 || steps % batch != 0)
       throw cli::Args::usage_error("--steps, --batch and --row must be positive (row >= 2), --steps a multiple of --batch");
     nlohmann::json report;
@@ -308,7 +314,7 @@ int main(int argc, char** argv) {
     report["commit_cost"] = "the store's commit alone, per step (decide() and friends excluded)";
     report["runs"] = nlohmann::json::array();
     for (const std::size_t n : sizes) {
-      report["runs"].push_back(run(n, steps, batch, s, dir, verify));
+      report["runs"].push_back(run(n, steps, batch, s, dir, verify, !a.has("--no-json")));
       std::cerr << report["runs"].back().dump() << "\n";
     }
     const std::string text = report.dump(2);

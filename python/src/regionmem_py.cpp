@@ -7,7 +7,7 @@
 //   predictors:                Default (= Adaptive), Mlp, Centroid, Knn, Continual<int64>;
 //   facade:                    RegionMemory<PoseNode2d, AnyPredictor, P> for P in
 //                              {RegionPolicy, RtabmapPolicy, ProximityPolicy, UnboundedPolicy},
-//                              with its regionmem.session/1 save / load.
+//                              with its regionmem.session/2 save / load.
 // AnyPredictor is a type-erased RegionPredictor: it holds one of the bound predictor objects
 // (shared with Python, so `rm.predictor.fit(...)` refits the model the memory uses) or a Python
 // callable (CallablePredictor), so each policy is instantiated once, not once per predictor.
@@ -516,7 +516,7 @@ void bind_graph(py::module_& m, const char* name, const char* cname) {
       },
       "Every link once: (ends int64 (L, 2), kinds uint8 (L,), values of LinkKind).");
   g.def("to_json", [](const G& self) { return rm::io::graph_to_json(self).dump(); },
-        "The graph as a regionmem.graph/1 document (str).");
+        "The graph as a regionmem.graph/2 document (str).");
   g.def_static(
       "from_json", [](const std::string& t) { return std::make_shared<G>(rm::io::graph_from_json<Node>(rm::io::parse_json(t))); },
       py::arg("text"));
@@ -621,7 +621,7 @@ class PyRegionMemory {
   PyRegionMemory(const rm::RegionMemoryParams& params, py::object predictor, const std::string& policy)
       : predictor_(std::move(predictor)), policy_(policy), rm_(make(params, any_predictor(predictor_), policy)) {}
 
-  // ----- the whole state as one regionmem.session/1 document (io/region_memory_json.hpp)
+  // ----- the whole state as one regionmem.session/2 document (io/region_memory_json.hpp)
   void save(const std::string& path) const {
     std::visit([&](const auto& r) { r.save(path); }, rm_);
   }
@@ -1333,17 +1333,17 @@ PYBIND11_MODULE(_regionmem, m) {
            "The working memory's state as its regionmem.memory/1 document (a dict).")
       .def("save", &PyRegionMemory::save, py::arg("path"),
            "Writes the whole state (graph, regions, predictor + EMA, working memory) atomically as one "
-           "regionmem.session/1 document, the file C++ RegionMemory::save writes. ValueError while a keyframe "
+           "regionmem.session/2 document, the file C++ RegionMemory::save writes. ValueError while a keyframe "
            "is pending, for prediction labelling, or for a predictor without a JSON document "
            "(CallablePredictor, ContinualRegionPredictor); OSError when the file cannot be written.")
-      .def("to_json", &PyRegionMemory::to_json, "The regionmem.session/1 document of save() as a str.")
+      .def("to_json", &PyRegionMemory::to_json, "The regionmem.session/2 document of save() as a str.")
       .def_static(
           "load",
           [](const std::string& path, const std::string& policy, const py::object& predictor) {
             return PyRegionMemory::load_with(path, policy, predictor);
           },
           py::arg("path"), py::kw_only(), py::arg("policy") = "region", py::arg("predictor") = py::none(),
-          "Reads a regionmem.session/1 file (written by save() or by C++ RegionMemory::save) under `policy` "
+          "Reads a regionmem.session/2 file (written by save() or by C++ RegionMemory::save) under `policy` "
           "(policies are code, not state). The predictor is rebuilt from its document's schema "
           "(adaptive -> DefaultRegionPredictor, mlp, centroid, knn) unless `predictor` is given: it then "
           "replaces the saved model (e.g. a CallablePredictor). OSError / FormatError (path: part: ...).")

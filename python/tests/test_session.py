@@ -66,7 +66,7 @@ def test_save_load_is_exact(kind, policy, tmp_path):
     path = tmp_path / "s.json"
     memory.save(str(path))
     doc = json.loads(path.read_text())
-    assert doc["schema"] == "regionmem.session/1"
+    assert doc["schema"] == "regionmem.session/2"
     assert set(doc) == {"schema", "graph", "clustering", "predictor", "ema", "memory"}
     assert doc["predictor"]["schema"] == SCHEMA[kind]
     assert doc["predictor"] == json.loads(memory.predictor.to_json())  # the model's own document
@@ -181,7 +181,7 @@ def test_hostile_session_files(tmp_path):
         load_text("{ not json")
     with pytest.raises(rm.FormatError):
         load_text(memory.to_json()[:-40])  # truncated
-    with pytest.raises(rm.FormatError, match="regionmem.session/1"):
+    with pytest.raises(rm.FormatError, match="regionmem.session/2"):
         load_text(json.dumps(dict(good, schema="regionmem.session/9")))
     with pytest.raises(rm.FormatError, match="predictor: unknown predictor schema \"regionmem.torch/1\""):
         load_text(json.dumps(dict(good, predictor={"schema": "regionmem.torch/1"})))

@@ -5,7 +5,7 @@
 //
 //   auto rm = Memory::open("map.rmdb", params, predictor);  // a new store, or the exact saved state
 //   ... rm.add_keyframe(...); rm.decide(...);               // each step commits what it changed
-//   io::export_store_json<Memory>("map.rmdb", "map.json");  // the "regionmem.session/1" document
+//   io::export_store_json<Memory>("map.rmdb", "map.json");  // the "regionmem.session/2" document
 //   io::import_store_json<Memory>("map.json", "copy.rmdb");
 //
 // Steps. A commit writes one step (RegionMemory commits at the end of every decide() and after
@@ -1065,14 +1065,14 @@ template <class RM>
   return region_memory_open_store<RM>(path, {}, {}, std::move(policy), options);
 }
 
-/// Writes the state of the store at `store_path` as a "regionmem.session/1" document (atomic).
+/// Writes the state of the store at `store_path` as a "regionmem.session/2" document (atomic).
 template <class RM>
 void export_store_json(const std::string& store_path, const std::string& json_path) {
   const RM rm = open_existing_store<RM>(store_path);
   rm.save(json_path);
 }
 
-/// Creates a new store at `store_path` from a "regionmem.session/1" document. Refuses (io_error)
+/// Creates a new store at `store_path` from a "regionmem.session/2" (or /1) document. Refuses (io_error)
 /// when `store_path` already holds a store.
 template <class RM>
 void import_store_json(const std::string& json_path, const std::string& store_path, StoreOptions options = {}) {
