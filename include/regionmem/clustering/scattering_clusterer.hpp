@@ -416,6 +416,15 @@ class ScatteringClusterer {
            std::to_string(st.nodes.size()) + ")");
     c.next_region_ = st.next_region;
     c.regions_.resize(st.next_region);
+    {  // the per-slot arrays with a quarter of growth room (the next nodes do not reallocate them)
+      const std::size_t room = st.nodes.size() + st.nodes.size() / 4 + 16;
+      c.gidx_.reserve(room);
+      c.region_.reserve(room);
+      c.gap_.reserve(room);
+      c.nearest_.reserve(room);
+      c.known_links_.reserve(room);
+      c.mark_.reserve(room);
+    }
     std::size_t known_total = 0;
     for (const auto& e : st.nodes) {
       if (!graph.contains(e.id)) fail("node " + idstr(e.id) + " is not in the graph");
@@ -508,7 +517,10 @@ class ScatteringClusterer {
     grow(mark_);
     if (gidx >= slot_of_index_.size()) {
       const std::size_t want = std::max<std::size_t>(static_cast<std::size_t>(gidx) + 1, graph_->size());
-      if (want > slot_of_index_.capacity()) slot_of_index_.reserve(std::max(want, 2 * slot_of_index_.capacity()));
+      // want + want / 4: the first call after a load sizes it for the whole graph; growth room
+      // there keeps the next node from reallocating it.
+      if (want > slot_of_index_.capacity())
+        slot_of_index_.reserve(std::max(want + want / 4, 2 * slot_of_index_.capacity()));
       slot_of_index_.resize(want, npos);
     }
   }

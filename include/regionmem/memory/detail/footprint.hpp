@@ -18,10 +18,12 @@ namespace memory::detail {
 
 /// Reserves room for n elements in a vector that holds one entry per map node, growing its
 /// capacity by at least a quarter (amortised O(1) per element, as doubling is, but at most 25 %
-/// of the capacity unused after a growth instead of 50 %). On throw v is unchanged.
+/// of the capacity unused after a growth instead of 50 %). A jump (the first call after a load
+/// sizes it for the whole map) also leaves a quarter of n as growth room, so that the next node
+/// does not reallocate the array. On throw v is unchanged.
 template <class T>
 void reserve_per_node(std::vector<T>& v, std::size_t n) {
-  if (n > v.capacity()) v.reserve(std::max(n, v.capacity() + v.capacity() / 4 + 16));
+  if (n > v.capacity()) v.reserve(std::max(n + n / 4, v.capacity() + v.capacity() / 4 + 16));
 }
 
 /// Heap bytes of one std::set / std::map node of value V (libstdc++: colour and 3 pointers, then
