@@ -188,6 +188,8 @@ struct PredictorIface {
   [[nodiscard]] virtual bool ready() const { return dimension() > 0; }
   [[nodiscard]] virtual std::vector<rm::ScoredRegion> predict(std::span<const float> d) const = 0;
   virtual void apply(const rm::RegionChanges<Id>&) {}
+  /// Throws the invalid_argument document() would throw (checked before a save opens its file).
+  virtual void check_saveable() const {}
   /// The model's own JSON document; invalid_argument when it has none.
   [[nodiscard]] virtual nlohmann::json document() const = 0;
   /// The Python object of the model (the same object Python passed in, or a new one after a load).
@@ -207,7 +209,7 @@ struct Held final : PredictorIface {
   void apply(const rm::RegionChanges<Id>& c) override {
     if constexpr (requires { model->apply(c); }) model->apply(c);
   }
-  [[nodiscard]] nlohmann::json document() const override {
+  void check_saveable() const override {
     if constexpr (!std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>) {
       // The documents of an unfitted default model or MLP do not load (io/predict_json.hpp asks for
       // samples / layers), in C++ neither: refuse the save rather than write a file that cannot load.
@@ -217,12 +219,18 @@ struct Held final : PredictorIface {
           throw rm::invalid_argument(std::string("RegionMemory.save: the ") + name +
                                      " is not fitted and its document would not load; fit it first, or save "
                                      "the memory with predictor=None");
-      return nlohmann::json(*model);
     } else
       throw rm::invalid_argument(std::string("RegionMemory.save: the predictor is a ") + name +
                                  ", which has no JSON document (regionmem ships none for it); use a model with "
                                  "one (DefaultRegionPredictor, MlpRegionPredictor, CentroidRegionPredictor, "
                                  "KnnRegionPredictor)");
+  }
+  [[nodiscard]] nlohmann::json document() const override {
+    check_saveable();
+    if constexpr (!std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>)
+      return nlohmann::json(*model);
+    else
+      return {};  // not reached: check_saveable() threw
   }
   [[nodiscard]] py::object object() const override { return py::cast(model); }
 };
@@ -245,11 +253,15 @@ struct CallablePredictor final : PredictorIface {
     std::copy(d.begin(), d.end(), a.mutable_data());
     return scores_from_python(fn(a), "CallablePredictor");
   }
-  [[nodiscard]] nlohmann::json document() const override {
+  void check_saveable() const override {
     throw rm::invalid_argument(
         "RegionMemory.save: the predictor is a CallablePredictor (a Python function), which has no JSON "
         "document; save the memory with a bound model and pass your function again with "
         "RegionMemory.load(path, predictor=CallablePredictor(fn, D))");
+  }
+  [[nodiscard]] nlohmann::json document() const override {
+    check_saveable();
+    return {};  // not reached
   }
   // Never asked: a loaded memory holds a model rebuilt from its document, not a callable.
   [[nodiscard]] py::object object() const override { return py::none(); }
@@ -269,6 +281,10 @@ class AnyPredictor {
   }
   /// The Python object of the held model (None without one).
   [[nodiscard]] py::object object() const { return impl_ ? impl_->object() : py::none(); }
+  /// invalid_argument when the held model has no JSON document (see PredictorIface).
+  void check_saveable() const {
+    if (impl_) impl_->check_saveable();
+  }
 
   // JSON: the held model's own document. Without a model: an empty regionmem.centroid/1 (the one
   // shipped model whose unfitted document loads; a C++ host reads the file as
@@ -623,6 +639,9 @@ class PyRegionMemory {
 
   // ----- the whole state as one regionmem.session/2 document (io/region_memory_json.hpp)
   void save(const std::string& path) const {
+    // The predictor's refusal comes first: the save streams into its file, so a refusal found
+    // while writing would come after the file errors.
+    std::visit([](const auto& r) { r.predictor().check_saveable(); }, rm_);
     std::visit([&](const auto& r) { r.save(path); }, rm_);
   }
   std::string to_json() const {
