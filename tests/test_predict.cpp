@@ -397,6 +397,22 @@ TEST_CASE("predict: JSON round trip of every shipped model is exact", "[predict]
   CHECK_THROWS_AS(io::load_predictor<MlpRegionPredictor>(path), io_error);
 }
 
+TEST_CASE("predict: an unfitted model's document loads as an unfitted model with its config", "[predict][json]") {
+  // A RegionMemory saved before its predictor is fitted writes this document: it must load.
+  MlpRegionPredictor fresh(small_config());
+  const nlohmann::json j = fresh;
+  const auto back = nlohmann::json::parse(j.dump()).get<MlpRegionPredictor>();
+  CHECK(back.dimension() == 0);
+  CHECK(back.config.hidden == fresh.config.hidden);
+  CHECK(nlohmann::json(back) == j);
+  auto fitted = j;  // an empty layer list with a dimension is not an unfitted model
+  fitted["input_dimension"] = 4;
+  CHECK_THROWS_WITH(fitted.get<MlpRegionPredictor>(), Catch::Contains("\"layers\" is not a non-empty array"));
+  auto with_regions = j;
+  with_regions["regions"] = {0, 1};
+  CHECK_THROWS_AS(with_regions.get<MlpRegionPredictor>(), format_error);
+}
+
 TEST_CASE("predict: malformed model documents are rejected with format_error", "[predict][json]") {
   const TrainingSet s = blobs(8, 4);
   MlpRegionPredictor mlp(small_config());

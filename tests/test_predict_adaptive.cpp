@@ -250,6 +250,26 @@ TEST_CASE("adaptive: JSON round trip is exact, also of the condition statistics"
   std::filesystem::remove(path);
 }
 
+TEST_CASE("adaptive: an unfitted model's document loads as an unfitted model with its config", "[predict][adaptive][json]") {
+  // A RegionMemory saved before its predictor is fitted writes this document: it must load.
+  AdaptiveConfig c;
+  c.k = 3;
+  c.budget = 64;
+  const AdaptiveRegionPredictor fresh(c);
+  const nlohmann::json j = fresh;
+  const auto back = nlohmann::json::parse(j.dump()).get<AdaptiveRegionPredictor>();
+  CHECK(back.dimension() == 0);
+  CHECK(back.config() == c);
+  CHECK(nlohmann::json(back) == j);
+  CHECK_THROWS_AS(back.predict(std::vector<float>(4, 1.0f)), invalid_argument);  // still unfitted
+  auto half = j;  // samples without labels is not an unfitted model: set_state refuses it
+  half["samples"] = {{1.0, 2.0}};
+  CHECK_THROWS_AS(half.get<AdaptiveRegionPredictor>(), format_error);
+  auto counted = j;
+  counted["condition"]["count"] = 3;
+  CHECK_THROWS_AS(counted.get<AdaptiveRegionPredictor>(), format_error);
+}
+
 TEST_CASE("adaptive: malformed documents are rejected with format_error, the target unchanged", "[predict][adaptive][json]") {
   const TrainingSet s = blobs(7, 4, 3);
   AdaptiveRegionPredictor m;

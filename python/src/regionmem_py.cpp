@@ -210,16 +210,7 @@ struct Held final : PredictorIface {
     if constexpr (requires { model->apply(c); }) model->apply(c);
   }
   void check_saveable() const override {
-    if constexpr (!std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>) {
-      // The documents of an unfitted default model or MLP do not load (io/predict_json.hpp asks for
-      // samples / layers), in C++ neither: refuse the save rather than write a file that cannot load.
-      if constexpr (std::is_same_v<T, rm::predict::DefaultRegionPredictor> ||
-                    std::is_same_v<T, rm::predict::MlpRegionPredictor>)
-        if (model->dimension() == 0)
-          throw rm::invalid_argument(std::string("RegionMemory.save: the ") + name +
-                                     " is not fitted and its document would not load; fit it first, or save "
-                                     "the memory with predictor=None");
-    } else
+    if constexpr (std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>)
       throw rm::invalid_argument(std::string("RegionMemory.save: the predictor is a ") + name +
                                  ", which has no JSON document (regionmem ships none for it); use a model with "
                                  "one (DefaultRegionPredictor, MlpRegionPredictor, CentroidRegionPredictor, "
@@ -286,8 +277,8 @@ class AnyPredictor {
     if (impl_) impl_->check_saveable();
   }
 
-  // JSON: the held model's own document. Without a model: an empty regionmem.centroid/1 (the one
-  // shipped model whose unfitted document loads; a C++ host reads the file as
+  // JSON: the held model's own document (an unfitted model's too: it loads back unfitted). Without
+  // a model: an empty regionmem.centroid/1 (a C++ host reads the file as
   // RegionMemory<PoseNode2d, CentroidRegionPredictor>), loaded back as an unfitted centroid model.
   friend void to_json(nlohmann::json& j, const AnyPredictor& p);
   friend void from_json(const nlohmann::json& j, AnyPredictor& p);

@@ -131,10 +131,18 @@ def test_predictors_without_a_document_are_refused(tmp_path, blobs):
     cont.fit(x, y)
     with pytest.raises(ValueError, match="ContinualRegionPredictor, which has no JSON document"):
         rm.RegionMemory(cont).to_json()
-    for unfitted in (rm.DefaultRegionPredictor(), rm.MlpRegionPredictor()):
-        with pytest.raises(ValueError, match="is not fitted"):
-            rm.RegionMemory(unfitted).save(str(path))
     assert not path.exists()  # nothing was written
+
+
+def test_a_memory_with_an_unfitted_model_saves_and_loads_it_unfitted(tmp_path):
+    for kind, unfitted in (("adaptive", rm.DefaultRegionPredictor()), ("mlp", rm.MlpRegionPredictor())):
+        path = tmp_path / (kind + ".json")
+        rm.RegionMemory(unfitted).save(str(path))
+        assert json.loads(path.read_text())["predictor"]["schema"] == "regionmem." + kind + "/1"
+        back = rm.RegionMemory.load(str(path))
+        assert type(back.predictor) is type(unfitted) and back.predictor.dimension == 0
+        back.save(str(tmp_path / "again.json"))
+        assert (tmp_path / "again.json").read_bytes() == path.read_bytes()
 
 
 def test_a_memory_without_predictor_saves_an_empty_centroid_model(tmp_path):

@@ -250,6 +250,15 @@ inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
       throw format_error("only activation \"relu\" and output \"sigmoid\" are supported");
     std::vector<RegionId> regions = io::detail::regions_of(fj("regions"), "regions");
     const auto& lj = fj("layers");
+    // The document of an unfitted model (what to_json writes before fit()): no layers, input
+    // dimension 0, no regions, no standardization. It loads as an unfitted model with its config.
+    if (lj.is_array() && lj.empty() && regions.empty() && fj("standardize").is_null() &&
+        io::detail::integer_from_json<std::size_t>(fj("input_dimension"), "input_dimension") == 0) {
+      MlpRegionPredictor out;
+      if (j.contains("config")) out.config = j["config"].get<MlpConfig>();
+      m = std::move(out);
+      return;
+    }
     if (!lj.is_array() || lj.empty()) throw format_error("\"layers\" is not a non-empty array");
     std::vector<MlpLayer> layers;
     for (std::size_t l = 0; l < lj.size(); ++l) {
@@ -357,11 +366,18 @@ void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
     cond.count = io::detail::integer_from_json<std::uint64_t>(io::detail::field(cj, "count"), "condition.count");
     cond.sum = io::detail::double_vector_of(io::detail::field(cj, "sum"), "condition.sum");
     cond.sum_squares = io::detail::double_vector_of(io::detail::field(cj, "sum_squares"), "condition.sum_squares");
-    out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
-                  io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples"),
-                  io::detail::double_vector_of(io::detail::field(j, "training_mean"), "training_mean"),
-                  io::detail::double_vector_of(io::detail::field(j, "training_scale"), "training_scale"),
-                  std::move(cond));
+    auto labels = io::detail::regions_of(io::detail::field(j, "labels"), "labels");
+    auto samples = io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples");
+    auto mean = io::detail::double_vector_of(io::detail::field(j, "training_mean"), "training_mean");
+    auto scale = io::detail::double_vector_of(io::detail::field(j, "training_scale"), "training_scale");
+    // The document of an unfitted model (what to_json writes before fit()): everything empty. It
+    // loads as an unfitted model with its config; anything else goes through set_state's checks.
+    if (labels.empty() && samples.size() == 0 && mean.size() == 0 && scale.size() == 0 && cond.count == 0 &&
+        cond.sum.size() == 0 && cond.sum_squares.size() == 0) {
+      m = std::move(out);
+      return;
+    }
+    out.set_state(std::move(labels), std::move(samples), std::move(mean), std::move(scale), std::move(cond));
     m = std::move(out);
   });
 }
