@@ -1,7 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: io::parse_json + io::graph_from_json for PoseNode2d and for a PoseNode with a
 // float descriptor. An accepted document must save and reload to the same graph (nodes in order,
-// positions, headings, stamps, descriptors, links with kinds).
+// positions, headings, stamps, descriptors, links with kinds). The same bytes also go through the
+// streaming reader load_graph uses (io/detail/json_stream.hpp) on the raw text, which nlohmann never
+// sees there: whatever it accepts must be finite and round-trip too, and when both accept they must
+// give the same graph; a document nlohmann's path accepts must be accepted by the streaming one.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -29,10 +32,8 @@ void same(const regionmem::MapGraph<Node>& a, const regionmem::MapGraph<Node>& b
 }
 
 template <class Node>
-void one(const std::string& text) {
+void finite_and_round_trips(const regionmem::MapGraph<Node>& g) {
   namespace io = regionmem::io;
-  regionmem::MapGraph<Node> g;
-  if (!regionmem_fuzz::accepts([&] { g = io::graph_from_json<Node>(io::parse_json(text, "<fuzz>")); })) return;
   for (const auto& n : g.nodes()) {
     FUZZ_CHECK(n.position.allFinite() && std::isfinite(n.heading) && std::isfinite(n.stamp));
     if constexpr (!std::is_same_v<std::remove_cvref_t<decltype(n.descriptor)>, regionmem::no_descriptor>)
@@ -42,6 +43,22 @@ void one(const std::string& text) {
   regionmem::MapGraph<Node> back;
   FUZZ_CHECK(regionmem_fuzz::accepts([&] { back = io::graph_from_json<Node>(io::parse_json(saved, "<saved>")); }));
   same(g, back);
+}
+
+template <class Node>
+void one(const std::string& text) {
+  namespace io = regionmem::io;
+  regionmem::MapGraph<Node> g, streamed;
+  const bool tree = regionmem_fuzz::accepts([&] { g = io::graph_from_json<Node>(io::parse_json(text, "<fuzz>")); });
+  const bool stream = regionmem_fuzz::accepts([&] {
+    io::detail::JsonReader in(text, "<fuzz>");
+    const io::detail::JsonPlace doc = in.index(1);
+    streamed = io::detail::read_graph<Node>(in, doc);
+  });
+  if (tree) FUZZ_CHECK(stream);
+  if (tree) finite_and_round_trips(g);
+  if (stream) finite_and_round_trips(streamed);
+  if (tree && stream) same(g, streamed);
 }
 
 }  // namespace

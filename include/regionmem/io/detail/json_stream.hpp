@@ -126,20 +126,29 @@ nlohmann::json json_of(Append&& append) {
 
 /// Where a value starts in the text (byte offset and line), and, for an object indexed by
 /// JsonReader::index(), its members (the last of a repeated key counts).
+struct JsonMember;
 struct JsonPlace {
   std::uint64_t offset = 0;
   std::size_t line = 1;
   char first = 0;        ///< the value's first character: '{', '[', '"', 't', 'f', 'n', '-' or a digit
   std::size_t size = 0;  ///< an array's element count
-  std::vector<std::pair<std::string, JsonPlace>> members;
+  // A vector of a type declared below: a std::pair<std::string, JsonPlace> here would need
+  // JsonPlace complete inside its own definition (clang's libstdc++ checks refuse it).
+  std::vector<JsonMember> members;
   [[nodiscard]] bool is_object() const noexcept { return first == '{'; }
   [[nodiscard]] bool is_array() const noexcept { return first == '['; }
-  [[nodiscard]] const JsonPlace* find(std::string_view key) const noexcept {
-    for (auto it = members.rbegin(); it != members.rend(); ++it)
-      if (it->first == key) return &it->second;
-    return nullptr;
-  }
+  [[nodiscard]] const JsonPlace* find(std::string_view key) const noexcept;
 };
+/// One member of an indexed object: its key and where its value starts.
+struct JsonMember {
+  std::string first;
+  JsonPlace second;
+};
+inline const JsonPlace* JsonPlace::find(std::string_view key) const noexcept {
+  for (auto it = members.rbegin(); it != members.rend(); ++it)
+    if (it->first == key) return &it->second;
+  return nullptr;
+}
 
 class JsonReader {
  public:
@@ -576,7 +585,7 @@ class JsonReader {
       expect(':');
       JsonPlace child;
       index_value(child, depth - 1);
-      p.members.emplace_back(std::move(key), std::move(child));
+      p.members.push_back(JsonMember{std::move(key), std::move(child)});
     }
   }
 
