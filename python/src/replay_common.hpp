@@ -34,12 +34,11 @@ inline rm::eval::ReplayProgress replay_progress(const py::object& progress) {
   };
 }
 
-/// regionmem-replay's parameters for an outdoor trajectory with the synthetic appearance at
-/// `scale` (examples/tools/replay.cpp): appearance, clustering radius bound, verification lengths.
-inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
-                                                      std::optional<std::size_t> epochs, std::size_t training_views,
-                                                      double observation_noise, double scale,
-                                                      double radius_upper_bound) {
+/// The parameters every replay binding takes as keywords (memory sizes, seed, the MLP's harness
+/// config and epochs, training views, the clustering radius bound), as regionmem-replay sets them.
+inline rm::eval::ReplayParams base_replay_params(std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
+                                                 std::optional<std::size_t> epochs, std::size_t training_views,
+                                                 double radius_upper_bound) {
   rm::eval::ReplayParams p;
   p.wm_size = wm_size;
   p.stm_size = stm_size;
@@ -47,8 +46,18 @@ inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::
   p.training_views = training_views;
   p.mlp = rm::eval::harness_mlp_config(seed);
   if (epochs) p.mlp.max_epochs = *epochs;
-  p.appearance = p.appearance.scaled(scale);
   p.scattering.radius_upper_bound = radius_upper_bound;
+  return p;
+}
+
+/// regionmem-replay's parameters for an outdoor trajectory with the synthetic appearance at
+/// `scale` (examples/tools/replay.cpp): appearance, clustering radius bound, verification lengths.
+inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
+                                                      std::optional<std::size_t> epochs, std::size_t training_views,
+                                                      double observation_noise, double scale,
+                                                      double radius_upper_bound) {
+  rm::eval::ReplayParams p = base_replay_params(wm_size, stm_size, seed, epochs, training_views, radius_upper_bound);
+  p.appearance = p.appearance.scaled(scale);
   p.accept.registration.inlier_threshold = 1.0 * scale;
   p.accept.registration.min_pair_separation *= scale;
   p.accept.observation.position_noise = observation_noise * scale;

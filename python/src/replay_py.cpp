@@ -77,15 +77,8 @@ void bind_replay(py::module_& m) {
          const std::string& protocol, std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
          std::optional<std::size_t> epochs, std::size_t training_views, double radius_upper_bound,
          const std::string& predictor, const py::object& progress) {
-        rm::eval::ReplayParams p;
+        rm::eval::ReplayParams p = base_replay_params(wm_size, stm_size, seed, epochs, training_views, radius_upper_bound);
         p.protocol = rm::eval::replay_protocol_from_string(protocol);
-        p.wm_size = wm_size;
-        p.stm_size = stm_size;
-        p.seed = seed;
-        p.training_views = training_views;
-        p.mlp = rm::eval::harness_mlp_config(seed);
-        if (epochs) p.mlp.max_epochs = *epochs;
-        p.scattering.radius_upper_bound = radius_upper_bound;
         rm::eval::use_objects_acceptance(p.accept);
         const auto k = rm::eval::kitti_objects_replay(poses, objects);
         const auto s = default_sessions({}, k.trajectory, p.protocol == rm::eval::ReplayProtocol::paper);
