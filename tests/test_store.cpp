@@ -619,6 +619,12 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
   constexpr int last_step = 20000;
   std::mt19937_64 rng(20261216);  // the kill points
   Reference ref(seed);
+  const auto lines_in = [](const std::string& f) {  // the side file's complete lines
+    std::ifstream in(f);
+    std::size_t n = 0;
+    for (std::string l; std::getline(in, l);) n += !l.empty();
+    return n;
+  };
   int restored = 0, at_reported = 0, one_after = 0, done = 0, batched_kills = 0;
   for (int k = 0; k < kills; ++k) {
     // Odd kills: the child batches 8 steps per transaction (its durable points are every 8th
@@ -628,6 +634,7 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
     opt.steps_per_transaction = k % 2 == 1 ? 8 : 1;
     const int batch = static_cast<int>(opt.steps_per_transaction);
     batched_kills += batch > 1;
+    const std::size_t lines_before = lines_in(side);
     const pid_t child = ::fork();
     REQUIRE(child >= 0);
     if (child == 0) {
@@ -654,10 +661,30 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
       }
       ::_exit(code);
     }
-    std::this_thread::sleep_for(std::chrono::microseconds(1000 + rng() % 30000));
-    ::kill(child, SIGKILL);
+    // Four kills in five wait until the child has made a durable commit of this round (its open
+    // report plus one more line in the side file), then a random time: on a loaded machine (an
+    // ASan build next to other builds) a child can take longer than the whole random window to
+    // open, and a run of kills during the open would test nothing else. Every fifth kill keeps the
+    // plain random time, so kills during the open and the first commit stay covered.
     int status = 0;
-    REQUIRE(::waitpid(child, &status, 0) == child);
+    bool reaped = false;  // the child ended by itself while the parent waited
+    if (k % 5 != 4) {
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+      while (lines_in(side) < lines_before + 2 && std::chrono::steady_clock::now() < deadline) {
+        const pid_t w = ::waitpid(child, &status, WNOHANG);
+        REQUIRE(w >= 0);
+        if (w == child) {
+          reaped = true;
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::microseconds(200));
+      }
+    }
+    if (!reaped) {
+      std::this_thread::sleep_for(std::chrono::microseconds(1000 + rng() % 30000));
+      ::kill(child, SIGKILL);
+      REQUIRE(::waitpid(child, &status, 0) == child);
+    }
     if (!WIFSIGNALED(status)) {
       INFO("child exit status " << status);
       REQUIRE((WIFEXITED(status) && WEXITSTATUS(status) == 0));  // finished the replay
