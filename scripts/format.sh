@@ -3,16 +3,13 @@
 # clang-format (.clang-format at the top level) over the library headers:
 #   bash scripts/format.sh          # check: fails listing the files clang-format would change
 #   bash scripts/format.sh --fix    # rewrite them in place
-# Not covered (yet): include/regionmem/memory/ and
-# include/regionmem/io/memory_json.hpp, which were being rewritten on another branch when the check
-# came in (reformatting them there would have collided); examples/ and tests/.
+# Covers every header under include/ (examples/ and tests/ are not checked).
 # Uses clang-format-14 (the Debian package; scripts/deps.sh installs it) or clang-format.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fmt="$(command -v clang-format-14 || command -v clang-format || true)"
 if [ -z "$fmt" ]; then echo "format.sh: clang-format-14 not found" >&2; exit 2; fi
-mapfile -t files < <(git ls-files 'include/*.hpp' | grep -v -e '^include/regionmem/memory/' \
--e '^include/regionmem/io/memory_json.hpp$')
+mapfile -t files < <(git ls-files 'include/*.hpp')
 if [ "${1:-}" = "--fix" ]; then
   "$fmt" -i "${files[@]}"
 else

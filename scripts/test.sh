@@ -8,7 +8,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
-echo "== regionmem: clang-format (scripts/format.sh)"
+echo "== regionmem: tree checks (scripts/check_tree.sh) and clang-format (scripts/format.sh)"
+bash scripts/check_tree.sh
 bash scripts/format.sh
 jobs="${JOBS:-$(nproc)}"
 data="${REGIONMEM_DATA_DIR:-$(cd .. && pwd)/shared/data}"

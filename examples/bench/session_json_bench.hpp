@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The whole-state JSON part of regionmem-bench-store (issue 19): RegionMemory::save / load of the
+// The whole-state JSON part of regionmem-bench-store: RegionMemory::save / load of the
 // "regionmem.session" document at the bench's map sizes.
 //
 // measure(): in the bench's process, times rm.save(PATH) (the whole document, atomic write with its

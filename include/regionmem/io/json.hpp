@@ -16,7 +16,7 @@
 //    "nodes": [{"id": 7, "position": [x, y], "heading": h, "stamp": t, "descriptor": [...]}, ...],
 //    "links": [[a, b, "odometry" | "loop_closure" | "proximity"], ...]}
 // Nodes are listed in insertion order (so ages survive a round trip). /2 is /1 without the key
-// names (81 % of a 10^6-node session was /1 graph text, issue 19): 40 % fewer bytes per node.
+// names (81 % of a 10^6-node session was /1 graph text): 40 % fewer bytes per node.
 //
 // Streaming (io/detail/json_stream.hpp): the savers write the text directly (no nlohmann tree), with
 // nlohmann's number formatting, so the text equals graph_to_json(g).dump() and save -> load -> save

@@ -56,8 +56,10 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
   out += ",\"grid_cell\":";
   append_double(out, s.params.grid_cell);
   out += ",\"last_loop_closure\":";
-  if (s.last_loop_closure) append_integer(out, *s.last_loop_closure);
-  else out += "null";
+  if (s.last_loop_closure)
+    append_integer(out, *s.last_loop_closure);
+  else
+    out += "null";
   out += ",\"nodes\":[";
   bool first = true;
   for (const auto& n : s.nodes) {
@@ -68,8 +70,10 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
     out += ",\"";
     out += memory::to_string(n.place);
     out += "\",";
-    if (n.region != no_region) append_integer(out, n.region);
-    else out += "null";
+    if (n.region != no_region)
+      append_integer(out, n.region);
+    else
+      out += "null";
     out += ',';
     append_integer(out, n.weight);
     if (n.place == memory::Place::wm) {
@@ -96,7 +100,7 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
 /// file comment). Throws format_error; builds a new value.
 template <class Graph>
 [[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> read_memory_snapshot(JsonReader& in, const JsonPlace& doc,
-                                                                                  const Graph& graph) {
+                                                                                   const Graph& graph) {
   using Id = typename Graph::id_type;
   const std::string schema = schema_at(in, doc, memory_schema);
   if (schema != memory_schema)
@@ -134,11 +138,14 @@ template <class Graph>
   for (std::size_t i = 0; in.next(']', i == 0); ++i) {
     const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
     if (!in.row(n) || n.size() < 4 || n.size() > 5 || !n[1].is_string())
-      throw format_error(where() + ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, weight, entered]");
+      throw format_error(where() +
+                         ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, "
+                         "weight, entered]");
     typename memory::MemorySnapshot<Id>::Node node{};
     node.id = id_at<Id>(n[0], [&] { return where() + "[0]"; });
     if (!graph.contains(node.id))
-      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " is not in the graph");
+      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) +
+                         " is not in the graph");
     const auto gi = graph.index_of(node.id);
     if (seen[static_cast<std::size_t>(gi)])
       throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
@@ -148,10 +155,14 @@ template <class Graph>
     } catch (const error& e) {
       throw format_error(where() + "[1]: " + e.what());
     }
-    if (n[2].is_null()) node.region = no_region;
-    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region) node.region = n[2].get<RegionId>();
-    else throw format_error(where() + "[2]: expected a region id or null");
-    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
+    if (n[2].is_null())
+      node.region = no_region;
+    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region)
+      node.region = n[2].get<RegionId>();
+    else
+      throw format_error(where() + "[2]: expected a region id or null");
+    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 ||
+        n[3].get<long long>() > std::numeric_limits<int>::max())
       throw format_error(where() + "[3]: expected a weight >= 0");
     node.weight = n[3].get<int>();
     if (n.size() == 5) {
@@ -175,8 +186,7 @@ template <class Graph>
   const nlohmann::json lc = member_value(in, doc, "last_loop_closure");
   if (!lc.is_null()) {
     s.last_loop_closure = id_from_json<Id>(lc, "last_loop_closure");
-    if (!graph.contains(*s.last_loop_closure) ||
-        !seen[static_cast<std::size_t>(graph.index_of(*s.last_loop_closure))])
+    if (!graph.contains(*s.last_loop_closure) || !seen[static_cast<std::size_t>(graph.index_of(*s.last_loop_closure))])
       throw format_error("last_loop_closure: node " + std::to_string(static_cast<long long>(*s.last_loop_closure)) +
                          " is not listed");
   }
@@ -206,7 +216,7 @@ template <class Graph, class Policy>
 /// comment). Throws format_error; builds a new value.
 template <class Graph>
 [[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> memory_snapshot_from_json(const nlohmann::json& j,
-                                                                                       const Graph& graph) {
+                                                                                        const Graph& graph) {
   const std::string text = j.dump();
   detail::JsonReader in(text, "<json>");
   const detail::JsonPlace doc = in.index(1);
@@ -230,7 +240,8 @@ enum class LoadParams {
 /// format_error naming both; LoadParams::adopt takes the document's. Throws format_error; the
 /// memory is unchanged on throw.
 template <class Graph, class Policy>
-void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& m, LoadParams params = LoadParams::keep) {
+void load_memory(const nlohmann::json& j, memory::WorkingMemory<Graph, Policy>& m,
+                 LoadParams params = LoadParams::keep) {
   const auto s = memory_snapshot_from_json(j, m.graph());
   if (params == LoadParams::keep && s.params != m.params())
     throw format_error("memory state: the document's params (" + describe_params(s.params) +

@@ -14,7 +14,7 @@
 // /2 differs from /1 only in its graph part (/2, node arrays, instead of /1, node objects); the
 // loader takes either graph version in either session version.
 //
-// Streaming (io/detail/json_stream.hpp; issue 19): save_session writes the document straight into
+// Streaming (io/detail/json_stream.hpp): save_session writes the document straight into
 // the file, 1 MiB at a time (no nlohmann tree: the savers append the big arrays value by value and
 // only the small parts, predictor and EMA, go through nlohmann), with nlohmann's number formatting,
 // so the file is session_to_json(s).dump() + "\n" and save -> load -> save is the identity.

@@ -59,7 +59,8 @@ class StepContext;
 ///     rules, so a policy cannot corrupt the memory; it may throw, and the step is then undone.
 ///   Complexity: the policy's own; WorkingMemory::step adds O(S log S + region changes).
 template <class P, class Graph>
-concept MemoryPolicy = std::copy_constructible<P> && requires(const P& p, const StepContext<Graph>& ctx, Plan<Graph>& plan) {
+concept MemoryPolicy = std::copy_constructible<P> &&
+    requires(const P& p, const StepContext<Graph>& ctx, Plan<Graph>& plan) {
   p.plan(ctx, plan);
   { P::needs_spatial_index } -> std::convertible_to<bool>;
 };
@@ -70,19 +71,27 @@ concept part_has_reserved = requires(const P& p, const StepContext<G>& c) {
   { p.reserved(c) } -> std::convertible_to<std::size_t>;
 };
 template <class P, class G>
-concept part_has_retrieve = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.retrieve(c, pl); };
+concept part_has_retrieve = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) {
+  p.retrieve(c, pl);
+};
 template <class P, class G>
-concept part_has_immunize = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.immunize(c, pl); };
+concept part_has_immunize = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) {
+  p.immunize(c, pl);
+};
 template <class P, class G>
-concept part_has_evict = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) { p.evict(c, pl); };
+concept part_has_evict = requires(const P& p, const StepContext<G>& c, Plan<G>& pl) {
+  p.evict(c, pl);
+};
 template <class P>
 constexpr bool part_needs_grid() {
-  if constexpr (requires { P::needs_spatial_index; }) return bool(P::needs_spatial_index);
-  else return false;
+  if constexpr (requires { P::needs_spatial_index; })
+    return bool(P::needs_spatial_index);
+  else
+    return false;
 }
 }  // namespace detail
 
-/// Concept `WMPart<P, Graph>` (one rule of a WMPolicy; memory/policies.hpp ships nine)
+/// Concept `WMPart<P, Graph>` (one rule of a WMPolicy; memory/policies.hpp ships twelve)
 ///   Associated types: none required.
 ///   Valid expressions (at least one; Ctx = StepContext<Graph>, Pl = Plan<Graph>, p a const P):
 ///     p.reserved(ctx) -> convertible to std::size_t: WM slots the part reserves (Plan::reserved()),
@@ -102,8 +111,8 @@ constexpr bool part_needs_grid() {
 ///   Complexity: each shipped part states its own; none scans LTM.
 template <class P, class Graph>
 concept WMPart = std::copy_constructible<P> &&
-                 (detail::part_has_reserved<P, Graph> || detail::part_has_retrieve<P, Graph> ||
-                  detail::part_has_immunize<P, Graph> || detail::part_has_evict<P, Graph>);
+    (detail::part_has_reserved<P, Graph> || detail::part_has_retrieve<P, Graph> ||
+     detail::part_has_immunize<P, Graph> || detail::part_has_evict<P, Graph>);
 
 }  // namespace memory
 REGIONMEM_END_NAMESPACE

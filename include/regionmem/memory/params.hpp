@@ -27,9 +27,12 @@ enum class Place : std::uint8_t { stm, wm, ltm };
 
 [[nodiscard]] constexpr std::string_view to_string(Place p) noexcept {
   switch (p) {
-    case Place::stm: return "stm";
-    case Place::wm: return "wm";
-    case Place::ltm: return "ltm";
+    case Place::stm:
+      return "stm";
+    case Place::wm:
+      return "wm";
+    case Place::ltm:
+      return "ltm";
   }
   return "unknown";
 }
@@ -58,10 +61,10 @@ struct MemoryParams {
 /// What one step decided. The host applies the same moves to its own storage.
 template <class Id>
 struct Decision {
-  std::vector<Id> retrieved;      ///< LTM -> WM (candidates from the next step), in plan order
-  std::vector<Id> transferred;    ///< WM -> LTM, in plan order
-  std::vector<Id> immune;         ///< WM (or just retrieved) nodes the policy protected this step
-  std::optional<Id> entered_wm;   ///< the oldest STM node, pushed into WM by this step (if any)
+  std::vector<Id> retrieved;     ///< LTM -> WM (candidates from the next step), in plan order
+  std::vector<Id> transferred;   ///< WM -> LTM, in plan order
+  std::vector<Id> immune;        ///< WM (or just retrieved) nodes the policy protected this step
+  std::optional<Id> entered_wm;  ///< the oldest STM node, pushed into WM by this step (if any)
   friend bool operator==(const Decision&, const Decision&) = default;
 };
 

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: WMPolicy<Parts...> — a working-memory policy composed at compile time from small
-// parts — the parts regionmem ships, and the three compositions of them: RegionPolicy (the paper's
-// Algorithm 1), RtabmapPolicy (the RTAB-Map baseline) and UnboundedPolicy (nothing leaves WM).
+// parts — the parts regionmem ships, and the four compositions of them: RegionPolicy (the paper's
+// Algorithm 1), RtabmapPolicy (the RTAB-Map baseline), ProximityPolicy (RTAB-Map's rules with
+// retrieval by position, not RTAB-Map) and UnboundedPolicy (nothing leaves WM).
 //
 // Parts model the WMPart concept (memory/concepts.hpp: hooks, semantics, invariants).
 //
@@ -47,18 +48,24 @@ class WMPolicy {
   std::tuple<Parts...> parts;
 
   WMPolicy() = default;
-  explicit WMPolicy(Parts... p)
-    requires(sizeof...(Parts) > 0)
-      : parts(std::move(p)...) {}
+  explicit WMPolicy(Parts... p) requires(sizeof...(Parts) > 0) : parts(std::move(p)...) {}
 
   template <class P>
-  [[nodiscard]] P& part() noexcept { return std::get<P>(parts); }
+  [[nodiscard]] P& part() noexcept {
+    return std::get<P>(parts);
+  }
   template <class P>
-  [[nodiscard]] const P& part() const noexcept { return std::get<P>(parts); }
+  [[nodiscard]] const P& part() const noexcept {
+    return std::get<P>(parts);
+  }
   template <std::size_t I>
-  [[nodiscard]] auto& part() noexcept { return std::get<I>(parts); }
+  [[nodiscard]] auto& part() noexcept {
+    return std::get<I>(parts);
+  }
   template <std::size_t I>
-  [[nodiscard]] const auto& part() const noexcept { return std::get<I>(parts); }
+  [[nodiscard]] const auto& part() const noexcept {
+    return std::get<I>(parts);
+  }
 
   static constexpr bool needs_spatial_index = (detail::part_needs_grid<Parts>() || ... || false);
 
@@ -113,7 +120,9 @@ struct HypothesisRetrieval {
   std::size_t max_visits = 4096;
 
   template <class Ctx>
-  [[nodiscard]] std::size_t reserved(const Ctx&) const noexcept { return k1; }
+  [[nodiscard]] std::size_t reserved(const Ctx&) const noexcept {
+    return k1;
+  }
 
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
@@ -149,7 +158,9 @@ struct RecentImmunity {
   [[nodiscard]] std::size_t k2(std::size_t capacity) const noexcept { return detail::share(ratio, capacity); }
 
   template <class Ctx>
-  [[nodiscard]] std::size_t reserved(const Ctx& ctx) const noexcept { return k2(ctx.params().capacity); }
+  [[nodiscard]] std::size_t reserved(const Ctx& ctx) const noexcept {
+    return k2(ctx.params().capacity);
+  }
 
   template <class Ctx, class Pl>
   void immunize(const Ctx& ctx, Pl& plan) const {

@@ -57,8 +57,8 @@ struct MemorySnapshot {
   MemoryParams params;
   std::uint64_t clock = 0;  ///< steps taken (the stamp the next node entering WM gets)
   std::vector<Node> nodes;
-  std::vector<Id> stm;                   ///< STM order, oldest first (exactly the nodes with place stm)
-  std::optional<Id> last_loop_closure;   ///< node of the step that last accepted a loop closure
+  std::vector<Id> stm;                  ///< STM order, oldest first (exactly the nodes with place stm)
+  std::optional<Id> last_loop_closure;  ///< node of the step that last accepted a loop closure
   friend bool operator==(const MemorySnapshot&, const MemorySnapshot&) = default;
 };
 
@@ -139,9 +139,12 @@ class MemoryState {
     const Members* b = members(r);
     if (b == nullptr) return 0;
     switch (p) {
-      case Place::stm: return b->stm;
-      case Place::wm: return b->wm;
-      case Place::ltm: return b->ltm;
+      case Place::stm:
+        return b->stm;
+      case Place::wm:
+        return b->wm;
+      case Place::ltm:
+        return b->ltm;
     }
     return 0;
   }
@@ -288,8 +291,8 @@ class MemoryState {
   /// resp. 2 pointers, then the value padded to a pointer; the allocator's own header not counted).
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
     std::size_t b = sizeof(*this);
-    b += region_.capacity() * sizeof(RegionId) + place_.capacity() * sizeof(std::uint8_t) +
-         lists_.memory_bytes() + weights_.capacity() * sizeof(int);
+    b += region_.capacity() * sizeof(RegionId) + place_.capacity() * sizeof(std::uint8_t) + lists_.memory_bytes() +
+         weights_.capacity() * sizeof(int);
     b += wm_.size() * detail::tree_node_bytes<std::pair<const index_type, std::uint64_t>>() +
          wm_by_weight_.size() * detail::tree_node_bytes<TransferKey>() +
          wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>();
@@ -365,7 +368,7 @@ class MemoryState {
   void track_stm(index_type i, RegionId r) {
     cover(i);
     Members* b = ensure_members(r);  // may allocate
-    std::list<index_type> tmp{i};     // may allocate
+    std::list<index_type> tmp{i};    // may allocate
     if (use_grid_) {
       const auto& p = graph_->position(graph_->id_at(i));
       grid_.insert(i, static_cast<double>(p[0]), static_cast<double>(p[1]));
@@ -409,7 +412,9 @@ class MemoryState {
     place_[i] = static_cast<std::uint8_t>(p);
     if (!weights_.empty()) weights_[i] = weight;
     switch (p) {
-      case Place::stm: ++b->stm; break;
+      case Place::stm:
+        ++b->stm;
+        break;
       case Place::wm:
         wm_.emplace(i, entered);
         wm_by_weight_.insert({weight, entered, i});
@@ -577,10 +582,11 @@ class MemoryState {
       const index_type i = checked_index(id);
       for (int c = 0; c < 2; ++c)
         if (!std::isfinite(static_cast<double>(old[c])))
-          throw non_finite_value("refresh_positions: old position of node " + std::to_string(static_cast<std::int64_t>(id)) +
-                                 " is not finite");
+          throw non_finite_value("refresh_positions: old position of node " +
+                                 std::to_string(static_cast<std::int64_t>(id)) + " is not finite");
       if (std::find(idx.begin(), idx.end(), i) != idx.end())
-        throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) + " listed twice");
+        throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) +
+                               " listed twice");
       if (use_grid_ && !grid_.contains(i, static_cast<double>(old[0]), static_cast<double>(old[1])))
         throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) +
                                " is not filed at the old position given");
@@ -643,15 +649,18 @@ class MemoryState {
     };
     auto set = [&](index_type i, RegionId to) {
       auto it = touched.find(i);
-      if (it == touched.end()) touched.emplace(i, std::pair{current(i), to});
-      else it->second.second = to;
+      if (it == touched.end())
+        touched.emplace(i, std::pair{current(i), to});
+      else
+        it->second.second = to;
     };
     auto name = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
     for (RegionId r : ch.created)
       if (r == no_region) throw invalid_argument("RegionChanges: created region is no_region");
     for (const auto& a : ch.assigned) {
       const index_type i = index_for(a.node);
-      if (a.region == no_region) throw invalid_argument("RegionChanges: node " + name(a.node) + " assigned to no_region");
+      if (a.region == no_region)
+        throw invalid_argument("RegionChanges: node " + name(a.node) + " assigned to no_region");
       if (current(i) != no_region)
         throw invalid_argument("RegionChanges: node " + name(a.node) + " assigned but already in region " +
                                std::to_string(current(i)));
@@ -685,16 +694,16 @@ class MemoryState {
   // By graph index (untracked: unknown_place, no_region, nil links, weight 0).
   std::vector<RegionId> region_;
   std::vector<std::uint8_t> place_;
-  Lists lists_;                                  // region member lists
-  std::vector<int> weights_;                     // empty while every weight is 0
-  std::list<index_type> stm_;                    // oldest first
-  std::map<index_type, std::uint64_t> wm_;       // by age: the step each node entered WM
-  std::set<TransferKey> wm_by_weight_;           // RTAB-Map's transfer order
-  std::uint64_t clock_ = 0;                      // steps taken
+  Lists lists_;                             // region member lists
+  std::vector<int> weights_;                // empty while every weight is 0
+  std::list<index_type> stm_;               // oldest first
+  std::map<index_type, std::uint64_t> wm_;  // by age: the step each node entered WM
+  std::set<TransferKey> wm_by_weight_;      // RTAB-Map's transfer order
+  std::uint64_t clock_ = 0;                 // steps taken
   std::set<std::pair<RegionId, index_type>> wm_by_region_;
   std::size_t ltm_count_ = 0;
-  detail::RegionTable<Members> regions_;         // every region but no_region
-  Members unplaced_;                             // the pseudo-region no_region
+  detail::RegionTable<Members> regions_;  // every region but no_region
+  Members unplaced_;                      // the pseudo-region no_region
   std::optional<index_type> last_lc_;
   detail::SpatialGrid<index_type> grid_;
 };

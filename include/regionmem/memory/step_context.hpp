@@ -70,9 +70,9 @@ class StepContext {
               const RankedScores& ranked, std::span<const ScoredRegion> by_id)
       : memory(m), input(in), entered_wm(entered), ranked_(&ranked), by_id_(by_id) {}
 
-  const MemoryState<Graph>& memory;  ///< the memory as it stands before the plan is applied
-  const StepInput<id_type>& input;   ///< this step's input
-  std::optional<id_type> entered_wm; ///< the node pushed STM -> WM this step, if any
+  const MemoryState<Graph>& memory;   ///< the memory as it stands before the plan is applied
+  const StepInput<id_type>& input;    ///< this step's input
+  std::optional<id_type> entered_wm;  ///< the node pushed STM -> WM this step, if any
 
   [[nodiscard]] const Graph& graph() const noexcept { return memory.graph(); }
   [[nodiscard]] const MemoryParams& params() const noexcept { return memory.params(); }

@@ -187,13 +187,14 @@ class WorkingMemory {
       throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(in.node())) +
                              " is the new node itself");
     if (in.loop_closure_accepted() && !in.highest_hypothesis())
-      throw invalid_argument("step: loop closure accepted at node " + std::to_string(static_cast<std::int64_t>(in.node())) +
-                             " without a highest hypothesis");
+      throw invalid_argument("step: loop closure accepted at node " +
+                             std::to_string(static_cast<std::int64_t>(in.node())) + " without a highest hypothesis");
     if (in.highest_hypothesis()) {
       const index_type h = state_.checked_index(*in.highest_hypothesis());
       if (state_.place_at(h) != Place::wm)
-        throw invalid_argument("step: highest hypothesis " + std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) +
-                               " is in " + std::string(to_string(state_.place_at(h))) + ", not in WM");
+        throw invalid_argument("step: highest hypothesis " +
+                               std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) + " is in " +
+                               std::string(to_string(state_.place_at(h))) + ", not in WM");
     }
     prepare_scores(in.region_scores());
     if (in.region_changes()) state_.validate_changes(*in.region_changes(), v);
@@ -285,8 +286,9 @@ class WorkingMemory {
   /// std::bad_alloc when the first non-zero weight cannot get its per-node array (memory unchanged).
   void set_weight(id_type id, int w) {
     const index_type i = state_.checked_index(id);
-    if (w < 0) throw invalid_argument("set_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) +
-                                      " must be >= 0, got " + std::to_string(w));
+    if (w < 0)
+      throw invalid_argument("set_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) +
+                             " must be >= 0, got " + std::to_string(w));
     state_.set_weight_at(i, w);
   }
 
@@ -317,7 +319,8 @@ class WorkingMemory {
     for (id_type id : wm) {
       const index_type i = state_.checked_index(id);
       if (state_.place_at(i) == Place::stm)
-        throw invalid_argument("set_working_memory: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in STM");
+        throw invalid_argument("set_working_memory: node " + std::to_string(static_cast<std::int64_t>(id)) +
+                               " is in STM");
       want.push_back(i);
     }
     std::sort(want.begin(), want.end());
@@ -353,8 +356,9 @@ class WorkingMemory {
         throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " is in " +
                            std::string(to_string(n.place)) + " but has a WM-entry step (only WM nodes have one)");
       if (n.entered > s.clock)
-        throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) + " entered WM at step " +
-                           std::to_string(n.entered) + ", after the clock " + std::to_string(s.clock));
+        throw format_error("memory state: node " + std::to_string(static_cast<std::int64_t>(n.id)) +
+                           " entered WM at step " + std::to_string(n.entered) + ", after the clock " +
+                           std::to_string(s.clock));
       const index_type i = g.index_of(n.id);
       t.track_unlinked(i, n.region, n.weight, n.place, n.entered);  // STM order and region lists set below
       if (n.place == Place::stm) ++n_stm;
@@ -375,7 +379,8 @@ class WorkingMemory {
     {
       std::vector<index_type> a(order.begin(), order.end());
       std::sort(a.begin(), a.end());
-      if (std::adjacent_find(a.begin(), a.end()) != a.end()) throw format_error("memory state: STM list repeats a node");
+      if (std::adjacent_find(a.begin(), a.end()) != a.end())
+        throw format_error("memory state: STM list repeats a node");
     }
     t.stm_.swap(order);
     if (s.last_loop_closure) t.last_lc_ = t.checked_index(*s.last_loop_closure);
@@ -439,13 +444,13 @@ class WorkingMemory {
 
     State& s_;
     Plan<Graph>* plan_;
-    std::vector<RegionId> buckets_;                         // region records created
-    std::vector<std::pair<index_type, RegionId>> regions_;  // (node, previous region)
-    std::vector<std::uint64_t> stamps_;                     // WM-entry step of each transferred node
+    std::vector<RegionId> buckets_;                                // region records created
+    std::vector<std::pair<index_type, RegionId>> regions_;         // (node, previous region)
+    std::vector<std::uint64_t> stamps_;                            // WM-entry step of each transferred node
     std::vector<std::pair<index_type, std::uint64_t>> restamped_;  // (node, previous WM-entry step)
-    std::optional<index_type> entered_;                     // node moved STM -> WM
-    std::size_t retrieved_ = 0, transferred_ = 0;           // plan entries applied
-    bool tracked_ = false;                                  // the new node was tracked
+    std::optional<index_type> entered_;                            // node moved STM -> WM
+    std::size_t retrieved_ = 0, transferred_ = 0;                  // plan entries applied
+    bool tracked_ = false;                                         // the new node was tracked
     bool committed_ = false;
   };
 

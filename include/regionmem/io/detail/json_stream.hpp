@@ -3,7 +3,7 @@
 // io/clustering_json.hpp, io/memory_json.hpp and io/session_state.hpp use it).
 //
 // Why: building a nlohmann::json tree of a 10^6-node session costs about ten times the state's
-// memory and most of the save / load time (issue 19). The big arrays (graph nodes and links,
+// memory and most of the save / load time. The big arrays (graph nodes and links,
 // clustered nodes, memory nodes) are therefore written straight into the output text and read
 // straight out of the input, value by value; the small parts (predictor, EMA, parameters) still go
 // through nlohmann, whose documents they are.

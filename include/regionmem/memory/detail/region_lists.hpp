@@ -88,7 +88,9 @@ class RegionLists {
     prev_.swap(o.prev_);
   }
   /// Heap bytes of the two per-node arrays (by capacity).
-  [[nodiscard]] std::size_t memory_bytes() const noexcept { return (next_.capacity() + prev_.capacity()) * sizeof(Index); }
+  [[nodiscard]] std::size_t memory_bytes() const noexcept {
+    return (next_.capacity() + prev_.capacity()) * sizeof(Index);
+  }
 
  private:
   std::vector<Index> next_, prev_;

@@ -77,7 +77,9 @@ class SpatialGrid {
 
  private:
   [[nodiscard]] long long cell_of(double v) const noexcept { return regionmem::detail::grid_cell(v, cell_); }
-  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept { return regionmem::detail::grid_key(x, y); }
+  [[nodiscard]] static std::uint64_t key(long long x, long long y) noexcept {
+    return regionmem::detail::grid_key(x, y);
+  }
   double cell_;
   std::size_t size_ = 0;
   std::unordered_map<std::uint64_t, std::vector<Index>> cells_;
