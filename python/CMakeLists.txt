@@ -1,14 +1,15 @@
 # SPDX-License-Identifier: BSD-3-Clause
-# regionmem's Python bindings (REGIONMEM_PYTHON): the extension `regionmem._regionmem` (three
-# translation units that compile in parallel: src/regionmem_py.cpp, src/replay_py.cpp,
-# src/replay_more_py.cpp) and the package `regionmem` (regionmem/__init__.py).
+# regionmem's Python bindings (REGIONMEM_PYTHON): the extension `regionmem._regionmem` (one
+# translation unit per topic, compiled in parallel; src/bindings.hpp lists them; src/regionmem_py.cpp
+# assembles the module) and the package `regionmem` (regionmem/__init__.py).
 # In the build tree the package is assembled in ${CMAKE_BINARY_DIR}/python: put that folder on
 # PYTHONPATH. `cmake --install` copies it into ${REGIONMEM_PYTHON_INSTALL_DIR} (relative to the
 # install prefix; default lib/pythonX.Y/dist-packages on Debian, site-packages elsewhere).
 set(REGIONMEM_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/regionmem)
 
 # NO_EXTRAS: no LTO (its serial link cost minutes on the CI machine) and no strip.
-pybind11_add_module(_regionmem MODULE NO_EXTRAS src/regionmem_py.cpp src/replay_py.cpp src/replay_more_py.cpp)
+pybind11_add_module(_regionmem MODULE NO_EXTRAS src/regionmem_py.cpp src/graph_py.cpp src/predictors_py.cpp
+                    src/data_py.cpp src/region_memory_py.cpp src/replay_py.cpp src/replay_more_py.cpp)
 target_link_libraries(_regionmem PRIVATE regionmem::regionmem)
 if(TARGET regionmem_warnings)
   target_link_libraries(_regionmem PRIVATE regionmem_warnings)
@@ -43,6 +44,12 @@ if(REGIONMEM_BUILD_TESTS)
   add_test(NAME python_pytest
            COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider -m "not data" ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_pytest PROPERTIES ENVIRONMENT "${_env}")
+  # The stubs (regionmem/_regionmem.pyi) against the built module: mypy's stubtest (Debian
+  # python3-mypy), with the differences pybind11 makes listed in stubtest_allowlist.txt.
+  add_test(NAME python_stubtest
+           COMMAND ${Python_EXECUTABLE} -m mypy.stubtest regionmem._regionmem
+                   --allowlist ${CMAKE_CURRENT_SOURCE_DIR}/stubtest_allowlist.txt)
+  set_tests_properties(python_stubtest PROPERTIES ENVIRONMENT "${_env}")
   regionmem_data_test(NAME python_pytest_data DATA kitti/poses/00.txt kitti/objects/00.txt gardens_point
                       COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider -m data ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_pytest_data PROPERTIES ENVIRONMENT "${_env}")

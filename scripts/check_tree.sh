@@ -5,7 +5,10 @@
 #   - no merge-conflict marker (a line starting with <<<<<<<, ======= alone, |||||||, >>>>>>>) in
 #     any tracked file;
 #   - no development history in the code and the docs ("this round", "issue N") under include/,
-#     examples/, python/, docs/ and the README: comments say what the code guarantees.
+#     examples/, python/, docs/ and the README: comments say what the code guarantees;
+#   - no function over 80 lines in include/, python/src/ or examples/hosts/
+#     (scripts/function_length.py; the ones still longer are listed in scripts/long_functions.txt
+#     and may not grow).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 status=0
@@ -17,5 +20,14 @@ if git grep -n -I -i -E 'this round|issue [0-9]' -- include examples python docs
   echo "check_tree.sh: development history above (\"this round\", \"issue N\")" >&2
   status=1
 fi
-if [ "$status" -eq 0 ]; then echo "check_tree.sh: no conflict marker, no history in code or docs"; fi
+mapfile -t sources < <(git ls-files 'include/*.hpp' 'python/src/*.cpp' 'python/src/*.hpp' 'examples/hosts/*.cpp' \
+  'examples/hosts/*.hpp')
+if ! python3 scripts/function_length.py --known=scripts/long_functions.txt "${sources[@]}"; then
+  echo "check_tree.sh: functions over 80 lines above (split them into named steps)" >&2
+  status=1
+fi
+if [ "$status" -eq 0 ]; then
+  echo "check_tree.sh: no conflict marker, no history in code or docs, no function over 80 lines" \
+    "($(grep -c '^[^#]' scripts/long_functions.txt) listed exceptions left)"
+fi
 exit "$status"

@@ -10,14 +10,15 @@
 # them already in the apt cache (docs/hosts.md).
 set -euo pipefail
 # The Python bindings (REGIONMEM_PYTHON) and their tests: pybind11, the interpreter's headers, numpy,
-# pytest, matplotlib (examples/python) and torch (the PyTorch round trip); about 122 MB of archives.
+# pytest, matplotlib (examples/python), torch (the PyTorch round trip) and mypy (stubtest checks the
+# type stubs against the module); about 122 MB of archives, mypy 7.4 MB more (with --no-install-recommends).
 core=(g++ cmake make libeigen3-dev nlohmann-json3-dev catch2 librapidcheck-dev clang-format-14)
 if [ "${1:-}" = "--core" ]; then
   shift
   packages=("${core[@]}" "$@")
 else
   packages=("${core[@]}" libsqlite3-dev
-    pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib python3-torch
+    pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib python3-torch python3-mypy
     libmrpt-slam-dev libmrpt-graphslam-dev "$@")
 fi
 missing=()

@@ -42,9 +42,7 @@ std::vector<std::vector<float>> rows_of(const FloatIn& a, const char* what) {
   return out;
 }
 
-}  // namespace
-
-void bind_replay_more(py::module_& m) {
+void bind_read_positions(py::module_& m) {
   m.def(
       "read_positions",
       [](const std::string& path) {
@@ -57,7 +55,9 @@ void bind_replay_more(py::module_& m) {
       py::arg("path"),
       "Reads a position file (one 'x,y' line per item, e.g. GardensPoint's gp_pos.csv): float64 (N, 2). "
       "OSError / FormatError (file:line).");
+}
 
+void bind_replay_online(py::module_& m) {
   m.def(
       "replay_online",
       [](const rm::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
@@ -87,7 +87,9 @@ void bind_replay_more(py::module_& m) {
       "the continual model learning as the map grows (budget, refresh_every, temperature as the CLI's flags; "
       "a node is learnt stm_size nodes after it was made). Synthetic appearance as replay(). Returns the "
       "regionmem.replay/1 report as a dict with the online fields (\"online\": the model's cost per policy).");
+}
 
+void bind_replay_gardens_point(py::module_& m) {
   m.def(
       "replay_gardens_point",
       [](const FloatIn& map, const FloatIn& walk, const DoubleIn& route, const std::string& session,
@@ -133,4 +135,12 @@ void bind_replay_more(py::module_& m) {
       "image i (M, 2) (gp_pos.csv, read_positions()); session names the walk. Acceptance = cosine similarity >= "
       "threshold (no geometry). predictor: 'default' or 'mlp' (epochs applies to it). Returns the CLI's "
       "regionmem.replay/1 report as a dict (per policy wm_top1_true and the per-image outcomes).");
+}
+
+}  // namespace
+
+void bind_replay_more(py::module_& m) {
+  bind_read_positions(m);
+  bind_replay_online(m);
+  bind_replay_gardens_point(m);
 }

@@ -234,112 +234,14 @@ class BasicMlpRegionPredictor {
   void fit(const TrainingSet& s, const ProgressCallback& progress = {}) {
     detail::check_training_set(s, "MlpRegionPredictor::fit");
     check_config(config);
-    const std::size_t n = s.size(), d = s.dimension();
-    std::vector<RegionId> regions = s.distinct_regions();
-    const std::size_t r = regions.size();
-
-    // Targets and class-balanced weights.
-    std::vector<std::size_t> target(n), counts(r, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      target[i] =
-          static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), s.regions[i]) - regions.begin());
-      ++counts[target[i]];
-    }
-    const std::vector<float> class_w = detail::class_balanced_weights<float>(counts, config.class_balance_beta);
-
-    // Data matrix (D × N), standardised.
-    Eigen::MatrixXf x(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(n));
-    for (std::size_t i = 0; i < n; ++i)
-      x.col(static_cast<Eigen::Index>(i)) =
-          Eigen::Map<const Eigen::VectorXf>(s.descriptors[i].data(), static_cast<Eigen::Index>(d));
-    if (config.l2_normalize)
-      for (Eigen::Index i = 0; i < x.cols(); ++i) {
-        const float nrm = x.col(i).norm();
-        if (nrm > 0.0f) x.col(i) /= nrm;
-      }
-    Eigen::VectorXf mean, scale;
-    if (config.standardize) {
-      const Eigen::VectorXd m = x.cast<double>().rowwise().mean();
-      const Eigen::VectorXd var = (x.cast<double>().colwise() - m).array().square().rowwise().mean();
-      mean = m.cast<float>();
-      scale.resize(static_cast<Eigen::Index>(d));
-      for (Eigen::Index j = 0; j < scale.size(); ++j) {
-        const double sd = std::sqrt(var(j));
-        scale(j) = sd < 1e-6 ? 1.0f : static_cast<float>(sd);
-      }
-      x = (x.colwise() - mean).array().colwise() / scale.array();
-    }
-
+    Prepared data = prepare(s);
     std::vector<std::size_t> widths;
-    widths.push_back(d);
+    widths.push_back(s.dimension());
     for (std::size_t h : config.hidden) widths.push_back(h);
-    widths.push_back(r);
+    widths.push_back(data.regions.size());
     Engine rng(config.seed);
     std::vector<detail::Dense<float>> net = detail::init_network<float>(widths, rng);
-
-    // Adam state.
-    std::vector<detail::Dense<float>> m1(net.size()), m2(net.size()), grads;
-    for (std::size_t l = 0; l < net.size(); ++l) {
-      m1[l].weight = Eigen::MatrixXf::Zero(net[l].weight.rows(), net[l].weight.cols());
-      m1[l].bias = Eigen::VectorXf::Zero(net[l].bias.size());
-      m2[l] = m1[l];
-    }
-    const float beta1 = 0.9f, beta2 = 0.999f, eps = 1e-8f;
-    std::uint64_t step = 0;
-
-    std::vector<std::size_t> order(n);
-    std::iota(order.begin(), order.end(), std::size_t{0});
-    std::vector<Eigen::MatrixXf> act;
-    Eigen::MatrixXf xb, delta, scratch;
-    std::vector<std::size_t> tb;
-    std::vector<float> wb;
-    float lr = config.learning_rate;
-    float best = std::numeric_limits<float>::infinity(), last = 0;
-    std::size_t bad = 0, epoch = 0;
-    while (epoch < config.max_epochs && lr >= config.min_learning_rate) {
-      ++epoch;
-      shuffle(order, rng);
-      double epoch_loss = 0;
-      for (std::size_t start = 0; start < n; start += config.batch_size) {
-        const std::size_t bsz = std::min(config.batch_size, n - start);
-        xb.resize(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(bsz));
-        tb.resize(bsz);
-        wb.resize(bsz);
-        for (std::size_t b = 0; b < bsz; ++b) {
-          const std::size_t i = order[start + b];
-          xb.col(static_cast<Eigen::Index>(b)) = x.col(static_cast<Eigen::Index>(i));
-          tb[b] = target[i];
-          wb[b] = class_w[target[i]];
-        }
-        if (config.input_noise > 0)
-          for (Eigen::Index e = 0; e < xb.size(); ++e) xb.data()[e] += config.input_noise * gaussian(rng);
-        detail::forward(net, xb, act);
-        const float loss = detail::sigmoid_focal_loss<float>(act.back(), tb, wb, config.focal_gamma, &delta);
-        epoch_loss += static_cast<double>(loss) * static_cast<double>(bsz);
-        detail::backward(net, xb, act, delta, grads, scratch);
-        ++step;
-        const float c1 = 1.0f - std::pow(beta1, static_cast<float>(step));
-        const float c2 = 1.0f - std::pow(beta2, static_cast<float>(step));
-        const float step_size = lr / c1, sqrt_c2 = std::sqrt(c2);
-        for (std::size_t l = 0; l < net.size(); ++l) {
-          if (config.weight_decay > 0) grads[l].weight += config.weight_decay * net[l].weight;
-          adam(net[l].weight, grads[l].weight, m1[l].weight, m2[l].weight, beta1, beta2, eps, step_size, sqrt_c2);
-          adam(net[l].bias, grads[l].bias, m1[l].bias, m2[l].bias, beta1, beta2, eps, step_size, sqrt_c2);
-        }
-      }
-      last = static_cast<float>(epoch_loss / static_cast<double>(n));
-      if (!std::isfinite(last))
-        throw invalid_argument("MlpRegionPredictor::fit: the loss diverged at epoch " + std::to_string(epoch) +
-                               " (learning rate " + std::to_string(lr) + ")");
-      if (last < best * (1.0f - config.plateau_threshold)) {
-        best = last;
-        bad = 0;
-      } else if (++bad >= config.patience) {
-        lr *= config.lr_decay;
-        bad = 0;
-      }
-      if (progress) progress({epoch, config.max_epochs, last, best, lr});
-    }
+    const MlpTrainingSummary summary = train(net, data, rng, progress);
 
     std::vector<MlpLayer> layers(net.size());
     for (std::size_t l = 0; l < net.size(); ++l) {
@@ -347,13 +249,13 @@ class BasicMlpRegionPredictor {
       layers[l].bias = std::move(net[l].bias);
     }
     // Commit (no-throw from here).
-    regions_ = std::move(regions);
+    regions_ = std::move(data.regions);
     layers_ = std::move(layers);
-    mean_ = std::move(mean);
-    scale_ = std::move(scale);
+    mean_ = std::move(data.mean);
+    scale_ = std::move(data.scale);
     l2_normalize_ = config.l2_normalize;
-    dimension_ = d;
-    summary_ = {epoch, last, best, lr};
+    dimension_ = s.dimension();
+    summary_ = summary;
     update_width();
   }
 
@@ -485,6 +387,145 @@ class BasicMlpRegionPredictor {
   MlpConfig config;  ///< public tunable: used by the next fit()
 
  private:
+  /// What fit() trains on: the distinct regions (ascending), each sample's target index and its
+  /// class-balanced weight, the data matrix (D x N) after the optional L2 normalisation and
+  /// standardisation, and the standardisation's mean / scale (empty without it).
+  struct Prepared {
+    std::vector<RegionId> regions;
+    std::vector<std::size_t> target;
+    std::vector<float> class_weight;
+    Eigen::MatrixXf x;
+    Eigen::VectorXf mean, scale;
+  };
+
+  [[nodiscard]] Prepared prepare(const TrainingSet& s) const {
+    Prepared p;
+    const std::size_t n = s.size(), d = s.dimension();
+    p.regions = s.distinct_regions();
+    std::vector<std::size_t> counts(p.regions.size(), 0);
+    p.target.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      p.target[i] = static_cast<std::size_t>(std::lower_bound(p.regions.begin(), p.regions.end(), s.regions[i]) -
+                                             p.regions.begin());
+      ++counts[p.target[i]];
+    }
+    p.class_weight = detail::class_balanced_weights<float>(counts, config.class_balance_beta);
+    p.x.resize(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i)
+      p.x.col(static_cast<Eigen::Index>(i)) =
+          Eigen::Map<const Eigen::VectorXf>(s.descriptors[i].data(), static_cast<Eigen::Index>(d));
+    if (config.l2_normalize)
+      for (Eigen::Index i = 0; i < p.x.cols(); ++i) {
+        const float nrm = p.x.col(i).norm();
+        if (nrm > 0.0f) p.x.col(i) /= nrm;
+      }
+    if (config.standardize) standardize(p);
+    return p;
+  }
+
+  static void standardize(Prepared& p) {
+    Eigen::MatrixXf& x = p.x;  // a non-dependent name for the member templates below
+    const Eigen::VectorXd m = x.cast<double>().rowwise().mean();
+    const Eigen::VectorXd var = (x.cast<double>().colwise() - m).array().square().rowwise().mean();
+    p.mean = m.cast<float>();
+    p.scale.resize(x.rows());
+    for (Eigen::Index j = 0; j < p.scale.size(); ++j) {
+      const double sd = std::sqrt(var(j));
+      p.scale(j) = sd < 1e-6 ? 1.0f : static_cast<float>(sd);
+    }
+    x = (x.colwise() - p.mean).array().colwise() / p.scale.array();
+  }
+
+  /// Adam's moment estimates, one pair per layer, and the step count.
+  struct AdamState {
+    std::vector<detail::Dense<float>> m1, m2;
+    std::uint64_t step = 0;
+    explicit AdamState(const std::vector<detail::Dense<float>>& net) : m1(net.size()), m2(net.size()) {
+      for (std::size_t l = 0; l < net.size(); ++l) {
+        m1[l].weight = Eigen::MatrixXf::Zero(net[l].weight.rows(), net[l].weight.cols());
+        m1[l].bias = Eigen::VectorXf::Zero(net[l].bias.size());
+        m2[l] = m1[l];
+      }
+    }
+  };
+
+  /// Buffers reused by every batch of a fit.
+  struct BatchScratch {
+    std::vector<Eigen::MatrixXf> act;
+    Eigen::MatrixXf xb, delta, scratch;
+    std::vector<std::size_t> tb;
+    std::vector<float> wb;
+    std::vector<detail::Dense<float>> grads;
+  };
+
+  /// The epoch loop: shuffled batches, Adam, plateau decay of the learning rate, the stop rules
+  /// (config.max_epochs, config.min_learning_rate). invalid_argument when the loss diverges.
+  MlpTrainingSummary train(std::vector<detail::Dense<float>>& net, const Prepared& data, Engine& rng,
+                           const ProgressCallback& progress) const {
+    const std::size_t n = static_cast<std::size_t>(data.x.cols());
+    AdamState adam_state(net);
+    BatchScratch b;
+    std::vector<std::size_t> order(n);
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    float lr = config.learning_rate;
+    float best = std::numeric_limits<float>::infinity(), last = 0;
+    std::size_t bad = 0, epoch = 0;
+    while (epoch < config.max_epochs && lr >= config.min_learning_rate) {
+      ++epoch;
+      shuffle(order, rng);
+      double epoch_loss = 0;
+      for (std::size_t start = 0; start < n; start += config.batch_size)
+        epoch_loss += train_batch(net, data, order, start, lr, rng, adam_state, b);
+      last = static_cast<float>(epoch_loss / static_cast<double>(n));
+      if (!std::isfinite(last))
+        throw invalid_argument("MlpRegionPredictor::fit: the loss diverged at epoch " + std::to_string(epoch) +
+                               " (learning rate " + std::to_string(lr) + ")");
+      if (last < best * (1.0f - config.plateau_threshold)) {
+        best = last;
+        bad = 0;
+      } else if (++bad >= config.patience) {
+        lr *= config.lr_decay;
+        bad = 0;
+      }
+      if (progress) progress({epoch, config.max_epochs, last, best, lr});
+    }
+    return {epoch, last, best, lr};
+  }
+
+  /// One batch (samples order[start, start + batch_size)): forward, focal loss, backward, an Adam
+  /// step; returns the batch's loss times its size.
+  double train_batch(std::vector<detail::Dense<float>>& net, const Prepared& data,
+                     const std::vector<std::size_t>& order, std::size_t start, float lr, Engine& rng, AdamState& st,
+                     BatchScratch& b) const {
+    const float beta1 = 0.9f, beta2 = 0.999f, eps = 1e-8f;
+    const std::size_t n = order.size(), d = static_cast<std::size_t>(data.x.rows());
+    const std::size_t bsz = std::min(config.batch_size, n - start);
+    b.xb.resize(static_cast<Eigen::Index>(d), static_cast<Eigen::Index>(bsz));
+    b.tb.resize(bsz);
+    b.wb.resize(bsz);
+    for (std::size_t k = 0; k < bsz; ++k) {
+      const std::size_t i = order[start + k];
+      b.xb.col(static_cast<Eigen::Index>(k)) = data.x.col(static_cast<Eigen::Index>(i));
+      b.tb[k] = data.target[i];
+      b.wb[k] = data.class_weight[data.target[i]];
+    }
+    if (config.input_noise > 0)
+      for (Eigen::Index e = 0; e < b.xb.size(); ++e) b.xb.data()[e] += config.input_noise * gaussian(rng);
+    detail::forward(net, b.xb, b.act);
+    const float loss = detail::sigmoid_focal_loss<float>(b.act.back(), b.tb, b.wb, config.focal_gamma, &b.delta);
+    detail::backward(net, b.xb, b.act, b.delta, b.grads, b.scratch);
+    ++st.step;
+    const float c1 = 1.0f - std::pow(beta1, static_cast<float>(st.step));
+    const float c2 = 1.0f - std::pow(beta2, static_cast<float>(st.step));
+    const float step_size = lr / c1, sqrt_c2 = std::sqrt(c2);
+    for (std::size_t l = 0; l < net.size(); ++l) {
+      if (config.weight_decay > 0) b.grads[l].weight += config.weight_decay * net[l].weight;
+      adam(net[l].weight, b.grads[l].weight, st.m1[l].weight, st.m2[l].weight, beta1, beta2, eps, step_size, sqrt_c2);
+      adam(net[l].bias, b.grads[l].bias, st.m1[l].bias, st.m2[l].bias, beta1, beta2, eps, step_size, sqrt_c2);
+    }
+    return static_cast<double>(loss) * static_cast<double>(bsz);
+  }
+
   // Standard normal by Box-Muller from two of our uniforms (portable across standard libraries).
   static float gaussian(Engine& rng) {
     const double u1 = 1.0 - uniform01d(rng), u2 = uniform01d(rng);
