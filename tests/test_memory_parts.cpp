@@ -16,9 +16,13 @@
 #include <algorithm>
 #include <map>
 #include <optional>
+#include <string>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/registry.hpp"
 
 using namespace regionmem;
 using namespace regionmem::memory;
@@ -322,4 +326,30 @@ TEST_CASE("LocalRetrieval reaches only LTM nodes linked to the WM/STM nodes near
     }
     RC_CLASSIFY(got > 0, "retrieves");
   });
+}
+
+TEST_CASE("The policy registry names every shipped composition once and dispatches by name", "[memory][registry]") {
+  using memory::policy_name;
+  const auto names = memory::policy_names();
+  REQUIRE(names == std::vector<std::string>{"region", "rtabmap", "proximity", "unbounded"});
+  CHECK(policy_name<RegionPolicy>() == "region");
+  CHECK(policy_name<RtabmapPolicy>() == "rtabmap");
+  CHECK(policy_name<ProximityPolicy>() == "proximity");
+  CHECK(policy_name<UnboundedPolicy>() == "unbounded");
+  std::map<std::string, int> hits;
+  for (const auto& n : names)
+    memory::with_policy(n, [&](auto t) {
+      using P = typename decltype(t)::type;
+      ++hits[std::string(policy_name<P>())];
+    });
+  for (const auto& n : names) CHECK(hits[n] == 1);
+  CHECK(memory::policy_index("unbounded") == 3);
+  CHECK(memory::is_policy_name("rtabmap"));
+  CHECK_FALSE(memory::is_policy_name("lru"));
+  bool called = false;
+  CHECK_THROWS_WITH(memory::with_policy("lru", [&](auto) { called = true; }),
+                    "unknown policy 'lru' (expected region, rtabmap, proximity or unbounded)");
+  CHECK_FALSE(called);
+  using V = memory::variant_over_policies<std::type_identity_t>;
+  STATIC_REQUIRE(std::is_same_v<V, std::variant<RegionPolicy, RtabmapPolicy, ProximityPolicy, UnboundedPolicy>>);
 }

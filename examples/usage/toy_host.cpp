@@ -43,6 +43,7 @@
 #include "regionmem/eval/pose_index.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 #include "regionmem/io/region_memory_json.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/region_memory.hpp"
 
@@ -191,8 +192,9 @@ DriveReport drive(Memory<Policy>& rm, HostDatabase& db, const std::vector<Stampe
 /// Session 2 under `Policy`: load the saved state, rebuild the host's storage from the memory's
 /// places, drive the town again.
 template <class Policy>
-DriveReport session2(const std::string& name, const Options& o, const std::vector<Descriptor>& map_descriptors,
+DriveReport session2(const Options& o, const std::vector<Descriptor>& map_descriptors,
                      const std::vector<StampedPose>& poses, const ToyAppearance& look) {
+  const std::string name(memory::policy_name<Policy>());
   auto rm = Memory<Policy>::load(o.state_file);
   rm.start_session();  // no odometry link to session 1's last node
   HostDatabase db;
@@ -252,9 +254,9 @@ int body(int argc, char** argv) {
 
   // ---- Session 2: load the saved state under each policy and drive again ----
   std::vector<DriveReport> reports;
-  reports.push_back(session2<memory::RegionPolicy>("region", o, descriptors, poses, look));
-  reports.push_back(session2<memory::RtabmapPolicy>("rtabmap", o, descriptors, poses, look));
-  reports.push_back(session2<memory::UnboundedPolicy>("unbounded", o, descriptors, poses, look));
+  reports.push_back(session2<memory::RegionPolicy>(o, descriptors, poses, look));
+  reports.push_back(session2<memory::RtabmapPolicy>(o, descriptors, poses, look));
+  reports.push_back(session2<memory::UnboundedPolicy>(o, descriptors, poses, look));
 
   nlohmann::json out;
   out["appearance"] = "toy plane-wave descriptors (not images; not the replay's appearance model)";
@@ -283,7 +285,7 @@ int body(int argc, char** argv) {
   for (const auto& r : reports) {
     if (r.revisit_nodes == 0 || 2 * r.revisit_detected < r.revisit_nodes)
       throw std::runtime_error(r.policy + ": fewer than half of the revisits detected");
-    if (r.policy != "unbounded" && (!r.within_from || r.max_wm_within > o.capacity))
+    if (r.policy != memory::policy_name<memory::UnboundedPolicy>() && (!r.within_from || r.max_wm_within > o.capacity))
       throw std::runtime_error(r.policy + ": WM not brought within the capacity");
   }
   return 0;

@@ -16,6 +16,7 @@
 #include "regionmem/graph/map_graph.hpp"
 #include "regionmem/graph/node.hpp"
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/metric/distance.hpp"
 #include "regionmem/predict/predict.hpp"

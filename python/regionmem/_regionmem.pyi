@@ -8,6 +8,7 @@ import numpy.typing as npt
 
 __version__: str
 no_region: int
+policies: list[str]
 
 _ArrayLike = npt.ArrayLike
 _Scores = Tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]

@@ -25,6 +25,7 @@
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/memory_json.hpp"
 #include "regionmem/io/region_memory_json.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/region_memory.hpp"
 
 namespace regionmem_py {
@@ -33,8 +34,11 @@ namespace {
 using Node2 = rm::PoseNode2d;
 template <class Policy>
 using RM = rm::RegionMemory<Node2, AnyPredictor, Policy>;
-using AnyRM = std::variant<RM<rm::memory::RegionPolicy>, RM<rm::memory::RtabmapPolicy>, RM<rm::memory::ProximityPolicy>,
-                           RM<rm::memory::UnboundedPolicy>>;
+/// The policy a RegionMemory gets when none is named: the paper's.
+std::string default_policy() { return std::string(rm::memory::policy_name<rm::memory::RegionPolicy>()); }
+
+/// One RegionMemory per registered policy (memory/registry.hpp), chosen by name at run time.
+using AnyRM = rm::memory::variant_over_policies<RM>;
 
 struct PyKeyframe {
   Id node;
@@ -251,46 +255,30 @@ class PyRegionMemory {
   PyRegionMemory(py::object predictor, std::string policy, AnyRM r)
       : predictor_(std::move(predictor)), policy_(std::move(policy)), rm_(std::move(r)) {}
 
-  static std::size_t policy_index(const std::string& policy) {
-    if (policy == "region") return 0;
-    if (policy == "rtabmap") return 1;
-    if (policy == "proximity") return 2;
-    if (policy == "unbounded") return 3;
-    throw rm::invalid_argument("unknown policy '" + policy + "' (expected region, rtabmap, proximity or unbounded)");
-  }
   static AnyRM make(const rm::RegionMemoryParams& p, AnyPredictor pred, const std::string& policy) {
-    switch (policy_index(policy)) {
-      case 0:
-        return AnyRM(std::in_place_index<0>, p, std::move(pred));
-      case 1:
-        return AnyRM(std::in_place_index<1>, p, std::move(pred));
-      case 2:
-        return AnyRM(std::in_place_index<2>, p, std::move(pred));
-      default:
-        return AnyRM(std::in_place_index<3>, p, std::move(pred));
-    }
+    std::optional<AnyRM> out;
+    rm::memory::with_policy(policy, [&](auto t) {
+      out.emplace(std::in_place_type<RM<typename decltype(t)::type>>, p, std::move(pred));
+    });
+    return std::move(*out);
   }
   // From a file path (RegionMemory::load: errors prefixed with the path) or a parsed document.
-  template <std::size_t I>
-  static AnyRM loaded_as(const std::string& path) {
-    return AnyRM(std::in_place_index<I>, std::variant_alternative_t<I, AnyRM>::load(path));
+  template <class R>
+  static R loaded_as(const std::string& path) {
+    return R::load(path);
   }
-  template <std::size_t I>
-  static AnyRM loaded_as(const nlohmann::json& j) {
-    return AnyRM(std::in_place_index<I>, rm::region_memory_from_json<std::variant_alternative_t<I, AnyRM>>(j));
+  template <class R>
+  static R loaded_as(const nlohmann::json& j) {
+    return rm::region_memory_from_json<R>(j);
   }
   template <class From>
   static AnyRM loaded(const From& from, const std::string& policy) {
-    switch (policy_index(policy)) {
-      case 0:
-        return loaded_as<0>(from);
-      case 1:
-        return loaded_as<1>(from);
-      case 2:
-        return loaded_as<2>(from);
-      default:
-        return loaded_as<3>(from);
-    }
+    std::optional<AnyRM> out;
+    rm::memory::with_policy(policy, [&](auto t) {
+      using R = RM<typename decltype(t)::type>;
+      out.emplace(std::in_place_type<R>, loaded_as<R>(from));
+    });
+    return std::move(*out);
   }
   py::object predictor_;
   std::string policy_;
@@ -360,7 +348,7 @@ void bind_sessions(py::class_<PyRegionMemory>& c) {
           [](const std::string& path, const std::string& policy, const py::object& predictor) {
             return PyRegionMemory::load_with(path, policy, predictor);
           },
-          py::arg("path"), py::kw_only(), py::arg("policy") = "region", py::arg("predictor") = py::none(),
+          py::arg("path"), py::kw_only(), py::arg("policy") = default_policy(), py::arg("predictor") = py::none(),
           "Reads a regionmem.session/2 file (written by save() or by C++ RegionMemory::save) under `policy` "
           "(policies are code, not state). The predictor is rebuilt from its document's schema "
           "(adaptive -> DefaultRegionPredictor, mlp, centroid, knn) unless `predictor` is given: it then "
@@ -370,13 +358,14 @@ void bind_sessions(py::class_<PyRegionMemory>& c) {
           [](const std::string& text, const std::string& policy, const py::object& predictor) {
             return PyRegionMemory::load_with(rm::io::parse_json(text), policy, predictor);
           },
-          py::arg("text"), py::kw_only(), py::arg("policy") = "region", py::arg("predictor") = py::none(),
+          py::arg("text"), py::kw_only(), py::arg("policy") = default_policy(), py::arg("predictor") = py::none(),
           "load() from a document in a str.");
 }
 
 }  // namespace
 
 void bind_region_memory(py::module_& m) {
+  m.attr("policies") = rm::memory::policy_names();  // the registry's names (memory/registry.hpp), in order
   bind_results(m);
   py::class_<PyRegionMemory> c(m, "RegionMemory",
                                "The per-keyframe loop (region_memory.hpp) over 2-D pose nodes: graph, clusterer, "
@@ -405,7 +394,7 @@ void bind_region_memory(py::module_& m) {
             throw rm::invalid_argument("unknown labelling '" + labelling + "' (expected clustering or prediction)");
           return std::make_unique<PyRegionMemory>(p, std::move(predictor), policy);
         }),
-        py::arg("predictor") = py::none(), py::kw_only(), py::arg("policy") = "region", py::arg("capacity") = 50,
+        py::arg("predictor") = py::none(), py::kw_only(), py::arg("policy") = default_policy(), py::arg("capacity") = 50,
         py::arg("stm_size") = 10, py::arg("grid_cell") = 10.0, py::arg("desired_cardinality") = 30.0,
         py::arg("mesh_shape_factor") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("mode") = "static",
         py::arg("epsilon") = 1e-9, py::arg("ema_alpha") = 0.9f, py::arg("labelling") = "clustering");

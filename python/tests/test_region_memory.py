@@ -40,7 +40,17 @@ def drive(memory, pos, desc):
     return stats
 
 
-@pytest.mark.parametrize("policy", ["region", "rtabmap", "unbounded"])
+def test_the_policy_list_is_the_registry():
+    # memory/registry.hpp's names, in order; each one builds a memory, an unknown one is refused
+    assert rm.policies == ["region", "rtabmap", "proximity", "unbounded"]
+    for name in rm.policies:
+        assert rm.RegionMemory(rm.DefaultRegionPredictor(), policy=name).policy == name
+    assert rm.RegionMemory(rm.DefaultRegionPredictor()).policy == "region"
+    with pytest.raises(ValueError, match="unknown policy 'lru' \\(expected region, rtabmap, proximity or unbounded\\)"):
+        rm.RegionMemory(rm.DefaultRegionPredictor(), policy="lru")
+
+
+@pytest.mark.parametrize("policy", ["region", "rtabmap", "proximity", "unbounded"])
 def test_policies_drive_a_loop(policy):
     pos, desc = loop_walk()
     pred = rm.DefaultRegionPredictor()

@@ -1,0 +1,126 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// regionmem: the one list of the shipped memory policies, by name — what every program, binding
+// and dispatcher that takes a policy name iterates (the replay, the Python module, the MRPT host,
+// the benchmarks). A new policy is one line in `policies` below plus its own composition in
+// memory/policies.hpp; nothing else lists policy names.
+//
+//   memory::policy_name<RegionPolicy>()        -> "region"
+//   memory::with_policy("rtabmap", f)          -> f(std::type_identity<RtabmapPolicy>{})
+//   memory::variant_over_policies<T>           -> std::variant<T<RegionPolicy>, T<RtabmapPolicy>, ...>
+//   memory::for_each_policy(f)                 -> f(NamedPolicy<P>) for every entry, in order
+//   memory::policy_names()                     -> {"region", "rtabmap", "proximity", "unbounded"}
+//
+// Errors: with_policy / policy_index throw invalid_argument naming the unknown name and the known
+// ones. Complexity: O(number of policies) per lookup, no allocation but the error message.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <string_view>
+#include <tuple>
+#include <type_traits>
+#include <utility>
+#include <variant>
+#include <vector>
+
+#include "regionmem/core/error.hpp"
+#include "regionmem/memory/policies.hpp"
+
+REGIONMEM_BEGIN_NAMESPACE
+namespace memory {
+
+/// A policy with its name (the command-line and report name) and a one-line label.
+template <class Policy>
+struct NamedPolicy {
+  std::string_view name;
+  std::string_view label;
+  using type = Policy;
+};
+
+/// The shipped policies, in the order programs list them.
+inline constexpr std::tuple policies{
+    NamedPolicy<RegionPolicy>{"region", "the paper's Algorithm 1: retrieval and eviction by predicted region"},
+    NamedPolicy<RtabmapPolicy>{"rtabmap", "RTAB-Map's memory management, as read in its sources"},
+    NamedPolicy<ProximityPolicy>{"proximity",
+                                 "RTAB-Map's rules with retrieval by position (needs a global position; not RTAB-Map)"},
+    NamedPolicy<UnboundedPolicy>{"unbounded", "nothing leaves WM: the recall and cost ceiling"}};
+
+inline constexpr std::size_t policy_count = std::tuple_size_v<std::remove_cv_t<decltype(policies)>>;
+
+/// f(entry) for every entry of `policies`, in order.
+template <class F>
+constexpr void for_each_policy(F&& f) {
+  std::apply([&](const auto&... p) { (f(p), ...); }, policies);
+}
+
+/// The registered name of Policy (a compile error when Policy is not registered).
+template <class Policy>
+[[nodiscard]] constexpr std::string_view policy_name() {
+  std::string_view out;
+  bool found = false;
+  for_each_policy([&](const auto& p) {
+    if constexpr (std::is_same_v<typename std::remove_cvref_t<decltype(p)>::type, Policy>) {
+      out = p.name;
+      found = true;
+    }
+  });
+  if (!found) throw invalid_argument("policy_name: the policy is not in memory::policies");
+  return out;
+}
+
+/// Every registered name, in order.
+[[nodiscard]] inline std::vector<std::string> policy_names() {
+  std::vector<std::string> out;
+  for_each_policy([&](const auto& p) { out.emplace_back(p.name); });
+  return out;
+}
+
+/// "region, rtabmap, proximity or unbounded" (for messages).
+[[nodiscard]] inline std::string policy_names_text() {
+  std::string out;
+  std::size_t i = 0;
+  for_each_policy([&](const auto& p) {
+    if (i > 0) out += i + 1 == policy_count ? " or " : ", ";
+    out += p.name;
+    ++i;
+  });
+  return out;
+}
+
+/// Whether `name` is a registered policy.
+[[nodiscard]] inline bool is_policy_name(std::string_view name) {
+  bool found = false;
+  for_each_policy([&](const auto& p) { found = found || p.name == name; });
+  return found;
+}
+
+/// Position of `name` in `policies`; invalid_argument for an unknown name.
+[[nodiscard]] inline std::size_t policy_index(std::string_view name) {
+  std::size_t i = 0, at = policy_count;
+  for_each_policy([&](const auto& p) {
+    if (p.name == name) at = i;
+    ++i;
+  });
+  if (at == policy_count)
+    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected " + policy_names_text() + ")");
+  return at;
+}
+
+/// Calls f(std::type_identity<Policy>{}) for the policy named `name` (a result leaves through
+/// f's captures); invalid_argument for an unknown name, before f runs.
+template <class F>
+void with_policy(std::string_view name, F&& f) {
+  const std::size_t at = policy_index(name);
+  std::size_t i = 0;
+  for_each_policy([&](const auto& p) {
+    if (i++ == at) f(std::type_identity<typename std::remove_cvref_t<decltype(p)>::type>{});
+  });
+}
+
+/// std::variant<T<P>...> over the registered policies P, in order (e.g. a RegionMemory for each).
+template <template <class> class T>
+using variant_over_policies = decltype(std::apply(
+    [](const auto&... p) { return std::variant<T<typename std::remove_cvref_t<decltype(p)>::type>...>{}; }, policies));
+
+}  // namespace memory
+REGIONMEM_END_NAMESPACE
