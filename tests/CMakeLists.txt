@@ -75,6 +75,13 @@ regionmem_test(test_region_memory test_region_memory.cpp)
 # The MRPT host's scan descriptor (MRPT-free, so it is tested whether or not MRPT is installed).
 regionmem_test(test_scan_descriptor test_scan_descriptor.cpp)
 target_include_directories(test_scan_descriptor PRIVATE ${PROJECT_SOURCE_DIR}/examples/hosts/mrpt_graphslam)
+# The MRPT host's picture writer: PNG encoder, raster, side-by-side figure (MRPT-free; needs zlib).
+find_package(ZLIB)
+if(ZLIB_FOUND)
+  regionmem_test(test_map_picture test_map_picture.cpp)
+  target_include_directories(test_map_picture PRIVATE ${PROJECT_SOURCE_DIR}/examples/hosts/mrpt_graphslam)
+  target_link_libraries(test_map_picture PRIVATE ZLIB::ZLIB)
+endif()
 
 # Evaluation: ground-truth loop events, synthetic appearance model, replay harness, large world.
 regionmem_test(test_eval_ground_truth test_eval_ground_truth.cpp DATA kitti/poses)

@@ -6,6 +6,17 @@ regionmem_example(mrpt-graphslam mrpt_graphslam.cpp)
 target_link_libraries(regionmem-mrpt-graphslam PRIVATE mrpt::slam mrpt::graphslam)
 target_include_directories(regionmem-mrpt-graphslam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
+# regionmem-mrpt-picture: several runs of the host compared (table, side-by-side SVG and PNG); MRPT-free,
+# needs zlib for the PNG (Debian zlib1g-dev; MRPT depends on zlib).
+find_package(ZLIB)
+if(ZLIB_FOUND)
+  regionmem_example(mrpt-picture picture.cpp)
+  target_link_libraries(regionmem-mrpt-picture PRIVATE ZLIB::ZLIB)
+  target_include_directories(regionmem-mrpt-picture PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+else()
+  message(STATUS "regionmem: zlib not found; regionmem-mrpt-picture is not built")
+endif()
+
 if(REGIONMEM_BUILD_TESTS)
   # Smoke run on a prefix of the Intel log (the first 3000 scans, 317 keyframes, RegionPolicy at
   # N = 20; 2.1 s, 64 closures): the host loop, ICP, the optimiser and regionmem's memory step run; the run
@@ -16,4 +27,28 @@ if(REGIONMEM_BUILD_TESTS)
   set_tests_properties(example_mrpt_graphslam_intel PROPERTIES PASS_REGULAR_EXPRESSION "\"closures_accepted\": [1-9][0-9]")
   regionmem_expect_error(example_mrpt_graphslam_bad_policy regionmem-mrpt-graphslam
                          "--rawlog|/nonexistent|--policy|best" "unknown --policy")
+endif()
+
+# The demo's pipeline (scripts/demo.sh) on the first 3000 scans of the shipped log (needs no data
+# folder): three policies at N = 50, then the table and the side-by-side SVG / PNG.
+if(REGIONMEM_BUILD_TESTS AND TARGET regionmem-mrpt-picture)
+  set(_log ${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog)
+  set(_o ${CMAKE_CURRENT_BINARY_DIR})
+  foreach(_p unbounded rtabmap region)
+    add_test(NAME example_mrpt_demo_${_p}
+             COMMAND regionmem-mrpt-graphslam --rawlog ${_log} --policy ${_p} --capacity 50 --max-scans 3000
+                     --out ${_o}/demo_${_p}.json --map ${_o}/demo_${_p}.map.json)
+    set_tests_properties(example_mrpt_demo_${_p} PROPERTIES FIXTURES_SETUP mrpt_demo_runs)
+  endforeach()
+  add_test(NAME example_mrpt_picture
+           COMMAND regionmem-mrpt-picture --reports ${_o}/demo_rtabmap.json,${_o}/demo_region.json,${_o}/demo_unbounded.json
+                   --maps ${_o}/demo_rtabmap.map.json,${_o}/demo_region.map.json,${_o}/demo_unbounded.map.json
+                   --svg ${_o}/demo.svg --png ${_o}/demo.png)
+  set_tests_properties(example_mrpt_picture PROPERTIES FIXTURES_REQUIRED mrpt_demo_runs
+                       PASS_REGULAR_EXPRESSION "region +50 +[0-9]+ +[0-9]+/[1-9][0-9]* = [0-9.]+ %")
+  # Without the unbounded run there is no reference: refused with one line.
+  regionmem_expect_error(example_mrpt_picture_no_reference regionmem-mrpt-picture
+                         "--reports|${_o}/demo_region.json|--maps|${_o}/demo_region.map.json"
+                         "no run with --policy unbounded")
+  set_tests_properties(example_mrpt_picture_no_reference PROPERTIES FIXTURES_REQUIRED mrpt_demo_runs)
 endif()

@@ -46,9 +46,11 @@
 //
 // Usage: regionmem-mrpt-graphslam --rawlog FILE --policy P [--capacity N] [--stm 10]
 //          [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]
-//          [--out REPORT.json] [--svg MAP.svg] [--goodness G] [--min-gap G] [--verify K]
-//          [--consistency-m 1] [--consistency-frac 0.02]
-// Output: the JSON report on stdout (and --out); progress on stderr.
+//          [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness G] [--min-gap G]
+//          [--verify K] [--consistency-m 1] [--consistency-frac 0.02]
+// Output: the JSON report on stdout (and --out); progress on stderr; --map writes the optimised
+// map's geometry (regionmem.mrpt_map/1: occupied 10 cm cells, keyframe trajectory) for
+// regionmem-mrpt-picture, which draws several runs side by side (scripts/demo.sh).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -76,6 +78,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "policy_style.hpp"
 #include "regionmem/io/svg.hpp"
 #include "regionmem/predict/continual.hpp"
 #include "regionmem/region_memory.hpp"
@@ -97,7 +100,7 @@ double wrap(double a) { return std::remainder(a, 2 * std::numbers::pi); }
 double deg(double r) { return r * 180.0 / std::numbers::pi; }
 
 struct Options {
-  std::string rawlog, policy, reference, clf, relations, out, svg;
+  std::string rawlog, policy, reference, clf, relations, out, svg, map;
   std::size_t capacity = 50, stm = 10, max_scans = 0, min_gap = 30, verify = 3;
   double goodness = 0.80;
   double fov_deg = 180.0;
@@ -274,19 +277,11 @@ bool same_pair(const Closure& x, const Closure& y) {
   return std::abs(x.a - y.a) <= pair_tolerance && std::abs(x.b - y.b) <= pair_tolerance;
 }
 
-const char* policy_colour(const std::string& p) {
-  if (p == "region") return "#d62728";
-  if (p == "rtabmap") return "#1f77b4";
-  if (p == "unbounded") return "#2ca02c";
-  return "#7f7f7f";
-}
-
-void write_svg(const Options& o, const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose,
-               const std::vector<Closure>& closures, const std::vector<Closure>& reference, const std::string& title) {
-  // Scan points in the optimised frames, binned into 10 cm cells (one dot per occupied cell).
-  const double cell = 0.10;
+/// Scan points (range <= 15 m) in the optimised frames, binned into `cell` cells: the number of
+/// points per cell, ordered by cell.
+std::map<std::pair<long, long>, int> occupied_cells(const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose,
+                                                    double cell) {
   std::map<std::pair<long, long>, int> occupied;
-  Eigen::AlignedBox2d box;
   for (std::size_t k = 0; k < kfs.size(); ++k) {
     const CPose2D& p = pose[k];
     const double c = std::cos(p.phi()), s = std::sin(p.phi());
@@ -295,8 +290,37 @@ void write_svg(const Options& o, const std::deque<Keyframe>& kfs, const std::vec
       const double x = p.x() + c * q.x - s * q.y, y = p.y() + s * q.x + c * q.y;
       ++occupied[{std::lround(x / cell), std::lround(y / cell)}];
     }
-    box.extend(Eigen::Vector2d(p.x(), p.y()));
   }
+  return occupied;
+}
+
+/// The optimised map's geometry (regionmem.mrpt_map/1): the 10 cm cells holding >= 2 scan points
+/// (flattened integer pairs: x = ix * cell_m, y = iy * cell_m) and the keyframe trajectory
+/// (flattened x, y pairs, keyframe order). The closures are in the report.
+void write_map(const std::string& path, const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose) {
+  const double cell = 0.10;
+  Json cells = Json::array(), trajectory = Json::array();
+  for (const auto& [k, n] : occupied_cells(kfs, pose, cell))
+    if (n >= 2) {
+      cells.push_back(k.first);
+      cells.push_back(k.second);
+    }
+  for (const auto& p : pose) {
+    trajectory.push_back(std::round(p.x() * 1000.0) / 1000.0);
+    trajectory.push_back(std::round(p.y() * 1000.0) / 1000.0);
+  }
+  const Json j{{"schema", "regionmem.mrpt_map/1"}, {"cell_m", cell}, {"cells", cells}, {"trajectory", trajectory}};
+  std::ofstream f(path);
+  if (!(f << j.dump() << "\n")) throw std::runtime_error("cannot write '" + path + "'");
+}
+
+void write_svg(const Options& o, const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose,
+               const std::vector<Closure>& closures, const std::vector<Closure>& reference, const std::string& title) {
+  // Scan points in the optimised frames, binned into 10 cm cells (one dot per occupied cell).
+  const double cell = 0.10;
+  const auto occupied = occupied_cells(kfs, pose, cell);
+  Eigen::AlignedBox2d box;
+  for (const auto& p : pose) box.extend(Eigen::Vector2d(p.x(), p.y()));
   for (const auto& [k, n] : occupied)
     if (n >= 2) box.extend(Eigen::Vector2d(static_cast<double>(k.first) * cell, static_cast<double>(k.second) * cell));
   io::SvgCanvas svg(1400, 1400, box, 30);
@@ -309,12 +333,12 @@ void write_svg(const Options& o, const std::deque<Keyframe>& kfs, const std::vec
   auto at = [&](Id id) { return Eigen::Vector2d(pose[static_cast<std::size_t>(id)].x(), pose[static_cast<std::size_t>(id)].y()); };
   for (const auto& c : reference)
     if (static_cast<std::size_t>(std::max(c.a, c.b)) < pose.size()) svg.line(at(c.a), at(c.b), "#999999", 2.5, 0.5);
-  for (const auto& c : closures) svg.line(at(c.a), at(c.b), policy_colour(o.policy), 1.2, 0.9);
+  for (const auto& c : closures) svg.line(at(c.a), at(c.b), mrpt_host::policy_colour(o.policy), 1.2, 0.9);
   std::vector<io::SvgCanvas::LegendEntry> legend{{title, ""},
                                                  {"scan points (10 cm cells, optimised frames)", "#222222"},
                                                  {"trajectory", "#ff9900"},
                                                  {o.policy + " closures (" + std::to_string(closures.size()) + ")",
-                                                  policy_colour(o.policy)}};
+                                                  mrpt_host::policy_colour(o.policy)}};
   if (!reference.empty()) legend.push_back({"unbounded closures (" + std::to_string(reference.size()) + ")", "#999999"});
   svg.legend(legend);
   svg.write_file(o.svg);
@@ -635,20 +659,21 @@ Json run(const Options& o) {
     write_svg(o, kfs, kf_pose, closures, reference,
               o.policy + (j["capacity"].is_null() ? std::string() : " N=" + std::to_string(o.capacity)) + ", " +
                   std::to_string(kfs.size()) + " keyframes");
+  if (!o.map.empty()) write_map(o.map, kfs, kf_pose);
   return j;
 }
 
 constexpr const char* usage_text =
     "regionmem-mrpt-graphslam --rawlog FILE --policy region|rtabmap|unbounded|none|odometry [--capacity N]\n"
     "  [--stm 10] [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]\n"
-    "  [--out REPORT.json] [--svg MAP.svg] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
+    "  [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
     "  [--consistency-m 1] [--consistency-frac 0.02]\n"
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
 int body(int argc, char** argv) {
   const cli::Args args(argc, argv,
                        {"--rawlog", "--policy", "--capacity", "--stm", "--max-scans", "--reference", "--clf",
-                        "--relations", "--out", "--svg", "--goodness", "--min-gap", "--verify", "--consistency-m",
+                        "--relations", "--out", "--svg", "--map", "--goodness", "--min-gap", "--verify", "--consistency-m",
                         "--consistency-frac"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
@@ -682,6 +707,7 @@ int body(int argc, char** argv) {
   if (o.clf.empty() != o.relations.empty()) throw cli::Args::usage_error("--clf and --relations go together");
   o.out = args.get("--out");
   o.svg = args.get("--svg");
+  o.map = args.get("--map");
   Json j;
   if (o.policy == "region")
     j = run<memory::RegionPolicy>(o);

@@ -1,0 +1,311 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// A small RGB raster and its PNG encoder, for the MRPT host's map pictures (regionmem-mrpt-picture):
+// filled rectangles, anti-aliased discs and thick segments blended with an opacity, and text in a
+// built-in 5x9 bitmap font (printable ASCII; any other byte is drawn as '?'), scaled by an integer.
+// PNG: 8-bit RGB, no interlace, each row with filter 0, one IDAT compressed by zlib (level 9), CRC-32
+// over every chunk's type and data (zlib's crc32). Drawing clips to the raster; nothing prints.
+// Thread-safety: one raster per thread.
+#pragma once
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace mrpt_host {
+
+struct Rgb {
+  std::uint8_t r = 0, g = 0, b = 0;
+  friend bool operator==(const Rgb&, const Rgb&) = default;
+};
+
+/// "#rrggbb" -> Rgb; throws std::invalid_argument naming the text for anything else.
+inline Rgb parse_colour(std::string_view hex) {
+  auto nibble = [&](char c) -> int {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    throw std::invalid_argument("colour '" + std::string(hex) + "' is not #rrggbb");
+  };
+  if (hex.size() != 7 || hex[0] != '#') throw std::invalid_argument("colour '" + std::string(hex) + "' is not #rrggbb");
+  auto byte = [&](std::size_t i) { return static_cast<std::uint8_t>(nibble(hex[i]) * 16 + nibble(hex[i + 1])); };
+  return {byte(1), byte(3), byte(5)};
+}
+
+/// The built-in font: glyph rows for ' ' .. '~', 5 pixels wide (bit 4 = leftmost), rows 0-6 above and on
+/// the baseline (row 6), rows 7-8 descenders. A character advances 6 pixels (times the scale).
+struct BitmapFont {
+  static constexpr int glyph_width = 5, glyph_rows = 9, baseline_row = 6, advance = 6;
+  static constexpr std::array<std::array<std::uint8_t, glyph_rows>, 95> glyphs{{
+      {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00},  // space
+      {0x04, 0x04, 0x04, 0x04, 0x04, 0x00, 0x04, 0x00, 0x00},  // !
+      {0x0A, 0x0A, 0x0A, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00},  // "
+      {0x0A, 0x0A, 0x1F, 0x0A, 0x1F, 0x0A, 0x0A, 0x00, 0x00},  // #
+      {0x04, 0x0F, 0x14, 0x0E, 0x05, 0x1E, 0x04, 0x00, 0x00},  // $
+      {0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03, 0x00, 0x00},  // %
+      {0x0C, 0x12, 0x14, 0x08, 0x15, 0x12, 0x0D, 0x00, 0x00},  // &
+      {0x04, 0x04, 0x08, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00},  // '
+      {0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02, 0x00, 0x00},  // (
+      {0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08, 0x00, 0x00},  // )
+      {0x00, 0x04, 0x15, 0x0E, 0x15, 0x04, 0x00, 0x00, 0x00},  // *
+      {0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00, 0x00, 0x00},  // +
+      {0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C, 0x04, 0x08},  // ,
+      {0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00, 0x00, 0x00},  // -
+      {0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C, 0x00, 0x00},  // .
+      {0x00, 0x01, 0x02, 0x04, 0x08, 0x10, 0x00, 0x00, 0x00},  // /
+      {0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E, 0x00, 0x00},  // 0
+      {0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E, 0x00, 0x00},  // 1
+      {0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F, 0x00, 0x00},  // 2
+      {0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E, 0x00, 0x00},  // 3
+      {0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02, 0x00, 0x00},  // 4
+      {0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E, 0x00, 0x00},  // 5
+      {0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E, 0x00, 0x00},  // 6
+      {0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08, 0x00, 0x00},  // 7
+      {0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E, 0x00, 0x00},  // 8
+      {0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C, 0x00, 0x00},  // 9
+      {0x00, 0x0C, 0x0C, 0x00, 0x0C, 0x0C, 0x00, 0x00, 0x00},  // :
+      {0x00, 0x0C, 0x0C, 0x00, 0x0C, 0x0C, 0x04, 0x08, 0x00},  // ;
+      {0x02, 0x04, 0x08, 0x10, 0x08, 0x04, 0x02, 0x00, 0x00},  // <
+      {0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00, 0x00, 0x00},  // =
+      {0x08, 0x04, 0x02, 0x01, 0x02, 0x04, 0x08, 0x00, 0x00},  // >
+      {0x0E, 0x11, 0x01, 0x02, 0x04, 0x00, 0x04, 0x00, 0x00},  // ?
+      {0x0E, 0x11, 0x01, 0x0D, 0x15, 0x15, 0x0E, 0x00, 0x00},  // @
+      {0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11, 0x00, 0x00},  // A
+      {0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E, 0x00, 0x00},  // B
+      {0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E, 0x00, 0x00},  // C
+      {0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C, 0x00, 0x00},  // D
+      {0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F, 0x00, 0x00},  // E
+      {0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10, 0x00, 0x00},  // F
+      {0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F, 0x00, 0x00},  // G
+      {0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11, 0x00, 0x00},  // H
+      {0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E, 0x00, 0x00},  // I
+      {0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C, 0x00, 0x00},  // J
+      {0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11, 0x00, 0x00},  // K
+      {0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F, 0x00, 0x00},  // L
+      {0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11, 0x00, 0x00},  // M
+      {0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11, 0x00, 0x00},  // N
+      {0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E, 0x00, 0x00},  // O
+      {0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10, 0x00, 0x00},  // P
+      {0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D, 0x00, 0x00},  // Q
+      {0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11, 0x00, 0x00},  // R
+      {0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E, 0x00, 0x00},  // S
+      {0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04, 0x00, 0x00},  // T
+      {0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E, 0x00, 0x00},  // U
+      {0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04, 0x00, 0x00},  // V
+      {0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A, 0x00, 0x00},  // W
+      {0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11, 0x00, 0x00},  // X
+      {0x11, 0x11, 0x0A, 0x04, 0x04, 0x04, 0x04, 0x00, 0x00},  // Y
+      {0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F, 0x00, 0x00},  // Z
+      {0x0E, 0x08, 0x08, 0x08, 0x08, 0x08, 0x0E, 0x00, 0x00},  // [
+      {0x00, 0x10, 0x08, 0x04, 0x02, 0x01, 0x00, 0x00, 0x00},  // backslash
+      {0x0E, 0x02, 0x02, 0x02, 0x02, 0x02, 0x0E, 0x00, 0x00},  // ]
+      {0x04, 0x0A, 0x11, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00},  // ^
+      {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x1F, 0x00},  // _
+      {0x08, 0x04, 0x02, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00},  // `
+      {0x00, 0x00, 0x0E, 0x01, 0x0F, 0x11, 0x0F, 0x00, 0x00},  // a
+      {0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x1E, 0x00, 0x00},  // b
+      {0x00, 0x00, 0x0E, 0x10, 0x10, 0x11, 0x0E, 0x00, 0x00},  // c
+      {0x01, 0x01, 0x0D, 0x13, 0x11, 0x11, 0x0F, 0x00, 0x00},  // d
+      {0x00, 0x00, 0x0E, 0x11, 0x1F, 0x10, 0x0E, 0x00, 0x00},  // e
+      {0x06, 0x09, 0x08, 0x1C, 0x08, 0x08, 0x08, 0x00, 0x00},  // f
+      {0x00, 0x00, 0x0F, 0x11, 0x11, 0x0F, 0x01, 0x11, 0x0E},  // g
+      {0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x11, 0x00, 0x00},  // h
+      {0x04, 0x00, 0x0C, 0x04, 0x04, 0x04, 0x0E, 0x00, 0x00},  // i
+      {0x02, 0x00, 0x06, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C},  // j
+      {0x10, 0x10, 0x12, 0x14, 0x18, 0x14, 0x12, 0x00, 0x00},  // k
+      {0x0C, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E, 0x00, 0x00},  // l
+      {0x00, 0x00, 0x1A, 0x15, 0x15, 0x11, 0x11, 0x00, 0x00},  // m
+      {0x00, 0x00, 0x16, 0x19, 0x11, 0x11, 0x11, 0x00, 0x00},  // n
+      {0x00, 0x00, 0x0E, 0x11, 0x11, 0x11, 0x0E, 0x00, 0x00},  // o
+      {0x00, 0x00, 0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10},  // p
+      {0x00, 0x00, 0x0F, 0x11, 0x11, 0x0F, 0x01, 0x01, 0x01},  // q
+      {0x00, 0x00, 0x16, 0x19, 0x10, 0x10, 0x10, 0x00, 0x00},  // r
+      {0x00, 0x00, 0x0E, 0x10, 0x0E, 0x01, 0x1E, 0x00, 0x00},  // s
+      {0x08, 0x08, 0x1C, 0x08, 0x08, 0x09, 0x06, 0x00, 0x00},  // t
+      {0x00, 0x00, 0x11, 0x11, 0x11, 0x13, 0x0D, 0x00, 0x00},  // u
+      {0x00, 0x00, 0x11, 0x11, 0x11, 0x0A, 0x04, 0x00, 0x00},  // v
+      {0x00, 0x00, 0x11, 0x11, 0x15, 0x15, 0x0A, 0x00, 0x00},  // w
+      {0x00, 0x00, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x00, 0x00},  // x
+      {0x00, 0x00, 0x11, 0x11, 0x11, 0x0F, 0x01, 0x11, 0x0E},  // y
+      {0x00, 0x00, 0x1F, 0x02, 0x04, 0x08, 0x1F, 0x00, 0x00},  // z
+      {0x02, 0x04, 0x04, 0x08, 0x04, 0x04, 0x02, 0x00, 0x00},  // {
+      {0x04, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04, 0x00, 0x00},  // |
+      {0x08, 0x04, 0x04, 0x02, 0x04, 0x04, 0x08, 0x00, 0x00},  // }
+      {0x00, 0x00, 0x08, 0x15, 0x02, 0x00, 0x00, 0x00, 0x00},  // ~
+  }};
+  /// The glyph of `c` ('?' for a byte outside ' ' .. '~').
+  static const std::array<std::uint8_t, glyph_rows>& glyph(char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return glyphs[(u >= 32 && u <= 126) ? u - 32 : '?' - 32];
+  }
+  /// Width in pixels of `s` at `scale` (the advance of every character).
+  static int text_width(std::string_view s, int scale) { return static_cast<int>(s.size()) * advance * scale; }
+};
+
+/// An RGB raster, row-major from the top-left pixel; pixel (x, y) covers [x, x + 1) x [y, y + 1).
+class Raster {
+ public:
+  static constexpr int max_side = 16384;
+
+  /// Throws std::invalid_argument unless 1 <= width, height <= max_side.
+  Raster(int width, int height, Rgb background = {255, 255, 255}) : w_(width), h_(height) {
+    if (width < 1 || height < 1 || width > max_side || height > max_side)
+      throw std::invalid_argument("raster size " + std::to_string(width) + " x " + std::to_string(height) +
+                                  " is outside 1 .. " + std::to_string(max_side));
+    px_.resize(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3);
+    for (std::size_t i = 0; i < px_.size(); i += 3) {
+      px_[i] = background.r;
+      px_[i + 1] = background.g;
+      px_[i + 2] = background.b;
+    }
+  }
+
+  [[nodiscard]] int width() const { return w_; }
+  [[nodiscard]] int height() const { return h_; }
+  [[nodiscard]] const std::vector<std::uint8_t>& rgb() const { return px_; }
+  /// The pixel at (x, y); throws std::out_of_range outside the raster.
+  [[nodiscard]] Rgb at(int x, int y) const {
+    if (x < 0 || y < 0 || x >= w_ || y >= h_) throw std::out_of_range("pixel outside the raster");
+    const std::size_t i = index(x, y);
+    return {px_[i], px_[i + 1], px_[i + 2]};
+  }
+
+  /// Mixes `c` into pixel (x, y) with weight `alpha` (clamped to [0, 1]); outside the raster: nothing.
+  void blend(int x, int y, Rgb c, double alpha) {
+    if (x < 0 || y < 0 || x >= w_ || y >= h_ || !(alpha > 0)) return;
+    const double a = std::min(alpha, 1.0);
+    const std::size_t i = index(x, y);
+    auto mix = [a](std::uint8_t old, std::uint8_t v) {
+      return static_cast<std::uint8_t>(std::lround(old + (static_cast<double>(v) - old) * a));
+    };
+    px_[i] = mix(px_[i], c.r);
+    px_[i + 1] = mix(px_[i + 1], c.g);
+    px_[i + 2] = mix(px_[i + 2], c.b);
+  }
+
+  /// The rectangle [x0, x1) x [y0, y1); edge pixels get their covered fraction.
+  void fill_rect(double x0, double y0, double x1, double y1, Rgb c, double alpha = 1.0) {
+    if (!(x1 > x0) || !(y1 > y0)) return;
+    const int ix0 = clamp_x(std::floor(x0)), ix1 = clamp_x(std::ceil(x1) - 1);
+    const int iy0 = clamp_y(std::floor(y0)), iy1 = clamp_y(std::ceil(y1) - 1);
+    for (int y = iy0; y <= iy1; ++y) {
+      const double cy = std::min<double>(y + 1, y1) - std::max<double>(y, y0);
+      for (int x = ix0; x <= ix1; ++x) {
+        const double cx = std::min<double>(x + 1, x1) - std::max<double>(x, x0);
+        if (cx > 0 && cy > 0) blend(x, y, c, alpha * cx * cy);
+      }
+    }
+  }
+
+  /// A disc of radius r around (cx, cy); a one-pixel soft edge.
+  void disc(double cx, double cy, double r, Rgb c, double alpha = 1.0) {
+    if (!(r > 0)) return;
+    for (int y = clamp_y(std::floor(cy - r - 1)); y <= clamp_y(std::ceil(cy + r + 1)); ++y)
+      for (int x = clamp_x(std::floor(cx - r - 1)); x <= clamp_x(std::ceil(cx + r + 1)); ++x) {
+        const double d = std::hypot(x + 0.5 - cx, y + 0.5 - cy);
+        blend(x, y, c, alpha * std::clamp(r + 0.5 - d, 0.0, 1.0));
+      }
+  }
+
+  /// The segment (x0, y0)-(x1, y1) drawn `width` pixels thick with round ends; a one-pixel soft edge.
+  void line(double x0, double y0, double x1, double y1, double width, Rgb c, double alpha = 1.0) {
+    if (!(width > 0) || !std::isfinite(x0 + y0 + x1 + y1)) return;
+    const double h = width / 2, dx = x1 - x0, dy = y1 - y0, len2 = dx * dx + dy * dy;
+    for (int y = clamp_y(std::floor(std::min(y0, y1) - h - 1)); y <= clamp_y(std::ceil(std::max(y0, y1) + h + 1)); ++y)
+      for (int x = clamp_x(std::floor(std::min(x0, x1) - h - 1)); x <= clamp_x(std::ceil(std::max(x0, x1) + h + 1));
+           ++x) {
+        const double px = x + 0.5, py = y + 0.5;
+        const double t = len2 > 0 ? std::clamp(((px - x0) * dx + (py - y0) * dy) / len2, 0.0, 1.0) : 0.0;
+        const double d = std::hypot(px - (x0 + t * dx), py - (y0 + t * dy));
+        blend(x, y, c, alpha * std::clamp(h + 0.5 - d, 0.0, 1.0));
+      }
+  }
+
+  /// `s` in the built-in font, each font pixel a scale x scale square; (x, baseline) is the left end
+  /// of the baseline. Throws std::invalid_argument for a scale outside 1 .. 16.
+  void text(double x, double baseline, std::string_view s, int scale, Rgb c) {
+    if (scale < 1 || scale > 16)
+      throw std::invalid_argument("text scale " + std::to_string(scale) + " is outside 1 .. 16");
+    const int left = static_cast<int>(std::lround(x));
+    const int top = static_cast<int>(std::lround(baseline)) - (BitmapFont::baseline_row + 1) * scale;
+    for (std::size_t k = 0; k < s.size(); ++k) {
+      const auto& g = BitmapFont::glyph(s[k]);
+      const int gx = left + static_cast<int>(k) * BitmapFont::advance * scale;
+      for (int row = 0; row < BitmapFont::glyph_rows; ++row)
+        for (int col = 0; col < BitmapFont::glyph_width; ++col)
+          if (g[static_cast<std::size_t>(row)] & (0x10 >> col))
+            for (int sy = 0; sy < scale; ++sy)
+              for (int sx = 0; sx < scale; ++sx) blend(gx + col * scale + sx, top + row * scale + sy, c, 1.0);
+    }
+  }
+
+ private:
+  [[nodiscard]] std::size_t index(int x, int y) const {
+    return (static_cast<std::size_t>(y) * static_cast<std::size_t>(w_) + static_cast<std::size_t>(x)) * 3;
+  }
+  [[nodiscard]] int clamp_x(double v) const { return static_cast<int>(std::clamp(v, -1.0, static_cast<double>(w_))); }
+  [[nodiscard]] int clamp_y(double v) const { return static_cast<int>(std::clamp(v, -1.0, static_cast<double>(h_))); }
+
+  int w_, h_;
+  std::vector<std::uint8_t> px_;
+};
+
+namespace detail {
+inline void put_u32(std::vector<std::uint8_t>& out, std::uint32_t v) {
+  for (int s = 24; s >= 0; s -= 8) out.push_back(static_cast<std::uint8_t>(v >> s));
+}
+/// Appends one PNG chunk: length, type, data, CRC-32 of type + data.
+inline void put_chunk(std::vector<std::uint8_t>& out, const char (&type)[5], const std::vector<std::uint8_t>& data) {
+  put_u32(out, static_cast<std::uint32_t>(data.size()));
+  const std::size_t start = out.size();
+  out.insert(out.end(), type, type + 4);
+  out.insert(out.end(), data.begin(), data.end());
+  const uLong crc = crc32(crc32(0L, Z_NULL, 0), out.data() + start, static_cast<uInt>(out.size() - start));
+  put_u32(out, static_cast<std::uint32_t>(crc));
+}
+}  // namespace detail
+
+/// The raster as a PNG file's bytes (signature, IHDR, one IDAT, IEND). Throws std::runtime_error
+/// when zlib fails.
+inline std::vector<std::uint8_t> encode_png(const Raster& r) {
+  const auto w = static_cast<std::size_t>(r.width()), h = static_cast<std::size_t>(r.height());
+  std::vector<std::uint8_t> raw;
+  raw.reserve(h * (1 + 3 * w));
+  for (std::size_t y = 0; y < h; ++y) {
+    raw.push_back(0);  // filter type 0: the row as it is
+    const auto row = r.rgb().begin() + static_cast<std::ptrdiff_t>(y * 3 * w);
+    raw.insert(raw.end(), row, row + static_cast<std::ptrdiff_t>(3 * w));
+  }
+  uLongf packed_size = compressBound(static_cast<uLong>(raw.size()));
+  std::vector<std::uint8_t> packed(packed_size);
+  if (compress2(packed.data(), &packed_size, raw.data(), static_cast<uLong>(raw.size()), 9) != Z_OK)
+    throw std::runtime_error("zlib could not compress the picture");
+  packed.resize(packed_size);
+
+  std::vector<std::uint8_t> out{0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  std::vector<std::uint8_t> ihdr;
+  detail::put_u32(ihdr, static_cast<std::uint32_t>(w));
+  detail::put_u32(ihdr, static_cast<std::uint32_t>(h));
+  ihdr.insert(ihdr.end(), {8, 2, 0, 0, 0});  // 8 bits per channel, RGB, deflate, filter set 0, no interlace
+  detail::put_chunk(out, "IHDR", ihdr);
+  detail::put_chunk(out, "IDAT", packed);
+  detail::put_chunk(out, "IEND", {});
+  return out;
+}
+
+/// Writes encode_png(r) to `path`; throws std::runtime_error naming the path when it cannot.
+inline void write_png(const std::string& path, const Raster& r) {
+  const auto bytes = encode_png(r);
+  std::ofstream f(path, std::ios::binary);
+  if (!f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size())))
+    throw std::runtime_error("cannot write '" + path + "'");
+}
+
+}  // namespace mrpt_host
