@@ -51,4 +51,14 @@ if(REGIONMEM_BUILD_TESTS AND TARGET regionmem-mrpt-picture)
                          "--reports|${_o}/demo_region.json|--maps|${_o}/demo_region.map.json"
                          "no run with --policy unbounded")
   set_tests_properties(example_mrpt_picture_no_reference PROPERTIES FIXTURES_REQUIRED mrpt_demo_runs)
+  # A map file of another kind, and one whose trajectory does not match its report: refused, named.
+  file(WRITE ${_o}/not_a_map.json "{\"schema\": \"regionmem.replay/1\"}\n")
+  file(WRITE ${_o}/short_map.json "{\"schema\": \"regionmem.mrpt_map/1\", \"cell_m\": 0.1, \"cells\": [], \"trajectory\": [0, 0]}\n")
+  regionmem_expect_error(example_mrpt_picture_bad_map regionmem-mrpt-picture
+                         "--reports|${_o}/demo_unbounded.json|--maps|${_o}/not_a_map.json"
+                         "not_a_map.json' is not a regionmem.mrpt_map/1 file")
+  regionmem_expect_error(example_mrpt_picture_short_map regionmem-mrpt-picture
+                         "--reports|${_o}/demo_unbounded.json|--maps|${_o}/short_map.json"
+                         "short_map.json' has 1 keyframes, its report '.*demo_unbounded.json' [0-9]+")
+  set_tests_properties(example_mrpt_picture_bad_map example_mrpt_picture_short_map PROPERTIES FIXTURES_REQUIRED mrpt_demo_runs)
 endif()
