@@ -193,7 +193,7 @@ int body(int argc, char** argv) {
     for (std::size_t i = 0; i < cells.size(); ++i) std::cout << pad(cells[i], cols[i].second) << " ";
     std::cout << "\n";
     if (is_ref) {
-      r.map.caption = {std::to_string(n_ref) + " closures: the reference", "every node older than the STM is searched",
+      r.map.caption = {std::to_string(n_ref) + " closures: the reference", "every node older than the STM is a candidate",
                        "max WM " + j.at("max_wm").dump() + " nodes"};
     } else {
       r.map.caption = {
