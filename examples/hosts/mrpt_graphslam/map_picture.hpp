@@ -120,19 +120,14 @@ inline constexpr const char* missed_colour = "#e6007e";
 inline constexpr const char* cell_colour = "#3a3a3a";
 inline constexpr const char* trajectory_colour = "#ffae42";
 
-/// The runs left to right, each map panel `panel_px` wide (its height follows the shared world
-/// box's aspect, at most 1.5 x the width). Throws std::invalid_argument for no run, a panel
-/// narrower than 100 px, a bad colour, an empty or non-finite trajectory, a closure id outside a
-/// trajectory.
-inline Figure side_by_side(const std::vector<MapRun>& runs, const std::vector<std::string>& heading,
-                           const std::vector<LegendItem>& legend, const std::string& footer, int panel_px = 620) {
-  using detail::text_shape;
-  if (runs.empty()) throw std::invalid_argument("side_by_side: no map to draw");
-  if (panel_px < 100 || panel_px > 4000)
-    throw std::invalid_argument("side_by_side: panel width " + std::to_string(panel_px) + " is outside 100 .. 4000");
-  for (const auto& r : runs) detail::check_run(r);
+namespace detail {
 
-  // The shared world box: every cell and every keyframe, 1 m of room around.
+/// The world box every run's cells and keyframes share, 1 m of room around.
+struct WorldBox {
+  double x0, y0, x1, y1;
+};
+
+inline WorldBox world_box(const std::vector<MapRun>& runs) {
   double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
   auto extend = [&](double x, double y) {
     x0 = std::min(x0, x);
@@ -144,68 +139,54 @@ inline Figure side_by_side(const std::vector<MapRun>& runs, const std::vector<st
     for (const auto& c : r.cells) extend(static_cast<double>(c[0]) * r.cell_m, static_cast<double>(c[1]) * r.cell_m);
     for (const auto& p : r.trajectory) extend(p[0], p[1]);
   }
-  x0 -= 1;
-  y0 -= 1;
-  x1 += 1;
-  y1 += 1;
-  const double pw = panel_px, ph = std::min(1.5 * pw, pw * (y1 - y0) / (x1 - x0));
-  const double scale = std::min(pw / (x1 - x0), ph / (y1 - y0));
+  return {x0 - 1, y0 - 1, x1 + 1, y1 + 1};
+}
 
-  const int margin = 24, gap = 28, line2 = 24, line3 = 34;
-  Figure f;
-  double y = margin;
-  for (std::size_t i = 0; i < heading.size(); ++i) {
-    y += i == 0 ? line3 : line2;
-    f.shapes.push_back(text_shape(margin, y, heading[i], i == 0 ? 3 : 2, "#111111", i == 0));
+/// The line heights of side_by_side's text (first line of a block, the others).
+inline constexpr int picture_line2 = 24, picture_line3 = 34;
+
+/// One run's panel at (left, top), pw x ph pixels, `scale` pixels per metre: title, frame, cells,
+/// trajectory, closures, missed closures, caption.
+inline void draw_panel(Figure& f, const MapRun& r, const WorldBox& b, double left, double top, double pw, double ph,
+                       double scale) {
+  // Map (x, y) -> pixel: the box centred in the panel, y flipped.
+  const double ox = left + (pw - (b.x1 - b.x0) * scale) / 2, oy = top + (ph - (b.y1 - b.y0) * scale) / 2;
+  auto px = [&](double wx, double wy) {
+    return std::array<double, 2>{ox + (wx - b.x0) * scale, oy + (b.y1 - wy) * scale};
+  };
+  f.shapes.push_back(text_shape(left, top - 12, r.title, 2, "#111111", true));
+  f.shapes.push_back(rect_shape(left - 1, top - 1, left + pw + 1, top + ph + 1, "#bbbbbb"));
+  f.shapes.push_back(rect_shape(left, top, left + pw, top + ph, "#ffffff"));
+  Shape cells;
+  cells.kind = Shape::Kind::squares;
+  cells.size = std::max(1.0, r.cell_m * scale);
+  cells.colour = cell_colour;
+  for (const auto& c : r.cells)
+    cells.points.push_back(px(static_cast<double>(c[0]) * r.cell_m, static_cast<double>(c[1]) * r.cell_m));
+  f.shapes.push_back(std::move(cells));
+  Shape traj;
+  traj.kind = Shape::Kind::polyline;
+  traj.size = 1.2;
+  traj.colour = trajectory_colour;
+  for (const auto& p : r.trajectory) traj.points.push_back(px(p[0], p[1]));
+  f.shapes.push_back(std::move(traj));
+  auto at = [&](long id) {
+    return px(r.trajectory[static_cast<std::size_t>(id)][0], r.trajectory[static_cast<std::size_t>(id)][1]);
+  };
+  for (const auto& c : r.closures) f.shapes.push_back(line_shape(at(c[0]), at(c[1]), 1.4, r.colour, 0.85));
+  for (const auto& c : r.missed) f.shapes.push_back(line_shape(at(c[0]), at(c[1]), 2.6, missed_colour, 0.9));
+  for (const auto& c : r.missed)
+    for (long id : c) f.shapes.push_back(disc_shape(at(id), 2.6, missed_colour));
+  double cy = top + ph + 8;
+  for (std::size_t i = 0; i < r.caption.size(); ++i) {
+    cy += i == 0 ? picture_line3 : picture_line2;
+    f.shapes.push_back(text_shape(left, cy, r.caption[i], i == 0 ? 3 : 2, i == 0 ? r.colour : "#222222", i == 0));
   }
-  const double panel_top = y + 20 + line2;  // room for the panel titles
-  std::size_t caption_lines = 0;
-  for (const auto& r : runs) caption_lines = std::max(caption_lines, r.caption.size());
+}
 
-  for (std::size_t k = 0; k < runs.size(); ++k) {
-    const MapRun& r = runs[k];
-    const double left = margin + static_cast<double>(k) * (pw + gap), top = panel_top;
-    // Map (x, y) -> pixel: the box centred in the panel, y flipped.
-    const double ox = left + (pw - (x1 - x0) * scale) / 2, oy = top + (ph - (y1 - y0) * scale) / 2;
-    auto px = [&](double wx, double wy) {
-      return std::array<double, 2>{ox + (wx - x0) * scale, oy + (y1 - wy) * scale};
-    };
-
-    f.shapes.push_back(text_shape(left, top - 12, r.title, 2, "#111111", true));
-    f.shapes.push_back(detail::rect_shape(left - 1, top - 1, left + pw + 1, top + ph + 1, "#bbbbbb"));
-    f.shapes.push_back(detail::rect_shape(left, top, left + pw, top + ph, "#ffffff"));
-    Shape cells;
-    cells.kind = Shape::Kind::squares;
-    cells.size = std::max(1.0, r.cell_m * scale);
-    cells.colour = cell_colour;
-    for (const auto& c : r.cells)
-      cells.points.push_back(px(static_cast<double>(c[0]) * r.cell_m, static_cast<double>(c[1]) * r.cell_m));
-    f.shapes.push_back(std::move(cells));
-    Shape traj;
-    traj.kind = Shape::Kind::polyline;
-    traj.size = 1.2;
-    traj.colour = trajectory_colour;
-    for (const auto& p : r.trajectory) traj.points.push_back(px(p[0], p[1]));
-    f.shapes.push_back(std::move(traj));
-    auto at = [&](long id) {
-      return px(r.trajectory[static_cast<std::size_t>(id)][0], r.trajectory[static_cast<std::size_t>(id)][1]);
-    };
-    for (const auto& c : r.closures) f.shapes.push_back(detail::line_shape(at(c[0]), at(c[1]), 1.4, r.colour, 0.85));
-    for (const auto& c : r.missed) f.shapes.push_back(detail::line_shape(at(c[0]), at(c[1]), 2.6, missed_colour, 0.9));
-    for (const auto& c : r.missed)
-      for (long id : c) f.shapes.push_back(detail::disc_shape(at(id), 2.6, missed_colour));
-
-    double cy = top + ph + 8;
-    for (std::size_t i = 0; i < r.caption.size(); ++i) {
-      cy += i == 0 ? line3 : line2;
-      f.shapes.push_back(text_shape(left, cy, r.caption[i], i == 0 ? 3 : 2, i == 0 ? r.colour : "#222222", i == 0));
-    }
-  }
-  y = panel_top + ph + 8 + (caption_lines ? line3 + static_cast<double>(caption_lines - 1) * line2 : 0) + 16;
-
-  // The legend: one row of swatches.
+/// The legend's row of swatches at baseline y from x = margin; returns the x after the last item.
+inline double draw_legend(Figure& f, const std::vector<LegendItem>& legend, double y, double margin) {
   double lx = margin;
-  y += line2;
   for (const auto& item : legend) {
     const double sy = y - 7;
     switch (item.swatch) {
@@ -219,19 +200,57 @@ inline Figure side_by_side(const std::vector<MapRun>& runs, const std::vector<st
         break;
       }
       case LegendItem::Swatch::line:
-        f.shapes.push_back(detail::line_shape({lx, sy}, {lx + 28, sy}, 2.5, item.colour, 1));
+        f.shapes.push_back(line_shape({lx, sy}, {lx + 28, sy}, 2.5, item.colour, 1));
         break;
       case LegendItem::Swatch::missed:
-        f.shapes.push_back(detail::line_shape({lx, sy}, {lx + 28, sy}, 2.6, item.colour, 0.9));
-        f.shapes.push_back(detail::disc_shape({lx, sy}, 2.6, item.colour));
-        f.shapes.push_back(detail::disc_shape({lx + 28, sy}, 2.6, item.colour));
+        f.shapes.push_back(line_shape({lx, sy}, {lx + 28, sy}, 2.6, item.colour, 0.9));
+        f.shapes.push_back(disc_shape({lx, sy}, 2.6, item.colour));
+        f.shapes.push_back(disc_shape({lx + 28, sy}, 2.6, item.colour));
         break;
     }
     f.shapes.push_back(text_shape(lx + 38, y, item.text, 2, "#222222"));
     lx += 38 + BitmapFont::text_width(item.text, 2) + 30;
   }
+  return lx;
+}
+
+}  // namespace detail
+
+/// The runs left to right, each map panel `panel_px` wide (its height follows the shared world
+/// box's aspect, at most 1.5 x the width). Throws std::invalid_argument for no run, a panel
+/// narrower than 100 px, a bad colour, an empty or non-finite trajectory, a closure id outside a
+/// trajectory.
+inline Figure side_by_side(const std::vector<MapRun>& runs, const std::vector<std::string>& heading,
+                           const std::vector<LegendItem>& legend, const std::string& footer, int panel_px = 620) {
+  using detail::picture_line2;
+  using detail::picture_line3;
+  using detail::text_shape;
+  if (runs.empty()) throw std::invalid_argument("side_by_side: no map to draw");
+  if (panel_px < 100 || panel_px > 4000)
+    throw std::invalid_argument("side_by_side: panel width " + std::to_string(panel_px) + " is outside 100 .. 4000");
+  for (const auto& r : runs) detail::check_run(r);
+  const detail::WorldBox b = detail::world_box(runs);
+  const double pw = panel_px, ph = std::min(1.5 * pw, pw * (b.y1 - b.y0) / (b.x1 - b.x0));
+  const double scale = std::min(pw / (b.x1 - b.x0), ph / (b.y1 - b.y0));
+
+  const int margin = 24, gap = 28;
+  Figure f;
+  double y = margin;
+  for (std::size_t i = 0; i < heading.size(); ++i) {
+    y += i == 0 ? picture_line3 : picture_line2;
+    f.shapes.push_back(text_shape(margin, y, heading[i], i == 0 ? 3 : 2, "#111111", i == 0));
+  }
+  const double panel_top = y + 20 + picture_line2;  // room for the panel titles
+  std::size_t caption_lines = 0;
+  for (const auto& r : runs) caption_lines = std::max(caption_lines, r.caption.size());
+  for (std::size_t k = 0; k < runs.size(); ++k)
+    detail::draw_panel(f, runs[k], b, margin + static_cast<double>(k) * (pw + gap), panel_top, pw, ph, scale);
+  y = panel_top + ph + 8 +
+      (caption_lines ? picture_line3 + static_cast<double>(caption_lines - 1) * picture_line2 : 0) + 16;
+  y += picture_line2;
+  const double lx = detail::draw_legend(f, legend, y, margin);
   if (!footer.empty()) {
-    y += line2 + 6;
+    y += picture_line2 + 6;
     f.shapes.push_back(text_shape(margin, y, footer, 2, "#555555"));
   }
   const double right_legend = std::max(lx, margin + static_cast<double>(BitmapFont::text_width(footer, 2)));
