@@ -2,7 +2,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # The test command: installs missing dependencies, checks the headers' format (scripts/format.sh),
 # builds everything with warnings as errors and runs the whole suite; then builds the unit tests again under AddressSanitizer + UBSan and runs
-# them (the example smoke runs are left to the plain pass to keep CI short), then fuzzes.
+# them (the example smoke runs are left to the plain pass to keep CI short), then the threading
+# tests under ThreadSanitizer, then fuzzes.
 # Usage: bash scripts/test.sh [--no-sanitizers]
 # Environment: REGIONMEM_DATA_DIR (default ../shared/data), JOBS (default: nproc).
 set -euo pipefail
@@ -59,6 +60,20 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   (cd build-sanitize && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
      ctest -j "$jobs" --output-on-failure)
   echo "== regionmem: sanitizer build and tests done at ${SECONDS} s"
+  # ThreadSanitizer: the threading contract (test_threads), the threaded host pattern (10^4
+  # keyframes through a tracking, a loop-closing, a loader and a viewer thread, decisions equal to
+  # the single-threaded run) and the memory tests.
+  echo "== regionmem: build (ThreadSanitizer)"
+  tsan="-fsanitize=thread -fno-omit-frame-pointer"
+  cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
+    -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" \
+    -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_PYTHON=OFF -DREGIONMEM_LIGHT_TESTS_O0=ON \
+    -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
+  cmake --build build-tsan -j "$jobs" --target test_threads test_memory test_memory_parts regionmem-threaded-host
+  echo "== regionmem: tests under ThreadSanitizer"
+  (cd build-tsan && TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
+     ctest -j "$jobs" --output-on-failure -R '^(test_threads|test_memory|test_memory_parts|example_threaded_host_tsan)$')
+  echo "== regionmem: ThreadSanitizer pass done at ${SECONDS} s"
   bash scripts/fuzz.sh
   echo "== regionmem: fuzzing done at ${SECONDS} s"
 fi

@@ -72,6 +72,11 @@ set_tests_properties(compile_fail_wm_part PROPERTIES PASS_REGULAR_EXPRESSION "mu
 
 # The per-keyframe facade: same decisions as the pieces by hand, misuse, save / load, adopt.
 regionmem_test(test_region_memory test_region_memory.cpp)
+# The threading contract (concurrent const members; a shared_mutex host): also built and run under
+# ThreadSanitizer by scripts/test.sh.
+regionmem_test(test_threads test_threads.cpp)
+find_package(Threads REQUIRED)
+target_link_libraries(test_threads PRIVATE Threads::Threads)
 # The MRPT host's scan descriptor (MRPT-free, so it is tested whether or not MRPT is installed).
 regionmem_test(test_scan_descriptor test_scan_descriptor.cpp)
 target_include_directories(test_scan_descriptor PRIVATE ${PROJECT_SOURCE_DIR}/examples/hosts/mrpt_graphslam)

@@ -1,9 +1,13 @@
 # SPDX-License-Identifier: BSD-3-Clause
-# Usage examples: the README's loop, a toy SLAM host (docs/integration.md), a host's own network
-# as a RegionPredictor (docs/concepts.md).
+# Usage examples: the README's loop, a toy SLAM host (docs/integration.md), the threading pattern
+# of a real host (docs/integration.md, "Threads"), a host's own network as a RegionPredictor
+# (docs/concepts.md).
 regionmem_example(readme-usage readme_usage.cpp)
 regionmem_example(toy-host toy_host.cpp)
 regionmem_example(wrap-own-network wrap_own_network.cpp)
+regionmem_example(threaded-host threaded_host.cpp)
+find_package(Threads REQUIRED)
+target_link_libraries(regionmem-threaded-host PRIVATE Threads::Threads)
 
 if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_readme_usage COMMAND regionmem-readme-usage)
@@ -13,4 +17,12 @@ if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_toy_host_bad_flag COMMAND regionmem-toy-host --bogus 1)
   set_tests_properties(example_toy_host_bad_flag PROPERTIES WILL_FAIL TRUE)
   add_test(NAME example_wrap_own_network COMMAND regionmem-wrap-own-network)
+  # The threaded pattern decides exactly as the single-threaded run (10^4 keyframes, loads taking
+  # 20 µs per node so that the loader really overlaps the next keyframe's add_keyframe).
+  add_test(NAME example_threaded_host COMMAND regionmem-threaded-host --keyframes 10000 --load-us 20 --compare)
+  # The same under ThreadSanitizer (scripts/test.sh builds it with -fsanitize=thread): no sleeps,
+  # so the threads interleave as fast as they can.
+  add_test(NAME example_threaded_host_tsan COMMAND regionmem-threaded-host --keyframes 10000 --compare)
+  regionmem_expect_error(example_threaded_host_bad_flag regionmem-threaded-host "--compare|--single-threaded"
+                         "--compare runs both modes")
 endif()
