@@ -44,30 +44,17 @@ target_link_libraries(regionmem_eval INTERFACE regionmem)
 # The SQLite store (regionmem/io/sqlite_store.hpp): optional, on when SQLite is found.
 find_package(SQLite3 QUIET)
 set(REGIONMEM_SQLITE_STORE ${SQLite3_FOUND})
-set(_regionmem_targets regionmem regionmem_eval)
 if(REGIONMEM_SQLITE_STORE)
   add_library(regionmem_sqlite_store INTERFACE)
   add_library(regionmem::sqlite_store ALIAS regionmem_sqlite_store)
   set_target_properties(regionmem_sqlite_store PROPERTIES EXPORT_NAME sqlite_store)
   target_link_libraries(regionmem_sqlite_store INTERFACE regionmem SQLite::SQLite3)
-  list(APPEND _regionmem_targets regionmem_sqlite_store)
 else()
   message(STATUS "regionmem: SQLite not found, regionmem::sqlite_store is off")
 endif()
 
 if(REGIONMEM_INSTALL)
-  include(CMakePackageConfigHelpers)
-  install(TARGETS ${_regionmem_targets} EXPORT regionmemTargets)
-  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-  set(_cfgdir ${CMAKE_INSTALL_DATADIR}/cmake/regionmem)
-  install(EXPORT regionmemTargets NAMESPACE regionmem:: DESTINATION ${_cfgdir})
-  configure_package_config_file(cmake/regionmemConfig.cmake.in
-    ${PROJECT_BINARY_DIR}/regionmemConfig.cmake INSTALL_DESTINATION ${_cfgdir})
-  write_basic_package_version_file(${PROJECT_BINARY_DIR}/regionmemConfigVersion.cmake
-    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
-  install(FILES ${PROJECT_BINARY_DIR}/regionmemConfig.cmake
-                ${PROJECT_BINARY_DIR}/regionmemConfigVersion.cmake DESTINATION ${_cfgdir})
-  install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/regionmem)
+  include(cmake/regionmem_install.cmake)
 endif()
 
 if(REGIONMEM_BUILD_TESTS OR REGIONMEM_BUILD_EXAMPLES)

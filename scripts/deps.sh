@@ -11,7 +11,9 @@
 set -euo pipefail
 # The Python bindings (REGIONMEM_PYTHON) and their tests: pybind11, the interpreter's headers, numpy,
 # pytest, matplotlib (examples/python) and torch (the PyTorch round trip); about 122 MB of archives.
-core=(g++ cmake make libeigen3-dev nlohmann-json3-dev catch2 librapidcheck-dev clang-format-14)
+# pkg-config: the pkg-config consumer tests (libeigen3-dev depends on it on Debian 12; named here
+# because the tests call it). cmake brings cpack, dpkg brings dpkg-deb (the .deb tests).
+core=(g++ cmake make pkg-config libeigen3-dev nlohmann-json3-dev catch2 librapidcheck-dev clang-format-14)
 if [ "${1:-}" = "--core" ]; then
   shift
   packages=("${core[@]}" "$@")

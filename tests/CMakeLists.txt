@@ -113,6 +113,15 @@ foreach(_case IN ITEMS "graph_node|no public member `id`" "node_pos_member|no pu
   set_tests_properties(compile_fail_${_name} PROPERTIES PASS_REGULAR_EXPRESSION "error: static assertion failed: regionmem: [^\n]*${_expect}")
 endforeach()
 
+# Below C++20 the first error names the standard regionmem needs (pkg-config's flags set none).
+add_executable(compile_fail_cxx17 EXCLUDE_FROM_ALL compile_fail/cxx17.cpp)
+target_include_directories(compile_fail_cxx17 PRIVATE ${PROJECT_SOURCE_DIR}/include)
+target_link_libraries(compile_fail_cxx17 PRIVATE Eigen3::Eigen)
+set_target_properties(compile_fail_cxx17 PROPERTIES CXX_STANDARD 17 CXX_EXTENSIONS OFF)
+add_test(NAME compile_fail_cxx17 COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_cxx17)
+set_tests_properties(compile_fail_cxx17 PROPERTIES
+                     PASS_REGULAR_EXPRESSION "error: #error \"regionmem needs C\\+\\+20: compile with -std=c\\+\\+20 or later\"")
+
 # The umbrella header compiles without nlohmann-json being included (build-time check).
 add_executable(umbrella_without_json umbrella_without_json.cpp)
 target_link_libraries(umbrella_without_json PRIVATE regionmem::regionmem regionmem_warnings)
@@ -136,6 +145,41 @@ if(REGIONMEM_PACKAGE_TESTS)
     set_tests_properties(package_${_mode} PROPERTIES PASS_REGULAR_EXPRESSION "consumer: 2 nodes, distance 5.0")
   endforeach()
   set_tests_properties(package_find_package PROPERTIES FIXTURES_REQUIRED regionmem_staged)
+
+  # pkg-config on the staged install: the .pc file finds its prefix from its own location.
+  # tests/package/deb.sh makes every check itself (exit status; no output pattern).
+  set(_deb_sh ${CMAKE_CURRENT_SOURCE_DIR}/package/deb.sh)
+  set(_consumer ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer)
+  add_test(NAME package_pkgconfig COMMAND bash ${_deb_sh} pkgconfig ${_stage} ${_consumer} ${CMAKE_CXX_COMPILER})
+  set_tests_properties(package_pkgconfig PROPERTIES FIXTURES_REQUIRED regionmem_staged)
+
+  # The Debian package (cpack -G DEB), extracted into a temporary root; consumers built against it
+  # with CMake and with pkg-config, each in a fresh temporary folder. Without SQLite3 on the
+  # consumer's side regionmem is still found, without regionmem::sqlite_store, unless the component
+  # is asked for (SQLite is hidden from the consumer's find_path / find_library by CMAKE_IGNORE_PATH).
+  set(_deb_state ${CMAKE_CURRENT_BINARY_DIR}/package/deb_root.txt)
+  add_test(NAME package_deb COMMAND bash ${_deb_sh} build ${PROJECT_BINARY_DIR}/CPackConfig.cmake ${_deb_state})
+  set_tests_properties(package_deb PROPERTIES FIXTURES_SETUP regionmem_deb)
+  add_test(NAME package_deb_clean COMMAND bash ${_deb_sh} clean ${_deb_state})
+  set_tests_properties(package_deb_clean PROPERTIES FIXTURES_CLEANUP regionmem_deb)
+  add_test(NAME package_deb_cmake COMMAND bash ${_deb_sh} cmake ${_deb_state} ${_consumer} ${CMAKE_CXX_COMPILER}
+                                          -DREGIONMEM_EXPECT_STORE=${REGIONMEM_SQLITE_STORE})
+  add_test(NAME package_deb_pkgconfig COMMAND bash ${_deb_sh} pkgconfig @${_deb_state} ${_consumer} ${CMAKE_CXX_COMPILER})
+  set(_deb_consumers package_deb_cmake package_deb_pkgconfig)
+  if(REGIONMEM_SQLITE_STORE)
+    get_filename_component(_sqlite_inc "${SQLite3_INCLUDE_DIRS}" REALPATH)
+    get_filename_component(_sqlite_lib "${SQLite3_LIBRARIES}" DIRECTORY)
+    set(_hide_sqlite "-DCMAKE_IGNORE_PATH=${_sqlite_inc}\\;${_sqlite_lib}")
+    add_test(NAME package_deb_cmake_without_sqlite
+             COMMAND bash ${_deb_sh} cmake ${_deb_state} ${_consumer} ${CMAKE_CXX_COMPILER} --configure-only
+                     ${_hide_sqlite} -DREGIONMEM_EXPECT_STORE=OFF)
+    add_test(NAME package_deb_cmake_store_required_without_sqlite
+             COMMAND bash ${_deb_sh} cmake-fail ${_deb_state} ${_consumer} ${CMAKE_CXX_COMPILER}
+                     "Could NOT find SQLite3"
+                     ${_hide_sqlite} -DREGIONMEM_COMPONENTS=sqlite_store)
+    list(APPEND _deb_consumers package_deb_cmake_without_sqlite package_deb_cmake_store_required_without_sqlite)
+  endif()
+  set_tests_properties(${_deb_consumers} PROPERTIES FIXTURES_REQUIRED regionmem_deb)
 endif()
 
 # libFuzzer targets (tests/fuzz/). Only with -DREGIONMEM_FUZZ=ON and clang: scripts/fuzz.sh

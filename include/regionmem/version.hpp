@@ -2,6 +2,13 @@
 // regionmem: the one place the library version lives.
 #pragma once
 
+// Every header that declares regionmem names includes this one: a compile below C++20 stops here
+// with one readable error (CMake's regionmem::regionmem asks for C++20; pkg-config's flags set
+// no standard).
+#if (defined(_MSVC_LANG) && _MSVC_LANG < 202002L) || (!defined(_MSVC_LANG) && __cplusplus < 202002L)
+#error "regionmem needs C++20: compile with -std=c++20 or later"
+#endif
+
 #define REGIONMEM_VERSION_MAJOR 0
 #define REGIONMEM_VERSION_MINOR 1
 #define REGIONMEM_VERSION_PATCH 0
