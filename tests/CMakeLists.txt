@@ -180,6 +180,12 @@ if(REGIONMEM_PACKAGE_TESTS)
     list(APPEND _deb_consumers package_deb_cmake_without_sqlite package_deb_cmake_store_required_without_sqlite)
   endif()
   set_tests_properties(${_deb_consumers} PROPERTIES FIXTURES_REQUIRED regionmem_deb)
+
+  # docs/getting-started.md, run block by block: the .deb and cmake --install from a copy of the
+  # sources, the page's program built with CMake and with pkg-config against the extracted package.
+  add_test(NAME package_getting_started
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/getting_started.sh ${PROJECT_SOURCE_DIR}
+                   ${PROJECT_SOURCE_DIR}/docs/getting-started.md)
 endif()
 
 # libFuzzer targets (tests/fuzz/). Only with -DREGIONMEM_FUZZ=ON and clang: scripts/fuzz.sh
