@@ -147,6 +147,19 @@ pkgconfig)
   echo "$(wc -l <regionmem_headers.txt) regionmem headers, all under $inc"
   "$cxx" -std=c++20 "${cflags[@]}" main.cpp -o consumer
   ./consumer
+  # The store's module, when installed: regionmem's flags plus SQLite's; its header resolves and a
+  # program links with them (preprocessing and one tiny link: no instantiation).
+  if [ -f "$prefix/share/pkgconfig/regionmem-sqlite-store.pc" ]; then
+    read -ra store <<<"$(pkg-config --cflags --libs regionmem-sqlite-store)"
+    echo "pkg-config --cflags --libs regionmem-sqlite-store: ${store[*]}"
+    case " ${store[*]} " in *" -lsqlite3 "*) ;; *) fail "regionmem-sqlite-store does not link SQLite" ;; esac
+    printf '#include <regionmem/io/sqlite_store.hpp>\n' >store_header.cpp
+    "$cxx" -std=c++20 "${store[@]}" -E store_header.cpp -o /dev/null
+    printf '#include <sqlite3.h>\nint main() { return sqlite3_libversion_number() > 0 ? 0 : 1; }\n' >store_link.cpp
+    "$cxx" store_link.cpp "${store[@]}" -o store_link
+    ./store_link
+    echo "regionmem-sqlite-store: header found, SQLite linked"
+  fi
   ;;
 clean)
   state="$1"
