@@ -60,7 +60,7 @@ endif()
 install(FILES ${_pcfiles} DESTINATION ${_pcdir} COMPONENT ${_regionmem_component})
 
 # The Debian package libregionmem-dev (cpack -G DEB, or the `package` target): the Development
-# component only (never the Python module), installed under /usr. Only for the top-level project:
+# component and the Debian copyright file (never the Python module), installed under /usr. Only for the top-level project:
 # a project that vendors regionmem keeps its own CPack settings.
 if(PROJECT_IS_TOP_LEVEL)
   # cpack (and the install target) do not build `all` first: the package holds no compiled file, so
@@ -88,7 +88,12 @@ if(PROJECT_IS_TOP_LEVEL)
     "(regionmem): regionmem::regionmem, regionmem::eval, regionmem::sqlite_store)"
     "and the pkg-config modules regionmem and regionmem-sqlite-store.")
   set(CPACK_RESOURCE_FILE_LICENSE "${PROJECT_SOURCE_DIR}/LICENSE")
-  set(CPACK_INSTALL_CMAKE_PROJECTS "${PROJECT_BINARY_DIR};${PROJECT_NAME};${_regionmem_component};/")
+  # Debian's copyright file (/usr/share/doc/<package>/copyright): in the .deb only, not in a plain
+  # cmake --install (EXCLUDE_FROM_ALL; cpack installs the component by name).
+  install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/libregionmem-dev RENAME copyright
+          COMPONENT Debian EXCLUDE_FROM_ALL)
+  set(CPACK_INSTALL_CMAKE_PROJECTS "${PROJECT_BINARY_DIR};${PROJECT_NAME};${_regionmem_component};/"
+                                   "${PROJECT_BINARY_DIR};${PROJECT_NAME};Debian;/")
   set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
   set(CPACK_DEBIAN_PACKAGE_NAME libregionmem-dev)
   set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)

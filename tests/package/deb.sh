@@ -66,7 +66,8 @@ build)
   dpkg-deb -c "$deb" | awk '{print $NF}' | sed 's|^\./|/|' >"$out/contents.txt"
   for f in /usr/include/regionmem/regionmem.hpp /usr/include/regionmem/version.hpp \
     /usr/share/cmake/regionmem/regionmemConfig.cmake /usr/share/cmake/regionmem/regionmemConfigVersion.cmake \
-    /usr/share/cmake/regionmem/regionmemTargets.cmake /usr/share/pkgconfig/regionmem.pc; do
+    /usr/share/cmake/regionmem/regionmemTargets.cmake /usr/share/pkgconfig/regionmem.pc \
+    /usr/share/doc/libregionmem-dev/copyright; do
     grep -qx "$f" "$out/contents.txt" || fail "$f is not in the package"
   done
   headers_in_tree="$(cd "$(dirname "$0")/../../include" && find regionmem -name '*.hpp' | wc -l)"

@@ -8,7 +8,8 @@
 #                                     temporary root instead of /usr, after checking its Depends are
 #                                     installed
 #   <!-- checked: install-prefix -->  run in the same copy with HOME set to a temporary folder; what it
-#                                     installs must be file for file what the .deb holds
+#                                     installs must be file for file what the .deb holds (but for
+#                                     Debian's copyright file)
 #   <!-- checked: file NAME -->       written to the consumer folder (a fresh temporary folder,
 #                                     no source tree in reach) as NAME
 #   <!-- checked: run -->             run in the consumer folder against the extracted package
@@ -86,13 +87,13 @@ for tagfile in "$work"/blocks/*.tag; do
     (cd "$work/source" && HOME="$work/home" bash -euo pipefail -c 'source "$1"' _ "$block") ||
       fail "the install-prefix block failed"
     [ -d "$work/root/usr" ] || fail "install-prefix before install-deb: nothing to compare with"
-    (cd "$work/root/usr" && find . -type f | sort) >"$work/deb.files"
+    (cd "$work/root/usr" && find . -type f | grep -vx './share/doc/libregionmem-dev/copyright' | sort) >"$work/deb.files"
     (cd "$work/home/.local" && find . -type f | sort) >"$work/prefix.files"
     diff "$work/deb.files" "$work/prefix.files" || fail "cmake --install and the .deb install different files"
     while read -r f; do
       cmp -s "$work/root/usr/$f" "$work/home/.local/$f" || fail "$f differs between cmake --install and the .deb"
     done <"$work/deb.files"
-    echo "cmake --install wrote the $(wc -l <"$work/deb.files") files of the .deb, byte for byte"
+    echo "cmake --install wrote the $(wc -l <"$work/deb.files") files of the .deb (but its copyright file), byte for byte"
     ;;
   file\ *)
     name="${tag#file }"
