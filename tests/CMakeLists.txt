@@ -113,14 +113,15 @@ foreach(_case IN ITEMS "graph_node|no public member `id`" "node_pos_member|no pu
   set_tests_properties(compile_fail_${_name} PROPERTIES PASS_REGULAR_EXPRESSION "error: static assertion failed: regionmem: [^\n]*${_expect}")
 endforeach()
 
-# Below C++20 the first error names the standard regionmem needs (pkg-config's flags set none).
+# Below C++20 the compile stops with an error that names the standard regionmem needs (pkg-config's
+# flags set none).
 add_executable(compile_fail_cxx17 EXCLUDE_FROM_ALL compile_fail/cxx17.cpp)
 target_include_directories(compile_fail_cxx17 PRIVATE ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(compile_fail_cxx17 PRIVATE Eigen3::Eigen)
 set_target_properties(compile_fail_cxx17 PROPERTIES CXX_STANDARD 17 CXX_EXTENSIONS OFF)
 add_test(NAME compile_fail_cxx17 COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target compile_fail_cxx17)
 set_tests_properties(compile_fail_cxx17 PROPERTIES
-                     PASS_REGULAR_EXPRESSION "error: #error \"regionmem needs C\\+\\+20: compile with -std=c\\+\\+20 or later\"")
+                     PASS_REGULAR_EXPRESSION "error: (#error )?\"regionmem needs C\\+\\+20: compile with -std=c\\+\\+20 or later\"")
 
 # The umbrella header compiles without nlohmann-json being included (build-time check).
 add_executable(umbrella_without_json umbrella_without_json.cpp)
