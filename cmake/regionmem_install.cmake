@@ -60,8 +60,8 @@ endif()
 install(FILES ${_pcfiles} DESTINATION ${_pcdir} COMPONENT ${_regionmem_component})
 
 # The Debian package libregionmem-dev (cpack -G DEB, or the `package` target): the Development
-# component and the Debian copyright file (never the Python module), installed under /usr. Only for the top-level project:
-# a project that vendors regionmem keeps its own CPack settings.
+# component and the Debian copyright file (never the Python module), installed under /usr. Only
+# for the top-level project: a project that vendors regionmem keeps its own CPack settings.
 if(PROJECT_IS_TOP_LEVEL)
   # cpack (and the install target) do not build `all` first: the package holds no compiled file, so
   # `cpack -G DEB` in a configured build folder takes seconds, tests and examples left unbuilt.
@@ -105,7 +105,5 @@ if(PROJECT_IS_TOP_LEVEL)
   set(CPACK_DEBIAN_PACKAGE_DEPENDS "libeigen3-dev (>= 3.4), nlohmann-json3-dev (>= 3.11)")
   # The SQLite store component and regionmem-sqlite-store.pc need SQLite's headers and .pc file.
   set(CPACK_DEBIAN_PACKAGE_SUGGESTS "libsqlite3-dev")
-  set(CPACK_SOURCE_GENERATOR TGZ)
-  set(CPACK_SOURCE_IGNORE_FILES "/\\\\.git/" "/build[^/]*/" "/out/" "__pycache__")
   include(CPack)
 endif()
