@@ -42,6 +42,7 @@ shift
 case "$mode" in
 build)
   config="$1" state="$2"
+  bash "$0" clean "$state"  # a root left by an earlier run that was not cleaned up
   out="$(dirname "$state")/deb"
   rm -rf "$out"
   mkdir -p "$out"
