@@ -12,7 +12,9 @@ set -euo pipefail
 # The Python bindings (REGIONMEM_PYTHON) and their tests: pybind11, the interpreter's headers, numpy,
 # pytest, matplotlib (examples/python), torch (the PyTorch round trip) and mypy (stubtest checks the
 # type stubs against the module); about 122 MB of archives, mypy 7.4 MB more (with --no-install-recommends).
-core=(g++ cmake make libeigen3-dev nlohmann-json3-dev catch2 librapidcheck-dev clang-format-14)
+# pkg-config: the pkg-config consumer tests (libeigen3-dev depends on it on Debian 12; named here
+# because the tests call it). cmake brings cpack, dpkg brings dpkg-deb (the .deb tests).
+core=(g++ cmake make pkg-config libeigen3-dev nlohmann-json3-dev catch2 librapidcheck-dev clang-format-14)
 if [ "${1:-}" = "--core" ]; then
   shift
   packages=("${core[@]}" "$@")
