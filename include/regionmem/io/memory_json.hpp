@@ -10,6 +10,7 @@
 //    "stm": [id, ...],                                                    // STM order, oldest first
 //    "last_loop_closure": id | null}
 // Region null = not placed yet (no_region). The graph itself is saved separately (io/json.hpp).
+// "max_loads" (MemoryParams::max_loads) is written only when set: absent = 0, uncapped.
 // "clock" (steps taken) and a WM node's "entered" (the step it entered WM: RTAB-Map's age, which
 // orders transfers among equal weights) are optional: documents written before they existed load
 // as clock 0 with every WM node entered at step 0 (transfer order = weight, then age, as then).
@@ -60,6 +61,10 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
     append_integer(out, *s.last_loop_closure);
   else
     out += "null";
+  if (s.params.max_loads != memory::MemoryParams::uncapped) {  // absent = uncapped
+    out += ",\"max_loads\":";
+    append_integer(out, s.params.max_loads);
+  }
   out += ",\"nodes\":[";
   bool first = true;
   for (const auto& n : s.nodes) {
@@ -118,6 +123,7 @@ template <class Graph>
     if (!g.is_number()) throw format_error("document.grid_cell: expected a number");
     s.params.grid_cell = real_from_json<double>(g, "document.grid_cell");
   }
+  if (doc.find("max_loads")) s.params.max_loads = size_field("max_loads");  // absent: uncapped
   try {
     s.params.validate();
   } catch (const error& e) {
@@ -232,7 +238,7 @@ enum class LoadParams {
 /// "capacity 50, stm_size 10, grid_cell 10.000000": the params as a load error names them.
 [[nodiscard]] inline std::string describe_params(const memory::MemoryParams& p) {
   return "capacity " + std::to_string(p.capacity) + ", stm_size " + std::to_string(p.stm_size) + ", grid_cell " +
-         std::to_string(p.grid_cell);
+         std::to_string(p.grid_cell) + (p.max_loads ? ", max_loads " + std::to_string(p.max_loads) : std::string());
 }
 
 /// Replaces the memory's state by the document's (cross-checked against the memory's graph).

@@ -687,6 +687,11 @@ class SqliteStore final : public RM::Store {
       snap.params.capacity = mp.at("capacity").template get<std::size_t>();
       snap.params.stm_size = mp.at("stm_size").template get<std::size_t>();
       snap.params.grid_cell = mp.at("grid_cell").template get<double>();
+      if (mp.contains("max_loads")) {  // absent: uncapped
+        if (!mp.at("max_loads").is_number_unsigned())
+          throw format_error("parameters.memory.max_loads: expected an unsigned integer");
+        snap.params.max_loads = mp.at("max_loads").template get<std::size_t>();
+      }
       snap.params.validate();
       const auto& m = c;
       snap.clock = m.at("clock").template get<std::uint64_t>();
@@ -962,6 +967,7 @@ class SqliteStore final : public RM::Store {
     const auto& m = rm.memory().params();
     nlohmann::json j{{"clustering", scattering_params_to_json(rm.clusterer().params())},
                      {"memory", {{"capacity", m.capacity}, {"stm_size", m.stm_size}, {"grid_cell", m.grid_cell}}}};
+    if (m.max_loads != memory::MemoryParams::uncapped) j["memory"]["max_loads"] = m.max_loads;  // absent: uncapped
     put_meta("parameters", j.dump());
   }
   // The small per-step header: counts, clusterer counters, memory clock / STM / last closure (a

@@ -45,11 +45,18 @@ enum class Place : std::uint8_t { stm, wm, ltm };
   throw invalid_argument("unknown memory place '" + std::string(s) + "'");
 }
 
-/// Sizes of the memories (RTAB-Map: Rtabmap/MemoryThr = capacity, Mem/STMSize = stm_size).
+/// Sizes of the memories (RTAB-Map: Rtabmap/MemoryThr = capacity, Mem/STMSize = stm_size) and the
+/// step's LTM load budget.
 struct MemoryParams {
   std::size_t capacity = 50;  ///< N: WM size the policies keep to (>= 1)
   std::size_t stm_size = 10;  ///< STM length (0 = a new node enters WM at once)
   double grid_cell = 10.0;    ///< cell side (m) of the spatial index used by local-retrieval parts
+  /// Most LTM -> WM loads of one step, all parts together (Plan::retrieve refuses the ones past
+  /// it). 0 = uncapped: the paper's Algorithm 1 setting (RegionRetrieval may then load up to
+  /// k1 + k3 nodes a step). RTAB-Map's defaults load at most Rtabmap/MaxRetrieved (2) +
+  /// RGBD/MaxLocalRetrieved (2) = 4.
+  std::size_t max_loads = 0;
+  static constexpr std::size_t uncapped = 0;  ///< the value of max_loads that sets no budget
   void validate() const {
     if (capacity < 1) throw invalid_argument("MemoryParams: capacity must be >= 1, got 0");
     if (!std::isfinite(grid_cell) || !(grid_cell > 0))

@@ -3,7 +3,8 @@
 //
 // Invariants (enforced by every call, whatever a part asks): only LTM nodes are retrieved, only WM
 // nodes are transferred, an immune or just-retrieved node is never transferred, STM is never
-// touched; each node appears at most once in each list. Complexity: every call O(1) (amortised:
+// touched; each node appears at most once in each list; at most MemoryParams::max_loads nodes are
+// retrieved (when it is not 0, uncapped). Complexity: every call O(1) (amortised:
 // the per-node marks grow with the map). Failure modes: invalid_argument for an illegal request,
 // unknown_id for a node the memory does not track; the plan is unchanged on throw.
 // Thread-safety: one plan per step; not shared.
@@ -50,14 +51,25 @@ class Plan {
     return w > capacity() ? w - capacity() : 0;
   }
 
-  /// Plans to bring an LTM node into WM. Returns false if it is already planned. Throws
-  /// invalid_argument when the node is not in LTM, unknown_id when the memory does not know it.
+  /// The step's load budget (MemoryParams::max_loads; 0 = uncapped).
+  [[nodiscard]] std::size_t max_loads() const noexcept { return m_->params().max_loads; }
+  /// Loads the budget still allows this step (SIZE_MAX when uncapped). Parts stop their walks
+  /// when it reaches 0.
+  [[nodiscard]] std::size_t loads_left() const noexcept {
+    const std::size_t cap = max_loads();
+    if (cap == MemoryParams::uncapped) return static_cast<std::size_t>(-1);
+    return cap > retrieved_.size() ? cap - retrieved_.size() : 0;
+  }
+
+  /// Plans to bring an LTM node into WM. Returns false (and plans nothing) if it is already
+  /// planned or the step's load budget is spent (loads_left() == 0). Throws invalid_argument when
+  /// the node is not in LTM, unknown_id when the memory does not know it.
   bool retrieve(id_type id) {
     const index_type i = m_->checked_index(id);
     if (m_->place_at(i) != Place::ltm)
       throw invalid_argument("Plan::retrieve: node " + std::to_string(static_cast<std::int64_t>(id)) + " is in " +
                              std::string(to_string(m_->place_at(i))) + ", not in LTM");
-    if (has(i, retrieved_bit)) return false;
+    if (has(i, retrieved_bit) || loads_left() == 0) return false;
     mark(i, retrieved_bit, retrieved_);
     return true;
   }

@@ -14,7 +14,10 @@
 #include <cmath>
 #include <concepts>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
+#include <string>
+#include <string_view>
 #include <tuple>
 #include <type_traits>
 #include <utility>
@@ -133,11 +136,12 @@ struct HypothesisRetrieval {
         ++got;
         if (immunize_retrieved) plan.immunize(id);
       }
-      return got < k1 && ++visited < max_visits;
+      return got < k1 && ++visited < max_visits && plan.loads_left() > 0;
     };
     ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::time_only, visit);
     visited = 0;
-    if (got < k1) ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::all, visit);
+    if (got < k1 && plan.loads_left() > 0)
+      ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::all, visit);
   }
 };
 
@@ -179,35 +183,101 @@ struct RecentImmunity {
   }
 };
 
+/// Which LTM nodes of a ranked region RegionRetrieval loads first when the load budget is smaller
+/// than the region (with enough budget both load the same nodes).
+enum class RegionOrder : std::uint8_t {
+  /// The paper's order: the region's LTM nodes oldest first. A small budget fills the region from
+  /// its oldest end: a place entered from the other end is covered last.
+  oldest_first,
+  /// Even coverage: the region's WM and LTM nodes oldest first form a sequence of m positions,
+  /// visited in van der Corput (bit-reversed) order 0, m/2, m/4, 3m/4, ...; each LTM node met is
+  /// loaded. Any k loads of a region leave no gap longer than about m/k positions between loaded
+  /// nodes, and the loads of later steps fill the gaps left (the order skips nodes already in WM).
+  /// Needs no LTM scan, no descriptor and no position: only the region's member list.
+  spread,
+};
+
+[[nodiscard]] constexpr std::string_view to_string(RegionOrder o) noexcept {
+  return o == RegionOrder::spread ? "spread" : "oldest-first";
+}
+/// Parses "oldest-first" or "spread"; throws invalid_argument otherwise.
+[[nodiscard]] inline RegionOrder region_order_from_string(std::string_view s) {
+  if (s == "oldest-first") return RegionOrder::oldest_first;
+  if (s == "spread") return RegionOrder::spread;
+  throw invalid_argument("unknown region order '" + std::string(s) + "' (expected oldest-first or spread)");
+}
+
 /// Region-ranked retrieval (paper Alg. 1 lines 5-9, U3): walks the step's regions by decreasing
-/// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes oldest
-/// first, retrieving the LTM ones, until k3 nodes are counted. k3 defaults to N − reserved()
-/// (= N − k1 − k2 in RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved.
+/// smoothed score (ties: smaller id), counts each region's WM nodes, then its LTM nodes in
+/// `order`, retrieving the LTM ones, until k3 nodes are counted or the loads reach
+/// min(max_loads, the plan's loads_left()). k3 defaults to N − reserved() (= N − k1 − k2 in
+/// RegionPolicy). STM nodes are not counted; unplaced nodes never retrieved. Loads carry over
+/// across steps: a region that stays ranked keeps its loaded nodes in WM (RegionEviction takes the
+/// least likely regions first), and the next step counts them and loads the next ones in order.
 /// Cost: O(S + regions walked · log(regions walked) + retrieved · log W + WM nodes of the walked
-/// regions) (the ranking is sorted only as far as it is walked, see RankedScores).
+/// regions) for oldest_first; spread adds O(|r|) per walked region r (its member list, bounded
+/// by the clusterer's region size, not by the map). Never a scan of LTM. Throws
+/// invalid_argument for an order outside RegionOrder (plan unchanged).
 struct RegionRetrieval {
   std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
+  /// Most loads of this part in one step; 0 = uncapped (the paper's setting). The step's budget
+  /// (MemoryParams::max_loads) applies as well.
+  std::size_t max_loads = 0;
+  RegionOrder order = RegionOrder::oldest_first;
 
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
+    if (order != RegionOrder::oldest_first && order != RegionOrder::spread)
+      throw invalid_argument("RegionRetrieval: order " + std::to_string(static_cast<int>(order)) +
+                             " is not a RegionOrder");
     const std::size_t n = ctx.params().capacity;
     const std::size_t k = k3 ? *k3 : (n > plan.reserved() ? n - plan.reserved() : 0);
-    std::size_t counted = 0;
+    const std::size_t limit = std::min(max_loads == 0 ? static_cast<std::size_t>(-1) : max_loads, plan.loads_left());
+    if (limit == 0) return;
+    std::size_t counted = 0, loaded = 0;
+    using Id = typename Ctx::id_type;
+    auto take = [&](Id id) {  // counts an LTM node, loading it; false: stop this region
+      if (!plan.is_retrieved(id) && plan.retrieve(id)) ++loaded;
+      ++counted;
+      return counted < k && loaded < limit;
+    };
+    std::vector<Id> members;
     // Walk the ranking in growing sorted prefixes (16, 32, ...): usually a few regions suffice.
     for (std::size_t m = 16, i = 0; counted < k && i < ctx.scored_regions(); m *= 2) {
       const auto top = ctx.ranked_top(m);
       for (; i < top.size(); ++i) {
         const ScoredRegion& s = top[i];
-        if (counted >= k) break;
+        if (counted >= k || loaded >= limit) return;
         if (s.region == no_region) continue;
         counted += std::min(ctx.memory.region_count(s.region, Place::wm), k - counted);
-        if (counted >= k) break;
-        ctx.memory.for_each_in_region(s.region, Place::ltm, [&](typename Ctx::id_type id) {
-          if (!plan.is_retrieved(id)) plan.retrieve(id);
-          ++counted;
-          return counted < k;
-        });
+        if (counted >= k) return;
+        if (order == RegionOrder::oldest_first)
+          ctx.memory.for_each_in_region(s.region, Place::ltm, take);
+        else
+          spread_region(ctx, s.region, members, take);
       }
+    }
+  }
+
+ private:
+  // The region's WM and LTM nodes oldest first, visited in bit-reversed order; take() on each LTM
+  // node until it returns false.
+  template <class Ctx, class Id, class Take>
+  static void spread_region(const Ctx& ctx, RegionId r, std::vector<Id>& members, Take& take) {
+    if (ctx.memory.region_count(r, Place::ltm) == 0) return;
+    members.clear();
+    ctx.memory.for_each_member(r, [&](Id id, Place p) {
+      if (p != Place::stm) members.push_back(id);
+      return true;
+    });
+    std::size_t bits = 0;
+    while ((std::size_t{1} << bits) < members.size()) ++bits;
+    for (std::size_t j = 0; j < (std::size_t{1} << bits); ++j) {
+      std::size_t pos = 0;
+      for (std::size_t b = 0; b < bits; ++b)
+        if (j & (std::size_t{1} << b)) pos |= std::size_t{1} << (bits - 1 - b);
+      if (pos >= members.size() || !ctx.memory.is_in(members[pos], Place::ltm)) continue;
+      if (!take(members[pos])) return;
     }
   }
 };

@@ -171,6 +171,20 @@ class MemoryState {
       i = lists_.next(i);
     }
   }
+  /// Calls f(id, place) for every node of region r in any place (STM, WM, LTM), oldest first,
+  /// while f returns true. O(1) per visited node: the cost is that of the region, never of the map.
+  template <class F>
+  void for_each_member(RegionId r, F&& f) const {
+    const Members* b = members(r);
+    if (b == nullptr) return;
+    std::size_t left = b->stm + b->wm + b->ltm;
+    if (left == 0) return;
+    index_type i = b->head;
+    while (true) {
+      if (!f(graph_->id_at(i), static_cast<Place>(place_[i])) || --left == 0) return;
+      i = lists_.next(i);
+    }
+  }
   /// Oldest WM/LTM node of region r. WM O(log |WM|); LTM O(1) plus the skipped nodes of
   /// for_each_in_region.
   [[nodiscard]] std::optional<id_type> oldest_in_region(RegionId r, Place p) const {

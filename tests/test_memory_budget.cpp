@@ -1,0 +1,294 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The per-step LTM load budget (MemoryParams::max_loads, RegionRetrieval::max_loads) and the
+// order of region retrieval under it:
+//   - every shipped policy (RegionPolicy in both orders, RtabmapPolicy, ProximityPolicy,
+//     UnboundedPolicy), stepped over random small maps (RapidCheck), never loads more than the
+//     budget in a step, RegionRetrieval never more than its own cap, and the memory's invariants
+//     hold after every step (one place per node, STM untouched, legal and unprotected moves);
+//   - a budget no step can reach decides exactly as the uncapped setting;
+//   - the spread order visits the predicted region only: the graph lookups of a step are the same
+//     whether LTM holds 2 000 or 40 000 other nodes (no LTM scan), and a region that stays
+//     predicted fills in over steps;
+//   - the spread order covers a region evenly: its first loads are spread over the region's age;
+//   - the budget's JSON key: written only when set, absent = uncapped, a bad value refused.
+#include <catch2/catch.hpp>
+#include <rapidcheck/catch.h>
+
+#include <algorithm>
+#include <map>
+#include <optional>
+#include <vector>
+
+#include "regionmem/io/memory_json.hpp"
+#include "regionmem/memory/policies.hpp"
+
+using namespace regionmem;
+using namespace regionmem::memory;
+using Graph = MapGraph<PoseNode2d>;
+using Id = std::int64_t;
+using Ids = std::vector<Id>;
+
+namespace {
+
+bool contains(const Ids& v, Id x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+
+/// Sets RegionRetrieval's order and cap when the policy has that part.
+template <class Policy>
+void configure(Policy& p, RegionOrder order, std::size_t part_cap) {
+  if constexpr (std::is_same_v<Policy, RegionPolicy>) {
+    p.template part<RegionRetrieval>().order = order;
+    p.template part<RegionRetrieval>().max_loads = part_cap;
+  }
+}
+
+/// One random session of Policy under a random budget; checks the laws after every step. A twin
+/// memory with the budget above anything a step can load must decide the same as the uncapped.
+template <class Policy>
+void check_budget(RegionOrder order) {
+  MemoryParams params{*rc::gen::inRange<std::size_t>(1, 9), *rc::gen::inRange<std::size_t>(0, 4), 5.0};
+  MemoryParams uncapped = params;
+  MemoryParams high = params;
+  params.max_loads = *rc::gen::inRange<std::size_t>(1, 5);
+  high.max_loads = 1000;  // more nodes than a session has: never binding
+  const std::size_t part_cap = *rc::gen::inRange<std::size_t>(0, 4);
+  Policy policy;
+  configure(policy, order, part_cap);
+  Graph g;
+  WorkingMemory<Graph, Policy> m(g, params, policy), free(g, uncapped, policy), twin(g, high, policy);
+  const int steps = *rc::gen::inRange(1, 45);
+  std::size_t capped_steps = 0;
+  Eigen::Vector2d pos(0, 0);
+  for (int k = 0; k < steps; ++k) {
+    const Id id = 100 + 3 * k;
+    pos += Eigen::Vector2d(*rc::gen::inRange(-5, 6), *rc::gen::inRange(-5, 6));
+    PoseNode2d node;
+    node.id = id;
+    node.position = pos;
+    node.stamp = k;
+    g.add_node(node);
+    if (k > 0) {
+      if (*rc::gen::inRange(0, 10) < 9) g.add_link(id - 3, id, LinkKind::odometry);
+      if (*rc::gen::inRange(0, 3) == 0) {
+        const Id other = 100 + 3 * *rc::gen::inRange(0, k);
+        if (other != id - 3) g.add_link(other, id, *rc::gen::element(LinkKind::proximity, LinkKind::loop_closure));
+      }
+    }
+    // The same regions for the three memories: assign the new node; no moves (the memories'
+    // regions would then differ only through moves, which the parts' laws cover elsewhere).
+    RegionChanges<Id> ch;
+    if (*rc::gen::inRange(0, 10) < 9) ch.assigned.push_back({id, *rc::gen::inRange<RegionId>(0, 3)});
+    std::vector<ScoredRegion> scores;
+    for (RegionId r = 0; r < 3; ++r)
+      if (*rc::gen::inRange(0, 3) != 0) scores.push_back({r, 0.25f * static_cast<float>(*rc::gen::inRange(0, 5))});
+    std::optional<Id> h, h_free;
+    const Ids wm_before = m.candidates();
+    if (!wm_before.empty() && *rc::gen::inRange(0, 10) < 7) h = *rc::gen::elementOf(wm_before);
+    const Ids wm_free = free.candidates();
+    if (!wm_free.empty()) h_free = wm_free[static_cast<std::size_t>(k) % wm_free.size()];
+    const bool lc = h && *rc::gen::inRange(0, 5) == 0;
+
+    std::map<Id, Place> before;
+    for (const auto& n : m.snapshot().nodes) before[n.id] = n.place;
+    const Ids stm_before = m.stm_nodes();
+    const auto d = m.step(StepInput<Id>(id, ch).with_hypothesis(h).with_scores(scores).with_loop_closure(lc));
+
+    // The budget: at most max_loads loads in the step.
+    RC_ASSERT(d.retrieved.size() <= params.max_loads);
+    capped_steps += d.retrieved.size() == params.max_loads;
+    // Invariants: STM untouched, loads only from LTM, transfers only from WM and never protected.
+    Ids stm_want = stm_before;
+    stm_want.push_back(id);
+    if (d.entered_wm) stm_want.erase(stm_want.begin());
+    RC_ASSERT(m.stm_nodes() == stm_want);
+    for (Id x : d.retrieved) {
+      RC_ASSERT(before.count(x) == 1u);
+      RC_ASSERT(before[x] == Place::ltm);
+      RC_ASSERT(m.place_of(x) == Place::wm);
+      RC_ASSERT(!contains(stm_want, x));
+    }
+    for (Id x : d.transferred) {
+      const bool was_wm = before.count(x) == 1 && before[x] == Place::wm;
+      RC_ASSERT(was_wm || d.entered_wm == std::optional<Id>(x));
+      RC_ASSERT(!contains(d.immune, x));
+      RC_ASSERT(!contains(d.retrieved, x));
+      RC_ASSERT(m.place_of(x) == Place::ltm);
+    }
+    // Region-ranked eviction meets the capacity unless every WM node left is protected (RTAB-Map's
+    // transfer moves a fixed count per step; unbounded memory moves nothing).
+    if constexpr (std::is_same_v<Policy, RegionPolicy>) {
+      if (m.wm_size() > params.capacity)
+        for (Id x : m.candidates()) RC_ASSERT(contains(d.immune, x) || contains(d.retrieved, x));
+    }
+    if constexpr (std::is_same_v<Policy, UnboundedPolicy>) RC_ASSERT(d.retrieved.empty() && d.transferred.empty());
+    RC_ASSERT(m.size() == static_cast<std::size_t>(k) + 1);
+    RC_ASSERT(m.wm_size() + m.stm_size() + m.ltm_size() == m.size());
+
+    // A budget no step reaches decides as the uncapped setting (same input for both).
+    const auto in_free = StepInput<Id>(id, ch).with_hypothesis(h_free).with_scores(scores);
+    const auto df = free.step(in_free);
+    const auto dt = twin.step(in_free);
+    RC_ASSERT(df == dt);
+    RC_ASSERT(free.snapshot().nodes == twin.snapshot().nodes);
+  }
+  RC_CLASSIFY(capped_steps > 0, "budget reached");
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("load budget: no shipped policy loads more than max_loads in a step", "[memory][budget]",
+                   RegionPolicy, RtabmapPolicy, ProximityPolicy, UnboundedPolicy) {
+  rc::prop("cap, invariants, uncapped = unreachable cap", [] { check_budget<TestType>(RegionOrder::oldest_first); });
+}
+
+TEST_CASE("load budget: RegionPolicy in the spread order keeps the budget and the invariants", "[memory][budget]") {
+  rc::prop("spread", [] { check_budget<RegionPolicy>(RegionOrder::spread); });
+}
+
+namespace {
+
+/// A MapGraph that counts the memory's node lookups (id_at, index_of, position): every node a
+/// step visits costs at least one of them.
+struct CountingGraph : Graph {
+  mutable std::size_t lookups = 0;
+  [[nodiscard]] Id id_at(index_type i) const {
+    ++lookups;
+    return Graph::id_at(i);
+  }
+  [[nodiscard]] index_type index_of(Id id) const {
+    ++lookups;
+    return Graph::index_of(id);
+  }
+  [[nodiscard]] const auto& position(Id id) const {
+    ++lookups;
+    return Graph::position(id);
+  }
+};
+static_assert(MemoryGraph<CountingGraph>);
+
+using RetrievalOnly = WMPolicy<RegionRetrieval>;
+
+/// A memory over `other` LTM nodes in regions of 30 (ids 1000 ...), then region 7 of 40 nodes
+/// (ids 0 .. 39), all in LTM; returns the lookups of `steps` steps that score region 7 only, and
+/// the nodes they loaded.
+std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder order, std::size_t steps) {
+  CountingGraph g;
+  MemoryParams p{60, 0, 10.0};
+  p.max_loads = 2;
+  RetrievalOnly policy;
+  policy.part<RegionRetrieval>().order = order;
+  WorkingMemory<CountingGraph, RetrievalOnly> m(g, p, policy);
+  auto add = [&](Id id, RegionId r) {
+    PoseNode2d n;
+    n.id = id;
+    n.position = Eigen::Vector2d(static_cast<double>(id), 0.0);
+    g.add_node(n);
+    RegionChanges<Id> ch;
+    ch.assigned.push_back({id, r});
+    (void)m.step(StepInput<Id>(id, ch));
+  };
+  for (std::size_t i = 0; i < other; ++i) add(static_cast<Id>(1000 + i), static_cast<RegionId>(100 + i / 30));
+  for (Id i = 0; i < 40; ++i) add(i, 7);
+  m.set_working_memory({});
+  REQUIRE(m.ltm_size() == other + 40);
+  const std::vector<ScoredRegion> scores{{7, 0.9f}, {100, 0.1f}};
+  Ids loaded;
+  const std::size_t before = g.lookups;
+  for (std::size_t s = 0; s < steps; ++s) {
+    const Id id = static_cast<Id>(1'000'000 + s);
+    PoseNode2d n;
+    n.id = id;
+    g.add_node(n);
+    const auto d = m.step(StepInput<Id>(id).with_scores(scores));
+    CHECK(d.retrieved.size() <= 2u);
+    loaded.insert(loaded.end(), d.retrieved.begin(), d.retrieved.end());
+  }
+  return {g.lookups - before, loaded};
+}
+
+}  // namespace
+
+TEST_CASE("load budget: region retrieval never scans LTM, in either order", "[memory][budget][scan]") {
+  for (RegionOrder order : {RegionOrder::oldest_first, RegionOrder::spread}) {
+    INFO(to_string(order));
+    const auto small = lookups_of_steps(2'000, order, 5);
+    const auto large = lookups_of_steps(40'000, order, 5);
+    CHECK(small.first == large.first);   // the same work whatever the size of LTM
+    CHECK(small.first < 40u * 5u * 8u);  // a few lookups per node of the region, per step
+    CHECK(small.second == large.second);
+    // Loads carry over: 5 steps of 2 loads, 10 distinct nodes of region 7.
+    Ids distinct = small.second;
+    std::sort(distinct.begin(), distinct.end());
+    distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
+    CHECK(distinct.size() == 10u);
+    for (Id x : distinct) CHECK((x >= 0 && x < 40));
+  }
+}
+
+TEST_CASE("load budget: oldest-first fills a region from its oldest end, spread covers it evenly", "[memory][budget]") {
+  const Ids oldest = lookups_of_steps(100, RegionOrder::oldest_first, 2).second;
+  CHECK(oldest == Ids{0, 1, 2, 3});
+  const Ids spread = lookups_of_steps(100, RegionOrder::spread, 2).second;
+  // 40 positions, bit-reversed over 64: 0, 32, 16, (48 > 39 skipped), 8.
+  CHECK(spread == Ids{0, 32, 16, 8});
+  // After 20 steps both orders loaded the whole region (40 nodes at 2 a step).
+  for (RegionOrder order : {RegionOrder::oldest_first, RegionOrder::spread}) {
+    Ids all = lookups_of_steps(100, order, 20).second;
+    std::sort(all.begin(), all.end());
+    Ids want(40);
+    for (Id i = 0; i < 40; ++i) want[static_cast<std::size_t>(i)] = i;
+    CHECK(all == want);
+  }
+}
+
+TEST_CASE("load budget: bad values are refused", "[memory][budget][errors]") {
+  CHECK(region_order_from_string("spread") == RegionOrder::spread);
+  CHECK(region_order_from_string("oldest-first") == RegionOrder::oldest_first);
+  CHECK_THROWS_WITH(region_order_from_string("newest"), Catch::Contains("unknown region order 'newest'"));
+  // An order outside the enumeration: the step throws and leaves the memory unchanged.
+  Graph g;
+  RetrievalOnly policy;
+  policy.part<RegionRetrieval>().order = static_cast<RegionOrder>(9);
+  WorkingMemory<Graph, RetrievalOnly> m(g, MemoryParams{4, 0, 10.0}, policy);
+  PoseNode2d n;
+  n.id = 1;
+  g.add_node(n);
+  CHECK_THROWS_WITH(m.step(StepInput<Id>(1)), Catch::Contains("order 9 is not a RegionOrder"));
+  CHECK(m.size() == 0u);
+}
+
+TEST_CASE("load budget: memory JSON writes max_loads only when set; absent = uncapped", "[memory][budget][json]") {
+  Graph g;
+  for (Id i = 1; i <= 3; ++i) {
+    PoseNode2d n;
+    n.id = i;
+    g.add_node(n);
+  }
+  MemoryParams p{2, 1, 10.0};
+  WorkingMemory<Graph, RegionPolicy> uncapped(g, p);
+  for (Id i = 1; i <= 3; ++i) (void)uncapped.step(StepInput<Id>(i));
+  const auto j0 = io::memory_to_json(uncapped);
+  CHECK_FALSE(j0.contains("max_loads"));  // the documents of the uncapped setting are unchanged
+  p.max_loads = 4;
+  WorkingMemory<Graph, RegionPolicy> capped(g, p);
+  for (Id i = 1; i <= 3; ++i) (void)capped.step(StepInput<Id>(i));
+  const auto j4 = io::memory_to_json(capped);
+  REQUIRE(j4.contains("max_loads"));
+  CHECK(j4.at("max_loads") == 4);
+  WorkingMemory<Graph, RegionPolicy> back(g, MemoryParams{2, 1, 10.0});
+  io::load_memory(j4, back, io::LoadParams::adopt);
+  CHECK(back.params().max_loads == 4u);
+  CHECK(back.snapshot() == capped.snapshot());
+  // A document without the key (every document of the uncapped setting) loads as uncapped.
+  io::load_memory(j0, back, io::LoadParams::adopt);
+  CHECK(back.params().max_loads == 0u);
+  // A memory with a budget refuses an uncapped document unless it adopts its params.
+  WorkingMemory<Graph, RegionPolicy> keep(g, p);
+  CHECK_THROWS_WITH(io::load_memory(j0, keep), Catch::Contains("max_loads 4"));
+  CHECK(keep.size() == 0u);
+  auto bad = j4;
+  bad["max_loads"] = -1;
+  CHECK_THROWS_WITH(io::load_memory(bad, back, io::LoadParams::adopt), Catch::Contains("max_loads"));
+  bad["max_loads"] = 1.5;
+  CHECK_THROWS_WITH(io::load_memory(bad, back, io::LoadParams::adopt), Catch::Contains("max_loads"));
+  CHECK(back.params().max_loads == 0u);  // unchanged by the refused loads
+}
