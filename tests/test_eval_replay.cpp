@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -134,6 +135,59 @@ TEST_CASE("replay: paper protocol on the synthetic town") {
   CHECK(again.policies[0].closures == r.policies[1].closures);
   CHECK(again.policies[0].wm_at_snapshot == r.policies[1].wm_at_snapshot);
   CHECK(again.region_of == r.region_of);
+}
+
+TEST_CASE("replay: load budget, controls and the raised RTAB-Map row on the synthetic town", "[budget]") {
+  const auto t = subsample(synthetic_town(1), 1.0);
+  auto p = fast_params();
+  p.budget.max_loads = 4;
+  p.budget.region_order = memory::RegionOrder::spread;
+  p.budget.raised_retrieved = 5;
+  p.budget.raised_local_retrieved = 3;
+  const std::vector<std::string> rows{"region", "region-oldest-first", "random", "random-uncapped", "oracle-region",
+                                      "rtabmap", "rtabmap-raised", "unbounded"};
+  const auto names = replay_policy_names();
+  for (const auto& n : rows) CHECK(std::find(names.begin(), names.end(), n) != names.end());
+  const auto r = eval::replay(t, {}, rows, p);
+  REQUIRE(r.policies.size() == rows.size());
+  const std::size_t steps = r.nodes.size();
+  for (const auto& run : r.policies) {
+    INFO(run.name);
+    CHECK(run.loads_total == static_cast<std::size_t>(std::llround(run.retrieved_per_step * static_cast<double>(steps))));
+    CHECK(static_cast<double>(run.loads_max) >= run.loads_p95);
+    CHECK(run.loads_p95 >= 0.0);
+    const bool own_budget = run.name == "random-uncapped" || run.name == "rtabmap-raised" || run.name == "unbounded";
+    if (!own_budget) {
+      CHECK(run.max_loads == 4u);
+      CHECK(run.loads_max <= 4u);
+    }
+  }
+  auto row = [&](const std::string& n) -> const PolicyRun& {
+    return *std::find_if(r.policies.begin(), r.policies.end(), [&](const PolicyRun& x) { return x.name == n; });
+  };
+  CHECK(row("region").loads_max == 4u);  // the budget binds on the town
+  CHECK(row("random-uncapped").max_loads == 0u);
+  CHECK(row("random-uncapped").loads_max > 4u);
+  CHECK(row("rtabmap-raised").loads_max <= 8u);  // 5 + 3
+  CHECK(row("rtabmap-raised").loads_max > row("rtabmap").loads_max);
+  CHECK(row("rtabmap").loads_max <= 4u);  // RTAB-Map's own 2 + 2
+  CHECK(row("unbounded").loads_total == 0u);
+  // The oracle ranks the true region first at every node; the random scores rarely do.
+  CHECK(row("oracle-region").predictor_top1 == 1.0);
+  CHECK(row("random").predictor_top1 < 0.2);
+  CHECK(row("region").predictor_top1 > 0.8);
+  // Deterministic for the control seed; a budget no step reaches decides as the uncapped setting.
+  const auto again = eval::replay(t, {}, {"random"}, p);
+  CHECK(again.policies[0].closures == row("random").closures);
+  auto free = fast_params();
+  auto high = free;
+  high.budget.max_loads = 100000;
+  const auto rf = eval::replay(t, {}, {"region"}, free);
+  const auto rh = eval::replay(t, {}, {"region"}, high);
+  CHECK(rf.policies[0].closures == rh.policies[0].closures);
+  CHECK(rf.policies[0].loads_total == rh.policies[0].loads_total);
+  CHECK(rf.policies[0].loads_max > 4u);  // uncapped, the region policy loads more than 4 in some step
+  CHECK_THROWS_WITH(eval::replay(t, {}, {"randm"}, p), Catch::Contains("random-uncapped"));
 }
 
 TEST_CASE("replay: sessions protocol and bad input") {

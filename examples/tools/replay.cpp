@@ -92,6 +92,35 @@ unsigned long long to_uint(const std::string& flag, const std::string& v) {
   }
 }
 
+constexpr const char* budget_usage =
+    "  budget: [--max-loads K (LTM loads per step, every mode; 0 = uncapped, the paper's setting)]\n"
+    "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
+    "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
+    "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
+    "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
+    "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
+
+/// Parses one load-budget flag (budget_usage) into b; false when f is not one.
+template <class Value>
+bool budget_flag(const std::string& f, Value&& value, eval::ReplayBudget& b) {
+  if (f == "--max-loads") b.max_loads = to_uint(f, value());
+  else if (f == "--region-order") b.region_order = memory::region_order_from_string(value());
+  else if (f == "--control-seed") b.control_seed = to_uint(f, value());
+  else if (f == "--raised-retrieved") b.raised_retrieved = to_uint(f, value());
+  else if (f == "--raised-local-retrieved") b.raised_local_retrieved = to_uint(f, value());
+  else return false;
+  return true;
+}
+
+/// The report's "budget" parameters.
+nlohmann::json budget_json(const eval::ReplayBudget& b) {
+  return {{"max_loads", b.max_loads},
+          {"uncapped", b.max_loads == 0},
+          {"region_order", std::string(memory::to_string(b.region_order))},
+          {"control_seed", b.control_seed},
+          {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+}
+
 struct Options {
   std::string trajectory, format = "kitti", protocol = "paper", report, svg, objects, predictor = "default";
   std::vector<int> sessions;
@@ -161,6 +190,7 @@ nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
                                       {"prior_weight", p.adaptive.prior_weight}, {"budget", p.adaptive.budget}}}};
   j["odometry"] = {{"heading_noise_rad_per_sqrt_m", p.odometry_heading_noise}, {"scale_noise", p.odometry_scale_noise}};
   j["sessions"] = o.sessions;
+  j["budget"] = budget_json(p.budget);
   return j;
 }
 
@@ -334,7 +364,7 @@ int run(int argc, char** argv) {
       return args[++i];
     };
     if (f == "--help" || f == "-h") {
-      std::cout << usage_text;
+      std::cout << usage_text << budget_usage;
       return 0;
     } else if (f == "--trajectory") o.trajectory = value();
     else if (f == "--format") o.format = value();
@@ -368,6 +398,7 @@ int run(int argc, char** argv) {
       if (!(k >= 0)) usage_error("--odometry-noise expects a factor >= 0");
       o.params.odometry_heading_noise *= k;
       o.params.odometry_scale_noise *= k;
+    } else if (budget_flag(f, value, o.params.budget)) {
     } else if (f == "--budget") o.online.continual.budget = to_uint(f, value());
     else if (f == "--refresh-every") o.online.refresh_every = to_uint(f, value());
     else if (f == "--temperature") o.online.continual.temperature = static_cast<float>(to_double(f, value()));
@@ -439,13 +470,13 @@ int run(int argc, char** argv) {
   std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (%s), %s\n", r.trajectory.c_str(),
               r.nodes.size(), events, o.params.wm_size, o.protocol.c_str(), sample_label(o.protocol),
               objects ? "real LiDAR objects (kitti-objects)" : "synthetic appearance model, not images");
-  std::printf("%-10s %9s %9s %8s %7s %6s %8s %6s %6s %8s %11s %9s\n", "policy", "detected", "wm_hit", "correct",
-              "share", "false", ">15m", "retr/s", "top1", "mean_wm", "compared", "us_p50");
+  std::printf("%-19s %9s %9s %8s %7s %6s %8s %17s %6s %8s %11s %9s\n", "policy", "detected", "wm_hit", "correct",
+              "share", "false", ">15m", "loads mean/p95/max", "top1", "mean_wm", "compared", "us_p50");
   for (const auto& p : r.policies)
-    std::printf("%-10s %5zu/%-3zu %5zu/%-3zu %8zu %7s %6zu %8zu %6.2f %6s %8.1f %11zu %9.1f\n", p.name.c_str(),
+    std::printf("%-19s %5zu/%-3zu %5zu/%-3zu %8zu %7s %6zu %8zu %7.2f/%4.0f/%4zu %6s %8.1f %11zu %9.1f\n", p.name.c_str(),
                 p.events_detected, events, p.wm_hit_events, events, p.correct_closures,
                 p.closure_share_of_unbounded < 0 ? "-" : std::to_string(p.closure_share_of_unbounded).substr(0, 5).c_str(),
-                p.false_accepts, p.false_accepts_beyond_15m, p.retrieved_per_step,
+                p.false_accepts, p.false_accepts_beyond_15m, p.retrieved_per_step, p.loads_p95, p.loads_max,
                 p.predictor_top1 < 0 ? "-" : std::to_string(p.predictor_top1).substr(0, 4).c_str(), p.mean_wm_size,
                 p.candidates_compared, p.us_per_step_p50);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor %s (%zu samples kept), top-1 %.2f\n",

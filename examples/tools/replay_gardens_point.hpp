@@ -70,7 +70,7 @@ int run_gardens_point(const std::vector<std::string>& args) {
       return args[++i];
     };
     if (f == "--help" || f == "-h") {
-      std::cout << gardens_point_usage;
+      std::cout << gardens_point_usage << budget_usage;
       return 0;
     } else if (f == "--gardens-point") dir = value();
     else if (f == "--session") session = value();
@@ -87,7 +87,8 @@ int run_gardens_point(const std::vector<std::string>& args) {
     else if (f == "--report") report = value();
     else if (f == "--svg") svg = value();
     else if (f == "--no-progress") progress = false;
-    else usage_error("--gardens-point: unknown or unsupported argument '" + f + "'\n" + gardens_point_usage);
+    else if (budget_flag(f, value, prm.budget)) {
+    } else usage_error("--gardens-point: unknown or unsupported argument '" + f + "'\n" + gardens_point_usage);
   }
   if (protocol != "sessions") usage_error("--gardens-point supports --protocol sessions only, got '" + protocol + "'");
   if (predictor != "mlp" && predictor != "default")
@@ -109,21 +110,24 @@ int run_gardens_point(const std::vector<std::string>& args) {
   std::printf("GardensPoint %s against %s: %zu map images, %zu walk images, WM = %zu, protocol sessions "
               "(real MobileNetV1 embeddings; acceptance = cosine >= %.2f, no geometry)\n",
               session.c_str(), map_walk.c_str(), r.map_images, r.walk_images, prm.wm_size, prm.similarity_threshold);
-  std::printf("%-10s %13s %8s %6s %7s %6s %6s %11s %9s\n", "policy", "wm_top1_true", "correct", "false", "share",
-              "retr/s", "top1", "compared", "us_p50");
+  std::printf("%-19s %13s %8s %6s %7s %17s %6s %11s %9s\n", "policy", "wm_top1_true", "correct", "false", "share",
+              "loads mean/p95/max", "top1", "compared", "us_p50");
   for (const auto& p : r.policies)
-    std::printf("%-10s %9zu/%-3zu %8zu %6zu %7s %6.2f %6s %11zu %9.1f\n", p.run.name.c_str(), p.wm_top1_true,
+    std::printf("%-19s %9zu/%-3zu %8zu %6zu %7s %7.2f/%4.0f/%4zu %6s %11zu %9.1f\n", p.run.name.c_str(), p.wm_top1_true,
                 r.walk_images, p.run.correct_closures, p.run.false_accepts,
                 p.run.closure_share_of_unbounded < 0 ? "-"
                                                      : std::to_string(p.run.closure_share_of_unbounded).substr(0, 5).c_str(),
-                p.run.retrieved_per_step,
+                p.run.retrieved_per_step, p.run.loads_p95, p.run.loads_max,
                 p.run.predictor_top1 < 0 ? "-" : std::to_string(p.run.predictor_top1).substr(0, 4).c_str(),
                 p.run.candidates_compared, p.run.us_per_step_p50);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor %s, top-1 on the walk %.2f\n", r.regions,
               r.training_samples, r.training_seconds, predictor.c_str(), r.predictor_top1);
 
-  if (!report.empty())
-    io::write_json_file(report, eval::gardens_point_result_json(r, prm, map_walk, session, predictor == "mlp"));
+  if (!report.empty()) {
+    nlohmann::json j = eval::gardens_point_result_json(r, prm, map_walk, session, predictor == "mlp");
+    j["parameters"]["budget"] = budget_json(prm.budget);
+    io::write_json_file(report, j);
+  }
   if (!svg.empty()) write_gardens_point_svg(svg, r);
   return 0;
 }

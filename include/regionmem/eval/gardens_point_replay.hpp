@@ -82,6 +82,7 @@ struct GardensPointParams {
   double ema_alpha = 0.9;
   double odometry_heading_noise = 0.002;  ///< rad per sqrt(metre)
   double odometry_scale_noise = 0.01;     ///< relative, per step
+  ReplayBudget budget{};                  ///< the step's load budget, the controls' settings (replay.hpp)
 
   void validate() const {
     if (wm_size == 0) throw invalid_argument("GardensPointParams: wm_size must be >= 1");
@@ -164,22 +165,23 @@ template <class P>
 }
 
 template <class Predictor, class Policy>
-GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
+GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy, const ReplayRow& row,
                                          const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt,
                                          std::size_t map_count, const DescriptorTable& raw, const DescriptorTable& desc,
                                          const std::vector<RegionId>& region_of, const std::vector<RegionId>& truth,
                                          const Predictor& predictor, const GardensPointParams& prm,
                                          const ReplayProgress& progress) {
   RegionMemoryParams rp;
-  rp.memory.capacity = prm.wm_size;
-  rp.memory.stm_size = prm.stm_size;
+  rp.memory = row_memory(prm.wm_size, prm.stm_size, row);
   rp.ema_alpha = static_cast<float>(prm.ema_alpha);
   rp.labelling = RegionLabelling::prediction;
-  RegionMemory<PoseNode2d, Predictor, Policy> rm(rp, predictor, std::move(policy));
+  RegionMemory<PoseNode2d, RowPredictor<Predictor>, Policy> rm(
+      rp, RowPredictor<Predictor>(predictor, row.scores, row.control_seed), std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
   Tally tally(gt.events.size());
   GardensPointRun out;
   out.run.name = name;
+  out.run.max_loads = row.max_loads;
   // Session 1: the map as it was built (its regions; no loop search), then WM = its last N nodes.
   for (std::size_t v = 0; v < map_count; ++v) {
     (void)rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v), {.region = region_of[v]});
@@ -195,6 +197,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   for (std::size_t v = map_count; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
     adapt_to_condition(rm.predictor(), nodes, v, map_count, raw.at(v));  // the walk: a new condition
+    rm.predictor().set_step(v, truth[v]);
     const auto kf = rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v));
     book_top1(tally, kf.scores, truth[v]);
     GardensPointImage img;
@@ -220,7 +223,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
       out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
     const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, img.accepted);
-    tally.retrieved += d.retrieved.size();
+    tally.loaded(d.retrieved.size());
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     tally.wm(best.compared);
     out.images.push_back(img);
@@ -337,8 +340,8 @@ template <class Predictor = GardensPointPredictor>
     res.predictor_top1 = static_cast<double>(hit) / static_cast<double>(w);
   }
   for (const auto& name : policies)
-    detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_gardens_point_policy(name, std::move(policy), nodes, gt, m, raw, desc,
+    detail::with_replay_policy(name, prm.budget, [&](auto policy, const detail::ReplayRow& row) {
+      res.policies.push_back(detail::run_gardens_point_policy(name, std::move(policy), row, nodes, gt, m, raw, desc,
                                                               res.region_of, truth, predictor, prm, progress));
     });
   std::vector<PolicyRun> runs;

@@ -200,6 +200,7 @@ struct Tally {
   std::vector<bool> wm_hit;                   ///< per event: a true match was a WM candidate during it
   std::vector<double> false_accept_m;         ///< true distance of each false accept (scoring only)
   std::size_t retrieved = 0;                  ///< nodes retrieved from LTM over the run
+  std::vector<double> loads;                  ///< LTM -> WM loads of each evaluated step
   std::size_t top1_hits = 0, top1_nodes = 0;  ///< predictor top-1 on nodes with a known region
 
   explicit Tally(std::size_t events = 0)
@@ -217,6 +218,11 @@ struct Tally {
       event_detected[e] = true;
       detected_at[e] = v;
     }
+  }
+  /// Books the loads (LTM -> WM moves) of one evaluated step.
+  void loaded(std::size_t n) {
+    retrieved += n;
+    loads.push_back(static_cast<double>(n));
   }
   void wm(std::size_t size) {
     wm_sum += static_cast<double>(size);

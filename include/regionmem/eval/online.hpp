@@ -67,23 +67,24 @@ struct OnlineResult {
 namespace detail {
 
 template <class Policy>
-PolicyRun run_online(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
-                     const GroundTruth& gt, const OnlineParams& op, const DescriptorTable& desc,
-                     const ObservationTable& obs, std::size_t snapshot, const ReplayProgress& progress,
-                     OnlineCost& cost, std::vector<RegionId>* regions_out) {
+PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& row,
+                     const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt, const OnlineParams& op,
+                     const DescriptorTable& desc, const ObservationTable& obs, std::size_t snapshot,
+                     const ReplayProgress& progress, OnlineCost& cost, std::vector<RegionId>* regions_out) {
   const ReplayParams& prm = op.replay;
   RegionMemoryParams rp;
   rp.clustering = prm.scattering;
-  rp.memory.capacity = prm.wm_size;
-  rp.memory.stm_size = prm.stm_size;
+  rp.memory = row_memory(prm.wm_size, prm.stm_size, row);
   rp.ema_alpha = static_cast<float>(prm.ema_alpha);
   using Model = predict::ContinualRegionPredictor<ReplayId>;
-  RegionMemory<PoseNode2d, Model, Policy> rm(rp, Model(op.continual), std::move(policy));
-  Model& model = rm.predictor();
+  RegionMemory<PoseNode2d, RowPredictor<Model>, Policy> rm(
+      rp, RowPredictor<Model>(Model(op.continual), row.scores, row.control_seed), std::move(policy));
+  Model& model = rm.predictor().model;
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
+  run.max_loads = row.max_loads;
   std::vector<double> refresh_us, keyframe_us;
   double add_us = 0;
   std::size_t adds = 0, hit = 0, known = 0;
@@ -92,6 +93,9 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
     const auto t0 = clock::now();
     const PoseNode2d n = odometry_keyframe(rm, odo, nodes, v);
     model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
+    // The oracle's truth: the region of v's nearest ground-truth match now (scoring only).
+    rm.predictor().set_step(
+        v, gt.matches[v].empty() ? no_region : rm.clusterer().region_of(static_cast<ReplayId>(gt.matches[v].front())));
     const auto kf = rm.add_keyframe(n, desc.at(v));
     if (!kf.scores.empty()) {
       keyframe_us.push_back(std::chrono::duration<double, std::micro>(clock::now() - t0).count());
@@ -173,9 +177,9 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
   for (const auto& name : policies) {
     OnlineCost c;
     std::vector<RegionId>* regions = res.policies.empty() ? &res.region_of : nullptr;
-    detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_online(name, std::move(policy), res.nodes, res.ground_truth, op, desc, obs,
-                                                snap, progress, c, regions));
+    detail::with_replay_policy(name, op.replay.budget, [&](auto policy, const detail::ReplayRow& row) {
+      res.policies.push_back(detail::run_online(name, std::move(policy), row, res.nodes, res.ground_truth, op, desc,
+                                                obs, snap, progress, c, regions));
     });
     out.cost.push_back(c);
   }

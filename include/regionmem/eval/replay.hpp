@@ -53,6 +53,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "regionmem/core/random.hpp"
 #include "regionmem/eval/loop_search.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/working_memory.hpp"
@@ -100,6 +101,29 @@ enum class ReplayProtocol { paper, sessions, prefix };
   return p;
 }
 
+/// How a replay row scores the regions: with the predictor, or with a control that replaces it.
+enum class ReplayScores : std::uint8_t {
+  predictor,  ///< the trained (or continual) model, smoothed by the EMA
+  random,  ///< seeded uniform scores in [0, 1) over the regions the model scores, new each step, smoothed by the same EMA
+  oracle,  ///< ORACLE (ground truth, never a headline): the true region of the node first, the model's scores halved after it
+};
+
+/// The step's LTM load budget of the replay rows and the settings of the control rows.
+struct ReplayBudget {
+  /// Every row's per-step budget (MemoryParams::max_loads; 0 = uncapped, the paper's setting),
+  /// except random-uncapped (always uncapped) and rtabmap-raised (bounded by its raised counts).
+  std::size_t max_loads = 0;
+  /// RegionRetrieval's order in the region, random and oracle-region rows (region-oldest-first
+  /// always uses the paper's oldest-first order).
+  memory::RegionOrder region_order = memory::RegionOrder::oldest_first;
+  std::uint64_t control_seed = 1;  ///< seed of the random row's scores
+  /// rtabmap-raised: Rtabmap/MaxRetrieved (HypothesisRetrieval::k1) and RGBD/MaxLocalRetrieved
+  /// (LocalRetrieval::max_retrieved), raised from RTAB-Map's 2 + 2 to about the region policy's
+  /// measured uncapped loads per step (docs/evaluation.md states the value of each table).
+  std::size_t raised_retrieved = 7;
+  std::size_t raised_local_retrieved = 6;
+};
+
 struct ReplayParams {
   ReplayProtocol protocol = ReplayProtocol::paper;
   std::size_t wm_size = 50;   ///< N
@@ -123,6 +147,7 @@ struct ReplayParams {
   double odometry_scale_noise = 0.01;     ///< relative, per step
   /// Node at which the SVG shows the WM; npos: the middle of the longest event.
   std::size_t snapshot_step = std::numeric_limits<std::size_t>::max();
+  ReplayBudget budget{};  ///< the step's load budget, the controls' settings
 
   void validate() const {
     if (wm_size == 0) throw invalid_argument("ReplayParams: wm_size must be >= 1");
@@ -159,6 +184,10 @@ struct PolicyRun {
   double false_accept_median_m = 0, false_accept_max_m = 0;  ///< true distances of false accepts
   std::size_t false_accepts_beyond_15m = 0;                  ///< no view overlap at all
   double retrieved_per_step = 0;                             ///< LTM -> WM moves per evaluated step
+  double loads_p95 = 0;                                      ///< LTM -> WM moves of a step: 95th percentile
+  std::size_t loads_max = 0;                                 ///< LTM -> WM moves of a step: maximum
+  std::size_t loads_total = 0;                               ///< LTM -> WM moves over the evaluated pass
+  std::size_t max_loads = 0;                                 ///< the row's per-step budget (0 = uncapped)
   double predictor_top1 = -1;            ///< top-1 of the smoothed prediction on this run (negative: no prediction)
   std::vector<bool> event_detected;      ///< per ground-truth event
   std::vector<ReplayId> wm_at_snapshot;  ///< WM candidates after the snapshot step
@@ -192,28 +221,76 @@ using ReplayProgress = std::function<void(std::string_view, std::size_t, std::si
 
 namespace detail {
 
-/// A policy the replay protocols run, by name.
+/// How a row's budget is set: the replay's (ReplayBudget::max_loads), uncapped, or RTAB-Map's
+/// raised counts (no other budget).
+enum class RowBudget : std::uint8_t { shared, uncapped, raised };
+
+/// A policy the replay protocols run, by name: its policy type, how it scores regions, its budget
+/// and, for RegionPolicy rows, whether it keeps the paper's oldest-first order.
 template <class Policy>
 struct NamedPolicy {
   std::string_view name;
+  ReplayScores scores = ReplayScores::predictor;
+  RowBudget budget = RowBudget::shared;
+  bool paper_order = false;
   using type = Policy;
 };
-/// The one list of the replay's policies (replay(), replay_online() and replay_policy_names()).
+/// The one list of the replay's policies (replay(), replay_online(), replay_gardens_point() and
+/// replay_policy_names()). random, random-uncapped and oracle-region are controls: the region
+/// policy's parts with the predictor replaced (oracle-region uses ground truth: a ceiling, never
+/// a result); rtabmap-raised is RtabmapPolicy with ReplayBudget's raised retrieval counts.
 inline constexpr std::tuple replay_policies{
-    NamedPolicy<memory::RtabmapPolicy>{"rtabmap"}, NamedPolicy<memory::ProximityPolicy>{"proximity"},
-    NamedPolicy<memory::RegionPolicy>{"region"}, NamedPolicy<memory::UnboundedPolicy>{"unbounded"}};
+    NamedPolicy<memory::RtabmapPolicy>{"rtabmap"},
+    NamedPolicy<memory::ProximityPolicy>{"proximity"},
+    NamedPolicy<memory::RegionPolicy>{"region"},
+    NamedPolicy<memory::UnboundedPolicy>{"unbounded"},
+    NamedPolicy<memory::RegionPolicy>{"region-oldest-first", ReplayScores::predictor, RowBudget::shared, true},
+    NamedPolicy<memory::RegionPolicy>{"random", ReplayScores::random},
+    NamedPolicy<memory::RegionPolicy>{"random-uncapped", ReplayScores::random, RowBudget::uncapped},
+    NamedPolicy<memory::RegionPolicy>{"oracle-region", ReplayScores::oracle},
+    NamedPolicy<memory::RtabmapPolicy>{"rtabmap-raised", ReplayScores::predictor, RowBudget::raised}};
 
-/// Calls f(Policy{}) for the policy named `name`; invalid_argument for an unknown name.
+/// What a row needs besides its policy: how it scores, its per-step budget.
+struct ReplayRow {
+  ReplayScores scores = ReplayScores::predictor;
+  std::size_t max_loads = 0;
+  std::uint64_t control_seed = 1;
+};
+
+/// "rtabmap, proximity, ...": the names of the list, for error messages.
+[[nodiscard]] inline std::string replay_policy_list() {
+  std::string out;
+  std::apply([&](const auto&... p) { ((out += (out.empty() ? "" : ", ") + std::string(p.name)), ...); },
+             replay_policies);
+  return out;
+}
+
+/// Calls f(policy, row) for the policy named `name`, configured by `b` (order, raised counts);
+/// invalid_argument for an unknown name.
 template <class F>
-void with_replay_policy(std::string_view name, F&& f) {
+void with_replay_policy(std::string_view name, const ReplayBudget& b, F&& f) {
   const bool found = std::apply(
       [&](const auto&... p) {
-        return ((p.name == name && (f(typename std::remove_cvref_t<decltype(p)>::type{}), true)) || ...);
+        auto one = [&](const auto& np) {
+          if (np.name != name) return false;
+          typename std::remove_cvref_t<decltype(np)>::type policy{};
+          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed};
+          if constexpr (std::is_same_v<decltype(policy), memory::RegionPolicy>)
+            policy.template part<memory::RegionRetrieval>().order =
+                np.paper_order ? memory::RegionOrder::oldest_first : b.region_order;
+          if constexpr (std::is_same_v<decltype(policy), memory::RtabmapPolicy>)
+            if (np.budget == RowBudget::raised) {
+              policy.template part<memory::HypothesisRetrieval>().k1 = b.raised_retrieved;
+              policy.template part<memory::LocalRetrieval<>>().max_retrieved = b.raised_local_retrieved;
+            }
+          f(std::move(policy), row);
+          return true;
+        };
+        return (one(p) || ...);
       },
       replay_policies);
   if (!found)
-    throw invalid_argument("unknown policy '" + std::string(name) +
-                           "' (expected rtabmap, proximity, region or unbounded)");
+    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected " + replay_policy_list() + ")");
 }
 
 /// Throws invalid_argument for the first name of `policies` that is not a replay policy.
@@ -221,7 +298,69 @@ inline void check_policy_names(const std::vector<std::string>& policies) {
   const auto known = replay_policy_names();
   for (const auto& p : policies)
     if (std::find(known.begin(), known.end(), p) == known.end())
-      throw invalid_argument("unknown policy '" + p + "' (expected rtabmap, proximity, region or unbounded)");
+      throw invalid_argument("unknown policy '" + p + "' (expected " + replay_policy_list() + ")");
+}
+
+/// The predictor of a replay row: the model (public: `model`), whose scores a control may replace
+/// (ReplayScores). Forwards what RegionMemory and the protocols use of the model (size, apply,
+/// observe, new_condition). Before each keyframe the run sets the step and, for the oracle, the
+/// node's true region (set_step). predict() O(R) + the model's.
+template <class P>
+class RowPredictor {
+ public:
+  RowPredictor(P m, ReplayScores scores, std::uint64_t seed) : model(std::move(m)), scores_(scores), seed_(seed) {}
+  P model;
+
+  void set_step(std::size_t step, RegionId truth) noexcept {
+    step_ = step;
+    truth_ = truth;
+  }
+  [[nodiscard]] std::size_t dimension() const { return model.dimension(); }
+  [[nodiscard]] std::vector<ScoredRegion> predict(std::span<const float> d) const {
+    std::vector<ScoredRegion> s = model.predict(d);
+    if (scores_ == ReplayScores::random) {
+      for (auto& x : s)
+        x.score = static_cast<float>(
+            unit_interval(mix64(hash_combine(hash_combine(seed_, step_), static_cast<std::uint64_t>(x.region)))));
+    } else if (scores_ == ReplayScores::oracle) {
+      for (auto& x : s) x.score *= 0.5f;
+      if (truth_ != no_region) {
+        auto it = std::lower_bound(s.begin(), s.end(), truth_,
+                                   [](const ScoredRegion& a, RegionId r) { return a.region < r; });
+        if (it != s.end() && it->region == truth_)
+          it->score = 1.0f;
+        else
+          s.insert(it, ScoredRegion{truth_, 1.0f});
+      }
+    }
+    return s;
+  }
+  [[nodiscard]] std::size_t size() const requires requires(const P& p) { p.size(); }
+  { return model.size(); }
+  template <class C>
+  void apply(const C& ch) requires requires(P& p) {
+    p.apply(ch);
+  }
+  { model.apply(ch); }
+  void observe(std::span<const float> d) requires requires(P& p) { p.observe(d); }
+  { model.observe(d); }
+  void new_condition() requires requires(P& p) { p.new_condition(); }
+  { model.new_condition(); }
+
+ private:
+  ReplayScores scores_;
+  std::uint64_t seed_;
+  std::size_t step_ = 0;
+  RegionId truth_ = no_region;
+};
+
+/// The memory parameters of a replay row (capacity, STM, the row's budget).
+[[nodiscard]] inline memory::MemoryParams row_memory(std::size_t wm_size, std::size_t stm_size, const ReplayRow& row) {
+  memory::MemoryParams m;
+  m.capacity = wm_size;
+  m.stm_size = stm_size;
+  m.max_loads = row.max_loads;
+  return m;
 }
 
 /// The step whose WM the SVG draws: `requested`, or (npos or past the end) the middle of the
@@ -256,6 +395,10 @@ inline void finish_run(PolicyRun& run, const Tally& tally) {
   run.false_accepts_beyond_15m = static_cast<std::size_t>(
       std::count_if(tally.false_accept_m.begin(), tally.false_accept_m.end(), [](double d) { return d > 15.0; }));
   run.retrieved_per_step = tally.steps ? static_cast<double>(tally.retrieved) / static_cast<double>(tally.steps) : 0.0;
+  run.loads_p95 = percentile(tally.loads, 0.95);
+  run.loads_max =
+      tally.loads.empty() ? 0 : static_cast<std::size_t>(*std::max_element(tally.loads.begin(), tally.loads.end()));
+  run.loads_total = tally.retrieved;
   run.predictor_top1 =
       tally.top1_nodes ? static_cast<double>(tally.top1_hits) / static_cast<double>(tally.top1_nodes) : -1.0;
   std::sort(run.wm_at_snapshot.begin(), run.wm_at_snapshot.end());
@@ -315,7 +458,7 @@ SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const Observ
     run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
   }
   const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
-  tally.retrieved += d.retrieved.size();
+  tally.loaded(d.retrieved.size());
   return best;
 }
 
@@ -343,23 +486,24 @@ template <class P>
 }
 
 template <class Predictor, class Policy>
-PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<GroundTruthNode>& nodes,
-                     const GroundTruth& gt, const Exploration& ex, const ReplayParams& prm,
-                     const DescriptorTable& explored_desc, const DescriptorTable& desc, const ObservationTable& obs,
-                     const std::vector<RegionId>& truth, const Predictor& predictor, std::size_t snapshot,
-                     const ReplayProgress& progress) {
+PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& row,
+                     const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt, const Exploration& ex,
+                     const ReplayParams& prm, const DescriptorTable& explored_desc, const DescriptorTable& desc,
+                     const ObservationTable& obs, const std::vector<RegionId>& truth, const Predictor& predictor,
+                     std::size_t snapshot, const ReplayProgress& progress) {
   // The evaluated pass labels nodes by prediction (the predictor's ids are the exploration's).
   RegionMemoryParams rp;
-  rp.memory.capacity = prm.wm_size;
-  rp.memory.stm_size = prm.stm_size;
+  rp.memory = row_memory(prm.wm_size, prm.stm_size, row);
   rp.ema_alpha = static_cast<float>(prm.ema_alpha);
   rp.labelling = RegionLabelling::prediction;
-  RegionMemory<PoseNode2d, Predictor, Policy> rm(rp, predictor, std::move(policy));
+  RegionMemory<PoseNode2d, RowPredictor<Predictor>, Policy> rm(
+      rp, RowPredictor<Predictor>(predictor, row.scores, row.control_seed), std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
   auto keyframe = [&](std::size_t v) { return odometry_keyframe(rm, odo, nodes, v); };
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
+  run.max_loads = row.max_loads;
   const std::size_t start = prm.protocol == ReplayProtocol::paper ? 0 : ex.count;
   // Sessions and prefix protocols: the explored map enters the memory manager as it was built
   // (its regions, its loop links, no loop search).
@@ -376,6 +520,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const std::vector<G
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
     adapt_to_condition(rm.predictor(), nodes, v, start, desc.at(v));
+    rm.predictor().set_step(v, truth[v]);
     const auto kf = rm.add_keyframe(keyframe(v), desc.at(v));
     book_top1(tally, kf.scores, truth[v]);
     const SearchResult best = search_and_decide(rm, desc, obs, nodes, v, gt, prm.accept, odo, tally, run);
@@ -528,9 +673,10 @@ template <class Predictor = predict::DefaultRegionPredictor>
   const std::size_t snap = detail::snapshot_step(prm.snapshot_step, nodes.size(), gt);
   res.snapshot_step = snap;
   for (const auto& name : policies)
-    detail::with_replay_policy(name, [&](auto policy) {
-      res.policies.push_back(detail::run_policy(name, std::move(policy), nodes, gt, ex, prm, app.explore_descriptors,
-                                                desc2, obs2, truth, predictor, snap, progress));
+    detail::with_replay_policy(name, prm.budget, [&](auto policy, const detail::ReplayRow& row) {
+      res.policies.push_back(detail::run_policy(name, std::move(policy), row, nodes, gt, ex, prm,
+                                                app.explore_descriptors, desc2, obs2, truth, predictor, snap,
+                                                progress));
     });
   detail::share_of_unbounded(res.policies);
   return res;

@@ -39,6 +39,9 @@ namespace eval {
           {"false_accept_distance_m", {{"median", p.false_accept_median_m}, {"max", p.false_accept_max_m}}},
           {"false_accepts_beyond_15m", p.false_accepts_beyond_15m},
           {"retrieved_per_step", p.retrieved_per_step},
+          {"loads_per_step", {{"mean", p.retrieved_per_step}, {"p95", p.loads_p95}, {"max", p.loads_max}}},
+          {"loads_total", p.loads_total},
+          {"max_loads", p.max_loads},
           {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
 }
 
