@@ -292,3 +292,41 @@ TEST_CASE("load budget: memory JSON writes max_loads only when set; absent = unc
   CHECK_THROWS_WITH(io::load_memory(bad, back, io::LoadParams::adopt), Catch::Contains("max_loads"));
   CHECK(back.params().max_loads == 0u);  // unchanged by the refused loads
 }
+
+TEST_CASE("load budget: RegionPolicy splits a budget of 2 between the hypothesis and the region", "[memory][budget]") {
+  // A corridor 0 .. 39 (odometry links) in regions of 10; everything but the last 4 nodes in LTM.
+  Graph g;
+  MemoryParams p{8, 0, 10.0};
+  p.max_loads = 2;
+  WorkingMemory<Graph, RegionPolicy> m(g, p);
+  for (Id i = 0; i < 40; ++i) {
+    PoseNode2d n;
+    n.id = i;
+    n.position = Eigen::Vector2d(static_cast<double>(i), 0.0);
+    g.add_node(n);
+    if (i > 0) g.add_link(i - 1, i, LinkKind::odometry);
+    RegionChanges<Id> ch;
+    ch.assigned.push_back({i, static_cast<RegionId>(i / 10)});
+    (void)m.step(StepInput<Id>(i, ch));
+  }
+  m.set_working_memory(std::vector<Id>{36, 37, 38, 39});
+  PoseNode2d n;
+  n.id = 40;
+  n.position = Eigen::Vector2d(40.0, 0.0);
+  g.add_node(n);
+  g.add_link(39, 40, LinkKind::odometry);
+  g.add_link(5, 38, LinkKind::loop_closure);  // the hypothesis 38 is linked to node 5
+  const std::vector<ScoredRegion> scores{{1, 0.9f}};
+  const auto d = m.step(StepInput<Id>(40).with_hypothesis(Id{38}).with_scores(scores));
+  REQUIRE(d.retrieved.size() == 2u);
+  CHECK(m.region_of(d.retrieved[0]) != 1);  // one neighbour of the hypothesis
+  CHECK(m.region_of(d.retrieved[1]) == 1);  // one node of the predicted region
+  auto bad = m.policy;
+  bad.part<HypothesisRetrieval>().budget_share = 1.5;
+  WorkingMemory<Graph, RegionPolicy> m2(g, p, bad);
+  PoseNode2d n2;
+  n2.id = 41;
+  g.add_node(n2);
+  CHECK_THROWS_WITH(m2.step(StepInput<Id>(41)), Catch::Contains("budget_share must be in [0, 1], got 1.5"));
+  CHECK(m2.size() == 0u);
+}

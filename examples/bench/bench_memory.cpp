@@ -16,7 +16,9 @@
 // is the wall-clock time of the same calls.
 // Output (stdout): {"results": [{"policy", "wm", "ltm", "us_per_step", "wall_us_per_step", "steps"}...],
 //                   "ratio_ltm_max_over_min": {"region/50": r, ...}, "machine": "..."}
-// Usage: regionmem-bench-memory [--quick] [--steps K]
+// --max-loads K sets the step's LTM load budget (MemoryParams::max_loads; 0, the default, is
+// uncapped, the paper's setting); --region-order oldest-first|spread the region policy's order.
+// Usage: regionmem-bench-memory [--quick] [--steps K] [--max-loads K] [--region-order O]
 #include <algorithm>
 #include <chrono>
 #include <ctime>
@@ -26,6 +28,7 @@
 #include <iostream>
 #include <map>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -80,10 +83,17 @@ struct Timing {
   double wall_us;
 };
 
+std::size_t g_max_loads = 0;  // the command line's budget and order
+RegionOrder g_order = RegionOrder::oldest_first;
+
 template <class Policy>
 Timing run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::size_t steps, std::size_t warmup) {
   Graph g = base;
-  WorkingMemory<Graph, Policy> m(g, MemoryParams{capacity, 10});
+  MemoryParams params{capacity, 10};
+  params.max_loads = g_max_loads;
+  Policy policy;
+  if constexpr (std::is_same_v<Policy, RegionPolicy>) policy.template part<RegionRetrieval>().order = g_order;
+  WorkingMemory<Graph, Policy> m(g, params, policy);
   MemorySnapshot<Id> s;
   s.params = m.params();
   s.nodes.reserve(map_nodes);
@@ -144,7 +154,7 @@ Timing run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::
 }
 
 int usage() {
-  std::cerr << "usage: regionmem-bench-memory [--quick] [--steps K]\n"
+  std::cerr << "usage: regionmem-bench-memory [--quick] [--steps K] [--max-loads K] [--region-order oldest-first|spread]\n"
                "  per-step time of RegionPolicy and RtabmapPolicy, N = 50 / 5000, LTM 1e4 / 1e5 / 1e6\n"
                "  (--quick: LTM 1e3 / 1e4, few steps, for the smoke test); JSON on stdout\n";
   return 2;
@@ -168,6 +178,17 @@ int main(int argc, char** argv) {
           return 1;
         }
         steps = static_cast<std::size_t>(x);
+      } else if (a == "--max-loads" && i + 1 < argc) {
+        const std::string v = argv[++i];
+        char* end = nullptr;
+        const unsigned long long x = std::strtoull(v.c_str(), &end, 10);
+        if (v.empty() || v[0] == '-' || *end != '\0') {
+          std::cerr << "regionmem-bench-memory: --max-loads must be a non-negative integer, got '" << v << "'\n";
+          return 1;
+        }
+        g_max_loads = static_cast<std::size_t>(x);
+      } else if (a == "--region-order" && i + 1 < argc) {
+        g_order = region_order_from_string(argv[++i]);
       } else return usage();
     }
     const std::vector<std::size_t> ltms = quick ? std::vector<std::size_t>{1000, 10000}
@@ -206,7 +227,9 @@ int main(int argc, char** argv) {
                        {"ratio_ltm_max_over_min", ratios},
                        {"ltm_min", ltms.front()},
                        {"ltm_max", ltms.back()},
-                       {"nodes_per_region", region_size}};
+                       {"nodes_per_region", region_size},
+                       {"max_loads", g_max_loads},
+                       {"region_order", std::string(to_string(g_order))}};
     std::cout << out.dump(1) << "\n";
     return 0;
   });

@@ -113,14 +113,28 @@ class WMPolicy {
 /// Retrieves up to k1 LTM nodes around the highest hypothesis h (paper Alg. 1 line 2-3, U1;
 /// RTAB-Map Rtabmap/MaxRetrieved): first along time links, then along all links, each walk by
 /// graph distance then newest first, up to `max_depth` links from h. Retrieved nodes are immune
-/// (RTAB-Map: "just retrieved"; paper: U1). Reserves k1 WM slots.
+/// (RTAB-Map: "just retrieved"; paper: U1). Reserves k1 WM slots. Under a step budget it loads
+/// at most floor(budget_share · max_loads) (see budget_share) and stops when the budget is spent.
 /// Cost: O(nodes and links within max_depth of h), stops at k1, and each walk stops after
-/// `max_visits` nodes (a bound for dense maps with many loop-closure / proximity links).
+/// `max_visits` nodes (a bound for dense maps with many loop-closure / proximity links). Throws
+/// invalid_argument for a budget_share outside [0, 1] (plan unchanged).
 struct HypothesisRetrieval {
   std::size_t k1 = 2;
   std::size_t max_depth = 17;
   bool immunize_retrieved = true;
   std::size_t max_visits = 4096;
+  /// Under a step budget (MemoryParams::max_loads = B > 0) this part loads at most floor(share ·
+  /// B) nodes, so that the parts after it keep the rest: 0.5 splits the budget as RTAB-Map's
+  /// 2 + 2 does (B = 4: k1 = 2 unchanged; B = 2: one hypothesis neighbour, one node for the
+  /// region or local part). 1 lets it take the whole budget. Uncapped steps: k1.
+  double budget_share = 0.5;
+
+  /// The most this part loads in a step of plan's budget.
+  template <class Pl>
+  [[nodiscard]] std::size_t cap(const Pl& plan) const noexcept {
+    if (plan.max_loads() == 0) return k1;
+    return std::min(k1, detail::share(budget_share, plan.max_loads()));
+  }
 
   template <class Ctx>
   [[nodiscard]] std::size_t reserved(const Ctx&) const noexcept {
@@ -129,18 +143,22 @@ struct HypothesisRetrieval {
 
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
-    if (!ctx.input.highest_hypothesis() || k1 == 0) return;
+    if (!(budget_share >= 0.0 && budget_share <= 1.0))
+      throw invalid_argument("HypothesisRetrieval: budget_share must be in [0, 1], got " +
+                             std::to_string(budget_share));
+    const std::size_t k = cap(plan);
+    if (!ctx.input.highest_hypothesis() || k == 0) return;
     std::size_t got = 0, visited = 0;
     auto visit = [&](typename Ctx::id_type id, std::size_t) {
       if (ctx.memory.is_in(id, Place::ltm) && plan.retrieve(id)) {
         ++got;
         if (immunize_retrieved) plan.immunize(id);
       }
-      return got < k1 && ++visited < max_visits && plan.loads_left() > 0;
+      return got < k && ++visited < max_visits && plan.loads_left() > 0;
     };
     ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::time_only, visit);
     visited = 0;
-    if (got < k1 && plan.loads_left() > 0)
+    if (got < k && plan.loads_left() > 0)
       ctx.graph().walk_neighborhood(*ctx.input.highest_hypothesis(), max_depth, LinkMask::all, visit);
   }
 };
