@@ -135,9 +135,10 @@ def main():
                 continue
             key = (p, signature(name))
             short = name if len(name) < 100 else name[:97] + '...'
-            if key in known and n <= known[key]:
+            if key in known:
                 seen.add(key)
-                continue
+                if n <= known[key]:
+                    continue
             bad += 1
             why = f'grew past its listed {known[key]}' if key in known else f'over {limit}'
             print(f'{p}:{a}: {n} lines ({why}): {short}')
