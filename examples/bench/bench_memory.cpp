@@ -36,6 +36,7 @@
 #include "cli.hpp"
 
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/registry.hpp"
 
 using namespace regionmem;
 using namespace regionmem::memory;
@@ -203,12 +204,11 @@ int main(int argc, char** argv) {
         const Graph base = build_map(map_nodes);
         const std::size_t k = steps != 0 ? steps : (quick ? 50 : (n <= 50 ? 10000 : 1500));
         const std::size_t warm = quick ? 20 : (n <= 50 ? 300 : 200);
-        for (const std::string policy : {"region", "rtabmap"}) {
+        auto one = [&]<class Policy>(std::type_identity<Policy>) {
+          const std::string policy(memory::policy_name<Policy>());
           // Median of three runs: the machine is shared, single runs are noisy.
           std::vector<Timing> reps;
-          for (int rep = 0; rep < (quick ? 1 : 3); ++rep)
-            reps.push_back(policy == "region" ? run<RegionPolicy>(base, map_nodes, n, k, warm)
-                                              : run<RtabmapPolicy>(base, map_nodes, n, k, warm));
+          for (int rep = 0; rep < (quick ? 1 : 3); ++rep) reps.push_back(run<Policy>(base, map_nodes, n, k, warm));
           std::sort(reps.begin(), reps.end(), [](const Timing& a, const Timing& b) { return a.cpu_us < b.cpu_us; });
           const double us = reps[reps.size() / 2].cpu_us;
           const double wall = reps[reps.size() / 2].wall_us;
@@ -218,7 +218,9 @@ int main(int argc, char** argv) {
           auto& fl = first_last[policy + "/" + std::to_string(n)];
           if (ltm == ltms.front()) fl.first = us;
           if (ltm == ltms.back()) fl.second = us;
-        }
+        };
+        one(std::type_identity<RegionPolicy>{});
+        one(std::type_identity<RtabmapPolicy>{});
       }
     }
     nlohmann::json ratios;

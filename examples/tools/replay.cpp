@@ -124,7 +124,7 @@ nlohmann::json budget_json(const eval::ReplayBudget& b) {
 struct Options {
   std::string trajectory, format = "kitti", protocol = "paper", report, svg, objects, predictor = "default";
   std::vector<int> sessions;
-  std::vector<std::string> policies{"rtabmap", "region", "unbounded"};
+  std::vector<std::string> policies = eval::default_replay_policies();
   eval::ReplayParams params;
   double appearance_scale = -1, radius_bound = -1;
   std::uint64_t town_seed = 1;
@@ -290,7 +290,7 @@ void write_svg(const std::string& path, const eval::ReplayResult& r) {
   // WM of the region policy (else the first policy) at the snapshot step.
   const eval::PolicyRun* shown = nullptr;
   for (const auto& p : r.policies)
-    if (p.name == "region") shown = &p;
+    if (p.name == memory::policy_name<memory::RegionPolicy>()) shown = &p;
   if (!shown && !r.policies.empty()) shown = &r.policies.front();
   if (shown)
     for (auto id : shown->wm_at_snapshot) svg.circle(r.nodes[static_cast<std::size_t>(id)].position, 5, "none", "#000", 1.0);

@@ -60,7 +60,7 @@ void write_gardens_point_svg(const std::string& path, const eval::GardensPointRe
 
 int run_gardens_point(const std::vector<std::string>& args) {
   std::string dir, session, map_walk = "day_left", report, svg, protocol = "sessions", predictor = "default";
-  std::vector<std::string> policies{"rtabmap", "proximity", "region", "unbounded"};
+  std::vector<std::string> policies = eval::default_gardens_point_policies();
   eval::GardensPointParams prm;
   bool progress = true;
   for (std::size_t i = 0; i < args.size(); ++i) {

@@ -79,7 +79,7 @@ void bind_replay_online(py::module_& m) {
         return json_to_python(j);
       },
       py::arg("trajectory"), py::arg("sessions") = std::vector<int>{},
-      py::arg("policies") = std::vector<std::string>{"rtabmap", "region", "unbounded"}, py::kw_only(),
+      py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
       py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1, py::arg("observation_noise") = 0.3,
       py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("budget") = 4000,
       py::arg("refresh_every") = 10, py::arg("temperature") = 20.0f, py::arg("progress") = py::none(),
@@ -126,7 +126,7 @@ void bind_replay_gardens_point(py::module_& m) {
         return json_to_python(rm::eval::gardens_point_result_json(res, prm, map_name, session, predictor == "mlp"));
       },
       py::arg("map"), py::arg("walk"), py::arg("route"), py::arg("session") = "day_right",
-      py::arg("policies") = std::vector<std::string>{"rtabmap", "proximity", "region", "unbounded"}, py::kw_only(),
+      py::arg("policies") = rm::eval::default_gardens_point_policies(), py::kw_only(),
       py::arg("map_name") = "day_left", py::arg("wm_size") = 20, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("threshold") = 0.80, py::arg("match_window") = 2, py::arg("metres_per_unit") = 100.0,
       py::arg("epochs") = py::none(), py::arg("predictor") = "default", py::arg("progress") = py::none(),

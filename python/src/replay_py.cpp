@@ -60,7 +60,7 @@ void bind_replay(py::module_& m) {
         return json_to_python(j);
       },
       py::arg("trajectory"), py::arg("sessions") = std::vector<int>{},
-      py::arg("policies") = std::vector<std::string>{"rtabmap", "region", "unbounded"}, py::kw_only(),
+      py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
       py::arg("protocol") = "paper", py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("observation_noise") = 0.3,
       py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("predictor") = "default",
@@ -88,7 +88,7 @@ void bind_replay(py::module_& m) {
         return json_to_python(j);
       },
       py::arg("poses"), py::arg("objects"),
-      py::arg("policies") = std::vector<std::string>{"rtabmap", "region", "unbounded"}, py::kw_only(),
+      py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
       py::arg("protocol") = "paper", py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("radius_upper_bound") = 40.0,
       py::arg("predictor") = "default", py::arg("progress") = py::none(),

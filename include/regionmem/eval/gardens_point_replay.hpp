@@ -188,7 +188,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     (void)rm.decide(std::nullopt, false);
   }
   (void)rm.flush_stm();
-  if (name != "unbounded") {  // unbounded memory keeps every map node: the ceiling
+  if (name != memory::policy_name<memory::UnboundedPolicy>()) {  // unbounded memory keeps every map node: the ceiling
     std::vector<ReplayId> last;
     for (std::size_t v = map_count > prm.wm_size ? map_count - prm.wm_size : 0; v < map_count; ++v)
       last.push_back(static_cast<ReplayId>(v));
@@ -237,6 +237,14 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
 
 /// The GardensPoint sessions replay (see the file comment). `map` / `walk`: one descriptor per
 /// image (same dimension); `route`: the normalised position of image i (map and walk alike).
+/// The rows of the GardensPoint replay when none are named: the outdoor default plus the position
+/// rule (proximity), which GardensPoint's normalised route positions make meaningful.
+[[nodiscard]] inline std::vector<std::string> default_gardens_point_policies() {
+  auto p = default_replay_policies();
+  p.insert(p.begin() + 1, std::string(memory::policy_name<memory::ProximityPolicy>()));
+  return p;
+}
+
 /// `policies`: names from replay_policy_names(). `Predictor`: see GardensPointPredictor.
 template <class Predictor = GardensPointPredictor>
 [[nodiscard]] GardensPointResult replay_gardens_point(

@@ -56,6 +56,7 @@
 #include "regionmem/core/random.hpp"
 #include "regionmem/eval/loop_search.hpp"
 #include "regionmem/memory/policies.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/ema.hpp"
@@ -219,6 +220,14 @@ using ReplayProgress = std::function<void(std::string_view, std::size_t, std::si
 /// Names `replay` accepts in `policies`.
 [[nodiscard]] inline std::vector<std::string> replay_policy_names();
 
+/// The rows a replay runs when none are named: RTAB-Map's memory management, the region policy,
+/// unbounded memory (the ceiling).
+[[nodiscard]] inline std::vector<std::string> default_replay_policies() {
+  return {std::string(memory::policy_name<memory::RtabmapPolicy>()),
+          std::string(memory::policy_name<memory::RegionPolicy>()),
+          std::string(memory::policy_name<memory::UnboundedPolicy>())};
+}
+
 namespace detail {
 
 /// How a row's budget is set: the replay's (ReplayBudget::max_loads), uncapped, or RTAB-Map's
@@ -235,20 +244,24 @@ struct NamedPolicy {
   bool paper_order = false;
   using type = Policy;
 };
-/// The one list of the replay's policies (replay(), replay_online(), replay_gardens_point() and
-/// replay_policy_names()). random, random-uncapped and oracle-region are controls: the region
-/// policy's parts with the predictor replaced (oracle-region uses ground truth: a ceiling, never
-/// a result); rtabmap-raised is RtabmapPolicy with ReplayBudget's raised retrieval counts.
-inline constexpr std::tuple replay_policies{
-    NamedPolicy<memory::RtabmapPolicy>{"rtabmap"},
-    NamedPolicy<memory::ProximityPolicy>{"proximity"},
-    NamedPolicy<memory::RegionPolicy>{"region"},
-    NamedPolicy<memory::UnboundedPolicy>{"unbounded"},
+/// The replay's rows (replay(), replay_online(), replay_gardens_point() and
+/// replay_policy_names()): every policy of the registry (memory/registry.hpp) under its own name,
+/// then the controls. random, random-uncapped and oracle-region are the region policy's parts with
+/// the predictor replaced (oracle-region uses ground truth: a ceiling, never a result);
+/// region-oldest-first keeps the paper's order under a budget; rtabmap-raised is RtabmapPolicy with
+/// ReplayBudget's raised retrieval counts. A new policy is a line in memory::policies only.
+inline constexpr auto registry_rows = std::apply(
+    [](const auto&... p) {
+      return std::tuple{NamedPolicy<typename std::remove_cvref_t<decltype(p)>::type>{p.name}...};
+    },
+    memory::policies);
+inline constexpr std::tuple control_rows{
     NamedPolicy<memory::RegionPolicy>{"region-oldest-first", ReplayScores::predictor, RowBudget::shared, true},
     NamedPolicy<memory::RegionPolicy>{"random", ReplayScores::random},
     NamedPolicy<memory::RegionPolicy>{"random-uncapped", ReplayScores::random, RowBudget::uncapped},
     NamedPolicy<memory::RegionPolicy>{"oracle-region", ReplayScores::oracle},
     NamedPolicy<memory::RtabmapPolicy>{"rtabmap-raised", ReplayScores::predictor, RowBudget::raised}};
+inline constexpr auto replay_policies = std::tuple_cat(registry_rows, control_rows);
 
 /// What a row needs besides its policy: how it scores, its per-step budget.
 struct ReplayRow {
@@ -406,7 +419,9 @@ inline void finish_run(PolicyRun& run, const Tally& tally) {
 
 /// Sets every run's closure_share_of_unbounded from the "unbounded" run, if there is one.
 inline void share_of_unbounded(std::vector<PolicyRun>& runs) {
-  const auto u = std::find_if(runs.begin(), runs.end(), [](const PolicyRun& r) { return r.name == "unbounded"; });
+  const auto u = std::find_if(runs.begin(), runs.end(), [](const PolicyRun& r) {
+    return r.name == memory::policy_name<memory::UnboundedPolicy>();
+  });
   if (u == runs.end()) return;
   for (auto& r : runs)
     r.closure_share_of_unbounded =
