@@ -386,6 +386,59 @@ TEST_CASE("json: the streaming reader across chunk boundaries, deep nesting, odd
   fs::remove(path);
 }
 
+TEST_CASE("json: the schema constants are the on-disk names; one check, one message shape", "[io][json]") {
+  // The files regionmem writes carry exactly these strings: changing one changes a file format.
+  CHECK(io::graph_schema == "regionmem.graph/2");
+  CHECK(io::graph_schema_v1 == "regionmem.graph/1");
+  CHECK(io::clustering_schema == "regionmem.clustering/1");
+  CHECK(io::memory_schema == "regionmem.memory/1");
+  CHECK(io::mlp_schema == "regionmem.mlp/1");
+  CHECK(io::centroid_schema == "regionmem.centroid/1");
+  CHECK(io::knn_schema == "regionmem.knn/1");
+  CHECK(io::adaptive_schema == "regionmem.adaptive/1");
+  CHECK(io::session_schema == "regionmem.session/2");
+  CHECK(io::session_schema_v1 == "regionmem.session/1");
+  CHECK(io::store_schema == "regionmem.store/2");
+  CHECK(io::store_schema_v1 == "regionmem.store/1");
+  CHECK(io::replay_schema == "regionmem.replay/1");
+  CHECK(io::graph_to_json(MapGraph<PoseNode2d>())["schema"] == "regionmem.graph/2");
+  CHECK(io::graph_to_json(MapGraph<PoseNode2d>(), io::GraphEncoding::objects)["schema"] == "regionmem.graph/1");
+
+  // The tree check and the streamed check (load_graph) accept the same names and word their
+  // refusals the same way: the schema found, the document kind, every schema accepted.
+  const std::initializer_list<std::string_view> graph = {io::graph_schema, io::graph_schema_v1};
+  CHECK(io::check_schema({{"schema", "regionmem.graph/1"}}, "graph", graph) == io::graph_schema_v1);
+  CHECK(io::check_schema({{"schema", "regionmem.graph/2"}}, "graph", graph) == io::graph_schema);
+  const std::string want = "expected the graph schema \"regionmem.graph/2\" or \"regionmem.graph/1\"";
+  CHECK_THROWS_WITH(io::check_schema({{"schema", "regionmem.graph/7"}}, "graph", graph),
+                    "document schema is \"regionmem.graph/7\", " + want);
+  CHECK_THROWS_WITH(io::check_schema(nlohmann::json::object(), "graph", graph), "document has no \"schema\" string, " + want);
+  CHECK_THROWS_WITH(io::check_schema({{"schema", 7}}, "graph", graph),
+                    "document has no \"schema\" string (it is 7), " + want);
+  CHECK_THROWS_WITH(io::check_schema(nlohmann::json::array(), "graph", graph),
+                    "document: expected a JSON object of the graph schema \"regionmem.graph/2\" or \"regionmem.graph/1\"");
+  CHECK_THROWS_WITH(io::check_schema({{"schema", "x"}}, "predictor", {io::mlp_schema, io::centroid_schema, io::knn_schema}),
+                    "document schema is \"x\", expected the predictor schema \"regionmem.mlp/1\", "
+                    "\"regionmem.centroid/1\" or \"regionmem.knn/1\"");
+  const auto dir = fs::temp_directory_path() / "regionmem_test_io_schema";
+  fs::create_directories(dir);
+  const std::string path = (dir / "g.json").string();
+  for (const std::string doc : {R"({"schema": "regionmem.graph/7"})", R"({"links": []})", R"({"schema": 7})", "[1]"}) {
+    const nlohmann::json j = nlohmann::json::parse(doc);
+    std::string tree;
+    try {
+      (void)io::check_schema(j, "graph", graph);
+    } catch (const format_error& e) {
+      tree = e.what();
+    }
+    REQUIRE(!tree.empty());
+    std::ofstream(path) << doc;
+    CHECK_THROWS_WITH(io::load_graph<PoseNode2d>(path), path + ": " + tree);
+    CHECK_THROWS_WITH(io::graph_from_json<PoseNode2d>(j), tree);
+  }
+  fs::remove_all(dir);
+}
+
 TEST_CASE("json: atomic file write replaces the file whole", "[io][json]") {
   const auto dir = fs::temp_directory_path() / "regionmem_test_io";
   fs::create_directories(dir);

@@ -492,7 +492,7 @@ class RegionMemory {
     return params_.labelling == RegionLabelling::clustering ? clusterer_->region_of(id) : memory_->region_of(id);
   }
 
-  /// Saves the whole state atomically as one "regionmem.session/2" document (io/region_memory_json.hpp; /1 documents still load). Needs
+  /// Saves the whole state atomically as one io::session_schema document (io/region_memory_json.hpp; /1 documents still load). Needs
   /// regionmem/io/region_memory_json.hpp (nlohmann-json); errors are listed there.
   void save(const std::string& path) const { region_memory_save(*this, path); }
   /// Loads a state written by save(); needs regionmem/io/region_memory_json.hpp.

@@ -300,21 +300,17 @@ void to_json(nlohmann::json& j, const AnyPredictor& p) {
 
 // Dispatches on the document's schema (io/predict_json.hpp) to rebuild the model it describes.
 void from_json(const nlohmann::json& j, AnyPredictor& p) {
-  if (!j.is_object() || !j.contains("schema") || !j["schema"].is_string())
-    throw rm::format_error("expected a predictor document (a JSON object with a \"schema\" string)");
-  const auto schema = j["schema"].get<std::string>();
-  if (schema == "regionmem.adaptive/1")
+  const auto schema =
+      rm::io::check_schema(j, "predictor", {rm::io::adaptive_schema, rm::io::mlp_schema, rm::io::centroid_schema,
+                                            rm::io::knn_schema});  // format_error for any other
+  if (schema == rm::io::adaptive_schema)
     p.impl_ = std::make_shared<Held<Adaptive>>(std::make_shared<Adaptive>(j.get<Adaptive>()), "DefaultRegionPredictor");
-  else if (schema == "regionmem.mlp/1")
+  else if (schema == rm::io::mlp_schema)
     p.impl_ = std::make_shared<Held<Mlp>>(std::make_shared<Mlp>(j.get<Mlp>()), "MlpRegionPredictor");
-  else if (schema == "regionmem.centroid/1")
+  else if (schema == rm::io::centroid_schema)
     p.impl_ = std::make_shared<Held<Centroid>>(std::make_shared<Centroid>(j.get<Centroid>()), "CentroidRegionPredictor");
-  else if (schema == "regionmem.knn/1")
-    p.impl_ = std::make_shared<Held<Knn>>(std::make_shared<Knn>(j.get<Knn>()), "KnnRegionPredictor");
   else
-    throw rm::format_error("unknown predictor schema \"" + schema +
-                           "\" (expected regionmem.adaptive/1, regionmem.mlp/1, regionmem.centroid/1 or "
-                           "regionmem.knn/1)");
+    p.impl_ = std::make_shared<Held<Knn>>(std::make_shared<Knn>(j.get<Knn>()), "KnnRegionPredictor");
 }
 
 AnyPredictor any_predictor(const py::object& o) {

@@ -191,9 +191,11 @@ def test_hostile_session_files(tmp_path):
         load_text(memory.to_json()[:-40])  # truncated
     with pytest.raises(rm.FormatError, match="regionmem.session/2"):
         load_text(json.dumps(dict(good, schema="regionmem.session/9")))
-    with pytest.raises(rm.FormatError, match="predictor: unknown predictor schema \"regionmem.torch/1\""):
+    with pytest.raises(rm.FormatError, match="predictor: document schema is \"regionmem.torch/1\", expected the "
+                       "predictor schema \"regionmem.adaptive/1\", \"regionmem.mlp/1\", \"regionmem.centroid/1\" or "
+                       "\"regionmem.knn/1\""):
         load_text(json.dumps(dict(good, predictor={"schema": "regionmem.torch/1"})))
-    with pytest.raises(rm.FormatError, match="predictor: expected a predictor document"):
+    with pytest.raises(rm.FormatError, match="predictor: document: expected a JSON object of the predictor schema"):
         load_text(json.dumps(dict(good, predictor=[1, 2])))
     with pytest.raises(rm.FormatError, match="predictor: .*centroid"):
         load_text(json.dumps(dict(good, predictor={"schema": "regionmem.centroid/1", "regions": [0]})))

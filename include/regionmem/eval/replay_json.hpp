@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: the "regionmem.replay/1" report of a replay (eval/replay.hpp), the one writer that
+// regionmem: the io::replay_schema report of a replay (eval/replay.hpp), the one writer that
 // regionmem-replay and the Python bindings share. replay_result_json() gives the fields every
 // replay report has; a caller adds its own (the CLI: protocol_sample, parameters, ...).
 // online_json() adds the online protocol's fields (eval/online.hpp), gardens_point_result_json()
@@ -16,11 +16,12 @@
 #include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/online.hpp"
 #include "regionmem/eval/replay.hpp"
+#include "regionmem/io/schemas.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
-/// One policy's row of a "regionmem.replay/1" report.
+/// One policy's row of a replay_schema report.
 [[nodiscard]] inline nlohmann::json policy_run_json(const PolicyRun& p) {
   const std::vector<bool> det = p.event_detected;
   return {{"events_detected", p.events_detected},
@@ -42,12 +43,12 @@ namespace eval {
           {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
 }
 
-/// The fields of a "regionmem.replay/1" report that come from the result: schema, trajectory,
+/// The fields of a replay_schema report that come from the result: schema, trajectory,
 /// appearance, nodes, wm_size, ground_truth_events, policies (by name), events, regions,
 /// training_samples, training_seconds, predictor_top1, predictor, model_samples.
 [[nodiscard]] inline nlohmann::json replay_result_json(const ReplayResult& r, std::size_t wm_size) {
   nlohmann::json j;
-  j["schema"] = "regionmem.replay/1";
+  j["schema"] = io::replay_schema;
   j["trajectory"] = r.trajectory;
   j["appearance"] = r.appearance;
   j["nodes"] = r.nodes.size();
@@ -94,14 +95,14 @@ inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const Onli
   j["online"] = cj;
 }
 
-/// The "regionmem.replay/1" report of a GardensPoint replay of walk `session` against the map walk
+/// The replay_schema report of a GardensPoint replay of walk `session` against the map walk
 /// `map_walk` with `prm`; `mlp`: the predictor was the paper's head (else the default model).
 [[nodiscard]] inline nlohmann::json gardens_point_result_json(const GardensPointResult& r,
                                                               const GardensPointParams& prm,
                                                               const std::string& map_walk, const std::string& session,
                                                               bool mlp) {
   nlohmann::json j;
-  j["schema"] = "regionmem.replay/1";
+  j["schema"] = io::replay_schema;
   j["trajectory"] = "gardens_point/" + session;
   j["appearance"] = "gardens-point";
   j["map"] = map_walk;

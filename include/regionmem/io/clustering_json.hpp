@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: JSON save/load of a ScatteringClusterer's state (schema "regionmem.clustering/1").
+// regionmem: JSON save/load of a ScatteringClusterer's state (schema io::clustering_schema,
+// io/schemas.hpp).
 //
 // Document:
-//   {"schema": "regionmem.clustering/1",
+//   {"schema": clustering_schema,
 //    "parameters": {"desired_cardinality": 30, "mesh_shape_factor": 1, "radius_upper_bound": 40,
 //                   "mode": "static" | "dynamic", "epsilon": 1e-9},
 //    "next_region": 12, "link_count": 250, "link_length_sum": 1234.5,
@@ -34,8 +35,6 @@
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
-
-inline constexpr const char* clustering_schema = "regionmem.clustering/1";
 
 [[nodiscard]] inline nlohmann::json scattering_params_to_json(const clustering::ScatteringParams& p) {
   nlohmann::json j;
@@ -85,7 +84,7 @@ inline std::optional<std::uint64_t> unsigned_from_json(const nlohmann::json& j) 
 
 namespace detail {
 
-/// Appends the clusterer's "regionmem.clustering/1" document to `out` (streamed; the text is
+/// Appends the clusterer's clustering_schema document to `out` (streamed; the text is
 /// clustering_to_json(c).dump()).
 template <class Graph, class Metric>
 void append_clustering(TextOut& out, const clustering::ScatteringClusterer<Graph, Metric>& c) {
@@ -121,9 +120,7 @@ void append_clustering(TextOut& out, const clustering::ScatteringClusterer<Graph
 template <class C>
 [[nodiscard]] typename C::state_type read_clustering_state(JsonReader& in, const JsonPlace& doc) {
   using Id = typename C::id_type;
-  const std::string schema = schema_at(in, doc, clustering_schema);
-  if (schema != clustering_schema)
-    throw format_error("document schema is \"" + schema + "\", expected \"" + clustering_schema + "\"");
+  check_schema(in, doc, "clustering", {clustering_schema});
   typename C::state_type st;
   if (!doc.find("parameters")) throw format_error("parameters: missing");
   st.params = scattering_params_from_json(member_value(in, doc, "parameters"));
@@ -162,13 +159,13 @@ template <class C>
 
 }  // namespace detail
 
-/// The clusterer's state as a "regionmem.clustering/1" document.
+/// The clusterer's state as a clustering_schema document.
 template <class Graph, class Metric>
 [[nodiscard]] nlohmann::json clustering_to_json(const clustering::ScatteringClusterer<Graph, Metric>& c) {
   return detail::json_of([&](detail::TextOut& out) { detail::append_clustering(out, c); });
 }
 
-/// Rebuilds a clusterer over `graph` (which must outlive it) from a "regionmem.clustering/1"
+/// Rebuilds a clusterer over `graph` (which must outlive it) from a clustering_schema
 /// document, checking it against the graph. Throws format_error with the reason.
 template <class Graph, class Metric = Euclidean>
 [[nodiscard]] clustering::ScatteringClusterer<Graph, Metric> clustering_from_json(const nlohmann::json& j,

@@ -1,18 +1,18 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: JSON I/O of the map graph (schema "regionmem.graph/2"; "regionmem.graph/1" is still
-// read) and JSON file helpers.
+// regionmem: JSON I/O of the map graph (schema io::graph_schema; io::graph_schema_v1 is still
+// read; io/schemas.hpp), the one schema check (io::check_schema) and JSON file helpers.
 //
-// Document "regionmem.graph/2" (written; compact: the shipped node types are arrays, no key names):
+// Document graph_schema (written; compact: the shipped node types are arrays, no key names):
 //   {"dimension": 2, "fields": ["id", "x", "y", "heading", "stamp"],
 //    "link_kinds": ["odometry", "loop_closure", "proximity"],
 //    "links": [[a, b, kind], ...],                  // kind: an index into "link_kinds"
-//    "nodes": [[7, x, y, h, t], ...], "schema": "regionmem.graph/2"}
+//    "nodes": [[7, x, y, h, t], ...], "schema": graph_schema}
 // "fields" names a node array's columns: "id", "x", "y" (, "z" in 3-D), then "heading", "stamp" for a
 // PoseNode and "descriptor" (an array) for a PoseNode with one. A host node type is written as its
 // own nlohmann `to_json` object instead (no "fields"), and read with its `from_json` (ADL or
 // adl_serializer), which must write/read "id" and "position" as in /1.
-// Document "regionmem.graph/1" (read; written with GraphEncoding::objects):
-//   {"schema": "regionmem.graph/1", "dimension": 2,
+// Document graph_schema_v1 (read; written with GraphEncoding::objects):
+//   {"schema": graph_schema_v1, "dimension": 2,
 //    "nodes": [{"id": 7, "position": [x, y], "heading": h, "stamp": t, "descriptor": [...]}, ...],
 //    "links": [[a, b, "odometry" | "loop_closure" | "proximity"], ...]}
 // Nodes are listed in insertion order (so ages survive a round trip). /2 is /1 without the key
@@ -35,9 +35,11 @@
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
+#include <initializer_list>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -47,17 +49,45 @@
 #include "regionmem/graph/map_graph.hpp"
 #include "regionmem/io/atomic_file.hpp"
 #include "regionmem/io/detail/json_stream.hpp"
+#include "regionmem/io/schemas.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* graph_schema = "regionmem.graph/2";     ///< written
-inline constexpr const char* graph_schema_v1 = "regionmem.graph/1";  ///< still read
+/// The one schema check of every reader: throws format_error unless `doc` is a JSON object whose
+/// "schema" is one of `accepted` (io/schemas.hpp: the version written first, then the older ones
+/// still read); returns the entry of `accepted` it matched. One message shape, naming the schema
+/// found, the document kind and the schemas accepted:
+///   document schema is "<found>", expected the graph schema "<graph_schema>" or "<graph_schema_v1>"
+///   document has no "schema" string, expected the memory schema "<memory_schema>"
+///   document: expected a JSON object of the session schema "<session_schema>" or "<session_schema_v1>"
+/// Streamed documents go through detail::check_schema (the same check on the "schema" member).
+inline std::string_view check_schema(const nlohmann::json& doc, std::string_view kind,
+                                     std::initializer_list<std::string_view> accepted) {
+  std::string want = "the " + std::string(kind) + " schema ";
+  std::size_t i = 0;
+  for (const std::string_view a : accepted) {
+    if (i > 0) want += i + 1 == accepted.size() ? " or " : ", ";
+    want += '"';
+    want += a;
+    want += '"';
+    ++i;
+  }
+  if (!doc.is_object()) throw format_error("document: expected a JSON object of " + want);
+  const auto it = doc.find("schema");
+  if (it == doc.end()) throw format_error("document has no \"schema\" string, expected " + want);
+  if (!it->is_string())
+    throw format_error("document has no \"schema\" string (it is " + it->dump() + "), expected " + want);
+  const auto& found = it->get_ref<const std::string&>();
+  for (const std::string_view a : accepted)
+    if (found == a) return a;
+  throw format_error("document schema is \"" + found + "\", expected " + want);
+}
 
 /// How graph_to_json / save_graph write the nodes.
 enum class GraphEncoding {
-  compact,  ///< "regionmem.graph/2": node arrays (the default)
-  objects,  ///< "regionmem.graph/1": node objects with key names (for readers of /1)
+  compact,  ///< graph_schema: node arrays (the default)
+  objects,  ///< graph_schema_v1: node objects with key names (for readers of /1)
 };
 
 namespace detail {
@@ -193,7 +223,7 @@ T real_at(const nlohmann::json& x, Where&& where) {
   return real_from_json<T>(x, where());
 }
 
-/// True for the node types written as arrays in "regionmem.graph/2" (PointNode, PoseNode).
+/// True for the node types written as arrays in graph_schema (PointNode, PoseNode).
 template <class Node>
 struct compact_node : std::false_type {};
 template <Position P, NodeIdType Id>
@@ -344,18 +374,19 @@ void append_graph(TextOut& out, const MapGraph<Node>& g, GraphEncoding encoding 
   out += "\"}";
 }
 
-/// The schema string of the object at `doc` (format_error as check_schema words it); the reader is
-/// left anywhere.
-inline std::string schema_at(JsonReader& in, const JsonPlace& doc, const std::string& expected) {
-  if (!doc.is_object()) throw format_error("document: expected a JSON object");
-  const JsonPlace* s = doc.find("schema");
-  nlohmann::json v;
-  if (s) {
-    in.seek(*s);
-    v = in.value();
+/// check_schema on a streamed document: the object at `doc` and its "schema" member (the reader is
+/// left anywhere).
+inline std::string_view check_schema(JsonReader& in, const JsonPlace& doc, std::string_view kind,
+                                     std::initializer_list<std::string_view> accepted) {
+  nlohmann::json head;  // null: not an object; else {"schema": value} or {}
+  if (doc.is_object()) {
+    head = nlohmann::json::object();
+    if (const JsonPlace* s = doc.find("schema")) {
+      in.seek(*s);
+      head["schema"] = in.value();
+    }
   }
-  if (!v.is_string()) throw format_error("document has no \"schema\" string (expected \"" + expected + "\")");
-  return v.get<std::string>();
+  return io::check_schema(head, kind, accepted);
 }
 
 /// The value of member `key` of the object at `doc` (null when absent): for the small fields.
@@ -366,16 +397,12 @@ inline nlohmann::json member_value(JsonReader& in, const JsonPlace& doc, const c
   return in.value();
 }
 
-/// Reads a graph document ("regionmem.graph/2" or /1) indexed at `doc`. Strong guarantee.
+/// Reads a graph document (graph_schema or graph_schema_v1) indexed at `doc`. Strong guarantee.
 template <GraphNode Node>
 [[nodiscard]] MapGraph<Node> read_graph(JsonReader& in, const JsonPlace& doc) {
   using Id = node_id_t<Node>;
   constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
-  const std::string schema = schema_at(in, doc, graph_schema);
-  const bool v2 = schema == graph_schema;
-  if (!v2 && schema != graph_schema_v1)
-    throw format_error("document schema is \"" + schema + "\", expected \"" + graph_schema + "\" (or \"" +
-                       graph_schema_v1 + "\")");
+  const bool v2 = check_schema(in, doc, "graph", {graph_schema, graph_schema_v1}) == graph_schema;
   const nlohmann::json d = member_value(in, doc, "dimension");
   if (!d.is_number_integer() || d.get<long long>() != dim)
     throw format_error("dimension: expected " + std::to_string(dim));
@@ -480,24 +507,14 @@ template <GraphNode Node>
 
 }  // namespace detail
 
-/// The graph as a "regionmem.graph/2" document (GraphEncoding::objects: "regionmem.graph/1"). Its
+/// The graph as a graph_schema document (GraphEncoding::objects: graph_schema_v1). Its
 /// dump() is the text save_graph writes.
 template <GraphNode Node>
 [[nodiscard]] nlohmann::json graph_to_json(const MapGraph<Node>& g, GraphEncoding encoding = GraphEncoding::compact) {
   return detail::json_of([&](detail::TextOut& out) { detail::append_graph(out, g, encoding); });
 }
 
-/// Throws format_error unless `j` is an object whose "schema" is `expected`.
-inline void check_schema(const nlohmann::json& j, const std::string& expected) {
-  if (!j.is_object()) throw format_error("document: expected a JSON object");
-  auto it = j.find("schema");
-  if (it == j.end() || !it->is_string())
-    throw format_error("document has no \"schema\" string (expected \"" + expected + "\")");
-  if (it->get<std::string>() != expected)
-    throw format_error("document schema is \"" + it->get<std::string>() + "\", expected \"" + expected + "\"");
-}
-
-/// Rebuilds a graph from a "regionmem.graph/2" or "/1" document. Strong guarantee (returns a new
+/// Rebuilds a graph from a graph_schema or graph_schema_v1 document. Strong guarantee (returns a new
 /// graph).
 template <GraphNode Node>
 [[nodiscard]] MapGraph<Node> graph_from_json(const nlohmann::json& j) {

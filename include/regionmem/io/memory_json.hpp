@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// regionmem: JSON save/load of a working memory's state (schema "regionmem.memory/1"), so that a
+// regionmem: JSON save/load of a working memory's state (schema io::memory_schema), so that a
 // second session starts with the WM the first one ended with (RTAB-Map's default) or, after
 // WorkingMemory::set_working_memory(), with a chosen set.
 //
 // Document:
-//   {"schema": "regionmem.memory/1", "capacity": 50, "stm_size": 10, "grid_cell": 10.0, "clock": 812,
+//   {"schema": memory_schema, "capacity": 50, "stm_size": 10, "grid_cell": 10.0, "clock": 812,
 //    "nodes": [[id, "stm" | "wm" | "ltm", region | null, weight], ...,    // oldest first
 //              [id, "wm", region | null, weight, entered], ...],          // a WM node: + the step it entered WM
 //    "stm": [id, ...],                                                    // STM order, oldest first
@@ -41,11 +41,9 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* memory_schema = "regionmem.memory/1";
-
 namespace detail {
 
-/// Appends the snapshot's "regionmem.memory/1" document to `out` (streamed; the text is
+/// Appends the snapshot's memory_schema document to `out` (streamed; the text is
 /// memory_snapshot_to_json(s).dump()).
 template <class Id>
 void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
@@ -96,15 +94,13 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
   out += '}';
 }
 
-/// Reads a "regionmem.memory/1" document indexed at `doc`, cross-checked against `graph` (see the
+/// Reads a memory_schema document indexed at `doc`, cross-checked against `graph` (see the
 /// file comment). Throws format_error; builds a new value.
 template <class Graph>
 [[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> read_memory_snapshot(JsonReader& in, const JsonPlace& doc,
                                                                                    const Graph& graph) {
   using Id = typename Graph::id_type;
-  const std::string schema = schema_at(in, doc, memory_schema);
-  if (schema != memory_schema)
-    throw format_error("document schema is \"" + schema + "\", expected \"" + memory_schema + "\"");
+  check_schema(in, doc, "memory", {memory_schema});
   memory::MemorySnapshot<Id> s;
   auto size_field = [&](const char* key) -> std::size_t {
     const nlohmann::json v = member_value(in, doc, key);
@@ -195,24 +191,24 @@ template <class Graph>
 
 }  // namespace detail
 
-/// A snapshot as a "regionmem.memory/1" document.
+/// A snapshot as a memory_schema document.
 template <class Id>
 [[nodiscard]] nlohmann::json memory_snapshot_to_json(const memory::MemorySnapshot<Id>& s) {
   return detail::json_of([&](detail::TextOut& out) { detail::append_memory_snapshot(out, s); });
 }
 
-/// The memory's state as a "regionmem.memory/1" document.
+/// The memory's state as a memory_schema document.
 template <class Graph>
 [[nodiscard]] nlohmann::json memory_to_json(const memory::MemoryState<Graph>& m) {
   return memory_snapshot_to_json(m.snapshot());
 }
-/// The memory's state as a "regionmem.memory/1" document (memory_to_json(m.state())).
+/// The memory's state as a memory_schema document (memory_to_json(m.state())).
 template <class Graph, class Policy>
 [[nodiscard]] nlohmann::json memory_to_json(const memory::WorkingMemory<Graph, Policy>& m) {
   return memory_to_json(m.state());
 }
 
-/// Parses a "regionmem.memory/1" document and cross-checks it against `graph` (see the file
+/// Parses a memory_schema document and cross-checks it against `graph` (see the file
 /// comment). Throws format_error; builds a new value.
 template <class Graph>
 [[nodiscard]] memory::MemorySnapshot<typename Graph::id_type> memory_snapshot_from_json(const nlohmann::json& j,

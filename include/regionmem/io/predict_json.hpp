@@ -6,9 +6,9 @@
 // the same with files. Loading checks the schema tag and every shape; a bad document throws
 // format_error naming what is wrong. Round trip is exact (floats are written with enough digits).
 //
-// MLP document, schema "regionmem.mlp/1" (also the export format for a head trained in PyTorch):
+// MLP document, schema io::mlp_schema (also the export format for a head trained in PyTorch):
 //   {
-//     "schema": "regionmem.mlp/1",
+//     "schema": mlp_schema,
 //     "input_dimension": D,
 //     "regions": [r_0, ..., r_{R-1}],            // region id of output row i, strictly ascending
 //     "l2_normalize": false,                     // optional (default false): x <- x / |x| first
@@ -20,11 +20,11 @@
 //   From torch: for each nn.Linear `lin` of an nn.Sequential(Linear, ReLU, ..., Linear) in order,
 //   {"weight": lin.weight.tolist(), "bias": lin.bias.tolist()} (weight is out × in, row-major);
 //   the last Linear has R outputs and no activation (the sigmoid is applied by regionmem).
-// Centroid: {"schema": "regionmem.centroid/1", "regions": [...], "centroids": [[D floats] per region]}.
-// kNN:      {"schema": "regionmem.knn/1", "k": k, "labels": [region per sample], "samples": [[D floats]...]}.
+// Centroid: {"schema": centroid_schema, "regions": [...], "centroids": [[D floats] per region]}.
+// kNN:      {"schema": knn_schema, "k": k, "labels": [region per sample], "samples": [[D floats]...]}.
 // Adaptive (the default model, predict/adaptive.hpp), read strictly (an unknown or missing field is
 // a format_error):
-//   {"schema": "regionmem.adaptive/1",
+//   {"schema": adaptive_schema,
 //    "config": {"k": k, "temperature": T, "prior_weight": w, "budget": b},  // budget optional on read
 //                                                       // (absent: 0, every sample, as before it existed)
 //    "labels": [region per sample], "samples": [[D floats] per sample],   // standardised, unit rows
@@ -36,6 +36,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -51,13 +52,6 @@
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io::detail {
-
-inline void expect_schema(const nlohmann::json& j, const char* schema) {
-  if (!j.is_object()) throw format_error(std::string("expected a JSON object of schema ") + schema);
-  if (!j.contains("schema") || !j["schema"].is_string() || j["schema"].get<std::string>() != schema)
-    throw format_error(std::string("expected schema \"") + schema + "\", got " +
-                       (j.contains("schema") ? j["schema"].dump() : std::string("none")));
-}
 
 inline const nlohmann::json& field(const nlohmann::json& j, const char* key) {
   if (!j.contains(key)) throw format_error(std::string("missing field \"") + key + "\"");
@@ -125,7 +119,7 @@ inline std::vector<RegionId> regions_of(const nlohmann::json& j, const std::stri
 
 /// Runs `f`, turning the library's own argument errors into format_error (the document is bad).
 template <class F>
-void as_format_error(const char* what, F&& f) {
+void as_format_error(std::string_view what, F&& f) {
   try {
     f();
   } catch (const format_error&) {
@@ -232,10 +226,10 @@ inline void to_json(nlohmann::json& j, const MlpRegionPredictor& m) {
   nlohmann::json layers = nlohmann::json::array();
   for (const auto& L : m.layers())
     layers.push_back({{"weight", io::detail::rows_of(L.weight)}, {"bias", io::detail::array_of(L.bias)}});
-  j = {{"schema", "regionmem.mlp/1"}, {"input_dimension", m.dimension()},
-       {"regions", m.regions()},      {"l2_normalize", m.input_l2_normalized()},
-       {"standardize", nullptr},      {"activation", "relu"},
-       {"output", "sigmoid"},         {"layers", std::move(layers)},
+  j = {{"schema", io::mlp_schema}, {"input_dimension", m.dimension()},
+       {"regions", m.regions()},   {"l2_normalize", m.input_l2_normalized()},
+       {"standardize", nullptr},   {"activation", "relu"},
+       {"output", "sigmoid"},      {"layers", std::move(layers)},
        {"config", m.config}};
   if (m.input_mean().size() > 0)
     j["standardize"] = {{"mean", io::detail::array_of(m.input_mean())},
@@ -243,8 +237,8 @@ inline void to_json(nlohmann::json& j, const MlpRegionPredictor& m) {
 }
 
 inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
-  io::detail::expect_schema(j, "regionmem.mlp/1");
-  io::detail::as_format_error("regionmem.mlp/1", [&] {
+  io::check_schema(j, "MLP predictor", {io::mlp_schema});
+  io::detail::as_format_error(io::mlp_schema, [&] {
     const auto& fj = [&](const char* k) -> const nlohmann::json& { return io::detail::field(j, k); };
     if (fj("activation") != "relu" || fj("output") != "sigmoid")
       throw format_error("only activation \"relu\" and output \"sigmoid\" are supported");
@@ -290,12 +284,12 @@ inline void from_json(const nlohmann::json& j, MlpRegionPredictor& m) {
 }
 
 inline void to_json(nlohmann::json& j, const CentroidRegionPredictor& m) {
-  j = {{"schema", "regionmem.centroid/1"}, {"regions", m.regions()}, {"centroids", io::detail::rows_of(m.centroids())}};
+  j = {{"schema", io::centroid_schema}, {"regions", m.regions()}, {"centroids", io::detail::rows_of(m.centroids())}};
 }
 
 inline void from_json(const nlohmann::json& j, CentroidRegionPredictor& m) {
-  io::detail::expect_schema(j, "regionmem.centroid/1");
-  io::detail::as_format_error("regionmem.centroid/1", [&] {
+  io::check_schema(j, "centroid predictor", {io::centroid_schema});
+  io::detail::as_format_error(io::centroid_schema, [&] {
     CentroidRegionPredictor out;
     out.set_state(io::detail::regions_of(io::detail::field(j, "regions"), "regions"),
                   io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "centroids"), "centroids"));
@@ -304,13 +298,12 @@ inline void from_json(const nlohmann::json& j, CentroidRegionPredictor& m) {
 }
 
 inline void to_json(nlohmann::json& j, const KnnRegionPredictor& m) {
-  j = {
-      {"schema", "regionmem.knn/1"}, {"k", m.k}, {"labels", m.labels()}, {"samples", io::detail::rows_of(m.samples())}};
+  j = {{"schema", io::knn_schema}, {"k", m.k}, {"labels", m.labels()}, {"samples", io::detail::rows_of(m.samples())}};
 }
 
 inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
-  io::detail::expect_schema(j, "regionmem.knn/1");
-  io::detail::as_format_error("regionmem.knn/1", [&] {
+  io::check_schema(j, "kNN predictor", {io::knn_schema});
+  io::detail::as_format_error(io::knn_schema, [&] {
     KnnRegionPredictor out(io::detail::integer_from_json<std::size_t>(io::detail::field(j, "k"), "k"));
     if (out.k == 0) throw format_error("k is 0");
     out.set_state(io::detail::regions_of(io::detail::field(j, "labels"), "labels"),
@@ -341,7 +334,7 @@ inline void from_json(const nlohmann::json& j, AdaptiveConfig& c) {
 // model does not compile its members.
 template <class Lazy>
 void to_json(nlohmann::json& j, const BasicAdaptiveRegionPredictor<Lazy>& m) {
-  j = {{"schema", "regionmem.adaptive/1"},
+  j = {{"schema", io::adaptive_schema},
        {"config", m.config()},
        {"labels", m.labels()},
        {"samples", io::detail::rows_of(m.samples())},
@@ -355,10 +348,10 @@ void to_json(nlohmann::json& j, const BasicAdaptiveRegionPredictor<Lazy>& m) {
 
 template <class Lazy>
 void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
-  io::detail::expect_schema(j, "regionmem.adaptive/1");
-  io::detail::as_format_error("regionmem.adaptive/1", [&] {
+  io::check_schema(j, "adaptive predictor", {io::adaptive_schema});
+  io::detail::as_format_error(io::adaptive_schema, [&] {
     io::detail::only_keys(j, {"schema", "config", "labels", "samples", "training_mean", "training_scale", "condition"},
-                          "regionmem.adaptive/1");
+                          std::string(io::adaptive_schema));
     BasicAdaptiveRegionPredictor<Lazy> out(io::detail::field(j, "config").get<AdaptiveConfig>());
     const auto& cj = io::detail::field(j, "condition");
     io::detail::only_keys(cj, {"count", "sum", "sum_squares"}, "condition");

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: saving and loading a whole RegionMemory (graph, regions, predictor + EMA, working
-// memory) as one "regionmem.session/2" document (io/session_state.hpp describes it and its load
+// memory) as one io::session_schema document (io/session_state.hpp describes it and its load
 // checks). Include this header to use RegionMemory::save() and RegionMemory::load():
 //
 //   rm.save("map.json");                         // atomic: the old file or the new, never a mix
@@ -42,13 +42,13 @@ template <class RM>
 }
 }  // namespace detail
 
-/// The "regionmem.session/2" document of rm (see RegionMemory::save for the errors).
+/// The session_schema document of rm (see RegionMemory::save for the errors).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json region_memory_to_json(const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
   return io::detail::json_of([&](io::detail::TextOut& out) { detail::append_region_memory(out, rm); });
 }
 
-/// Rebuilds a RegionMemory from a "regionmem.session/2" or /1 document (io::session_from_json's
+/// Rebuilds a RegionMemory from a session_schema or session_schema_v1 document (io::session_from_json's
 /// checks).
 template <class RM>
 [[nodiscard]] RM region_memory_from_json(const nlohmann::json& j, typename RM::metric_type metric = {}) {

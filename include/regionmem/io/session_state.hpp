@@ -1,10 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: one saved state for a whole session — map graph, regions, predictor, EMA and working
-// memory — as one versioned JSON document (schema "regionmem.session/2"; /1 is still read), written
+// memory — as one versioned JSON document (schema io::session_schema; session_schema_v1 is still read), written
 // atomically.
 //
 // Document:
-//   {"schema": "regionmem.session/2",
+//   {"schema": session_schema,
 //    "graph": <regionmem.graph/2>, "clustering": <regionmem.clustering/1>,
 //    "predictor": <the predictor's own document, e.g. regionmem.mlp/1>,
 //    "ema": {"alpha": 0.9, "scores": [[region, score], ...]},   // ascending region
@@ -60,9 +60,6 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
 
-inline constexpr const char* session_schema = "regionmem.session/2";     ///< written
-inline constexpr const char* session_schema_v1 = "regionmem.session/1";  ///< still read
-
 /// The objects of one session. The graph lives on the heap so that the clusterer and the memory,
 /// which refer to it, stay valid when the SessionState moves.
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
@@ -78,7 +75,7 @@ struct SessionState {
 };
 
 namespace detail {
-/// Appends the session's "regionmem.session/2" document to `out`, streamed: the graph, clustering
+/// Appends the session's session_schema document to `out`, streamed: the graph, clustering
 /// and memory arrays are written value by value, the small parts (predictor, EMA) through
 /// nlohmann. The text is session_to_json(...).dump().
 template <GraphNode Node, class Clusterer, class Predictor, class Memory>
@@ -105,7 +102,7 @@ void append_session(TextOut& out, const MapGraph<Node>& graph, const Clusterer& 
 }
 }  // namespace detail
 
-/// The parts of a session as a "regionmem.session/2" document (the clusterer and the memory over
+/// The parts of a session as a session_schema document (the clusterer and the memory over
 /// `graph`).
 template <GraphNode Node, class Clusterer, class Predictor, class Memory>
 [[nodiscard]] nlohmann::json session_to_json(const MapGraph<Node>& graph, const Clusterer& clusterer,
@@ -115,7 +112,7 @@ template <GraphNode Node, class Clusterer, class Predictor, class Memory>
       [&](detail::TextOut& out) { detail::append_session(out, graph, clusterer, predictor, ema, memory); });
 }
 
-/// The session as a "regionmem.session/2" document.
+/// The session as a session_schema document.
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json session_to_json(const SessionState<Node, Predictor, Policy, Metric>& s) {
   return session_to_json(*s.graph, *s.clusterer, s.predictor, s.ema, *s.memory);
@@ -200,16 +197,13 @@ void finish_session(SessionState<Node, Predictor, Policy, Metric>& s,
 }
 
 namespace detail {
-/// Reads a session document ("regionmem.session/2" or /1) indexed at `doc` (two levels), part by
+/// Reads a session document (session_schema or session_schema_v1) indexed at `doc` (two levels), part by
 /// part in the order of the checks (see the file comment).
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
 [[nodiscard]] SessionState<Node, Predictor, Policy, Metric> read_session(JsonReader& in, const JsonPlace& doc,
                                                                          Metric metric = {}) {
   using S = SessionState<Node, Predictor, Policy, Metric>;
-  const std::string schema = schema_at(in, doc, session_schema);
-  if (schema != session_schema && schema != session_schema_v1)
-    throw format_error("document schema is \"" + schema + "\", expected \"" + session_schema + "\" (or \"" +
-                       session_schema_v1 + "\")");
+  check_schema(in, doc, "session", {session_schema, session_schema_v1});
   S s;
   s.graph = in_part(
       "graph", [&] { return std::make_unique<typename S::graph_type>(read_graph<Node>(in, part_at(doc, "graph"))); });
@@ -247,7 +241,7 @@ template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidea
 }
 }  // namespace detail
 
-/// Rebuilds a session from a "regionmem.session/2" or /1 document (see the file comment for the
+/// Rebuilds a session from a session_schema or session_schema_v1 document (see the file comment for the
 /// checks).
 template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
 [[nodiscard]] SessionState<Node, Predictor, Policy, Metric> session_from_json(const nlohmann::json& j,

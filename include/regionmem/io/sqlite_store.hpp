@@ -5,7 +5,7 @@
 //
 //   auto rm = Memory::open("map.rmdb", params, predictor);  // a new store, or the exact saved state
 //   ... rm.add_keyframe(...); rm.decide(...);               // each step commits what it changed
-//   io::export_store_json<Memory>("map.rmdb", "map.json");  // the "regionmem.session/2" document
+//   io::export_store_json<Memory>("map.rmdb", "map.json");  // the session_schema document
 //   io::import_store_json<Memory>("map.json", "copy.rmdb");
 //
 // Steps. A commit writes one step (RegionMemory commits at the end of every decide() and after
@@ -48,7 +48,7 @@
 //     B steps is rolled back".
 // The host then replays the lost steps (the graph size says where the map is).
 //
-// Layout (schema "regionmem.store/2"; a "regionmem.store/1" file is refused with a format_error
+// Layout (schema io::store_schema; an io::store_schema_v1 file is refused with a format_error
 // naming it — export it to JSON with the regionmem that wrote it, then import):
 //   nodes(gseq INTEGER PRIMARY KEY,  -- graph index (insertion order)
 //         id, body BLOB,             -- the node (detail::NodeCodec: PointNode / PoseNode as
@@ -107,8 +107,6 @@
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
-
-inline constexpr const char* store_schema = "regionmem.store/2";
 
 /// How a store opens (see the file comment).
 struct StoreOptions {
@@ -544,11 +542,15 @@ class SqliteStore final : public RM::Store {
     };
     try {
       const auto& st = part("store");
-      if (const auto schema = st.at("schema").template get<std::string>(); schema != store_schema)
-        throw fail("schema is \"" + schema + "\", expected \"" + store_schema + "\"" +
-                   (schema == "regionmem.store/1"
+      try {
+        check_schema(st, "store", {store_schema});
+      } catch (const format_error& e) {
+        const auto s = st.find("schema");
+        throw fail(std::string(e.what()) +
+                   (s != st.end() && *s == std::string(store_schema_v1)
                         ? " (a store of an older regionmem: export it to JSON with that version, then import)"
                         : ""));
+      }
       if (st.at("dimension").template get<int>() != node_position_t<node_type>::RowsAtCompileTime)
         throw fail("the store's nodes have dimension " + st.at("dimension").dump());
       const auto layout = st.at("node_layout").template get<std::string>();
@@ -1065,14 +1067,14 @@ template <class RM>
   return region_memory_open_store<RM>(path, {}, {}, std::move(policy), options);
 }
 
-/// Writes the state of the store at `store_path` as a "regionmem.session/2" document (atomic).
+/// Writes the state of the store at `store_path` as a session_schema document (atomic).
 template <class RM>
 void export_store_json(const std::string& store_path, const std::string& json_path) {
   const RM rm = open_existing_store<RM>(store_path);
   rm.save(json_path);
 }
 
-/// Creates a new store at `store_path` from a "regionmem.session/2" (or /1) document. Refuses (io_error)
+/// Creates a new store at `store_path` from a session_schema (or /1) document. Refuses (io_error)
 /// when `store_path` already holds a store.
 template <class RM>
 void import_store_json(const std::string& json_path, const std::string& store_path, StoreOptions options = {}) {

@@ -25,7 +25,7 @@
 //     [0, 1]. No labels of the new condition are used; the training labels are never changed.
 //   Deterministic (no randomness at all: the seed of a run does not change the model).
 //   Not a network: nothing to export to PyTorch; the JSON document (io/predict_json.hpp,
-//   "regionmem.adaptive/1") holds the samples and statistics.
+//   io::adaptive_schema) holds the samples and statistics.
 // Complexity (N = kept samples <= max(budget, R·k)): fit O(M·D) for M training descriptors; observe
 //   O(D); predict O(N·D + N·k + R) time, N + R·k floats of scratch (allocated per call, besides
 //   the output); memory N·D floats + 4D doubles.
