@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iterator>
 #include <random>
+#include <type_traits>
 #include <vector>
 
 #include "regionmem/core/random.hpp"
@@ -24,6 +25,7 @@
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/mlp.hpp"
+#include "regionmem/region_memory.hpp"
 
 using namespace regionmem;
 namespace fs = std::filesystem;
@@ -37,6 +39,9 @@ using regionmem_test::node_at;
 
 template <class Predictor, class Policy>
 using SessionOf = io::SessionState<PoseNode2d, Predictor, Policy>;
+// One aggregate for a whole session: what the loaders build is what the facade is built from.
+static_assert(std::is_same_v<RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RtabmapPolicy>::Parts,
+                             SessionOf<predict::CentroidRegionPredictor, memory::RtabmapPolicy>>);
 
 template <class Predictor, class Policy>
 SessionOf<Predictor, Policy> fresh(Predictor predictor = {}) {

@@ -58,6 +58,7 @@
 #include "regionmem/clustering/changes.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
+#include "regionmem/io/session_parts.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/metric/distance.hpp"
@@ -560,14 +561,9 @@ class RegionMemory {
     if (!pending_) commit_step(true);
   }
 
-  /// Parts for the serialisation (regionmem/io/region_memory_json.hpp); not for hosts.
-  struct Parts {
-    std::unique_ptr<graph_type> graph;
-    std::unique_ptr<clusterer_type> clusterer;
-    Predictor predictor;
-    predict::EmaFilter ema;
-    std::unique_ptr<memory_type> memory;
-  };
+  /// The whole state as loaded (io/session_parts.hpp: the one session aggregate, which the session
+  /// loaders and the store build).
+  using Parts = io::SessionState<Node, Predictor, Policy, Metric>;
   /// Rebuilds a RegionMemory from loaded parts (clustering labelling; the next keyframe links to
   /// the newest node). The parts must refer to each other (the loader checks it).
   [[nodiscard]] static RegionMemory from_parts(Parts p) {

@@ -37,8 +37,7 @@ void append_region_memory(io::detail::TextOut& out, const RegionMemory<Node, Pre
 template <class RM>
 [[nodiscard]] RM region_memory_from_session(io::SessionState<typename RM::node_type, typename RM::predictor_type,
                                                              typename RM::policy_type, typename RM::metric_type>&& s) {
-  return RM::from_parts(
-      {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
+  return RM::from_parts(std::move(s));
 }
 }  // namespace detail
 

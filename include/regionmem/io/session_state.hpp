@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem: one saved state for a whole session — map graph, regions, predictor, EMA and working
 // memory — as one versioned JSON document (schema io::session_schema; session_schema_v1 is still read), written
-// atomically.
+// atomically. The objects are one io::SessionState (io/session_parts.hpp), the aggregate
+// RegionMemory::from_parts also takes.
 //
 // Document:
 //   {"schema": session_schema,
@@ -54,25 +55,12 @@
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/memory_json.hpp"
 #include "regionmem/io/predict_json.hpp"
+#include "regionmem/io/session_parts.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/ema.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace io {
-
-/// The objects of one session. The graph lives on the heap so that the clusterer and the memory,
-/// which refer to it, stay valid when the SessionState moves.
-template <GraphNode Node, class Predictor, class Policy, class Metric = Euclidean>
-struct SessionState {
-  using graph_type = MapGraph<Node>;
-  using clusterer_type = clustering::ScatteringClusterer<graph_type, Metric>;
-  using memory_type = memory::WorkingMemory<graph_type, Policy>;
-  std::unique_ptr<graph_type> graph;
-  std::unique_ptr<clusterer_type> clusterer;  ///< over *graph
-  Predictor predictor;
-  predict::EmaFilter ema;
-  std::unique_ptr<memory_type> memory;  ///< over *graph
-};
 
 namespace detail {
 /// Appends the session's session_schema document to `out`, streamed: the graph, clustering

@@ -730,8 +730,7 @@ class SqliteStore final : public RM::Store {
     } catch (const format_error& e) {
       throw fail(e.what());
     }
-    RM rm = RM::from_parts(
-        {std::move(s.graph), std::move(s.clusterer), std::move(s.predictor), std::move(s.ema), std::move(s.memory)});
+    RM rm = RM::from_parts(std::move(s));
     try {
       if (part("step").at("chained").template get<int>() == 0) rm.start_session();
     } catch (const nlohmann::json::exception& e) {
