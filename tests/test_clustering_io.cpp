@@ -30,13 +30,13 @@ namespace {
 Graph looping_graph(std::uint64_t seed, int n) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
-  TrajectorySession s;
+  io::TrajectorySession s;
   Eigen::Vector2d p(0, 0);
   double h = 0;
   for (int i = 0; i < n; ++i) {
     h += (u(rng) - 0.45) * 0.8;
     p += (1.0 + 3.0 * u(rng)) * Eigen::Vector2d(std::cos(h), std::sin(h));
-    StampedPose q;
+    io::StampedPose q;
     q.stamp = 11.0 * i;
     q.position = p;
     q.heading = std::remainder(h, 2 * std::numbers::pi);
@@ -183,7 +183,7 @@ TEST_CASE("clustering: KITTI 09 with the KITTI parameters gives connected region
   const std::string dir = data_dir();
   const std::string path = dir + "/kitti/poses/09.txt";
   REQUIRE(std::filesystem::exists(path));  // [data]: its ctest case is skipped when the folder is absent
-  const auto t = read_trajectory_file(path, TrajectoryFormat::kitti, one_node_per_second());
+  const auto t = io::read_trajectory_file(path, io::TrajectoryFormat::kitti, io::one_node_per_second());
   const Graph g = eval::build_trajectory_graph(t.sessions.front());
   for (auto mode : {ClusteringMode::static_regions, ClusteringMode::dynamic_regions}) {
     ScatteringParams p;  // n̄ 30, f 1, R_ub 40
@@ -210,7 +210,7 @@ TEST_CASE("clustering: dynamic mode gives rounder regions where the route loops"
   // covariance of its positions (1 = round, 0 = a line), averaged over regions of 4+ nodes.
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> u(0, 1);
-  TrajectorySession s;
+  io::TrajectorySession s;
   Eigen::Vector2d p(0, 0);
   double h = 0;
   for (int i = 0; i < 400; ++i) {
@@ -221,7 +221,7 @@ TEST_CASE("clustering: dynamic mode gives rounder regions where the route loops"
       q = p + Eigen::Vector2d(std::cos(h), std::sin(h));
     }
     if (q.cwiseAbs().maxCoeff() <= 10) p = q;
-    StampedPose sp;
+    io::StampedPose sp;
     sp.stamp = i;
     sp.position = p;
     sp.heading = std::remainder(h, 2 * std::numbers::pi);

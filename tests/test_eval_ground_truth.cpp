@@ -33,8 +33,8 @@ TEST_CASE("ground truth: KITTI gives the paper's Table II event counts", "[data]
                                                     {"04", 0}, {"05", 3}, {"06", 1}, {"07", 1},
                                                     {"08", 0}, {"09", 1}, {"10", 0}};
   for (const auto& [seq, count] : expected) {
-    const auto t = read_trajectory_file((dir / (seq + ".txt")).string(), TrajectoryFormat::kitti,
-                                        one_node_per_second());
+    const auto t = io::read_trajectory_file((dir / (seq + ".txt")).string(), io::TrajectoryFormat::kitti,
+                                        io::one_node_per_second());
     const auto gt = eval::ground_truth_events(eval::ground_truth_nodes(t));
     INFO("sequence " << seq);
     CHECK(gt.events.size() == count);

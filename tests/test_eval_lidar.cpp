@@ -126,7 +126,7 @@ TEST_CASE("registration: recovers a known transform and refuses unrelated scenes
 TEST_CASE("registration: real KITTI 00 revisits are registered to their true relative pose", "[eval][lidar][data]") {
   const auto dir = data_dir() / "kitti";
   const auto objs = read_objects_file((dir / "objects" / "00.txt").string());
-  const auto traj = read_trajectory_file((dir / "poses" / "00.txt").string(), TrajectoryFormat::kitti);
+  const auto traj = io::read_trajectory_file((dir / "poses" / "00.txt").string(), io::TrajectoryFormat::kitti);
   const auto& P = traj.sessions.at(0).poses;
   REQUIRE(objs.frames() == P.size());
   REQUIRE(objs.objects() == 87219);

@@ -39,7 +39,7 @@ struct Xorshift {
 /// along its first street for 200 m (a revisit in the same direction); objects at random places
 /// beside every street. Writes the scans' objects (within 40 m, sensor frame, 3 cm noise) to
 /// `objects_path` and returns the trajectory at 1 Hz (KITTI stamps: frame * 0.1 s).
-Trajectory drive(const std::filesystem::path& objects_path, std::size_t& frames) {
+io::Trajectory drive(const std::filesystem::path& objects_path, std::size_t& frames) {
   Xorshift u{0x5EED5EEDull};
   const std::vector<Eigen::Vector2d> corners{{0, 0}, {240, 0}, {240, 160}, {0, 160}, {0, 0}, {200, 0}};
   std::vector<SemanticObject> world;
@@ -58,9 +58,9 @@ Trajectory drive(const std::filesystem::path& objects_path, std::size_t& frames)
   }
   std::ofstream out(objects_path);
   out << "# frame class x y z\n";
-  Trajectory t;
+  io::Trajectory t;
   t.name = "toy-drive";
-  TrajectorySession session;
+  io::TrajectorySession session;
   std::size_t f = 0;
   for (std::size_t k = 0; k + 1 < corners.size(); ++k) {
     const Eigen::Vector2d a = corners[k], b = corners[k + 1];
@@ -75,7 +75,7 @@ Trajectory drive(const std::filesystem::path& objects_path, std::size_t& frames)
         const double y = -sn * d.x() + c * d.y() + 0.03 * (2 * u() - 1);
         out << f << ' ' << static_cast<int>(o.cls) << ' ' << x << ' ' << y << " 0\n";
       }
-      if (f % 10 == 0) session.poses.push_back(StampedPose{0.1 * static_cast<double>(f), p, heading});
+      if (f % 10 == 0) session.poses.push_back(io::StampedPose{0.1 * static_cast<double>(f), p, heading});
     }
   }
   frames = f;
@@ -101,7 +101,7 @@ TEST_CASE("object replay: a revisit whose objects repeat is found and verified, 
   const auto dir = std::filesystem::temp_directory_path() / "regionmem_test_object_replay";
   std::filesystem::create_directories(dir);
   std::size_t frames = 0;
-  const Trajectory t = drive(dir / "objects.txt", frames);
+  const io::Trajectory t = drive(dir / "objects.txt", frames);
   auto objects = std::make_shared<const ObjectFrames>(read_objects_file((dir / "objects.txt").string()));
   REQUIRE(objects->frames() == frames);
   const AppearanceSource source = [&](const std::vector<GroundTruthNode>& nodes, const ReplayParams&) {
@@ -147,10 +147,10 @@ TEST_CASE("object replay: scans past the objects file and stamps off the frame g
   nodes[1].stamp = 1.0;
   CHECK(kitti_frames_of_nodes(nodes) == std::vector<std::size_t>{0, 10});
   // An appearance that does not cover the nodes is refused before anything runs.
-  Trajectory t;
+  io::Trajectory t;
   t.name = "short";
   t.sessions.emplace_back();
-  for (int i = 0; i < 30; ++i) t.sessions.back().poses.push_back(StampedPose{double(i), {10.0 * i, 0}, 0});
+  for (int i = 0; i < 30; ++i) t.sessions.back().poses.push_back(io::StampedPose{double(i), {10.0 * i, 0}, 0});
   const AppearanceSource one_node = [&](const std::vector<GroundTruthNode>&, const ReplayParams&) {
     return object_appearance(frames, {0});
   };
@@ -160,7 +160,7 @@ TEST_CASE("object replay: scans past the objects file and stamps off the frame g
   ReplayParams prefix;
   prefix.protocol = ReplayProtocol::prefix;
   CHECK_THROWS_WITH(replay(t, {}, {"unbounded"}, prefix), Catch::Contains("prefix protocol needs a ground-truth revisit"));
-  Trajectory two = t;
+  io::Trajectory two = t;
   two.sessions.push_back(t.sessions.front());
   two.sessions.back().id = 2;
   CHECK_THROWS_WITH(replay(two, {}, {"unbounded"}, prefix), Catch::Contains("prefix protocol replays one session"));
@@ -168,8 +168,8 @@ TEST_CASE("object replay: scans past the objects file and stamps off the frame g
 
 TEST_CASE("object replay: KITTI 00's real objects, online, WM = 20", "[eval][lidar][data]") {
   const auto kitti = data_dir() / "kitti";
-  const Trajectory t =
-      read_trajectory_file((kitti / "poses/00.txt").string(), TrajectoryFormat::kitti, one_node_per_second());
+  const io::Trajectory t =
+      io::read_trajectory_file((kitti / "poses/00.txt").string(), io::TrajectoryFormat::kitti, io::one_node_per_second());
   auto objects = std::make_shared<const ObjectFrames>(read_objects_file((kitti / "objects/00.txt").string()));
   const AppearanceSource source = [&](const std::vector<GroundTruthNode>& nodes, const ReplayParams&) {
     return object_appearance(objects, kitti_frames_of_nodes(nodes));

@@ -123,7 +123,7 @@ std::string to_crlf(const std::string& s) {
   return out;
 }
 
-bool same_trajectory(const Trajectory& a, const Trajectory& b) {
+bool same_trajectory(const io::Trajectory& a, const io::Trajectory& b) {
   if (a.sessions.size() != b.sessions.size()) return false;
   for (std::size_t s = 0; s < a.sessions.size(); ++s) {
     const auto &x = a.sessions[s], &y = b.sessions[s];
@@ -141,17 +141,17 @@ const std::string kitti_ok = kitti_line + "\n" + kitti_line + "\n";
 const std::string tum_ok = "# t tx ty tz qx qy qz qw\n0.0 1 2 0 0 0 0 1\n0.5 1.5 2 0 0 0 0.6 0.8\n1.0 2 2 0 0 0 0 1\n";
 const std::string loris_ok = "scene: market\nframe: base_odom\nseq: 1\n0.0 1 2 0 0 0 0 1\n1.0 2 2 0 0 0 0 1\nseq: 2\n5.0 1 1 0 0 0 0 1\n";
 
-Trajectory kitti(const std::string& s) {
+io::Trajectory kitti(const std::string& s) {
   std::istringstream in(s);
-  return read_kitti(in, "t.txt");
+  return io::read_kitti(in, "t.txt");
 }
-Trajectory tum(const std::string& s) {
+io::Trajectory tum(const std::string& s) {
   std::istringstream in(s);
-  return read_tum(in, "t.txt");
+  return io::read_tum(in, "t.txt");
 }
-Trajectory loris(const std::string& s) {
+io::Trajectory loris(const std::string& s) {
   std::istringstream in(s);
-  return read_openloris(in, "t.txt");
+  return io::read_openloris(in, "t.txt");
 }
 
 std::string temp_file(const std::string& name, const std::string& content) {
@@ -224,7 +224,7 @@ predict::TrainingSet blobs() {
 // =================================== text readers ===================================
 
 TEST_CASE("hostile KITTI pose files", "[hostile][trajectory]") {
-  const TextReader read = [](std::istream& in, const std::string& src) { (void)read_kitti(in, src); };
+  const TextReader read = [](std::istream& in, const std::string& src) { (void)io::read_kitti(in, src); };
   run_text_table("read_kitti", read,
                  {{"truncated line", kitti_ok + "1 0 0 5 0 1 0 0 0", 3, "expected 12 columns"},
                   {"truncated number", kitti_ok + "1 0 0 5 0 1 0 0 0 0 1 3e", 3, "'3e' is not a number"},
@@ -245,14 +245,14 @@ TEST_CASE("hostile KITTI pose files", "[hostile][trajectory]") {
     REQUIRE(kitti("1 0 0 -1e9 0 1 0 0 0 0 1 1e9\n").sessions[0].poses[0].position == Eigen::Vector2d(-1e9, 1e9));
   }
   SECTION("a missing file is an io_error naming it") {
-    REQUIRE_THROWS_AS(read_trajectory_file("/nonexistent/00.txt", TrajectoryFormat::kitti), io_error);
-    REQUIRE_THROWS_WITH(read_trajectory_file("/nonexistent/00.txt", TrajectoryFormat::kitti),
+    REQUIRE_THROWS_AS(io::read_trajectory_file("/nonexistent/00.txt", io::TrajectoryFormat::kitti), io_error);
+    REQUIRE_THROWS_WITH(io::read_trajectory_file("/nonexistent/00.txt", io::TrajectoryFormat::kitti),
                         Catch::Contains("/nonexistent/00.txt"));
   }
 }
 
 TEST_CASE("hostile TUM trajectory files", "[hostile][trajectory]") {
-  const TextReader read = [](std::istream& in, const std::string& src) { (void)read_tum(in, src); };
+  const TextReader read = [](std::istream& in, const std::string& src) { (void)io::read_tum(in, src); };
   run_text_table("read_tum", read,
                  {{"truncated line", tum_ok + "1.5 2 2 0 0", 5, "expected 8 columns"},
                   {"binary garbage", garbage, 1, "expected 8 columns"},
@@ -272,7 +272,7 @@ TEST_CASE("hostile TUM trajectory files", "[hostile][trajectory]") {
 }
 
 TEST_CASE("hostile OpenLORIS ground-truth files", "[hostile][trajectory]") {
-  const TextReader read = [](std::istream& in, const std::string& src) { (void)read_openloris(in, src); };
+  const TextReader read = [](std::istream& in, const std::string& src) { (void)io::read_openloris(in, src); };
   run_text_table("read_openloris", read,
                  {{"truncated after a header", "scene: market\nseq: 1\n", 2, "session 1 (line 2) has no poses"},
                   {"truncated line", loris_ok + "6.0 1 1 0", 8, "expected 8 columns"},

@@ -26,17 +26,17 @@ std::string data_dir() {
 }
 bool have_data() { return !data_dir().empty() && fs::is_directory(data_dir()); }
 
-Trajectory kitti(const std::string& text, TrajectoryReadOptions o = {}) {
+io::Trajectory kitti(const std::string& text, io::TrajectoryReadOptions o = {}) {
   std::istringstream in(text);
-  return read_kitti(in, "k.txt", o);
+  return io::read_kitti(in, "k.txt", o);
 }
-Trajectory tum(const std::string& text) {
+io::Trajectory tum(const std::string& text) {
   std::istringstream in(text);
-  return read_tum(in, "t.txt");
+  return io::read_tum(in, "t.txt");
 }
-Trajectory lor(const std::string& text, TrajectoryReadOptions o = {}) {
+io::Trajectory lor(const std::string& text, io::TrajectoryReadOptions o = {}) {
   std::istringstream in(text);
-  return read_openloris(in, "o.txt", o);
+  return io::read_openloris(in, "o.txt", o);
 }
 const std::string kitti_line = "1 0 0 2 0 1 0 0 0 0 1 3\n";
 }  // namespace
@@ -57,7 +57,7 @@ TEST_CASE("readers: KITTI ground plane, heading and stamps", "[io]") {
 TEST_CASE("readers: one node per second keeps every 10th KITTI pose", "[io]") {
   std::string text;
   for (int i = 0; i < 35; ++i) text += kitti_line;
-  const auto t = kitti(text, one_node_per_second());
+  const auto t = kitti(text, io::one_node_per_second());
   REQUIRE(t.sessions[0].poses.size() == 4);
   CHECK(t.sessions[0].poses[3].stamp == Approx(3.0));
 }
@@ -101,9 +101,9 @@ TEST_CASE("readers: bad input names the file and line", "[io][hostile]") {
   CHECK_THROWS_WITH(lor("1.0 0 0 0 0 0 0 1\n"), Catch::Contains("before the first"));
   CHECK_THROWS_WITH(lor("scene: x\n"), Catch::Contains("no 'seq"));
   CHECK_THROWS_WITH(lor("seq: 1\n"), Catch::Contains("no poses"));
-  CHECK_THROWS_AS(read_trajectory_file("/nonexistent/file.txt", TrajectoryFormat::kitti), io_error);
-  CHECK_THROWS_AS(trajectory_format_from_string("csv"), invalid_argument);
-  TrajectoryReadOptions bad;
+  CHECK_THROWS_AS(io::read_trajectory_file("/nonexistent/file.txt", io::TrajectoryFormat::kitti), io_error);
+  CHECK_THROWS_AS(io::trajectory_format_from_string("csv"), invalid_argument);
+  io::TrajectoryReadOptions bad;
   bad.node_rate_hz = -1;
   CHECK_THROWS_AS(kitti(kitti_line, bad), invalid_argument);
 }
@@ -114,10 +114,10 @@ TEST_CASE("readers: the shared data has the documented frame and session counts"
                                                   {"04", 271},  {"05", 2761}, {"06", 1101}, {"07", 1101},
                                                   {"08", 4071}, {"09", 1591}, {"10", 1201}};
   for (const auto& [seq, n] : frames) {
-    const auto t = read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", TrajectoryFormat::kitti);
+    const auto t = io::read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", io::TrajectoryFormat::kitti);
     CHECK(t.pose_count() == n);
-    const auto t1 = read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", TrajectoryFormat::kitti,
-                                         one_node_per_second());
+    const auto t1 = io::read_trajectory_file(data_dir() + "/kitti/poses/" + seq + ".txt", io::TrajectoryFormat::kitti,
+                                         io::one_node_per_second());
     CHECK(t1.pose_count() == (n + 9) / 10);
   }
   const std::map<std::string, std::vector<double>> sessions{{"market", {205, 255, 294}},
@@ -126,7 +126,7 @@ TEST_CASE("readers: the shared data has the documented frame and session counts"
                                                             {"home", {}}};
   const std::map<std::string, std::size_t> counts{{"market", 3}, {"corridor", 5}, {"cafe", 2}, {"home", 5}};
   for (const auto& [scene, n] : counts) {
-    const auto t = read_trajectory_file(data_dir() + "/openloris/gt_" + scene + "_1.txt", TrajectoryFormat::openloris);
+    const auto t = io::read_trajectory_file(data_dir() + "/openloris/gt_" + scene + "_1.txt", io::TrajectoryFormat::openloris);
     CHECK(t.name == scene);
     REQUIRE(t.sessions.size() == n);
     const auto& d = sessions.at(scene);

@@ -105,7 +105,7 @@ void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
   a.memory_moves += d.transferred.size() + d.retrieved.size();
 }
 
-std::string doc(const Memory& rm) { return region_memory_to_json(rm).dump(); }
+std::string doc(const Memory& rm) { return io::region_memory_to_json(rm).dump(); }
 
 /// A fresh temporary folder for one test (removed by the destructor).
 struct TempDir {
@@ -561,13 +561,13 @@ TEST_CASE("store: observe() commits the condition statistics alone, and a reopen
       (void)rm.decide(std::nullopt, false);
     }
     REQUIRE(model.condition().count == 15);
-    state = region_memory_to_json(rm).dump();
+    state = io::region_memory_to_json(rm).dump();
   }
   CHECK(meta("predictor")["condition"]["count"] == 0);  // not rewritten by the observations
   CHECK(meta("condition")["count"] == 15);
   const auto back = Adaptive::open(path, params());
   CHECK(back.predictor().condition().count == 15);
-  CHECK(region_memory_to_json(back).dump() == state);
+  CHECK(io::region_memory_to_json(back).dump() == state);
 }
 
 TEST_CASE("store: a read-only directory is a clear error", "[store][hostile]") {

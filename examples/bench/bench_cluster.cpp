@@ -32,7 +32,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-TrajectorySession long_session(std::size_t nodes, std::uint64_t seed) {
+io::TrajectorySession long_session(std::size_t nodes, std::uint64_t seed) {
   eval::SyntheticTownParams p;
   p.seed = seed;
   p.blocks_x = 400;
@@ -132,7 +132,7 @@ int main(int argc, char** argv) {
 
       // The reference on a graph of the first nodes only (it scans all graph links per call).
       const std::size_t rn = ref_points.back();
-      TrajectorySession head = session;
+      io::TrajectorySession head = session;
       head.poses.resize(rn);
       const auto small = eval::build_trajectory_graph(head, go);
       // The reference scans every graph link per call, so it gets a graph that grows with it (the

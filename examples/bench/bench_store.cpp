@@ -223,7 +223,7 @@ nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Su
   out["bytes_per_node"] = static_cast<double>(fs::file_size(path)) / static_cast<double>(total);
   const bool verify = total <= verify_limit;
   const std::string expect = path + ".expected.json";
-  if (verify) std::ofstream(expect) << region_memory_to_json(rm).dump();
+  if (verify) std::ofstream(expect) << io::region_memory_to_json(rm).dump();
   // Open + restore in a new process (this program with --restore): its RSS is its own.
   char exe[4096];
   const auto len = ::readlink("/proc/self/exe", exe, sizeof exe - 1);
@@ -260,7 +260,7 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
   if (!expect.empty()) {
     std::ifstream in(expect);
     const std::string want((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (region_memory_to_json(back).dump() != want) throw format_error("the restored state differs from the saved one");
+    if (io::region_memory_to_json(back).dump() != want) throw format_error("the restored state differs from the saved one");
     r["verified_equal"] = true;
   }
   (void)back.detach_store();  // the extra step below is timed without a commit, then discarded

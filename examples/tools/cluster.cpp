@@ -53,10 +53,10 @@ int main(int argc, char** argv) {
     } catch (const regionmem::invalid_argument& e) {
       throw cli::Args::usage_error(e.what());
     }
-    const auto fmt = trajectory_format_from_string(format);
-    const Trajectory t = read_trajectory_file(trajectory, fmt, one_node_per_second());
+    const auto fmt = io::trajectory_format_from_string(format);
+    const io::Trajectory t = io::read_trajectory_file(trajectory, fmt, io::one_node_per_second());
     if (t.sessions.empty()) throw regionmem::invalid_argument("trajectory '" + trajectory + "' has no session");
-    const TrajectorySession& s =
+    const io::TrajectorySession& s =
         args.has("--session") ? t.session(static_cast<int>(args.integer("--session", 0))) : t.sessions.front();
     std::cerr << "regionmem-cluster: " << t.name << " session " << s.id << ": " << s.poses.size()
               << " nodes at 1 Hz, mode " << clustering::to_string(params.mode) << "\n";

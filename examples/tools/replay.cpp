@@ -176,10 +176,10 @@ const char* sample_label(const std::string& protocol) {
 
 /// The KITTI poses and objects (eval::kitti_objects_replay): sets t to the trajectory at 1 Hz and
 /// returns the objects appearance.
-eval::AppearanceSource kitti_objects_source(const Options& o, Trajectory& t) {
+eval::AppearanceSource kitti_objects_source(const Options& o, io::Trajectory& t) {
   if (o.trajectory.empty())
     throw invalid_argument("--objects needs --trajectory (the KITTI poses of the objects' sequence)");
-  if (trajectory_format_from_string(o.format) != TrajectoryFormat::kitti)
+  if (io::trajectory_format_from_string(o.format) != io::TrajectoryFormat::kitti)
     throw invalid_argument("--objects needs --format kitti (the objects are frame-aligned with KITTI poses)");
   auto k = eval::kitti_objects_replay(o.trajectory, o.objects);
   t = std::move(k.trajectory);
@@ -384,7 +384,7 @@ int run(int argc, char** argv) {
   o.params.mlp = eval::harness_mlp_config(o.params.seed);
   if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
 
-  Trajectory t;
+  io::Trajectory t;
   bool indoor = false;
   const bool objects = !o.objects.empty();
   eval::AppearanceSource source = eval::synthetic_appearance;
@@ -393,9 +393,9 @@ int run(int argc, char** argv) {
   } else if (o.trajectory.empty()) {
     t = eval::subsample(eval::synthetic_town(o.town_seed), 1.0);
   } else {
-    const auto fmt = trajectory_format_from_string(o.format);
-    indoor = fmt != TrajectoryFormat::kitti;
-    t = read_trajectory_file(o.trajectory, fmt, one_node_per_second());
+    const auto fmt = io::trajectory_format_from_string(o.format);
+    indoor = fmt != io::TrajectoryFormat::kitti;
+    t = io::read_trajectory_file(o.trajectory, fmt, io::one_node_per_second());
   }
   // Scale of the world: outdoor drives (KITTI, the town) vs indoor walks (OpenLORIS / TUM).
   const double scale = o.appearance_scale > 0 ? o.appearance_scale : (indoor ? 0.25 : 1.0);

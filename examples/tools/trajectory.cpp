@@ -25,12 +25,12 @@ int main(int argc, char** argv) {
       std::cout << usage << "\n";
       return 0;
     }
-    Trajectory traj;
+    io::Trajectory traj;
     std::string format = "synthetic";
     if (args.has("--trajectory")) {
       format = args.required("--format");
-      traj = read_trajectory_file(args.required("--trajectory"), trajectory_format_from_string(format),
-                                  one_node_per_second());
+      traj = io::read_trajectory_file(args.required("--trajectory"), io::trajectory_format_from_string(format),
+                                  io::one_node_per_second());
     } else {
       if (args.has("--format")) throw cli::Args::usage_error("--format needs --trajectory");
       const auto seed = args.integer("--seed", 1);
@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
       traj = eval::subsample(eval::synthetic_town(static_cast<std::uint64_t>(seed)), 1.0);
     }
     const int session_id = static_cast<int>(args.integer("--session", traj.sessions.front().id));
-    const TrajectorySession& session = traj.session(session_id);
+    const io::TrajectorySession& session = traj.session(session_id);
     const auto graph = eval::build_trajectory_graph(session);
 
     std::size_t odometry = 0, proximity = 0;

@@ -132,7 +132,7 @@ struct DriveReport {
 /// file comment. `db` is the host's storage, consistent with rm's memory on entry and on exit.
 /// `truth` (optional) holds the poses of an earlier session: revisits are counted against it.
 template <class Policy>
-DriveReport drive(Memory<Policy>& rm, HostDatabase& db, const std::vector<StampedPose>& poses, Id first_id,
+DriveReport drive(Memory<Policy>& rm, HostDatabase& db, const std::vector<io::StampedPose>& poses, Id first_id,
                   double stamp_offset, const ToyAppearance& look, HashStream& noise, const Options& o,
                   std::vector<Descriptor>* descriptors_out, const eval::PoseIndex<Id>* truth) {
   const eval::PoseMatchRule rule{5.0, 20.0, 0.0};
@@ -192,7 +192,7 @@ DriveReport drive(Memory<Policy>& rm, HostDatabase& db, const std::vector<Stampe
 /// places, drive the town again.
 template <class Policy>
 DriveReport session2(const std::string& name, const Options& o, const std::vector<Descriptor>& map_descriptors,
-                     const std::vector<StampedPose>& poses, const ToyAppearance& look) {
+                     const std::vector<io::StampedPose>& poses, const ToyAppearance& look) {
   auto rm = Memory<Policy>::load(o.state_file);
   rm.start_session();  // no odometry link to session 1's last node
   HostDatabase db;

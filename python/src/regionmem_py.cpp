@@ -632,7 +632,7 @@ class PyRegionMemory {
     std::visit([&](const auto& r) { r.save(path); }, rm_);
   }
   std::string to_json() const {
-    return std::visit([](const auto& r) { return rm::region_memory_to_json(r).dump(); }, rm_);
+    return std::visit([](const auto& r) { return rm::io::region_memory_to_json(r).dump(); }, rm_);
   }
   /// A memory rebuilt from a document (`from` reads it: a path or a text) under `policy` (policy
   /// tunables are code, not state). `predictor`, when given, replaces the saved model.
@@ -849,7 +849,7 @@ class PyRegionMemory {
   }
   template <std::size_t I>
   static AnyRM loaded_as(const nlohmann::json& j) {
-    return AnyRM(std::in_place_index<I>, rm::region_memory_from_json<std::variant_alternative_t<I, AnyRM>>(j));
+    return AnyRM(std::in_place_index<I>, rm::io::region_memory_from_json<std::variant_alternative_t<I, AnyRM>>(j));
   }
   template <class From>
   static AnyRM loaded(const From& from, const std::string& policy) {
@@ -1169,19 +1169,19 @@ PYBIND11_MODULE(_regionmem, m) {
       "Benchmark hook: the cost of handing a descriptor to C++ (conversion + span), nothing else.");
 
   // --- trajectories and ground truth
-  py::class_<rm::TrajectorySession>(m, "TrajectorySession", "A continuous recording of one trajectory file.")
-      .def_readonly("id", &rm::TrajectorySession::id, "The file's own session number (OpenLORIS seq; 1 otherwise).")
-      .def("__len__", [](const rm::TrajectorySession& s) { return s.poses.size(); })
-      .def_property_readonly("duration", &rm::TrajectorySession::duration)
+  py::class_<rm::io::TrajectorySession>(m, "TrajectorySession", "A continuous recording of one trajectory file.")
+      .def_readonly("id", &rm::io::TrajectorySession::id, "The file's own session number (OpenLORIS seq; 1 otherwise).")
+      .def("__len__", [](const rm::io::TrajectorySession& s) { return s.poses.size(); })
+      .def_property_readonly("duration", &rm::io::TrajectorySession::duration)
       .def_property_readonly("stamps",
-                             [](const rm::TrajectorySession& s) {
+                             [](const rm::io::TrajectorySession& s) {
                                py::array_t<double> out(static_cast<py::ssize_t>(s.poses.size()));
                                for (std::size_t i = 0; i < s.poses.size(); ++i)
                                  out.mutable_at(static_cast<py::ssize_t>(i)) = s.poses[i].stamp;
                                return out;
                              })
       .def_property_readonly("positions",
-                             [](const rm::TrajectorySession& s) {
+                             [](const rm::io::TrajectorySession& s) {
                                py::array_t<double> out({static_cast<py::ssize_t>(s.poses.size()), py::ssize_t{2}});
                                for (std::size_t i = 0; i < s.poses.size(); ++i)
                                  for (int k = 0; k < 2; ++k)
@@ -1189,26 +1189,26 @@ PYBIND11_MODULE(_regionmem, m) {
                                return out;
                              },
                              "Ground-plane positions, float64 (N, 2), metres.")
-      .def_property_readonly("headings", [](const rm::TrajectorySession& s) {
+      .def_property_readonly("headings", [](const rm::io::TrajectorySession& s) {
         py::array_t<double> out(static_cast<py::ssize_t>(s.poses.size()));
         for (std::size_t i = 0; i < s.poses.size(); ++i) out.mutable_at(static_cast<py::ssize_t>(i)) = s.poses[i].heading;
         return out;
       });
-  py::class_<rm::Trajectory, std::shared_ptr<rm::Trajectory>>(m, "Trajectory", "Sessions of one place, in one map frame.")
-      .def_readonly("name", &rm::Trajectory::name)
-      .def_readonly("sessions", &rm::Trajectory::sessions)
-      .def_property_readonly("pose_count", &rm::Trajectory::pose_count)
-      .def("session", &rm::Trajectory::session, py::arg("id"), py::return_value_policy::copy,
+  py::class_<rm::io::Trajectory, std::shared_ptr<rm::io::Trajectory>>(m, "Trajectory", "Sessions of one place, in one map frame.")
+      .def_readonly("name", &rm::io::Trajectory::name)
+      .def_readonly("sessions", &rm::io::Trajectory::sessions)
+      .def_property_readonly("pose_count", &rm::io::Trajectory::pose_count)
+      .def("session", &rm::io::Trajectory::session, py::arg("id"), py::return_value_policy::copy,
            "The session with file id `id` (ValueError naming the ids that exist).");
   m.def(
       "read_trajectory",
       [](const std::string& path, const std::string& format, double node_rate_hz, double kitti_frame_period) {
-        rm::TrajectoryReadOptions o;
+        rm::io::TrajectoryReadOptions o;
         o.node_rate_hz = node_rate_hz;
         o.kitti_frame_period = kitti_frame_period;
         o.validate();
-        return std::make_shared<rm::Trajectory>(
-            rm::read_trajectory_file(path, rm::trajectory_format_from_string(format), o));
+        return std::make_shared<rm::io::Trajectory>(
+            rm::io::read_trajectory_file(path, rm::io::trajectory_format_from_string(format), o));
       },
       py::arg("path"), py::arg("format"), py::kw_only(), py::arg("node_rate_hz") = 0.0,
       py::arg("kitti_frame_period") = 0.1,
@@ -1246,7 +1246,7 @@ PYBIND11_MODULE(_regionmem, m) {
       .def("is_match", &rm::eval::GroundTruth::is_match, py::arg("i"), py::arg("j"));
   m.def(
       "ground_truth",
-      [](const rm::Trajectory& t, const std::vector<int>& sessions, double radius, double max_heading_deg,
+      [](const rm::io::Trajectory& t, const std::vector<int>& sessions, double radius, double max_heading_deg,
          double min_age_s, const py::handle& max_gap, bool earlier_sessions_only) {
         rm::eval::GroundTruthParams p;
         p.match.radius = radius;

@@ -66,7 +66,7 @@ inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::
 
 /// regionmem-replay's session default: the first session alone when `first_only` (the paper and
 /// online protocols) and the trajectory has several, else all of them.
-inline std::vector<int> default_sessions(std::vector<int> sessions, const rm::Trajectory& t, bool first_only) {
+inline std::vector<int> default_sessions(std::vector<int> sessions, const rm::io::Trajectory& t, bool first_only) {
   if (sessions.empty() && first_only && t.sessions.size() > 1) sessions = {t.sessions.front().id};
   if (sessions.empty())
     for (const auto& s : t.sessions) sessions.push_back(s.id);

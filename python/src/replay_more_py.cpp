@@ -60,7 +60,7 @@ void bind_replay_more(py::module_& m) {
 
   m.def(
       "replay_online",
-      [](const rm::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
+      [](const rm::io::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
          std::size_t wm_size, std::size_t stm_size, std::uint64_t seed, double observation_noise, double scale,
          double radius_upper_bound, std::size_t budget, std::size_t refresh_every, float temperature,
          const py::object& progress) {

@@ -25,7 +25,7 @@ using namespace regionmem_py;
 
 namespace {
 
-rm::eval::ReplayResult run_replay(const rm::Trajectory& t, const std::vector<int>& sessions,
+rm::eval::ReplayResult run_replay(const rm::io::Trajectory& t, const std::vector<int>& sessions,
                                   const std::vector<std::string>& policies, const rm::eval::ReplayParams& p,
                                   const rm::eval::AppearanceSource& source, const std::string& predictor,
                                   const py::object& progress) {
@@ -46,7 +46,7 @@ const char* sample_label(rm::eval::ReplayProtocol p) {
 void bind_replay(py::module_& m) {
   m.def(
       "replay",
-      [](const rm::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
+      [](const rm::io::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
          const std::string& protocol, std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
          std::optional<std::size_t> epochs, std::size_t training_views, double observation_noise, double scale,
          double radius_upper_bound, const std::string& predictor, const py::object& progress) {

@@ -19,13 +19,13 @@ const char* regionmem_fuzz_format();  // defined by the per-format one-line sour
 
 namespace {
 
-regionmem::Trajectory read(const std::string& text, const regionmem::TrajectoryReadOptions& opt) {
+regionmem::io::Trajectory read(const std::string& text, const regionmem::io::TrajectoryReadOptions& opt) {
   std::istringstream in(text);
-  return regionmem::read_trajectory(
-      in, regionmem::trajectory_format_from_string(regionmem_fuzz_format()), "<fuzz>", opt);
+  return regionmem::io::read_trajectory(
+      in, regionmem::io::trajectory_format_from_string(regionmem_fuzz_format()), "<fuzz>", opt);
 }
 
-void check(const regionmem::Trajectory& t) {
+void check(const regionmem::io::Trajectory& t) {
   FUZZ_CHECK(!t.sessions.empty());
   for (const auto& s : t.sessions) {
     FUZZ_CHECK(!s.poses.empty());
@@ -43,9 +43,9 @@ void check(const regionmem::Trajectory& t) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
-  regionmem::Trajectory full, sparse;
+  regionmem::io::Trajectory full, sparse;
   const bool ok_full = regionmem_fuzz::accepts([&] { full = read(text, {}); });
-  const bool ok_sparse = regionmem_fuzz::accepts([&] { sparse = read(text, regionmem::one_node_per_second()); });
+  const bool ok_sparse = regionmem_fuzz::accepts([&] { sparse = read(text, regionmem::io::one_node_per_second()); });
   FUZZ_CHECK(ok_full == ok_sparse);  // subsampling never changes what is accepted
   if (!ok_full) return 0;
   check(full);

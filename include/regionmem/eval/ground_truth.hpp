@@ -76,10 +76,10 @@ struct GroundTruth {
 };
 
 /// Nodes of a trajectory, sessions in the given order (all sessions when `session_ids` is empty).
-[[nodiscard]] inline std::vector<GroundTruthNode> ground_truth_nodes(const Trajectory& t,
+[[nodiscard]] inline std::vector<GroundTruthNode> ground_truth_nodes(const io::Trajectory& t,
                                                                      const std::vector<int>& session_ids = {}) {
   std::vector<GroundTruthNode> out;
-  auto add = [&](const TrajectorySession& s, int k) {
+  auto add = [&](const io::TrajectorySession& s, int k) {
     for (const auto& p : s.poses) out.push_back(GroundTruthNode{p.position, p.heading, p.stamp, k});
   };
   if (session_ids.empty()) {

@@ -118,7 +118,7 @@ inline void use_objects_acceptance(AcceptanceRule& a) {
 /// A KITTI sequence replayed on its real LiDAR objects: the trajectory at 1 Hz and the appearance
 /// source replay() takes.
 struct KittiObjectsReplay {
-  Trajectory trajectory;
+  io::Trajectory trajectory;
   AppearanceSource source;
 };
 
@@ -129,7 +129,8 @@ struct KittiObjectsReplay {
                                                              const std::string& objects_path,
                                                              const ObjectAppearanceParams& p = {}) {
   p.validate();
-  const Trajectory full = read_trajectory_file(poses_path, TrajectoryFormat::kitti, TrajectoryReadOptions{});
+  const io::Trajectory full =
+      io::read_trajectory_file(poses_path, io::TrajectoryFormat::kitti, io::TrajectoryReadOptions{});
   auto frames = std::make_shared<const ObjectFrames>(read_objects_file(objects_path));
   if (frames->frames() != full.pose_count())
     throw invalid_argument("kitti_objects_replay: '" + objects_path + "' covers " + std::to_string(frames->frames()) +

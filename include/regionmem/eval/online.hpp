@@ -148,7 +148,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
 /// The online protocol over `sessions` of `trajectory` (empty = all) with the appearance `source`
 /// makes of its nodes (its evaluation tables: the protocol has one pass); `op.replay.protocol` is
 /// ignored. Policies as replay().
-[[nodiscard]] inline OnlineResult replay_online(const Trajectory& trajectory, const std::vector<int>& sessions,
+[[nodiscard]] inline OnlineResult replay_online(const io::Trajectory& trajectory, const std::vector<int>& sessions,
                                                 const std::vector<std::string>& policies, const OnlineParams& op,
                                                 const AppearanceSource& source, const ReplayProgress& progress = {}) {
   op.validate();
@@ -191,7 +191,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const std::vector<G
 }
 
 /// The online protocol with the synthetic appearance model.
-[[nodiscard]] inline OnlineResult replay_online(const Trajectory& trajectory, const std::vector<int>& sessions,
+[[nodiscard]] inline OnlineResult replay_online(const io::Trajectory& trajectory, const std::vector<int>& sessions,
                                                 const std::vector<std::string>& policies, const OnlineParams& op,
                                                 const ReplayProgress& progress = {}) {
   return replay_online(trajectory, sessions, policies, op, AppearanceSource(synthetic_appearance), progress);

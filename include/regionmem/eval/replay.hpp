@@ -427,7 +427,7 @@ using AppearanceSource =
 /// Replays `sessions` (file session ids, in order; empty = all) of `trajectory` with the
 /// appearance `source` makes of its nodes. `Predictor`: see the header comment.
 template <class Predictor = predict::DefaultRegionPredictor>
-[[nodiscard]] ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
+[[nodiscard]] ReplayResult replay(const io::Trajectory& trajectory, const std::vector<int>& sessions,
                                   const std::vector<std::string>& policies, const ReplayParams& prm,
                                   const AppearanceSource& source, const ReplayProgress& progress = {}) {
   prm.validate();
@@ -539,7 +539,7 @@ template <class Predictor = predict::DefaultRegionPredictor>
 /// Replays `sessions` (file session ids, in order; empty = all) of `trajectory` with the
 /// synthetic appearance model.
 template <class Predictor = predict::DefaultRegionPredictor>
-[[nodiscard]] ReplayResult replay(const Trajectory& trajectory, const std::vector<int>& sessions,
+[[nodiscard]] ReplayResult replay(const io::Trajectory& trajectory, const std::vector<int>& sessions,
                                   const std::vector<std::string>& policies, const ReplayParams& prm,
                                   const ReplayProgress& progress = {}) {
   return replay<Predictor>(trajectory, sessions, policies, prm, AppearanceSource(synthetic_appearance), progress);

@@ -48,7 +48,7 @@ struct SyntheticTownParams {
 
 /// The town drive as one session of stamped poses (not yet subsampled: read it at 1 Hz by keeping
 /// every rate_hz-th pose, as the KITTI reader does).
-[[nodiscard]] inline Trajectory synthetic_town(const SyntheticTownParams& p) {
+[[nodiscard]] inline io::Trajectory synthetic_town(const SyntheticTownParams& p) {
   p.validate();
   HashStream rng = splitmix64(p.seed);
   using P = Eigen::Vector2i;  // grid intersection
@@ -77,9 +77,9 @@ struct SyntheticTownParams {
     go_to(P(r[0], r[3]));
     go_to(P(r[0], r[1]));
   }
-  Trajectory t;
+  io::Trajectory t;
   t.name = "synthetic-town";
-  TrajectorySession s;
+  io::TrajectorySession s;
   s.id = 1;
   const double step = p.speed / p.rate_hz;
   double carried = 0.0;  // distance already travelled past the last pose
@@ -93,7 +93,7 @@ struct SyntheticTownParams {
     const double heading = std::atan2(dir.y(), dir.x());
     double d = carried;
     for (; d < len; d += step) {
-      StampedPose pose;
+      io::StampedPose pose;
       pose.stamp = static_cast<double>(k++) / p.rate_hz;
       pose.position = a + dir * d;
       pose.heading = heading;
@@ -105,7 +105,7 @@ struct SyntheticTownParams {
   return t;
 }
 
-[[nodiscard]] inline Trajectory synthetic_town(std::uint64_t seed) {
+[[nodiscard]] inline io::Trajectory synthetic_town(std::uint64_t seed) {
   SyntheticTownParams p;
   p.seed = seed;
   return synthetic_town(p);
@@ -113,14 +113,14 @@ struct SyntheticTownParams {
 
 /// Keeps one pose per `1 / node_rate_hz` seconds, like TrajectoryReadOptions::node_rate_hz does for
 /// the file readers. Throws invalid_argument for a non-positive rate.
-[[nodiscard]] inline Trajectory subsample(const Trajectory& t, double node_rate_hz) {
+[[nodiscard]] inline io::Trajectory subsample(const io::Trajectory& t, double node_rate_hz) {
   if (!(node_rate_hz > 0) || !std::isfinite(node_rate_hz))
     throw invalid_argument("subsample: node_rate_hz must be finite and > 0, got " + std::to_string(node_rate_hz));
   const double period = 1.0 / node_rate_hz;
-  Trajectory out;
+  io::Trajectory out;
   out.name = t.name;
   for (const auto& s : t.sessions) {
-    TrajectorySession o;
+    io::TrajectorySession o;
     o.id = s.id;
     double last = 0.0;
     for (std::size_t i = 0; i < s.poses.size(); ++i)

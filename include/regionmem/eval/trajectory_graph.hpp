@@ -26,7 +26,7 @@ using TrajectoryGraph = MapGraph<PoseNode2d>;
 
 /// Builds the graph of one session. Node i has id options.first_id + i, the pose's position,
 /// heading and stamp.
-[[nodiscard]] inline TrajectoryGraph build_trajectory_graph(const TrajectorySession& session,
+[[nodiscard]] inline TrajectoryGraph build_trajectory_graph(const io::TrajectorySession& session,
                                                             const TrajectoryGraphOptions& options = {}) {
   options.proximity.validate();
   TrajectoryGraph g;

@@ -14,7 +14,8 @@
 // (no clustering to save), io_error when the file cannot be written (the previous file is intact);
 // load throws io_error, parse_error, or format_error naming the path and the part.
 // save and load stream (io/detail/json_stream.hpp): no nlohmann tree of the whole document is built
-// (the file's text is region_memory_to_json(rm).dump() + "\n"), and the file is read in chunks.
+// (the file's text is io::region_memory_to_json(rm).dump() + "\n"), and the file is read in chunks.
+// io::region_memory_to_json / io::region_memory_from_json give the document as a nlohmann tree.
 #pragma once
 
 #include <string>
@@ -24,48 +25,45 @@
 #include "regionmem/region_memory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
+namespace io {
 
 namespace detail {
 /// Appends rm's session document to `out` (see RegionMemory::save for the errors).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
-void append_region_memory(io::detail::TextOut& out, const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
+void append_region_memory(TextOut& out, const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
   if (rm.pending()) throw invalid_argument("RegionMemory::save: a keyframe is pending (call decide() first)");
   if (rm.params().labelling != RegionLabelling::clustering)
     throw invalid_argument("RegionMemory::save: prediction labelling has no clustering to save");
-  io::detail::append_session(out, rm.graph(), rm.clusterer(), rm.predictor(), rm.ema(), rm.memory());
-}
-template <class RM>
-[[nodiscard]] RM region_memory_from_session(io::SessionState<typename RM::node_type, typename RM::predictor_type,
-                                                             typename RM::policy_type, typename RM::metric_type>&& s) {
-  return RM::from_parts(std::move(s));
+  append_session(out, rm.graph(), rm.clusterer(), rm.predictor(), rm.ema(), rm.memory());
 }
 }  // namespace detail
 
 /// The session_schema document of rm (see RegionMemory::save for the errors).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 [[nodiscard]] nlohmann::json region_memory_to_json(const RegionMemory<Node, Predictor, Policy, Metric>& rm) {
-  return io::detail::json_of([&](io::detail::TextOut& out) { detail::append_region_memory(out, rm); });
+  return detail::json_of([&](detail::TextOut& out) { detail::append_region_memory(out, rm); });
 }
 
-/// Rebuilds a RegionMemory from a session_schema or session_schema_v1 document (io::session_from_json's
+/// Rebuilds a RegionMemory from a session_schema or session_schema_v1 document (session_from_json's
 /// checks).
 template <class RM>
 [[nodiscard]] RM region_memory_from_json(const nlohmann::json& j, typename RM::metric_type metric = {}) {
-  return detail::region_memory_from_session<RM>(
-      io::session_from_json<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
-                            typename RM::metric_type>(j, std::move(metric)));
+  return RM::from_parts(session_from_json<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
+                                          typename RM::metric_type>(j, std::move(metric)));
 }
 
-// The hooks RegionMemory::save() / load() find by argument-dependent lookup.
+}  // namespace io
+
+// The hooks RegionMemory::save() / load() find by argument-dependent lookup, so they live in
+// RegionMemory's namespace (as region_memory_open does, io/sqlite_store.hpp).
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 void region_memory_save(const RegionMemory<Node, Predictor, Policy, Metric>& rm, const std::string& path) {
-  io::detail::save_streamed(path, [&](io::detail::TextOut& out) { detail::append_region_memory(out, rm); });
+  io::detail::save_streamed(path, [&](io::detail::TextOut& out) { io::detail::append_region_memory(out, rm); });
 }
 template <class RM>
 [[nodiscard]] RM region_memory_load(const std::string& path, std::type_identity<RM>) {
-  return detail::region_memory_from_session<RM>(
-      io::load_session<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
-                       typename RM::metric_type>(path));  // format_error names the path
+  return RM::from_parts(io::load_session<typename RM::node_type, typename RM::predictor_type, typename RM::policy_type,
+                                         typename RM::metric_type>(path));  // format_error names the path
 }
 
 REGIONMEM_END_NAMESPACE

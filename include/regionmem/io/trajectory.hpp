@@ -25,6 +25,7 @@
 #include "regionmem/io/detail/text.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
+namespace io {
 
 /// One ground-plane pose with its time.
 struct StampedPose {
@@ -95,7 +96,7 @@ struct TrajectoryReadOptions {
   return o;
 }
 
-namespace io::detail {
+namespace detail {
 
 /// Yaw (rotation about z) of a unit quaternion; throws parse_error if it is far from unit.
 [[nodiscard]] inline double yaw_of_quaternion(double qx, double qy, double qz, double qw, const std::string& source,
@@ -164,7 +165,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   out.heading = yaw_of_quaternion(v[4], v[5], v[6], v[7], source, line);
 }
 
-}  // namespace io::detail
+}  // namespace detail
 
 /// KITTI odometry ground truth: one line per frame, the 12 numbers of the row-major 3x4 [R | t].
 [[nodiscard]] inline Trajectory read_kitti(std::istream& in, const std::string& source = "<stream>",
@@ -172,21 +173,21 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   opt.validate();
   Trajectory t;
   t.name = source;
-  io::detail::SessionBuilder b;
-  b.period = io::detail::node_period(opt);
+  detail::SessionBuilder b;
+  b.period = detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, frames = 0;
-  while (io::detail::get_line(in, text)) {
+  while (detail::get_line(in, text)) {
     ++line;
-    if (io::detail::trim(text).empty()) continue;
-    io::detail::split(text, ' ', tok);
+    if (detail::trim(text).empty()) continue;
+    detail::split(text, ' ', tok);
     if (tok.size() != 12)
       throw parse_error(source, line, "expected 12 columns (row-major 3x4 pose), got " + std::to_string(tok.size()));
     double v[12];
     for (std::size_t i = 0; i < 12; ++i)
-      v[i] = (i % 4 == 3) ? io::detail::parse_coordinate(tok[i], source, line, "translation")
-                          : io::detail::parse_finite(tok[i], source, line, "pose value");
+      v[i] = (i % 4 == 3) ? detail::parse_coordinate(tok[i], source, line, "translation")
+                          : detail::parse_finite(tok[i], source, line, "pose value");
     StampedPose p;
     p.stamp = static_cast<double>(frames) * opt.kitti_frame_period;
     p.position = Eigen::Vector2d(v[3], v[11]);
@@ -196,7 +197,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
     b.add(p, source, line);
     ++frames;
   }
-  io::detail::finish_session(in, source, line, frames, b, t);
+  detail::finish_session(in, source, line, frames, b, t);
   return t;
 }
 
@@ -206,21 +207,21 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   opt.validate();
   Trajectory t;
   t.name = source;
-  io::detail::SessionBuilder b;
-  b.period = io::detail::node_period(opt);
+  detail::SessionBuilder b;
+  b.period = detail::node_period(opt);
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0, poses = 0;
   StampedPose p;
-  while (io::detail::get_line(in, text)) {
+  while (detail::get_line(in, text)) {
     ++line;
-    const auto s = io::detail::trim(text);
+    const auto s = detail::trim(text);
     if (s.empty() || s.front() == '#') continue;
-    io::detail::parse_tum_line(s, source, line, tok, p);
+    detail::parse_tum_line(s, source, line, tok, p);
     b.add(p, source, line);
     ++poses;
   }
-  io::detail::finish_session(in, source, line, poses, b, t);
+  detail::finish_session(in, source, line, poses, b, t);
   return t;
 }
 
@@ -231,8 +232,8 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   opt.validate();
   Trajectory t;
   t.name = source;
-  const double period = io::detail::node_period(opt);
-  std::vector<io::detail::SessionBuilder> builders;
+  const double period = detail::node_period(opt);
+  std::vector<detail::SessionBuilder> builders;
   std::string text;
   std::vector<std::string_view> tok;
   std::size_t line = 0;
@@ -243,17 +244,17 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
                         "session " + std::to_string(builders.back().session.id) + " (line " +
                             std::to_string(builders.back().first_line) + ") has no poses");
   };
-  while (io::detail::get_line(in, text)) {
+  while (detail::get_line(in, text)) {
     ++line;
-    const auto s = io::detail::trim(text);
+    const auto s = detail::trim(text);
     if (s.empty() || s.front() == '#') continue;
     const auto colon = s.find(':');
     if (colon != std::string_view::npos) {
-      const auto key = io::detail::trim(s.substr(0, colon));
-      const auto value = io::detail::trim(s.substr(colon + 1));
+      const auto key = detail::trim(s.substr(0, colon));
+      const auto value = detail::trim(s.substr(colon + 1));
       if (key == "seq") {
         close_session(line);
-        const int id = io::detail::parse_integer<int>(value, source, line, "session number");
+        const int id = detail::parse_integer<int>(value, source, line, "session number");
         for (const auto& other : builders)
           if (other.session.id == id)
             throw parse_error(source, line, "duplicate session 'seq: " + std::to_string(id) + "'");
@@ -272,7 +273,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
       continue;
     }
     if (builders.empty()) throw parse_error(source, line, "pose before the first 'seq: N' line");
-    io::detail::parse_tum_line(s, source, line, tok, p);
+    detail::parse_tum_line(s, source, line, tok, p);
     builders.back().add(p, source, line);
   }
   if (in.bad()) throw io_error("read error in '" + source + "'");
@@ -300,7 +301,7 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
 /// OpenLORIS.
 [[nodiscard]] inline Trajectory read_trajectory_file(const std::string& path, TrajectoryFormat format,
                                                      const TrajectoryReadOptions& opt = {}) {
-  auto in = io::detail::open_input(path);
+  auto in = detail::open_input(path);
   Trajectory t = read_trajectory(in, format, path, opt);
   if (format != TrajectoryFormat::openloris) {
     auto slash = path.find_last_of('/');
@@ -311,4 +312,5 @@ inline void parse_tum_line(std::string_view line_text, const std::string& source
   return t;
 }
 
+}  // namespace io
 REGIONMEM_END_NAMESPACE
