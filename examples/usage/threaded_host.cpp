@@ -123,7 +123,7 @@ class Tracker {
   [[nodiscard]] std::size_t lap() const noexcept { return poses_.size(); }
 
  private:
-  std::vector<StampedPose> poses_;
+  std::vector<io::StampedPose> poses_;
   ToyAppearance look_;
   HashStream noise_;
 };

@@ -58,6 +58,7 @@
 #include "regionmem/clustering/changes.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
+#include "regionmem/io/session_parts.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/metric/distance.hpp"
@@ -492,7 +493,7 @@ class RegionMemory {
     return params_.labelling == RegionLabelling::clustering ? clusterer_->region_of(id) : memory_->region_of(id);
   }
 
-  /// Saves the whole state atomically as one "regionmem.session/2" document (io/region_memory_json.hpp; /1 documents still load). Needs
+  /// Saves the whole state atomically as one io::session_schema document (io/region_memory_json.hpp; /1 documents still load). Needs
   /// regionmem/io/region_memory_json.hpp (nlohmann-json); errors are listed there.
   void save(const std::string& path) const { region_memory_save(*this, path); }
   /// Loads a state written by save(); needs regionmem/io/region_memory_json.hpp.
@@ -560,14 +561,9 @@ class RegionMemory {
     if (!pending_) commit_step(true);
   }
 
-  /// Parts for the serialisation (regionmem/io/region_memory_json.hpp); not for hosts.
-  struct Parts {
-    std::unique_ptr<graph_type> graph;
-    std::unique_ptr<clusterer_type> clusterer;
-    Predictor predictor;
-    predict::EmaFilter ema;
-    std::unique_ptr<memory_type> memory;
-  };
+  /// The whole state as loaded (io/session_parts.hpp: the one session aggregate, which the session
+  /// loaders and the store build).
+  using Parts = io::SessionState<Node, Predictor, Policy, Metric>;
   /// Rebuilds a RegionMemory from loaded parts (clustering labelling; the next keyframe links to
   /// the newest node). The parts must refer to each other (the loader checks it).
   [[nodiscard]] static RegionMemory from_parts(Parts p) {

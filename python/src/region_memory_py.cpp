@@ -59,7 +59,7 @@ class PyRegionMemory {
     std::visit([&](const auto& r) { r.save(path); }, rm_);
   }
   std::string to_json() const {
-    return std::visit([](const auto& r) { return rm::region_memory_to_json(r).dump(); }, rm_);
+    return std::visit([](const auto& r) { return rm::io::region_memory_to_json(r).dump(); }, rm_);
   }
   /// A memory rebuilt from a document (`from` reads it: a path or a text) under `policy` (policy
   /// tunables are code, not state). `predictor`, when given, replaces the saved model.
@@ -269,7 +269,7 @@ class PyRegionMemory {
   }
   template <class R>
   static R loaded_as(const nlohmann::json& j) {
-    return rm::region_memory_from_json<R>(j);
+    return rm::io::region_memory_from_json<R>(j);
   }
   template <class From>
   static AnyRM loaded(const From& from, const std::string& policy) {
