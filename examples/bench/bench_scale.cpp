@@ -19,6 +19,8 @@
 // upkeep is timed. The cache is checked against WorkingMemory::for_each_candidate on every sampled
 // step and at the end (untimed); a mismatch aborts the run.
 // Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
+// --update-poses: after a region pass's drive (and after everything above is measured), times
+// RegionMemory::update_poses on the finished map for k = 1, 100, 10^4 moved nodes (time_update_poses).
 // Every pass (one policy at one size) runs in a child process of its own (fork): a host maps one
 // world per process, and an earlier pass's freed heap must not shape a later pass's memory layout
 // (in one process the 10^6 region pass ran ~25 % slower after the unbounded passes). POSIX only.
@@ -32,6 +34,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <numbers>
+#include <numeric>
 #include <set>
 #include <span>
 #include <sstream>
@@ -66,14 +70,16 @@ namespace {
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256] [--repeat 1]\n"
+    "       [--dimension 256] [--repeat 1] [--update-poses]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
     "             consecutive steps spread evenly over the run (an event spans several steps)\n"
     "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
     "             a result's times are the median over its passes, each pass's times are listed in\n"
-    "             the report, and every pass must reproduce the first one's decisions";
+    "             the report, and every pass must reproduce the first one's decisions\n"
+    "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
+    "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
@@ -81,14 +87,21 @@ struct Config {
   std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, window = 20, full_limit = 10000,
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
+  bool update_poses = false;
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
 };
+
+// The numbers of moved nodes --update-poses times, and the two ways of choosing them.
+constexpr std::array<std::size_t, 3> update_sizes{1, 100, 10000};
+constexpr std::array<const char*, 2> update_sets{"recent", "random"};
+using UpdateTimes = std::array<std::array<double, update_sizes.size()>, update_sets.size()>;  // [set][k], µs
 
 // The times of one pass (with --repeat, a result keeps every pass's).
 struct PassTimes {
   double us_p50 = 0, us_p99 = 0, us_mean = 0, seconds = 0;
   std::array<double, 4> phase_p50{};
+  UpdateTimes update_us{};
 };
 
 // Everything a pass measures, as plain numbers: a child process sends it back as bytes (same
@@ -108,7 +121,11 @@ struct Measured {
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
   double seconds = 0;
-  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50}; }
+  // --update-poses (region passes): median µs per update_poses call, its k and its number of calls.
+  bool update_measured = false;
+  UpdateTimes update_us{};
+  std::array<std::size_t, update_sizes.size()> update_k{}, update_calls{};
+  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, update_us}; }
   [[nodiscard]] double bytes_per_node() const {
     return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
   }
@@ -173,6 +190,53 @@ class WmDescriptors {
   std::vector<ReplayId> ids_;
   std::vector<std::uint32_t> slot_;  // by node id (ids are 0, 1, 2, ... here)
 };
+
+// Times RegionMemory::update_poses on a finished map of nodes 0 .. n-1 (ids = indices). For each
+// k (update_sizes, at most n) and each way of choosing the moved nodes (update_sets: the k newest,
+// as an incremental smoother like iSAM2 moves the recent part of the trajectory; k distinct random
+// nodes, a new draw per call), `calls` calls, each moving every chosen node to its true position
+// plus a uniform offset of at most 2 cm in a random direction and its heading by at most 0.1° (a
+// re-optimisation's small correction: regions keep their members). Between two calls the bench
+// writes 32 MiB of unrelated memory (untimed: the host's other work between two keyframes), so a
+// call starts with cold caches as it would in a host. us_per_call = the median over the calls.
+template <class Memory>
+void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nodes, std::uint64_t seed, Measured& res) {
+  using Update = typename Memory::PoseUpdate;
+  const std::size_t n = nodes.size();
+  std::vector<ReplayId> order(n);  // a permutation: a partial Fisher-Yates draws k distinct nodes in O(k)
+  std::iota(order.begin(), order.end(), ReplayId{0});
+  std::vector<unsigned char> other_work(std::size_t{32} << 20);
+  HashStream s{eval::observation_seed(seed, 7, 0)};
+  for (std::size_t ki = 0; ki < update_sizes.size(); ++ki) {
+    const std::size_t k = std::min(update_sizes[ki], n);
+    const std::size_t calls = update_sizes[ki] >= 10000 ? 10 : update_sizes[ki] >= 100 ? 100 : 300;
+    res.update_k[ki] = k;
+    res.update_calls[ki] = calls;
+    for (std::size_t set = 0; set < update_sets.size(); ++set) {
+      std::vector<Update> up(k);
+      std::vector<double> us;
+      us.reserve(calls);
+      for (std::size_t c = 0; c < calls; ++c) {
+        for (std::size_t j = 0; j < k; ++j) {
+          std::size_t v = n - k + j;
+          if (set == 1) {
+            std::swap(order[j], order[j + static_cast<std::size_t>(s.next() % (n - j))]);
+            v = static_cast<std::size_t>(order[j]);
+          }
+          const double a = 2 * std::numbers::pi * s.uniform(), d = 0.02 * s.uniform();
+          up[j] = {static_cast<ReplayId>(v), nodes[v].position + d * Eigen::Vector2d(std::cos(a), std::sin(a)),
+                   nodes[v].heading + (2 * s.uniform() - 1) * 0.1 * std::numbers::pi / 180.0};
+        }
+        for (std::size_t b = 0; b < other_work.size(); b += 64) other_work[b] = static_cast<unsigned char>(other_work[b] + c);
+        const auto t0 = std::chrono::steady_clock::now();
+        rm.update_poses(up);
+        us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+      }
+      res.update_us[set][ki] = percentile(us, 0.5);
+    }
+  }
+  res.update_measured = true;
+}
 
 template <class Policy>
 Result run(const std::string& name, std::size_t n, const Config& cfg) {
@@ -343,6 +407,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.descriptor_bytes = desc.data.capacity() * sizeof(float);
   res.regions = rm.clusterer().region_count();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  if (cfg.update_poses && name == "region") time_update_poses(rm, nodes, cfg.seed, res);
   return res;
 }
 
@@ -468,6 +533,9 @@ void add_pass(Result& r, const PassTimes& t) {
   r.us_p99 = med([](const PassTimes& p) { return p.us_p99; });
   r.us_mean = med([](const PassTimes& p) { return p.us_mean; });
   for (std::size_t k = 0; k < r.phase_p50.size(); ++k) r.phase_p50[k] = med([k](const PassTimes& p) { return p.phase_p50[k]; });
+  for (std::size_t s = 0; s < r.update_us.size(); ++s)
+    for (std::size_t k = 0; k < r.update_us[s].size(); ++k)
+      r.update_us[s][k] = med([s, k](const PassTimes& p) { return p.update_us[s][k]; });
   r.seconds = 0;
   for (const PassTimes& p : r.passes) r.seconds += p.seconds;
 }
@@ -593,7 +661,7 @@ int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
                "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from"},
-              {"--quick"});
+              {"--quick", "--update-poses"});
   if (a.help()) {
     std::cout << "usage: " << usage << "\n";
     return 0;
@@ -649,6 +717,7 @@ int body(int argc, char** argv) {
   c.dimension = positive(a, "--dimension", c.dimension, 2);
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
   c.repeat = positive(a, "--repeat", c.repeat);
+  c.update_poses = a.has("--update-poses");
   c.world.validate();
   for (std::size_t n : c.sizes)
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
@@ -672,6 +741,20 @@ int body(int argc, char** argv) {
                                        {"observation_noise_m", c.accept.observation.position_noise}}}};
     j["results"] = nlohmann::json::array();
     for (const auto& r : results) j["results"].push_back(to_json(r));
+    if (c.update_poses) {
+      j["update_poses_protocol"] =
+          "RegionMemory::update_poses on the region pass's final map; moved = the k newest nodes (recent) or k "
+          "random distinct nodes, a new draw per call (random); each moved to its true position + <= 2 cm, heading "
+          "+ <= 0.1 deg; 32 MiB of other memory written between calls (cold caches); us_per_call = median over calls";
+      j["update_poses"] = nlohmann::json::array();
+      for (const auto& r : results)
+        if (r.update_measured)
+          for (std::size_t k = 0; k < update_sizes.size(); ++k)
+            for (std::size_t s = 0; s < update_sets.size(); ++s)
+              j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
+                                           {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
+                                           {"calls", r.update_calls[k]}});
+    }
     if (!a.has("--report")) return j;
     std::ofstream f(a.get("--report"), std::ios::trunc);
     f << j.dump(1) << "\n";
@@ -697,6 +780,12 @@ int body(int argc, char** argv) {
                      r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
                      r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
                      static_cast<double>(r.peak_rss_kib) / 1024.0);
+        if (r.update_measured) {
+          std::fprintf(stderr, "  update_poses n=%zu:", r.nodes);
+          for (std::size_t u = 0; u < update_sizes.size(); ++u)
+            std::fprintf(stderr, " k=%zu %.1f / %.1f us", r.update_k[u], r.update_us[0][u], r.update_us[1][u]);
+          std::fprintf(stderr, " (recent / random)\n");
+        }
         (void)report();
       }
   }
