@@ -411,6 +411,61 @@ TEST_CASE("clustering: properties on random trajectories", "[clustering][propert
   });
 }
 
+TEST_CASE("clustering: refresh_positions gives the statistics a recomputation from scratch gives", "[clustering][property]") {
+  rc::prop("moved nodes: centroid, gaps, mesh, scattering as from scratch; members kept", [] {
+    const auto seed = *rc::gen::inRange<std::uint64_t>(0, 1u << 30);
+    const int n = *rc::gen::inRange(2, 90);
+    const bool dynamic = *rc::gen::arbitrary<bool>();
+    const auto sc = random_scenario(seed, n, 3.0);
+    const auto p = params(dynamic ? ClusteringMode::dynamic_regions : ClusteringMode::static_regions, 10, 1, 6);
+    Graph g;
+    Clusterer c(g, p);
+    replay(sc, g, c, nullptr, [](const auto&, const auto&) {});
+    regionmem_test::ReferenceClusterer<Graph> ref(g, p);
+    std::map<std::int64_t, RegionId> before;
+    for (std::int64_t id = 0; id < n; ++id) before[id] = c.region_of(id);
+    // Two rounds of moves: small shifts, large jumps, onto another node (coincident), listed twice.
+    for (int round = 0; round < 2; ++round) {
+      std::vector<std::int64_t> moved;
+      for (std::int64_t id = 0; id < n; ++id) {
+        const int kind = *rc::gen::inRange(0, 8);
+        if (kind >= 4) continue;
+        Eigen::Vector2d to = g.position(id);
+        if (kind == 0) to += Eigen::Vector2d(0.01, -0.02);
+        if (kind == 1) to += Eigen::Vector2d(*rc::gen::inRange(-40, 40) * 0.1, *rc::gen::inRange(-40, 40) * 0.1);
+        if (kind == 2) to = g.position(*rc::gen::inRange<std::int64_t>(0, n));
+        g.set_pose(id, to);
+        moved.push_back(id);
+        if (kind == 3) moved.push_back(id);
+      }
+      RC_CLASSIFY(moved.empty(), "nothing moved");
+      c.refresh_positions(moved);
+    }
+    for (std::int64_t id = 0; id < n; ++id) RC_ASSERT(c.region_of(id) == before[id]);
+    for (RegionId r : c.regions()) {
+      const auto mem = c.members(r);
+      const auto st = ref.stats(ref.positions({mem.begin(), mem.end()}));
+      RC_ASSERT(std::abs(c.mesh(r) - st.mesh) <= 1e-9 * (1 + st.mesh));
+      RC_ASSERT((c.centroid(r) - st.centroid).norm() <= 1e-9 * (1 + st.centroid.norm()));
+      if (mem.size() > 1) RC_ASSERT(std::abs(c.scattering(r) - st.scattering) <= 1e-7 * (1 + st.scattering));
+      for (auto id : mem) {
+        double best = std::numeric_limits<double>::infinity();
+        for (auto o : mem) {
+          const double d = (g.position(o) - g.position(id)).norm();
+          if (o != id && d > 0) best = std::min(best, d);
+        }
+        RC_ASSERT(std::abs(c.gap(id) - (std::isinf(best) ? 0.0 : best)) <= 1e-12);
+      }
+    }
+  });
+  Graph g;
+  Clusterer c(g);
+  add_point(g, 0, 0, 0);
+  c.add_node(0);
+  const std::vector<std::int64_t> unknown{0, 7};
+  CHECK_THROWS_AS(c.refresh_positions(unknown), unknown_id);
+}
+
 TEST_CASE("clustering: from_state refuses inconsistent states", "[clustering]") {
   Graph g;
   Clusterer c(g, params(ClusteringMode::static_regions, 5));

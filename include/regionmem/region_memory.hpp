@@ -362,7 +362,11 @@ class RegionMemory {
   /// refresh_positions), and the memory's position-based parts see the new poses (its spatial
   /// index is re-filed). Allowed while a keyframe is pending (a host may optimise right after a
   /// closure), the pending node included (the memory files it at decide()). Errors, nothing changed: unknown_id, non_finite_value, invalid_argument (an id
-  /// twice, a heading for a node type without one). O(updates + Σ over touched regions of |C|²).
+  /// twice, a heading for a node type without one). O(k log k + Σ over touched regions C of
+  /// |C| · (m_C + 1)) for k updates, m_C of them in C (ScatteringClusterer::refresh_positions),
+  /// plus the memory's grid cells for a policy with a spatial index; never O(map). A host passes
+  /// only the poses that moved (e.g. by more than its own precision): a pose passed unchanged costs
+  /// as much as a moved one.
   void update_poses(std::span<const PoseUpdate> updates) {
     using P = typename graph_type::position_type;
     std::vector<std::pair<id_type, P>> old;

@@ -26,7 +26,8 @@
 //
 // Complexity: add_node / add_link cost O(Σ over touched regions of |C|·degree) — O(|C|·degree)
 // per candidate or move — plus O(|C|²) in the rare case where a leaving node was the nearest
-// neighbour of many members. Never grows with the map size. Queries on one region are O(|C|)
+// neighbour of many members; refresh_positions (moved nodes) O(|C| · moved members) per touched
+// region. Never grows with the map size. Queries on one region are O(|C|)
 // (scattering, mesh, centroid) or O(1).
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
@@ -283,29 +284,54 @@ class ScatteringClusterer {
 
   /// The graph moved the nodes `moved` (e.g. after pose-graph optimisation): the regions keep
   /// their members, and the statistics of every region holding a moved node (centroid, each
-  /// member's nearest-member gap, hence mesh and scattering) are recomputed from the graph's
-  /// current positions. The global mesh m_tot keeps the link lengths measured when the links were
-  /// added (it sets the scale of the admission threshold, not a region's shape). Unclustered ids
-  /// are ignored. Throws unknown_id for an id not in the graph (nothing changed).
-  /// O(moved + Σ over touched regions of |C|²).
+  /// member's nearest-member gap, hence mesh and scattering) follow the graph's current positions,
+  /// exactly as a recomputation from scratch gives them. The global mesh m_tot keeps the link
+  /// lengths measured when the links were added (it sets the scale of the admission threshold, not
+  /// a region's shape). Unclustered ids are ignored; an id listed twice counts once. Throws
+  /// unknown_id for an id not in the graph, std::bad_alloc (nothing changed either way).
+  /// O(moved · log moved + Σ over touched regions C of |C| · (m_C + 1)), m_C the moved members of C:
+  /// the centroid is re-summed, a moved member (or one whose nearest member moved) searches C, every
+  /// other member compares its gap with the m_C moved ones. Independent of the map size.
   void refresh_positions(std::span<const id_type> moved) {
-    std::vector<RegionId> touched;
+    std::vector<std::pair<RegionId, std::uint32_t>> touched;  // (region, slot)
     touched.reserve(moved.size());
     for (const id_type id : moved) {
       if (!graph_->contains(id)) throw unknown_id("node", static_cast<std::int64_t>(id));
       const std::uint32_t sl = slot_of_id(id);
-      if (sl != npos) touched.push_back(region_[sl]);
+      if (sl != npos) touched.emplace_back(region_[sl], sl);
     }
-    std::sort(touched.begin(), touched.end());
+    std::sort(touched.begin(), touched.end());  // by region, then slot: deterministic
     touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
-    for (const RegionId r : touched) {  // no allocation from here on
-      Region& R = regions_[r];
+    // No allocation from here on. The moved slots are marked for this call.
+    if (++epoch_ == 0) {  // wrapped: clear marks
+      std::fill(mark_.begin(), mark_.end(), 0u);
+      epoch_ = 1;
+    }
+    for (const auto& t : touched) mark_[t.second] = epoch_;
+    for (std::size_t b = 0; b < touched.size();) {
+      std::size_t e = b + 1;
+      while (e < touched.size() && touched[e].first == touched[b].first) ++e;
+      Region& R = regions_[touched[b].first];
       recompute_sum(R);
-      for (auto sl : R.slots) {
-        const auto nb = nearest_in(R, sl, npos);
-        gap_[sl] = nb.first;
-        nearest_[sl] = nb.second;
+      for (const auto s : R.slots) {
+        const std::uint32_t ns = nearest_[s];
+        if (mark_[s] == epoch_ || (ns != npos && mark_[ns] == epoch_)) {
+          const auto nb = nearest_in(R, s, npos);
+          gap_[s] = nb.first;
+          nearest_[s] = nb.second;
+          continue;
+        }
+        // Its nearest member stayed: only a moved member can now be nearer.
+        for (std::size_t j = b; j < e; ++j) {
+          const std::uint32_t w = touched[j].second;
+          const double d = dist(pos(s), pos(w));
+          if (d > 0 && d < gap_[s]) {
+            gap_[s] = d;
+            nearest_[s] = w;
+          }
+        }
       }
+      b = e;
     }
   }
 

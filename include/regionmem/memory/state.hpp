@@ -574,6 +574,7 @@ class MemoryState {
   /// (no-op without a grid, after the checks). Throws unknown_id for an untracked node,
   /// non_finite_value for a non-finite old position, invalid_argument for a node listed twice or
   /// whose old position is not where the grid filed it; std::bad_alloc. Nothing changes on throw.
+  /// O(k log k) for k nodes, plus O(k · nodes per grid cell) with a grid.
   template <class P>
   void refresh_positions(std::span<const std::pair<id_type, P>> old_positions) {
     std::vector<index_type> idx;
@@ -584,13 +585,18 @@ class MemoryState {
         if (!std::isfinite(static_cast<double>(old[c])))
           throw non_finite_value("refresh_positions: old position of node " +
                                  std::to_string(static_cast<std::int64_t>(id)) + " is not finite");
-      if (std::find(idx.begin(), idx.end(), i) != idx.end())
-        throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) +
-                               " listed twice");
       if (use_grid_ && !grid_.contains(i, static_cast<double>(old[0]), static_cast<double>(old[1])))
         throw invalid_argument("refresh_positions: node " + std::to_string(static_cast<std::int64_t>(id)) +
                                " is not filed at the old position given");
       idx.push_back(i);
+    }
+    {  // O(k log k): a sorted copy, not a search per node
+      std::vector<index_type> sorted = idx;
+      std::sort(sorted.begin(), sorted.end());
+      const auto twice = std::adjacent_find(sorted.begin(), sorted.end());
+      if (twice != sorted.end())
+        throw invalid_argument("refresh_positions: node " +
+                               std::to_string(static_cast<std::int64_t>(graph_->id_at(*twice))) + " listed twice");
     }
     if (!use_grid_) return;
     // File every node at its new place first (may allocate: undone on throw), then drop the old

@@ -277,7 +277,7 @@ class WorkingMemory {
   /// policy keeps no grid. Throws unknown_id for a node the memory does not track,
   /// non_finite_value for a non-finite old position, invalid_argument for a node listed twice or
   /// an old position other than the one the memory filed; nothing changes on throw.
-  /// O(moved nodes · (nodes per cell + moved nodes)).
+  /// O(k log k + k · nodes per cell) for k moved nodes (no cell term without a grid).
   void refresh_positions(std::span<const std::pair<id_type, position_type>> old_positions) {
     state_.refresh_positions(old_positions);
   }
