@@ -123,6 +123,7 @@ struct Measured {
   double seconds = 0;
   // --update-poses (region passes): median µs per update_poses call, its k and its number of calls.
   bool update_measured = false;
+  double update_region_size = 0;  // |C| of a node's region, averaged over the nodes (Σ |C|² / n)
   UpdateTimes update_us{};
   std::array<std::size_t, update_sizes.size()> update_k{}, update_calls{};
   [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, update_us}; }
@@ -235,6 +236,10 @@ void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nod
       res.update_us[set][ki] = percentile(us, 0.5);
     }
   }
+  double sq = 0;
+  for (const RegionId r : rm.clusterer().regions())
+    sq += static_cast<double>(rm.clusterer().region_size(r)) * static_cast<double>(rm.clusterer().region_size(r));
+  res.update_region_size = sq / static_cast<double>(n);
   res.update_measured = true;
 }
 
@@ -753,7 +758,7 @@ int body(int argc, char** argv) {
             for (std::size_t s = 0; s < update_sets.size(); ++s)
               j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
                                            {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
-                                           {"calls", r.update_calls[k]}});
+                                           {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size}});
     }
     if (!a.has("--report")) return j;
     std::ofstream f(a.get("--report"), std::ios::trunc);
@@ -781,7 +786,7 @@ int body(int argc, char** argv) {
                      r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
                      static_cast<double>(r.peak_rss_kib) / 1024.0);
         if (r.update_measured) {
-          std::fprintf(stderr, "  update_poses n=%zu:", r.nodes);
+          std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
           for (std::size_t u = 0; u < update_sizes.size(); ++u)
             std::fprintf(stderr, " k=%zu %.1f / %.1f us", r.update_k[u], r.update_us[0][u], r.update_us[1][u]);
           std::fprintf(stderr, " (recent / random)\n");

@@ -22,7 +22,12 @@
 //      10° + 0.2°/m in rotation (the drift the optimised graph may still hold);
 //   4. on acceptance: the loop edge, rm.add_loop_closure(), optimize_graph_spa_levmarq over the
 //      whole graph, and the optimised poses back to regionmem with rm.update_poses() (the
-//      policies that look at poses, e.g. RTAB-Map's local retrieval, see optimised poses);
+//      policies that look at poses, e.g. RTAB-Map's local retrieval, see optimised poses): only
+//      the poses that moved by more than --pose-tolerance-m (1 mm) or --pose-tolerance-deg
+//      (0.01°) from the pose regionmem holds: 50x and 100x below the σ the host gives every edge
+//      (5 cm, 1°), and regionmem uses positions at the scale of metres (keyframes 0.5 m apart,
+//      RTAB-Map's 10 m local radius, R_ub 40 m). regionmem's poses stay within the tolerance of
+//      the optimiser's; the parts of the map a closure barely moves cost nothing;
 //   5. rm.decide(highest hypothesis, accepted): the memory step (what the host would load from
 //      and park in its database; the scans of LTM nodes are never searched);
 //   6. the continual region model learns node (k − 10) with its current region; refresh() every
@@ -47,7 +52,8 @@
 // Usage: regionmem-mrpt-graphslam --rawlog FILE --policy P [--capacity N] [--stm 10]
 //          [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]
 //          [--out REPORT.json] [--svg MAP.svg] [--goodness G] [--min-gap G] [--verify K]
-//          [--consistency-m 1] [--consistency-frac 0.02]
+//          [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001]
+//          [--pose-tolerance-deg 0.01]
 // Output: the JSON report on stdout (and --out); progress on stderr.
 #include <algorithm>
 #include <chrono>
@@ -102,6 +108,7 @@ struct Options {
   double goodness = 0.80;
   double fov_deg = 180.0;
   double consistency_m = 1.0, consistency_frac = 0.02;
+  double pose_tol_m = 0.001, pose_tol_deg = 0.01;  ///< hand-back tolerance (step 4)
   double kf_dist = 0.5, kf_angle = 15.0 * std::numbers::pi / 180.0;
 };
 
@@ -179,7 +186,8 @@ bool ambiguous(const mrpt::maps::CSimplePointsMap& a, const mrpt::maps::CSimpleP
 
 struct Timing {
   double regionmem = 0, ranking = 0, icp_odometry = 0, icp_verify = 0, optimise = 0, descriptor = 0;
-  std::size_t keyframes = 0, icp_runs = 0, optimisations = 0, compared = 0;
+  double update_poses = 0;  ///< the rm.update_poses() calls alone (part of regionmem)
+  std::size_t keyframes = 0, icp_runs = 0, optimisations = 0, compared = 0, poses_passed = 0;
 };
 
 /// The ACES relations: scan k of the rawlog = FLASER line k of the CARMEN log.
@@ -364,12 +372,20 @@ Json run(const Options& o) {
   const auto t_start = clock_type::now();
 
   auto pose_of = [&](Id id) { return graph.nodes.at(static_cast<mrpt::graphs::TNodeID>(id)); };
+  // Only the poses that moved by more than the tolerance from the pose regionmem holds.
   auto give_poses_back = [&] {
     std::vector<typename decltype(rm)::PoseUpdate> up;
-    up.reserve(graph.nodes.size());
-    for (const auto& [id, p] : graph.nodes)
+    for (const auto& [id, p] : graph.nodes) {
+      const PoseNode2d& held = rm.graph().node(static_cast<Id>(id));
+      if (std::hypot(p.x() - held.position.x(), p.y() - held.position.y()) <= o.pose_tol_m &&
+          std::abs(deg(wrap(p.phi() - held.heading))) <= o.pose_tol_deg)
+        continue;
       up.push_back({static_cast<Id>(id), Eigen::Vector2d(p.x(), p.y()), p.phi()});
+    }
+    t.poses_passed += up.size();
+    const auto t0 = clock_type::now();
     rm.update_poses(up);
+    t.update_poses += us_since(t0);
   };
 
   for (std::size_t e = 0; e < log.size(); ++e) {
@@ -569,7 +585,8 @@ Json run(const Options& o) {
   j["parameters"] = {{"keyframe_m", o.kf_dist},          {"keyframe_deg", deg(o.kf_angle)},
                      {"min_gap_keyframes", o.min_gap},   {"verify_top", o.verify},
                      {"icp_goodness_min", o.goodness},   {"consistency_m", o.consistency_m}, {"consistency_frac", o.consistency_frac},
-                     {"pair_tolerance_keyframes", pair_tolerance}};
+                     {"pair_tolerance_keyframes", pair_tolerance},
+                     {"pose_tolerance_m", o.pose_tol_m}, {"pose_tolerance_deg", o.pose_tol_deg}};
   j["closures_accepted"] = closures.size();
   j["closures"] = Json::array();
   for (const auto& c : closures) j["closures"].push_back({c.a, c.b, c.goodness});
@@ -582,7 +599,10 @@ Json run(const Options& o) {
   j["max_wm"] = max_wm;
   j["regions"] = rm.clusterer().region_count();
   const double n = static_cast<double>(std::max<std::size_t>(1, t.keyframes));
+  j["poses_passed_per_optimisation"] =
+      t.optimisations ? static_cast<double>(t.poses_passed) / static_cast<double>(t.optimisations) : 0.0;
   j["cost_us_per_keyframe"] = {{"regionmem", t.regionmem / n},
+                               {"update_poses", t.update_poses / n},
                                {"descriptor", t.descriptor / n},
                                {"ranking", t.ranking / n},
                                {"icp_odometry", t.icp_odometry / n},
@@ -642,14 +662,14 @@ constexpr const char* usage_text =
     "regionmem-mrpt-graphslam --rawlog FILE --policy region|rtabmap|unbounded|none|odometry [--capacity N]\n"
     "  [--stm 10] [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]\n"
     "  [--out REPORT.json] [--svg MAP.svg] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
-    "  [--consistency-m 1] [--consistency-frac 0.02]\n"
+    "  [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001] [--pose-tolerance-deg 0.01]\n"
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
 int body(int argc, char** argv) {
   const cli::Args args(argc, argv,
                        {"--rawlog", "--policy", "--capacity", "--stm", "--max-scans", "--reference", "--clf",
                         "--relations", "--out", "--svg", "--goodness", "--min-gap", "--verify", "--consistency-m",
-                        "--consistency-frac"});
+                        "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
     return 0;
@@ -676,6 +696,10 @@ int body(int argc, char** argv) {
   o.consistency_frac = args.number("--consistency-frac", 0.02);
   if (!(o.consistency_m >= 0) || !(o.consistency_frac >= 0) || !std::isfinite(o.consistency_m + o.consistency_frac))
     throw cli::Args::usage_error("--consistency-m and --consistency-frac must be finite and >= 0");
+  o.pose_tol_m = args.number("--pose-tolerance-m", 0.001);
+  o.pose_tol_deg = args.number("--pose-tolerance-deg", 0.01);
+  if (!(o.pose_tol_m >= 0) || !(o.pose_tol_deg >= 0) || !std::isfinite(o.pose_tol_m + o.pose_tol_deg))
+    throw cli::Args::usage_error("--pose-tolerance-m and --pose-tolerance-deg must be finite and >= 0");
   o.reference = args.get("--reference");
   o.clf = args.get("--clf");
   o.relations = args.get("--relations");
