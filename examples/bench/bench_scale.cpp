@@ -125,6 +125,7 @@ struct Measured {
   bool update_measured = false;
   double update_region_size = 0;  // |C| of a node's region, averaged over the nodes (Σ |C|² / n)
   UpdateTimes update_us{};
+  UpdateTimes update_moved_region{};  // |C| of a moved node's region, averaged over the moved nodes of every call
   std::array<std::size_t, update_sizes.size()> update_k{}, update_calls{};
   [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, update_us}; }
   [[nodiscard]] double bytes_per_node() const {
@@ -217,6 +218,7 @@ void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nod
       std::vector<Update> up(k);
       std::vector<double> us;
       us.reserve(calls);
+      double region_sum = 0;
       for (std::size_t c = 0; c < calls; ++c) {
         for (std::size_t j = 0; j < k; ++j) {
           std::size_t v = n - k + j;
@@ -228,12 +230,14 @@ void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nod
           up[j] = {static_cast<ReplayId>(v), nodes[v].position + d * Eigen::Vector2d(std::cos(a), std::sin(a)),
                    nodes[v].heading + (2 * s.uniform() - 1) * 0.1 * std::numbers::pi / 180.0};
         }
+        for (const Update& u : up) region_sum += static_cast<double>(rm.clusterer().region_size(rm.clusterer().region_of(u.id)));
         for (std::size_t b = 0; b < other_work.size(); b += 64) other_work[b] = static_cast<unsigned char>(other_work[b] + c);
         const auto t0 = std::chrono::steady_clock::now();
         rm.update_poses(up);
         us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
       }
       res.update_us[set][ki] = percentile(us, 0.5);
+      res.update_moved_region[set][ki] = region_sum / static_cast<double>(calls * k);
     }
   }
   double sq = 0;
@@ -758,7 +762,8 @@ int body(int argc, char** argv) {
             for (std::size_t s = 0; s < update_sets.size(); ++s)
               j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
                                            {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
-                                           {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size}});
+                                           {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size},
+                                           {"region_size_of_a_moved_node", r.update_moved_region[s][k]}});
     }
     if (!a.has("--report")) return j;
     std::ofstream f(a.get("--report"), std::ios::trunc);
@@ -788,7 +793,8 @@ int body(int argc, char** argv) {
         if (r.update_measured) {
           std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
           for (std::size_t u = 0; u < update_sizes.size(); ++u)
-            std::fprintf(stderr, " k=%zu %.1f / %.1f us", r.update_k[u], r.update_us[0][u], r.update_us[1][u]);
+            std::fprintf(stderr, " k=%zu %.1f / %.1f us (|C| %.0f / %.0f)", r.update_k[u], r.update_us[0][u], r.update_us[1][u],
+                         r.update_moved_region[0][u], r.update_moved_region[1][u]);
           std::fprintf(stderr, " (recent / random)\n");
         }
         (void)report();
