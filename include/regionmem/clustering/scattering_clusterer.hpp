@@ -312,10 +312,26 @@ class ScatteringClusterer {
       std::size_t e = b + 1;
       while (e < touched.size() && touched[e].first == touched[b].first) ++e;
       Region& R = regions_[touched[b].first];
-      recompute_sum(R);
+      // The centroid's pass over the members also fetches their gaps: on a large map every member
+      // is a cache miss, and these loads are independent.
+      position_type sum = position_type::Zero();
+      for (const auto s : R.slots) {
+        __builtin_prefetch(&gap_[s]);
+        __builtin_prefetch(&nearest_[s]);
+        sum += pos(s);
+      }
+      R.sum = sum;
+      // A few moved members are looked up in the list (no load per member), more by their mark.
+      const bool few = e - b <= 8;
+      auto is_moved = [&](std::uint32_t x) {
+        if (!few) return mark_[x] == epoch_;
+        for (std::size_t j = b; j < e; ++j)
+          if (touched[j].second == x) return true;
+        return false;
+      };
       for (const auto s : R.slots) {
         const std::uint32_t ns = nearest_[s];
-        if (mark_[s] == epoch_ || (ns != npos && mark_[ns] == epoch_)) {
+        if (is_moved(s) || (ns != npos && is_moved(ns))) {
           const auto nb = nearest_in(R, s, npos);
           gap_[s] = nb.first;
           nearest_[s] = nb.second;
