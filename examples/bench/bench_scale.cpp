@@ -4,8 +4,10 @@
 // older than STM; its loop search runs on a sample of steps above --full-limit nodes).
 //
 // Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
-// online clustering, accepted closures as loop links, eval/loop_search.hpp), a centroid
-// predictor is fitted once on them (2 views per node), and the explored map enters the memory
+// online clustering, accepted closures as loop links, eval/loop_search.hpp), a predictor is
+// fitted once on them (2 views per node; --predictor: the centroid baseline, or the shipped
+// predict::DefaultRegionPredictor within its sample budget, which then observes every step's
+// descriptor as a host does, RegionMemory::observe), and the explored map enters the memory
 // manager (RegionMemory::adopt). Each later node is one timed step through the facade
 // (region_memory.hpp): add_keyframe (graph + odometry link, clustering update, prediction + EMA),
 // loop search over the WM candidates (replay acceptance: best cosine >= threshold and the geometric
@@ -57,6 +59,7 @@
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/working_memory.hpp"
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/region_memory.hpp"
@@ -70,7 +73,7 @@ namespace {
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256] [--repeat 1] [--update-poses]\n"
+    "       [--dimension 256] [--repeat 1] [--update-poses] [--predictor centroid|default]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
@@ -78,6 +81,8 @@ constexpr const char* usage =
     "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
     "             a result's times are the median over its passes, each pass's times are listed in\n"
     "             the report, and every pass must reproduce the first one's decisions\n"
+    "  --predictor: centroid (the default here) or default (predict::DefaultRegionPredictor, which\n"
+    "             also observes each step's descriptor, timed in add_keyframe)\n"
     "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
     "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
 
@@ -88,6 +93,7 @@ struct Config {
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
   bool update_poses = false;
+  std::string predictor = "centroid";  // --predictor: centroid | default (predict::DefaultRegionPredictor)
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
 };
@@ -247,7 +253,7 @@ void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nod
   res.update_measured = true;
 }
 
-template <class Policy>
+template <class Policy, class Predictor>
 Result run(const std::string& name, std::size_t n, const Config& cfg) {
   const auto wall0 = std::chrono::steady_clock::now();
   Result res;
@@ -294,7 +300,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   ex.graph->reserve(n);
   const auto& explored = *ex.clusterer;
 
-  // Predictor: centroids of the explored regions, fitted once.
+  // Predictor: fitted once on the exploration prefix (the centroids of its regions, or the shipped
+  // default model within its sample budget, which also observes each step's descriptor).
   predict::TrainingSet training;
   {
     std::vector<float> d(cfg.dimension);
@@ -307,7 +314,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       training.add(d, explored.region_of(static_cast<ReplayId>(i)));
     }
   }
-  predict::CentroidRegionPredictor predictor;
+  Predictor predictor;
   predictor.fit(training);
   training.clear();
   res.predictor_regions = predictor.regions().size();
@@ -320,7 +327,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   rp.memory.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
   rp.memory.stm_size = cfg.stm_size;
   rp.ema_alpha = 0.9f;
-  auto rm = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, Policy>::adopt(
+  auto rm = RegionMemory<PoseNode2d, Predictor, Policy>::adopt(
       rp, std::move(ex.graph), std::move(ex.clusterer), std::move(predictor),
       [&](ReplayId v) { return desc.at(static_cast<std::size_t>(v)); });
   WmDescriptors wm_desc(cfg.dimension);
@@ -346,6 +353,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     node.position = nodes[v].position;
     node.heading = nodes[v].heading;
     node.stamp = nodes[v].stamp;
+    rm.observe(desc.at(v));                   // the default model's condition statistics (no-op for centroid)
     (void)rm.add_keyframe(node, desc.at(v));  // graph + odometry link, clustering, prediction + EMA
     const auto t_keyframe = std::chrono::steady_clock::now();
     eval::SearchResult best;
@@ -669,7 +677,7 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
 int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
-               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from"},
+               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from", "--predictor"},
               {"--quick", "--update-poses"});
   if (a.help()) {
     std::cout << "usage: " << usage << "\n";
@@ -727,6 +735,9 @@ int body(int argc, char** argv) {
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
   c.repeat = positive(a, "--repeat", c.repeat);
   c.update_poses = a.has("--update-poses");
+  c.predictor = a.get("--predictor", c.predictor);
+  if (c.predictor != "centroid" && c.predictor != "default")
+    throw cli::Args::usage_error("unknown --predictor '" + c.predictor + "' (centroid, default)");
   c.world.validate();
   for (std::size_t n : c.sizes)
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
@@ -737,7 +748,9 @@ int body(int argc, char** argv) {
     nlohmann::json j;
     j["schema"] = "regionmem.bench_scale/1";
     j["appearance"] = "synthetic";
-    j["predictor"] = "centroid (fitted once on the exploration prefix)";
+    j["predictor"] = c.predictor == "centroid" ? "centroid (fitted once on the exploration prefix)"
+                                               : "default: predict::DefaultRegionPredictor (fitted once on the exploration "
+                                                 "prefix, budget 1024 samples; observes each step's descriptor)";
     j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
                        {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
                        {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
@@ -776,7 +789,11 @@ int body(int argc, char** argv) {
     for (std::size_t n : c.sizes)
       for (const auto& p : c.policies) {
         const Result r = in_child_process(p, [&] {
-          return p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c);
+          if (c.predictor == "default")
+            return p == "region" ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
+                                 : run<memory::UnboundedPolicy, predict::DefaultRegionPredictor>(p, n, c);
+          return p == "region" ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
+                               : run<memory::UnboundedPolicy, predict::CentroidRegionPredictor>(p, n, c);
         });
         if (pass == 0) {
           results.push_back(r);
