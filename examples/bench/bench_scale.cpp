@@ -4,8 +4,10 @@
 // older than STM; its loop search runs on a sample of steps above --full-limit nodes).
 //
 // Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
-// online clustering, accepted closures as loop links, eval/loop_search.hpp), a centroid
-// predictor is fitted once on them (2 views per node), and the explored map enters the memory
+// online clustering, accepted closures as loop links, eval/loop_search.hpp), a predictor is
+// fitted once on them (2 views per node; --predictor: the centroid baseline, or the shipped
+// predict::DefaultRegionPredictor within its sample budget, which then observes every step's
+// descriptor as a host does, RegionMemory::observe), and the explored map enters the memory
 // manager (RegionMemory::adopt). Each later node is one timed step through the facade
 // (region_memory.hpp): add_keyframe (graph + odometry link, clustering update, prediction + EMA),
 // loop search over the WM candidates (replay acceptance: best cosine >= threshold and the geometric
@@ -19,6 +21,8 @@
 // upkeep is timed. The cache is checked against WorkingMemory::for_each_candidate on every sampled
 // step and at the end (untimed); a mismatch aborts the run.
 // Poses: ground truth (no odometry noise). Output: JSON on stdout (or --report), SVG plots.
+// --update-poses: after a region pass's drive (and after everything above is measured), times
+// RegionMemory::update_poses on the finished map for k = 1, 100, 10^4 moved nodes (time_update_poses).
 // Every pass (one policy at one size) runs in a child process of its own (fork): a host maps one
 // world per process, and an earlier pass's freed heap must not shape a later pass's memory layout
 // (in one process the 10^6 region pass ran ~25 % slower after the unbounded passes). POSIX only.
@@ -32,6 +36,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <numbers>
+#include <numeric>
 #include <set>
 #include <span>
 #include <sstream>
@@ -53,6 +59,7 @@
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/working_memory.hpp"
+#include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/region_memory.hpp"
@@ -66,14 +73,18 @@ namespace {
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256] [--repeat 1]\n"
+    "       [--dimension 256] [--repeat 1] [--update-poses] [--predictor centroid|default]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
     "             consecutive steps spread evenly over the run (an event spans several steps)\n"
     "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
     "             a result's times are the median over its passes, each pass's times are listed in\n"
-    "             the report, and every pass must reproduce the first one's decisions";
+    "             the report, and every pass must reproduce the first one's decisions\n"
+    "  --predictor: centroid (the default here) or default (predict::DefaultRegionPredictor, which\n"
+    "             also observes each step's descriptor, timed in add_keyframe)\n"
+    "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
+    "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
@@ -81,14 +92,22 @@ struct Config {
   std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, window = 20, full_limit = 10000,
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
+  bool update_poses = false;
+  std::string predictor = "centroid";  // --predictor: centroid | default (predict::DefaultRegionPredictor)
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
 };
+
+// The numbers of moved nodes --update-poses times, and the two ways of choosing them.
+constexpr std::array<std::size_t, 3> update_sizes{1, 100, 10000};
+constexpr std::array<const char*, 2> update_sets{"recent", "random"};
+using UpdateTimes = std::array<std::array<double, update_sizes.size()>, update_sets.size()>;  // [set][k], µs
 
 // The times of one pass (with --repeat, a result keeps every pass's).
 struct PassTimes {
   double us_p50 = 0, us_p99 = 0, us_mean = 0, seconds = 0;
   std::array<double, 4> phase_p50{};
+  UpdateTimes update_us{};
 };
 
 // Everything a pass measures, as plain numbers: a child process sends it back as bytes (same
@@ -108,7 +127,13 @@ struct Measured {
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
   double seconds = 0;
-  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50}; }
+  // --update-poses (region passes): median µs per update_poses call, its k and its number of calls.
+  bool update_measured = false;
+  double update_region_size = 0;  // |C| of a node's region, averaged over the nodes (Σ |C|² / n)
+  UpdateTimes update_us{};
+  UpdateTimes update_moved_region{};  // |C| of a moved node's region, averaged over the moved nodes of every call
+  std::array<std::size_t, update_sizes.size()> update_k{}, update_calls{};
+  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, update_us}; }
   [[nodiscard]] double bytes_per_node() const {
     return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
   }
@@ -174,7 +199,61 @@ class WmDescriptors {
   std::vector<std::uint32_t> slot_;  // by node id (ids are 0, 1, 2, ... here)
 };
 
-template <class Policy>
+// Times RegionMemory::update_poses on a finished map of nodes 0 .. n-1 (ids = indices). For each
+// k (update_sizes, at most n) and each way of choosing the moved nodes (update_sets: the k newest,
+// as an incremental smoother like iSAM2 moves the recent part of the trajectory; k distinct random
+// nodes, a new draw per call), `calls` calls, each moving every chosen node to its true position
+// plus a uniform offset of at most 2 cm in a random direction and its heading by at most 0.1° (a
+// re-optimisation's small correction: regions keep their members). Between two calls the bench
+// writes 32 MiB of unrelated memory (untimed: the host's other work between two keyframes), so a
+// call starts with cold caches as it would in a host. us_per_call = the median over the calls.
+template <class Memory>
+void time_update_poses(Memory& rm, const std::vector<eval::GroundTruthNode>& nodes, std::uint64_t seed, Measured& res) {
+  using Update = typename Memory::PoseUpdate;
+  const std::size_t n = nodes.size();
+  std::vector<ReplayId> order(n);  // a permutation: a partial Fisher-Yates draws k distinct nodes in O(k)
+  std::iota(order.begin(), order.end(), ReplayId{0});
+  std::vector<unsigned char> other_work(std::size_t{32} << 20);
+  HashStream s{eval::observation_seed(seed, 7, 0)};
+  for (std::size_t ki = 0; ki < update_sizes.size(); ++ki) {
+    const std::size_t k = std::min(update_sizes[ki], n);
+    const std::size_t calls = update_sizes[ki] >= 10000 ? 10 : update_sizes[ki] >= 100 ? 100 : 300;
+    res.update_k[ki] = k;
+    res.update_calls[ki] = calls;
+    for (std::size_t set = 0; set < update_sets.size(); ++set) {
+      std::vector<Update> up(k);
+      std::vector<double> us;
+      us.reserve(calls);
+      double region_sum = 0;
+      for (std::size_t c = 0; c < calls; ++c) {
+        for (std::size_t j = 0; j < k; ++j) {
+          std::size_t v = n - k + j;
+          if (set == 1) {
+            std::swap(order[j], order[j + static_cast<std::size_t>(s.next() % (n - j))]);
+            v = static_cast<std::size_t>(order[j]);
+          }
+          const double a = 2 * std::numbers::pi * s.uniform(), d = 0.02 * s.uniform();
+          up[j] = {static_cast<ReplayId>(v), nodes[v].position + d * Eigen::Vector2d(std::cos(a), std::sin(a)),
+                   nodes[v].heading + (2 * s.uniform() - 1) * 0.1 * std::numbers::pi / 180.0};
+        }
+        for (const Update& u : up) region_sum += static_cast<double>(rm.clusterer().region_size(rm.clusterer().region_of(u.id)));
+        for (std::size_t b = 0; b < other_work.size(); b += 64) other_work[b] = static_cast<unsigned char>(other_work[b] + c);
+        const auto t0 = std::chrono::steady_clock::now();
+        rm.update_poses(up);
+        us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+      }
+      res.update_us[set][ki] = percentile(us, 0.5);
+      res.update_moved_region[set][ki] = region_sum / static_cast<double>(calls * k);
+    }
+  }
+  double sq = 0;
+  for (const RegionId r : rm.clusterer().regions())
+    sq += static_cast<double>(rm.clusterer().region_size(r)) * static_cast<double>(rm.clusterer().region_size(r));
+  res.update_region_size = sq / static_cast<double>(n);
+  res.update_measured = true;
+}
+
+template <class Policy, class Predictor>
 Result run(const std::string& name, std::size_t n, const Config& cfg) {
   const auto wall0 = std::chrono::steady_clock::now();
   Result res;
@@ -221,7 +300,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   ex.graph->reserve(n);
   const auto& explored = *ex.clusterer;
 
-  // Predictor: centroids of the explored regions, fitted once.
+  // Predictor: fitted once on the exploration prefix (the centroids of its regions, or the shipped
+  // default model within its sample budget, which also observes each step's descriptor).
   predict::TrainingSet training;
   {
     std::vector<float> d(cfg.dimension);
@@ -234,7 +314,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
       training.add(d, explored.region_of(static_cast<ReplayId>(i)));
     }
   }
-  predict::CentroidRegionPredictor predictor;
+  Predictor predictor;
   predictor.fit(training);
   training.clear();
   res.predictor_regions = predictor.regions().size();
@@ -247,7 +327,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   rp.memory.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
   rp.memory.stm_size = cfg.stm_size;
   rp.ema_alpha = 0.9f;
-  auto rm = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, Policy>::adopt(
+  auto rm = RegionMemory<PoseNode2d, Predictor, Policy>::adopt(
       rp, std::move(ex.graph), std::move(ex.clusterer), std::move(predictor),
       [&](ReplayId v) { return desc.at(static_cast<std::size_t>(v)); });
   WmDescriptors wm_desc(cfg.dimension);
@@ -273,6 +353,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     node.position = nodes[v].position;
     node.heading = nodes[v].heading;
     node.stamp = nodes[v].stamp;
+    rm.observe(desc.at(v));                   // the default model's condition statistics (no-op for centroid)
     (void)rm.add_keyframe(node, desc.at(v));  // graph + odometry link, clustering, prediction + EMA
     const auto t_keyframe = std::chrono::steady_clock::now();
     eval::SearchResult best;
@@ -343,6 +424,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.descriptor_bytes = desc.data.capacity() * sizeof(float);
   res.regions = rm.clusterer().region_count();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  if (cfg.update_poses && name == "region") time_update_poses(rm, nodes, cfg.seed, res);
   return res;
 }
 
@@ -468,6 +550,9 @@ void add_pass(Result& r, const PassTimes& t) {
   r.us_p99 = med([](const PassTimes& p) { return p.us_p99; });
   r.us_mean = med([](const PassTimes& p) { return p.us_mean; });
   for (std::size_t k = 0; k < r.phase_p50.size(); ++k) r.phase_p50[k] = med([k](const PassTimes& p) { return p.phase_p50[k]; });
+  for (std::size_t s = 0; s < r.update_us.size(); ++s)
+    for (std::size_t k = 0; k < r.update_us[s].size(); ++k)
+      r.update_us[s][k] = med([s, k](const PassTimes& p) { return p.update_us[s][k]; });
   r.seconds = 0;
   for (const PassTimes& p : r.passes) r.seconds += p.seconds;
 }
@@ -592,8 +677,8 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
 int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
-               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from"},
-              {"--quick"});
+               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from", "--predictor"},
+              {"--quick", "--update-poses"});
   if (a.help()) {
     std::cout << "usage: " << usage << "\n";
     return 0;
@@ -649,6 +734,10 @@ int body(int argc, char** argv) {
   c.dimension = positive(a, "--dimension", c.dimension, 2);
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
   c.repeat = positive(a, "--repeat", c.repeat);
+  c.update_poses = a.has("--update-poses");
+  c.predictor = a.get("--predictor", c.predictor);
+  if (c.predictor != "centroid" && c.predictor != "default")
+    throw cli::Args::usage_error("unknown --predictor '" + c.predictor + "' (centroid, default)");
   c.world.validate();
   for (std::size_t n : c.sizes)
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
@@ -659,7 +748,9 @@ int body(int argc, char** argv) {
     nlohmann::json j;
     j["schema"] = "regionmem.bench_scale/1";
     j["appearance"] = "synthetic";
-    j["predictor"] = "centroid (fitted once on the exploration prefix)";
+    j["predictor"] = c.predictor == "centroid" ? "centroid (fitted once on the exploration prefix)"
+                                               : "default: predict::DefaultRegionPredictor (fitted once on the exploration "
+                                                 "prefix, budget 1024 samples; observes each step's descriptor)";
     j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
                        {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
                        {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
@@ -672,6 +763,21 @@ int body(int argc, char** argv) {
                                        {"observation_noise_m", c.accept.observation.position_noise}}}};
     j["results"] = nlohmann::json::array();
     for (const auto& r : results) j["results"].push_back(to_json(r));
+    if (c.update_poses) {
+      j["update_poses_protocol"] =
+          "RegionMemory::update_poses on the region pass's final map; moved = the k newest nodes (recent) or k "
+          "random distinct nodes, a new draw per call (random); each moved to its true position + <= 2 cm, heading "
+          "+ <= 0.1 deg; 32 MiB of other memory written between calls (cold caches); us_per_call = median over calls";
+      j["update_poses"] = nlohmann::json::array();
+      for (const auto& r : results)
+        if (r.update_measured)
+          for (std::size_t k = 0; k < update_sizes.size(); ++k)
+            for (std::size_t s = 0; s < update_sets.size(); ++s)
+              j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
+                                           {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
+                                           {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size},
+                                           {"region_size_of_a_moved_node", r.update_moved_region[s][k]}});
+    }
     if (!a.has("--report")) return j;
     std::ofstream f(a.get("--report"), std::ios::trunc);
     f << j.dump(1) << "\n";
@@ -683,7 +789,11 @@ int body(int argc, char** argv) {
     for (std::size_t n : c.sizes)
       for (const auto& p : c.policies) {
         const Result r = in_child_process(p, [&] {
-          return p == "region" ? run<memory::RegionPolicy>(p, n, c) : run<memory::UnboundedPolicy>(p, n, c);
+          if (c.predictor == "default")
+            return p == "region" ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
+                                 : run<memory::UnboundedPolicy, predict::DefaultRegionPredictor>(p, n, c);
+          return p == "region" ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
+                               : run<memory::UnboundedPolicy, predict::CentroidRegionPredictor>(p, n, c);
         });
         if (pass == 0) {
           results.push_back(r);
@@ -697,6 +807,13 @@ int body(int argc, char** argv) {
                      r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
                      r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
                      static_cast<double>(r.peak_rss_kib) / 1024.0);
+        if (r.update_measured) {
+          std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
+          for (std::size_t u = 0; u < update_sizes.size(); ++u)
+            std::fprintf(stderr, " k=%zu %.1f / %.1f us (|C| %.0f / %.0f)", r.update_k[u], r.update_us[0][u], r.update_us[1][u],
+                         r.update_moved_region[0][u], r.update_moved_region[1][u]);
+          std::fprintf(stderr, " (recent / random)\n");
+        }
         (void)report();
       }
   }
