@@ -62,6 +62,7 @@
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/region_memory.hpp"
 
 using namespace regionmem;
@@ -69,6 +70,10 @@ using eval::ReplayGraph;
 using eval::ReplayId;
 
 namespace {
+
+/// The two policies bench-scale runs, by their registered names (memory/registry.hpp).
+std::string region_name() { return std::string(memory::policy_name<memory::RegionPolicy>()); }
+std::string unbounded_name() { return std::string(memory::policy_name<memory::UnboundedPolicy>()); }
 
 constexpr const char* usage =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
@@ -88,7 +93,7 @@ constexpr const char* usage =
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
-  std::vector<std::string> policies{"region", "unbounded"};
+  std::vector<std::string> policies{region_name(), unbounded_name()};
   std::size_t wm_size = 50, stm_size = 10, prefix = 6000, samples = 1000, window = 20, full_limit = 10000,
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
@@ -260,7 +265,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.policy = name;
   res.nodes = n;
   const std::size_t P = std::min(cfg.prefix, n);
-  const bool sampled_search = name == "unbounded" && n > cfg.full_limit;
+  const bool sampled_search = name == unbounded_name() && n > cfg.full_limit;
   // Sampled steps: windows of `window` consecutive steps, one window every `stride` steps.
   // The same windows at every size (the detection measure is defined on them); only `unbounded`
   // above --full-limit restricts its search to them.
@@ -324,7 +329,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   // nodes stay in STM (no flush_stm(), which would put N + STM nodes in WM for a step).
   RegionMemoryParams rp;
   rp.clustering = eval::harness_scattering();
-  rp.memory.capacity = name == "unbounded" ? std::max<std::size_t>(1, n) : cfg.wm_size;
+  rp.memory.capacity = name == unbounded_name() ? std::max<std::size_t>(1, n) : cfg.wm_size;
   rp.memory.stm_size = cfg.stm_size;
   rp.ema_alpha = 0.9f;
   auto rm = RegionMemory<PoseNode2d, Predictor, Policy>::adopt(
@@ -424,7 +429,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.descriptor_bytes = desc.data.capacity() * sizeof(float);
   res.regions = rm.clusterer().region_count();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  if (cfg.update_poses && name == "region") time_update_poses(rm, nodes, cfg.seed, res);
+  if (cfg.update_poses && name == region_name()) time_update_poses(rm, nodes, cfg.seed, res);
   return res;
 }
 
@@ -720,7 +725,8 @@ int body(int argc, char** argv) {
     std::stringstream ss(a.get("--policies"));
     std::string p;
     while (std::getline(ss, p, ',')) {
-      if (p != "region" && p != "unbounded") throw cli::Args::usage_error("unknown policy '" + p + "' (region, unbounded)");
+      if (p != region_name() && p != unbounded_name())
+        throw cli::Args::usage_error("unknown policy '" + p + "' (" + region_name() + ", " + unbounded_name() + ")");
       c.policies.push_back(p);
     }
   }
@@ -790,9 +796,9 @@ int body(int argc, char** argv) {
       for (const auto& p : c.policies) {
         const Result r = in_child_process(p, [&] {
           if (c.predictor == "default")
-            return p == "region" ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
+            return p == region_name() ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
                                  : run<memory::UnboundedPolicy, predict::DefaultRegionPredictor>(p, n, c);
-          return p == "region" ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
+          return p == region_name() ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
                                : run<memory::UnboundedPolicy, predict::CentroidRegionPredictor>(p, n, c);
         });
         if (pass == 0) {

@@ -23,6 +23,7 @@ if(REGIONMEM_BUILD_TESTS)
   # The same under ThreadSanitizer (scripts/test.sh builds it with -fsanitize=thread): no sleeps,
   # so the threads interleave as fast as they can.
   add_test(NAME example_threaded_host_tsan COMMAND regionmem-threaded-host --keyframes 10000 --compare)
-  regionmem_expect_error(example_threaded_host_bad_flag regionmem-threaded-host "--compare|--single-threaded"
-                         "--compare runs both modes")
+  # A usage error (exit status 2, the message and the usage text).
+  add_test(NAME example_threaded_host_bad_flag COMMAND regionmem-threaded-host --compare --single-threaded)
+  set_tests_properties(example_threaded_host_bad_flag PROPERTIES PASS_REGULAR_EXPRESSION "--compare runs both modes")
 endif()

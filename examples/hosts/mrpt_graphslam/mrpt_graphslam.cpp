@@ -86,6 +86,7 @@
 #include "cli.hpp"
 #include "policy_style.hpp"
 #include "regionmem/io/svg.hpp"
+#include "regionmem/memory/registry.hpp"
 #include "regionmem/predict/continual.hpp"
 #include "regionmem/region_memory.hpp"
 #include "scan_descriptor.hpp"
@@ -412,7 +413,8 @@ Json run(const Options& o) {
 
   // ---- regionmem ----
   RegionMemoryParams params;
-  params.memory.capacity = o.policy == "unbounded" ? std::max<std::size_t>(o.capacity, 1) : o.capacity;
+  const bool unbounded = std::is_same_v<Policy, memory::UnboundedPolicy>;
+  params.memory.capacity = unbounded ? std::max<std::size_t>(o.capacity, 1) : o.capacity;
   params.memory.stm_size = o.stm;
   RegionMemory<PoseNode2d, Model, Policy> rm(params, Model(predict::ContinualConfig{}));
   constexpr std::size_t learn_delay = 10, refresh_every = 10;
@@ -640,7 +642,7 @@ Json run(const Options& o) {
   Json j;
   j["rawlog"] = o.rawlog;
   j["policy"] = o.policy;
-  j["capacity"] = o.policy == "region" || o.policy == "rtabmap" ? Json(o.capacity) : Json();
+  j["capacity"] = unbounded ? Json() : Json(o.capacity);
   j["stm_size"] = o.stm;
   j["predictor"] = "ContinualRegionPredictor (on-line; learn delay 10, refresh every 10)";
   j["scans"] = scans.size();
@@ -689,7 +691,7 @@ Json run(const Options& o) {
 }
 
 constexpr const char* usage_text =
-    "regionmem-mrpt-graphslam --rawlog FILE --policy region|rtabmap|unbounded|none|odometry [--capacity N]\n"
+    "regionmem-mrpt-graphslam --rawlog FILE --policy region|rtabmap|proximity|unbounded|none|odometry [--capacity N]\n"
     "  [--stm 10] [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]\n"
     "  [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
     "  [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001] [--pose-tolerance-deg 0.01]\n"
@@ -738,14 +740,13 @@ int body(int argc, char** argv) {
   o.svg = args.get("--svg");
   o.map = args.get("--map");
   Json j;
-  if (o.policy == "region")
-    j = run<memory::RegionPolicy>(o);
-  else if (o.policy == "rtabmap")
-    j = run<memory::RtabmapPolicy>(o);
-  else if (o.policy == "unbounded" || o.policy == "none" || o.policy == "odometry")
+  if (o.policy == "none" || o.policy == "odometry")  // host modes: no loop search (memory unbounded)
     j = run<memory::UnboundedPolicy>(o);
+  else if (memory::is_policy_name(o.policy))
+    memory::with_policy(o.policy, [&](auto t) { j = run<typename decltype(t)::type>(o); });
   else
-    throw invalid_argument("unknown --policy '" + o.policy + "' (region, rtabmap, unbounded, none, odometry)");
+    throw invalid_argument("unknown --policy '" + o.policy + "' (" + memory::policy_names_text() +
+                           ", or the host modes none, odometry)");
   const std::string text = j.dump(1);
   std::cout << text << "\n";
   if (!o.out.empty()) {

@@ -113,7 +113,7 @@ constexpr const char* usage_text =
 const Run& reference_run(const std::vector<Run>& runs) {
   const Run* ref = nullptr;
   for (const auto& r : runs)
-    if (r.report.at("policy") == "unbounded") {
+    if (r.report.at("policy") == regionmem::memory::policy_name<regionmem::memory::UnboundedPolicy>()) {
       if (ref) throw std::runtime_error("two unbounded runs: '" + ref->report_path + "' and '" + r.report_path + "'");
       ref = &r;
     }
