@@ -245,14 +245,12 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   return p;
 }
 
-/// `policies`: names from replay_policy_names(). `Predictor`: see GardensPointPredictor.
-template <class Predictor = GardensPointPredictor>
-[[nodiscard]] GardensPointResult replay_gardens_point(
-    const std::vector<std::vector<float>>& map, const std::vector<std::vector<float>>& walk,
-    const std::vector<Eigen::Vector2d>& route, const std::string& session_name,
-    const std::vector<std::string>& policies, const GardensPointParams& prm, const ReplayProgress& progress = {}) {
-  prm.validate();
-  detail::check_policy_names(policies);
+namespace detail {
+
+/// invalid_argument / non_finite_value for inputs replay_gardens_point cannot replay.
+inline void check_gardens_point_input(const std::vector<std::vector<float>>& map,
+                                      const std::vector<std::vector<float>>& walk,
+                                      const std::vector<Eigen::Vector2d>& route) {
   if (map.empty() || walk.empty()) throw invalid_argument("replay_gardens_point: no map or no walk image");
   if (route.size() != map.size())
     throw invalid_argument("replay_gardens_point: " + std::to_string(route.size()) + " route positions for " +
@@ -263,15 +261,13 @@ template <class Predictor = GardensPointPredictor>
   for (std::size_t i = 0; i < route.size(); ++i)
     if (!route[i].allFinite())
       throw non_finite_value("replay_gardens_point: route position " + std::to_string(i) + " is not finite");
-  const std::size_t m = map.size(), w = walk.size(), dim = map.front().size();
-  if (dim == 0) throw invalid_argument("replay_gardens_point: descriptors have no value");
+}
 
-  GardensPointResult res;
-  res.session = session_name;
-  res.map_images = m;
-  res.walk_images = w;
-
-  // Nodes: the map walk (session 0) then the walk (session 1), at 1 Hz, heading along the route.
+/// The nodes: the map walk (session 0) then the walk (session 1, its first `w` images), at 1 Hz,
+/// heading along the route.
+[[nodiscard]] inline std::vector<GroundTruthNode> gardens_point_nodes(const std::vector<Eigen::Vector2d>& route,
+                                                                      std::size_t w, double metres_per_unit) {
+  const std::size_t m = route.size();
   std::vector<GroundTruthNode> nodes;
   nodes.reserve(m + w);
   auto heading_at = [&](std::size_t i) {
@@ -282,37 +278,69 @@ template <class Predictor = GardensPointPredictor>
   for (int s = 0; s < 2; ++s)
     for (std::size_t i = 0; i < (s == 0 ? m : w); ++i)
       nodes.push_back(
-          GroundTruthNode{route[i] * prm.metres_per_unit, m > 1 ? heading_at(i) : 0.0, static_cast<double>(i), s});
-  for (std::size_t i = 0; i < m; ++i) res.route.push_back(nodes[i].position);
+          GroundTruthNode{route[i] * metres_per_unit, m > 1 ? heading_at(i) : 0.0, static_cast<double>(i), s});
+  return nodes;
+}
 
-  // Ground truth: walk image i matches map images i ± window (nearest first); one event.
+/// Ground truth: walk image i matches map images i ± window (nearest first); one event.
+[[nodiscard]] inline GroundTruth gardens_point_truth(std::size_t m, std::size_t w, std::size_t window) {
   GroundTruth gt;
   gt.matches.resize(m + w);
   gt.event_of.assign(m + w, GroundTruth::no_event);
   for (std::size_t i = 0; i < w; ++i) {
     auto& mt = gt.matches[m + i];
     mt.push_back(i);
-    for (std::size_t k = 1; k <= prm.match_window; ++k) {
+    for (std::size_t k = 1; k <= window; ++k) {
       if (i >= k) mt.push_back(i - k);
       if (i + k < m) mt.push_back(i + k);
     }
     gt.event_of[m + i] = 0;
   }
   gt.events.push_back(LoopEvent{m, m + w - 1, w, 1});
+  return gt;
+}
 
-  // Regions of the map: the clusterer on the normalised route, each image linked to the previous.
-  {
-    using Node = PointNode<Eigen::Vector2d>;
-    MapGraph<Node> g;
-    clustering::ScatteringClusterer<MapGraph<Node>, Euclidean> c(g, prm.scattering);
-    for (std::size_t i = 0; i < m; ++i) {
-      g.add_node(Node{static_cast<std::int64_t>(i), route[i]});
-      if (i > 0) g.add_link(static_cast<std::int64_t>(i - 1), static_cast<std::int64_t>(i), LinkKind::odometry);
-      c.add_node(static_cast<std::int64_t>(i));
-    }
-    for (std::size_t i = 0; i < m; ++i) res.region_of.push_back(c.region_of(static_cast<std::int64_t>(i)));
-    res.regions = c.region_count();
+/// Regions of the map: the clusterer on the normalised route, each image linked to the previous
+/// (res.region_of, res.regions).
+inline void cluster_route(const std::vector<Eigen::Vector2d>& route, const clustering::ScatteringParams& scattering,
+                          GardensPointResult& res) {
+  using Node = PointNode<Eigen::Vector2d>;
+  MapGraph<Node> g;
+  clustering::ScatteringClusterer<MapGraph<Node>, Euclidean> c(g, scattering);
+  const std::size_t m = route.size();
+  for (std::size_t i = 0; i < m; ++i) {
+    g.add_node(Node{static_cast<std::int64_t>(i), route[i]});
+    if (i > 0) g.add_link(static_cast<std::int64_t>(i - 1), static_cast<std::int64_t>(i), LinkKind::odometry);
+    c.add_node(static_cast<std::int64_t>(i));
   }
+  for (std::size_t i = 0; i < m; ++i) res.region_of.push_back(c.region_of(static_cast<std::int64_t>(i)));
+  res.regions = c.region_count();
+}
+
+}  // namespace detail
+
+/// `policies`: names from replay_policy_names(). `Predictor`: see GardensPointPredictor.
+template <class Predictor = GardensPointPredictor>
+[[nodiscard]] GardensPointResult replay_gardens_point(
+    const std::vector<std::vector<float>>& map, const std::vector<std::vector<float>>& walk,
+    const std::vector<Eigen::Vector2d>& route, const std::string& session_name,
+    const std::vector<std::string>& policies, const GardensPointParams& prm, const ReplayProgress& progress = {}) {
+  prm.validate();
+  detail::check_policy_names(policies);
+  detail::check_gardens_point_input(map, walk, route);
+  const std::size_t m = map.size(), w = walk.size(), dim = map.front().size();
+  if (dim == 0) throw invalid_argument("replay_gardens_point: descriptors have no value");
+
+  GardensPointResult res;
+  res.session = session_name;
+  res.map_images = m;
+  res.walk_images = w;
+
+  const std::vector<GroundTruthNode> nodes = detail::gardens_point_nodes(route, w, prm.metres_per_unit);
+  for (std::size_t i = 0; i < m; ++i) res.route.push_back(nodes[i].position);
+
+  const GroundTruth gt = detail::gardens_point_truth(m, w, prm.match_window);
+  detail::cluster_route(route, prm.scattering, res);
   std::vector<RegionId> truth(m + w, no_region);
   for (std::size_t i = 0; i < m; ++i) truth[i] = res.region_of[i];
   for (std::size_t i = 0; i < w; ++i) truth[m + i] = res.region_of[i];
