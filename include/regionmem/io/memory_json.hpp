@@ -99,6 +99,46 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
   out += '}';
 }
 
+/// One row of a memory document's "nodes" ([id, place, region | null, weight(, entered)]),
+/// cross-checked against `graph` and marked in `seen` (by graph index). Throws format_error.
+template <class Id, class Graph, class Where>
+[[nodiscard]] typename memory::MemorySnapshot<Id>::Node memory_node_row(const std::vector<nlohmann::json>& n,
+                                                                        const Where& where, const Graph& graph,
+                                                                        std::vector<char>& seen, std::uint64_t clock) {
+  typename memory::MemorySnapshot<Id>::Node node{};
+  node.id = id_at<Id>(n[0], [&] { return where() + "[0]"; });
+  if (!graph.contains(node.id))
+    throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " is not in the graph");
+  const auto gi = graph.index_of(node.id);
+  if (seen[static_cast<std::size_t>(gi)])
+    throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
+  seen[static_cast<std::size_t>(gi)] = 1;
+  try {
+    node.place = memory::place_from_string(n[1].get_ref<const std::string&>());
+  } catch (const error& e) {
+    throw format_error(where() + "[1]: " + e.what());
+  }
+  if (n[2].is_null())
+    node.region = no_region;
+  else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region)
+    node.region = n[2].get<RegionId>();
+  else
+    throw format_error(where() + "[2]: expected a region id or null");
+  if (!n[3].is_number_integer() || n[3].get<long long>() < 0 || n[3].get<long long>() > std::numeric_limits<int>::max())
+    throw format_error(where() + "[3]: expected a weight >= 0");
+  node.weight = n[3].get<int>();
+  if (n.size() == 5) {
+    if (node.place != memory::Place::wm)
+      throw format_error(where() + "[4]: only a WM node has an entry step (this one is in " +
+                         std::string(memory::to_string(node.place)) + ")");
+    if (!n[4].is_number_unsigned() || n[4].get<std::uint64_t>() > clock)
+      throw format_error(where() + "[4]: expected the step the node entered WM, an unsigned integer <= clock " +
+                         std::to_string(clock));
+    node.entered = n[4].get<std::uint64_t>();
+  }
+  return node;
+}
+
 /// Reads a memory_schema document indexed at `doc`, cross-checked against `graph` (see the
 /// file comment). Throws format_error; builds a new value.
 template <class Graph>
@@ -143,40 +183,7 @@ template <class Graph>
       throw format_error(where() +
                          ": expected [id, place, region | null, weight] or, for a WM node, [id, \"wm\", region | null, "
                          "weight, entered]");
-    typename memory::MemorySnapshot<Id>::Node node{};
-    node.id = id_at<Id>(n[0], [&] { return where() + "[0]"; });
-    if (!graph.contains(node.id))
-      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) +
-                         " is not in the graph");
-    const auto gi = graph.index_of(node.id);
-    if (seen[static_cast<std::size_t>(gi)])
-      throw format_error(where() + ": node " + std::to_string(static_cast<long long>(node.id)) + " listed twice");
-    seen[static_cast<std::size_t>(gi)] = 1;
-    try {
-      node.place = memory::place_from_string(n[1].get_ref<const std::string&>());
-    } catch (const error& e) {
-      throw format_error(where() + "[1]: " + e.what());
-    }
-    if (n[2].is_null())
-      node.region = no_region;
-    else if (n[2].is_number_unsigned() && n[2].get<std::uint64_t>() < no_region)
-      node.region = n[2].get<RegionId>();
-    else
-      throw format_error(where() + "[2]: expected a region id or null");
-    if (!n[3].is_number_integer() || n[3].get<long long>() < 0 ||
-        n[3].get<long long>() > std::numeric_limits<int>::max())
-      throw format_error(where() + "[3]: expected a weight >= 0");
-    node.weight = n[3].get<int>();
-    if (n.size() == 5) {
-      if (node.place != memory::Place::wm)
-        throw format_error(where() + "[4]: only a WM node has an entry step (this one is in " +
-                           std::string(memory::to_string(node.place)) + ")");
-      if (!n[4].is_number_unsigned() || n[4].get<std::uint64_t>() > s.clock)
-        throw format_error(where() + "[4]: expected the step the node entered WM, an unsigned integer <= clock " +
-                           std::to_string(s.clock));
-      node.entered = n[4].get<std::uint64_t>();
-    }
-    s.nodes.push_back(node);
+    s.nodes.push_back(memory_node_row<Id>(n, where, graph, seen, s.clock));
   }
   const JsonPlace* stm = doc.find("stm");
   if (!stm || !stm->is_array()) throw format_error("stm: expected an array");
