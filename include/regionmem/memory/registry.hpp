@@ -53,7 +53,8 @@ constexpr void for_each_policy(F&& f) {
   std::apply([&](const auto&... p) { (f(p), ...); }, policies);
 }
 
-/// The registered name of Policy (a compile error when Policy is not registered).
+/// The registered name of Policy; invalid_argument when Policy is not registered (a compile
+/// error where the call is a constant expression).
 template <class Policy>
 [[nodiscard]] constexpr std::string_view policy_name() {
   std::string_view out;
