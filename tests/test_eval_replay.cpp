@@ -72,6 +72,20 @@ TEST_CASE("replay core: tally books detections, false accepts and percentiles") 
   CHECK(t.step_percentile(0.99) == 5);
 }
 
+TEST_CASE("replay core: the per-step summary (loads_per_step) is mean, nearest-rank p95, max and sum") {
+  const StepSummary none = summarize_steps({});
+  CHECK((none.mean == 0 && none.p95 == 0 && none.max == 0 && none.total == 0));
+  std::vector<double> loads(19, 1.0);
+  loads.push_back(9.0);  // 20 steps: the 19th smallest is the p95 (ceil(0.95 * 20) = 19)
+  const StepSummary s = summarize_steps(loads);
+  CHECK(s.total == 28.0);
+  CHECK(s.mean == 1.4);
+  CHECK(s.p95 == 1.0);
+  CHECK(s.max == 9.0);
+  loads.push_back(9.0);  // 21 steps: ceil(19.95) = 20, a 9
+  CHECK(summarize_steps(loads).p95 == 9.0);
+}
+
 #include "regionmem/eval/replay.hpp"
 
 namespace {

@@ -22,4 +22,20 @@ REGIONMEM_BEGIN_NAMESPACE
   return v[idx];
 }
 
+/// Mean, 95th percentile (nearest rank, as percentile()), maximum and sum of per-step samples
+/// (e.g. the LTM loads of each step: the replay's and the MRPT host's `loads_per_step`); all 0
+/// for no sample. O(n).
+struct StepSummary {
+  double mean = 0, p95 = 0, max = 0, total = 0;
+};
+[[nodiscard]] inline StepSummary summarize_steps(const std::vector<double>& v) {
+  StepSummary s;
+  if (v.empty()) return s;
+  for (double x : v) s.total += x;
+  s.mean = s.total / static_cast<double>(v.size());
+  s.p95 = percentile(v, 0.95);
+  s.max = *std::max_element(v.begin(), v.end());
+  return s;
+}
+
 REGIONMEM_END_NAMESPACE

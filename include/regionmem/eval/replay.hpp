@@ -408,9 +408,9 @@ inline void finish_run(PolicyRun& run, const Tally& tally) {
   run.false_accepts_beyond_15m = static_cast<std::size_t>(
       std::count_if(tally.false_accept_m.begin(), tally.false_accept_m.end(), [](double d) { return d > 15.0; }));
   run.retrieved_per_step = tally.steps ? static_cast<double>(tally.retrieved) / static_cast<double>(tally.steps) : 0.0;
-  run.loads_p95 = percentile(tally.loads, 0.95);
-  run.loads_max =
-      tally.loads.empty() ? 0 : static_cast<std::size_t>(*std::max_element(tally.loads.begin(), tally.loads.end()));
+  const StepSummary loads = summarize_steps(tally.loads);
+  run.loads_p95 = loads.p95;
+  run.loads_max = static_cast<std::size_t>(loads.max);
   run.loads_total = tally.retrieved;
   run.predictor_top1 =
       tally.top1_nodes ? static_cast<double>(tally.top1_hits) / static_cast<double>(tally.top1_nodes) : -1.0;
