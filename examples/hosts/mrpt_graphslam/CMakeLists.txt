@@ -2,8 +2,13 @@
 # regionmem inside MRPT's laser graph-SLAM parts (docs/hosts.md). Added by examples/CMakeLists.txt
 # only when find_package(mrpt-slam) and find_package(mrpt-graphslam) succeed (Debian:
 # libmrpt-slam-dev libmrpt-graphslam-dev; scripts/deps.sh installs them).
+# The host's on-disk LTM (ltm_store.hpp) needs SQLite (found by the top-level CMakeLists.txt).
+if(NOT TARGET SQLite::SQLite3)
+  message(STATUS "regionmem: SQLite not found; regionmem-mrpt-graphslam is not built")
+  return()
+endif()
 regionmem_example(mrpt-graphslam mrpt_graphslam.cpp)
-target_link_libraries(regionmem-mrpt-graphslam PRIVATE mrpt::slam mrpt::graphslam)
+target_link_libraries(regionmem-mrpt-graphslam PRIVATE mrpt::slam mrpt::graphslam SQLite::SQLite3)
 target_include_directories(regionmem-mrpt-graphslam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 # regionmem-mrpt-picture: several runs of the host compared (table, side-by-side SVG and PNG); MRPT-free,
@@ -27,6 +32,24 @@ if(REGIONMEM_BUILD_TESTS)
   set_tests_properties(example_mrpt_graphslam_intel PROPERTIES PASS_REGULAR_EXPRESSION "\"closures_accepted\": [1-9][0-9]")
   regionmem_expect_error(example_mrpt_graphslam_bad_policy regionmem-mrpt-graphslam
                          "--rawlog|/nonexistent|--policy|best" "unknown --policy")
+  # The oracle row needs ground-truth poses, which the logs do not have: refused, named.
+  regionmem_expect_error(example_mrpt_graphslam_oracle regionmem-mrpt-graphslam
+                         "--rawlog|${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog|--policy|oracle-region"
+                         "'oracle-region' is an oracle")
+endif()
+
+# The step budget and the on-disk LTM on the first 3000 scans of the shipped Intel log (about
+# 0.5 s per run): RegionPolicy at N = 20 never loads more than --max-loads 2 in a step (uncapped it
+# loads up to 15); RegionPolicy at N = 20 accepts the same closures with its LTM scans on disk.
+if(REGIONMEM_BUILD_TESTS)
+  set(_check ${CMAKE_CURRENT_SOURCE_DIR}/check_host.cmake)
+  set(_slice "--rawlog|${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog|--policy|region|--capacity|20|--max-scans|3000")
+  add_test(NAME example_mrpt_graphslam_max_loads
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_cap -DMODE=cap -DCAP=2 -P ${_check})
+  add_test(NAME example_mrpt_graphslam_ltm_on_disk
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_disk -DMODE=disk -P ${_check})
 endif()
 
 # The demo's pipeline (scripts/demo.sh) on the first 3000 scans of the shipped log (needs no data

@@ -28,14 +28,21 @@
 //      (5 cm, 1°), and regionmem uses positions at the scale of metres (keyframes 0.5 m apart,
 //      RTAB-Map's 10 m local radius, R_ub 40 m). regionmem's poses stay within the tolerance of
 //      the optimiser's; the parts of the map a closure barely moves cost nothing;
-//   5. rm.decide(highest hypothesis, accepted): the memory step (what the host would load from
-//      and park in its database; the scans of LTM nodes are never searched);
+//   5. rm.decide(highest hypothesis, accepted): the memory step; with --ltm-on-disk the host
+//      writes d.transferred's scans to its database and reads d.retrieved's back (the scans of
+//      LTM nodes are never searched);
 //   6. the continual region model learns node (k − 10) with its current region; refresh() every
 //      10 keyframes.
 //
-// Policies: region (RegionPolicy, paper Algorithm 1), rtabmap (the faithful RtabmapPolicy),
-// unbounded (every node older than the STM is a candidate), none (no loop search: the ICP chain
-// alone) and odometry (the raw wheel odometry: no ICP, no search; for the relations metric).
+// Policies (--policy): every policy of the registry (memory/registry.hpp: region = RegionPolicy,
+// paper Algorithm 1; rtabmap = the faithful RtabmapPolicy; proximity; unbounded = every node older
+// than the STM is a candidate) and the replay's control rows (eval::detail::control_rows:
+// region-oldest-first, random and random-uncapped = the region policy's parts with seeded random
+// region scores, rtabmap-raised = RTAB-Map with --raised-retrieved / --raised-local-retrieved),
+// plus the host modes none (no loop search: the ICP chain alone) and odometry (the raw wheel
+// odometry: no ICP, no search; for the relations metric). oracle-region is refused: it needs the
+// true region from ground-truth poses, which the logs do not have. --max-loads K caps the LTM loads
+// of every step (MemoryParams::max_loads; 0 = uncapped, the paper's setting) as in regionmem-replay.
 // The region predictor is predict::ContinualRegionPredictor (the facade forwards every region
 // change to it): it learns on-line from the map as it grows, with no exploration pass and no
 // offline fit; the shipped DefaultRegionPredictor would need a periodic fit() over a training set.
@@ -46,14 +53,21 @@
 // it); ACES is run with the same values. Field of view: the Radish rawlogs say 90°; the host sets
 // 180° (Options::fov_deg), which the CARMEN scans are (with 90° ICP finds half of each rotation).
 //
-// Storage: the host keeps every keyframe's scan in RAM (for the map picture); the loop search
-// touches only the WM candidates' scans, as a host with an LTM database would.
+// Storage: without --ltm-on-disk every keyframe's scan stays in RAM; the loop search still reads
+// only the WM candidates' scans. With --ltm-on-disk FILE (ltm_store.hpp, SQLite, one row per
+// keyframe: the points and the descriptor) the scans of LTM nodes live in FILE only: a keyframe in
+// d.transferred is written (once) and dropped from RAM, one in d.retrieved is read back; the loop
+// search throws if a WM candidate's scan is not in RAM. The closures and poses are the same either
+// way (the rows hold the exact floats). The report gives the loads per step ("loads_per_step":
+// mean, p95, max; "loads_total"), the milliseconds of the step's loads and writes per keyframe
+// ("ltm_on_disk") and the peak RSS. The rawlog is read as a stream, never held in RAM.
 //
 // Usage: regionmem-mrpt-graphslam --rawlog FILE --policy P [--capacity N] [--stm 10]
 //          [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]
 //          [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness G] [--min-gap G]
 //          [--verify K] [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001]
-//          [--pose-tolerance-deg 0.01]
+//          [--pose-tolerance-deg 0.01] [--max-loads K] [--region-order oldest-first|spread]
+//          [--control-seed S] [--raised-retrieved 7 --raised-local-retrieved 6] [--ltm-on-disk FILE]
 // Output: the JSON report on stdout (and --out); progress on stderr; --map writes the optimised
 // map's geometry (regionmem.mrpt_map/1: occupied 10 cm cells, keyframe trajectory) for
 // regionmem-mrpt-picture, which draws several runs side by side (scripts/demo.sh).
@@ -65,18 +79,27 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
+
+#include <sys/resource.h>
 
 #include <mrpt/graphs/CNetworkOfPoses.h>
 #include <mrpt/graphslam/levmarq.h>
+#include <mrpt/io/CFileGZInputStream.h>
 #include <mrpt/maps/CSimplePointsMap.h>
+#include <mrpt/obs/CActionCollection.h>
 #include <mrpt/obs/CObservation2DRangeScan.h>
 #include <mrpt/obs/CObservationOdometry.h>
 #include <mrpt/obs/CRawlog.h>
+#include <mrpt/obs/CSensoryFrame.h>
 #include <mrpt/poses/CPose2D.h>
 #include <mrpt/poses/CPosePDFGaussian.h>
 #include <mrpt/poses/CPosePDFGaussianInf.h>
@@ -84,7 +107,10 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "ltm_store.hpp"
 #include "policy_style.hpp"
+#include "regionmem/core/statistics.hpp"
+#include "regionmem/eval/replay.hpp"
 #include "regionmem/io/svg.hpp"
 #include "regionmem/memory/registry.hpp"
 #include "regionmem/predict/continual.hpp"
@@ -108,6 +134,8 @@ double deg(double r) { return r * 180.0 / std::numbers::pi; }
 
 struct Options {
   std::string rawlog, policy, reference, clf, relations, out, svg, map;
+  std::string ltm_file;  ///< --ltm-on-disk: the SQLite file of the LTM scans (empty: every scan in RAM)
+  eval::ReplayBudget budget;  ///< --max-loads and the control rows' settings, as the replay's
   std::size_t capacity = 50, stm = 10, max_scans = 0, min_gap = 30, verify = 3;
   double goodness = 0.80;
   double fov_deg = 180.0;
@@ -122,13 +150,38 @@ struct ScanRef {
   CPose2D offset;  ///< odometry from the keyframe's scan to this scan
 };
 
+/// A keyframe. With --ltm-on-disk, `points`, `pts` and `descriptor` are dropped from RAM while
+/// the keyframe is in LTM (its row is in the file) and loaded back when the memory retrieves it.
 struct Keyframe {
-  CPose2D odometry;  ///< raw wheel odometry at the scan
-  mrpt::maps::CSimplePointsMap points;
-  std::vector<mrpt_host::Point2> pts;
+  CPose2D odometry;                                      ///< raw wheel odometry at the scan
+  std::unique_ptr<mrpt::maps::CSimplePointsMap> points;  ///< the scan as ICP reads it; null: on disk only
+  std::vector<mrpt_host::Point2> pts;                    ///< the same points (sensor frame), for the descriptor
   std::vector<float> descriptor;
-  double path = 0;  ///< odometry path length from the first keyframe (m)
+  double path = 0;      ///< odometry path length from the first keyframe (m)
+  bool stored = false;  ///< its row is in the LTM file
+  [[nodiscard]] bool resident() const { return points != nullptr; }
 };
+
+/// The scan points of `points` as (x, y, z) floats, and back (the LTM file's row).
+std::vector<float> xyz_of(const mrpt::maps::CSimplePointsMap& points) {
+  std::vector<float> v(3 * points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) points.getPoint(i, v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+  return v;
+}
+void set_points(Keyframe& kf, const std::vector<float>& xyz) {
+  const std::size_t n = xyz.size() / 3;
+  std::vector<float> x(n), y(n), z(n);
+  kf.pts.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    x[i] = xyz[3 * i];
+    y[i] = xyz[3 * i + 1];
+    z[i] = xyz[3 * i + 2];
+    kf.pts[i] = {x[i], y[i]};
+  }
+  kf.points = std::make_unique<mrpt::maps::CSimplePointsMap>();
+  kf.points->insertionOptions.minDistBetweenLaserPoints = 0;
+  kf.points->setAllPoints(x, y, z);
+}
 
 struct Closure {
   Id a, b;  ///< a older
@@ -288,13 +341,14 @@ bool same_pair(const Closure& x, const Closure& y) {
 
 /// Scan points (range <= 15 m) in the optimised frames, binned into `cell` cells: the number of
 /// points per cell, ordered by cell.
-std::map<std::pair<long, long>, int> occupied_cells(const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose,
+using ScanPoints = std::vector<std::vector<mrpt_host::Point2>>;  ///< every keyframe's points
+std::map<std::pair<long, long>, int> occupied_cells(const ScanPoints& kfs, const std::vector<CPose2D>& pose,
                                                     double cell) {
   std::map<std::pair<long, long>, int> occupied;
   for (std::size_t k = 0; k < kfs.size(); ++k) {
     const CPose2D& p = pose[k];
     const double c = std::cos(p.phi()), s = std::sin(p.phi());
-    for (const auto& q : kfs[k].pts) {
+    for (const auto& q : kfs[k]) {
       if (std::hypot(q.x, q.y) > 15.0) continue;
       const double x = p.x() + c * q.x - s * q.y, y = p.y() + s * q.x + c * q.y;
       ++occupied[{std::lround(x / cell), std::lround(y / cell)}];
@@ -306,7 +360,7 @@ std::map<std::pair<long, long>, int> occupied_cells(const std::deque<Keyframe>& 
 /// The optimised map's geometry (regionmem.mrpt_map/1): the 10 cm cells holding >= 2 scan points
 /// (flattened integer pairs: x = ix * cell_m, y = iy * cell_m) and the keyframe trajectory
 /// (flattened x, y pairs, keyframe order). The closures are in the report.
-void write_map(const std::string& path, const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose) {
+void write_map(const std::string& path, const ScanPoints& kfs, const std::vector<CPose2D>& pose) {
   const double cell = 0.10;
   Json cells = Json::array(), trajectory = Json::array();
   for (const auto& [k, n] : occupied_cells(kfs, pose, cell))
@@ -323,7 +377,7 @@ void write_map(const std::string& path, const std::deque<Keyframe>& kfs, const s
   if (!(f << j.dump() << "\n")) throw std::runtime_error("cannot write '" + path + "'");
 }
 
-void write_svg(const Options& o, const std::deque<Keyframe>& kfs, const std::vector<CPose2D>& pose,
+void write_svg(const Options& o, const ScanPoints& kfs, const std::vector<CPose2D>& pose,
                const std::vector<Closure>& closures, const std::vector<Closure>& reference, const std::string& title) {
   // Scan points in the optimised frames, binned into 10 cm cells (one dot per occupied cell).
   const double cell = 0.10;
@@ -403,305 +457,549 @@ inline Json reference_report(const std::string& file, const std::vector<Closure>
           {"misses", final_misses}};
 }
 
+/// The host's modes besides the memory policies: no loop search (the ICP chain alone) and the raw
+/// wheel odometry (no ICP either); both run with unbounded memory.
+constexpr std::string_view mode_none = "none", mode_odometry = "odometry";
+
+double ms_since(clock_type::time_point t0) { return us_since(t0) / 1e3; }
+
+Json summary_json(const StepSummary& s) { return {{"mean", s.mean}, {"p95", s.p95}, {"max", s.max}}; }
+
+/// Peak resident set size of the process so far (MiB; getrusage's ru_maxrss).
+double peak_rss_mib() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;
+}
+
+/// The LTM on disk (--ltm-on-disk) and what it cost: per keyframe, the milliseconds of the step's
+/// loads (d.retrieved: read, rebuild the points map) and of its writes (d.transferred keyframes
+/// whose row is not yet in the file; then dropped from RAM).
+struct DiskLtm {
+  explicit DiskLtm(const std::string& path) : store(path), file(path) {}
+  mrpt_host::ScanStore store;
+  std::string file;
+  std::vector<double> load_ms, write_ms;
+  std::size_t rows_written = 0, scans_loaded = 0, extra_reads = 0, resident = 0, max_resident = 0;
+};
+
+/// The SLAM loop of the file comment, one object per run: scan() is steps 0-6 for one laser scan,
+/// report() the JSON report.
 template <class Policy>
-Json run(const Options& o) {
-  // ---- the log ----
-  mrpt::obs::CRawlog log;
-  if (!log.loadFromRawLogFile(o.rawlog)) throw std::runtime_error("cannot read rawlog '" + o.rawlog + "'");
-  const bool search = o.policy != "none" && o.policy != "odometry";
-  const bool use_icp = o.policy != "odometry";
+class Slam {
+ public:
+  using Predictor = eval::detail::RowPredictor<Model>;
+  using Memory = RegionMemory<PoseNode2d, Predictor, Policy>;
 
-  // ---- regionmem ----
-  RegionMemoryParams params;
-  const bool unbounded = std::is_same_v<Policy, memory::UnboundedPolicy>;
-  params.memory.capacity = unbounded ? std::max<std::size_t>(o.capacity, 1) : o.capacity;
-  params.memory.stm_size = o.stm;
-  RegionMemory<PoseNode2d, Model, Policy> rm(params, Model(predict::ContinualConfig{}));
-  constexpr std::size_t learn_delay = 10, refresh_every = 10;
+  Slam(const Options& o, Policy policy, const eval::detail::ReplayRow& row)
+      : o_(o),
+        row_(row),
+        rm_(memory_params(o, row), Predictor(Model(predict::ContinualConfig{}), row.scores, row.control_seed),
+            std::move(policy)),
+        search_(o.policy != mode_none && o.policy != mode_odometry),
+        use_icp_(o.policy != mode_odometry),
+        reference_(o.reference.empty() ? std::vector<Closure>{} : read_reference(o.reference)) {
+    configure_icp(odo_icp_, loop_icp_);
+    graph_.root = 0;
+    if (!o.ltm_file.empty()) ltm_.emplace(o.ltm_file);
+  }
 
-  // ---- MRPT: ICP and the pose graph ----
-  mrpt::slam::CICP odo_icp, loop_icp;
-  configure_icp(odo_icp, loop_icp);
-  mrpt::graphs::CNetworkOfPoses2DInf graph;
-  graph.root = 0;
-  const auto information = edge_information();
+  /// One laser scan with the wheel odometry at it: steps 0-6 when it makes a keyframe.
+  void scan(const mrpt::obs::CObservation2DRangeScan& s, const CPose2D& odometry) {
+    // 0. Keyframe decision from odometry.
+    if (!kfs_.empty()) {
+      const CPose2D since = odometry - kfs_.back().odometry;
+      if (std::hypot(since.x(), since.y()) < o_.kf_dist && std::abs(wrap(since.phi())) < o_.kf_angle) {
+        scans_.push_back({static_cast<Id>(kfs_.size() - 1), since});
+        return;
+      }
+    }
+    const Id id = static_cast<Id>(kfs_.size());
+    scans_.push_back({id, CPose2D(0, 0, 0)});
+    Keyframe kf = make_keyframe(s, odometry);
+    ++t_.keyframes;
+    const CPose2D pose = odometry_edge(id, kf);  // 1.
+    add_to_memory(id, pose, std::move(kf));      // 2.
+    const Search found = search_ ? loop_search(id, pose) : Search{};  // 3. and 4.
+    book_misses(id);
+    memory_step(id, found);  // 5. and 6.
+    if (t_.keyframes % 250 == 0)
+      std::cerr << "[" << o_.policy << "] keyframe " << t_.keyframes << ", scan " << scans_.size() << ", closures "
+                << closures_.size() << ", WM " << rm_.memory().wm_size() << ", " << std::llround(us_since(t_start_) / 1e6)
+                << " s\n";
+  }
+  [[nodiscard]] std::size_t scans() const { return scans_.size(); }
 
-  std::deque<Keyframe> kfs;  // never relocated: a CSimplePointsMap's cached KD-tree refers to the map
-  std::vector<ScanRef> scans;
-  std::vector<Closure> closures;
-  const std::vector<Closure> reference = o.reference.empty() ? std::vector<Closure>{} : read_reference(o.reference);
-  Json misses = Json::array();  // reference closures this run missed: memory or search
-  Timing t;
-  std::size_t retrieved = 0, transferred = 0, max_wm = 0, odo_icp_fallback = 0, rejected_consistency = 0, rejected_ambiguous = 0,
-              rejected_goodness = 0;
-  std::optional<CPose2D> odometry;
-  const auto t_start = clock_type::now();
+  /// The JSON report (and --svg / --map).
+  Json report() {
+    std::vector<CPose2D> kf_pose(kfs_.size());
+    for (std::size_t k = 0; k < kfs_.size(); ++k) kf_pose[k] = pose_of(static_cast<Id>(k));
+    std::vector<CPose2D> scan_pose(scans_.size());
+    for (std::size_t k = 0; k < scans_.size(); ++k)
+      scan_pose[k] = kf_pose[static_cast<std::size_t>(scans_[k].keyframe)] + scans_[k].offset;
+    Json j = run_json();
+    j["poses_passed_per_optimisation"] =
+        t_.optimisations ? static_cast<double>(t_.poses_passed) / static_cast<double>(t_.optimisations) : 0.0;
+    j["cost_us_per_keyframe"] = cost_json();
+    j["wall_s"] = us_since(t_start_) / 1e6;
+    if (!o_.reference.empty())
+      j["reference"] = reference_report(o_.reference, reference_, closures_, kfs_.size(), misses_);
+    if (!o_.relations.empty()) {
+      j["relations"] = relations_metric(scan_pose, flaser_times(o_.clf), read_relations(o_.relations));
+      j["relations"]["metric"] = "Kümmerle et al. 2009, absolute errors over aces.relations";
+    }
+    j["peak_rss_mib"] = peak_rss_mib();  // before the pictures read every scan back
+    if (!o_.svg.empty() || !o_.map.empty()) {
+      const ScanPoints points = all_points();
+      if (!o_.svg.empty())
+        write_svg(o_, points, kf_pose, closures_, reference_,
+                  o_.policy + (j["capacity"].is_null() ? std::string() : " N=" + std::to_string(o_.capacity)) + ", " +
+                      std::to_string(kfs_.size()) + " keyframes");
+      if (!o_.map.empty()) write_map(o_.map, points, kf_pose);
+    }
+    return j;
+  }
 
-  auto pose_of = [&](Id id) { return graph.nodes.at(static_cast<mrpt::graphs::TNodeID>(id)); };
-  // Only the poses that moved by more than the tolerance from the pose regionmem holds.
-  auto give_poses_back = [&] {
-    std::vector<typename decltype(rm)::PoseUpdate> up;
-    for (const auto& [id, p] : graph.nodes) {
-      const PoseNode2d& held = rm.graph().node(static_cast<Id>(id));
-      if (std::hypot(p.x() - held.position.x(), p.y() - held.position.y()) <= o.pose_tol_m &&
-          std::abs(deg(wrap(p.phi() - held.heading))) <= o.pose_tol_deg)
+ private:
+  struct Search {
+    std::optional<Id> hypothesis;  ///< the most similar candidate, accepted or not
+    bool accepted = false;
+  };
+  static constexpr bool unbounded_ = std::is_same_v<Policy, memory::UnboundedPolicy>;
+  static constexpr std::size_t learn_delay_ = 10, refresh_every_ = 10;
+
+  const Options& o_;
+  eval::detail::ReplayRow row_;
+  Memory rm_;
+  bool search_, use_icp_;
+  mrpt::slam::CICP odo_icp_, loop_icp_;
+  mrpt::graphs::CNetworkOfPoses2DInf graph_;
+  const mrpt::math::CMatrixDouble33 information_ = edge_information();
+  std::deque<Keyframe> kfs_;
+  std::vector<ScanRef> scans_;
+  std::vector<Closure> closures_;
+  const std::vector<Closure> reference_;
+  Json misses_ = Json::array();  // reference closures this run missed: memory or search
+  Timing t_;
+  std::size_t retrieved_ = 0, transferred_ = 0, max_wm_ = 0, odo_icp_fallback_ = 0, rejected_consistency_ = 0,
+              rejected_ambiguous_ = 0, rejected_goodness_ = 0;
+  std::vector<double> loads_;  ///< d.retrieved.size() of every keyframe's step
+  std::optional<DiskLtm> ltm_;
+  const clock_type::time_point t_start_ = clock_type::now();
+
+  static RegionMemoryParams memory_params(const Options& o, const eval::detail::ReplayRow& row) {
+    RegionMemoryParams params;
+    params.memory.capacity = unbounded_ ? std::max<std::size_t>(o.capacity, 1) : o.capacity;
+    params.memory.stm_size = o.stm;
+    params.memory.max_loads = row.max_loads;
+    return params;
+  }
+  [[nodiscard]] CPose2D pose_of(Id id) const { return graph_.nodes.at(static_cast<mrpt::graphs::TNodeID>(id)); }
+
+  /// The keyframe of a WM node: its scan must be in RAM (the loop search never reads the disk).
+  const Keyframe& in_wm(Id c) const {
+    const Keyframe& k = kfs_[static_cast<std::size_t>(c)];
+    if (!k.resident()) throw std::logic_error("keyframe " + std::to_string(c) + " is a candidate but not in RAM");
+    return k;
+  }
+  /// A keyframe the host needs outside the loop search (the previous keyframe for odometry, the
+  /// model's learning): read from disk when it is not in RAM (counted, not kept).
+  Keyframe resident_copy(Id v) {
+    Keyframe k;
+    const mrpt_host::StoredScan s = ltm_->store.get(v);
+    set_points(k, s.xyz);
+    k.descriptor = s.descriptor;
+    ++ltm_->extra_reads;
+    return k;
+  }
+
+  Keyframe make_keyframe(const mrpt::obs::CObservation2DRangeScan& scan, const CPose2D& odometry) const {
+    Keyframe kf;
+    kf.odometry = odometry;
+    // The Radish rawlogs (converted by carmen2rawlog) say aperture = 90°; the CARMEN logs are
+    // 180-beam SICK scans over 180° (with 90°, ICP finds half of every odometry rotation).
+    mrpt::obs::CObservation2DRangeScan fixed(scan);
+    fixed.aperture = static_cast<float>(o_.fov_deg * std::numbers::pi / 180.0);
+    kf.points = std::make_unique<mrpt::maps::CSimplePointsMap>();
+    kf.points->insertionOptions.minDistBetweenLaserPoints = 0;
+    kf.points->insertObservation(fixed);
+    for (std::size_t i = 0; i < kf.points->size(); ++i) {
+      float x, y, z;
+      kf.points->getPoint(i, x, y, z);
+      kf.pts.push_back({x, y});
+    }
+    if (!kfs_.empty()) {
+      const CPose2D d = kf.odometry - kfs_.back().odometry;
+      kf.path = kfs_.back().path + std::hypot(d.x(), d.y());
+    }
+    return kf;
+  }
+
+  /// 1. The odometry edge by ICP against the previous keyframe; the new node's pose.
+  CPose2D odometry_edge(Id id, const Keyframe& kf) {
+    CPose2D pose(0, 0, 0);
+    if (id > 0) {
+      std::optional<Keyframe> copy;
+      if (!kfs_.back().resident()) copy = resident_copy(id - 1);
+      const Keyframe& prev = copy ? *copy : kfs_.back();
+      const CPose2D guess = kf.odometry - kfs_.back().odometry;
+      CPose2D rel = guess;
+      if (use_icp_) {
+        const auto t0 = clock_type::now();
+        const IcpResult r = icp(odo_icp_, *prev.points, *kf.points, guess);
+        t_.icp_odometry += us_since(t0);
+        ++t_.icp_runs;
+        const CPose2D diff = r.pose - guess;
+        if (r.goodness >= 0.5 && std::hypot(diff.x(), diff.y()) < 0.5 && std::abs(wrap(diff.phi())) < 0.35)
+          rel = r.pose;
+        else
+          ++odo_icp_fallback_;
+      }
+      pose = pose_of(id - 1) + rel;
+      graph_.insertEdge(static_cast<mrpt::graphs::TNodeID>(id - 1), static_cast<mrpt::graphs::TNodeID>(id),
+                        mrpt::poses::CPosePDFGaussianInf(rel, information_));
+    }
+    graph_.nodes[static_cast<mrpt::graphs::TNodeID>(id)] = pose;
+    return pose;
+  }
+
+  /// 2. The descriptor and the keyframe in regionmem.
+  void add_to_memory(Id id, const CPose2D& pose, Keyframe kf) {
+    {
+      const auto t0 = clock_type::now();
+      kf.descriptor = kf.pts.empty() ? std::vector<float>(48, 0.0f) : mrpt_host::describe(kf.pts);
+      t_.descriptor += us_since(t0);
+    }
+    kfs_.push_back(std::move(kf));
+    if (ltm_) ltm_->max_resident = std::max(ltm_->max_resident, ++ltm_->resident);
+    PoseNode2d node;
+    node.id = id;
+    node.position = {pose.x(), pose.y()};
+    node.heading = pose.phi();
+    node.stamp = static_cast<double>(id);
+    rm_.predictor().set_step(static_cast<std::size_t>(id), no_region);
+    const auto t0 = clock_type::now();
+    (void)rm_.add_keyframe(node, kfs_.back().descriptor);
+    t_.regionmem += us_since(t0);
+  }
+
+  /// 3. Loop search over the working memory only; 4. the closure when one is accepted.
+  Search loop_search(Id id, const CPose2D& pose) {
+    Search out;
+    const Keyframe& cur = kfs_.back();
+    if (cur.pts.empty()) return out;
+    const auto ranked = rank_candidates(id, cur);
+    const std::size_t top = std::min(o_.verify, ranked.size());
+    if (top > 0) out.hypothesis = ranked.front().second;
+    std::optional<std::pair<Id, IcpResult>> best;
+    for (std::size_t i = 0; i < top; ++i) {
+      const Id c = ranked[i].second;
+      const auto r = verify(c, cur, pose);
+      if (r && (!best || r->goodness > best->second.goodness)) best = std::pair{c, *r};
+    }
+    if (best) {
+      close_loop(best->first, id, best->second);
+      out.accepted = true;
+    }
+    return out;
+  }
+
+  /// The WM candidates at least --min-gap keyframes older, by descriptor similarity; the first
+  /// --verify sorted (ties: smaller id).
+  std::vector<std::pair<float, Id>> rank_candidates(Id id, const Keyframe& cur) {
+    const auto t0 = clock_type::now();
+    std::vector<std::pair<float, Id>> ranked;
+    rm_.for_each_candidate([&](Id c) {
+      const Keyframe& k = in_wm(c);
+      if (c + static_cast<Id>(o_.min_gap) > id || k.pts.empty()) return;
+      ranked.emplace_back(mrpt_host::similarity(cur.descriptor, k.descriptor), c);
+    });
+    t_.compared += ranked.size();
+    const std::size_t top = std::min(o_.verify, ranked.size());
+    std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(top), ranked.end(),
+                      [](const auto& x, const auto& y) { return x.first > y.first || (x.first == y.first && x.second < y.second); });
+    t_.ranking += us_since(t0);
+    return ranked;
+  }
+
+  /// ICP of the new scan against candidate c from three guesses and the acceptance tests (a)-(c).
+  std::optional<IcpResult> verify(Id c, const Keyframe& cur, const CPose2D& pose) {
+    const Keyframe& old = in_wm(c);
+    const CPose2D map_rel = pose - pose_of(c);  // current in the candidate's frame, as the map has it
+    std::vector<CPose2D> guesses{map_rel};
+    for (const auto& g : mrpt_host::alignment_guesses(old.pts, cur.pts)) guesses.emplace_back(g.x, g.y, g.theta);
+    const auto t0 = clock_type::now();
+    IcpResult r;
+    for (const auto& g : guesses) {
+      const IcpResult q = icp(loop_icp_, *old.points, *cur.points, g);
+      ++t_.icp_runs;
+      if (q.goodness > r.goodness) r = q;
+    }
+    t_.icp_verify += us_since(t0);
+    if (r.goodness < o_.goodness) {
+      ++rejected_goodness_;
+      return std::nullopt;
+    }
+    if (ambiguous(*old.points, *cur.points, r)) {
+      ++rejected_ambiguous_;
+      return std::nullopt;
+    }
+    const CPose2D diff = r.pose - map_rel;
+    const double path = std::abs(cur.path - old.path);
+    if (std::hypot(diff.x(), diff.y()) > o_.consistency_m + o_.consistency_frac * path ||
+        std::abs(deg(wrap(diff.phi()))) > 10.0 + 0.5 * o_.consistency_frac / 0.05 * path) {
+      ++rejected_consistency_;
+      return std::nullopt;
+    }
+    return r;
+  }
+
+  /// 4. The closure: edge, regionmem link, optimisation, optimised poses back.
+  void close_loop(Id c, Id id, const IcpResult& r) {
+    graph_.insertEdge(static_cast<mrpt::graphs::TNodeID>(c), static_cast<mrpt::graphs::TNodeID>(id),
+                      mrpt::poses::CPosePDFGaussianInf(r.pose, information_));
+    closures_.push_back({c, id, r.goodness});
+    auto t0 = clock_type::now();
+    (void)rm_.add_loop_closure(c, id);
+    t_.regionmem += us_since(t0);
+    t0 = clock_type::now();
+    mrpt::graphslam::TResultInfoSpaLevMarq info;
+    mrpt::containers::yaml lm;
+    lm["max_iterations"] = 30;
+    mrpt::graphslam::optimize_graph_spa_levmarq(graph_, info, nullptr, lm);
+    t_.optimise += us_since(t0);
+    ++t_.optimisations;
+    t0 = clock_type::now();
+    give_poses_back();
+    t_.regionmem += us_since(t0);
+  }
+
+  /// Only the poses that moved by more than the tolerance from the pose regionmem holds.
+  void give_poses_back() {
+    std::vector<typename Memory::PoseUpdate> up;
+    for (const auto& [id, p] : graph_.nodes) {
+      const PoseNode2d& held = rm_.graph().node(static_cast<Id>(id));
+      if (std::hypot(p.x() - held.position.x(), p.y() - held.position.y()) <= o_.pose_tol_m &&
+          std::abs(deg(wrap(p.phi() - held.heading))) <= o_.pose_tol_deg)
         continue;
       up.push_back({static_cast<Id>(id), Eigen::Vector2d(p.x(), p.y()), p.phi()});
     }
-    t.poses_passed += up.size();
+    t_.poses_passed += up.size();
     const auto t0 = clock_type::now();
-    rm.update_poses(up);
-    t.update_poses += us_since(t0);
-  };
+    rm_.update_poses(up);
+    t_.update_poses += us_since(t0);
+  }
 
-  for (std::size_t e = 0; e < log.size(); ++e) {
-    const auto obs = log.getAsObservation(e);
+  /// Where a reference closure ending here was missed: memory (no node near its old end in WM)
+  /// or search (in WM but not ranked / verified / accepted).
+  void book_misses(Id id) {
+    for (const auto& ref : reference_) {
+      if (ref.b != id) continue;
+      bool found = false;
+      for (const auto& c : closures_)
+        if (same_pair(c, ref)) found = true;
+      if (found) continue;
+      bool in_wm = false;
+      rm_.for_each_candidate([&](Id c) { in_wm |= std::abs(c - ref.a) <= pair_tolerance; });
+      misses_.push_back({{"a", ref.a}, {"b", ref.b}, {"cause", in_wm ? "search" : "memory"}});
+    }
+  }
+
+  /// 5. The memory step; 6. the continual model learns an older node with its current region; then
+  /// the decision applied to the scans (LTM on disk).
+  void memory_step(Id id, const Search& found) {
+    const auto t0 = clock_type::now();
+    const auto d = rm_.decide(found.hypothesis, found.accepted);
+    retrieved_ += d.retrieved.size();
+    transferred_ += d.transferred.size();
+    loads_.push_back(static_cast<double>(d.retrieved.size()));
+    if (static_cast<std::size_t>(id) >= learn_delay_) {
+      const Id u = id - static_cast<Id>(learn_delay_);
+      const Keyframe& k = kfs_[static_cast<std::size_t>(u)];
+      rm_.predictor().model.add(u, k.resident() ? k.descriptor : resident_copy(u).descriptor, rm_.region_of(u));
+    }
+    if ((static_cast<std::size_t>(id) + 1) % refresh_every_ == 0 && rm_.predictor().size() > 0)
+      rm_.predictor().model.refresh();
+    t_.regionmem += us_since(t0);
+    max_wm_ = std::max(max_wm_, rm_.memory().wm_size());
+    if (ltm_) apply_to_disk(d);
+  }
+
+  /// d.transferred: written to the file (first time only), dropped from RAM; d.retrieved: read back.
+  template <class Decision>
+  void apply_to_disk(const Decision& d) {
+    auto t0 = clock_type::now();
+    bool open = false;
+    for (const Id v : d.transferred) {
+      Keyframe& k = kfs_[static_cast<std::size_t>(v)];
+      if (!k.resident()) continue;
+      if (!k.stored) {
+        if (!std::exchange(open, true)) ltm_->store.begin();
+        ltm_->store.put(v, xyz_of(*k.points), k.descriptor);
+        k.stored = true;
+        ++ltm_->rows_written;
+      }
+      k.points.reset();
+      std::vector<mrpt_host::Point2>().swap(k.pts);
+      std::vector<float>().swap(k.descriptor);
+      --ltm_->resident;
+    }
+    if (open) ltm_->store.commit();
+    ltm_->write_ms.push_back(ms_since(t0));
+    t0 = clock_type::now();
+    for (const Id v : d.retrieved) {
+      Keyframe& k = kfs_[static_cast<std::size_t>(v)];
+      if (k.resident()) continue;
+      const mrpt_host::StoredScan s = ltm_->store.get(v);
+      set_points(k, s.xyz);
+      k.descriptor = s.descriptor;
+      ++ltm_->scans_loaded;
+      ltm_->max_resident = std::max(ltm_->max_resident, ++ltm_->resident);
+    }
+    ltm_->load_ms.push_back(ms_since(t0));
+  }
+
+  /// Every keyframe's points (those on disk read back): for the pictures after the run.
+  ScanPoints all_points() {
+    ScanPoints out;
+    for (std::size_t k = 0; k < kfs_.size(); ++k)
+      out.push_back(kfs_[k].resident() ? kfs_[k].pts : resident_copy(static_cast<Id>(k)).pts);
+    return out;
+  }
+
+  /// The run's fields of the report: parameters, closures, rejections, memory and its loads.
+  Json run_json() const {
+    Json j;
+    j["rawlog"] = o_.rawlog;
+    j["policy"] = o_.policy;
+    j["capacity"] = unbounded_ ? Json() : Json(o_.capacity);
+    j["stm_size"] = o_.stm;
+    j["predictor"] = "ContinualRegionPredictor (on-line; learn delay 10, refresh every 10)";
+    j["scans"] = scans_.size();
+    j["keyframes"] = kfs_.size();
+    j["parameters"] = {{"keyframe_m", o_.kf_dist},          {"keyframe_deg", deg(o_.kf_angle)},
+                       {"min_gap_keyframes", o_.min_gap},   {"verify_top", o_.verify},
+                       {"icp_goodness_min", o_.goodness},   {"consistency_m", o_.consistency_m}, {"consistency_frac", o_.consistency_frac},
+                       {"pair_tolerance_keyframes", pair_tolerance},
+                       {"pose_tolerance_m", o_.pose_tol_m}, {"pose_tolerance_deg", o_.pose_tol_deg}};
+    j["closures_accepted"] = closures_.size();
+    j["closures"] = Json::array();
+    for (const auto& c : closures_) j["closures"].push_back({c.a, c.b, c.goodness});
+    j["rejected_goodness"] = rejected_goodness_;
+    j["rejected_consistency"] = rejected_consistency_;
+    j["rejected_ambiguous"] = rejected_ambiguous_;
+    j["odometry_icp_fallbacks"] = odo_icp_fallback_;
+    j["retrieved"] = retrieved_;
+    j["transferred"] = transferred_;
+    j["max_wm"] = max_wm_;
+    j["regions"] = rm_.clusterer().region_count();
+    j["max_loads"] = row_.max_loads;
+    j["budget"] = budget_json();
+    j["loads_per_step"] = summary_json(summarize_steps(loads_));
+    j["loads_total"] = retrieved_;
+    j["ltm_on_disk"] = ltm_json();
+    return j;
+  }
+  Json budget_json() const {
+    const auto& b = o_.budget;
+    return {{"max_loads", row_.max_loads},
+            {"uncapped", row_.max_loads == 0},
+            {"region_order", std::string(memory::to_string(b.region_order))},
+            {"control_seed", row_.control_seed},
+            {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+  }
+  Json ltm_json() const {
+    if (!ltm_) return Json();
+    return {{"file", ltm_->file},
+            {"load_ms_per_keyframe", summary_json(summarize_steps(ltm_->load_ms))},
+            {"load_ms_total", summarize_steps(ltm_->load_ms).total},
+            {"write_ms_per_keyframe", summary_json(summarize_steps(ltm_->write_ms))},
+            {"rows_written", ltm_->rows_written},
+            {"scans_loaded", ltm_->scans_loaded},
+            {"reads_outside_retrieval", ltm_->extra_reads},
+            {"max_scans_in_ram", ltm_->max_resident}};
+  }
+  Json cost_json() const {
+    const double n = static_cast<double>(std::max<std::size_t>(1, t_.keyframes));
+    return {{"regionmem", t_.regionmem / n},
+            {"update_poses", t_.update_poses / n},
+            {"descriptor", t_.descriptor / n},
+            {"ranking", t_.ranking / n},
+            {"icp_odometry", t_.icp_odometry / n},
+            {"icp_verify", t_.icp_verify / n},
+            {"optimise", t_.optimise / n},
+            {"candidates_compared", static_cast<double>(t_.compared) / n},
+            {"icp_runs", static_cast<double>(t_.icp_runs) / n},
+            {"optimisations", t_.optimisations}};
+  }
+};
+
+/// Steps 0-6 over every laser scan of the log (read as a stream: the log is never held in RAM).
+template <class Policy>
+Json run(const Options& o, Policy policy, const eval::detail::ReplayRow& row) {
+  mrpt::io::CFileGZInputStream in;
+  if (!in.open(o.rawlog)) throw std::runtime_error("cannot read rawlog '" + o.rawlog + "'");
+  auto archive = mrpt::serialization::archiveFrom(in);
+  Slam<Policy> slam(o, std::move(policy), row);
+  std::optional<CPose2D> odometry;
+  mrpt::obs::CActionCollection::Ptr action;
+  mrpt::obs::CSensoryFrame::Ptr frame;
+  mrpt::obs::CObservation::Ptr obs;
+  std::size_t entry = 0;
+  while (mrpt::obs::CRawlog::getActionObservationPairOrObservation(archive, action, frame, obs, entry)) {
+    if (!obs) throw std::runtime_error("rawlog '" + o.rawlog + "': entry " + std::to_string(entry) +
+                                       " is not an observation (the host reads observation-only rawlogs)");
     if (auto od = std::dynamic_pointer_cast<mrpt::obs::CObservationOdometry>(obs)) {
       odometry = od->odometry;
       continue;
     }
     const auto scan = std::dynamic_pointer_cast<mrpt::obs::CObservation2DRangeScan>(obs);
     if (!scan || !odometry) continue;
-    if (o.max_scans && scans.size() >= o.max_scans) break;
-
-    // 0. Keyframe decision from odometry.
-    if (!kfs.empty()) {
-      const CPose2D since = *odometry - kfs.back().odometry;
-      if (std::hypot(since.x(), since.y()) < o.kf_dist && std::abs(wrap(since.phi())) < o.kf_angle) {
-        scans.push_back({static_cast<Id>(kfs.size() - 1), since});
-        continue;
-      }
-    }
-    const Id id = static_cast<Id>(kfs.size());
-    scans.push_back({id, CPose2D(0, 0, 0)});
-    Keyframe kf;
-    kf.odometry = *odometry;
-    // The Radish rawlogs (converted by carmen2rawlog) say aperture = 90°; the CARMEN logs are
-    // 180-beam SICK scans over 180° (with 90°, ICP finds half of every odometry rotation).
-    mrpt::obs::CObservation2DRangeScan fixed(*scan);
-    fixed.aperture = static_cast<float>(o.fov_deg * std::numbers::pi / 180.0);
-    kf.points.insertionOptions.minDistBetweenLaserPoints = 0;
-    kf.points.insertObservation(fixed);
-    for (std::size_t i = 0; i < kf.points.size(); ++i) {
-      float x, y, z;
-      kf.points.getPoint(i, x, y, z);
-      kf.pts.push_back({x, y});
-    }
-    if (!kfs.empty()) kf.path = kfs.back().path + std::hypot((kf.odometry - kfs.back().odometry).x(), (kf.odometry - kfs.back().odometry).y());
-    ++t.keyframes;
-
-    // 1. Odometry edge by ICP against the previous keyframe.
-    CPose2D pose(0, 0, 0);
-    if (id > 0) {
-      const Keyframe& prev = kfs.back();
-      const CPose2D guess = kf.odometry - prev.odometry;
-      CPose2D rel = guess;
-      if (use_icp) {
-        const auto t0 = clock_type::now();
-        const IcpResult r = icp(odo_icp, prev.points, kf.points, guess);
-        t.icp_odometry += us_since(t0);
-        ++t.icp_runs;
-        const CPose2D diff = r.pose - guess;
-        if (r.goodness >= 0.5 && std::hypot(diff.x(), diff.y()) < 0.5 && std::abs(wrap(diff.phi())) < 0.35)
-          rel = r.pose;
-        else
-          ++odo_icp_fallback;
-      }
-      pose = pose_of(id - 1) + rel;
-      graph.insertEdge(static_cast<mrpt::graphs::TNodeID>(id - 1), static_cast<mrpt::graphs::TNodeID>(id),
-                       mrpt::poses::CPosePDFGaussianInf(rel, information));
-    }
-    graph.nodes[static_cast<mrpt::graphs::TNodeID>(id)] = pose;
-
-    // 2. Descriptor and the keyframe in regionmem.
-    {
-      const auto t0 = clock_type::now();
-      kf.descriptor = kf.pts.empty() ? std::vector<float>(48, 0.0f) : mrpt_host::describe(kf.pts);
-      t.descriptor += us_since(t0);
-    }
-    kfs.push_back(std::move(kf));
-    const Keyframe& cur = kfs.back();
-    PoseNode2d node;
-    node.id = id;
-    node.position = {pose.x(), pose.y()};
-    node.heading = pose.phi();
-    node.stamp = static_cast<double>(id);
-    auto t0 = clock_type::now();
-    (void)rm.add_keyframe(node, cur.descriptor);
-    t.regionmem += us_since(t0);
-
-    // 3. Loop search over the working memory only.
-    std::optional<Id> hypothesis;
-    bool accepted = false;
-    if (search && !cur.pts.empty()) {
-      t0 = clock_type::now();
-      std::vector<std::pair<float, Id>> ranked;
-      rm.for_each_candidate([&](Id c) {
-        if (c + static_cast<Id>(o.min_gap) > id || kfs[static_cast<std::size_t>(c)].pts.empty()) return;
-        ranked.emplace_back(mrpt_host::similarity(cur.descriptor, kfs[static_cast<std::size_t>(c)].descriptor), c);
-      });
-      t.compared += ranked.size();
-      const std::size_t top = std::min(o.verify, ranked.size());
-      std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(top), ranked.end(),
-                        [](const auto& x, const auto& y) { return x.first > y.first || (x.first == y.first && x.second < y.second); });
-      t.ranking += us_since(t0);
-      if (top > 0) hypothesis = ranked.front().second;
-      std::optional<std::pair<Id, IcpResult>> best;
-      for (std::size_t i = 0; i < top; ++i) {
-        const Id c = ranked[i].second;
-        const Keyframe& old = kfs[static_cast<std::size_t>(c)];
-        const CPose2D map_rel = pose - pose_of(c);  // current in the candidate's frame, as the map has it
-        std::vector<CPose2D> guesses{map_rel};
-        for (const auto& g : mrpt_host::alignment_guesses(old.pts, cur.pts)) guesses.emplace_back(g.x, g.y, g.theta);
-        t0 = clock_type::now();
-        IcpResult r;
-        for (const auto& g : guesses) {
-          const IcpResult q = icp(loop_icp, old.points, cur.points, g);
-          ++t.icp_runs;
-          if (q.goodness > r.goodness) r = q;
-        }
-        t.icp_verify += us_since(t0);
-        if (r.goodness < o.goodness) {
-          ++rejected_goodness;
-          continue;
-        }
-        if (ambiguous(old.points, cur.points, r)) {
-          ++rejected_ambiguous;
-          continue;
-        }
-        const CPose2D diff = r.pose - map_rel;
-        const double path = std::abs(cur.path - old.path);
-        if (std::hypot(diff.x(), diff.y()) > o.consistency_m + o.consistency_frac * path ||
-            std::abs(deg(wrap(diff.phi()))) > 10.0 + 0.5 * o.consistency_frac / 0.05 * path) {
-          ++rejected_consistency;
-          continue;
-        }
-        if (!best || r.goodness > best->second.goodness) best = std::pair{c, r};
-      }
-      if (best) {
-        // 4. The closure: edge, regionmem link, optimisation, optimised poses back.
-        accepted = true;
-        const Id c = best->first;
-        graph.insertEdge(static_cast<mrpt::graphs::TNodeID>(c), static_cast<mrpt::graphs::TNodeID>(id),
-                         mrpt::poses::CPosePDFGaussianInf(best->second.pose, information));
-        closures.push_back({c, id, best->second.goodness});
-        t0 = clock_type::now();
-        (void)rm.add_loop_closure(c, id);
-        t.regionmem += us_since(t0);
-        t0 = clock_type::now();
-        mrpt::graphslam::TResultInfoSpaLevMarq info;
-        mrpt::containers::yaml lm;
-        lm["max_iterations"] = 30;
-        mrpt::graphslam::optimize_graph_spa_levmarq(graph, info, nullptr, lm);
-        t.optimise += us_since(t0);
-        ++t.optimisations;
-        t0 = clock_type::now();
-        give_poses_back();
-        t.regionmem += us_since(t0);
-      }
-    }
-    // Where a reference closure ending here was missed: memory (no node near its old end in WM)
-    // or search (in WM but not ranked / verified / accepted).
-    for (const auto& ref : reference) {
-      if (ref.b != id) continue;
-      bool found = false;
-      for (const auto& c : closures)
-        if (same_pair(c, ref)) found = true;
-      if (found) continue;
-      bool in_wm = false;
-      rm.for_each_candidate([&](Id c) { in_wm |= std::abs(c - ref.a) <= pair_tolerance; });
-      misses.push_back({{"a", ref.a}, {"b", ref.b}, {"cause", in_wm ? "search" : "memory"}});
-    }
-
-    // 5. The memory step.
-    t0 = clock_type::now();
-    const auto d = rm.decide(hypothesis, accepted);
-    retrieved += d.retrieved.size();
-    transferred += d.transferred.size();
-    // 6. The continual model learns an older node with its current region.
-    if (static_cast<std::size_t>(id) >= learn_delay) {
-      const Id u = id - static_cast<Id>(learn_delay);
-      rm.predictor().add(u, kfs[static_cast<std::size_t>(u)].descriptor, rm.region_of(u));
-    }
-    if ((static_cast<std::size_t>(id) + 1) % refresh_every == 0 && rm.predictor().size() > 0) rm.predictor().refresh();
-    t.regionmem += us_since(t0);
-    max_wm = std::max(max_wm, rm.memory().wm_size());
-    if (t.keyframes % 250 == 0)
-      std::cerr << "[" << o.policy << "] keyframe " << t.keyframes << ", scan " << scans.size() << ", closures "
-                << closures.size() << ", WM " << rm.memory().wm_size() << ", " << std::llround(us_since(t_start) / 1e6)
-                << " s\n";
+    if (o.max_scans && slam.scans() >= o.max_scans) break;
+    slam.scan(*scan, *odometry);
   }
+  return slam.report();
+}
 
-  // ---- the report ----
-  std::vector<CPose2D> kf_pose(kfs.size());
-  for (std::size_t k = 0; k < kfs.size(); ++k) kf_pose[k] = pose_of(static_cast<Id>(k));
-  std::vector<CPose2D> scan_pose(scans.size());
-  for (std::size_t k = 0; k < scans.size(); ++k)
-    scan_pose[k] = kf_pose[static_cast<std::size_t>(scans[k].keyframe)] + scans[k].offset;
-
+/// Runs the row named o.policy: a host mode, a registered policy or one of the replay's control
+/// rows (eval::detail::control_rows), configured by o.budget. An oracle row is refused: it needs
+/// the node's true region, and the MRPT logs have no ground-truth poses.
+Json run_named(const Options& o) {
+  if (o.policy == mode_none || o.policy == mode_odometry)  // no loop search (memory unbounded)
+    return run(o, memory::UnboundedPolicy{}, eval::detail::ReplayRow{eval::ReplayScores::predictor, 0, 1});
+  const auto names = eval::replay_policy_names();
+  if (std::find(names.begin(), names.end(), o.policy) == names.end())
+    throw invalid_argument("unknown --policy '" + o.policy + "' (" + eval::detail::replay_policy_list() +
+                           ", or the host modes none, odometry)");
   Json j;
-  j["rawlog"] = o.rawlog;
-  j["policy"] = o.policy;
-  j["capacity"] = unbounded ? Json() : Json(o.capacity);
-  j["stm_size"] = o.stm;
-  j["predictor"] = "ContinualRegionPredictor (on-line; learn delay 10, refresh every 10)";
-  j["scans"] = scans.size();
-  j["keyframes"] = kfs.size();
-  j["parameters"] = {{"keyframe_m", o.kf_dist},          {"keyframe_deg", deg(o.kf_angle)},
-                     {"min_gap_keyframes", o.min_gap},   {"verify_top", o.verify},
-                     {"icp_goodness_min", o.goodness},   {"consistency_m", o.consistency_m}, {"consistency_frac", o.consistency_frac},
-                     {"pair_tolerance_keyframes", pair_tolerance},
-                     {"pose_tolerance_m", o.pose_tol_m}, {"pose_tolerance_deg", o.pose_tol_deg}};
-  j["closures_accepted"] = closures.size();
-  j["closures"] = Json::array();
-  for (const auto& c : closures) j["closures"].push_back({c.a, c.b, c.goodness});
-  j["rejected_goodness"] = rejected_goodness;
-  j["rejected_consistency"] = rejected_consistency;
-  j["rejected_ambiguous"] = rejected_ambiguous;
-  j["odometry_icp_fallbacks"] = odo_icp_fallback;
-  j["retrieved"] = retrieved;
-  j["transferred"] = transferred;
-  j["max_wm"] = max_wm;
-  j["regions"] = rm.clusterer().region_count();
-  const double n = static_cast<double>(std::max<std::size_t>(1, t.keyframes));
-  j["poses_passed_per_optimisation"] =
-      t.optimisations ? static_cast<double>(t.poses_passed) / static_cast<double>(t.optimisations) : 0.0;
-  j["cost_us_per_keyframe"] = {{"regionmem", t.regionmem / n},
-                               {"update_poses", t.update_poses / n},
-                               {"descriptor", t.descriptor / n},
-                               {"ranking", t.ranking / n},
-                               {"icp_odometry", t.icp_odometry / n},
-                               {"icp_verify", t.icp_verify / n},
-                               {"optimise", t.optimise / n},
-                               {"candidates_compared", static_cast<double>(t.compared) / n},
-                               {"icp_runs", static_cast<double>(t.icp_runs) / n},
-                               {"optimisations", t.optimisations}};
-  j["wall_s"] = us_since(t_start) / 1e6;
-  if (!o.reference.empty()) j["reference"] = reference_report(o.reference, reference, closures, kfs.size(), misses);
-  if (!o.relations.empty()) {
-    j["relations"] = relations_metric(scan_pose, flaser_times(o.clf), read_relations(o.relations));
-    j["relations"]["metric"] = "Kümmerle et al. 2009, absolute errors over aces.relations";
-  }
-  if (!o.svg.empty())
-    write_svg(o, kfs, kf_pose, closures, reference,
-              o.policy + (j["capacity"].is_null() ? std::string() : " N=" + std::to_string(o.capacity)) + ", " +
-                  std::to_string(kfs.size()) + " keyframes");
-  if (!o.map.empty()) write_map(o.map, kfs, kf_pose);
+  eval::detail::with_replay_policy(o.policy, o.budget, [&](auto policy, const eval::detail::ReplayRow& row) {
+    if (row.scores == eval::ReplayScores::oracle)
+      throw invalid_argument("--policy '" + o.policy +
+                             "' is an oracle (the true region from ground-truth poses); the MRPT logs have none");
+    j = run(o, std::move(policy), row);
+  });
   return j;
 }
 
 constexpr const char* usage_text =
-    "regionmem-mrpt-graphslam --rawlog FILE --policy region|rtabmap|proximity|unbounded|none|odometry [--capacity N]\n"
+    "regionmem-mrpt-graphslam --rawlog FILE --policy P [--capacity N]\n"
     "  [--stm 10] [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]\n"
     "  [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
     "  [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001] [--pose-tolerance-deg 0.01]\n"
-    "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
+    "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
+    "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
+    "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
+    "  P: a memory policy or control row (region, rtabmap, proximity, unbounded, region-oldest-first, random,\n"
+    "  random-uncapped, rtabmap-raised; oracle-region needs ground truth the logs lack) or a host mode (none,\n"
+    "  odometry). MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
 int body(int argc, char** argv) {
   const cli::Args args(argc, argv,
                        {"--rawlog", "--policy", "--capacity", "--stm", "--max-scans", "--reference", "--clf",
                         "--relations", "--out", "--svg", "--map", "--goodness", "--min-gap", "--verify", "--consistency-m",
-                        "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg"});
+                        "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg", "--max-loads",
+                        "--region-order", "--control-seed", "--raised-retrieved", "--raised-local-retrieved",
+                        "--ltm-on-disk"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
     return 0;
@@ -739,14 +1037,19 @@ int body(int argc, char** argv) {
   o.out = args.get("--out");
   o.svg = args.get("--svg");
   o.map = args.get("--map");
-  Json j;
-  if (o.policy == "none" || o.policy == "odometry")  // host modes: no loop search (memory unbounded)
-    j = run<memory::UnboundedPolicy>(o);
-  else if (memory::is_policy_name(o.policy))
-    memory::with_policy(o.policy, [&](auto t) { j = run<typename decltype(t)::type>(o); });
-  else
-    throw invalid_argument("unknown --policy '" + o.policy + "' (" + memory::policy_names_text() +
-                           ", or the host modes none, odometry)");
+  o.ltm_file = args.get("--ltm-on-disk");
+  const long long max_loads = args.integer("--max-loads", 0), seed = args.integer("--control-seed", 1),
+                  raised = args.integer("--raised-retrieved", 7), raised_local = args.integer("--raised-local-retrieved", 6);
+  if (max_loads < 0 || max_loads > 1000000) throw cli::Args::usage_error("--max-loads must be in [0, 1e6] (0 = uncapped)");
+  if (seed < 0) throw cli::Args::usage_error("--control-seed must be >= 0");
+  if (raised < 0 || raised > 1000 || raised_local < 0 || raised_local > 1000)
+    throw cli::Args::usage_error("--raised-retrieved and --raised-local-retrieved must be in [0, 1000]");
+  o.budget.max_loads = static_cast<std::size_t>(max_loads);
+  o.budget.control_seed = static_cast<std::uint64_t>(seed);
+  o.budget.raised_retrieved = static_cast<std::size_t>(raised);
+  o.budget.raised_local_retrieved = static_cast<std::size_t>(raised_local);
+  o.budget.region_order = memory::region_order_from_string(args.get("--region-order", "oldest-first"));
+  const Json j = run_named(o);
   const std::string text = j.dump(1);
   std::cout << text << "\n";
   if (!o.out.empty()) {
