@@ -36,6 +36,10 @@ if(REGIONMEM_BUILD_TESTS)
   regionmem_expect_error(example_mrpt_graphslam_oracle regionmem-mrpt-graphslam
                          "--rawlog|${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog|--policy|oracle-region"
                          "'oracle-region' is an oracle")
+  # An LTM file that cannot be created: refused, named.
+  regionmem_expect_error(example_mrpt_graphslam_bad_ltm regionmem-mrpt-graphslam
+                         "--rawlog|${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog|--policy|region|--ltm-on-disk|/nonexistent/ltm.sqlite"
+                         "cannot open the LTM file '/nonexistent/ltm.sqlite'")
 endif()
 
 # The step budget and the on-disk LTM on the first 3000 scans of the shipped Intel log (about

@@ -989,9 +989,9 @@ constexpr const char* usage_text =
     "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
     "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
     "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
-    "  P: a memory policy or control row (region, rtabmap, proximity, unbounded, region-oldest-first, random,\n"
-    "  random-uncapped, rtabmap-raised; oracle-region needs ground truth the logs lack) or a host mode (none,\n"
-    "  odometry). MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
+    "  P: a policy of the registry, a control row of regionmem-replay (an unknown P lists both; the oracle\n"
+    "  row is refused: the logs have no ground truth) or a host mode (none, odometry).\n"
+    "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
 int body(int argc, char** argv) {
   const cli::Args args(argc, argv,
