@@ -4,7 +4,9 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <exception>
 #include <functional>
@@ -12,6 +14,7 @@
 #include <map>
 #include <set>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "regionmem/core/error.hpp"
@@ -105,29 +108,48 @@ inline int run(const char* program, const char* usage, const std::function<int()
   }
 }
 
-/// A progress bar on stderr, drawn only when stderr is a terminal.
-class Progress {
+/// The examples' one progress bar, on stderr, drawn only when stderr is a terminal (and `on`):
+/// "stage [#####.....] done/total suffix", redrawn when the stage or the filled width changes and
+/// at the end (done == total), which ends the line. end() ends a line a stage left unfinished.
+class ProgressBar {
  public:
-  Progress(std::string label, std::size_t total)
-      : label_(std::move(label)), total_(total), tty_(::isatty(2) != 0) {}
-  void update(std::size_t done) {
-    if (!tty_ || total_ == 0) return;
-    const int pct = static_cast<int>(100.0 * static_cast<double>(done) / static_cast<double>(total_));
-    if (pct == last_) return;
-    last_ = pct;
-    const int filled = pct * 30 / 100;
-    std::fprintf(stderr, "\r%s [%.*s%*s] %3d%%", label_.c_str(), filled, "##############################",
-                 30 - filled, "", pct);
-    if (done >= total_) std::fputc('\n', stderr);
+  explicit ProgressBar(bool on = true) : on_(on && ::isatty(2) != 0) {}
+  void operator()(std::string_view stage, std::size_t done, std::size_t total, const std::string& suffix = {}) {
+    if (!on_ || total == 0) return;
+    const std::size_t width = 30, filled = std::min(done, total) * width / total;
+    if (stage == last_ && filled == last_filled_ && done != total) return;
+    last_ = std::string(stage);
+    last_filled_ = filled;
+    std::fprintf(stderr, "\r%-10s [%s%s] %zu/%zu%s%s", last_.c_str(), std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), done, total, suffix.empty() ? "" : " ", suffix.c_str());
+    open_ = done != total;
+    if (!open_) std::fprintf(stderr, "\n");
     std::fflush(stderr);
   }
+  void end() {
+    if (!open_) return;
+    std::fprintf(stderr, "\n");
+    open_ = false;
+  }
+
+ private:
+  bool on_;
+  bool open_ = false;
+  std::string last_;
+  std::size_t last_filled_ = 0;
+};
+
+/// A bar of one stage with a fixed total (ProgressBar).
+class Progress {
+ public:
+  Progress(std::string label, std::size_t total) : label_(std::move(label)), total_(total) {}
+  void update(std::size_t done) { bar_(label_, done, total_); }
   void finish() { update(total_); }
 
  private:
   std::string label_;
   std::size_t total_;
-  bool tty_;
-  int last_ = -1;
+  ProgressBar bar_;
 };
 
 }  // namespace cli

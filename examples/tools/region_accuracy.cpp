@@ -3,7 +3,7 @@
 // (paper Table I protocol, GardensPoint in docs/prediction.md).
 //
 //   regionmem-region-accuracy --train-descriptors FILE --train-positions FILE
-//       --test-descriptors FILE [--test-positions FILE] [--model default|adaptive|mlp|centroid|knn]
+//       --test-descriptors FILE [--test-positions FILE] [--model NAME (--help lists them)]
 //       [--no-ema] [--alpha A] [--test-range A:B] [--svg OUT.svg] [--mode static|dynamic]
 //       [--cardinality N] [--shape-factor F] [--radius R] [--seed S] [--seeds N]
 //       [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W] [--input-noise S]
@@ -50,23 +50,37 @@
 #include "regionmem/io/predict_json.hpp"
 #include "regionmem/io/svg.hpp"
 #include "regionmem/predict/predict.hpp"
+#include "regionmem/predict/registry.hpp"
 
 using namespace regionmem;
 using Clock = std::chrono::steady_clock;
 
 namespace {
 
-constexpr const char* usage_text =
-    "usage: regionmem-region-accuracy --train-descriptors FILE --train-positions FILE\n"
-    "           --test-descriptors FILE [--test-positions FILE] [--model default|adaptive|mlp|centroid|knn]\n"
-    "           [--no-ema] [--alpha A] [--test-range A:B] [--svg OUT.svg] [--mode static|dynamic]\n"
-    "           [--cardinality N] [--shape-factor F] [--radius R] [--seed S] [--seeds N]\n"
-    "           [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W] [--input-noise S]\n"
-    "           [--no-standardize] [--l2-normalize] [--k K] [--temperature T] [--prior-weight W]\n"
-    "           [--no-adapt] [--save-model OUT.json] --report OUT.json\n";
+/// "default|adaptive|mlp|centroid|knn": every registered predictor's name and alias.
+std::string model_choices() {
+  std::string out;
+  predict::for_each_predictor([&](const auto& p) {
+    out += (out.empty() ? "" : "|") + std::string(p.name);
+    if (!p.alias.empty()) out += "|" + std::string(p.alias);
+  });
+  return out;
+}
+
+const std::string& usage_text() {
+  static const std::string text =
+      "usage: regionmem-region-accuracy --train-descriptors FILE --train-positions FILE\n"
+      "           --test-descriptors FILE [--test-positions FILE] [--model " + model_choices() + "]\n"
+      "           [--no-ema] [--alpha A] [--test-range A:B] [--svg OUT.svg] [--mode static|dynamic]\n"
+      "           [--cardinality N] [--shape-factor F] [--radius R] [--seed S] [--seeds N]\n"
+      "           [--hidden W1,W2,...] [--epochs E] [--lr L] [--weight-decay W] [--input-noise S]\n"
+      "           [--no-standardize] [--l2-normalize] [--k K] [--temperature T] [--prior-weight W]\n"
+      "           [--no-adapt] [--save-model OUT.json] --report OUT.json\n";
+  return text;
+}
 
 [[noreturn]] void usage(const std::string& why) {
-  std::cerr << "regionmem-region-accuracy: " << why << "\n" << usage_text;
+  std::cerr << "regionmem-region-accuracy: " << why << "\n" << usage_text();
   std::exit(2);
 }
 
@@ -140,274 +154,365 @@ void write_rank_svg(const std::string& path, const std::vector<std::size_t>& ran
   if (!out) throw io_error("write error in '" + path + "'");
 }
 
+struct Options {
+  std::string train_d, train_p, test_d, test_p, report_path, model_name = "default", save_model, svg_path;
+  bool ema = true, adapt = true, k_given = false;
+  std::size_t range_begin = 0, range_end = std::numeric_limits<std::size_t>::max();
+  predict::AdaptiveConfig acfg;
+  float alpha = 0.9f;
+  clustering::ScatteringParams params = [] {
+    clustering::ScatteringParams p;
+    p.radius_upper_bound = std::numeric_limits<double>::infinity();
+    return p;
+  }();
+  predict::MlpConfig cfg;
+  std::size_t k = 5, seeds = 1;
+};
+
+/// Sets the switch `a`; false when it is not one.
+bool set_switch(Options& o, const std::string& a) {
+  if (a == "--no-ema") o.ema = false;
+  else if (a == "--no-standardize") o.cfg.standardize = false;
+  else if (a == "--l2-normalize") o.cfg.l2_normalize = true;
+  else if (a == "--no-adapt") o.adapt = false;
+  else return false;
+  return true;
+}
+
+/// The input, output and evaluation flags; false when `a` is not one.
+bool set_data_flag(Options& o, const std::string& a, const std::string& v) {
+  if (a == "--train-descriptors") o.train_d = v;
+  else if (a == "--train-positions") o.train_p = v;
+  else if (a == "--test-descriptors") o.test_d = v;
+  else if (a == "--test-positions") o.test_p = v;
+  else if (a == "--report") o.report_path = v;
+  else if (a == "--save-model") o.save_model = v;
+  else if (a == "--svg") o.svg_path = v;
+  else if (a == "--alpha") o.alpha = static_cast<float>(parse_number(a, v));
+  else if (a == "--seeds") o.seeds = parse_count(a, v);
+  else if (a == "--test-range") {
+    const std::size_t colon = v.find(':');
+    if (colon == std::string::npos) usage("--test-range expects A:B, got '" + v + "'");
+    o.range_begin = parse_count(a, v.substr(0, colon), true);
+    o.range_end = parse_count(a, v.substr(colon + 1));
+    if (o.range_begin >= o.range_end) usage("--test-range A:B needs A < B, got '" + v + "'");
+  } else return false;
+  return true;
+}
+
+/// The clustering flags; false when `a` is not one.
+bool set_clustering_flag(Options& o, const std::string& a, const std::string& v) {
+  auto& p = o.params;
+  if (a == "--mode") p.mode = clustering::clustering_mode_from_string(v);
+  else if (a == "--cardinality") p.desired_cardinality = parse_number(a, v);
+  else if (a == "--shape-factor") p.mesh_shape_factor = parse_number(a, v);
+  else if (a == "--radius") p.radius_upper_bound = (v == "inf") ? std::numeric_limits<double>::infinity() : parse_number(a, v);
+  else return false;
+  return true;
+}
+
+/// --model and the models' flags (the MLP's, the adaptive model's, kNN's); false when `a` is not one.
+bool set_model_flag(Options& o, const std::string& a, const std::string& v) {
+  if (a == "--model") {
+    bool known = false;
+    predict::for_each_predictor([&](const auto& p) { known = known || p.name == v || (!p.alias.empty() && p.alias == v); });
+    if (!known) usage("--model expects " + model_choices() + ", got '" + v + "'");
+    o.model_name = v;
+  } else if (a == "--temperature") o.acfg.temperature = static_cast<float>(parse_number(a, v));
+  else if (a == "--prior-weight") o.acfg.prior_weight = parse_number(a, v);
+  else if (a == "--seed") o.cfg.seed = parse_count(a, v, true);
+  else if (a == "--hidden") o.cfg.hidden = parse_widths(a, v);
+  else if (a == "--epochs") o.cfg.max_epochs = parse_count(a, v);
+  else if (a == "--lr") o.cfg.learning_rate = static_cast<float>(parse_number(a, v));
+  else if (a == "--weight-decay") o.cfg.weight_decay = static_cast<float>(parse_number(a, v));
+  else if (a == "--input-noise") o.cfg.input_noise = static_cast<float>(parse_number(a, v));
+  else if (a == "--k") {
+    o.k = parse_count(a, v);
+    o.k_given = true;
+  } else return false;
+  return true;
+}
+
+/// The checks after parsing; the model name becomes the registry entry's model name ("adaptive"
+/// for default).
+void check_options(Options& o) {
+  if (o.train_d.empty() || o.train_p.empty() || o.test_d.empty() || o.report_path.empty())
+    usage("--train-descriptors, --train-positions, --test-descriptors and --report are required");
+  o.params.validate();
+  predict::MlpRegionPredictor::check_config(o.cfg);
+  predict::with_predictor(o.model_name, [&](const auto& p) { o.model_name = std::string(p.model_name()); });
+  if (o.k_given) o.acfg.k = o.k;
+  o.acfg.validate();
+  (void)predict::EmaFilter(o.alpha);  // validates alpha
+}
+
+/// The options of the command line; false for --help.
+bool parse_options(int argc, char** argv, Options& o) {
+  static const char* const valued[] = {"--train-descriptors", "--train-positions", "--test-descriptors",
+                                       "--test-positions", "--report", "--save-model", "--model", "--alpha",
+                                       "--mode", "--cardinality", "--shape-factor", "--radius", "--seed",
+                                       "--hidden", "--epochs", "--lr", "--weight-decay", "--input-noise",
+                                       "--k", "--seeds", "--test-range", "--svg", "--temperature",
+                                       "--prior-weight"};
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") return false;
+    if (set_switch(o, a)) continue;
+    if (std::find(std::begin(valued), std::end(valued), a) == std::end(valued)) usage("unknown flag " + a);
+    if (i + 1 >= argc) usage("missing value after " + a);
+    const std::string v = argv[++i];
+    if (!set_data_flag(o, a, v) && !set_clustering_flag(o, a, v) && !set_model_flag(o, a, v))
+      usage("unknown flag " + a);
+  }
+  check_options(o);
+  return true;
+}
+
+/// The descriptor and position files, checked against each other.
+struct Data {
+  io::DescriptorSet train, test;
+  std::vector<Eigen::Vector2d> pos, test_pos;
+};
+
+/// Reads the inputs; sets o.range_end to the test walk's end when not given (invalid_argument when
+/// it lies beyond).
+Data read_data(Options& o) {
+  Data d;
+  d.train = io::read_descriptor_file(o.train_d);
+  d.pos = io::read_position_file(o.train_p);
+  if (d.pos.size() != d.train.size())
+    throw invalid_argument(o.train_p + " has " + std::to_string(d.pos.size()) + " positions for " +
+                           std::to_string(d.train.size()) + " training descriptors");
+  d.test = io::read_descriptor_file(o.test_d, d.train.dimension());
+  if (!o.test_p.empty()) {
+    d.test_pos = io::read_position_file(o.test_p);
+    if (d.test_pos.size() != d.test.size())
+      throw invalid_argument(o.test_p + " has " + std::to_string(d.test_pos.size()) + " positions for " +
+                             std::to_string(d.test.size()) + " test descriptors");
+  } else if (d.test.size() != d.train.size()) {
+    throw invalid_argument(o.test_d + " has " + std::to_string(d.test.size()) + " descriptors but the training set " +
+                           std::to_string(d.train.size()) + " (give --test-positions)");
+  }
+  if (o.range_end == std::numeric_limits<std::size_t>::max()) o.range_end = d.test.size();
+  if (o.range_end > d.test.size())
+    throw invalid_argument("--test-range ends at " + std::to_string(o.range_end) + " but " + o.test_d + " has " +
+                           std::to_string(d.test.size()) + " descriptors");
+  return d;
+}
+
+/// The regions of the training positions and the true region of every test image.
+struct Regions {
+  std::vector<RegionId> train, truth;
+  std::map<RegionId, std::size_t> sizes;
+};
+
+/// Scattering clustering of the training positions (file order, odometry links only); the truth of
+/// test image i is training image i's region, or that of the nearest training position.
+Regions cluster_regions(const Options& o, const Data& d) {
+  using Node = PointNode<Eigen::Vector2d>;
+  MapGraph<Node> graph;
+  clustering::ScatteringClusterer<MapGraph<Node>, Euclidean> clusterer(graph, o.params);
+  for (std::size_t i = 0; i < d.pos.size(); ++i) {
+    graph.add_node(Node{static_cast<std::int64_t>(i), d.pos[i]});
+    if (i > 0) graph.add_link(static_cast<std::int64_t>(i - 1), static_cast<std::int64_t>(i), LinkKind::odometry);
+    clusterer.add_node(static_cast<std::int64_t>(i));
+  }
+  Regions r;
+  r.train.resize(d.train.size());
+  for (std::size_t i = 0; i < d.train.size(); ++i) r.train[i] = clusterer.region_of(static_cast<std::int64_t>(i));
+  r.truth.resize(d.test.size());
+  for (std::size_t i = 0; i < d.test.size(); ++i) {
+    if (d.test_pos.empty()) {
+      r.truth[i] = r.train[i];
+    } else {
+      std::size_t best = 0;
+      for (std::size_t j = 1; j < d.pos.size(); ++j)
+        if ((d.pos[j] - d.test_pos[i]).squaredNorm() < (d.pos[best] - d.test_pos[i]).squaredNorm()) best = j;
+      r.truth[i] = r.train[best];
+    }
+  }
+  for (RegionId id : r.train) ++r.sizes[id];
+  return r;
+}
+
+/// One model's scores on the test walk.
+struct Scores {
+  double top1 = 0, top3 = 0, us = 0, seconds_train = 0;
+  std::vector<std::size_t> ranks;
+};
+
+/// Scores every test descriptor in order (timed; an adaptive model observes it first), smoothed by
+/// a fresh EMA over the whole walk unless --no-ema; ranks of the truth for every image; top-k over
+/// the test range only.
+template <class Model>
+void evaluate(Model& model, const Options& o, const Data& d, const std::vector<RegionId>& truth, Scores& s) {
+  const auto& test = d.test;
+  std::vector<std::vector<ScoredRegion>> raw(test.size());
+  const auto t1 = Clock::now();
+  for (std::size_t i = 0; i < test.size(); ++i) {
+    if constexpr (requires { model.observe(test[i]); })
+      if (o.adapt) model.observe(test[i]);
+    raw[i] = model.predict(test[i]);
+  }
+  s.us = std::chrono::duration<double>(Clock::now() - t1).count() * 1e6 / static_cast<double>(test.size());
+  predict::EmaFilter f(o.alpha);
+  for (std::size_t i = 0; i < test.size(); ++i)
+    if (o.ema) raw[i] = f.update(raw[i]);
+  s.ranks.resize(test.size());
+  for (std::size_t i = 0; i < test.size(); ++i) s.ranks[i] = predict::rank_of(raw[i], truth[i]);
+  const auto first = static_cast<std::ptrdiff_t>(o.range_begin), last = static_cast<std::ptrdiff_t>(o.range_end);
+  const std::vector<std::vector<ScoredRegion>> scored(raw.begin() + first, raw.begin() + last);
+  const std::vector<RegionId> scored_truth(truth.begin() + first, truth.begin() + last);
+  s.top1 = predict::top_k_accuracy(scored, scored_truth, 1);
+  s.top3 = predict::top_k_accuracy(scored, scored_truth, 3);
+}
+
+/// The model of seed `rep` (the MLP seeded cfg.seed + rep; the adaptive model with --k,
+/// --temperature, --prior-weight; kNN with --k; any other registered predictor default-built).
+template <class P>
+P make_model(const Options& o, std::size_t rep) {
+  if constexpr (std::is_same_v<P, predict::MlpRegionPredictor>) {
+    predict::MlpConfig c = o.cfg;
+    c.seed = o.cfg.seed + rep;
+    return P(c);
+  } else if constexpr (std::is_constructible_v<P, predict::AdaptiveConfig>) {
+    return P(o.acfg);
+  } else if constexpr (std::is_same_v<P, predict::KnnRegionPredictor>) {
+    return P(o.k);
+  } else {
+    return P{};
+  }
+}
+
+/// Every seed's scores (mean, per seed, the first seed's ranks) and the first MLP's summary.
+struct Summary {
+  Scores mean;
+  std::vector<double> top1_seeds, top3_seeds;
+  predict::MlpTrainingSummary mlp;
+};
+
+template <class P>
+Summary run_seeds(const Options& o, const Data& d, const Regions& regions, const predict::TrainingSet& set,
+                  cli::ProgressBar& bar) {
+  Summary sum;
+  const auto n = static_cast<double>(o.seeds);
+  for (std::size_t rep = 0; rep < o.seeds; ++rep) {
+    P model = make_model<P>(o, rep);
+    Scores s;
+    const auto t0 = Clock::now();
+    if constexpr (requires { model.training_summary(); }) {
+      model.fit(set, [&](const predict::TrainingProgress& p) {
+        bar("training", p.epoch, p.max_epochs,
+            "loss " + std::to_string(p.loss) + " lr " + std::to_string(p.learning_rate));
+      });
+      bar.end();
+      if (rep == 0) sum.mlp = model.training_summary();
+    } else {
+      model.fit(set);
+    }
+    s.seconds_train = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (rep == 0 && !o.save_model.empty()) io::save_predictor(o.save_model, model);  // fitted, before the walk
+    evaluate(model, o, d, regions.truth, s);
+    sum.top1_seeds.push_back(s.top1);
+    sum.top3_seeds.push_back(s.top3);
+    sum.mean.seconds_train += s.seconds_train / n;
+    sum.mean.us += s.us / n;
+    sum.mean.top1 += s.top1 / n;
+    sum.mean.top3 += s.top3 / n;
+    if (rep == 0) sum.mean.ranks = s.ranks;
+  }
+  return sum;
+}
+
+/// The report's model-specific fields of predictor P.
+template <class P>
+void model_json(nlohmann::json& report, const Options& o, const Summary& s) {
+  if constexpr (std::is_same_v<P, predict::MlpRegionPredictor>) {
+    report["mlp"] = o.cfg;
+    report["mlp_epochs"] = s.mlp.epochs;  // of the first seed
+    report["mlp_final_loss"] = s.mlp.final_loss;
+  } else if constexpr (std::is_same_v<P, predict::KnnRegionPredictor>) {
+    report["k"] = o.k;
+  } else if constexpr (std::is_same_v<P, predict::DefaultRegionPredictor>) {
+    report["adaptive"] = o.acfg;
+    report["adapt"] = o.adapt;
+  }
+}
+
+nlohmann::json report_json(const Options& o, const Data& d, const Regions& r, const Summary& s) {
+  const auto [top1_min, top1_max] = std::minmax_element(s.top1_seeds.begin(), s.top1_seeds.end());
+  const auto [top3_min, top3_max] = std::minmax_element(s.top3_seeds.begin(), s.top3_seeds.end());
+  nlohmann::json region_sizes = nlohmann::json::object();
+  for (auto [id, n] : r.sizes) region_sizes[std::to_string(id)] = n;
+  const auto& p = o.params;
+  return {{"model", o.model_name},
+          {"regions", r.sizes.size()},
+          {"train", o.train_d},
+          {"test", o.test_d},
+          {"top1", s.mean.top1},
+          {"top3", s.mean.top3},
+          {"top1_min", *top1_min},
+          {"top1_max", *top1_max},
+          {"top3_min", *top3_min},
+          {"top3_max", *top3_max},
+          {"seeds", o.seeds},
+          {"seed", o.cfg.seed},
+          {"top1_per_seed", s.top1_seeds},
+          {"top3_per_seed", s.top3_seeds},
+          {"test_range", {o.range_begin, o.range_end}},
+          {"ranks", s.mean.ranks},
+          {"seconds_train", s.mean.seconds_train},
+          {"us_per_prediction", s.mean.us},
+          {"ema", o.ema},
+          {"alpha", o.alpha},
+          {"region_sizes", region_sizes},
+          {"clustering",
+           {{"mode", std::string(clustering::to_string(p.mode))},
+            {"cardinality", p.desired_cardinality},
+            {"shape_factor", p.mesh_shape_factor},
+            {"radius", std::isfinite(p.radius_upper_bound) ? nlohmann::json(p.radius_upper_bound) : nlohmann::json("inf")}}},
+          {"train_images", d.train.size()},
+          {"test_images", d.test.size()},
+          {"descriptor_dimension", d.train.dimension()}};
+}
+
+int run(int argc, char** argv) {
+  Options o;
+  if (!parse_options(argc, argv, o)) {
+    std::cout << usage_text();
+    return 0;
+  }
+  const Data d = read_data(o);
+  const Regions r = cluster_regions(o, d);
+  std::cerr << "regions: " << r.sizes.size() << " from " << d.train.size() << " training positions\n";
+  predict::TrainingSet set;
+  for (std::size_t i = 0; i < d.train.size(); ++i) set.add(d.train[i], r.train[i]);
+  cli::ProgressBar bar;
+  nlohmann::json report;
+  Summary s;
+  predict::with_predictor(o.model_name, [&](const auto& entry) {
+    using P = typename std::remove_cvref_t<decltype(entry)>::type;
+    s = run_seeds<P>(o, d, r, set, bar);
+    report = report_json(o, d, r, s);
+    model_json<P>(report, o, s);
+  });
+  std::ofstream out(o.report_path);
+  if (!out) throw io_error("cannot open '" + o.report_path + "' for writing");
+  out << report.dump(1) << "\n";
+  if (!out) throw io_error("write error in '" + o.report_path + "'");
+  const std::string title = o.model_name + (o.ema ? " +EMA" : "");
+  if (!o.svg_path.empty())
+    write_rank_svg(o.svg_path, s.mean.ranks, r.sizes.size(), o.range_begin, o.range_end, title + " on " + o.test_d);
+  std::cerr << title << ", test images " << o.range_begin << ".." << o.range_end - 1 << ", " << o.seeds
+            << " seed(s): top1 mean " << s.mean.top1 << " (min " << report["top1_min"].get<double>() << ", max "
+            << report["top1_max"].get<double>() << ") top3 mean " << s.mean.top3 << " (min "
+            << report["top3_min"].get<double>() << ", max " << report["top3_max"].get<double>() << ") ("
+            << r.sizes.size() << " regions)\n";
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  return cli::run("regionmem-region-accuracy", usage_text, [&] {
-    std::string train_d, train_p, test_d, test_p, report_path, model_name = "default", save_model, svg_path;
-    bool ema = true, adapt = true, k_given = false;
-    std::size_t range_begin = 0, range_end = std::numeric_limits<std::size_t>::max();
-    predict::AdaptiveConfig acfg;
-    float alpha = 0.9f;
-    clustering::ScatteringParams params;
-    params.radius_upper_bound = std::numeric_limits<double>::infinity();
-    predict::MlpConfig cfg;
-    std::size_t k = 5, seeds = 1;
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      if (a == "--help" || a == "-h") {
-        std::cout << usage_text;
-        return 0;
-      }
-      if (a == "--no-ema") {
-        ema = false;
-        continue;
-      }
-      if (a == "--no-standardize") {
-        cfg.standardize = false;
-        continue;
-      }
-      if (a == "--l2-normalize") {
-        cfg.l2_normalize = true;
-        continue;
-      }
-      if (a == "--no-adapt") {
-        adapt = false;
-        continue;
-      }
-      static const char* const valued[] = {"--train-descriptors", "--train-positions", "--test-descriptors",
-                                           "--test-positions", "--report", "--save-model", "--model", "--alpha",
-                                           "--mode", "--cardinality", "--shape-factor", "--radius", "--seed",
-                                           "--hidden", "--epochs", "--lr", "--weight-decay", "--input-noise",
-                                           "--k", "--seeds", "--test-range", "--svg", "--temperature",
-                                           "--prior-weight"};
-      if (std::find(std::begin(valued), std::end(valued), a) == std::end(valued)) usage("unknown flag " + a);
-      if (i + 1 >= argc) usage("missing value after " + a);
-      const std::string v = argv[++i];
-      if (a == "--train-descriptors") train_d = v;
-      else if (a == "--train-positions") train_p = v;
-      else if (a == "--test-descriptors") test_d = v;
-      else if (a == "--test-positions") test_p = v;
-      else if (a == "--report") report_path = v;
-      else if (a == "--save-model") save_model = v;
-      else if (a == "--svg") svg_path = v;
-      else if (a == "--model") {
-        if (v != "default" && v != "adaptive" && v != "mlp" && v != "centroid" && v != "knn")
-          usage("--model expects default|adaptive|mlp|centroid|knn, got '" + v + "'");
-        model_name = v;
-      } else if (a == "--test-range") {
-        const std::size_t colon = v.find(':');
-        if (colon == std::string::npos) usage("--test-range expects A:B, got '" + v + "'");
-        range_begin = parse_count(a, v.substr(0, colon), true);
-        range_end = parse_count(a, v.substr(colon + 1));
-        if (range_begin >= range_end) usage("--test-range A:B needs A < B, got '" + v + "'");
-      } else if (a == "--temperature") acfg.temperature = static_cast<float>(parse_number(a, v));
-      else if (a == "--prior-weight") acfg.prior_weight = parse_number(a, v); else if (a == "--alpha") alpha = static_cast<float>(parse_number(a, v));
-      else if (a == "--mode") params.mode = clustering::clustering_mode_from_string(v);
-      else if (a == "--cardinality") params.desired_cardinality = parse_number(a, v);
-      else if (a == "--shape-factor") params.mesh_shape_factor = parse_number(a, v);
-      else if (a == "--radius") params.radius_upper_bound = (v == "inf") ? std::numeric_limits<double>::infinity() : parse_number(a, v);
-      else if (a == "--seed") cfg.seed = parse_count(a, v, true);
-      else if (a == "--hidden") cfg.hidden = parse_widths(a, v);
-      else if (a == "--epochs") cfg.max_epochs = parse_count(a, v);
-      else if (a == "--lr") cfg.learning_rate = static_cast<float>(parse_number(a, v));
-      else if (a == "--weight-decay") cfg.weight_decay = static_cast<float>(parse_number(a, v));
-      else if (a == "--input-noise") cfg.input_noise = static_cast<float>(parse_number(a, v));
-      else if (a == "--k") {
-        k = parse_count(a, v);
-        k_given = true;
-      }
-      else if (a == "--seeds") seeds = parse_count(a, v);
-      else usage("unknown flag " + a);
-    }
-    if (train_d.empty() || train_p.empty() || test_d.empty() || report_path.empty())
-      usage("--train-descriptors, --train-positions, --test-descriptors and --report are required");
-    params.validate();
-    predict::MlpRegionPredictor::check_config(cfg);
-    if (model_name == "default") model_name = "adaptive";  // predict::DefaultRegionPredictor
-    if (k_given) acfg.k = k;
-    acfg.validate();
-    (void)predict::EmaFilter(alpha);  // validates alpha
-
-    // ---- data ----
-    const io::DescriptorSet train = io::read_descriptor_file(train_d);
-    const std::vector<Eigen::Vector2d> pos = io::read_position_file(train_p);
-    if (pos.size() != train.size())
-      throw invalid_argument(train_p + " has " + std::to_string(pos.size()) + " positions for " +
-                             std::to_string(train.size()) + " training descriptors");
-    const io::DescriptorSet test = io::read_descriptor_file(test_d, train.dimension());
-    std::vector<Eigen::Vector2d> test_pos;
-    if (!test_p.empty()) {
-      test_pos = io::read_position_file(test_p);
-      if (test_pos.size() != test.size())
-        throw invalid_argument(test_p + " has " + std::to_string(test_pos.size()) + " positions for " +
-                               std::to_string(test.size()) + " test descriptors");
-    } else if (test.size() != train.size()) {
-      throw invalid_argument(test_d + " has " + std::to_string(test.size()) + " descriptors but the training set " +
-                             std::to_string(train.size()) + " (give --test-positions)");
-    }
-    if (range_end == std::numeric_limits<std::size_t>::max()) range_end = test.size();
-    if (range_end > test.size())
-      throw invalid_argument("--test-range ends at " + std::to_string(range_end) + " but " + test_d + " has " +
-                             std::to_string(test.size()) + " descriptors");
-
-    // ---- regions: scattering clustering of the training positions ----
-    using Node = PointNode<Eigen::Vector2d>;
-    MapGraph<Node> graph;
-    clustering::ScatteringClusterer<MapGraph<Node>, Euclidean> clusterer(graph, params);
-    for (std::size_t i = 0; i < pos.size(); ++i) {
-      graph.add_node(Node{static_cast<std::int64_t>(i), pos[i]});
-      if (i > 0) graph.add_link(static_cast<std::int64_t>(i - 1), static_cast<std::int64_t>(i), LinkKind::odometry);
-      clusterer.add_node(static_cast<std::int64_t>(i));
-    }
-    std::vector<RegionId> train_region(train.size());
-    for (std::size_t i = 0; i < train.size(); ++i) train_region[i] = clusterer.region_of(static_cast<std::int64_t>(i));
-    std::vector<RegionId> truth(test.size());
-    for (std::size_t i = 0; i < test.size(); ++i) {
-      if (test_pos.empty()) {
-        truth[i] = train_region[i];
-      } else {
-        std::size_t best = 0;
-        for (std::size_t j = 1; j < pos.size(); ++j)
-          if ((pos[j] - test_pos[i]).squaredNorm() < (pos[best] - test_pos[i]).squaredNorm()) best = j;
-        truth[i] = train_region[best];
-      }
-    }
-    std::map<RegionId, std::size_t> sizes;
-    for (RegionId r : train_region) ++sizes[r];
-    std::cerr << "regions: " << sizes.size() << " from " << train.size() << " training positions\n";
-
-    predict::TrainingSet set;
-    for (std::size_t i = 0; i < train.size(); ++i) set.add(train[i], train_region[i]);
-
-    // ---- model(s) and evaluation ----
-    auto bar = [](const predict::TrainingProgress& p) {
-      const std::size_t width = 30, done = width * p.epoch / p.max_epochs;
-      std::cerr << "\rtraining [" << std::string(done, '#') << std::string(width - done, '.') << "] epoch " << p.epoch
-                << "/" << p.max_epochs << " loss " << p.loss << " lr " << p.learning_rate << "   " << std::flush;
-    };
-    // Scores every test descriptor in order (timed; an adaptive model observes it first), smoothed
-    // by a fresh EMA over the whole walk unless --no-ema; ranks of the truth for every image; top-k
-    // over the test range only.
-    auto evaluate = [&](auto& model, double& top1, double& top3, double& us, std::vector<std::size_t>& ranks) {
-      std::vector<std::vector<ScoredRegion>> raw(test.size());
-      const auto t1 = Clock::now();
-      for (std::size_t i = 0; i < test.size(); ++i) {
-        if constexpr (requires { model.observe(test[i]); })
-          if (adapt) model.observe(test[i]);
-        raw[i] = model.predict(test[i]);
-      }
-      us = std::chrono::duration<double>(Clock::now() - t1).count() * 1e6 / static_cast<double>(test.size());
-      predict::EmaFilter f(alpha);
-      for (std::size_t i = 0; i < test.size(); ++i)
-        if (ema) raw[i] = f.update(raw[i]);
-      ranks.resize(test.size());
-      for (std::size_t i = 0; i < test.size(); ++i) ranks[i] = predict::rank_of(raw[i], truth[i]);
-      const auto first = static_cast<std::ptrdiff_t>(range_begin), last = static_cast<std::ptrdiff_t>(range_end);
-      const std::vector<std::vector<ScoredRegion>> scored(raw.begin() + first, raw.begin() + last);
-      const std::vector<RegionId> scored_truth(truth.begin() + first, truth.begin() + last);
-      top1 = predict::top_k_accuracy(scored, scored_truth, 1);
-      top3 = predict::top_k_accuracy(scored, scored_truth, 3);
-    };
-    double top1 = 0, top3 = 0, us = 0, seconds_train = 0;
-    std::vector<double> top1_seeds, top3_seeds;
-    std::vector<std::size_t> first_ranks;
-    predict::MlpTrainingSummary summary;
-    for (std::size_t rep = 0; rep < seeds; ++rep) {
-      double t1v = 0, t3v = 0, usv = 0, train_s = 0;
-      std::vector<std::size_t> ranks;
-      auto run = [&](auto& model) {
-        const auto t0 = Clock::now();
-        if constexpr (requires { model.training_summary(); }) {
-          model.fit(set, bar);
-          std::cerr << "\n";
-        } else {
-          model.fit(set);
-        }
-        train_s = std::chrono::duration<double>(Clock::now() - t0).count();
-        if (rep == 0 && !save_model.empty()) io::save_predictor(save_model, model);  // the fitted model, before the test walk
-        evaluate(model, t1v, t3v, usv, ranks);
-      };
-      if (model_name == "mlp") {
-        predict::MlpConfig c = cfg;
-        c.seed = cfg.seed + rep;
-        predict::MlpRegionPredictor mlp(c);
-        run(mlp);
-        if (rep == 0) summary = mlp.training_summary();
-      } else if (model_name == "adaptive") {
-        predict::DefaultRegionPredictor model(acfg);
-        run(model);
-      } else if (model_name == "centroid") {
-        predict::CentroidRegionPredictor model;
-        run(model);
-      } else {
-        predict::KnnRegionPredictor model(k);
-        run(model);
-      }
-      top1_seeds.push_back(t1v);
-      top3_seeds.push_back(t3v);
-      seconds_train += train_s / static_cast<double>(seeds);
-      us += usv / static_cast<double>(seeds);
-      top1 += t1v / static_cast<double>(seeds);
-      top3 += t3v / static_cast<double>(seeds);
-      if (rep == 0) first_ranks = ranks;
-    }
-    const auto [top1_min, top1_max] = std::minmax_element(top1_seeds.begin(), top1_seeds.end());
-    const auto [top3_min, top3_max] = std::minmax_element(top3_seeds.begin(), top3_seeds.end());
-
-    nlohmann::json region_sizes = nlohmann::json::object();
-    for (auto [r, n] : sizes) region_sizes[std::to_string(r)] = n;
-    nlohmann::json report = {
-        {"model", model_name},
-        {"regions", sizes.size()},
-        {"train", train_d},
-        {"test", test_d},
-        {"top1", top1},
-        {"top3", top3},
-        {"top1_min", *top1_min},
-        {"top1_max", *top1_max},
-        {"top3_min", *top3_min},
-        {"top3_max", *top3_max},
-        {"seeds", seeds},
-        {"seed", cfg.seed},
-        {"top1_per_seed", top1_seeds},
-        {"top3_per_seed", top3_seeds},
-        {"test_range", {range_begin, range_end}},
-        {"ranks", first_ranks},
-        {"seconds_train", seconds_train},
-        {"us_per_prediction", us},
-        {"ema", ema},
-        {"alpha", alpha},
-        {"region_sizes", region_sizes},
-        {"clustering",
-         {{"mode", std::string(clustering::to_string(params.mode))},
-          {"cardinality", params.desired_cardinality},
-          {"shape_factor", params.mesh_shape_factor},
-          {"radius", std::isfinite(params.radius_upper_bound) ? nlohmann::json(params.radius_upper_bound) : nlohmann::json("inf")}}},
-        {"train_images", train.size()},
-        {"test_images", test.size()},
-        {"descriptor_dimension", train.dimension()}};
-    if (model_name == "mlp") {
-      report["mlp"] = cfg;
-      report["mlp_epochs"] = summary.epochs;  // of the first seed
-      report["mlp_final_loss"] = summary.final_loss;
-    }
-    if (model_name == "knn") report["k"] = k;
-    if (model_name == "adaptive") {
-      report["adaptive"] = acfg;
-      report["adapt"] = adapt;
-    }
-    std::ofstream out(report_path);
-    if (!out) throw io_error("cannot open '" + report_path + "' for writing");
-    out << report.dump(1) << "\n";
-    if (!out) throw io_error("write error in '" + report_path + "'");
-    if (!svg_path.empty())
-      write_rank_svg(svg_path, first_ranks, sizes.size(), range_begin, range_end,
-                     model_name + (ema ? " +EMA" : "") + " on " + test_d);
-    std::cerr << model_name << (ema ? " +EMA" : "") << ", test images " << range_begin << ".." << range_end - 1
-              << ", " << seeds << " seed(s): top1 mean " << top1 << " (min " << *top1_min << ", max " << *top1_max
-              << ") top3 mean " << top3 << " (min " << *top3_min << ", max " << *top3_max << ") (" << sizes.size()
-              << " regions)\n";
-    return 0;
-  });
+  return cli::run("regionmem-region-accuracy", usage_text().c_str(), [&] { return run(argc, argv); });
 }
