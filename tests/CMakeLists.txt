@@ -63,6 +63,7 @@ regionmem_test(test_memory test_memory.cpp)
 regionmem_test(test_memory_model test_memory_model.cpp RUNTIME_HEAVY)
 # Conformance suite of the WMPart concept: the same laws over every shipped part and a host part.
 regionmem_test(test_memory_parts test_memory_parts.cpp RUNTIME_HEAVY)
+regionmem_test(test_registry test_registry.cpp)
 # The per-step LTM load budget over every shipped policy; the region order under it (no LTM scan).
 regionmem_test(test_memory_budget test_memory_budget.cpp)
 # A type that is not a WMPart must be rejected by WMPolicy with the concept's name in the error.

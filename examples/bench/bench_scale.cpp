@@ -63,6 +63,7 @@
 #include "regionmem/predict/baselines.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/memory/registry.hpp"
+#include "regionmem/predict/registry.hpp"
 #include "regionmem/region_memory.hpp"
 
 using namespace regionmem;
@@ -75,10 +76,12 @@ namespace {
 std::string region_name() { return std::string(memory::policy_name<memory::RegionPolicy>()); }
 std::string unbounded_name() { return std::string(memory::policy_name<memory::UnboundedPolicy>()); }
 
-constexpr const char* usage =
+const std::string& usage() {
+  static const std::string text =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256] [--repeat 1] [--update-poses] [--predictor centroid|default]\n"
+    "       [--dimension 256] [--repeat 1] [--update-poses] [--predictor " +
+    predict::predictor_names_text(predict::in_bench_scale, predict::predictors, "|", "|") + "]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
     "  --samples: searched steps of `unbounded` above --full-limit nodes, in windows of --window\n"
@@ -86,10 +89,13 @@ constexpr const char* usage =
     "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
     "             a result's times are the median over its passes, each pass's times are listed in\n"
     "             the report, and every pass must reproduce the first one's decisions\n"
-    "  --predictor: centroid (the default here) or default (predict::DefaultRegionPredictor, which\n"
-    "             also observes each step's descriptor, timed in add_keyframe)\n"
+    "  --predictor: " + predict::predictor_names_text(predict::in_bench_scale) + "; the default here: " +
+    std::string(predict::predictor_name<predict::CentroidRegionPredictor>()) + ";\n"
+    "             predict::DefaultRegionPredictor also observes each step's descriptor, timed in add_keyframe\n"
     "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
     "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
+  return text;
+}
 
 struct Config {
   std::vector<std::size_t> sizes{10000, 100000, 1000000};
@@ -98,7 +104,8 @@ struct Config {
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
   bool update_poses = false;
-  std::string predictor = "centroid";  // --predictor: centroid | default (predict::DefaultRegionPredictor)
+  /// --predictor: a predict/registry.hpp entry offered in_bench_scale.
+  std::string predictor = std::string(predict::predictor_name<predict::CentroidRegionPredictor>());
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
 };
@@ -679,37 +686,32 @@ std::size_t positive(const cli::Args& a, const std::string& k, std::size_t def, 
   return static_cast<std::size_t>(v);
 }
 
-int body(int argc, char** argv) {
-  cli::Args a(argc, argv,
-              {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
-               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from", "--predictor"},
-              {"--quick", "--update-poses"});
-  if (a.help()) {
-    std::cout << "usage: " << usage << "\n";
-    return 0;
-  }
-  if (a.has("--plot-from")) {  // plots only, from reports written earlier (comma-separated paths)
-    if (!a.has("--plot-dir")) throw cli::Args::usage_error("--plot-from needs --plot-dir");
-    nlohmann::json all = nlohmann::json::array();
-    std::stringstream ss(a.get("--plot-from"));
-    std::string path;
-    while (std::getline(ss, path, ',')) {
-      std::ifstream f(path);
-      if (!f) throw io_error("cannot read " + path);
-      nlohmann::json j;
-      try {
-        f >> j;
-      } catch (const std::exception& e) {
-        throw format_error(path + ": " + e.what());
-      }
-      for (const auto& r : j.at("results")) all.push_back(r);
+/// --plot-from A.json[,B.json] --plot-dir DIR: the plots of reports written earlier.
+int plot_from(const cli::Args& a) {
+  if (!a.has("--plot-dir")) throw cli::Args::usage_error("--plot-from needs --plot-dir");
+  nlohmann::json all = nlohmann::json::array();
+  std::stringstream ss(a.get("--plot-from"));
+  std::string path;
+  while (std::getline(ss, path, ',')) {
+    std::ifstream f(path);
+    if (!f) throw io_error("cannot read " + path);
+    nlohmann::json j;
+    try {
+      f >> j;
+    } catch (const std::exception& e) {
+      throw format_error(path + ": " + e.what());
     }
-    std::stable_sort(all.begin(), all.end(), [](const nlohmann::json& x, const nlohmann::json& y) {
-      return x.at("nodes").get<double>() < y.at("nodes").get<double>();
-    });
-    write_plots(a.get("--plot-dir"), all);
-    return 0;
+    for (const auto& r : j.at("results")) all.push_back(r);
   }
+  std::stable_sort(all.begin(), all.end(), [](const nlohmann::json& x, const nlohmann::json& y) {
+    return x.at("nodes").get<double>() < y.at("nodes").get<double>();
+  });
+  write_plots(a.get("--plot-dir"), all);
+  return 0;
+}
+
+/// The configuration of the command line (--quick first, then each flag).
+Config parse_config(const cli::Args& a) {
   Config c;
   if (a.has("--quick")) {
     c.sizes = {1500, 3000};
@@ -742,48 +744,108 @@ int body(int argc, char** argv) {
   c.repeat = positive(a, "--repeat", c.repeat);
   c.update_poses = a.has("--update-poses");
   c.predictor = a.get("--predictor", c.predictor);
-  if (c.predictor != "centroid" && c.predictor != "default")
-    throw cli::Args::usage_error("unknown --predictor '" + c.predictor + "' (centroid, default)");
+  const auto offered = predict::predictor_names(predict::in_bench_scale);
+  if (std::find(offered.begin(), offered.end(), c.predictor) == offered.end())
+    throw cli::Args::usage_error("unknown --predictor '" + c.predictor + "' (" +
+                                 predict::predictor_names_text(predict::in_bench_scale, predict::predictors, ", ", ", ") +
+                                 ")");
   c.world.validate();
   for (std::size_t n : c.sizes)
     if (n <= c.prefix) throw cli::Args::usage_error("every --nodes size must exceed --prefix (" + std::to_string(c.prefix) + ")");
+  return c;
+}
 
+/// The report's description of predictor P (registered as `name`).
+template <class P>
+std::string predictor_description(std::string_view name) {
+  if constexpr (std::is_same_v<P, predict::DefaultRegionPredictor>)
+    return std::string(name) + ": predict::DefaultRegionPredictor (fitted once on the exploration "
+                               "prefix, budget 1024 samples; observes each step's descriptor)";
+  else
+    return std::string(name) + " (fitted once on the exploration prefix)";
+}
+
+/// The report of `results` so far.
+nlohmann::json report_json(const Config& c, const std::vector<Result>& results) {
+  nlohmann::json j;
+  j["schema"] = "regionmem.bench_scale/1";
+  j["appearance"] = "synthetic";
+  predict::with_predictor<predict::in_bench_scale>(c.predictor, [&](const auto& e) {
+    j["predictor"] = predictor_description<typename std::remove_cvref_t<decltype(e)>::type>(e.name);
+  });
+  j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
+                     {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
+                     {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
+                                {"levy_exponent", c.world.levy_exponent}}},
+                     {"acceptance", {{"min_similarity", c.accept.min_similarity},
+                                     {"verification", "registration of the landmarks both views see (no pose)"},
+                                     {"inlier_threshold_m", c.accept.registration.inlier_threshold},
+                                     {"min_inliers", c.accept.registration.min_inliers},
+                                     {"min_inlier_ratio", c.accept.registration.min_inlier_ratio},
+                                     {"observation_noise_m", c.accept.observation.position_noise}}}};
+  j["results"] = nlohmann::json::array();
+  for (const auto& r : results) j["results"].push_back(to_json(r));
+  if (c.update_poses) {
+    j["update_poses_protocol"] =
+        "RegionMemory::update_poses on the region pass's final map; moved = the k newest nodes (recent) or k "
+        "random distinct nodes, a new draw per call (random); each moved to its true position + <= 2 cm, heading "
+        "+ <= 0.1 deg; 32 MiB of other memory written between calls (cold caches); us_per_call = median over calls";
+    j["update_poses"] = nlohmann::json::array();
+    for (const auto& r : results)
+      if (r.update_measured)
+        for (std::size_t k = 0; k < update_sizes.size(); ++k)
+          for (std::size_t s = 0; s < update_sets.size(); ++s)
+            j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
+                                         {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
+                                         {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size},
+                                         {"region_size_of_a_moved_node", r.update_moved_region[s][k]}});
+  }
+  return j;
+}
+
+/// One run's line on stderr (and its update_poses line).
+void print_result(const Result& r, std::size_t pass, std::size_t repeat) {
+  if (repeat > 1) std::fprintf(stderr, "pass %zu/%zu: ", pass + 1, repeat);
+  std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s, peak RSS %.0f MiB\n",
+               r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
+               r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
+               static_cast<double>(r.peak_rss_kib) / 1024.0);
+  if (!r.update_measured) return;
+  std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
+  for (std::size_t u = 0; u < update_sizes.size(); ++u)
+    std::fprintf(stderr, " k=%zu %.1f / %.1f us (|C| %.0f / %.0f)", r.update_k[u], r.update_us[0][u], r.update_us[1][u],
+                 r.update_moved_region[0][u], r.update_moved_region[1][u]);
+  std::fprintf(stderr, " (recent / random)\n");
+}
+
+/// Policy p at n nodes with the configured predictor (predict/registry.hpp, in_bench_scale), in a
+/// child process.
+Result run_one(const std::string& p, std::size_t n, const Config& c) {
+  return in_child_process(p, [&] {
+    Result r;
+    predict::with_predictor<predict::in_bench_scale>(c.predictor, [&](const auto& e) {
+      using P = typename std::remove_cvref_t<decltype(e)>::type;
+      r = p == region_name() ? run<memory::RegionPolicy, P>(p, n, c) : run<memory::UnboundedPolicy, P>(p, n, c);
+    });
+    return r;
+  });
+}
+
+int body(int argc, char** argv) {
+  cli::Args a(argc, argv,
+              {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
+               "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from", "--predictor"},
+              {"--quick", "--update-poses"});
+  if (a.help()) {
+    std::cout << "usage: " << usage() << "\n";
+    return 0;
+  }
+  if (a.has("--plot-from")) return plot_from(a);  // plots only, from reports written earlier
+  const Config c = parse_config(a);
   std::vector<Result> results;
   // The report is rewritten after every run, so a long run that is stopped keeps what it measured.
   auto report = [&] {
-    nlohmann::json j;
-    j["schema"] = "regionmem.bench_scale/1";
-    j["appearance"] = "synthetic";
-    j["predictor"] = c.predictor == "centroid" ? "centroid (fitted once on the exploration prefix)"
-                                               : "default: predict::DefaultRegionPredictor (fitted once on the exploration "
-                                                 "prefix, budget 1024 samples; observes each step's descriptor)";
-    j["parameters"] = {{"wm_size", c.wm_size}, {"stm_size", c.stm_size}, {"prefix", c.prefix}, {"samples", c.samples}, {"window", c.window},
-                       {"full_limit", c.full_limit}, {"dimension", c.dimension}, {"repeat", c.repeat}, {"seed", c.seed},
-                       {"world", {{"grid", c.world.grid}, {"block_m", c.world.block}, {"step_m", c.world.step},
-                                  {"levy_exponent", c.world.levy_exponent}}},
-                       {"acceptance", {{"min_similarity", c.accept.min_similarity},
-                                       {"verification", "registration of the landmarks both views see (no pose)"},
-                                       {"inlier_threshold_m", c.accept.registration.inlier_threshold},
-                                       {"min_inliers", c.accept.registration.min_inliers},
-                                       {"min_inlier_ratio", c.accept.registration.min_inlier_ratio},
-                                       {"observation_noise_m", c.accept.observation.position_noise}}}};
-    j["results"] = nlohmann::json::array();
-    for (const auto& r : results) j["results"].push_back(to_json(r));
-    if (c.update_poses) {
-      j["update_poses_protocol"] =
-          "RegionMemory::update_poses on the region pass's final map; moved = the k newest nodes (recent) or k "
-          "random distinct nodes, a new draw per call (random); each moved to its true position + <= 2 cm, heading "
-          "+ <= 0.1 deg; 32 MiB of other memory written between calls (cold caches); us_per_call = median over calls";
-      j["update_poses"] = nlohmann::json::array();
-      for (const auto& r : results)
-        if (r.update_measured)
-          for (std::size_t k = 0; k < update_sizes.size(); ++k)
-            for (std::size_t s = 0; s < update_sets.size(); ++s)
-              j["update_poses"].push_back({{"policy", r.policy}, {"nodes", r.nodes}, {"k", r.update_k[k]},
-                                           {"moved", update_sets[s]}, {"us_per_call", r.update_us[s][k]},
-                                           {"calls", r.update_calls[k]}, {"region_size_of_a_node", r.update_region_size},
-                                           {"region_size_of_a_moved_node", r.update_moved_region[s][k]}});
-    }
+    nlohmann::json j = report_json(c, results);
     if (!a.has("--report")) return j;
     std::ofstream f(a.get("--report"), std::ios::trunc);
     f << j.dump(1) << "\n";
@@ -794,13 +856,7 @@ int body(int argc, char** argv) {
     std::size_t k = 0;
     for (std::size_t n : c.sizes)
       for (const auto& p : c.policies) {
-        const Result r = in_child_process(p, [&] {
-          if (c.predictor == "default")
-            return p == region_name() ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
-                                 : run<memory::UnboundedPolicy, predict::DefaultRegionPredictor>(p, n, c);
-          return p == region_name() ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
-                               : run<memory::UnboundedPolicy, predict::CentroidRegionPredictor>(p, n, c);
-        });
+        const Result r = run_one(p, n, c);
         if (pass == 0) {
           results.push_back(r);
         } else {
@@ -808,18 +864,7 @@ int body(int argc, char** argv) {
         }
         results[k].peak_rss_kib = std::max(results[k].peak_rss_kib, r.peak_rss_kib);
         add_pass(results[k++], r.times());
-        if (c.repeat > 1) std::fprintf(stderr, "pass %zu/%zu: ", pass + 1, c.repeat);
-        std::fprintf(stderr, "%s n=%zu: p50 %.1f us, p99 %.1f us, %.1f candidates/query, events %zu/%zu (sampled %zu; event-windows %zu/%zu), %.1f B/node, %.0f s, peak RSS %.0f MiB\n",
-                     r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
-                     r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
-                     static_cast<double>(r.peak_rss_kib) / 1024.0);
-        if (r.update_measured) {
-          std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
-          for (std::size_t u = 0; u < update_sizes.size(); ++u)
-            std::fprintf(stderr, " k=%zu %.1f / %.1f us (|C| %.0f / %.0f)", r.update_k[u], r.update_us[0][u], r.update_us[1][u],
-                         r.update_moved_region[0][u], r.update_moved_region[1][u]);
-          std::fprintf(stderr, " (recent / random)\n");
-        }
+        print_result(r, pass, c.repeat);
         (void)report();
       }
   }
@@ -838,5 +883,5 @@ int body(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  return cli::run("regionmem-bench-scale", usage, [&] { return body(argc, argv); });
+  return cli::run("regionmem-bench-scale", usage().c_str(), [&] { return body(argc, argv); });
 }

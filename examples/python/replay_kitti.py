@@ -21,7 +21,7 @@ def main(argv=None):
     ap.add_argument("--training-views", type=int, default=4)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--policies", default="rtabmap,region,unbounded")
-    ap.add_argument("--predictor", default="default", choices=["default", "mlp"])
+    ap.add_argument("--predictor", default=rm.replay_predictors[0], choices=rm.replay_predictors)
     a = ap.parse_args(argv)
 
     traj = rm.read_trajectory(a.poses, "kitti", node_rate_hz=1.0)

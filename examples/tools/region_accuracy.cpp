@@ -155,7 +155,8 @@ void write_rank_svg(const std::string& path, const std::vector<std::size_t>& ran
 }
 
 struct Options {
-  std::string train_d, train_p, test_d, test_p, report_path, model_name = "default", save_model, svg_path;
+  std::string train_d, train_p, test_d, test_p, report_path, save_model, svg_path;
+  std::string model_name = std::string(predict::predictor_name<predict::DefaultRegionPredictor>());
   bool ema = true, adapt = true, k_given = false;
   std::size_t range_begin = 0, range_end = std::numeric_limits<std::size_t>::max();
   predict::AdaptiveConfig acfg;

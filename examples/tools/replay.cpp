@@ -1,73 +1,83 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // regionmem-replay: replays a trajectory (or the built-in synthetic town) with a synthetic
-// appearance model, or KITTI's real LiDAR objects (--objects), compares working-memory policies on
-// ground-truth loop events, and prints a table (stdout), a "regionmem.replay/1" JSON report and an
-// SVG. See docs/evaluation.md.
-#include <unistd.h>
-
+// appearance model, or KITTI's real LiDAR objects (--objects), under one of the replay protocols
+// (eval/protocols.hpp), compares working-memory policies on ground-truth loop events, and prints
+// a table (stdout), a "regionmem.replay/1" JSON report and an SVG. --gardens-point runs the
+// GardensPoint mode (replay_gardens_point.hpp). See docs/evaluation.md.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
+#include <iostream>
 #include <memory>
 #include <numbers>
 #include <optional>
-#include <exception>
-#include <iostream>
 #include <sstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
-#include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/object_appearance.hpp"
-#include "regionmem/eval/online.hpp"
-#include "regionmem/eval/replay.hpp"
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay_json.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 #include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/json.hpp"
 #include "regionmem/io/svg.hpp"
+#include "regionmem/memory/registry.hpp"
+#include "regionmem/predict/registry.hpp"
+#include "replay_budget.hpp"
+#include "replay_gardens_point.hpp"
 
 using namespace regionmem;
 
 namespace {
 
-constexpr const char* usage_text =
-    "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
-    "                        [--protocol paper|sessions|prefix|online] [--wm-size 50] [--policies rtabmap,proximity,region,unbounded]\n"
-    "                        [--objects OBJECTS.txt] [--seed S] [--predictor default|mlp] [--report OUT.json] [--svg OUT.svg]\n"
-    "  --predictor: default = the shipped default model (predict/adaptive.hpp, a fixed budget of samples,\n"
-    "             observing each evaluated keyframe unlabelled); mlp = the paper's head (not for online)\n"
-    "  --objects: real appearance, the LiDAR objects of every frame of a KITTI trajectory (kitti/objects/00.txt);\n"
-    "             descriptor = eval::ObjectPlaceDescriptor, verification = registration of the two scans' objects\n"
-    "  tuning: [--threshold 0.45 (objects 0.85)] [--inlier-threshold 1.0 (m, x appearance scale; objects 0.5)]\n"
-    "          [--min-inliers 5 (objects 7)] [--inlier-ratio 0.5 (objects 0.7)]\n"
-    "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"
-    "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
-    "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
-    "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
-    "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
-    "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
-    "Real image embeddings: regionmem-replay --gardens-point DIR --session day_right|night_right (--help with it).\n"
-    "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
-    "Without --objects, descriptors come from a synthetic appearance model of the world, not from images.\n"
-    "paper is in-sample (the predictor trained on the replayed drive); prefix and sessions are out-of-sample.\n";
-
-[[noreturn]] void usage_error(const std::string& msg) {
-  std::cerr << "regionmem-replay: " << msg << "\n" << usage_text;
-  std::exit(2);
+/// The usage text; the protocol, policy and predictor names come from their lists.
+const std::string& usage_text() {
+  static const std::string text = [] {
+    std::string predictors;
+    predict::for_each_predictor(
+        [&](const auto& p) { predictors += "             " + std::string(p.name) + ": " + std::string(p.label) + "\n"; },
+        predict::in_replay);
+    std::string labels;
+    eval::for_each_protocol([&](const auto& p) { labels += std::string(p.name) + " " + std::string(p.label) + ", "; },
+                            eval::trajectory_protocols);
+    return "usage: regionmem-replay [--trajectory PATH --format kitti|tum|openloris] [--sessions 1,2]\n"
+           "                        [--protocol " + eval::protocol_names_text(eval::trajectory_protocols, "|", "|") +
+           "] [--list-protocols] [--wm-size 50]\n"
+           "                        [--policies " + memory::policy_names_text(memory::policies, ",", ",") +
+           "] [--objects OBJECTS.txt] [--seed S]\n"
+           "                        [--predictor " +
+           predict::predictor_names_text(predict::in_replay, predict::predictors, "|", "|") +
+           "] [--report OUT.json] [--svg OUT.svg]\n"
+           "  --predictor (the first is the default; the online protocol learns with its own continual model):\n" +
+           predictors +
+           "  --objects: real appearance, the LiDAR objects of every frame of a KITTI trajectory (kitti/objects/00.txt);\n"
+           "             descriptor = eval::ObjectPlaceDescriptor, verification = registration of the two scans' objects\n"
+           "  tuning: [--threshold 0.45 (objects 0.85)] [--inlier-threshold 1.0 (m, x appearance scale; objects 0.5)]\n"
+           "          [--min-inliers 5 (objects 7)] [--inlier-ratio 0.5 (objects 0.7)]\n"
+           "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"
+           "          [--alias 0.1] [--condition-shift 0.3] [--appearance-scale X] [--radius-bound R]\n"
+           "          [--clustering dynamic|static] [--training-views 4] [--epochs E] [--snapshot-step K]\n"
+           "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
+           "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
+           "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
+           "Real image embeddings: regionmem-replay --gardens-point DIR --session day_right|night_right (--help with it).\n"
+           "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
+           "Without --objects, descriptors come from a synthetic appearance model of the world, not from images.\n"
+           "Protocols: " + labels.substr(0, labels.size() - 2) + " (--list-protocols says more).\n";
+  }();
+  return text;
 }
 
-std::vector<std::string> split_list(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
+[[noreturn]] void usage_error(const std::string& msg) {
+  std::cerr << "regionmem-replay: " << msg << "\n" << usage_text();
+  std::exit(2);
 }
 
 double to_double(const std::string& flag, const std::string& v) {
@@ -82,81 +92,144 @@ double to_double(const std::string& flag, const std::string& v) {
 }
 unsigned long long to_uint(const std::string& flag, const std::string& v) {
   try {
-    std::size_t pos = 0;
-    if (v.empty() || v[0] == '-') throw std::invalid_argument(v);
-    const unsigned long long d = std::stoull(v, &pos);
-    if (pos != v.size()) throw std::invalid_argument(v);
-    return d;
-  } catch (const std::exception&) {
-    usage_error(flag + " expects a non-negative integer, got '" + v + "'");
+    return replay_cli::to_count(flag, v);
+  } catch (const cli::Args::usage_error& e) {
+    usage_error(e.what());
   }
 }
 
-constexpr const char* budget_usage =
-    "  budget: [--max-loads K (LTM loads per step, every mode; 0 = uncapped, the paper's setting)]\n"
-    "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
-    "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
-    "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
-    "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
-    "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
-
-/// Parses one load-budget flag (budget_usage) into b; false when f is not one.
-template <class Value>
-bool budget_flag(const std::string& f, Value&& value, eval::ReplayBudget& b) {
-  if (f == "--max-loads") b.max_loads = to_uint(f, value());
-  else if (f == "--region-order") b.region_order = memory::region_order_from_string(value());
-  else if (f == "--control-seed") b.control_seed = to_uint(f, value());
-  else if (f == "--raised-retrieved") b.raised_retrieved = to_uint(f, value());
-  else if (f == "--raised-local-retrieved") b.raised_local_retrieved = to_uint(f, value());
-  else return false;
-  return true;
-}
-
-/// The report's "budget" parameters.
-nlohmann::json budget_json(const eval::ReplayBudget& b) {
-  return {{"max_loads", b.max_loads},
-          {"uncapped", b.max_loads == 0},
-          {"region_order", std::string(memory::to_string(b.region_order))},
-          {"control_seed", b.control_seed},
-          {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
-}
-
 struct Options {
-  std::string trajectory, format = "kitti", protocol = "paper", report, svg, objects, predictor = "default";
+  std::string trajectory, format = "kitti", protocol = std::string(eval::PaperProtocol::name), report, svg, objects,
+                          predictor = std::string(predict::predictor_name<predict::DefaultRegionPredictor>());
   std::vector<int> sessions;
   std::vector<std::string> policies = eval::default_replay_policies();
   eval::ReplayParams params;
   double appearance_scale = -1, radius_bound = -1;
   std::uint64_t town_seed = 1;
-  bool progress = true;
+  bool progress = true, profile = false;
   int epochs = -1;
   eval::OnlineParams online;
+  double observation_noise = 0.3;  // metres at the outdoor scale
+  // Acceptance flags: their defaults depend on the appearance (synthetic or --objects).
+  std::optional<double> threshold, inlier_threshold, inlier_ratio;
+  std::optional<std::size_t> min_inliers;
+  // Of the protocol (eval/protocols.hpp): its label, session default, whether it fits --predictor.
+  std::string label;
+  eval::SessionDefault session_default = eval::SessionDefault::all;
+  bool fits_predictor = true;
+  bool online_fields = false;  ///< the report and table carry the online model's cost (OnlineProtocol)
 };
 
-class ProgressBar {
- public:
-  explicit ProgressBar(bool on) : on_(on && isatty(STDERR_FILENO)) {}
-  void operator()(std::string_view stage, std::size_t done, std::size_t total) {
-    if (!on_ || total == 0) return;
-    const std::size_t width = 30, filled = done * width / total;
-    if (stage == last_ && filled == last_filled_ && done != total) return;
-    last_ = std::string(stage);
-    last_filled_ = filled;
-    std::fprintf(stderr, "\r%-10.10s [%s%s] %zu/%zu", last_.c_str(), std::string(filled, '#').c_str(),
-                 std::string(width - filled, '.').c_str(), done, total);
-    if (done == total) std::fprintf(stderr, "\n");
-    std::fflush(stderr);
+/// The input, output, memory and protocol flags; false when f is not one.
+template <class Value>
+bool main_flag(const std::string& f, Value&& value, Options& o) {
+  if (f == "--trajectory") o.trajectory = value();
+  else if (f == "--format") o.format = value();
+  else if (f == "--sessions") {
+    for (const auto& s : replay_cli::split_list(value())) o.sessions.push_back(static_cast<int>(to_uint(f, s)));
+  } else if (f == "--protocol") o.protocol = value();
+  else if (f == "--wm-size") o.params.wm_size = to_uint(f, value());
+  else if (f == "--policies") o.policies = replay_cli::split_list(value());
+  else if (f == "--seed") o.params.seed = to_uint(f, value());
+  else if (f == "--predictor") o.predictor = value();
+  else if (f == "--report") o.report = value();
+  else if (f == "--svg") o.svg = value();
+  else if (f == "--objects") o.objects = value();
+  else if (f == "--snapshot-step") o.params.snapshot_step = to_uint(f, value());
+  else if (f == "--town-seed") o.town_seed = to_uint(f, value());
+  else if (f == "--budget") o.online.continual.budget = to_uint(f, value());
+  else if (f == "--refresh-every") o.online.refresh_every = to_uint(f, value());
+  else if (f == "--temperature") o.online.continual.temperature = static_cast<float>(to_double(f, value()));
+  else return false;
+  return true;
+}
+
+/// The appearance, acceptance, clustering, training and odometry flags; false when f is not one.
+template <class Value>
+bool tuning_flag(const std::string& f, Value&& value, Options& o) {
+  auto& a = o.params.appearance;
+  if (f == "--threshold") o.threshold = to_double(f, value());
+  else if (f == "--inlier-threshold") o.inlier_threshold = to_double(f, value());
+  else if (f == "--min-inliers") o.min_inliers = to_uint(f, value());
+  else if (f == "--inlier-ratio") o.inlier_ratio = to_double(f, value());
+  else if (f == "--observation-noise") o.observation_noise = to_double(f, value());
+  else if (f == "--noise") a.noise = to_double(f, value());
+  else if (f == "--alias") a.alias_probability = to_double(f, value());
+  else if (f == "--condition-shift") a.condition_shift = to_double(f, value());
+  else if (f == "--appearance-scale") o.appearance_scale = to_double(f, value());
+  else if (f == "--radius-bound") o.radius_bound = to_double(f, value());
+  else if (f == "--clustering") o.params.scattering.mode = clustering::clustering_mode_from_string(value());
+  else if (f == "--training-views") o.params.training_views = to_uint(f, value());
+  else if (f == "--epochs") o.epochs = static_cast<int>(to_uint(f, value()));
+  else if (f == "--odometry-noise") {
+    const double k = to_double(f, value());
+    if (!(k >= 0)) usage_error("--odometry-noise expects a factor >= 0");
+    o.params.odometry_heading_noise *= k;
+    o.params.odometry_scale_noise *= k;
+  } else return false;
+  return true;
+}
+
+/// Every protocol's name, label and summary (--list-protocols).
+void list_protocols() {
+  eval::for_each_protocol([](const auto& p) {
+    std::printf("%-14s %-14s %s\n", std::string(p.name).c_str(), std::string(p.label).c_str(),
+                std::string(p.summary).c_str());
+  });
+}
+
+/// The protocol's properties and the predictor, checked (usage errors: exit 2).
+void resolve_protocol(Options& o) {
+  const auto offered = predict::predictor_names(predict::in_replay);
+  if (std::find(offered.begin(), offered.end(), o.predictor) == offered.end())
+    usage_error("--predictor expects " + predict::predictor_names_text(predict::in_replay) + ", got '" + o.predictor +
+                "'");
+  eval::with_protocol(o.protocol, [&](const auto& p) {
+    o.label = std::string(p.label);
+    o.session_default = p.sessions;
+    o.fits_predictor = p.fits_predictor;
+    o.params.protocol = p.replay_protocol;
+    o.online_fields = std::is_same_v<std::remove_cvref_t<decltype(p)>, eval::OnlineProtocol>;
+  });
+  if (!o.fits_predictor && o.predictor != offered.front())
+    usage_error("--predictor: the " + o.protocol + " protocol learns with its own model (docs/continual.md)");
+  o.params.mlp = eval::harness_mlp_config(o.params.seed);
+  if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
+}
+
+/// The options of the command line; false when the program is done (--help, --list-protocols).
+bool parse(const std::vector<std::string>& args, Options& o) {
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& f = args[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= args.size()) usage_error(f + " needs a value");
+      return args[++i];
+    };
+    if (f == "--help" || f == "-h") {
+      std::cout << usage_text() << replay_cli::budget_usage;
+      return false;
+    }
+    if (f == "--list-protocols") {
+      list_protocols();
+      return false;
+    }
+    if (f == "--no-progress") o.progress = false;
+    else if (f == "--appearance-profile") o.profile = true;
+    else if (replay_cli::budget_flags().count(f)) {
+      const std::string v = value();
+      try {
+        (void)replay_cli::set_budget_flag(f, v, o.params.budget);
+      } catch (const cli::Args::usage_error& e) {
+        usage_error(e.what());
+      }
+    } else if (!main_flag(f, value, o) && !tuning_flag(f, value, o)) usage_error("unknown argument '" + f + "'");
   }
- private:
-  bool on_;
-  std::string last_;
-  std::size_t last_filled_ = 0;
-};
+  resolve_protocol(o);
+  return true;
+}
 
 // One policy's row of a "regionmem.replay/1" report: eval::policy_run_json (eval/replay_json.hpp).
 using eval::policy_run_json;
-
-#include "replay_gardens_point.hpp"
 
 nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
   const auto& a = p.appearance;
@@ -190,19 +263,11 @@ nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
                                       {"prior_weight", p.adaptive.prior_weight}, {"budget", p.adaptive.budget}}}};
   j["odometry"] = {{"heading_noise_rad_per_sqrt_m", p.odometry_heading_noise}, {"scale_noise", p.odometry_scale_noise}};
   j["sessions"] = o.sessions;
-  j["budget"] = budget_json(p.budget);
+  j["budget"] = replay_cli::budget_json(p.budget);
   return j;
 }
 
 // --- Real appearance: KITTI's LiDAR objects (--objects) -------------------------------------
-
-/// "in-sample" (paper: the predictor is trained on the drive it is scored on), "out-of-sample"
-/// (prefix, sessions), "online" (one pass, the model learns as it goes).
-const char* sample_label(const std::string& protocol) {
-  if (protocol == "paper") return "in-sample";
-  if (protocol == "online") return "online";
-  return "out-of-sample";
-}
 
 /// The KITTI poses and objects (eval::kitti_objects_replay): sets t to the trajectory at 1 Hz and
 /// returns the objects appearance.
@@ -348,128 +413,68 @@ void print_appearance_profile(const eval::AppearanceParams& p, std::uint64_t see
   std::cout << j.dump(1) << "\n";
 }
 
-int run(int argc, char** argv) {
-  Options o;
-  bool profile = false;
-  double observation_noise = 0.3;  // metres at the outdoor scale
-  // Acceptance flags: their defaults depend on the appearance (synthetic or --objects).
-  std::optional<double> threshold, inlier_threshold, inlier_ratio;
-  std::optional<std::size_t> min_inliers;
-  std::vector<std::string> args(argv + 1, argv + argc);
-  if (std::find(args.begin(), args.end(), "--gardens-point") != args.end()) return run_gardens_point(args);
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& f = args[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= args.size()) usage_error(f + " needs a value");
-      return args[++i];
-    };
-    if (f == "--help" || f == "-h") {
-      std::cout << usage_text << budget_usage;
-      return 0;
-    } else if (f == "--trajectory") o.trajectory = value();
-    else if (f == "--format") o.format = value();
-    else if (f == "--sessions") {
-      for (const auto& s : split_list(value())) o.sessions.push_back(static_cast<int>(to_uint("--sessions", s)));
-    } else if (f == "--protocol") o.protocol = value();
-    else if (f == "--wm-size") o.params.wm_size = to_uint(f, value());
-    else if (f == "--policies") o.policies = split_list(value());
-    else if (f == "--seed") o.params.seed = to_uint(f, value());
-    else if (f == "--predictor") o.predictor = value();
-    else if (f == "--report") o.report = value();
-    else if (f == "--svg") o.svg = value();
-    else if (f == "--objects") o.objects = value();
-    else if (f == "--threshold") threshold = to_double(f, value());
-    else if (f == "--inlier-threshold") inlier_threshold = to_double(f, value());
-    else if (f == "--min-inliers") min_inliers = to_uint(f, value());
-    else if (f == "--inlier-ratio") inlier_ratio = to_double(f, value());
-    else if (f == "--observation-noise") observation_noise = to_double(f, value());
-    else if (f == "--noise") o.params.appearance.noise = to_double(f, value());
-    else if (f == "--alias") o.params.appearance.alias_probability = to_double(f, value());
-    else if (f == "--condition-shift") o.params.appearance.condition_shift = to_double(f, value());
-    else if (f == "--appearance-scale") o.appearance_scale = to_double(f, value());
-    else if (f == "--radius-bound") o.radius_bound = to_double(f, value());
-    else if (f == "--clustering") o.params.scattering.mode = clustering::clustering_mode_from_string(value());
-    else if (f == "--training-views") o.params.training_views = to_uint(f, value());
-    else if (f == "--epochs") o.epochs = static_cast<int>(to_uint(f, value()));
-    else if (f == "--snapshot-step") o.params.snapshot_step = to_uint(f, value());
-    else if (f == "--town-seed") o.town_seed = to_uint(f, value());
-    else if (f == "--odometry-noise") {
-      const double k = to_double(f, value());
-      if (!(k >= 0)) usage_error("--odometry-noise expects a factor >= 0");
-      o.params.odometry_heading_noise *= k;
-      o.params.odometry_scale_noise *= k;
-    } else if (budget_flag(f, value, o.params.budget)) {
-    } else if (f == "--budget") o.online.continual.budget = to_uint(f, value());
-    else if (f == "--refresh-every") o.online.refresh_every = to_uint(f, value());
-    else if (f == "--temperature") o.online.continual.temperature = static_cast<float>(to_double(f, value()));
-    else if (f == "--no-progress") o.progress = false;
-    else if (f == "--appearance-profile") profile = true;
-    else usage_error("unknown argument '" + f + "'");
-  }
-  const bool online = o.protocol == "online";
-  if (o.predictor != "default" && o.predictor != "mlp")
-    usage_error("--predictor expects default or mlp, got '" + o.predictor + "'");
-  if (online && o.predictor != "default")
-    usage_error("--predictor: the online protocol learns with the continual model (docs/continual.md)");
-  o.params.protocol = eval::replay_protocol_from_string(online ? "sessions" : o.protocol);
-  o.params.mlp = eval::harness_mlp_config(o.params.seed);
-  if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
-
+/// The replayed trajectory and its appearance: the KITTI objects (--objects), a trajectory file,
+/// or the synthetic town; `indoor` for the indoor formats (OpenLORIS / TUM).
+struct World {
   io::Trajectory t;
-  bool indoor = false;
-  const bool objects = !o.objects.empty();
   eval::AppearanceSource source = eval::synthetic_appearance;
-  if (objects) {
-    source = kitti_objects_source(o, t);
+  bool indoor = false;
+};
+
+World load_world(const Options& o) {
+  World w;
+  if (!o.objects.empty()) {
+    w.source = kitti_objects_source(o, w.t);
   } else if (o.trajectory.empty()) {
-    t = eval::subsample(eval::synthetic_town(o.town_seed), 1.0);
+    w.t = eval::subsample(eval::synthetic_town(o.town_seed), 1.0);
   } else {
     const auto fmt = io::trajectory_format_from_string(o.format);
-    indoor = fmt != io::TrajectoryFormat::kitti;
-    t = io::read_trajectory_file(o.trajectory, fmt, io::one_node_per_second());
+    w.indoor = fmt != io::TrajectoryFormat::kitti;
+    w.t = io::read_trajectory_file(o.trajectory, fmt, io::one_node_per_second());
   }
-  // Scale of the world: outdoor drives (KITTI, the town) vs indoor walks (OpenLORIS / TUM).
-  const double scale = o.appearance_scale > 0 ? o.appearance_scale : (indoor ? 0.25 : 1.0);
-  o.params.appearance = o.params.appearance.scaled(scale);
-  if (profile) {
-    print_appearance_profile(o.params.appearance, o.params.seed);
-    return 0;
-  }
+  return w;
+}
+
+/// The clustering bound and the acceptance at the world's scale (indoors a quarter of the
+/// outdoor metres), or the objects' acceptance; each flag overrides its value.
+void scale_acceptance(Options& o, bool indoor, double scale) {
   o.params.scattering.radius_upper_bound = o.radius_bound > 0 ? o.radius_bound : (indoor ? 5.0 : 40.0);
-  // Verification lengths follow the world's scale (indoors a quarter of the outdoor metres).
-  if (objects) {
-    objects_acceptance(o.params.accept, threshold, inlier_threshold, min_inliers, inlier_ratio);
-  } else {
-    o.params.accept.min_similarity = threshold.value_or(o.params.accept.min_similarity);
-    o.params.accept.registration.min_inliers = min_inliers.value_or(o.params.accept.registration.min_inliers);
-    o.params.accept.registration.min_inlier_ratio = inlier_ratio.value_or(o.params.accept.registration.min_inlier_ratio);
-    o.params.accept.registration.inlier_threshold = inlier_threshold.value_or(1.0) * scale;
-    o.params.accept.registration.min_pair_separation *= scale;
-    o.params.accept.observation.position_noise = observation_noise * scale;
+  auto& acc = o.params.accept;
+  if (!o.objects.empty()) {
+    objects_acceptance(acc, o.threshold, o.inlier_threshold, o.min_inliers, o.inlier_ratio);
+    return;
   }
-  if (o.sessions.empty() && (online || o.params.protocol == eval::ReplayProtocol::paper) && t.sessions.size() > 1)
-    o.sessions = {t.sessions.front().id};
-  if (o.sessions.empty())
-    for (const auto& s : t.sessions) o.sessions.push_back(s.id);
+  acc.min_similarity = o.threshold.value_or(acc.min_similarity);
+  acc.registration.min_inliers = o.min_inliers.value_or(acc.registration.min_inliers);
+  acc.registration.min_inlier_ratio = o.inlier_ratio.value_or(acc.registration.min_inlier_ratio);
+  acc.registration.inlier_threshold = o.inlier_threshold.value_or(1.0) * scale;
+  acc.registration.min_pair_separation *= scale;
+  acc.observation.position_noise = o.observation_noise * scale;
+}
 
-  ProgressBar bar(o.progress);
+/// The protocol's run with the chosen predictor (eval/protocols.hpp, predict/registry.hpp).
+eval::OnlineResult run_protocol(Options& o, const World& w) {
+  cli::ProgressBar bar(o.progress);
   const eval::ReplayProgress show = [&](std::string_view s, std::size_t d, std::size_t n) { bar(s, d, n); };
-  eval::OnlineResult on;
-  if (online) {
-    o.online.replay = o.params;
-    o.online.learn_delay = o.params.stm_size;
-    on = eval::replay_online(t, o.sessions, o.policies, o.online, source, show);
-  }
-  const auto r = online                  ? on.replay
-                 : o.predictor == "mlp" ? eval::replay<predict::MlpRegionPredictor>(t, o.sessions, o.policies,
-                                                                                      o.params, source, show)
-                                        : eval::replay(t, o.sessions, o.policies, o.params, source, show);
+  o.online.replay = o.params;
+  o.online.learn_delay = o.params.stm_size;
+  eval::OnlineResult out;
+  predict::with_predictor<predict::in_replay>(o.predictor, [&](const auto& entry) {
+    using P = typename std::remove_cvref_t<decltype(entry)>::type;
+    eval::with_protocol(o.protocol, [&](const auto& protocol) {
+      out = std::remove_cvref_t<decltype(protocol)>::template run<P>(w.t, o.sessions, o.policies, o.online, w.source,
+                                                                     show);
+    });
+  });
+  return out;
+}
 
-  // Table.
+void print_table(const Options& o, const eval::OnlineResult& on) {
+  const auto& r = on.replay;
   const std::size_t events = r.ground_truth.events.size();
   std::printf("%s: %zu nodes, %zu ground-truth events, WM = %zu, protocol %s (%s), %s\n", r.trajectory.c_str(),
-              r.nodes.size(), events, o.params.wm_size, o.protocol.c_str(), sample_label(o.protocol),
-              objects ? "real LiDAR objects (kitti-objects)" : "synthetic appearance model, not images");
+              r.nodes.size(), events, o.params.wm_size, o.protocol.c_str(), o.label.c_str(),
+              o.objects.empty() ? "synthetic appearance model, not images" : "real LiDAR objects (kitti-objects)");
   std::printf("%-19s %9s %9s %8s %7s %6s %8s %17s %6s %8s %11s %9s\n", "policy", "detected", "wm_hit", "correct",
               "share", "false", ">15m", "loads mean/p95/max", "top1", "mean_wm", "compared", "us_p50");
   for (const auto& p : r.policies)
@@ -479,28 +484,50 @@ int run(int argc, char** argv) {
                 p.false_accepts, p.false_accepts_beyond_15m, p.retrieved_per_step, p.loads_p95, p.loads_max,
                 p.predictor_top1 < 0 ? "-" : std::to_string(p.predictor_top1).substr(0, 4).c_str(), p.mean_wm_size,
                 p.candidates_compared, p.us_per_step_p50);
+  const std::string predictor = !o.online_fields ? r.predictor : std::string(eval::OnlineProtocol::predictor);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor %s (%zu samples kept), top-1 %.2f\n",
-              r.regions, r.training_samples, r.training_seconds, online ? "continual" : r.predictor.c_str(),
-              r.model_samples, r.exploration_top1);
+              r.regions, r.training_samples, r.training_seconds, predictor.c_str(), r.model_samples,
+              r.exploration_top1);
   for (const auto& c : on.cost)
     std::printf("online %-9s top-1 %.2f (%zu nodes), add %.1f us, refresh p50 %.0f us p99 %.0f us, add_keyframe p50 %.0f us, %zu samples, %zu bytes\n",
                 c.policy.c_str(), c.top1, c.top1_nodes, c.add_us_mean, c.refresh_us_p50, c.refresh_us_p99, c.add_keyframe_us_p50,
                 c.stored_samples, c.model_bytes);
+}
 
-  if (!o.report.empty()) {
-    nlohmann::json j = eval::replay_result_json(r, o.params.wm_size);
-    j["protocol_sample"] = sample_label(o.protocol);
-    j["parameters"] = params_json(o, o.params);
-    if (objects) objects_params_json(j["parameters"], o);
-    if (online) eval::add_online_json(j, on, o.online);
-    io::write_json_file(o.report, j);
+void write_report(const Options& o, const eval::OnlineResult& on) {
+  nlohmann::json j = eval::replay_result_json(on.replay, o.params.wm_size);
+  j["protocol_sample"] = o.label;
+  j["parameters"] = params_json(o, o.params);
+  if (!o.objects.empty()) objects_params_json(j["parameters"], o);
+  if (o.online_fields) eval::add_online_json(j, on, o.online);
+  io::write_json_file(o.report, j);
+}
+
+int run(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  if (std::find(args.begin(), args.end(), "--gardens-point") != args.end())
+    return replay_cli::run_gardens_point(argc, argv);
+  Options o;
+  if (!parse(args, o)) return 0;
+  const World w = load_world(o);
+  // Scale of the world: outdoor drives (KITTI, the town) vs indoor walks (OpenLORIS / TUM).
+  const double scale = o.appearance_scale > 0 ? o.appearance_scale : (w.indoor ? 0.25 : 1.0);
+  o.params.appearance = o.params.appearance.scaled(scale);
+  if (o.profile) {
+    print_appearance_profile(o.params.appearance, o.params.seed);
+    return 0;
   }
-  if (!o.svg.empty()) write_svg(o.svg, r);
+  scale_acceptance(o, w.indoor, scale);
+  o.sessions = eval::protocol_sessions(o.sessions, w.t, o.session_default);
+  const eval::OnlineResult on = run_protocol(o, w);
+  print_table(o, on);
+  if (!o.report.empty()) write_report(o, on);
+  if (!o.svg.empty()) write_svg(o.svg, on.replay);
   return 0;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  return cli::run("regionmem-replay", usage_text, [&] { return run(argc, argv); });
+  return cli::run("regionmem-replay", usage_text().c_str(), [&] { return run(argc, argv); });
 }

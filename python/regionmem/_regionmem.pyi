@@ -9,6 +9,10 @@ import numpy.typing as npt
 __version__: str
 no_region: int
 policies: list[str]
+predictors: list[str]
+predictor_types: dict[str, type]
+replay_predictors: list[str]
+protocols: list[str]
 
 _ArrayLike = npt.ArrayLike
 _Scores = Tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]

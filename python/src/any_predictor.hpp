@@ -3,7 +3,7 @@
 // bound predictor objects (shared with Python, so `rm.predictor.fit(...)` refits the model the
 // memory uses) or a Python callable (CallablePredictor), so each policy of the facade is
 // instantiated once, not once per predictor. Its JSON is the held model's own document
-// (regionmem.adaptive/1, mlp/1, centroid/1, knn/1); loading dispatches on the document's schema
+// (the schema of its predict/registry.hpp entry); loading dispatches on the document's schema
 // (predictors_py.cpp), so a session saved in Python loads in C++ as
 // RegionMemory<PoseNode2d, ThatPredictor, Policy> and the other way round. A CallablePredictor and
 // the continual model have no document: saving them is refused (ValueError naming the reason).
@@ -49,9 +49,9 @@ struct PredictorIface {
 
 template <class T>
 struct Held final : PredictorIface {
-  Held(std::shared_ptr<T> m, const char* n) : model(std::move(m)), name(n) {}
+  Held(std::shared_ptr<T> m, std::string n) : model(std::move(m)), name(std::move(n)) {}
   std::shared_ptr<T> model;
-  const char* name;
+  std::string name;  ///< the Python class name
   [[nodiscard]] std::size_t dimension() const override { return model->dimension(); }
   [[nodiscard]] bool ready() const override { return rm::detail::predictor_ready(*model); }
   [[nodiscard]] std::vector<rm::ScoredRegion> predict(std::span<const float> d) const override {
@@ -62,10 +62,9 @@ struct Held final : PredictorIface {
   }
   void check_saveable() const override {
     if constexpr (std::is_same_v<T, rm::predict::ContinualRegionPredictor<Id>>)
-      throw rm::invalid_argument(std::string("RegionMemory.save: the predictor is a ") + name +
+      throw rm::invalid_argument("RegionMemory.save: the predictor is a " + name +
                                  ", which has no JSON document (regionmem ships none for it); use a model with "
-                                 "one (DefaultRegionPredictor, MlpRegionPredictor, CentroidRegionPredictor, "
-                                 "KnnRegionPredictor)");
+                                 "one (regionmem.predictor_types)");
   }
   [[nodiscard]] nlohmann::json document() const override {
     check_saveable();

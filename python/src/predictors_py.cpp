@@ -25,6 +25,7 @@
 #include "regionmem/io/schemas.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/metrics.hpp"
+#include "regionmem/predict/registry.hpp"
 
 namespace regionmem_py {
 
@@ -32,35 +33,44 @@ void to_json(nlohmann::json& j, const AnyPredictor& p) {
   j = p.impl_ ? p.impl_->document() : nlohmann::json(Centroid{});
 }
 
-// Dispatches on the document's schema (io/predict_json.hpp) to rebuild the model it describes.
+/// The Python name of bound class T ("MlpRegionPredictor", ...).
+template <class T>
+std::string python_name() {
+  return py::str(py::type::of<T>().attr("__name__"));
+}
+
+// Dispatches on the document's schema to the registered predictor (predict/registry.hpp) that
+// writes it, to rebuild the model it describes; format_error for any other.
 void from_json(const nlohmann::json& j, AnyPredictor& p) {
-  const auto schema =
-      rm::io::check_schema(j, "predictor", {rm::io::adaptive_schema, rm::io::mlp_schema, rm::io::centroid_schema,
-                                            rm::io::knn_schema});  // format_error for any other
-  if (schema == rm::io::adaptive_schema)
-    p.impl_ = std::make_shared<Held<Adaptive>>(std::make_shared<Adaptive>(j.get<Adaptive>()), "DefaultRegionPredictor");
-  else if (schema == rm::io::mlp_schema)
-    p.impl_ = std::make_shared<Held<Mlp>>(std::make_shared<Mlp>(j.get<Mlp>()), "MlpRegionPredictor");
-  else if (schema == rm::io::centroid_schema)
-    p.impl_ = std::make_shared<Held<Centroid>>(std::make_shared<Centroid>(j.get<Centroid>()), "CentroidRegionPredictor");
-  else
-    p.impl_ = std::make_shared<Held<Knn>>(std::make_shared<Knn>(j.get<Knn>()), "KnnRegionPredictor");
+  std::vector<std::string_view> schemas;
+  rm::predict::for_each_predictor([&](const auto& e) { schemas.push_back(e.schema); });
+  const auto schema = rm::io::check_schema(j, "predictor", schemas);
+  rm::predict::for_each_predictor([&](const auto& e) {
+    using T = typename std::remove_cvref_t<decltype(e)>::type;
+    if (e.schema == schema) p.impl_ = std::make_shared<Held<T>>(std::make_shared<T>(j.get<T>()), python_name<T>());
+  });
 }
 
 AnyPredictor any_predictor(const py::object& o) {
   if (o.is_none()) return {};
-  auto held = [&]<class T>(std::type_identity<T>, const char* name) {
-    return AnyPredictor(std::make_shared<Held<T>>(o.cast<std::shared_ptr<T>>(), name));
+  AnyPredictor out;
+  bool found = false;
+  auto hold = [&]<class T>(std::type_identity<T>) {
+    if (found || !py::isinstance<T>(o)) return;
+    out = AnyPredictor(std::make_shared<Held<T>>(o.cast<std::shared_ptr<T>>(), python_name<T>()));
+    found = true;
   };
-  if (py::isinstance<Adaptive>(o)) return held(std::type_identity<Adaptive>{}, "DefaultRegionPredictor");
-  if (py::isinstance<Mlp>(o)) return held(std::type_identity<Mlp>{}, "MlpRegionPredictor");
-  if (py::isinstance<Centroid>(o)) return held(std::type_identity<Centroid>{}, "CentroidRegionPredictor");
-  if (py::isinstance<Knn>(o)) return held(std::type_identity<Knn>{}, "KnnRegionPredictor");
-  if (py::isinstance<Continual>(o)) return held(std::type_identity<Continual>{}, "ContinualRegionPredictor");
+  rm::predict::for_each_predictor(
+      [&](const auto& e) { hold(std::type_identity<typename std::remove_cvref_t<decltype(e)>::type>{}); });
+  hold(std::type_identity<Continual>{});
+  if (found) return out;
   if (py::isinstance<CallablePredictor>(o)) return AnyPredictor(o.cast<std::shared_ptr<CallablePredictor>>());
-  throw rm::invalid_argument(
-      "predictor: expected a regionmem predictor (DefaultRegionPredictor, MlpRegionPredictor, "
-      "CentroidRegionPredictor, KnnRegionPredictor, ContinualRegionPredictor) or a CallablePredictor");
+  std::string expected;
+  rm::predict::for_each_predictor([&](const auto& e) {
+    expected += python_name<typename std::remove_cvref_t<decltype(e)>::type>() + ", ";
+  });
+  throw rm::invalid_argument("predictor: expected a regionmem predictor (" + expected + python_name<Continual>() +
+                             ") or a CallablePredictor");
 }
 
 namespace {
@@ -407,6 +417,18 @@ void bind_metrics(py::module_& m) {
 
 }  // namespace
 
+/// The registry (predict/registry.hpp) as module attributes: `predictors` (names, in order),
+/// `predictor_types` (name -> class), `replay_predictors` (the names the replays train).
+void bind_registry(py::module_& m) {
+  py::dict types;
+  rm::predict::for_each_predictor([&](const auto& e) {
+    types[py::str(std::string(e.name))] = py::type::of<typename std::remove_cvref_t<decltype(e)>::type>();
+  });
+  m.attr("predictors") = rm::predict::predictor_names();
+  m.attr("predictor_types") = types;
+  m.attr("replay_predictors") = rm::predict::predictor_names(rm::predict::in_replay);
+}
+
 void bind_predictors(py::module_& m) {
   bind_training_progress(m);
   auto mlp = bind_mlp(m);
@@ -417,6 +439,7 @@ void bind_predictors(py::module_& m) {
   bind_callable(m);
   bind_ema(m);
   bind_metrics(m);
+  bind_registry(m);
 }
 
 }  // namespace regionmem_py

@@ -6,16 +6,20 @@
 
 #include <pybind11/pybind11.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay.hpp"
+#include "regionmem/predict/registry.hpp"
 #include "regionmem/io/trajectory.hpp"
 
 namespace regionmem_py {
@@ -64,13 +68,18 @@ inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::
   return p;
 }
 
-/// regionmem-replay's session default: the first session alone when `first_only` (the paper and
-/// online protocols) and the trajectory has several, else all of them.
-inline std::vector<int> default_sessions(std::vector<int> sessions, const rm::io::Trajectory& t, bool first_only) {
-  if (sessions.empty() && first_only && t.sessions.size() > 1) sessions = {t.sessions.front().id};
-  if (sessions.empty())
-    for (const auto& s : t.sessions) sessions.push_back(s.id);
-  return sessions;
+/// The name of the predictor the replays train by default (the registry's first in_replay entry).
+inline std::string default_replay_predictor() { return rm::predict::predictor_names(rm::predict::in_replay).front(); }
+
+/// f(entry) for the replay predictor named `name` (predict/registry.hpp, in_replay);
+/// invalid_argument (ValueError) naming the offered ones for another name.
+template <class F>
+void with_replay_predictor(const char* what, const std::string& name, F&& f) {
+  const auto offered = rm::predict::predictor_names(rm::predict::in_replay);
+  if (std::find(offered.begin(), offered.end(), name) == offered.end())
+    throw rm::invalid_argument(std::string(what) + ": predictor must be " +
+                               rm::predict::predictor_names_text(rm::predict::in_replay) + ", got '" + name + "'");
+  rm::predict::with_predictor<rm::predict::in_replay>(name, std::forward<F>(f));
 }
 
 inline py::object json_to_python(const nlohmann::json& j) {

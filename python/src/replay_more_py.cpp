@@ -12,12 +12,14 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/online.hpp"
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay_json.hpp"
 #include "regionmem/io/descriptors.hpp"
 #include "regionmem/io/trajectory.hpp"
@@ -67,13 +69,14 @@ void bind_replay_online(py::module_& m) {
         rm::eval::OnlineParams o;
         o.replay = synthetic_replay_params(wm_size, stm_size, seed, std::nullopt, 4, observation_noise, scale,
                                            radius_upper_bound);
-        o.replay.protocol = rm::eval::ReplayProtocol::sessions;  // as regionmem-replay --protocol online
+        o.replay.protocol = rm::eval::OnlineProtocol::replay_protocol;  // as regionmem-replay --protocol online
         o.learn_delay = stm_size;
         o.continual.budget = budget;
         o.refresh_every = refresh_every;
         o.continual.temperature = temperature;
-        const auto r = rm::eval::replay_online(t, default_sessions(sessions, t, true), policies, o,
-                                               rm::eval::synthetic_appearance, replay_progress(progress));
+        const auto s = rm::eval::protocol_sessions(sessions, t, rm::eval::OnlineProtocol::sessions);
+        const auto r = rm::eval::replay_online(t, s, policies, o, rm::eval::synthetic_appearance,
+                                               replay_progress(progress));
         auto j = rm::eval::replay_result_json(r.replay, wm_size);
         rm::eval::add_online_json(j, r, o);
         return json_to_python(j);
@@ -96,9 +99,6 @@ void bind_replay_gardens_point(py::module_& m) {
          const std::vector<std::string>& policies, const std::string& map_name, std::size_t wm_size,
          std::size_t stm_size, std::uint64_t seed, double threshold, std::size_t match_window, double metres_per_unit,
          std::optional<std::size_t> epochs, const std::string& predictor, const py::object& progress) {
-        if (predictor != "default" && predictor != "mlp")
-          throw rm::invalid_argument("replay_gardens_point: predictor must be 'default' or 'mlp', got '" + predictor +
-                                     "'");
         if (session == map_name)
           throw rm::invalid_argument("replay_gardens_point: the session must be another walk than the map (" +
                                      map_name + ")");
@@ -119,27 +119,32 @@ void bind_replay_gardens_point(py::module_& m) {
         prm.match_window = match_window;
         prm.metres_per_unit = metres_per_unit;
         if (epochs) prm.mlp.max_epochs = *epochs;
-        const auto show = replay_progress(progress);
-        const auto res = predictor == "mlp" ? rm::eval::replay_gardens_point<rm::predict::MlpRegionPredictor>(
-                                                  mr, wr, r, session, policies, prm, show)
-                                            : rm::eval::replay_gardens_point(mr, wr, r, session, policies, prm, show);
-        return json_to_python(rm::eval::gardens_point_result_json(res, prm, map_name, session, predictor == "mlp"));
+        nlohmann::json j;
+        with_replay_predictor("replay_gardens_point", predictor, [&](const auto& entry) {
+          using P = typename std::remove_cvref_t<decltype(entry)>::type;
+          const auto res = rm::eval::GardensPointProtocol::run<P>(mr, wr, r, session, policies, prm,
+                                                                  replay_progress(progress));
+          j = rm::eval::gardens_point_result_json(res, prm, map_name, session,
+                                                  std::is_same_v<P, rm::predict::MlpRegionPredictor>);
+        });
+        return json_to_python(j);
       },
       py::arg("map"), py::arg("walk"), py::arg("route"), py::arg("session") = "day_right",
       py::arg("policies") = rm::eval::default_gardens_point_policies(), py::kw_only(),
-      py::arg("map_name") = "day_left", py::arg("wm_size") = 20, py::arg("stm_size") = 10, py::arg("seed") = 1,
+      py::arg("map_name") = std::string(rm::eval::GardensPointProtocol::default_map), py::arg("wm_size") = 20, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("threshold") = 0.80, py::arg("match_window") = 2, py::arg("metres_per_unit") = 100.0,
-      py::arg("epochs") = py::none(), py::arg("predictor") = "default", py::arg("progress") = py::none(),
+      py::arg("epochs") = py::none(), py::arg("predictor") = default_replay_predictor(), py::arg("progress") = py::none(),
       "The GardensPoint relocalisation replay (regionmem-replay --gardens-point, docs/evaluation.md): map = the "
       "map walk's descriptors (M, D), walk = the other walk's (W <= M, D), route = the normalised position of "
       "image i (M, 2) (gp_pos.csv, read_positions()); session names the walk. Acceptance = cosine similarity >= "
-      "threshold (no geometry). predictor: 'default' or 'mlp' (epochs applies to it). Returns the CLI's "
+      "threshold (no geometry). predictor: one of replay_predictors (the first is the default; epochs applies to the MLP). Returns the CLI's "
       "regionmem.replay/1 report as a dict (per policy wm_top1_true and the per-image outcomes).");
 }
 
 }  // namespace
 
 void bind_replay_more(py::module_& m) {
+  m.attr("protocols") = rm::eval::protocol_names();  // eval/protocols.hpp, in order
   bind_read_positions(m);
   bind_replay_online(m);
   bind_replay_gardens_point(m);

@@ -11,9 +11,11 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "regionmem/eval/object_appearance.hpp"
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/replay_json.hpp"
 #include "regionmem/io/trajectory.hpp"
@@ -25,20 +27,29 @@ using namespace regionmem_py;
 
 namespace {
 
-rm::eval::ReplayResult run_replay(const rm::io::Trajectory& t, const std::vector<int>& sessions,
-                                  const std::vector<std::string>& policies, const rm::eval::ReplayParams& p,
-                                  const rm::eval::AppearanceSource& source, const std::string& predictor,
-                                  const py::object& progress) {
-  if (predictor != "default" && predictor != "mlp")
-    throw rm::invalid_argument("replay: predictor must be 'default' or 'mlp', got '" + predictor + "'");
-  const auto show = replay_progress(progress);
-  return predictor == "mlp" ? rm::eval::replay<rm::predict::MlpRegionPredictor>(t, sessions, policies, p, source, show)
-                            : rm::eval::replay(t, sessions, policies, p, source, show);
-}
-
-/// regionmem-replay's label of a protocol: in-sample (paper) or out-of-sample (prefix, sessions).
-const char* sample_label(rm::eval::ReplayProtocol p) {
-  return p == rm::eval::ReplayProtocol::paper ? "in-sample" : "out-of-sample";
+/// The offline protocol named `protocol` (eval/protocols.hpp; replay_online() runs the online
+/// one) with the replay predictor named `predictor`: the regionmem.replay/1 report as a dict.
+py::object run_replay(const rm::io::Trajectory& t, const std::vector<int>& sessions,
+                      const std::vector<std::string>& policies, const std::string& protocol, rm::eval::ReplayParams p,
+                      const rm::eval::AppearanceSource& source, const std::string& predictor,
+                      const py::object& progress) {
+  p.protocol = rm::eval::replay_protocol_from_string(protocol);  // invalid_argument for online / unknown
+  rm::eval::OnlineParams op;
+  op.replay = p;
+  nlohmann::json j;
+  with_replay_predictor("replay", predictor, [&](const auto& entry) {
+    using P = typename std::remove_cvref_t<decltype(entry)>::type;
+    rm::eval::with_protocol(protocol, [&](const auto& proto) {
+      using Protocol = std::remove_cvref_t<decltype(proto)>;
+      if constexpr (Protocol::fits_predictor) {
+        const auto s = rm::eval::protocol_sessions(sessions, t, Protocol::sessions);
+        const auto r = Protocol::template run<P>(t, s, policies, op, source, replay_progress(progress));
+        j = rm::eval::replay_result_json(r.replay, p.wm_size);
+        j["protocol_sample"] = Protocol::label;
+      }
+    });
+  });
+  return json_to_python(j);
 }
 
 }  // namespace
@@ -52,23 +63,18 @@ void bind_replay(py::module_& m) {
          double radius_upper_bound, const std::string& predictor, const py::object& progress) {
         auto p = synthetic_replay_params(wm_size, stm_size, seed, epochs, training_views, observation_noise, scale,
                                          radius_upper_bound);
-        p.protocol = rm::eval::replay_protocol_from_string(protocol);
-        const auto s = default_sessions(sessions, t, p.protocol == rm::eval::ReplayProtocol::paper);
-        const auto r = run_replay(t, s, policies, p, rm::eval::synthetic_appearance, predictor, progress);
-        auto j = rm::eval::replay_result_json(r, wm_size);
-        j["protocol_sample"] = sample_label(p.protocol);
-        return json_to_python(j);
+        return run_replay(t, sessions, policies, protocol, p, rm::eval::synthetic_appearance, predictor, progress);
       },
       py::arg("trajectory"), py::arg("sessions") = std::vector<int>{},
       py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
-      py::arg("protocol") = "paper", py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
+      py::arg("protocol") = std::string(rm::eval::PaperProtocol::name), py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("observation_noise") = 0.3,
-      py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("predictor") = "default",
+      py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("predictor") = default_replay_predictor(),
       py::arg("progress") = py::none(),
       "The replay harness (regionmem-replay's defaults for an outdoor trajectory, synthetic appearance): "
       "returns the regionmem.replay/1 report as a dict. policies: rtabmap, proximity, region, unbounded. "
-      "protocol: paper | prefix | sessions (replay_online() runs the online one). predictor: 'default' (the "
-      "shipped default model) or 'mlp' (the paper's head; epochs applies to it). progress(stage, done, total) "
+      "protocol: one of protocols but online (replay_online() runs it). predictor: one of replay_predictors "
+      "(the first is the default; epochs applies to the MLP). progress(stage, done, total) "
       "is called as it goes; an exception it raises (or Ctrl-C) stops the replay.");
 
   m.def(
@@ -78,20 +84,16 @@ void bind_replay(py::module_& m) {
          std::optional<std::size_t> epochs, std::size_t training_views, double radius_upper_bound,
          const std::string& predictor, const py::object& progress) {
         rm::eval::ReplayParams p = base_replay_params(wm_size, stm_size, seed, epochs, training_views, radius_upper_bound);
-        p.protocol = rm::eval::replay_protocol_from_string(protocol);
+        (void)rm::eval::replay_protocol_from_string(protocol);  // before the files are read
         rm::eval::use_objects_acceptance(p.accept);
         const auto k = rm::eval::kitti_objects_replay(poses, objects);
-        const auto s = default_sessions({}, k.trajectory, p.protocol == rm::eval::ReplayProtocol::paper);
-        const auto r = run_replay(k.trajectory, s, policies, p, k.source, predictor, progress);
-        auto j = rm::eval::replay_result_json(r, wm_size);
-        j["protocol_sample"] = sample_label(p.protocol);
-        return json_to_python(j);
+        return run_replay(k.trajectory, {}, policies, protocol, p, k.source, predictor, progress);
       },
       py::arg("poses"), py::arg("objects"),
       py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
-      py::arg("protocol") = "paper", py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
+      py::arg("protocol") = std::string(rm::eval::PaperProtocol::name), py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("radius_upper_bound") = 40.0,
-      py::arg("predictor") = "default", py::arg("progress") = py::none(),
+      py::arg("predictor") = default_replay_predictor(), py::arg("progress") = py::none(),
       "The replay of a KITTI sequence on its real LiDAR objects (regionmem-replay --trajectory POSES --objects "
       "OBJECTS): poses = the KITTI poses file (every frame), objects = the sequence's objects file "
       "(kitti/objects/00.txt). Acceptance as the CLI's defaults for objects (similarity >= 0.85, registration of "

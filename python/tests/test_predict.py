@@ -237,3 +237,28 @@ def test_callable_predictor_outputs_and_errors():
         rm.CallablePredictor(3, 4)
     with pytest.raises(ValueError, match="dimension"):
         rm.CallablePredictor(lambda d: d, 0)
+
+
+def test_the_predictor_list_is_the_registry(blobs, tmp_path):
+    # predict/registry.hpp's names, in order, each bound to its class; every class is accepted by
+    # RegionMemory and its saved session loads back as the same class (the schema dispatch
+    # iterates the registry); the replays train the in_replay entries and say so when refused
+    assert rm.predictors == ["default", "mlp", "centroid", "knn"]
+    assert list(rm.predictor_types) == rm.predictors
+    assert rm.predictor_types["default"] is rm.DefaultRegionPredictor
+    assert rm.predictor_types["knn"] is rm.KnnRegionPredictor
+    assert rm.replay_predictors == ["default", "mlp"]
+    assert rm.protocols == ["paper", "sessions", "prefix", "online", "gardens-point"]
+    x, y = blobs
+    for name, cls in rm.predictor_types.items():
+        model = make(name)
+        assert type(model) is cls
+        model.fit(x, y)
+        memory = rm.RegionMemory(predictor=model, capacity=5)
+        path = str(tmp_path / (name + ".json"))
+        memory.save(path)
+        assert type(rm.RegionMemory.load(path).predictor) is cls
+    poses = tmp_path / "poses.txt"
+    poses.write_text("".join(f"1 0 0 {i} 0 1 0 0 0 0 1 0\n" for i in range(30)))
+    with pytest.raises(ValueError, match="predictor must be default or mlp, got 'knn'"):
+        rm.replay(rm.read_trajectory(str(poses), "kitti"), predictor="knn")

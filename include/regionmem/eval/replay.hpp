@@ -61,30 +61,14 @@
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/mlp.hpp"
+#include "regionmem/predict/registry.hpp"
 #include "regionmem/region_memory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
+/// The offline protocols (their names, labels and session defaults: eval/protocols.hpp).
 enum class ReplayProtocol { paper, sessions, prefix };
-
-[[nodiscard]] inline ReplayProtocol replay_protocol_from_string(std::string_view s) {
-  if (s == "paper") return ReplayProtocol::paper;
-  if (s == "sessions") return ReplayProtocol::sessions;
-  if (s == "prefix") return ReplayProtocol::prefix;
-  throw invalid_argument("unknown protocol '" + std::string(s) + "' (expected paper, sessions or prefix)");
-}
-[[nodiscard]] inline std::string_view to_string(ReplayProtocol p) noexcept {
-  switch (p) {
-    case ReplayProtocol::paper:
-      return "paper";
-    case ReplayProtocol::sessions:
-      return "sessions";
-    case ReplayProtocol::prefix:
-      return "prefix";
-  }
-  return "paper";
-}
 
 /// The MLP the harness trains (the predictor's own defaults are the paper's 1280-1024-512-256-128
 /// head; the harness uses a smaller one so that a KITTI replay stays well under 30 s on one core).
@@ -206,7 +190,7 @@ struct ReplayResult {
   std::size_t regions = 0;
   std::size_t training_samples = 0;
   std::size_t model_samples = 0;  ///< descriptors the default model keeps (its budget); 0 for the MLP
-  std::string predictor;          ///< "default", "mlp" or "host" (another model)
+  std::string predictor;          ///< the predictor's name in predict/registry.hpp, or "host" (another model)
   double training_seconds = 0;
   double exploration_top1 =
       0;  ///< top-1 accuracy of the smoothed prediction in the evaluated pass (truth: exploration region of the node, or of its nearest ground-truth match)
@@ -217,8 +201,10 @@ struct ReplayResult {
 /// Progress of a replay: (stage, done, total). Stages: "explore", "train", and each policy name.
 using ReplayProgress = std::function<void(std::string_view, std::size_t, std::size_t)>;
 
-/// Names `replay` accepts in `policies`.
-[[nodiscard]] inline std::vector<std::string> replay_policy_names();
+/// Names `replay` accepts in `policies`: every policy of `registry` (memory/registry.hpp) under its
+/// own name, then the control rows (detail::control_rows).
+template <class Registry = memory::Policies>
+[[nodiscard]] std::vector<std::string> replay_policy_names(const Registry& registry = memory::policies);
 
 /// The rows a replay runs when none are named: RTAB-Map's memory management, the region policy,
 /// unbounded memory (the ceiling).
@@ -551,9 +537,11 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
 
 }  // namespace detail
 
-[[nodiscard]] inline std::vector<std::string> replay_policy_names() {
-  return std::apply([](const auto&... p) { return std::vector<std::string>{std::string(p.name)...}; },
-                    detail::replay_policies);
+template <class Registry>
+[[nodiscard]] std::vector<std::string> replay_policy_names(const Registry& registry) {
+  auto out = memory::policy_names(registry);
+  std::apply([&](const auto&... p) { (out.emplace_back(p.name), ...); }, detail::control_rows);
+  return out;
 }
 
 /// The synthetic appearance of `nodes` (eval/appearance.hpp, seeded by prm.seed): pass 1
@@ -607,14 +595,9 @@ Predictor train_on_exploration(ReplayResult& res, const ReplayAppearance& app, s
     if (progress) progress("train", tp.epoch, tp.max_epochs);
   });
   res.training_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if constexpr (std::is_same_v<Predictor, predict::MlpRegionPredictor>) {
-    res.predictor = "mlp";
-  } else if constexpr (std::is_same_v<Predictor, predict::DefaultRegionPredictor>) {
-    res.predictor = "default";
+  res.predictor = predict::predictor_name<Predictor>("host");
+  if constexpr (std::is_same_v<Predictor, predict::DefaultRegionPredictor>)
     res.model_samples = static_cast<std::size_t>(predictor.samples().rows());
-  } else {
-    res.predictor = "host";
-  }
   return predictor;
 }
 

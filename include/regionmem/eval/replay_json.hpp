@@ -15,6 +15,7 @@
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/eval/gardens_point_replay.hpp"
 #include "regionmem/eval/online.hpp"
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/io/schemas.hpp"
 
@@ -75,12 +76,12 @@ namespace eval {
 }
 
 /// The report fields of the online protocol (on top of replay_result_json(r.replay, ...)):
-/// "predictor": "continual", "protocol_sample": "online", parameters.protocol / parameters.continual
+/// "predictor", "protocol_sample" and parameters.protocol of OnlineProtocol, parameters.continual / parameters.continual
 /// (into j["parameters"], created if absent) and "online" (the model's cost per policy).
 inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const OnlineParams& p) {
-  j["predictor"] = "continual";
-  j["protocol_sample"] = "online";
-  j["parameters"]["protocol"] = "online";
+  j["predictor"] = OnlineProtocol::predictor;
+  j["protocol_sample"] = OnlineProtocol::label;
+  j["parameters"]["protocol"] = OnlineProtocol::name;
   j["parameters"]["continual"] = {{"budget", p.continual.budget},           {"k", p.continual.k},
                                   {"temperature", p.continual.temperature}, {"standardize", p.continual.standardize},
                                   {"learn_delay", p.learn_delay},           {"refresh_every", p.refresh_every}};
@@ -137,7 +138,7 @@ inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const Onli
                        : "default (predict/adaptive.hpp: per-region nearest neighbours within a fixed "
                          "budget of samples, adapting to the walk's condition without labels)";
   j["parameters"] = {
-      {"protocol", "sessions"},
+      {"protocol", to_string(GardensPointProtocol::replay_protocol)},
       {"seed", prm.seed},
       {"stm_size", prm.stm_size},
       {"acceptance",

@@ -37,6 +37,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <limits>
+#include <span>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -63,7 +64,7 @@ namespace io {
 ///   document: expected a JSON object of the session schema "<session_schema>" or "<session_schema_v1>"
 /// Streamed documents go through detail::check_schema (the same check on the "schema" member).
 inline std::string_view check_schema(const nlohmann::json& doc, std::string_view kind,
-                                     std::initializer_list<std::string_view> accepted) {
+                                     std::span<const std::string_view> accepted) {
   std::string want = "the " + std::string(kind) + " schema ";
   std::size_t i = 0;
   for (const std::string_view a : accepted) {
@@ -82,6 +83,10 @@ inline std::string_view check_schema(const nlohmann::json& doc, std::string_view
   for (const std::string_view a : accepted)
     if (found == a) return a;
   throw format_error("document schema is \"" + found + "\", expected " + want);
+}
+inline std::string_view check_schema(const nlohmann::json& doc, std::string_view kind,
+                                     std::initializer_list<std::string_view> accepted) {
+  return check_schema(doc, kind, std::span<const std::string_view>(accepted.begin(), accepted.size()));
 }
 
 /// How graph_to_json / save_graph write the nodes.

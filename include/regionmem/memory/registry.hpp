@@ -47,10 +47,15 @@ inline constexpr std::tuple policies{
 
 inline constexpr std::size_t policy_count = std::tuple_size_v<std::remove_cv_t<decltype(policies)>>;
 
-/// f(entry) for every entry of `policies`, in order.
-template <class F>
-constexpr void for_each_policy(F&& f) {
-  std::apply([&](const auto&... p) { (f(p), ...); }, policies);
+/// The type of `policies` (the default registry argument).
+using Policies = std::remove_cv_t<decltype(policies)>;
+
+/// f(entry) for every entry of `registry` (default: `policies`), in order. Every function below
+/// takes the registry as its last argument, so that a host or a test can list its own policy
+/// after the shipped ones: `std::tuple_cat(memory::policies, std::tuple{NamedPolicy<Mine>{"mine", "..."}})`.
+template <class F, class Registry = Policies>
+constexpr void for_each_policy(F&& f, const Registry& registry = policies) {
+  std::apply([&](const auto&... p) { (f(p), ...); }, registry);
 }
 
 /// The registered name of Policy; invalid_argument when Policy is not registered (a compile
@@ -70,52 +75,61 @@ template <class Policy>
 }
 
 /// Every registered name, in order.
-[[nodiscard]] inline std::vector<std::string> policy_names() {
+template <class Registry = Policies>
+[[nodiscard]] std::vector<std::string> policy_names(const Registry& registry = policies) {
   std::vector<std::string> out;
-  for_each_policy([&](const auto& p) { out.emplace_back(p.name); });
+  for_each_policy([&](const auto& p) { out.emplace_back(p.name); }, registry);
   return out;
 }
 
-/// "region, rtabmap, proximity or unbounded" (for messages).
-[[nodiscard]] inline std::string policy_names_text() {
+/// "region, rtabmap, proximity or unbounded" (for messages; `sep` between all but the last two).
+template <class Registry = Policies>
+[[nodiscard]] std::string policy_names_text(const Registry& registry = policies, std::string_view sep = ", ",
+                                            std::string_view last = " or ") {
+  const auto names = policy_names(registry);
   std::string out;
-  std::size_t i = 0;
-  for_each_policy([&](const auto& p) {
-    if (i > 0) out += i + 1 == policy_count ? " or " : ", ";
-    out += p.name;
-    ++i;
-  });
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (i > 0) out += i + 1 == names.size() ? last : sep;
+    out += names[i];
+  }
   return out;
 }
 
 /// Whether `name` is a registered policy.
-[[nodiscard]] inline bool is_policy_name(std::string_view name) {
+template <class Registry = Policies>
+[[nodiscard]] bool is_policy_name(std::string_view name, const Registry& registry = policies) {
   bool found = false;
-  for_each_policy([&](const auto& p) { found = found || p.name == name; });
+  for_each_policy([&](const auto& p) { found = found || p.name == name; }, registry);
   return found;
 }
 
-/// Position of `name` in `policies`; invalid_argument for an unknown name.
-[[nodiscard]] inline std::size_t policy_index(std::string_view name) {
-  std::size_t i = 0, at = policy_count;
-  for_each_policy([&](const auto& p) {
-    if (p.name == name) at = i;
-    ++i;
-  });
-  if (at == policy_count)
-    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected " + policy_names_text() + ")");
+/// Position of `name` in `registry`; invalid_argument for an unknown name.
+template <class Registry = Policies>
+[[nodiscard]] std::size_t policy_index(std::string_view name, const Registry& registry = policies) {
+  constexpr std::size_t count = std::tuple_size_v<Registry>;
+  std::size_t i = 0, at = count;
+  for_each_policy(
+      [&](const auto& p) {
+        if (p.name == name) at = i;
+        ++i;
+      },
+      registry);
+  if (at == count)
+    throw invalid_argument("unknown policy '" + std::string(name) + "' (expected " + policy_names_text(registry) + ")");
   return at;
 }
 
 /// Calls f(std::type_identity<Policy>{}) for the policy named `name` (a result leaves through
 /// f's captures); invalid_argument for an unknown name, before f runs.
-template <class F>
-void with_policy(std::string_view name, F&& f) {
-  const std::size_t at = policy_index(name);
+template <class F, class Registry = Policies>
+void with_policy(std::string_view name, F&& f, const Registry& registry = policies) {
+  const std::size_t at = policy_index(name, registry);
   std::size_t i = 0;
-  for_each_policy([&](const auto& p) {
-    if (i++ == at) f(std::type_identity<typename std::remove_cvref_t<decltype(p)>::type>{});
-  });
+  for_each_policy(
+      [&](const auto& p) {
+        if (i++ == at) f(std::type_identity<typename std::remove_cvref_t<decltype(p)>::type>{});
+      },
+      registry);
 }
 
 /// std::variant<T<P>...> over the registered policies P, in order (e.g. a RegionMemory for each).
