@@ -15,6 +15,7 @@
 
 #include "regionmem/eval/object_appearance.hpp"
 #include "regionmem/eval/online.hpp"
+#include "regionmem/eval/protocols.hpp"
 #include "regionmem/eval/replay.hpp"
 
 using namespace regionmem;

@@ -29,6 +29,10 @@ add_test(NAME example_replay_town_mlp COMMAND regionmem-replay --no-progress --t
 set_tests_properties(example_replay_town_mlp PROPERTIES PASS_REGULAR_EXPRESSION "predictor mlp \\(0 samples kept\\)")
 add_test(NAME example_replay_bad_predictor COMMAND regionmem-replay --predictor svm)
 set_tests_properties(example_replay_bad_predictor PROPERTIES WILL_FAIL TRUE)
+# The protocols come from eval/protocols.hpp, every one listed with its label.
+add_test(NAME example_replay_list_protocols COMMAND regionmem-replay --list-protocols)
+set_tests_properties(example_replay_list_protocols PROPERTIES
+                     PASS_REGULAR_EXPRESSION "paper +in-sample.*online +online.*gardens-point +out-of-sample")
 add_test(NAME example_replay_appearance_profile COMMAND regionmem-replay --appearance-profile)
 set_tests_properties(example_replay_appearance_profile PROPERTIES PASS_REGULAR_EXPRESSION "regionmem.appearance_profile/1")
 add_test(NAME example_replay_online COMMAND regionmem-replay --protocol online --policies region --no-progress

@@ -250,13 +250,13 @@ def ground_truth(trajectory: Trajectory, sessions: Sequence[int] = ..., *, radiu
                  earlier_sessions_only: bool = False) -> GroundTruth: ...
 
 def replay(trajectory: Trajectory, sessions: Sequence[int] = ..., policies: Sequence[str] = ..., *,
-           protocol: str = "paper", wm_size: int = 50, stm_size: int = 10, seed: int = 1,
+           protocol: str = ..., wm_size: int = 50, stm_size: int = 10, seed: int = 1,
            epochs: Optional[int] = None, training_views: int = 4, observation_noise: float = 0.3,
-           scale: float = 1.0, radius_upper_bound: float = 40.0, predictor: str = "default",
+           scale: float = 1.0, radius_upper_bound: float = 40.0, predictor: str = ...,
            progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
-def replay_kitti_objects(poses: str, objects: str, policies: Sequence[str] = ..., *, protocol: str = "paper",
+def replay_kitti_objects(poses: str, objects: str, policies: Sequence[str] = ..., *, protocol: str = ...,
                          wm_size: int = 50, stm_size: int = 10, seed: int = 1, epochs: Optional[int] = None,
-                         training_views: int = 4, radius_upper_bound: float = 40.0, predictor: str = "default",
+                         training_views: int = 4, radius_upper_bound: float = 40.0, predictor: str = ...,
                          progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 def replay_online(trajectory: Trajectory, sessions: Sequence[int] = ..., policies: Sequence[str] = ..., *,
                   wm_size: int = 50, stm_size: int = 10, seed: int = 1, observation_noise: float = 0.3,
@@ -265,9 +265,9 @@ def replay_online(trajectory: Trajectory, sessions: Sequence[int] = ..., policie
                   progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 def read_positions(path: str) -> npt.NDArray[np.float64]: ...
 def replay_gardens_point(map: _ArrayLike, walk: _ArrayLike, route: _ArrayLike, session: str = "day_right",
-                         policies: Sequence[str] = ..., *, map_name: str = "day_left", wm_size: int = 20,
+                         policies: Sequence[str] = ..., *, map_name: str = ..., wm_size: int = 20,
                          stm_size: int = 10, seed: int = 1, threshold: float = 0.80, match_window: int = 2,
-                         metres_per_unit: float = 100.0, epochs: Optional[int] = None, predictor: str = "default",
+                         metres_per_unit: float = 100.0, epochs: Optional[int] = None, predictor: str = ...,
                          progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 
 class Keyframe:
