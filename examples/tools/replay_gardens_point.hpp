@@ -177,12 +177,18 @@ inline int run_gardens_point(int argc, char** argv) {
                                "--seed", "--threshold", "--match-window", "--metres-per-unit", "--epochs",
                                "--predictor", "--report", "--svg"};
   valued.insert(budget_flags().begin(), budget_flags().end());
-  const cli::Args a(argc, argv, valued, {"--no-progress"});
-  if (a.help()) {
-    std::cout << gardens_point_usage() << budget_usage;
-    return 0;
+  GardensPointOptions o;
+  try {  // a usage error prints this mode's usage (exit status 2)
+    const cli::Args a(argc, argv, valued, {"--no-progress"});
+    if (a.help()) {
+      std::cout << gardens_point_usage() << budget_usage;
+      return 0;
+    }
+    o = gardens_point_options(a);
+  } catch (const cli::Args::usage_error& e) {
+    std::cerr << "regionmem-replay: " << e.what() << "\n" << gardens_point_usage();
+    return 2;
   }
-  const GardensPointOptions o = gardens_point_options(a);
   const rm::io::DescriptorSet map = rm::io::read_descriptor_file(o.dir + "/embeddings/" + o.map_walk + ".txt");
   const rm::io::DescriptorSet walk =
       rm::io::read_descriptor_file(o.dir + "/embeddings/" + o.session + ".txt", map.dimension());

@@ -108,7 +108,7 @@ inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const Onli
   nlohmann::json j;
   j["schema"] = io::replay_schema;
   j["trajectory"] = "gardens_point/" + session;
-  j["appearance"] = "gardens-point";
+  j["appearance"] = GardensPointProtocol::name;  // the appearance is the protocol's data
   j["map"] = map_walk;
   j["session"] = session;
   j["nodes"] = r.map_images + r.walk_images;
