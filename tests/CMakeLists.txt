@@ -74,6 +74,8 @@ set_tests_properties(compile_fail_wm_part PROPERTIES PASS_REGULAR_EXPRESSION "mu
 
 # The per-keyframe facade: same decisions as the pieces by hand, misuse, save / load, adopt.
 regionmem_test(test_region_memory test_region_memory.cpp)
+# Removal and merging through graph, clusterer, memory and facade, against flat reference models.
+regionmem_test(test_removal test_removal.cpp)
 # The threading contract (concurrent const members; a shared_mutex host): also built and run under
 # ThreadSanitizer by scripts/test.sh.
 regionmem_test(test_threads test_threads.cpp)

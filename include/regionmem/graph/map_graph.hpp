@@ -4,16 +4,27 @@
 // Nodes keep the order in which they were added ("age": a larger index is newer). Links are
 // undirected, typed, and at most one per node pair.
 //
+// Removal: remove_link / remove_node take links and nodes out. A removed node leaves a tombstone:
+// its index stays reserved (indices are the age rank, so a slot is never reused by a newer node)
+// and its id is retired (add_node of that id throws duplicate_id); its links go at once and its
+// adjacency memory is freed, its Node value stays in nodes() (flagged, see alive_at). Nothing is
+// compacted in place: index_of never changes for a live node, so components indexed by graph index
+// (clusterer, memory) stay valid. Saving (io/json.hpp) writes only live nodes, so a save / load
+// compacts. size() is the index bound (nodes ever added, removed ones included); live_count() the
+// nodes present.
+//
 // Complexity: add_node O(1) amortised; add_link O(deg(a) + deg(b)) (duplicate check);
+// remove_link O(deg(a) + deg(b)); remove_node O(deg(v) + Σ deg(u) over its neighbours u);
 // contains/node/index_of O(1) average; neighbours O(degree); neighbourhood walks O(visited nodes
-// and their links), independent of the map size.
+// and their links), independent of the map size. No removal costs O(map).
 // Memory: the nodes themselves, 16 B of adjacency per node (up to 3 links inline, 4 B per link;
 // more links move to one heap block that grows geometrically) and, while ids are consecutive
 // (each new id = previous + 1, the common SLAM numbering), no id index at all: index_of is
 // id - first id. The first non-consecutive id builds a hash index of every id (O(n), once; about
 // 40 B per node from then on). At most 2^30 - 1 nodes.
 // Failure modes: add_node throws duplicate_id / non_finite_value, add_link throws unknown_id /
-// invalid_argument; both leave the graph unchanged on throw (strong guarantee).
+// invalid_argument, remove_link throws unknown_id / invalid_argument (no such link), remove_node
+// throws unknown_id; all leave the graph unchanged on throw (strong guarantee).
 // Thread-safety: const member functions may run concurrently; mutation needs external locking.
 #pragma once
 
@@ -151,7 +162,29 @@ class MapGraph {
       std::swap_ranges(w_, w_ + inline_capacity, o.w_);
       std::swap(n_, o.n_);
     }
-    [[nodiscard]] std::uint32_t size() const noexcept { return n_ & ~heap_flag; }
+    [[nodiscard]] std::uint32_t size() const noexcept { return n_ & ~(heap_flag | removed_flag); }
+    /// The tombstone flag of a removed node (kept in the size word: no memory per node).
+    [[nodiscard]] bool removed() const noexcept { return (n_ & removed_flag) != 0; }
+    void set_removed(bool r) noexcept { n_ = r ? (n_ | removed_flag) : (n_ & ~removed_flag); }
+    /// Removes the edge at position k, keeping the order of the others. Never throws; capacity stays.
+    void erase_at(std::uint32_t k) noexcept {
+      Edge* d = on_heap() ? heap() : w_;
+      std::copy(d + k + 1, d + size(), d + k);
+      --n_;
+    }
+    /// Inserts e at position k (k <= size()), into capacity an erase left. Never throws.
+    void insert_at(std::uint32_t k, Edge e) noexcept {
+      Edge* d = on_heap() ? heap() : w_;
+      std::copy_backward(d + k, d + size(), d + size() + 1);
+      d[k] = e;
+      ++n_;
+    }
+    /// Position of the edge to `to`, or size() when there is none. O(size()).
+    [[nodiscard]] std::uint32_t find(index_type to) const noexcept {
+      const auto e = edges();
+      return static_cast<std::uint32_t>(std::find_if(e.begin(), e.end(), [&](const Edge& x) { return x.to() == to; }) -
+                                        e.begin());
+    }
     [[nodiscard]] const Edge* data() const noexcept { return on_heap() ? heap() : w_; }
     [[nodiscard]] std::span<const Edge> edges() const noexcept { return {data(), size()}; }
     /// Makes room for one more edge; may throw std::bad_alloc, and nothing changes then.
@@ -178,6 +211,7 @@ class MapGraph {
    private:
     static constexpr std::uint32_t inline_capacity = 3;
     static constexpr std::uint32_t heap_flag = 1u << 31;
+    static constexpr std::uint32_t removed_flag = 1u << 30;  // degree < 2^30: at most max_nodes links
     [[nodiscard]] bool on_heap() const noexcept { return (n_ & heap_flag) != 0; }
     [[nodiscard]] Edge* heap() const noexcept {
       Edge* p;
@@ -241,7 +275,8 @@ class MapGraph {
   void add_node(Node node) {
     using T = node_traits<Node>;
     const id_type id = T::id(node);
-    if (contains(id)) throw duplicate_id("node", static_cast<std::int64_t>(id));
+    if (index_type i; find_slot(id, i))
+      throw duplicate_id(adjacency_[i].removed() ? "removed node" : "node", static_cast<std::int64_t>(id));
     if (!T::position(node).allFinite())
       throw non_finite_value("node " + std::to_string(static_cast<std::int64_t>(id)) + ": position is not finite");
     if constexpr (node_has_heading_v<Node>) {
@@ -327,6 +362,92 @@ class MapGraph {
     return true;
   }
 
+  /// What remove_link took out, enough for undo_remove_link to put it back exactly.
+  struct RemovedLink {
+    index_type a, b;           ///< the ends' indices
+    std::uint32_t at_a, at_b;  ///< the link's position in each end's link order
+    LinkKind kind;
+  };
+
+  /// Removes the link a–b (any kind) and returns what it was. Throws unknown_id for an unknown or
+  /// removed end, invalid_argument when no link a–b exists (also a == b). Strong guarantee.
+  /// O(deg(a) + deg(b)). The other links of a and b keep their order.
+  RemovedLink remove_link(id_type a, id_type b) {
+    const index_type ia = checked_index(a);
+    const index_type ib = checked_index(b);
+    auto& ea = adjacency_[ia];
+    auto& eb = adjacency_[ib];
+    const std::uint32_t ka = ea.find(ib);
+    if (ia == ib || ka == ea.size())
+      throw invalid_argument("remove_link: no link " + std::to_string(static_cast<std::int64_t>(a)) + "-" +
+                             std::to_string(static_cast<std::int64_t>(b)));
+    const std::uint32_t kb = eb.find(ia);
+    const RemovedLink r{ia, ib, ka, kb, ea.edges()[ka].kind()};
+    ea.erase_at(ka);
+    eb.erase_at(kb);
+    --link_count_;
+    return r;
+  }
+
+  /// Puts back a link remove_link took out, at its old positions. For transactional callers:
+  /// precondition, the graph's links at both ends are as remove_link left them. Never throws.
+  void undo_remove_link(const RemovedLink& r) noexcept {
+    adjacency_[r.a].insert_at(r.at_a, Edge::make(r.b, r.kind));
+    adjacency_[r.b].insert_at(r.at_b, Edge::make(r.a, r.kind));
+    ++link_count_;
+  }
+
+  /// What remove_node took out: the node's links (in order) and its position in each neighbour's
+  /// link order, enough for undo_remove_node to put everything back exactly.
+  class RemovedNode {
+   public:
+    [[nodiscard]] index_type index() const noexcept { return index_; }
+    /// The removed links, as neighbours of the removed node in its link order.
+    [[nodiscard]] std::vector<Neighbor> links(const MapGraph& g) const {
+      std::vector<Neighbor> out;
+      out.reserve(edges_.size());
+      for (const Edge& e : edges_.edges()) out.push_back(Neighbor{g.id_at(e.to()), e.kind()});
+      return out;
+    }
+
+   private:
+    friend class MapGraph;
+    index_type index_{};
+    EdgeList edges_;
+    std::vector<std::uint32_t> at_;  // position of the back-link in each neighbour, same order
+  };
+
+  /// Removes node `id` and every link it has; its index stays reserved and its id retired (see the
+  /// header comment). Throws unknown_id (unknown or already removed), std::bad_alloc (before any
+  /// change). Strong guarantee. O(deg(v) + Σ deg(u) over its neighbours u).
+  RemovedNode remove_node(id_type id) {
+    const index_type v = checked_index(id);
+    RemovedNode r;
+    r.index_ = v;
+    r.at_.reserve(adjacency_[v].size());  // the only allocation: nothing has changed yet
+    for (const Edge& e : adjacency_[v].edges()) r.at_.push_back(adjacency_[e.to()].find(v));
+    for (std::size_t k = 0; k < r.at_.size(); ++k) adjacency_[adjacency_[v].edges()[k].to()].erase_at(r.at_[k]);
+    link_count_ -= r.at_.size();
+    r.edges_.swap(adjacency_[v]);  // the node's own links leave with the token (freed with it)
+    r.edges_.set_removed(false);
+    adjacency_[v].set_removed(true);
+    ++removed_count_;
+    return r;
+  }
+
+  /// Puts back a node remove_node took out, with its links at their old positions. For
+  /// transactional callers: precondition, nothing changed the node's neighbours' links since.
+  /// Never throws.
+  void undo_remove_node(RemovedNode&& r) noexcept {
+    const index_type v = r.index_;
+    adjacency_[v] = std::move(r.edges_);  // clears the tombstone flag with the old size word
+    const auto edges = adjacency_[v].edges();
+    for (std::size_t k = edges.size(); k-- > 0;)
+      adjacency_[edges[k].to()].insert_at(r.at_[k], Edge::make(v, edges[k].kind()));
+    link_count_ += edges.size();
+    --removed_count_;
+  }
+
   /// Undoes the newest add_link(a, b) that returned true, for callers that make several changes
   /// as one transaction (RegionMemory). Precondition: no link was added to a or b since. Never
   /// throws; capacity stays.
@@ -362,7 +483,14 @@ class MapGraph {
     nodes_.pop_back();
   }
 
+  /// The index bound: nodes ever added, removed ones included (indices are [0, size())).
   [[nodiscard]] std::size_t size() const noexcept { return nodes_.size(); }
+  /// Nodes present (size() minus the removed ones).
+  [[nodiscard]] std::size_t live_count() const noexcept { return nodes_.size() - removed_count_; }
+  /// Nodes removed so far (their indices stay reserved).
+  [[nodiscard]] std::size_t removed_count() const noexcept { return removed_count_; }
+  /// False for the index of a removed node. Precondition: index < size().
+  [[nodiscard]] bool alive_at(index_type index) const noexcept { return !adjacency_[index].removed(); }
   [[nodiscard]] bool empty() const noexcept { return nodes_.empty(); }
   [[nodiscard]] std::size_t link_count() const noexcept { return link_count_; }
   [[nodiscard]] bool contains(id_type id) const noexcept {
@@ -383,7 +511,7 @@ class MapGraph {
     return node_traits<Node>::id(nodes_[index]);
   }
   [[nodiscard]] const position_type& position(id_type id) const { return node_traits<Node>::position(node(id)); }
-  /// All nodes in insertion order.
+  /// All nodes in insertion order, removed ones included (check alive_at(index)).
   [[nodiscard]] std::span<const Node> nodes() const noexcept { return nodes_; }
 
   /// Neighbours of a node in the order their links were added; throws unknown_id. O(1) + O(degree)
@@ -525,7 +653,13 @@ class MapGraph {
     return id > first_id_ && static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_) == nodes_.size();
   }
 
+  /// The index of a live node.
   [[nodiscard]] bool find_index(id_type id, index_type& out) const noexcept {
+    return find_slot(id, out) && !adjacency_[out].removed();
+  }
+
+  /// The index an id was given, removed or not.
+  [[nodiscard]] bool find_slot(id_type id, index_type& out) const noexcept {
     if (dense_) {
       if (nodes_.empty() || id < first_id_) return false;
       const std::uint64_t off = static_cast<std::uint64_t>(id) - static_cast<std::uint64_t>(first_id_);
@@ -560,6 +694,7 @@ class MapGraph {
   bool dense_ = true;
   index_type sparse_from_ = 0;  // index of the node whose id ended the consecutive run
   std::size_t link_count_ = 0;
+  std::size_t removed_count_ = 0;
 };
 
 REGIONMEM_END_NAMESPACE

@@ -339,7 +339,10 @@ void append_graph(TextOut& out, const MapGraph<Node>& g, GraphEncoding encoding 
   }
   out += "],\"nodes\":[";
   first = true;
-  for (const auto& n : g.nodes()) {
+  const auto all = g.nodes();
+  for (Index i = 0; i < static_cast<Index>(all.size()); ++i) {
+    if (!g.alive_at(i)) continue;  // a removed node is not saved: loading compacts the indices
+    const auto& n = all[i];
     out.flush_if_full();
     if (!first) out += ',';
     first = false;
