@@ -4,15 +4,21 @@
 #include <catch2/catch.hpp>
 #include <rapidcheck/catch.h>
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <utility>
 #include <vector>
 
+#include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
 
 using namespace regionmem;
 using Graph = MapGraph<PoseNode2d>;
+using Clusterer = clustering::ScatteringClusterer<Graph>;
 
 namespace {
 PoseNode2d node(std::int64_t id, double x, double y) {
@@ -141,6 +147,207 @@ TEST_CASE("removal: graph property, random add / link / remove against a flat mo
         RC_ASSERT_THROWS_AS(g.remove_node(a), unknown_id);
       }
       check_graph(g, ref);
+    }
+  });
+}
+
+namespace {
+/// Every invariant of the clusterer, brute force: the regions partition the live clustered nodes,
+/// each region is connected through intra-region links, and every statistic equals a
+/// recomputation from the positions (m_tot from every link between clustered nodes: positions
+/// never move in these tests, so a link's length now is its length when it was counted).
+void check_clusterer(const Graph& g, const Clusterer& c) {
+  std::set<std::int64_t> seen;
+  for (const RegionId r : c.regions()) {
+    const auto mem = c.members(r);
+    RC_ASSERT(!mem.empty());
+    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+    double sq = 0.0, mesh = 0.0;
+    for (const auto id : mem) {
+      RC_ASSERT(g.contains(id));
+      RC_ASSERT(seen.insert(id).second);
+      RC_ASSERT(c.region_of(id) == r);
+      sum += g.position(id);
+    }
+    const Eigen::Vector2d centroid = sum / static_cast<double>(mem.size());
+    RC_ASSERT((c.centroid(r) - centroid).norm() <= 1e-9 * (1 + centroid.norm()));
+    for (const auto id : mem) {
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto o : mem) {
+        const double d = (g.position(o) - g.position(id)).norm();
+        if (o != id && d > 0) best = std::min(best, d);
+      }
+      const double gap = std::isinf(best) ? 0.0 : best;
+      RC_ASSERT(std::abs(c.gap(id) - gap) <= 1e-12);
+      mesh += gap;
+      sq += (g.position(id) - centroid).squaredNorm();
+    }
+    if (mem.size() > 1) {
+      const double n = static_cast<double>(mem.size());
+      const double req = clustering::hexagonal_packing_constant * (mesh / n) * std::sqrt(n);
+      const double s = sq / (req + c.params().epsilon);
+      RC_ASSERT(std::abs(c.scattering(r) - s) <= 1e-7 * (1 + s));
+    }
+    // Connected through links inside the region.
+    std::set<std::int64_t> reached{mem[0]};
+    std::vector<std::int64_t> stack{mem[0]};
+    while (!stack.empty()) {
+      const auto u = stack.back();
+      stack.pop_back();
+      for (const auto& nb : g.neighbors(u))
+        if (c.contains(nb.id) && c.region_of(nb.id) == r && reached.insert(nb.id).second) stack.push_back(nb.id);
+    }
+    RC_ASSERT(reached.size() == mem.size());
+  }
+  RC_ASSERT(seen.size() == c.node_count());
+  RC_ASSERT(c.region_count() == c.regions().size());
+  double len = 0.0;
+  std::size_t links = 0;
+  for (const auto& l : g.links())
+    if (c.contains(l.a) && c.contains(l.b)) {
+      len += (g.position(l.a) - g.position(l.b)).norm();
+      ++links;
+    }
+  RC_ASSERT(c.link_count() == links);
+  const double m_tot = links == 0 ? 0.0 : len / static_cast<double>(links);
+  RC_ASSERT(std::abs(c.global_mesh() - m_tot) <= 1e-9 * (1 + m_tot));
+  // The state rebuilds the same clusterer (member order may differ: sums agree to rounding).
+  const auto back = Clusterer::from_state(g, c.state());
+  RC_ASSERT(back.state() == c.state());
+  for (const RegionId r : c.regions())
+    RC_ASSERT(std::abs(back.scattering(r) - c.scattering(r)) <= 1e-9 * (1 + c.scattering(r)));
+}
+
+/// Graph and clusterer driven together, the way RegionMemory drives them.
+struct Clustered {
+  Graph g;
+  Clusterer c;
+  explicit Clustered(clustering::ScatteringParams p) : c(g, p) {}
+  void add(std::int64_t id, Eigen::Vector2d p, std::optional<std::int64_t> link_to) {
+    PoseNode2d n = node(id, p.x(), p.y());
+    g.add_node(n);
+    if (link_to) g.add_link(*link_to, id, LinkKind::odometry);
+    (void)c.add_node(id);
+  }
+  bool link(std::int64_t a, std::int64_t b) {
+    if (a == b || g.linked(a, b)) return false;
+    g.add_link(a, b, LinkKind::loop_closure);
+    (void)c.add_link(a, b);
+    return true;
+  }
+  RegionChanges<std::int64_t> unlink(std::int64_t a, std::int64_t b) {
+    g.remove_link(a, b);
+    return c.remove_link(a, b);
+  }
+  RegionChanges<std::int64_t> remove(std::int64_t v) {
+    const auto r = g.remove_node(v);
+    std::vector<std::int64_t> former;
+    for (const auto& nb : r.links(g)) former.push_back(nb.id);
+    return c.remove_node(v, former);
+  }
+  /// RTAB-Map's rehearsal on the graph: `into` inherits the links of `from`, which goes.
+  RegionChanges<std::int64_t> merge(std::int64_t from, std::int64_t into) {
+    std::vector<std::int64_t> gained;
+    for (const auto& nb : g.neighbors(from))
+      if (nb.id != into && !g.linked(into, nb.id)) gained.push_back(nb.id);
+    for (const auto u : gained) g.add_link(into, u, LinkKind::loop_closure);
+    const auto r = g.remove_node(from);
+    std::vector<std::int64_t> former;
+    for (const auto& nb : r.links(g)) former.push_back(nb.id);
+    return c.merge_nodes(from, into, former, gained);
+  }
+};
+
+clustering::ScatteringParams removal_params(bool dynamic) {
+  clustering::ScatteringParams p;
+  p.desired_cardinality = 6;
+  p.radius_upper_bound = 8;
+  p.mode = dynamic ? clustering::ClusteringMode::dynamic_regions : clustering::ClusteringMode::static_regions;
+  return p;
+}
+}  // namespace
+
+TEST_CASE("removal: a region held together by one link splits in two", "[removal][clustering]") {
+  auto p = removal_params(false);
+  p.desired_cardinality = 30;
+  Clustered m(p);
+  for (int i = 0; i < 6; ++i) m.add(i, {0.5 * i, 0.0}, i > 0 ? std::optional<std::int64_t>(i - 1) : std::nullopt);
+  REQUIRE(m.c.region_count() == 1);
+  const auto ch = m.unlink(1, 2);
+  REQUIRE(m.c.region_count() == 2);
+  REQUIRE(ch.created.size() == 1);
+  CHECK(ch.moved.size() == 2);  // the smaller part {0, 1} leaves; {2..5} keeps the id
+  CHECK(m.c.region_of(0) == ch.created[0]);
+  CHECK(m.c.region_of(5) == 0);
+  const auto ch2 = m.remove(0);
+  CHECK(ch2.created.empty());
+  const auto ch3 = m.remove(1);
+  REQUIRE(ch3.removed.size() == 1);
+  CHECK(ch3.removed[0] == ch.created[0]);
+  CHECK(m.c.node_count() == 4);
+  CHECK(m.c.state().retired_regions == std::vector<RegionId>{ch.created[0]});
+  CHECK(Clusterer::from_state(m.g, m.c.state()).state() == m.c.state());
+}
+
+TEST_CASE("removal: clusterer refuses inconsistent removals and stays unchanged", "[removal][clustering]") {
+  Clustered m(removal_params(true));
+  for (int i = 0; i < 4; ++i) m.add(i, {1.0 * i, 0.0}, i > 0 ? std::optional<std::int64_t>(i - 1) : std::nullopt);
+  const auto before = m.c.state();
+  CHECK_THROWS_AS(m.c.remove_link(0, 1), invalid_argument);  // the graph still links them
+  CHECK_THROWS_AS(m.c.remove_link(0, 9), unknown_id);
+  CHECK_THROWS_AS(m.c.remove_node(2, std::vector<std::int64_t>{1, 3}), invalid_argument);  // still in the graph
+  CHECK_THROWS_AS(m.c.remove_node(9, std::vector<std::int64_t>{}), unknown_id);
+  const auto r = m.g.remove_node(2);
+  CHECK_THROWS_AS(m.c.remove_node(2, std::vector<std::int64_t>{1}), invalid_argument);  // one former neighbour missing
+  CHECK_THROWS_AS(m.c.remove_node(2, std::vector<std::int64_t>{1, 1}), invalid_argument);
+  CHECK(m.c.state() == before);
+  CHECK_NOTHROW(m.c.remove_node(2, std::vector<std::int64_t>{1, 3}));
+  CHECK(m.c.node_count() == 3);
+  CHECK(m.c.region_count() >= 2);  // 0-1 and 3 are no longer connected
+}
+
+TEST_CASE("removal: clusterer property, random add / closure / remove / merge", "[removal][clustering]") {
+  rc::prop("regions partition and stay connected; statistics equal a recomputation; failures change nothing", [] {
+    const bool dynamic = *rc::gen::arbitrary<bool>();
+    Clustered m(removal_params(dynamic));
+    std::vector<std::int64_t> live;
+    std::int64_t next = 0;
+    const int steps = *rc::gen::inRange(1, 70);
+    for (int s = 0; s < steps; ++s) {
+      const int op = *rc::gen::inRange(0, 10);
+      if (op < 4 || live.size() < 2) {
+        const Eigen::Vector2d p(*rc::gen::inRange(0, 40) * 0.25, *rc::gen::inRange(0, 40) * 0.25);
+        std::optional<std::int64_t> to;
+        if (!live.empty() && *rc::gen::inRange(0, 8) > 0) to = live.back();
+        m.add(next, p, to);
+        live.push_back(next++);
+      } else {
+        const auto a = *rc::gen::elementOf(live);
+        const auto b = *rc::gen::elementOf(live);
+        if (op < 6) {
+          (void)m.link(a, b);
+        } else if (op < 8) {
+          if (a != b && m.g.linked(a, b)) {
+            (void)m.unlink(a, b);
+          } else {
+            // No such link: the graph refuses (the clusterer trusts the graph's removal).
+            const auto before = m.c.state();
+            const auto links = m.g.links();
+            RC_ASSERT_THROWS_AS(m.g.remove_link(a, b), invalid_argument);
+            if (a == b) RC_ASSERT_THROWS_AS(m.c.remove_link(a, b), invalid_argument);
+            RC_ASSERT(m.c.state() == before);
+            RC_ASSERT(m.g.links() == links);
+            continue;
+          }
+        } else if (op < 9) {
+          (void)m.remove(a);
+          live.erase(std::find(live.begin(), live.end(), a));
+        } else if (a != b) {
+          m.merge(a, b);
+          live.erase(std::find(live.begin(), live.end(), a));
+        }
+      }
+      check_clusterer(m.g, m.c);
     }
   });
 }

@@ -21,13 +21,25 @@
 // call) to the neighbouring region that lowers the total scattering, keeping every region
 // connected through intra-region links.
 //
-// Region ids come from a counter (0, 1, 2, ...) and are never reused. Regions never empty (a move
-// needs |C(x)| > 1), so `removed` in RegionChanges stays empty with this algorithm.
+// Region ids come from a counter (0, 1, 2, ...) and are never reused. Adding never empties a
+// region (a move needs |C(x)| > 1); only removing its last node does (`removed` in RegionChanges).
+//
+// Removal (after the graph removed the link or node: MapGraph::remove_link / remove_node):
+// m_tot drops the removed links that were counted (each at its length under the current
+// positions: the length it entered with unless refresh_positions moved an end since), the region
+// of a removed node loses it (gaps and centroid follow, as for a move), and a region the removal
+// disconnected splits into its connected parts through intra-region links: the largest part keeps
+// the id (ties: the part holding the lowest clustering slot), every other part becomes a new
+// region (`created`) whose members are reported as `moved`. Dynamic mode then tries moves of the
+// link's ends / the removed node's neighbours, as after add_link. A removed node's slot stays
+// reserved in the per-slot arrays (never reused, not compacted: a save / load compacts).
 //
 // Complexity: add_node / add_link cost O(Σ over touched regions of |C|·degree) — O(|C|·degree)
 // per candidate or move — plus O(|C|²) in the rare case where a leaving node was the nearest
 // neighbour of many members; refresh_positions (moved nodes) O(|C| · moved members) per touched
-// region. Never grows with the map size. Queries on one region are O(|C|)
+// region; remove_link / remove_node O(|C|·degree) to find the parts of the region C they touch plus
+// O(|C| · k) to move the k members of the parts that split off, plus the dynamic reassignment.
+// Never grows with the map size. Queries on one region are O(|C|)
 // (scattering, mesh, centroid) or O(1).
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
@@ -48,6 +60,7 @@
 #include <deque>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -122,6 +135,8 @@ struct ScatteringState {
   std::size_t link_count = 0;
   double link_length_sum = 0.0;
   std::vector<NodeEntry> nodes;
+  /// Region ids below next_region that no longer hold a node (emptied by a removal), ascending.
+  std::vector<RegionId> retired_regions;
   friend bool operator==(const ScatteringState&, const ScatteringState&) = default;
 };
 
@@ -131,7 +146,9 @@ struct ScatteringState {
 ///   Valid expressions: g.size(), g.contains(id), g.index_of(id) (throws unknown_id),
 ///     g.id_at(i), g.node_at(i), g.position(id), g.degree(id), g.linked(a, b),
 ///     g.neighbors(id) (a range of {id, kind}), g.for_each_neighbor_at(i, visit(index, kind)).
-///   Invariants: nodes are never removed; index_of is dense and never changes for a node.
+///   Invariants: index_of is dense over the nodes ever added and never changes for a node; a
+///     removed node's index stays reserved (remove_node also needs g.removed_index(id), and the
+///     removed node's position stays readable through g.node_at(its index)).
 ///   Complexity: every expression O(1) average, except neighbors / for_each_neighbor_at
 ///     O(degree).
 template <class G>
@@ -282,6 +299,63 @@ class ScatteringClusterer {
     return ch;
   }
 
+  /// The graph just removed the link a–b between two clustered nodes (MapGraph::remove_link); the
+  /// link was counted (reported by add_node or add_link). See the file comment for what follows.
+  /// Throws unknown_id (an end not clustered), invalid_argument (a == b, the graph still links a–b,
+  /// no counted link left at an end). Unchanged on throw. O(|C|·degree + |C|·k) for the region C of
+  /// a and b (k members split off), plus the dynamic reassignment; independent of the map size.
+  changes_type remove_link(id_type a, id_type b) {
+    const std::uint32_t sa = checked_slot(a), sb = checked_slot(b);
+    const std::string ab =
+        std::to_string(static_cast<std::int64_t>(a)) + "-" + std::to_string(static_cast<std::int64_t>(b));
+    if (sa == sb)
+      throw invalid_argument("remove_link: self-link on node " + std::to_string(static_cast<std::int64_t>(a)));
+    if (graph_->linked(a, b))
+      throw invalid_argument("remove_link: the graph still has link " + ab + " (remove it there first)");
+    if (known_links_[sa] == 0 || known_links_[sb] == 0)
+      throw invalid_argument("remove_link: link " + ab + " was never counted");
+    const double len = dist(pos(sa), pos(sb));
+    changes_type ch;
+    undo_known_.reserve(2);
+    Journal txn(*this);
+    drop_counted(sa);
+    drop_counted(sb);
+    uncount_links(1, len);
+    if (region_[sa] == region_[sb]) {
+      const std::uint32_t seeds[] = {sa, sb};
+      split_disconnected(region_[sa], seeds, ch);
+    }
+    if (params_.mode == ClusteringMode::dynamic_regions) {
+      std::vector<std::uint32_t> work{sa, sb};
+      reassign(work, ch);
+    }
+    txn.commit();
+    return ch;
+  }
+
+  /// The graph just removed node `id` (MapGraph::remove_node); `former_neighbors` are the nodes it
+  /// was linked to (MapGraph::RemovedNode::links), its links to clustered ones counted. The node
+  /// leaves its region (`removed` lists the region when it was its last member), the region splits
+  /// if it is no longer connected, and dynamic mode tries moves of the former neighbours. Throws
+  /// unknown_id (id never clustered, or a former neighbour unknown to the graph), invalid_argument
+  /// (the graph still holds the node; a former neighbour listed twice or without a counted link).
+  /// Unchanged on throw. O(|C|·degree + |C|·k) for its region C plus the reassignment.
+  changes_type remove_node(id_type id, std::span<const id_type> former_neighbors) {
+    return remove_and_link(id, former_neighbors, std::nullopt, {});
+  }
+
+  /// RTAB-Map's rehearsal merge, after the graph made it: the graph linked `into` to the nodes of
+  /// `gained` (the former neighbours of `from` it was not linked to) and removed `from`, whose
+  /// former neighbours are `former_neighbors`. In one call (one journal): the gained links enter
+  /// m_tot as add_link counts them, then `from` goes as remove_node does; dynamic mode then tries
+  /// moves of `into` and the former neighbours. Throws what add_link and remove_node throw (also
+  /// invalid_argument for a gained node listed twice or equal to `from`). Unchanged on throw.
+  /// O(|C|·degree + |C|·k) for the regions C involved, plus the reassignment.
+  changes_type merge_nodes(id_type from, id_type into, std::span<const id_type> former_neighbors,
+                           std::span<const id_type> gained) {
+    return remove_and_link(from, former_neighbors, into, gained);
+  }
+
   /// The graph moved the nodes `moved` (e.g. after pose-graph optimisation): the regions keep
   /// their members, and the statistics of every region holding a moved node (centroid, each
   /// member's nearest-member gap, hence mesh and scattering) follow the graph's current positions,
@@ -354,7 +428,8 @@ class ScatteringClusterer {
   // ----- queries -----
   [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
   [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }
-  [[nodiscard]] std::size_t node_count() const noexcept { return gidx_.size(); }
+  /// Clustered nodes present (removed ones not counted).
+  [[nodiscard]] std::size_t node_count() const noexcept { return gidx_.size() - removed_slots_; }
   /// Ids of the non-empty regions, ascending. O(regions ever created).
   [[nodiscard]] std::vector<RegionId> regions() const {
     std::vector<RegionId> out;
@@ -432,8 +507,11 @@ class ScatteringClusterer {
     st.next_region = next_region_;
     st.link_count = link_count_;
     st.link_length_sum = link_length_sum_;
-    st.nodes.reserve(gidx_.size());
-    for (std::size_t s = 0; s < gidx_.size(); ++s) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
+    st.nodes.reserve(node_count());
+    for (std::size_t s = 0; s < gidx_.size(); ++s)
+      if (region_[s] != no_region) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
+    for (RegionId r = 0; r < next_region_; ++r)
+      if (regions_[r].ids.empty()) st.retired_regions.push_back(r);
     return st;
   }
 
@@ -451,11 +529,15 @@ class ScatteringClusterer {
     auto fail = [](const std::string& m) { throw format_error("clustering state: " + m); };
     auto idstr = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
     if (!std::isfinite(st.link_length_sum) || st.link_length_sum < 0) fail("link_length_sum is not a finite length");
-    // Regions never empty, so every id below next_region holds a node: this bound also keeps a
-    // hostile document from making us allocate a huge region table.
-    if (st.next_region == no_region || st.next_region > st.nodes.size())
+    // Every id below next_region holds a node or is listed retired: this bound also keeps a
+    // hostile document from making us allocate a region table larger than the document.
+    if (st.next_region == no_region || st.next_region > st.nodes.size() + st.retired_regions.size())
       fail("next_region " + std::to_string(st.next_region) + " exceeds the number of nodes (" +
-           std::to_string(st.nodes.size()) + ")");
+           std::to_string(st.nodes.size()) + ") plus retired regions (" + std::to_string(st.retired_regions.size()) +
+           ")");
+    for (std::size_t k = 0; k < st.retired_regions.size(); ++k)
+      if (st.retired_regions[k] >= st.next_region || (k > 0 && st.retired_regions[k] <= st.retired_regions[k - 1]))
+        fail("retired_regions must be ascending ids below next_region");
     c.next_region_ = st.next_region;
     c.regions_.resize(st.next_region);
     {  // the per-slot arrays with a quarter of growth room (the next nodes do not reallocate them)
@@ -494,9 +576,15 @@ class ScatteringClusterer {
            std::to_string(known_total) + ")");
     c.link_count_ = st.link_count;
     c.link_length_sum_ = st.link_length_sum;
-    for (RegionId r = 0; r < c.regions_.size(); ++r)
-      if (!c.regions_[r].ids.empty() && !c.connected_without(r, npos))
+    for (RegionId r = 0, k = 0; r < c.regions_.size(); ++r) {
+      const bool retired = k < st.retired_regions.size() && st.retired_regions[k] == r;
+      if (retired) ++k;
+      if (retired != c.regions_[r].ids.empty())
+        fail("region " + std::to_string(r) +
+             (retired ? " is listed retired but holds nodes" : " holds no node and is not listed retired"));
+      if (!retired && !c.connected_without(r, npos))
         fail("region " + std::to_string(r) + " is not connected through intra-region links");
+    }
     return c;
   }
 
@@ -709,6 +797,150 @@ class ScatteringClusterer {
     });
   }
 
+  /// remove_node / merge_nodes: count the links into–gained, then take out node `id`.
+  changes_type remove_and_link(id_type id, std::span<const id_type> former_neighbors, std::optional<id_type> into,
+                               std::span<const id_type> gained) {
+    auto name = [](id_type v) { return std::to_string(static_cast<std::int64_t>(v)); };
+    if (graph_->contains(id))
+      throw invalid_argument("remove_node: the graph still has node " + name(id) + " (remove it there first)");
+    const auto gidx = graph_->removed_index(id);
+    const std::uint32_t s = gidx ? slot_of_index(*gidx) : npos;
+    if (s == npos) throw unknown_id("clustered node", static_cast<std::int64_t>(id));
+    // The removed links: one per clustered former neighbour, each counted.
+    std::vector<std::uint32_t> nb;
+    double len = 0.0;
+    for (const id_type n : former_neighbors) {
+      const std::uint32_t t = slot_of_id(n);  // unknown_id
+      if (t == npos) continue;
+      if (known_links_[t] == 0 || std::find(nb.begin(), nb.end(), t) != nb.end())
+        throw invalid_argument("remove_node: former neighbour " + name(n) + " is listed twice or has no counted link");
+      nb.push_back(t);
+      len += dist(pos(s), pos(t));
+    }
+    if (nb.size() != known_links_[s])
+      throw invalid_argument("remove_node: node " + name(id) + " has " + std::to_string(known_links_[s]) +
+                             " counted links but " + std::to_string(nb.size()) + " clustered former neighbours");
+    // The gained links: into and each gained node clustered, linked in the graph, not yet counted
+    // (a former neighbour's count still holds its link to the removed node, which the graph lost).
+    auto in_nb = [&](std::uint32_t t) -> std::uint32_t {
+      return std::find(nb.begin(), nb.end(), t) != nb.end() ? 1 : 0;
+    };
+    std::vector<std::uint32_t> gain;
+    double gain_len = 0.0;
+    const std::uint32_t si = into ? checked_slot(*into) : npos;
+    for (const id_type u : gained) {
+      const std::uint32_t t = checked_slot(u);
+      if (t == si || std::find(gain.begin(), gain.end(), t) != gain.end())
+        throw invalid_argument("merge_nodes: gained node " + name(u) + " is listed twice or is the kept node");
+      if (!graph_->linked(*into, u))
+        throw invalid_argument("merge_nodes: the graph has no link " + name(*into) + "-" + name(u));
+      if (known_links_[t] - in_nb(t) >= graph_->degree(u))
+        throw invalid_argument("merge_nodes: link " + name(*into) + "-" + name(u) + " was already reported");
+      gain.push_back(t);
+      gain_len += dist(pos(si), pos(t));
+    }
+    if (si != npos && known_links_[si] - in_nb(si) + gain.size() > graph_->degree(*into))
+      throw invalid_argument("merge_nodes: node " + name(*into) + " has fewer new links than gained nodes");
+    changes_type ch;
+    undo_known_.reserve(nb.size() + 2 * gain.size() + 1);
+    Journal txn(*this);
+    for (const auto t : gain) {
+      count_one(si);
+      count_one(t);
+    }
+    link_count_ += gain.size();
+    link_length_sum_ += gain_len;
+    for (const auto t : nb) drop_counted(t);
+    drop_all_counted(s);
+    uncount_links(nb.size(), len);
+    const RegionId r = region_[s];
+    leave(r, s);
+    txn.removed_slot(*gidx, s);
+    slot_of_index_[*gidx] = npos;
+    ++removed_slots_;
+    if (regions_[r].ids.empty()) {
+      ch.removed.push_back(r);
+    } else {
+      nb.erase(std::remove_if(nb.begin(), nb.end(), [&](std::uint32_t t) { return region_[t] != r; }), nb.end());
+      split_disconnected(r, nb, ch);
+    }
+    if (params_.mode == ClusteringMode::dynamic_regions) {
+      std::vector<std::uint32_t> work;
+      if (si != npos) work.push_back(si);
+      for (const id_type n : former_neighbors)
+        if (const std::uint32_t t = slot_of_id(n); t != npos && t != si) work.push_back(t);
+      reassign(work, ch);
+    }
+    txn.commit();
+    return ch;
+  }
+
+  // ----- removal steps (journaled) -----
+  void count_one(std::uint32_t s) {
+    undo_known_.push_back({s, known_links_[s]});  // within the reserve made before the journal
+    ++known_links_[s];
+  }
+  void drop_counted(std::uint32_t s) {
+    undo_known_.push_back({s, known_links_[s]});  // within the reserve made before the journal
+    --known_links_[s];
+  }
+  void drop_all_counted(std::uint32_t s) {
+    undo_known_.push_back({s, known_links_[s]});
+    known_links_[s] = 0;
+  }
+  /// m_tot without n counted links of total length len (the sum is clamped at 0 against rounding).
+  void uncount_links(std::size_t n, double len) noexcept {
+    link_count_ -= n;
+    link_length_sum_ = link_count_ == 0 ? 0.0 : std::max(0.0, link_length_sum_ - len);
+  }
+
+  /// Splits region r into its connected parts through intra-region links. Precondition: r was
+  /// connected before one removal, so every part holds one of `seeds` (the members next to the
+  /// removed link or node). The largest part keeps r (ties: the lowest slot); every other part,
+  /// its members in slot order, joins a new region. O(|C|·degree + |C|·k), k members moved.
+  void split_disconnected(RegionId r, std::span<const std::uint32_t> seeds, changes_type& ch) {
+    std::vector<std::vector<std::uint32_t>> parts;
+    if (++epoch_ == 0) {
+      std::fill(mark_.begin(), mark_.end(), 0u);
+      epoch_ = 1;
+    }
+    for (const std::uint32_t seed : seeds) {
+      if (region_[seed] != r || mark_[seed] == epoch_) continue;
+      auto& part = parts.emplace_back(std::vector<std::uint32_t>{seed});
+      mark_[seed] = epoch_;
+      for (std::size_t i = 0; i < part.size(); ++i)
+        for_each_clustered_neighbor(part[i], [&](std::uint32_t t) {
+          if (region_[t] != r || mark_[t] == epoch_) return;
+          mark_[t] = epoch_;
+          part.push_back(t);
+        });
+      if (part.size() == regions_[r].slots.size()) return;  // still connected
+    }
+    if (parts.size() <= 1) return;
+    for (auto& part : parts) std::sort(part.begin(), part.end());
+    std::size_t keep = 0;
+    for (std::size_t k = 1; k < parts.size(); ++k)
+      if (parts[k].size() > parts[keep].size() ||
+          (parts[k].size() == parts[keep].size() && parts[k][0] < parts[keep][0]))
+        keep = k;
+    if (static_cast<std::size_t>(no_region - next_region_) < parts.size())
+      throw invalid_argument("ScatteringClusterer: region ids exhausted");
+    regions_.reserve(regions_.size() + parts.size() - 1);
+    for (std::size_t k = 0; k < parts.size(); ++k) {
+      if (k == keep) continue;
+      regions_.emplace_back();  // capacity reserved above; the journal pops it on undo
+      const RegionId to = next_region_++;
+      ch.created.push_back(to);
+      regions_[to].slots.reserve(parts[k].size());
+      regions_[to].ids.reserve(parts[k].size());
+      for (const std::uint32_t x : parts[k]) {
+        leave(r, x);
+        join(to, x);
+        ch.moved.push_back({id_of(x), r, to});
+      }
+    }
+  }
+
   /// True when region r minus slot x (npos: nothing removed) is connected through links inside r.
   /// O(|C|·degree).
   [[nodiscard]] bool connected_without(RegionId r, std::uint32_t x) {
@@ -816,6 +1048,7 @@ class ScatteringClusterer {
           regions_(c.regions_.size()) {
       c.undo_slots_.clear();
       c.undo_regions_.clear();
+      c.undo_known_.clear();
       c.journal_ = true;
     }
     Journal(const Journal&) = delete;
@@ -824,6 +1057,10 @@ class ScatteringClusterer {
       gidx_ = gidx;
       nb_ = nb;
       added_ = true;
+    }
+    void removed_slot(typename Graph::index_type gidx, std::uint32_t s) noexcept {
+      removed_gidx_ = gidx;
+      removed_slot_ = s;
     }
     void counted_link(std::uint32_t a, std::uint32_t b) noexcept {
       link_a_ = a;
@@ -834,6 +1071,12 @@ class ScatteringClusterer {
       c_.journal_ = false;
       if (committed_) return;
       c_.undo();  // noexcept: assignments, pops and inserts into reserved capacity
+      for (auto it = c_.undo_known_.rbegin(); it != c_.undo_known_.rend(); ++it)
+        c_.known_links_[it->first] = it->second;
+      if (removed_slot_ != npos) {
+        c_.slot_of_index_[removed_gidx_] = removed_slot_;
+        --c_.removed_slots_;
+      }
       if (link_a_ != npos) {
         --c_.known_links_[link_a_];
         --c_.known_links_[link_b_];
@@ -865,6 +1108,8 @@ class ScatteringClusterer {
     typename Graph::index_type gidx_{};
     std::span<const std::uint32_t> nb_;
     std::uint32_t link_a_ = npos, link_b_ = npos;
+    typename Graph::index_type removed_gidx_{};
+    std::uint32_t removed_slot_ = npos;
     bool added_ = false;
     bool committed_ = false;
   };
@@ -915,6 +1160,8 @@ class ScatteringClusterer {
   // Undo journal (scratch of the running call; capacity reused).
   std::vector<SlotUndo> undo_slots_;
   std::vector<RegionUndo> undo_regions_;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> undo_known_;  // (slot, known links before)
+  std::size_t removed_slots_ = 0;                                    // slots of removed nodes
   bool journal_ = false;
 };
 

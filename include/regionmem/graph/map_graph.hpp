@@ -489,6 +489,12 @@ class MapGraph {
   [[nodiscard]] std::size_t live_count() const noexcept { return nodes_.size() - removed_count_; }
   /// Nodes removed so far (their indices stay reserved).
   [[nodiscard]] std::size_t removed_count() const noexcept { return removed_count_; }
+  /// The index a removed node had; none for a live or unknown id. O(1) average.
+  [[nodiscard]] std::optional<index_type> removed_index(id_type id) const noexcept {
+    index_type i;
+    if (find_slot(id, i) && adjacency_[i].removed()) return i;
+    return std::nullopt;
+  }
   /// False for the index of a removed node. Precondition: index < size().
   [[nodiscard]] bool alive_at(index_type index) const noexcept { return !adjacency_[index].removed(); }
   [[nodiscard]] bool empty() const noexcept { return nodes_.empty(); }

@@ -7,7 +7,8 @@
 //    "parameters": {"desired_cardinality": 30, "mesh_shape_factor": 1, "radius_upper_bound": 40,
 //                   "mode": "static" | "dynamic", "epsilon": 1e-9},
 //    "next_region": 12, "link_count": 250, "link_length_sum": 1234.5,
-//    "nodes": [[id, region, known_links], ...]}
+//    "nodes": [[id, region, known_links], ...],
+//    "retired_regions": [3, 7]}   (only when a removal emptied a region: ids that hold no node)
 // "nodes" lists the clustered nodes in the order they were clustered; known_links is how many of
 // the node's links the clusterer has counted in m_tot. "radius_upper_bound": null means +infinity.
 // Positions are not stored: the state refers to the host's graph, which is saved on its own
@@ -110,6 +111,14 @@ void append_clustering(TextOut& out, const clustering::ScatteringClusterer<Graph
   }
   out += "],\"parameters\":";
   out += scattering_params_to_json(st.params).dump();
+  if (!st.retired_regions.empty()) {
+    out += ",\"retired_regions\":[";
+    for (std::size_t k = 0; k < st.retired_regions.size(); ++k) {
+      if (k > 0) out += ',';
+      append_integer(out, st.retired_regions[k]);
+    }
+    out += ']';
+  }
   out += ",\"schema\":\"";
   out += clustering_schema;
   out += "\"}";
@@ -153,6 +162,15 @@ template <class C>
     if (!known || *known > std::numeric_limits<std::uint32_t>::max())
       throw format_error(where() + "[2]: expected a link count");
     st.nodes.push_back({id, static_cast<RegionId>(*region), static_cast<std::uint32_t>(*known)});
+  }
+  if (doc.find("retired_regions")) {
+    const nlohmann::json r = member_value(in, doc, "retired_regions");
+    if (!r.is_array()) throw format_error("retired_regions: expected an array of region ids");
+    for (const auto& x : r) {
+      const auto v = unsigned_from_json(x);
+      if (!v || *v >= no_region) throw format_error("retired_regions: expected an array of region ids");
+      st.retired_regions.push_back(static_cast<RegionId>(*v));
+    }
   }
   return st;
 }
