@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <optional>
@@ -15,6 +16,8 @@
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
+#include "regionmem/io/region_memory_json.hpp"
+#include "regionmem/predict/baselines.hpp"
 
 using namespace regionmem;
 using Graph = MapGraph<PoseNode2d>;
@@ -60,6 +63,18 @@ void check_graph(const Graph& g, const FlatGraph& ref) {
   std::set<std::pair<std::int64_t, std::int64_t>> listed;
   for (const auto& l : g.links()) listed.insert(FlatGraph::key(l.a, l.b));
   RC_ASSERT(listed == ref.links);
+}
+
+/// No dangling link: every link of a live node ends at a live node, and the adjacency is symmetric.
+void check_graph_links(const Graph& g) {
+  std::size_t ends = 0;
+  for (Graph::index_type i = 0; i < g.size(); ++i)
+    g.for_each_neighbor_at(i, [&](Graph::index_type to, LinkKind) {
+      RC_ASSERT(g.alive_at(i) && g.alive_at(to));
+      RC_ASSERT(g.linked(g.id_at(to), g.id_at(i)));
+      ++ends;
+    });
+  RC_ASSERT(ends == 2 * g.link_count());
 }
 }  // namespace
 
@@ -348,6 +363,170 @@ TEST_CASE("removal: clusterer property, random add / closure / remove / merge", 
         }
       }
       check_clusterer(m.g, m.c);
+    }
+  });
+}
+
+// ----- the facade: removal, merge and weights with the memory in the loop -----
+namespace {
+using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
+
+RegionMemoryParams facade_params(bool dynamic) {
+  RegionMemoryParams p;
+  p.clustering = removal_params(dynamic);
+  p.memory.capacity = 6;
+  p.memory.stm_size = 2;
+  return p;
+}
+
+/// Everything a failing call must leave as it was.
+struct Fingerprint {
+  std::vector<Graph::Link> links;
+  std::size_t live;
+  clustering::ScatteringState<std::int64_t> clusters;
+  memory::MemorySnapshot<std::int64_t> memory;
+  std::optional<std::int64_t> previous;
+  friend bool operator==(const Fingerprint&, const Fingerprint&) = default;
+};
+Fingerprint fingerprint(const Memory& rm) {
+  return {rm.graph().links(), rm.graph().live_count(), rm.clusterer().state(), rm.memory().state().snapshot(),
+          rm.previous_keyframe()};
+}
+
+/// The memory's invariants: the places partition the live nodes (the pending one excepted), the
+/// memory's regions are the clusterer's, the per-region counts add up.
+void check_memory(const Memory& rm) {
+  const auto& st = rm.memory().state();
+  const auto& g = rm.graph();
+  std::size_t tracked = 0;
+  for (Graph::index_type i = 0; i < g.size(); ++i) {
+    if (!g.alive_at(i)) continue;
+    const auto id = g.id_at(i);
+    if (rm.pending() && id == rm.previous_keyframe()) continue;
+    RC_ASSERT(st.knows(id));
+    ++tracked;
+    int places = 0;
+    for (const auto p : {memory::Place::stm, memory::Place::wm, memory::Place::ltm}) places += st.is_in(id, p) ? 1 : 0;
+    RC_ASSERT(places == 1);
+    RC_ASSERT(st.region_of(id) == rm.clusterer().region_of(id));
+  }
+  RC_ASSERT(st.size() == tracked);
+  RC_ASSERT(st.stm_size() <= rm.params().memory.stm_size);
+  std::size_t counted = 0;
+  for (const RegionId r : rm.clusterer().regions())
+    for (const auto p : {memory::Place::stm, memory::Place::wm, memory::Place::ltm}) counted += st.region_count(r, p);
+  RC_ASSERT(counted == tracked);
+}
+
+std::vector<float> empty_descriptor() { return {}; }
+}  // namespace
+
+TEST_CASE("removal: facade merge is RTAB-Map's rehearsal, removals refused while pending", "[removal][facade]") {
+  auto prm = facade_params(false);
+  prm.clustering.desired_cardinality = 30;
+  Memory rm(prm);
+  for (int i = 0; i < 5; ++i) {
+    (void)rm.add_keyframe(node(i, i, 0), empty_descriptor());
+    (void)rm.decide(std::nullopt, false);
+  }
+  rm.set_weight(3, 2);
+  rm.add_weight(4, 1);
+  CHECK(rm.memory().weight_of(4) == 1);
+  CHECK_THROWS_AS(rm.add_weight(4, -2), invalid_argument);
+  CHECK_THROWS_AS(rm.set_weight(99, 1), unknown_id);
+  const auto m = rm.merge_nodes(4, 3);
+  CHECK(rm.memory().weight_of(3) == 4);  // 2 + 1 + 1
+  CHECK(m.removed_node == std::optional<std::int64_t>(4));
+  CHECK_FALSE(rm.graph().contains(4));
+  CHECK(rm.previous_keyframe() == std::optional<std::int64_t>(3));  // the chain goes on from the kept node
+  (void)rm.add_keyframe(node(5, 5, 0), empty_descriptor());
+  CHECK(rm.graph().linked(3, 5));
+  const auto before = fingerprint(rm);
+  CHECK_THROWS_AS(rm.remove_link(0, 1), invalid_argument);
+  CHECK_THROWS_AS(rm.remove_node(0), invalid_argument);
+  CHECK_THROWS_AS(rm.merge_nodes(0, 1), invalid_argument);
+  CHECK(fingerprint(rm) == before);
+  (void)rm.decide(std::nullopt, false);
+  CHECK_THROWS_AS(rm.merge_nodes(2, 2), invalid_argument);
+  CHECK_THROWS_AS(rm.merge_nodes(2, 4), unknown_id);  // 4 was merged away
+  CHECK_THROWS_AS(rm.remove_link(0, 2), invalid_argument);
+  REQUIRE(rm.clusterer().region_of(0) == rm.clusterer().region_of(5));
+  const auto r = rm.remove_link(2, 3);
+  CHECK(r.removed_links.size() == 1);
+  CHECK(rm.clusterer().region_of(0) != rm.clusterer().region_of(5));  // the chain is cut in two
+  CHECK(r.changes.created.size() == 1);
+}
+
+TEST_CASE("removal: facade property, random interleavings keep every invariant; save / load decides the same",
+          "[removal][facade]") {
+  rc::prop("graph, clusterer and memory invariants; failures change nothing; reload decides the same", [] {
+    Memory rm(facade_params(*rc::gen::arbitrary<bool>()));
+    std::int64_t next = 0;
+    auto step = [&](Memory& m, std::int64_t id, Eigen::Vector2d p, std::optional<std::int64_t> closure) {
+      (void)m.add_keyframe(node(id, p.x(), p.y()), empty_descriptor());
+      const auto cands = m.candidates();
+      const bool accept = closure && std::find(cands.begin(), cands.end(), *closure) != cands.end();
+      if (accept) (void)m.add_loop_closure(*closure, id);
+      const auto d = m.decide(accept ? closure : std::nullopt, accept);
+      RC_ASSERT(m.memory().wm_size() <= m.params().memory.capacity);
+      for (const auto t : d.transferred) RC_ASSERT(std::find(d.immune.begin(), d.immune.end(), t) == d.immune.end());
+      return d;
+    };
+    const int steps = *rc::gen::inRange(1, 60);
+    for (int s = 0; s < steps; ++s) {
+      const int op = *rc::gen::inRange(0, 10);
+      std::vector<std::int64_t> live;
+      for (Graph::index_type i = 0; i < rm.graph().size(); ++i)
+        if (rm.graph().alive_at(i)) live.push_back(rm.graph().id_at(i));
+      if (op < 4 || live.size() < 3) {
+        const Eigen::Vector2d p(*rc::gen::inRange(0, 40) * 0.25, *rc::gen::inRange(0, 40) * 0.25);
+        std::optional<std::int64_t> closure;
+        if (!live.empty() && *rc::gen::inRange(0, 3) == 0) closure = *rc::gen::elementOf(live);
+        (void)step(rm, next++, p, closure);
+      } else {
+        const auto a = *rc::gen::elementOf(live);
+        const auto b = *rc::gen::elementOf(live);
+        const auto before = fingerprint(rm);
+        if (op < 6) {
+          if (a != b && rm.graph().linked(a, b)) {
+            (void)rm.remove_link(a, b);
+          } else {
+            RC_ASSERT_THROWS_AS(rm.remove_link(a, b), invalid_argument);
+            RC_ASSERT(fingerprint(rm) == before);
+          }
+        } else if (op < 7) {
+          (void)rm.remove_node(a);
+          RC_ASSERT_THROWS_AS(rm.remove_node(a), unknown_id);
+        } else if (op < 9) {
+          if (a == b) {
+            RC_ASSERT_THROWS_AS(rm.merge_nodes(a, b), invalid_argument);
+            RC_ASSERT(fingerprint(rm) == before);
+          } else {
+            const int w = rm.memory().weight_of(a) + rm.memory().weight_of(b) + 1;
+            (void)rm.merge_nodes(a, b);
+            RC_ASSERT(rm.memory().weight_of(b) == w);
+          }
+        } else {
+          rm.set_weight(a, *rc::gen::inRange(0, 5));
+          RC_ASSERT_THROWS_AS(rm.set_weight(a, -1), invalid_argument);
+        }
+      }
+      check_graph_links(rm.graph());
+      check_clusterer(rm.graph(), rm.clusterer());
+      check_memory(rm);
+    }
+    // Save -> load -> the same decisions on the same keyframes.
+    const auto path = std::filesystem::temp_directory_path() / ("regionmem_removal_" + std::to_string(next) + ".json");
+    rm.save(path.string());
+    Memory back = Memory::load(path.string());
+    std::filesystem::remove(path);
+    RC_ASSERT(back.memory().state().snapshot() == rm.memory().state().snapshot());
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector2d p(0.5 * k, 3.0);
+      const auto d1 = step(rm, next, p, std::nullopt);
+      const auto d2 = step(back, next, p, std::nullopt);
+      ++next;
+      RC_ASSERT(d1 == d2);
     }
   });
 }

@@ -35,8 +35,20 @@
 //   decide: invalid_argument (no keyframe pending; accepted without a hypothesis; a hypothesis
 //     that is not a WM candidate), plus what WorkingMemory::step throws. After the memory step a
 //     predictor's apply() runs; if it throws (allocation failure), the step stands.
-// If allocation fails inside add_loop_closure after the clusterer changed, the link stays and
-// the exception propagates (the memory does not see the changes until the next successful call).
+//   remove_link / remove_node / merge_nodes: unknown_id, invalid_argument (no such link; from ==
+//     into; a keyframe is pending: removals and merges happen between steps, after decide());
+//   set_weight / add_weight: unknown_id (a node the memory does not track, e.g. the pending
+//     keyframe), invalid_argument (a weight below 0 or past INT_MAX); allowed while pending.
+// If allocation fails inside add_loop_closure (or a removal) after the clusterer changed, the link
+// stays (resp. goes) and the exception propagates (the memory does not see the changes until the
+// next successful call).
+//
+// Removal and rehearsal. remove_link takes back a link (a rejected loop closure), remove_node a
+// node (a culled keyframe), merge_nodes(from, into) is RTAB-Map's rehearsal merge (into keeps its
+// id, inherits from's links, weight(into) += weight(from) + 1). Each returns a Removal: the links
+// and node gone, the links added, and the region changes (a region split in its connected parts,
+// a region emptied), which the memory and the predictor have already filed. Ids stay stable; a
+// removed node's id is retired. With a store attached, a removal rewrites the store at its commit.
 //
 // Complexity per keyframe: the clusterer's O(|C|·degree), the predictor, O(R) for the EMA, the
 // memory step (see memory/working_memory.hpp); independent of the map size for the shipped parts.
@@ -47,6 +59,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <span>
@@ -188,6 +201,7 @@ class RegionMemory {
     std::vector<bool> announced;
     const graph_type& g = *rm.graph_;
     for (std::size_t i = 0; i < g.size(); ++i) {
+      if (!g.alive_at(static_cast<typename graph_type::index_type>(i))) continue;
       const id_type v = g.id_at(static_cast<typename graph_type::index_type>(i));
       changes_type ch;
       const RegionId r = rm.clusterer_->region_of(v);
@@ -430,6 +444,85 @@ class RegionMemory {
     }
   }
 
+  /// What remove_link / remove_node / merge_nodes did, for the host to apply to its own storage.
+  struct Removal {
+    std::vector<typename graph_type::Link> removed_links;  ///< links gone (their kind as they were)
+    std::vector<typename graph_type::Link> added_links;    ///< merge_nodes: links `into` inherited
+    std::optional<id_type> removed_node;                   ///< the node gone (remove_node; merge_nodes' `from`)
+    changes_type changes;  ///< region changes (splits, an emptied region), already applied to the memory
+  };
+
+  /// Takes back the link a–b (e.g. a loop closure a robust back-end rejected): the graph drops it,
+  /// the clusterer drops it from m_tot and splits a region it held together (Removal::changes),
+  /// the memory files the changes. Refused while a keyframe is pending (call it after decide()).
+  /// Errors, nothing changed: unknown_id, invalid_argument (no link a–b; a keyframe pending).
+  /// O(deg(a) + deg(b)) plus the clusterer's O(|C|·degree + |C|·k) for the region C of a and b.
+  Removal remove_link(id_type a, id_type b) {
+    refuse_pending("remove_link");
+    Removal out;
+    out.removed_links.reserve(1);
+    const auto token = graph_->remove_link(a, b);  // unknown_id / invalid_argument: unchanged
+    out.removed_links.push_back({a, b, token.kind});
+    if (params_.labelling == RegionLabelling::clustering) {
+      try {
+        out.changes = clusterer_->remove_link(a, b);
+      } catch (...) {
+        graph_->undo_remove_link(token);
+        throw;
+      }
+    }
+    file_removal(out.changes);
+    return out;
+  }
+
+  /// Removes node `id` (e.g. a culled keyframe) and its links: it leaves its place in the memory (a
+  /// WM node frees its slot), its region (a region it held together splits; a region it was the
+  /// last of is removed), and the graph keeps its index reserved (its id is retired). When it was
+  /// the previous keyframe, the next keyframe links to the newest node left (as after a load).
+  /// Refused while a
+  /// keyframe is pending. Errors, nothing changed: unknown_id, invalid_argument (pending).
+  /// O(Σ degrees of it and its neighbours) plus the clusterer's cost for its region and the
+  /// memory's O(|STM|) / O(log W).
+  Removal remove_node(id_type id) {
+    refuse_pending("remove_node");
+    Removal out;
+    return remove_with(id, std::nullopt, out);
+  }
+
+  /// RTAB-Map's rehearsal merge: node `from` (e.g. a new keyframe similar enough to the previous
+  /// one) goes into `into`, which keeps its id, inherits every link of `from` it did not have
+  /// (same kind) and gains weight(from) + 1; `from` is then removed as remove_node does (when it
+  /// was the previous keyframe, the next links to the newest node left: `into` for a rehearsal of
+  /// the newest keyframe into the one before). Refused while a keyframe is
+  /// pending (merge after decide()). Errors, nothing changed: unknown_id, invalid_argument (from ==
+  /// into, pending, a weight that would overflow). Cost: remove_node's plus O(deg(from) ·
+  /// deg(into)) to inherit the links.
+  Removal merge_nodes(id_type from, id_type into) {
+    refuse_pending("merge_nodes");
+    if (from == into)
+      throw invalid_argument("RegionMemory::merge_nodes: node " + std::to_string(static_cast<long long>(from)) +
+                             " merged into itself");
+    if (!graph_->contains(from)) throw unknown_id("node", static_cast<std::int64_t>(from));
+    if (!graph_->contains(into)) throw unknown_id("node", static_cast<std::int64_t>(into));
+    Removal out;
+    return remove_with(from, into, out);
+  }
+
+  /// Sets a node's rehearsal weight (RTAB-Map's transfer order: lower weight leaves WM first).
+  /// Errors, nothing changed: unknown_id (the memory does not track it, e.g. the pending keyframe),
+  /// invalid_argument (w < 0). O(log W).
+  void set_weight(id_type id, int w) {
+    memory_->set_weight(id, w);
+    if (store_) note([&] { journal_.touched.push_back(id); });
+    if (!pending_) commit_step();
+  }
+  /// Adds dw to a node's weight; errors as set_weight (and a weight leaving [0, INT_MAX]).
+  void add_weight(id_type id, int dw) {
+    memory_->add_weight(id, dw);
+    if (store_) note([&] { journal_.touched.push_back(id); });
+    if (!pending_) commit_step();
+  }
+
   /// The next keyframe starts a new odometry chain (a new session, or tracking was lost). With a
   /// store attached it is written at the next commit.
   void start_session() noexcept { previous_.reset(); }
@@ -594,6 +687,98 @@ class RegionMemory {
         ema_(params_.ema_alpha),
         next_ema_(params_.ema_alpha),
         memory_(std::make_unique<memory_type>(*graph_, params_.memory, std::move(policy))) {}
+
+  /// The newest node still in the graph (what a loaded map links its next keyframe to). O(1) plus
+  /// the removed nodes at the end of the insertion order.
+  [[nodiscard]] std::optional<id_type> newest_live() const noexcept {
+    for (std::size_t i = graph_->size(); i-- > 0;)
+      if (graph_->alive_at(static_cast<typename graph_type::index_type>(i)))
+        return graph_->id_at(static_cast<typename graph_type::index_type>(i));
+    return std::nullopt;
+  }
+
+  void refuse_pending(const char* what) const {
+    if (pending_)
+      throw invalid_argument(std::string("RegionMemory::") + what + ": keyframe " +
+                             std::to_string(static_cast<long long>(*pending_)) + " is pending (call decide() first)");
+  }
+
+  /// remove_node, and merge_nodes when `into` is given: graph, clusterer and memory in one step.
+  /// Everything the input can get wrong is checked before the first change; the graph's changes
+  /// are undone if the clusterer throws.
+  Removal remove_with(id_type id, std::optional<id_type> into, Removal& out) {
+    const graph_type& g = *graph_;
+    const auto index = g.index_of(id);  // unknown_id
+    const auto position = g.position(id);
+    std::vector<id_type> gained;
+    for (const auto& nb : g.neighbors(id)) {
+      out.removed_links.push_back({id, nb.id, nb.kind});
+      if (into && nb.id != *into && !g.linked(*into, nb.id)) {
+        gained.push_back(nb.id);
+        out.added_links.push_back({*into, nb.id, nb.kind});
+      }
+    }
+    const bool tracked = memory_->state().knows(id);
+    if (into) {
+      const long long w = static_cast<long long>(memory_->state().knows(*into) ? memory_->weight_of(*into) : 0) +
+                          (tracked ? memory_->weight_of(id) : 0) + 1;
+      if (w > std::numeric_limits<int>::max() || !memory_->state().knows(*into))
+        throw invalid_argument(
+            "RegionMemory::merge_nodes: node " + std::to_string(static_cast<long long>(*into)) +
+            (w > std::numeric_limits<int>::max() ? "'s weight would overflow" : " is not in the memory"));
+    }
+    std::vector<id_type> former;
+    former.reserve(out.removed_links.size());
+    for (const auto& l : out.removed_links) former.push_back(l.b);
+    out.removed_node = id;
+    // The weight first (it may allocate the memory's weights; setting it back never does), then
+    // the graph: the inherited links (undone newest first) and the removal.
+    const int old_weight = into ? memory_->weight_of(*into) : 0;
+    if (into) memory_->add_weight(*into, (tracked ? memory_->weight_of(id) : 0) + 1);
+    std::size_t added = 0;
+    auto undo_links = [&] {
+      while (added > 0) {
+        --added;
+        graph_->undo_add_link(*into, out.added_links[added].b);
+      }
+      if (into) memory_->set_weight(*into, old_weight);
+    };
+    try {
+      for (; added < out.added_links.size(); ++added)
+        (void)graph_->add_link(*into, out.added_links[added].b, out.added_links[added].kind);
+    } catch (...) {
+      undo_links();
+      throw;
+    }
+    std::optional<typename graph_type::RemovedNode> token;
+    try {
+      token.emplace(graph_->remove_node(id));
+      if (params_.labelling == RegionLabelling::clustering)
+        out.changes = into ? clusterer_->merge_nodes(id, *into, former, gained) : clusterer_->remove_node(id, former);
+    } catch (...) {
+      if (token) graph_->undo_remove_node(std::move(*token));
+      undo_links();
+      throw;
+    }
+    if (tracked) memory_->remove_node_at(index, position);  // never throws for a tracked index
+    if (previous_ == id) previous_ = newest_live();
+    file_removal(out.changes);
+    return out;
+  }
+
+  /// Files a removal's region changes in the memory and the predictor, and commits. If an
+  /// allocation fails here the graph and clusterer changes stand (as for add_loop_closure).
+  void file_removal(const changes_type& ch) {
+    memory_->apply_region_changes(ch);
+    if constexpr (requires { predictor_.apply(ch); }) {
+      if (params_.labelling == RegionLabelling::clustering) {
+        predictor_.apply(ch);
+        journal_.predictor = true;
+      }
+    }
+    if (store_) note([&] { journal_.full = true; });
+    commit_step();
+  }
 
   // Records into the journal; if that fails (allocation), the next commit rewrites everything.
   template <class F>

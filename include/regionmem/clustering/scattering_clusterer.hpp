@@ -439,6 +439,15 @@ class ScatteringClusterer {
     return out;
   }
   [[nodiscard]] std::size_t region_count() const noexcept { return region_count_; }
+  /// Region ids below next_region() that hold no node any more (a removal emptied them),
+  /// ascending. O(regions ever created); empty at once (O(1)) when no region was emptied.
+  [[nodiscard]] std::vector<RegionId> retired_regions() const {
+    std::vector<RegionId> out;
+    if (next_region_ == region_count_) return out;
+    for (RegionId r = 0; r < next_region_; ++r)
+      if (regions_[r].ids.empty()) out.push_back(r);
+    return out;
+  }
   /// The id the next new region will get (region ids ever used are [0, next_region())).
   [[nodiscard]] RegionId next_region() const noexcept { return next_region_; }
   /// Members of region r in the order they joined it. Throws unknown_id("region", r).
@@ -510,8 +519,7 @@ class ScatteringClusterer {
     st.nodes.reserve(node_count());
     for (std::size_t s = 0; s < gidx_.size(); ++s)
       if (region_[s] != no_region) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
-    for (RegionId r = 0; r < next_region_; ++r)
-      if (regions_[r].ids.empty()) st.retired_regions.push_back(r);
+    st.retired_regions = retired_regions();
     return st;
   }
 

@@ -427,7 +427,8 @@ class SqliteStore final : public RM::Store {
     if (ch.full) {
       dirty.reserve(g.size());
       for (std::size_t i = 0; i < g.size(); ++i)
-        dirty.push_back(g.id_at(static_cast<typename RM::graph_type::index_type>(i)));
+        if (g.alive_at(static_cast<typename RM::graph_type::index_type>(i)))
+          dirty.push_back(g.id_at(static_cast<typename RM::graph_type::index_type>(i)));
     } else {
       dirty = ch.nodes;
       dirty.insert(dirty.end(), ch.touched.begin(), ch.touched.end());
@@ -582,7 +583,7 @@ class SqliteStore final : public RM::Store {
     clustered.reserve(static_cast<std::size_t>(n_nodes));  // exactly: no regrowth peak
     cseqs.reserve(static_cast<std::size_t>(n_nodes));
     snap.nodes.reserve(static_cast<std::size_t>(n_nodes));
-    std::int64_t next_gseq = 0;
+    std::int64_t next_gseq = 0, node_rows = 0;
     for (detail::Statement q(
              db_, path_,
              "SELECT gseq, id, body, cseq, region, known, place, mregion, weight, entered, crc FROM nodes "
@@ -590,8 +591,10 @@ class SqliteStore final : public RM::Store {
          q.next("read the nodes");) {
       const std::int64_t gseq = q.integer(0);
       const auto where = [gseq] { return "nodes[" + std::to_string(gseq) + "]"; };  // built on errors only
-      if (gseq != next_gseq) throw fail(where() + ": expected row " + std::to_string(next_gseq) + " (rows missing)");
-      ++next_gseq;
+      // Graph indices of removed nodes are not stored: rows ascend, the row count is checked below.
+      if (gseq < next_gseq) throw fail(where() + ": expected a row after " + std::to_string(next_gseq - 1));
+      next_gseq = gseq + 1;
+      ++node_rows;
       RowValues r{gseq, q.integer(1), q.bytes(2), {}};  // each column read once
       for (int c = 0; c < 7; ++c) r.col[c] = q.maybe(3 + c);
       if (row_crc(r) != q.integer(10)) throw fail(where() + ": checksum mismatch (corrupted)");
@@ -636,8 +639,8 @@ class SqliteStore final : public RM::Store {
         snap.nodes.push_back(m);
       }
     }
-    if (next_gseq != n_nodes)
-      throw fail(std::to_string(next_gseq) + " node rows, the last commit wrote " + std::to_string(n_nodes) +
+    if (node_rows != n_nodes)
+      throw fail(std::to_string(node_rows) + " node rows, the last commit wrote " + std::to_string(n_nodes) +
                  " (truncated or damaged file)");
     std::int64_t next_seq = 0;
     for (detail::Statement q(db_, path_, "SELECT seq, a, b, kind, crc FROM links ORDER BY seq");
@@ -671,7 +674,8 @@ class SqliteStore final : public RM::Store {
         std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return cseqs[a] < cseqs[b]; });
       cst.nodes.reserve(clustered.size());
       for (std::size_t k = 0; k < order.size(); ++k) {
-        if (cseqs[order[k]] != static_cast<std::int64_t>(k)) throw fail("clustering: the nodes' order has gaps");
+        if (k > 0 && cseqs[order[k]] == cseqs[order[k - 1]])
+          throw fail("clustering: two nodes share a place in the order");
         cst.nodes.push_back(clustered[order[k]]);
       }
       std::vector<std::int64_t>().swap(cseqs);
@@ -683,6 +687,8 @@ class SqliteStore final : public RM::Store {
       cst.params = scattering_params_from_json(prm.at("clustering"));
       cst.next_region = c.at("next_region").template get<RegionId>();
       cst.link_count = c.at("link_count").template get<std::size_t>();
+      if (c.contains("retired_regions"))
+        cst.retired_regions = c.at("retired_regions").template get<std::vector<RegionId>>();
       const auto bits = c.at("link_length_sum_bits").template get<std::int64_t>();
       std::memcpy(&cst.link_length_sum, &bits, sizeof bits);
       const auto& mp = prm.at("memory");
@@ -757,7 +763,7 @@ class SqliteStore final : public RM::Store {
       }
     }
     const auto nodes = c.at("nodes").template get<std::int64_t>(), links = c.at("links").template get<std::int64_t>();
-    if (nodes != static_cast<std::int64_t>(rm.graph().size()) ||
+    if (nodes != static_cast<std::int64_t>(rm.graph().live_count()) ||
         links != static_cast<std::int64_t>(rm.graph().link_count()))
       throw invalid_argument("store '" + path_ + "': holds " + std::to_string(nodes) + " nodes and " +
                              std::to_string(links) + " links, not this map's state");
@@ -987,7 +993,7 @@ class SqliteStore final : public RM::Store {
       t += "\":";
       t += std::to_string(v);
     };
-    field("nodes", rm.graph().size());
+    field("nodes", rm.graph().live_count());
     field("links", links);
     field("steps", steps_ + 1);
     field("next_region", c.next_region());
@@ -995,6 +1001,14 @@ class SqliteStore final : public RM::Store {
     field("link_length_sum_bits", bits);
     field("clock", st.clock());
     field("chained", rm.previous_keyframe() ? 1 : 0);  // 0: start_session() since the last keyframe
+    if (c.next_region() > c.region_count()) {          // regions a removal emptied (none without removals)
+      const auto retired = c.retired_regions();
+      {
+        t += ",\"retired_regions\":[";
+        for (std::size_t k = 0; k < retired.size(); ++k) t += (k > 0 ? "," : "") + std::to_string(retired[k]);
+        t += ']';
+      }
+    }
     t += ",\"stm\":[";
     bool first = true;
     for (const id_type v : rm.memory().stm_nodes()) {

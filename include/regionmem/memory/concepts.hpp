@@ -23,8 +23,9 @@ namespace memory {
 ///   Valid expressions (checked): g.size(), g.contains(id), g.index_of(id) (throws unknown_id),
 ///     g.id_at(i), g.position(id) (a Position). Used by the shipped parts but not checked here:
 ///     g.walk_neighborhood(start, depth, LinkMask, visit(id, depth) -> bool).
-///   Invariants: index_of is dense (0 .. size-1) and never changes for a node (the age rank); the
-///     graph outlives the memory and only grows (nodes are never removed).
+///   Invariants: index_of is dense (0 .. size-1 over the nodes ever added) and never changes for a
+///     node (the age rank); the graph outlives the memory; a removed node's index stays reserved
+///     and the memory is told (WorkingMemory::remove_node) before or right after the removal.
 ///   Complexity: index_of O(1) average, id_at / position O(1).
 template <class G>
 concept MemoryGraph = requires(const G& g, typename G::id_type id, typename G::index_type i) {

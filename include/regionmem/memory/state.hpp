@@ -269,6 +269,10 @@ class MemoryState {
     return graph_->id_at(*last_lc_);
   }
 
+  /// True when graph index i is tracked (also for an index the graph has since removed).
+  [[nodiscard]] bool tracks_index(index_type i) const noexcept {
+    return static_cast<std::size_t>(i) < place_.size() && place_[i] != unknown_place;
+  }
   /// Index-level access for parts (no id lookup): place of a tracked node by graph index.
   [[nodiscard]] Place place_at(index_type i) const noexcept {
     REGIONMEM_ASSERT(i < place_.size() && place_[i] != unknown_place, "place_at on an untracked node");
@@ -582,6 +586,37 @@ class MemoryState {
       wm_by_weight_.insert(std::move(nh));
     }
     weights_[i] = w;
+  }
+
+  /// Stops tracking node i, which the graph removes (or removed): it leaves its place (a WM node
+  /// frees its slot), its region's list and counts (the region's record goes when it empties) and
+  /// the spatial grid (filed at `x`, `y`, its graph position); a removed last loop closure is
+  /// forgotten. Precondition: i is tracked. Never throws. O(|STM|) for an STM node, O(log W) for a
+  /// WM node, O(1) otherwise, plus the grid cell.
+  void untrack(index_type i, double x, double y) noexcept {
+    Members& b = *members(region_[i]);
+    switch (static_cast<Place>(place_[i])) {
+      case Place::stm:
+        stm_.erase(std::find(stm_.begin(), stm_.end(), i));
+        --b.stm;
+        break;
+      case Place::wm:
+        (void)erase_wm_indexes(i);
+        --b.wm;
+        break;
+      case Place::ltm:
+        --b.ltm;
+        --ltm_count_;
+        break;
+    }
+    unlink(b, i);
+    if (use_grid_) grid_.erase(i, x, y);
+    const RegionId r = region_[i];
+    region_[i] = no_region;
+    place_[i] = unknown_place;
+    if (!weights_.empty()) weights_[i] = 0;
+    if (last_lc_ == i) last_lc_.reset();
+    drop_if_empty(r);
   }
 
   /// Re-files moved nodes in the spatial grid, from their old graph position to their current one

@@ -47,7 +47,8 @@
 // an allocation throws half-way). (If memory allocation fails while undoing a failed step the
 // program terminates.)
 // Thread-safety: const member functions may run concurrently; mutation needs external locking.
-// The graph must outlive the memory and may grow (the host adds nodes) but never lose nodes.
+// The graph must outlive the memory. It may grow; a node the host removes leaves the memory first
+// (remove_node, before MapGraph::remove_node; or remove_node_at after).
 //
 // This is the header to include: it includes the memory's other headers (concepts.hpp,
 // params.hpp, plan.hpp, step_context.hpp, state.hpp); policies live in memory/policies.hpp.
@@ -58,6 +59,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
+#include <limits>
 #include <list>
 #include <optional>
 #include <set>
@@ -290,6 +292,37 @@ class WorkingMemory {
       throw invalid_argument("set_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) +
                              " must be >= 0, got " + std::to_string(w));
     state_.set_weight_at(i, w);
+  }
+
+  /// Adds dw to a node's rehearsal weight (RTAB-Map's rehearsal: the kept node gains the merged
+  /// node's weight + 1). Throws unknown_id, invalid_argument when the weight would leave
+  /// [0, INT_MAX], std::bad_alloc as set_weight (memory unchanged). O(log W) for a WM node.
+  void add_weight(id_type id, int dw) {
+    const index_type i = state_.checked_index(id);
+    const long long w = static_cast<long long>(state_.weight_at(i)) + dw;
+    if (w < 0 || w > std::numeric_limits<int>::max())
+      throw invalid_argument("add_weight: weight of node " + std::to_string(static_cast<std::int64_t>(id)) + " + " +
+                             std::to_string(dw) + " leaves [0, INT_MAX]");
+    state_.set_weight_at(i, static_cast<int>(w));
+  }
+
+  /// Forgets node `id`, which the host is removing from its map; call it while the graph still
+  /// holds the node (before MapGraph::remove_node), or remove_node_at after. The node leaves its
+  /// place — a WM node frees its slot, which the next step's policy may fill — and its region (the
+  /// region's record goes with its last node). A removed last loop closure is forgotten (no node is
+  /// immune for it any more). Throws unknown_id (not tracked); otherwise never throws.
+  /// O(|STM|) for an STM node, O(log W) for a WM node, O(1) for LTM, plus a grid cell.
+  void remove_node(id_type id) {
+    const index_type i = state_.checked_index(id);
+    const auto& p = state_.graph().position(id);
+    state_.untrack(i, static_cast<double>(p[0]), static_cast<double>(p[1]));
+  }
+  /// remove_node for a node the graph removed already: its former graph index and position (e.g.
+  /// MapGraph::RemovedNode::index() and node_at(index)). Throws unknown_id when the index is not
+  /// tracked; otherwise never throws.
+  void remove_node_at(index_type i, const position_type& position) {
+    if (!state_.tracks_index(i)) throw unknown_id("memory node index", static_cast<std::int64_t>(i));
+    state_.untrack(i, static_cast<double>(position[0]), static_cast<double>(position[1]));
   }
 
   /// Sets the WM capacity N (MemoryParams::capacity) to n. Nothing moves now: the next step's
