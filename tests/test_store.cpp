@@ -49,6 +49,7 @@ namespace {
 using Id = std::int64_t;
 using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
 using Store = io::SqliteStore<Memory>;
+using Stored = io::StoredRegionMemory<Memory>;
 constexpr int lap = regionmem_test::ellipse_lap;
 using regionmem_test::descriptor_of;
 using regionmem_test::mix;
@@ -69,11 +70,15 @@ struct Activity {
   std::size_t region_moves = 0, memory_moves = 0, refits = 0, pose_updates = 0;
 };
 
-/// Host step i through the facade: a refit of the predictor at step 40 and every 25 steps (on the
+/// The store at `path` (io::open_store).
+Stored open_map(const std::string& path, RegionMemoryParams p = {}) { return io::open_store<Memory>(path, p); }
+
+/// Host step i through the facade (a RegionMemory, or one kept in a store): a refit of the predictor at step 40 and every 25 steps (on the
 /// clustered nodes), the keyframe, a loop closure one lap back with probability 1/4, a pose
 /// correction of an older node every 37 steps, a seeded hypothesis, decide. Throws what decide()
 /// throws (the store's commit).
-void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
+template <class M>
+void host_step(M& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
   Activity ignored;
   Activity& a = act ? *act : ignored;
   const auto k = static_cast<std::uint64_t>(i);
@@ -93,8 +98,8 @@ void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
   a.region_moves += kf.changes.moved.size();  // the keyframe's and the loop closure's
   if (i > 10 && i % 37 == 3) {
     const Id old = n.id - 7;
-    const Memory::PoseUpdate u{old, rm.graph().position(old) + Eigen::Vector2d(0.25, -0.125), std::nullopt};
-    rm.update_poses(std::span<const Memory::PoseUpdate>(&u, 1));
+    const typename M::PoseUpdate u{old, rm.graph().position(old) + Eigen::Vector2d(0.25, -0.125), std::nullopt};
+    rm.update_poses(std::span<const typename M::PoseUpdate>(&u, 1));
     ++a.pose_updates;
   }
   const auto wm = rm.candidates();
@@ -106,6 +111,7 @@ void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
 }
 
 std::string doc(const Memory& rm) { return io::region_memory_to_json(rm).dump(); }
+std::string doc(const Stored& rm) { return doc(rm.region_memory()); }
 
 /// A fresh temporary folder for one test (removed by the destructor).
 struct TempDir {
@@ -142,7 +148,7 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
   const std::string path = tmp.file("map.rmdb");
   const std::uint64_t seed = 20261216;
   Reference ref(seed);
-  std::optional<Memory> rm(Memory::open(path, params()));
+  std::optional<Stored> rm(open_map(path, params()));
   REQUIRE(rm->has_store());
   CHECK(doc(*rm) == doc(ref.at(0)));
   // Close and reopen at irregular points; in between the store only gets incremental commits.
@@ -153,7 +159,7 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
     const std::string before = doc(*rm);
     REQUIRE(before == doc(ref.at(i)));  // the store attached changes nothing in the decisions
     rm.reset();                         // closes the store
-    rm.emplace(Memory::open(path));     // params, predictor and all from the store
+    rm.emplace(open_map(path));             // params, predictor and all from the store
     INFO("after step " << i);
     REQUIRE(doc(*rm) == before);
     REQUIRE(rm->has_store());
@@ -163,7 +169,7 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
   rm->start_session();
   rm->sync();
   rm.reset();
-  rm.emplace(Memory::open(path));
+  rm.emplace(open_map(path));
   CHECK(!rm->previous_keyframe());
   ref.at(i);
   ref.rm.start_session();
@@ -194,12 +200,11 @@ TEST_CASE("store: a failed write leaves memory and disk at the previous step (ba
   const std::string path = full_dir ? (fs::path(full_dir) / "map.rmdb").string() : tmp.file("map.rmdb");
   if (full_dir) fs::remove(path), fs::remove(path + "-wal"), fs::remove(path + "-shm");
   const std::uint64_t seed = 77;
-  Memory rm(params());
   io::StoreOptions opt;
   opt.steps_per_transaction = batch;
   auto store = std::make_unique<Store>(path, opt);
   Store* raw = store.get();
-  rm.attach_store(std::move(store));
+  Stored rm{Memory(params()), std::move(store)};
   int i = 0;
   while (i < (full_dir ? 10 : 102)) host_step(rm, seed, i++);  // with batches of 4: 2 steps open
   // SQLite's page limit at the current size: the first step that needs a new page fails with
@@ -238,7 +243,7 @@ TEST_CASE("store: a failed write leaves memory and disk at the previous step (ba
   }
   REQUIRE(failures == 3);
   (void)rm.detach_store();  // closing commits an open batch
-  const Memory reopened = Memory::open(path);
+  const Stored reopened = open_map(path);
   REQUIRE(doc(reopened) == at_failure);  // disk where memory is
   REQUIRE(doc(reopened) == doc(Reference(seed).at(back_at)));
 }
@@ -263,8 +268,7 @@ TEST_CASE("store: a batch whose COMMIT fails leaves memory and disk at the last 
       opt.steps_per_transaction = 8;
       auto store = std::make_unique<Store>(path, opt);
       Store* raw = store.get();
-      Memory rm(params());
-      rm.attach_store(std::move(store));
+      Stored rm{Memory(params()), std::move(store)};
       int i = 0;
       while (i < committed) host_step(rm, seed, i++);
       if (raw->open_batch_steps() != 0) ::_exit(10);
@@ -292,7 +296,7 @@ TEST_CASE("store: a batch whose COMMIT fails leaves memory and disk at the last 
   REQUIRE(::waitpid(child, &status, 0) == child);
   REQUIRE(WIFEXITED(status));
   REQUIRE(WEXITSTATUS(status) == 0);
-  const Memory reopened = Memory::open(path);
+  const Stored reopened = open_map(path);
   REQUIRE(doc(reopened) == doc(Reference(seed).at(committed)));  // disk at the last batch too
 }
 
@@ -353,7 +357,7 @@ TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with 
   const TempDir tmp("schema1");
   const std::string path = tmp.file("map.rmdb");
   {
-    Memory rm = Memory::open(path, params());
+    Stored rm = open_map(path, params());
     for (int i = 0; i < 5; ++i) host_step(rm, 2, i);
   }
   {  // the meta row rewritten as a /1 store's, with a valid checksum
@@ -377,7 +381,7 @@ TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with 
     sqlite3_finalize(q);
     sqlite3_close(db);
   }
-  REQUIRE_THROWS_WITH(Memory::open(path), Catch::Contains("regionmem.store/1") && Catch::Contains("older regionmem") &&
+  REQUIRE_THROWS_WITH(open_map(path), Catch::Contains("regionmem.store/1") && Catch::Contains("older regionmem") &&
                                               Catch::Contains(path));
 }
 
@@ -386,7 +390,7 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   const std::uint64_t seed = 5;
   std::string expected;
   {
-    Memory rm = Memory::open(tmp.file("a.rmdb"), params());
+    Stored rm = open_map(tmp.file("a.rmdb"), params());
     for (int i = 0; i < 130; ++i) host_step(rm, seed, i);
     expected = doc(rm);
   }
@@ -401,11 +405,11 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   }
   io::import_store_json<Memory>(tmp.file("b.json"), tmp.file("b.rmdb"));
   {
-    Memory b = Memory::open(tmp.file("b.rmdb"));
+    Stored b = open_map(tmp.file("b.rmdb"));
     REQUIRE(doc(b) == expected);
     for (int i = 130; i < 170; ++i) host_step(b, seed, i);  // and goes on incrementally
   }
-  REQUIRE(doc(Memory::open(tmp.file("b.rmdb"))) == doc(Reference(seed).at(170)));
+  REQUIRE(doc(open_map(tmp.file("b.rmdb"))) == doc(Reference(seed).at(170)));
   // Round trip: export of the imported store gives the saved document byte for byte.
   io::export_store_json<Memory>(tmp.file("a.rmdb"), tmp.file("c.json"));
   std::ifstream ia(tmp.file("a.json")), ic(tmp.file("c.json"));
@@ -418,9 +422,9 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   CHECK_THROWS_WITH(io::export_store_json<Memory>(tmp.file("none.rmdb"), tmp.file("x.json")),
                     Catch::Contains("no such file"));
   // Attaching a store as "already equal" to a map whose state it does not hold is refused.
-  Memory other(params());
+  Stored other{Memory(params())};
   for (int i = 0; i < 20; ++i) host_step(other, seed, i);
-  CHECK_THROWS_WITH(other.attach_store(std::make_unique<Store>(tmp.file("a.rmdb")), Memory::StoreSync::already_equal),
+  CHECK_THROWS_WITH(other.attach_store(std::make_unique<Store>(tmp.file("a.rmdb")), io::StoreSync::already_equal),
                     Catch::Contains("not this map's state"));
   CHECK(!other.has_store());
 }
@@ -428,17 +432,17 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
 TEST_CASE("store: a second opener, in this process or another, gets a clear error", "[store][reliability]") {
   const TempDir tmp("lock");
   const std::string path = tmp.file("map.rmdb");
-  Memory rm = Memory::open(path, params());
+  Stored rm = open_map(path, params());
   for (int i = 0; i < 50; ++i) host_step(rm, 9, i);
-  REQUIRE_THROWS_AS(Memory::open(path), io_error);
-  REQUIRE_THROWS_WITH(Memory::open(path), Catch::Contains("in use") && Catch::Contains(path));
+  REQUIRE_THROWS_AS(open_map(path), io_error);
+  REQUIRE_THROWS_WITH(open_map(path), Catch::Contains("in use") && Catch::Contains(path));
   // Another process: exit code 0 = refused with the "in use" error, 1 = opened, 2 = other error.
   const pid_t child = ::fork();
   REQUIRE(child >= 0);
   if (child == 0) {
     int code = 1;
     try {
-      (void)Memory::open(path);
+      (void)open_map(path);
     } catch (const io_error& e) {
       code = std::string(e.what()).find("in use") != std::string::npos ? 0 : 2;
     } catch (...) {
@@ -454,7 +458,7 @@ TEST_CASE("store: a second opener, in this process or another, gets a clear erro
   for (int i = 50; i < 70; ++i) host_step(rm, 9, i);
   const std::string state = doc(rm);
   (void)rm.detach_store();
-  REQUIRE(doc(Memory::open(path)) == state);
+  REQUIRE(doc(open_map(path)) == state);
 }
 
 TEST_CASE("store: corrupted, truncated and foreign files are refused, never read as a wrong state", "[store][hostile]") {
@@ -462,7 +466,7 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
   const std::string path = tmp.file("map.rmdb");
   std::string state;
   {
-    Memory rm = Memory::open(path, params());
+    Stored rm = open_map(path, params());
     for (int i = 0; i < 200; ++i) host_step(rm, 3, i);
     state = doc(rm);
   }
@@ -479,13 +483,13 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     return tmp.file(name);
   };
   // Not a database.
-  REQUIRE_THROWS_WITH(Memory::open(write("text.rmdb", "{\"schema\": \"regionmem.session/1\"}\n" + std::string(5000, 'x'))),
+  REQUIRE_THROWS_WITH(open_map(write("text.rmdb", "{\"schema\": \"regionmem.session/1\"}\n" + std::string(5000, 'x'))),
                       Catch::Contains("not a regionmem store"));
   // Truncated: at several lengths.
   for (const double keep : {0.3, 0.5, 0.75, 0.95}) {
     const auto n = static_cast<std::size_t>(keep * static_cast<double>(bytes.size())) / 4096 * 4096;
     INFO("truncated to " << n << " of " << bytes.size() << " bytes");
-    REQUIRE_THROWS_AS(Memory::open(write("cut.rmdb", bytes.substr(0, n))), format_error);
+    REQUIRE_THROWS_AS(open_map(write("cut.rmdb", bytes.substr(0, n))), format_error);
   }
   // Bit flips at seeded offsets past SQLite's header: each either is refused or lands in bytes
   // that carry no state (the store then opens as the exact state) — never a different state.
@@ -497,7 +501,7 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     b[at] = static_cast<char>(b[at] ^ static_cast<char>(1 + rng() % 255));
     const std::string f = write("flip.rmdb", b);
     try {
-      const Memory m = Memory::open(f);
+      const Stored m = open_map(f);
       REQUIRE(doc(m) == state);
       ++unchanged;
     } catch (const error&) {
@@ -513,9 +517,9 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     REQUIRE(sqlite3_exec(db, "CREATE TABLE t(x); INSERT INTO t VALUES (1);", nullptr, nullptr, nullptr) == SQLITE_OK);
     sqlite3_close(db);
   }
-  REQUIRE_THROWS_WITH(Memory::open(tmp.file("other.db")), Catch::Contains("not a regionmem store"));
+  REQUIRE_THROWS_WITH(open_map(tmp.file("other.db")), Catch::Contains("not a regionmem store"));
   // The original still opens.
-  REQUIRE(doc(Memory::open(path)) == state);
+  REQUIRE(doc(open_map(path)) == state);
 }
 
 TEST_CASE("store: observe() commits the condition statistics alone, and a reopened store has them exactly",
@@ -537,7 +541,7 @@ TEST_CASE("store: observe() commits the condition statistics alone, and a reopen
   };
   std::string state;
   {
-    auto rm = Adaptive::open(path, params());
+    auto rm = io::open_store<Adaptive>(path, params());
     const auto& model = std::as_const(rm).predictor();  // reading through predictor() would mark it changed
     rm.observe(descriptor_of(node_at(3, 0)));           // not fitted yet: nothing to adapt, a no-op
     CHECK(model.condition().count == 0);
@@ -561,13 +565,13 @@ TEST_CASE("store: observe() commits the condition statistics alone, and a reopen
       (void)rm.decide(std::nullopt, false);
     }
     REQUIRE(model.condition().count == 15);
-    state = io::region_memory_to_json(rm).dump();
+    state = io::region_memory_to_json(rm.region_memory()).dump();
   }
   CHECK(meta("predictor")["condition"]["count"] == 0);  // not rewritten by the observations
   CHECK(meta("condition")["count"] == 15);
-  const auto back = Adaptive::open(path, params());
+  const auto back = io::open_store<Adaptive>(path, params());
   CHECK(back.predictor().condition().count == 15);
-  CHECK(io::region_memory_to_json(back).dump() == state);
+  CHECK(io::region_memory_to_json(back.region_memory()).dump() == state);
 }
 
 TEST_CASE("store: a read-only directory is a clear error", "[store][hostile]") {
@@ -579,7 +583,7 @@ TEST_CASE("store: a read-only directory is a clear error", "[store][hostile]") {
   const std::string path = (ro / "map.rmdb").string();
   auto refused = [&] {
     try {
-      (void)Memory::open(path, params());
+      (void)open_map(path, params());
     } catch (const std::exception& e) {
       const std::string m = e.what();
       return m.find("cannot open or create") != std::string::npos && m.find("map.rmdb") != std::string::npos;
@@ -643,7 +647,7 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
       // to the side file, so the store may be one transaction ahead of it.
       int code = 0;
       try {
-        Memory rm = io::region_memory_open_store<Memory>(path, params(), {}, {}, opt);
+        Stored rm = io::open_store<Memory>(path, params(), {}, {}, opt);
         const int fd = ::open(side.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
         if (fd < 0) ::_exit(4);
         const int opened_at = static_cast<int>(rm.graph().size());

@@ -15,7 +15,7 @@
 // the mean is the amortised cost and p99 the committing steps'. B/node = the database file after
 // closing (WAL checkpointed) / nodes.
 // Open + restore: in a new process (this program, --restore PATH), so that its RSS is its own:
-// VmRSS before, then Memory::open (wall and CPU seconds), then VmHWM (peak) and VmRSS (the
+// VmRSS before, then io::open_store (wall and CPU seconds), then VmHWM (peak) and VmRSS (the
 // restored state) from /proc/self/status, reported as MiB above the before-value; then the first
 // and the second keyframe after the open are timed. For N <= --verify-limit the parent writes its
 // session document and the child checks that the restored state's equals it byte for byte (a
@@ -60,6 +60,7 @@ constexpr const char* usage =
 using Id = std::int64_t;
 using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
 using Store = io::SqliteStore<Memory>;
+using Stored = io::StoredRegionMemory<Memory>;
 
 struct Survey {
   std::size_t row = 200;
@@ -98,7 +99,8 @@ RegionMemoryParams params() {
   return p;
 }
 
-void step(Memory& rm, const Survey& s, std::size_t i) {
+template <class M>
+void step(M& rm, const Survey& s, std::size_t i) {
   if (i == 2000) {
     predict::TrainingSet t;
     for (std::size_t k = 0; k < rm.graph().size(); ++k) {
@@ -118,11 +120,11 @@ void step(Memory& rm, const Survey& s, std::size_t i) {
 }
 
 /// Times each commit of the wrapped store.
-struct TimedStore final : Memory::Store {
-  std::unique_ptr<io::SqliteStore<Memory>> inner;  // (Store here would be Memory::Store)
+struct TimedStore final : io::Store<Memory> {
+  std::unique_ptr<io::SqliteStore<Memory>> inner;  // (Store here would be the base, io::Store)
   std::vector<double> us;
   explicit TimedStore(std::unique_ptr<io::SqliteStore<Memory>> s) : inner(std::move(s)) {}
-  void commit(const Memory& rm, const StepJournal<Id>& ch) override {
+  void commit(const Memory& rm, const log_type& ch) override {
     const auto t0 = Clock::now();
     inner->commit(rm, ch);
     us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
@@ -169,13 +171,13 @@ nlohmann::json attached_steps(Memory& rm, const std::string& path, io::StoreOpti
                               std::size_t steps) {
   auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
   TimedStore* t = timed.get();
-  rm.attach_store(std::move(timed), Memory::StoreSync::already_equal);  // the file holds this state
-  const std::size_t first = rm.graph().size();
-  for (std::size_t i = first; i < first + steps; ++i) step(rm, s, i);
+  Stored sm(std::move(rm), std::move(timed), io::StoreSync::already_equal);  // the file holds this state
+  const std::size_t first = sm.graph().size();
+  for (std::size_t i = first; i < first + steps; ++i) step(sm, s, i);
   if (t->inner->open_batch_steps() != 0) throw io_error("the batch did not end with the run");  // steps % batch
   auto out = timing(t->us);
   out["steps_per_transaction"] = o.steps_per_transaction;
-  (void)rm.detach_store();
+  rm = std::move(sm).release();
   return out;
 }
 
@@ -203,12 +205,12 @@ nlohmann::json run(std::size_t n, std::size_t steps, std::size_t batch, const Su
     auto timed = std::make_unique<TimedStore>(std::make_unique<Store>(path, o));
     TimedStore* t = timed.get();
     const auto t0 = Clock::now();
-    rm.attach_store(std::move(timed));
+    Stored sm(std::move(rm), std::move(timed));
     out["bulk_write_s"] = std::chrono::duration<double>(Clock::now() - t0).count();
     t->us.clear();
-    for (std::size_t i = n; i < n + steps; ++i) step(rm, s, i);
+    for (std::size_t i = n; i < n + steps; ++i) step(sm, s, i);
     out["step_sync_full"] = timing(t->us);
-    (void)rm.detach_store();
+    rm = std::move(sm).release();
   }
   io::StoreOptions o;
   o.sync_every_step = false;
@@ -248,7 +250,7 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
   const long before = proc_kib("VmRSS:");
   const double cpu0 = cpu_seconds();
   const auto t0 = Clock::now();
-  Memory back = Memory::open(path);
+  Stored opened = io::open_store<Memory>(path);
   const double open_s = std::chrono::duration<double>(Clock::now() - t0).count();
   r["open_restore_cpu_s"] = cpu_seconds() - cpu0;
   const long hwm = proc_kib("VmHWM:"), rss = proc_kib("VmRSS:");
@@ -260,10 +262,11 @@ int restore_only(const std::string& path, const std::string& expect, const Surve
   if (!expect.empty()) {
     std::ifstream in(expect);
     const std::string want((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (io::region_memory_to_json(back).dump() != want) throw format_error("the restored state differs from the saved one");
+    if (io::region_memory_to_json(opened.region_memory()).dump() != want)
+      throw format_error("the restored state differs from the saved one");
     r["verified_equal"] = true;
   }
-  (void)back.detach_store();  // the extra step below is timed without a commit, then discarded
+  Memory back = std::move(opened).release();  // the extra step below is timed without a commit, then discarded
   const auto t1 = Clock::now();
   step(back, s, back.graph().size());
   r["first_step_after_open_us"] = std::chrono::duration<double, std::micro>(Clock::now() - t1).count();

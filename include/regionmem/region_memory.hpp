@@ -42,6 +42,9 @@
 // memory step (see memory/working_memory.hpp); independent of the map size for the shipped parts.
 // Thread-safety: one RegionMemory per map; const members may run concurrently.
 // Saving and loading the whole state: regionmem/io/region_memory_json.hpp (save(), load()).
+// Changes: every mutating call reports what it changed to the listener (set_listener,
+// change_log.hpp). A store keeps itself up to date that way: io::StoredRegionMemory
+// (io/stored_region_memory.hpp) owns a RegionMemory and a store, and commits at each step.
 #pragma once
 
 #include <algorithm>
@@ -55,6 +58,7 @@
 #include <utility>
 #include <vector>
 
+#include "regionmem/change_log.hpp"
 #include "regionmem/clustering/changes.hpp"
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
@@ -92,31 +96,6 @@ struct KeyframeOptions {
   /// prediction labelling only: the node's region, known to the host (e.g. a session mapped
   /// before); none = the argmax of the smoothed prediction.
   std::optional<RegionId> region{};
-};
-
-/// What the calls since the last store commit changed, as far as the state's large parts go (a
-/// store writes these rows and rescans only the small parts: WM, STM, EMA, headers). Kept by a
-/// RegionMemory only while a store is attached (io/sqlite_store.hpp).
-template <class Id>
-struct StepJournal {
-  struct Link {
-    Id a, b;
-    LinkKind kind;
-  };
-  std::vector<Id> nodes;    ///< nodes added, in order
-  std::vector<Link> links;  ///< links added, in order
-  std::vector<Id> touched;  ///< existing nodes whose pose, region or link count changed
-  bool predictor = false;   ///< the predictor may have changed (fit through predictor(), apply())
-  bool condition = false;   ///< only its condition statistics changed (RegionMemory::observe)
-  bool full = false;        ///< rewrite everything (a record could not be kept: out of memory)
-  void clear() noexcept {
-    nodes.clear();
-    links.clear();
-    touched.clear();
-    predictor = false;
-    condition = false;
-    full = false;
-  }
 };
 
 namespace detail {
@@ -258,15 +237,10 @@ class RegionMemory {
     const id_type linked_to = linked ? *previous_ : id;
     previous_ = id;
     scored_ = ready;
-    if (store_) {
-      note([&] {
-        journal_.nodes.push_back(id);
-        if (linked) {
-          journal_.links.push_back({linked_to, id, LinkKind::odometry});
-          journal_.touched.push_back(linked_to);
-        }
-        for (const auto& m : changes_.moved) journal_.touched.push_back(m.node);
-      });
+    if (listener_) {
+      listener_->node_added(id);
+      if (linked) listener_->link_added(linked_to, id, LinkKind::odometry);
+      for (const auto& m : changes_.moved) listener_->node_changed(m.node);
     }
     return Keyframe{id, changes_, step_scores()};
   }
@@ -287,10 +261,7 @@ class RegionMemory {
   bool add_loop_closure(id_type a, id_type b) {
     if (!graph_->add_link(a, b, LinkKind::loop_closure)) return false;  // unknown_id / self-link: unchanged
     if (params_.labelling == RegionLabelling::prediction) {
-      if (store_) {
-        note([&] { journal_.links.push_back({a, b, LinkKind::loop_closure}); });
-        if (!pending_) commit_step();
-      }
+      if (listener_) listener_->link_added(a, b, LinkKind::loop_closure);
       return true;
     }
     changes_type ch;
@@ -300,13 +271,9 @@ class RegionMemory {
       graph_->undo_add_link(a, b);
       throw;
     }
-    if (store_) {
-      note([&] {
-        journal_.links.push_back({a, b, LinkKind::loop_closure});
-        journal_.touched.push_back(a);
-        journal_.touched.push_back(b);
-        for (const auto& m : ch.moved) journal_.touched.push_back(m.node);
-      });
+    if (listener_) {
+      listener_->link_added(a, b, LinkKind::loop_closure);
+      for (const auto& m : ch.moved) listener_->node_changed(m.node);
     }
     if (pending_)
       detail::append_changes_to(changes_, ch);
@@ -314,9 +281,8 @@ class RegionMemory {
       memory_->apply_region_changes(ch);
       if constexpr (requires { predictor_.apply(ch); }) {
         predictor_.apply(ch);
-        journal_.predictor = true;
+        if (listener_) listener_->predictor_changed();
       }
-      commit_step();
     }
     return true;
   }
@@ -339,16 +305,10 @@ class RegionMemory {
     }
     if constexpr (requires { predictor_.apply(changes_); }) {
       if (params_.labelling == RegionLabelling::clustering) {
-        journal_.predictor = true;  // before apply(): if apply throws, the step stands and is stored
-        try {
-          predictor_.apply(changes_);
-        } catch (...) {
-          commit_step();
-          throw;
-        }
+        if (listener_) listener_->predictor_changed();  // before apply(): if apply throws, the step stands
+        predictor_.apply(changes_);
       }
     }
-    commit_step();
     return d;
   }
 
@@ -424,23 +384,18 @@ class RegionMemory {
       memory_->refresh_positions(now_in_memory);  // files the nodes back at their old positions
       throw;
     }
-    if (store_) {
-      note([&] { journal_.touched.insert(journal_.touched.end(), ids.begin(), ids.end()); });
-      if (!pending_) commit_step();
-    }
+    if (listener_)
+      for (const id_type v : ids) listener_->node_changed(v);
   }
 
-  /// The next keyframe starts a new odometry chain (a new session, or tracking was lost). With a
-  /// store attached it is written at the next commit.
+  /// The next keyframe starts a new odometry chain (a new session, or tracking was lost).
   void start_session() noexcept { previous_.reset(); }
   /// The keyframe the next one links to (none: a new chain starts).
   [[nodiscard]] std::optional<id_type> previous_keyframe() const noexcept { return previous_; }
   /// Moves every STM node into WM (e.g. when a mapped session ends). Returns them, oldest first.
   std::vector<id_type> flush_stm() {
     if (pending_) throw invalid_argument("RegionMemory::flush_stm: a keyframe is pending (call decide() first)");
-    auto moved = memory_->flush_stm();
-    commit_step();
-    return moved;
+    return memory_->flush_stm();
   }
   /// Makes WM exactly `wm` (WorkingMemory::set_working_memory: every other WM node goes to LTM,
   /// listed LTM nodes come to WM), e.g. to start a session with the previous one's last N nodes.
@@ -450,7 +405,6 @@ class RegionMemory {
     if (pending_)
       throw invalid_argument("RegionMemory::set_working_memory: a keyframe is pending (call decide() first)");
     memory_->set_working_memory(wm);
-    commit_step();
   }
 
   [[nodiscard]] bool pending() const noexcept { return pending_.has_value(); }
@@ -464,23 +418,23 @@ class RegionMemory {
   /// The predictor, e.g. to fit() it after exploring or to add() samples to a continual model.
   /// A refit may change the regions it scores; the EMA keeps its state (regions the new model
   /// does not score leave the EMA at the next keyframe).
-  /// With a store attached, the predictor is written again at the next commit (sync(), or the
-  /// next decide()).
+  /// Reports predictor_changed() to the listener (a store writes the predictor again at its next
+  /// commit): read through std::as_const(rm).predictor() when only reading.
   [[nodiscard]] Predictor& predictor() noexcept {
-    journal_.predictor = true;
+    if (listener_) listener_->predictor_changed();
     return predictor_;
   }
   /// Feeds a predictor that adapts to the condition (predict::DefaultRegionPredictor::observe) an
   /// unlabelled descriptor of the current condition; a no-op for a predictor without observe(),
   /// and before the predictor is fitted (fit() starts from the training condition anyway). Prefer
-  /// it to predictor().observe(d): with a store attached, the next commit then writes the
+  /// it to predictor().observe(d): it reports condition_changed(), so a store writes the
   /// condition's statistics (O(D)) instead of the whole model. Errors and guarantee: the
   /// predictor's observe() (dimension_mismatch, non_finite_value).
   void observe(std::span<const float> d) {
     if constexpr (requires { predictor_.observe(d); }) {
       if (!detail::predictor_ready(predictor_)) return;
       predictor_.observe(d);
-      journal_.condition = true;
+      if (listener_) listener_->condition_changed();
     }
   }
   /// Starts a new condition (predictor.new_condition(): a new session, night falls); no-op for a
@@ -488,7 +442,7 @@ class RegionMemory {
   void new_condition() {
     if constexpr (requires { predictor_.new_condition(); }) {
       predictor_.new_condition();
-      journal_.condition = true;
+      if (listener_) listener_->condition_changed();
     }
   }
   [[nodiscard]] const predict::EmaFilter& ema() const noexcept { return ema_; }
@@ -505,65 +459,11 @@ class RegionMemory {
     return region_memory_load(path, std::type_identity<RegionMemory>{});
   }
 
-  // ----- an attached store (regionmem/io/sqlite_store.hpp) -----
-  /// What a RegionMemory needs of a store: write what changed since the last commit, durably and
-  /// atomically (all or nothing: on throw the store is at its previous commit), and rebuild the
-  /// state of the last commit. Implemented by io::SqliteStore.
-  struct Store {
-    virtual ~Store() = default;
-    virtual void commit(const RegionMemory& rm, const StepJournal<id_type>& changed) = 0;
-    [[nodiscard]] virtual RegionMemory restore() = 0;
-    /// attach_store(..., already_equal): the store checks that it holds rm's state (as far as it
-    /// can cheaply: counts) and takes rm as its last commit. Throws invalid_argument otherwise.
-    virtual void adopt(const RegionMemory& rm) = 0;
-    /// A store that batches several commits per durable transaction makes them all durable
-    /// (sync()); on throw it is at its last durable state. No-op for a store that does not batch.
-    virtual void flush() {}
-  };
-  /// Opens the store at `path` (io/sqlite_store.hpp, component regionmem::sqlite_store): an
-  /// existing store restores its state exactly (params, predictor and all; `params` and
-  /// `predictor` are then unused), a missing file becomes a new store of an empty map with them.
-  /// The policy's tunables are code, not state: pass them again. Errors: io/sqlite_store.hpp.
-  [[nodiscard]] static RegionMemory open(const std::string& path, RegionMemoryParams params = {},
-                                         Predictor predictor = Predictor(), Policy policy = Policy()) {
-    return region_memory_open(path, std::move(params), std::move(predictor), std::move(policy),
-                              std::type_identity<RegionMemory>{});
-  }
-  /// Attaches a store: from now on every step (decide(), and a call outside a keyframe that
-  /// changes the state) commits what it changed before it returns. If the commit fails, the
-  /// RegionMemory is rebuilt from the store — memory and disk are both at the previous commit
-  /// (a store batching steps per transaction: at the previous step, or at its last durable
-  /// transaction when the batch itself failed; io/sqlite_store.hpp) — and the exception propagates (for decide(): the keyframe is gone, add it again). If that
-  /// rebuild fails too, the store is detached and the RegionMemory keeps the unsaved state.
-  /// attach_store writes the whole current state first (throws, nothing attached, if it fails),
-  /// unless `sync` says the store already holds exactly this state (it was just restored from it).
-  enum class StoreSync { write_all, already_equal };
-  void attach_store(std::unique_ptr<Store> store, StoreSync sync = StoreSync::write_all) {
-    if (!store) throw invalid_argument("RegionMemory::attach_store: no store");
-    if (pending_) throw invalid_argument("RegionMemory::attach_store: a keyframe is pending (call decide() first)");
-    if (sync == StoreSync::write_all) {
-      StepJournal<id_type> all;
-      all.full = true;
-      store->commit(*this, all);
-    } else {
-      store->adopt(*this);
-    }
-    journal_.clear();
-    store_ = std::move(store);
-  }
-  /// Detaches the store (closing it); the state stays in memory.
-  std::unique_ptr<Store> detach_store() noexcept {
-    journal_.clear();
-    return std::move(store_);
-  }
-  [[nodiscard]] bool has_store() const noexcept { return store_ != nullptr; }
-  /// Commits what changed since the last commit (e.g. after a fit through predictor()) and makes
-  /// every commit durable (a store that batches steps ends its batch). Errors and guarantee:
-  /// attach_store(); a failed batch leaves memory and store at the store's last durable state.
-  /// No-op without a store or while a keyframe is pending.
-  void sync() {
-    if (!pending_) commit_step(true);
-  }
+  /// The listener that receives what every mutating call changes (change_log.hpp; null: none).
+  /// The RegionMemory does not own it; it stays set across moves. io::StoredRegionMemory sets its
+  /// own to keep a store up to date.
+  void set_listener(ChangeListener<id_type>* l) noexcept { listener_ = l; }
+  [[nodiscard]] ChangeListener<id_type>* listener() const noexcept { return listener_; }
 
   /// The whole state as loaded (io/session_parts.hpp: the one session aggregate, which the session
   /// loaders and the store build).
@@ -595,37 +495,6 @@ class RegionMemory {
         next_ema_(params_.ema_alpha),
         memory_(std::make_unique<memory_type>(*graph_, params_.memory, std::move(policy))) {}
 
-  // Records into the journal; if that fails (allocation), the next commit rewrites everything.
-  template <class F>
-  void note(F&& f) noexcept {
-    try {
-      f();
-    } catch (...) {
-      journal_.full = true;
-    }
-  }
-  void commit_step(bool durable = false) {
-    if (!store_) return;
-    try {
-      store_->commit(*this, journal_);
-      if (durable) store_->flush();
-    } catch (...) {
-      try {
-        RegionMemory previous = store_->restore();
-        previous.memory_->policy = std::move(memory_->policy);
-        auto store = std::move(store_);
-        *this = std::move(previous);
-        store_ = std::move(store);
-        journal_.clear();
-      } catch (...) {
-        store_.reset();  // cannot rebuild: detached, the unsaved state stays
-        journal_.clear();
-      }
-      throw;
-    }
-    journal_.clear();
-  }
-
   [[nodiscard]] std::span<const ScoredRegion> step_scores() const noexcept {
     return scored_ ? std::span<const ScoredRegion>(ema_.scores()) : std::span<const ScoredRegion>();
   }
@@ -638,10 +507,9 @@ class RegionMemory {
   std::unique_ptr<memory_type> memory_;  // over *graph_
   std::optional<id_type> pending_, previous_;
   changes_type changes_;
-  bool scored_ = false;           // the pending keyframe has scores (the predictor was ready)
-  std::vector<bool> announced_;   // prediction labelling: regions the memory has been told of
-  std::unique_ptr<Store> store_;  // attached store (null: none)
-  StepJournal<id_type> journal_;  // changes since the store's last commit (kept while store_)
+  bool scored_ = false;                          // the pending keyframe has scores (the predictor was ready)
+  std::vector<bool> announced_;                  // prediction labelling: regions the memory has been told of
+  ChangeListener<id_type>* listener_ = nullptr;  // told what each call changes (not owned)
 };
 
 REGIONMEM_END_NAMESPACE

@@ -103,6 +103,7 @@
 
 #include "regionmem/io/region_memory_json.hpp"
 #include "regionmem/io/session_state.hpp"
+#include "regionmem/io/stored_region_memory.hpp"
 #include "regionmem/region_memory.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
@@ -334,11 +335,11 @@ struct NodeCodec<PoseNode<P, D, Id>> {
 /// The SQLite store of a RegionMemory type RM (see the file comment). Opening it takes the
 /// store's exclusive lock until it is destroyed.
 template <class RM>
-class SqliteStore final : public RM::Store {
+class SqliteStore final : public Store<RM> {
  public:
   using id_type = typename RM::id_type;
   using node_type = typename RM::node_type;
-  using journal_type = StepJournal<id_type>;
+  using journal_type = ChangeLog<id_type>;
 
   /// Opens (creating when missing) the store at `path`. Errors: file comment.
   explicit SqliteStore(std::string path, StoreOptions options = {})
@@ -421,40 +422,19 @@ class SqliteStore final : public RM::Store {
     if (rm.params().labelling != RegionLabelling::clustering)
       throw invalid_argument("store '" + path_ + "': prediction labelling has no clustering to store");
     const auto& g = rm.graph();
-    const auto& mem = rm.memory();
-    std::vector<id_type> dirty;
-    Mirror mirror = live_rows(mem);  // this commit's WM + STM rows
-    if (ch.full) {
-      dirty.reserve(g.size());
-      for (std::size_t i = 0; i < g.size(); ++i)
-        dirty.push_back(g.id_at(static_cast<typename RM::graph_type::index_type>(i)));
-    } else {
-      dirty = ch.nodes;
-      dirty.insert(dirty.end(), ch.touched.begin(), ch.touched.end());
-      // Both sorted by id: a node new in WM / STM, changed there, or gone from there.
-      auto a = mirror.begin(), b = mirror_.begin();
-      while (a != mirror.end() || b != mirror_.end()) {
-        if (b == mirror_.end() || (a != mirror.end() && a->first < b->first)) {
-          dirty.push_back((a++)->first);
-        } else if (a == mirror.end() || b->first < a->first) {
-          dirty.push_back((b++)->first);
-        } else {
-          if (!(a->second == b->second)) dirty.push_back(a->first);
-          ++a, ++b;
-        }
-      }
-      std::sort(dirty.begin(), dirty.end());
-      dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
-    }
+    Mirror mirror = live_rows(rm.memory());  // this commit's WM + STM rows
+    // A removal shifts the rows after it: the whole state is rewritten.
+    const bool full = ch.full || !ch.removed_nodes.empty() || !ch.removed_links.empty();
+    const std::vector<id_type> dirty = dirty_nodes(g, ch, mirror, full);
     ema_scratch_.assign(rm.ema().scores().begin(), rm.ema().scores().end());
     std::vector<ScoredRegion>& ema = ema_scratch_;
-    const bool write_ema = ch.full || ema != ema_;
-    const bool write_predictor = ch.full || ch.predictor;
+    const bool write_ema = full || ema != ema_;
+    const bool write_predictor = full || ch.predictor;
     const bool write_condition = !write_predictor && ch.condition;
     std::int64_t links = links_;
     // A batch (steps_per_transaction > 1) keeps one transaction open over several steps, each
     // step in a savepoint; a full rewrite always ends the batch.
-    const bool batched = per_transaction_ > 1 && !ch.full;
+    const bool batched = per_transaction_ > 1 && !full;
     if (!in_transaction_) {
       begin_.run("begin a step");
       in_transaction_ = true;
@@ -462,7 +442,7 @@ class SqliteStore final : public RM::Store {
     }
     if (batched) savepoint_.run("begin a step");
     try {
-      if (ch.full) {
+      if (full) {
         exec("DELETE FROM nodes", "clear the nodes");
         exec("DELETE FROM links", "clear the links");
         links = 0;
@@ -471,7 +451,7 @@ class SqliteStore final : public RM::Store {
         for (const auto& l : ch.links) write_link(links++, l.a, l.b, l.kind);
       }
       for (const id_type v : dirty) write_node(rm, v);
-      if (ch.full) write_parameters(rm);
+      if (full) write_parameters(rm);
       write_step(rm, links);
       if (write_ema) write_ema_row(rm.ema().alpha, ema);
       if (write_predictor) {
@@ -765,6 +745,37 @@ class SqliteStore final : public RM::Store {
   }
 
  private:
+  using Mirror = std::vector<std::pair<id_type, detail::MemoryRow>>;  // sorted by id
+  // The nodes whose rows this commit writes, sorted: every node for a full rewrite; otherwise the
+  // new ones, the changed ones, the links' endpoints, and the WM / STM rows that differ from the
+  // last commit's (both sorted by id: a node new in WM / STM, changed there, or gone from there).
+  std::vector<id_type> dirty_nodes(const typename RM::graph_type& g, const journal_type& ch, const Mirror& mirror,
+                                   bool full) const {
+    std::vector<id_type> dirty;
+    if (full) {
+      dirty.reserve(g.size());
+      for (std::size_t i = 0; i < g.size(); ++i)
+        dirty.push_back(g.id_at(static_cast<typename RM::graph_type::index_type>(i)));
+      return dirty;
+    }
+    dirty = ch.nodes;
+    dirty.insert(dirty.end(), ch.changed.begin(), ch.changed.end());
+    for (const auto& l : ch.links) dirty.push_back(l.a), dirty.push_back(l.b);
+    auto a = mirror.begin(), b = mirror_.begin();
+    while (a != mirror.end() || b != mirror_.end()) {
+      if (b == mirror_.end() || (a != mirror.end() && a->first < b->first)) {
+        dirty.push_back((a++)->first);
+      } else if (a == mirror.end() || b->first < a->first) {
+        dirty.push_back((b++)->first);
+      } else {
+        if (!(a->second == b->second)) dirty.push_back(a->first);
+        ++a, ++b;
+      }
+    }
+    std::sort(dirty.begin(), dirty.end());
+    dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
+    return dirty;
+  }
   void set_caches(const RM& rm, std::int64_t links, std::int64_t steps) {
     Mirror mirror = live_rows(rm.memory());
     std::vector<ScoredRegion> ema(rm.ema().scores().begin(), rm.ema().scores().end());
@@ -1019,7 +1030,6 @@ class SqliteStore final : public RM::Store {
     }
     put_meta_bytes("ema", t, true);
   }
-  using Mirror = std::vector<std::pair<id_type, detail::MemoryRow>>;  // sorted by id
   static Mirror live_rows(const typename RM::memory_type& mem) {
     Mirror m;
     m.reserve(mem.wm_size() + mem.stm_size());
@@ -1044,38 +1054,40 @@ class SqliteStore final : public RM::Store {
   std::size_t lost_ = 0;             // steps of a batch the last failed step rolled back
 };
 
-/// The hook RegionMemory::open() finds by argument-dependent lookup (see there).
+/// Opens the store at `path` (creating it when missing): an existing store restores its state
+/// exactly (params, predictor and all; `params` and `predictor` are then unused), a missing file
+/// becomes a new store of an empty map with them. The policy's tunables are code, not state: pass
+/// them again. Errors: the file comment; invalid_argument for prediction labelling.
 template <class RM>
-[[nodiscard]] RM region_memory_open_store(const std::string& path, RegionMemoryParams params,
-                                          typename RM::predictor_type predictor, typename RM::policy_type policy,
-                                          StoreOptions options = {}) {
+[[nodiscard]] StoredRegionMemory<RM> open_store(const std::string& path, RegionMemoryParams params = {},
+                                                typename RM::predictor_type predictor = typename RM::predictor_type(),
+                                                typename RM::policy_type policy = typename RM::policy_type(),
+                                                StoreOptions options = {}) {
   auto store = std::make_unique<SqliteStore<RM>>(path, options);
   if (store->fresh()) {
     if (params.labelling != RegionLabelling::clustering)
       throw invalid_argument("store '" + path + "': prediction labelling has no clustering to store");
-    RM rm(std::move(params), std::move(predictor), std::move(policy));
-    rm.attach_store(std::move(store));
-    return rm;
+    return StoredRegionMemory<RM>(RM(std::move(params), std::move(predictor), std::move(policy)), std::move(store));
   }
   RM rm = store->restore();
   rm.policy() = std::move(policy);
-  rm.attach_store(std::move(store), RM::StoreSync::already_equal);
-  return rm;
+  return StoredRegionMemory<RM>(std::move(rm), std::move(store), StoreSync::already_equal);
 }
 
 /// Opens an existing store only (io_error when `path` does not exist).
 template <class RM>
-[[nodiscard]] RM open_existing_store(const std::string& path, typename RM::policy_type policy = {},
-                                     StoreOptions options = {}) {
+[[nodiscard]] StoredRegionMemory<RM> open_existing_store(const std::string& path,
+                                                         typename RM::policy_type policy = typename RM::policy_type(),
+                                                         StoreOptions options = {}) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) throw io_error("store '" + path + "': no such file");
-  return region_memory_open_store<RM>(path, {}, {}, std::move(policy), options);
+  return open_store<RM>(path, {}, typename RM::predictor_type(), std::move(policy), options);
 }
 
 /// Writes the state of the store at `store_path` as a session_schema document (atomic).
 template <class RM>
 void export_store_json(const std::string& store_path, const std::string& json_path) {
-  const RM rm = open_existing_store<RM>(store_path);
+  const auto rm = open_existing_store<RM>(store_path);
   rm.save(json_path);
 }
 
@@ -1086,17 +1098,9 @@ void import_store_json(const std::string& json_path, const std::string& store_pa
   RM rm = RM::load(json_path);
   auto store = std::make_unique<SqliteStore<RM>>(store_path, options);
   if (!store->fresh()) throw io_error("store '" + store_path + "': already holds a store (import needs a new file)");
-  rm.attach_store(std::move(store));
+  (void)StoredRegionMemory<RM>(std::move(rm), std::move(store));
 }
 
 }  // namespace io
-
-// RegionMemory::open(path, ...) finds this by argument-dependent lookup on its tag.
-template <class RM>
-[[nodiscard]] RM region_memory_open(const std::string& path, RegionMemoryParams params,
-                                    typename RM::predictor_type predictor, typename RM::policy_type policy,
-                                    std::type_identity<RM>) {
-  return io::region_memory_open_store<RM>(path, std::move(params), std::move(predictor), std::move(policy));
-}
 
 REGIONMEM_END_NAMESPACE
