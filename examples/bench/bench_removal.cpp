@@ -5,7 +5,7 @@
 //   regionmem-bench-removal [--quick] [--ops K]
 //
 // Builds a map through the facade (RegionPolicy, N = 50, stm 10; clustering in static mode): a
-// boustrophedon drive over rows of 1000 keyframes 2 m apart, rows 4 m apart, with a loop closure
+// boustrophedon drive over rows of 100 keyframes 2 m apart, rows 4 m apart, with a loop closure
 // every 10th keyframe to the keyframe beside it in the row before (so removing a link or a node
 // mostly leaves its region connected, and sometimes splits it). At each map size it then times K
 // calls of each kind, on a fresh copy of the map each:
@@ -35,7 +35,7 @@ using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory
 
 namespace {
 
-constexpr std::int64_t row = 1000;
+constexpr std::int64_t row = 100;
 
 PoseNode2d keyframe(std::int64_t k) {
   const std::int64_t r = k / row, c = k % row;
