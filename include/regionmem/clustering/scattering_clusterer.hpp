@@ -912,17 +912,26 @@ class ScatteringClusterer {
       std::fill(mark_.begin(), mark_.end(), 0u);
       epoch_ = 1;
     }
+    // Seeds still to reach from the first one: when the first search meets them all, r is still
+    // connected (every part holds a seed) and the search stops there, usually well before |C|.
+    std::size_t unmet = 0;
+    for (const std::uint32_t seed : seeds) unmet += region_[seed] == r ? 1 : 0;
+    auto is_seed = [&](std::uint32_t t) { return std::find(seeds.begin(), seeds.end(), t) != seeds.end(); };
     for (const std::uint32_t seed : seeds) {
       if (region_[seed] != r || mark_[seed] == epoch_) continue;
       auto& part = parts.emplace_back(std::vector<std::uint32_t>{seed});
       mark_[seed] = epoch_;
-      for (std::size_t i = 0; i < part.size(); ++i)
+      if (parts.size() == 1 && --unmet == 0) return;
+      for (std::size_t i = 0; i < part.size(); ++i) {
+        bool met_all = false;
         for_each_clustered_neighbor(part[i], [&](std::uint32_t t) {
-          if (region_[t] != r || mark_[t] == epoch_) return;
+          if (met_all || region_[t] != r || mark_[t] == epoch_) return;
           mark_[t] = epoch_;
           part.push_back(t);
+          if (parts.size() == 1 && is_seed(t) && --unmet == 0) met_all = true;
         });
-      if (part.size() == regions_[r].slots.size()) return;  // still connected
+        if (met_all) return;  // still connected
+      }
     }
     if (parts.size() <= 1) return;
     for (auto& part : parts) std::sort(part.begin(), part.end());
