@@ -250,7 +250,7 @@ if(REGIONMEM_HEADER_CHECK)
 file(GLOB_RECURSE _regionmem_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/include
      ${PROJECT_SOURCE_DIR}/include/regionmem/*.hpp)
 if(NOT REGIONMEM_SQLITE_STORE)
-  list(REMOVE_ITEM _regionmem_headers regionmem/io/sqlite_store.hpp)
+  list(REMOVE_ITEM _regionmem_headers regionmem/io/sqlite_store.hpp regionmem/io/sqlite/db.hpp)
 endif()
 set(_selfcontained_sources "")
 foreach(_h IN LISTS _regionmem_headers)

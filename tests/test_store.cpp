@@ -21,6 +21,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cmath>
@@ -142,6 +143,92 @@ struct Reference {
 };
 
 }  // namespace
+
+TEST_CASE("change log: the facade reports each change once it is made, and nothing else", "[store][changes]") {
+  Memory rm(params());
+  ChangeLog<Id> log;
+  rm.set_listener(&log);
+  const std::uint64_t seed = 11;
+  int i = 0;
+  for (; i < lap + 5; ++i) {
+    const PoseNode2d n = node_at(seed, i);
+    (void)rm.add_keyframe(n, descriptor_of(n));
+    (void)rm.decide(std::nullopt, false);
+  }
+  // Every keyframe: the node and its odometry link to the previous one; nothing else changed.
+  REQUIRE(log.nodes.size() == static_cast<std::size_t>(i));
+  REQUIRE(log.links.size() == static_cast<std::size_t>(i - 1));
+  for (int k = 1; k < i; ++k) {
+    CHECK(log.nodes[static_cast<std::size_t>(k)] == node_at(seed, k).id);
+    CHECK((log.links[static_cast<std::size_t>(k - 1)].a == node_at(seed, k - 1).id &&
+           log.links[static_cast<std::size_t>(k - 1)].b == node_at(seed, k).id &&
+           log.links[static_cast<std::size_t>(k - 1)].kind == LinkKind::odometry));
+  }
+  CHECK((!log.predictor && !log.condition && !log.full && log.removed_nodes.empty() && log.removed_links.empty()));
+  // A loop closure outside a keyframe: its link and the nodes the clusterer moved (each one a node
+  // whose region now differs from before).
+  log.clear();
+  std::vector<RegionId> before;
+  for (int k = 0; k < i; ++k) before.push_back(rm.region_of(node_at(seed, k).id));
+  const Id a = node_at(seed, 2).id, b = node_at(seed, i - 1).id;
+  REQUIRE(rm.add_loop_closure(a, b));
+  REQUIRE(log.links.size() == 1);
+  CHECK((log.links[0].a == a && log.links[0].b == b && log.links[0].kind == LinkKind::loop_closure));
+  CHECK(log.nodes.empty());
+  int moved = 0;
+  for (int k = 0; k < i; ++k) {
+    const Id v = node_at(seed, k).id;
+    const bool reported = std::find(log.changed.begin(), log.changed.end(), v) != log.changed.end();
+    if (rm.region_of(v) == before[static_cast<std::size_t>(k)]) continue;
+    CHECK(reported);
+    ++moved;
+  }
+  CHECK(moved > 0);  // the closure did join regions
+  // Nothing for a refused call; a pose update names its nodes; the non-const predictor() marks it.
+  log.clear();
+  CHECK(!rm.add_loop_closure(a, b));  // already linked
+  CHECK_THROWS_AS(rm.add_loop_closure(a, 987654), unknown_id);
+  CHECK(log.empty());
+  const Memory::PoseUpdate u{a, rm.graph().position(a) + Eigen::Vector2d(0.5, 0.0), std::nullopt};
+  rm.update_poses(std::span<const Memory::PoseUpdate>(&u, 1));
+  CHECK(log.changed == std::vector<Id>{a});
+  CHECK(!log.predictor);
+  (void)std::as_const(rm).predictor();
+  CHECK(!log.predictor);
+  (void)rm.predictor();
+  CHECK(log.predictor);
+  // Detached: nothing more is recorded.
+  log.clear();
+  rm.set_listener(nullptr);
+  const PoseNode2d n = node_at(seed, i);
+  (void)rm.add_keyframe(n, descriptor_of(n));
+  (void)rm.decide(std::nullopt, false);
+  CHECK(log.empty());
+}
+
+TEST_CASE("store: a change log naming a removed node or link rewrites the whole state", "[store][changes]") {
+  // The store holds 100 steps; a commit of the 60-step state whose log names a removal must leave
+  // exactly that state (an incremental write would leave the rows of the other 40 nodes behind).
+  const bool node = GENERATE(true, false);
+  INFO((node ? "a removed node" : "a removed link"));
+  const TempDir tmp("removal");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 8;
+  auto store = std::make_unique<Store>(path);
+  Store* raw = store.get();
+  Stored rm{Memory(params()), std::move(store)};
+  for (int i = 0; i < 100; ++i) host_step(rm, seed, i);
+  Reference smaller(seed);
+  smaller.at(60);
+  ChangeLog<Id> log;
+  if (node)
+    log.removed_nodes.push_back(node_at(seed, 99).id);
+  else
+    log.removed_links.push_back({node_at(seed, 98).id, node_at(seed, 99).id});
+  raw->commit(smaller.rm, log);
+  (void)rm.detach_store();
+  REQUIRE(doc(open_map(path)) == doc(smaller.rm));
+}
 
 TEST_CASE("store: reopened after any step it is the in-memory state, and goes on deciding the same", "[store]") {
   const TempDir tmp("reopen");
@@ -309,48 +396,48 @@ TEST_CASE("store: node bodies are exact for the shipped node types, and a wrong 
   a.stamp = 1.7e9 + 0.123456789;
   a.descriptor = Eigen::VectorXf::LinSpaced(7, -1.0f, 2.0f);
   std::string b;
-  io::detail::NodeCodec<Pose3>::encode(a, b);
+  io::sqlite::NodeCodec<Pose3>::encode(a, b);
   CHECK(b.size() == 3 * 8 + 2 * 8 + 7 * 4);
   Pose3 back;
-  io::detail::NodeCodec<Pose3>::decode(b, -42, back);
+  io::sqlite::NodeCodec<Pose3>::decode(b, -42, back);
   CHECK(back.id == -42);
   CHECK(back.position == a.position);
   CHECK(std::signbit(back.position.y()));
   CHECK(back.heading == a.heading);
   CHECK(back.stamp == a.stamp);
   CHECK(back.descriptor == a.descriptor);
-  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
   {  // an empty descriptor
     Pose3 e = a, e_back;
     e.descriptor.resize(0);
     std::string eb;
-    io::detail::NodeCodec<Pose3>::encode(e, eb);
+    io::sqlite::NodeCodec<Pose3>::encode(e, eb);
     CHECK(eb.size() == 40);
     e_back.descriptor = Eigen::VectorXf::Ones(3);
-    io::detail::NodeCodec<Pose3>::decode(eb, -42, e_back);
+    io::sqlite::NodeCodec<Pose3>::decode(eb, -42, e_back);
     CHECK((e_back.descriptor.size() == 0 && e_back.position == a.position));
   }
-  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
   using Point = PointNode<Eigen::Vector3f, int>;
   Point p;
   p.id = 7;
   p.position = Eigen::Vector3f(0.1f, -2.5f, 3e30f);
-  io::detail::NodeCodec<Point>::encode(p, b);
+  io::sqlite::NodeCodec<Point>::encode(p, b);
   CHECK(b.size() == 12);
   Point q;
-  io::detail::NodeCodec<Point>::decode(b, 7, q);
+  io::sqlite::NodeCodec<Point>::decode(b, 7, q);
   CHECK((q.id == 7 && q.position == p.position));
-  CHECK_THROWS_AS(io::detail::NodeCodec<Point>::decode(b + "x", 7, q), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Point>::decode(b + "x", 7, q), format_error);
   const PoseNode2d n = node_at(1, 5);
-  io::detail::NodeCodec<PoseNode2d>::encode(n, b);
+  io::sqlite::NodeCodec<PoseNode2d>::encode(n, b);
   CHECK(b.size() == 32);
   PoseNode2d m;
-  io::detail::NodeCodec<PoseNode2d>::decode(b, n.id, m);
+  io::sqlite::NodeCodec<PoseNode2d>::decode(b, n.id, m);
   CHECK((m.id == n.id && m.position == n.position && m.heading == n.heading && m.stamp == n.stamp));
-  CHECK_THROWS_AS(io::detail::NodeCodec<PoseNode2d>::decode(b + "x", n.id, m), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<PoseNode2d>::decode(b + "x", n.id, m), format_error);
   // The layouts differ, so a store of one node type refuses to open as another.
-  CHECK(io::detail::NodeCodec<Pose3>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
-  CHECK(io::detail::NodeCodec<PoseNode2d>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
+  CHECK(io::sqlite::NodeCodec<Pose3>::layout() != io::sqlite::NodeCodec<PoseNode3d>::layout());
+  CHECK(io::sqlite::NodeCodec<PoseNode2d>::layout() != io::sqlite::NodeCodec<PoseNode3d>::layout());
 }
 
 TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with a clear error", "[store][io]") {
@@ -371,7 +458,7 @@ TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with 
     const auto at = value.find("regionmem.store/2");
     REQUIRE(at != std::string::npos);
     value.replace(at, 17, "regionmem.store/1");
-    io::detail::Fnv32 h;
+    io::sqlite::Fnv32 h;
     h.add("store", 5);
     h.add(value.data(), value.size());
     REQUIRE(sqlite3_prepare_v2(db, "UPDATE meta SET value=?1, crc=?2 WHERE key='store'", -1, &q, nullptr) == SQLITE_OK);

@@ -32,6 +32,7 @@
 //    "condition": {"count": n, "sum": [D], "sum_squares": [D]}}            // the current condition
 #pragma once
 
+#include <concepts>
 #include <cstdint>
 #include <fstream>
 #include <initializer_list>
@@ -312,6 +313,23 @@ inline void from_json(const nlohmann::json& j, KnnRegionPredictor& m) {
   });
 }
 
+/// The condition statistics, as the "condition" member of the adaptive model's document (the
+/// SQLite store writes them alone in this form when only they changed; io::condition_to_json).
+inline void to_json(nlohmann::json& j, const ConditionStatistics& c) {
+  j = {{"count", c.count}, {"sum", io::detail::array_of(c.sum)}, {"sum_squares", io::detail::array_of(c.sum_squares)}};
+}
+
+/// Reads what to_json wrote, strictly (format_error naming the field); the sizes are checked by
+/// the model's set_state.
+inline void from_json(const nlohmann::json& j, ConditionStatistics& c) {
+  io::detail::only_keys(j, {"count", "sum", "sum_squares"}, "condition");
+  ConditionStatistics out;
+  out.count = io::detail::integer_from_json<std::uint64_t>(io::detail::field(j, "count"), "condition.count");
+  out.sum = io::detail::double_vector_of(io::detail::field(j, "sum"), "condition.sum");
+  out.sum_squares = io::detail::double_vector_of(io::detail::field(j, "sum_squares"), "condition.sum_squares");
+  c = std::move(out);
+}
+
 inline void to_json(nlohmann::json& j, const AdaptiveConfig& c) {
   j = {{"k", c.k}, {"temperature", c.temperature}, {"prior_weight", c.prior_weight}, {"budget", c.budget}};
 }
@@ -340,10 +358,7 @@ void to_json(nlohmann::json& j, const BasicAdaptiveRegionPredictor<Lazy>& m) {
        {"samples", io::detail::rows_of(m.samples())},
        {"training_mean", io::detail::array_of(m.training_mean())},
        {"training_scale", io::detail::array_of(m.training_scale())},
-       {"condition",
-        {{"count", m.condition().count},
-         {"sum", io::detail::array_of(m.condition().sum)},
-         {"sum_squares", io::detail::array_of(m.condition().sum_squares)}}}};
+       {"condition", m.condition()}};
 }
 
 template <class Lazy>
@@ -353,12 +368,8 @@ void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
     io::detail::only_keys(j, {"schema", "config", "labels", "samples", "training_mean", "training_scale", "condition"},
                           std::string(io::adaptive_schema));
     BasicAdaptiveRegionPredictor<Lazy> out(io::detail::field(j, "config").get<AdaptiveConfig>());
-    const auto& cj = io::detail::field(j, "condition");
-    io::detail::only_keys(cj, {"count", "sum", "sum_squares"}, "condition");
     ConditionStatistics cond;
-    cond.count = io::detail::integer_from_json<std::uint64_t>(io::detail::field(cj, "count"), "condition.count");
-    cond.sum = io::detail::double_vector_of(io::detail::field(cj, "sum"), "condition.sum");
-    cond.sum_squares = io::detail::double_vector_of(io::detail::field(cj, "sum_squares"), "condition.sum_squares");
+    from_json(io::detail::field(j, "condition"), cond);
     auto labels = io::detail::regions_of(io::detail::field(j, "labels"), "labels");
     auto samples = io::detail::matrix_of<DescriptorMatrix>(io::detail::field(j, "samples"), "samples");
     auto mean = io::detail::double_vector_of(io::detail::field(j, "training_mean"), "training_mean");
@@ -378,6 +389,38 @@ void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
 }  // namespace predict
 
 namespace io {
+
+/// A predictor whose condition statistics can change alone (predict::DefaultRegionPredictor:
+/// observe(), new_condition()).
+template <class P>
+concept has_condition_statistics = requires(const P& p) {
+  { p.condition() } -> std::convertible_to<const predict::ConditionStatistics&>;
+};
+
+/// p's condition statistics as its own document writes them (the member "condition"); null for
+/// a predictor without them.
+template <class P>
+[[nodiscard]] nlohmann::json condition_to_json(const P& p) {
+  if constexpr (has_condition_statistics<P>)
+    return nlohmann::json(p.condition());
+  else
+    return nullptr;
+}
+
+/// Replaces p's condition statistics by those condition_to_json wrote. Throws format_error for a
+/// malformed member, for statistics that do not fit the model (set_state's checks), or for a
+/// predictor without condition statistics; p is unchanged then.
+template <class P>
+void condition_from_json(P& p, const nlohmann::json& j) {
+  if constexpr (has_condition_statistics<P>) {
+    detail::as_format_error("condition", [&] {
+      auto c = j.get<predict::ConditionStatistics>();
+      p.set_state(p.labels(), p.samples(), p.training_mean(), p.training_scale(), std::move(c));
+    });
+  } else {
+    throw format_error("condition statistics for a predictor without them");
+  }
+}
 
 /// Writes a shipped predictor as JSON, atomically (io/json.hpp write_file_atomic). Throws io_error
 /// when the file cannot be written; the previous file is then intact.

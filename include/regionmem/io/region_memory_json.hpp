@@ -55,7 +55,7 @@ template <class RM>
 }  // namespace io
 
 // The hooks RegionMemory::save() / load() find by argument-dependent lookup, so they live in
-// RegionMemory's namespace (as region_memory_open does, io/sqlite_store.hpp).
+// RegionMemory's namespace.
 template <GraphNode Node, class Predictor, class Policy, class Metric>
 void region_memory_save(const RegionMemory<Node, Predictor, Policy, Metric>& rm, const std::string& path) {
   io::detail::save_streamed(path, [&](io::detail::TextOut& out) { io::detail::append_region_memory(out, rm); });
