@@ -46,6 +46,22 @@ struct PyKeyframe {
   py::tuple scores;
 };
 
+/// What remove_link / remove_node / merge_nodes did: links as (a, b, kind) tuples.
+struct PyRemoval {
+  py::list removed_links, added_links;
+  std::optional<Id> removed_node;
+  rm::RegionChanges<Id> changes;
+  template <class R>
+  static PyRemoval of(const R& r) {
+    PyRemoval out;
+    for (const auto& l : r.removed_links) out.removed_links.append(py::make_tuple(l.a, l.b, std::string(rm::to_string(l.kind))));
+    for (const auto& l : r.added_links) out.added_links.append(py::make_tuple(l.a, l.b, std::string(rm::to_string(l.kind))));
+    out.removed_node = r.removed_node;
+    out.changes = r.changes;
+    return out;
+  }
+};
+
 class PyRegionMemory {
  public:
   PyRegionMemory(const rm::RegionMemoryParams& params, py::object predictor, const std::string& policy)
@@ -165,6 +181,21 @@ class PyRegionMemory {
   bool add_loop_closure(Id a, Id b) {
     return std::visit([&](auto& r) { return r.add_loop_closure(a, b); }, rm_);
   }
+  PyRemoval remove_link(Id a, Id b) {
+    return std::visit([&](auto& r) { return PyRemoval::of(r.remove_link(a, b)); }, rm_);
+  }
+  PyRemoval remove_node(Id id) {
+    return std::visit([&](auto& r) { return PyRemoval::of(r.remove_node(id)); }, rm_);
+  }
+  PyRemoval merge_nodes(Id from, Id into) {
+    return std::visit([&](auto& r) { return PyRemoval::of(r.merge_nodes(from, into)); }, rm_);
+  }
+  void set_weight(Id id, int w) {
+    std::visit([&](auto& r) { r.set_weight(id, w); }, rm_);
+  }
+  void add_weight(Id id, int dw) {
+    std::visit([&](auto& r) { r.add_weight(id, dw); }, rm_);
+  }
   rm::memory::Decision<Id> decide(std::optional<Id> hypothesis, bool accepted) {
     return std::visit([&](auto& r) { return r.decide(hypothesis, accepted); }, rm_);
   }
@@ -218,7 +249,7 @@ class PyRegionMemory {
           d["stm"] = r.memory().stm_size();
           d["wm"] = r.memory().wm_size();
           d["ltm"] = r.memory().ltm_size();
-          d["nodes"] = r.graph().size();
+          d["nodes"] = r.graph().live_count();
           d["regions"] = r.clusterer().region_count();
           return d;
         },
@@ -230,9 +261,11 @@ class PyRegionMemory {
   py::array_t<Id> ids() const {
     return std::visit(
         [](const auto& r) {
-          py::array_t<Id> out(static_cast<py::ssize_t>(r.graph().size()));
-          for (std::size_t i = 0; i < r.graph().size(); ++i)
-            out.mutable_at(static_cast<py::ssize_t>(i)) = r.graph().id_at(static_cast<std::uint32_t>(i));
+          const auto& g = r.graph();
+          py::array_t<Id> out(static_cast<py::ssize_t>(g.live_count()));
+          py::ssize_t k = 0;
+          for (std::size_t i = 0; i < g.size(); ++i)
+            if (g.alive_at(static_cast<std::uint32_t>(i))) out.mutable_at(k++) = g.id_at(static_cast<std::uint32_t>(i));
           return out;
         },
         rm_);
@@ -240,10 +273,15 @@ class PyRegionMemory {
   py::array_t<double> positions() const {
     return std::visit(
         [](const auto& r) {
-          const auto nodes = r.graph().nodes();
-          py::array_t<double> out({static_cast<py::ssize_t>(nodes.size()), py::ssize_t{2}});
-          for (std::size_t i = 0; i < nodes.size(); ++i)
-            for (int k = 0; k < 2; ++k) out.mutable_at(static_cast<py::ssize_t>(i), k) = nodes[i].position[k];
+          const auto& g = r.graph();
+          const auto nodes = g.nodes();
+          py::array_t<double> out({static_cast<py::ssize_t>(g.live_count()), py::ssize_t{2}});
+          py::ssize_t j = 0;
+          for (std::size_t i = 0; i < nodes.size(); ++i) {
+            if (!g.alive_at(static_cast<std::uint32_t>(i))) continue;
+            for (int k = 0; k < 2; ++k) out.mutable_at(j, k) = nodes[i].position[k];
+            ++j;
+          }
           return out;
         },
         rm_);
@@ -290,6 +328,11 @@ void bind_results(py::module_& m) {
       .def_readonly("node", &PyKeyframe::node)
       .def_readonly("changes", &PyKeyframe::changes)
       .def_readonly("scores", &PyKeyframe::scores, "(regions, smoothed scores); empty when the predictor is not ready");
+  py::class_<PyRemoval>(m, "Removal", "What remove_link / remove_node / merge_nodes did (apply it to your storage).")
+      .def_readonly("removed_links", &PyRemoval::removed_links, "[(a, b, kind)] links gone")
+      .def_readonly("added_links", &PyRemoval::added_links, "[(a, b, kind)] links the kept node inherited")
+      .def_readonly("removed_node", &PyRemoval::removed_node)
+      .def_readonly("changes", &PyRemoval::changes, "region changes, already filed in the memory");
   py::class_<rm::memory::Decision<Id>>(m, "Decision", "What a memory step decided.")
       .def_property_readonly("retrieved", [](const rm::memory::Decision<Id>& d) { return ids_to_numpy(d.retrieved); })
       .def_property_readonly("transferred",
@@ -312,7 +355,15 @@ void bind_loop(py::class_<PyRegionMemory>& c) {
            py::arg("headings") = py::none())
       .def("start_session", &PyRegionMemory::start_session)
       .def("flush_stm", &PyRegionMemory::flush_stm)
-      .def("set_working_memory", &PyRegionMemory::set_working_memory, py::arg("ids"));
+      .def("set_working_memory", &PyRegionMemory::set_working_memory, py::arg("ids"))
+      .def("remove_link", &PyRegionMemory::remove_link, py::arg("a"), py::arg("b"),
+           "Takes back the link a-b (a rejected loop closure); regions it held together split.")
+      .def("remove_node", &PyRegionMemory::remove_node, py::arg("id"),
+           "Removes a node and its links (a culled keyframe); its id is retired.")
+      .def("merge_nodes", &PyRegionMemory::merge_nodes, py::arg("from_id"), py::arg("into"),
+           "RTAB-Map rehearsal: into keeps its id, inherits from's links, weight += weight(from) + 1.")
+      .def("set_weight", &PyRegionMemory::set_weight, py::arg("id"), py::arg("weight"))
+      .def("add_weight", &PyRegionMemory::add_weight, py::arg("id"), py::arg("delta"));
 }
 
 void bind_state(py::class_<PyRegionMemory>& c) {

@@ -171,3 +171,31 @@ def test_prediction_labelling_uses_the_host_region():
     memory.add_keyframe(0, [0.0, 0.0], region=4)
     memory.decide()
     assert memory.region_of(0) == 4
+
+
+def test_removal_and_rehearsal():
+    """A rejected closure taken back, a culled node, a rehearsal merge with its weight."""
+    pos, desc = loop_walk()
+    memory = rm.RegionMemory(rm.DefaultRegionPredictor(), capacity=20)
+    drive(memory, pos[:150], desc[:150])
+    removal = memory.remove_link(10, 11)  # an odometry link: any link can be taken back
+    assert removal.removed_links == [(10, 11, "odometry")]
+    assert removal.removed_node is None
+    with pytest.raises(ValueError, match="no link 10-11"):
+        memory.remove_link(10, 11)  # gone already
+    before = memory.sizes()["nodes"]
+    gone = memory.remove_node(5)
+    assert gone.removed_node == 5 and memory.sizes()["nodes"] == before - 1
+    assert 5 not in set(memory.ids().tolist())
+    memory.set_weight(148, 2)
+    merged = memory.merge_nodes(149, 148)
+    assert merged.removed_node == 149
+    assert memory.weight_of(148) == 2 + 0 + 1
+    memory.add_weight(148, 1)
+    assert memory.weight_of(148) == 4
+    with pytest.raises(ValueError, match="149"):
+        memory.weight_of(149)
+    memory.add_keyframe(150, pos[150], descriptor=desc[150])
+    with pytest.raises(ValueError, match="pending"):
+        memory.remove_node(3)  # refused while a keyframe is pending
+    memory.decide(None, False)
