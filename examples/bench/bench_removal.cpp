@@ -2,7 +2,7 @@
 // regionmem-bench-removal: cost of RegionMemory::remove_link / remove_node / merge_nodes against
 // the map size.
 //
-//   regionmem-bench-removal [--quick] [--ops K]
+//   regionmem-bench-removal [--quick] [--ops K] [--sizes N1,N2,...]
 //
 // Builds a map through the facade (RegionPolicy, N = 50, stm 10; clustering in static mode): a
 // boustrophedon drive over rows of 100 keyframes 2 m apart, rows 4 m apart, with a loop closure
@@ -12,7 +12,8 @@
 //   remove_link  a random loop closure (taken back);
 //   remove_node  a random node (mostly LTM: a culled keyframe);
 //   merge_nodes  a new keyframe (added and decided, not timed) into the previous one (rehearsal).
-// Sizes 10^4 and 10^6 nodes (--quick: 10^3 and 10^4, the ctest smoke run). Reports µs per call
+// Sizes 10^4 and 10^6 nodes (--quick: 10^3 and 10^4, the ctest smoke run; --sizes: a list, each
+// at least 1000). Reports µs per call
 // (mean without the slowest 1%, preemptions on a shared machine; and the median) and the ratio
 // largest / smallest size. JSON on stdout, progress on stderr.
 #include <algorithm>
@@ -20,6 +21,7 @@
 #include <cstdint>
 #include <iostream>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -140,6 +142,7 @@ int main(int argc, char** argv) {
   return cli::run("regionmem-bench-removal", "regionmem-bench-removal [--quick] [--ops K]", [&] {
     bool quick = false;
     std::size_t ops = 0;
+    std::vector<std::size_t> sizes;
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       if (a == "--quick") {
@@ -153,13 +156,23 @@ int main(int argc, char** argv) {
           return 1;
         }
         ops = static_cast<std::size_t>(x);
+      } else if (a == "--sizes" && i + 1 < argc) {
+        std::stringstream list(argv[++i]);
+        for (std::string item; std::getline(list, item, ',');) {
+          char* end = nullptr;
+          const unsigned long long x = std::strtoull(item.c_str(), &end, 10);
+          if (item.empty() || item[0] == '-' || *end != '\0' || x < 1000 || x > 10000000) {
+            std::cerr << "regionmem-bench-removal: --sizes takes integers in [1e3, 1e7], got '" << item << "'\n";
+            return 1;
+          }
+          sizes.push_back(static_cast<std::size_t>(x));
+        }
       } else {
-        std::cerr << "usage: regionmem-bench-removal [--quick] [--ops K]\n";
+        std::cerr << "usage: regionmem-bench-removal [--quick] [--ops K] [--sizes N1,N2,...]\n";
         return 2;
       }
     }
-    const std::vector<std::size_t> sizes = quick ? std::vector<std::size_t>{1000, 10000}
-                                                 : std::vector<std::size_t>{10000, 1000000};
+    if (sizes.empty()) sizes = quick ? std::vector<std::size_t>{1000, 10000} : std::vector<std::size_t>{10000, 1000000};
     if (ops == 0) ops = quick ? 50 : 2000;
     nlohmann::json results = nlohmann::json::array();
     std::vector<nlohmann::json> per;
