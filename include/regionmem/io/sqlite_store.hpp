@@ -128,7 +128,7 @@ class SqliteStore final : public Store<RM> {
  public:
   using id_type = typename RM::id_type;
   using node_type = typename RM::node_type;
-  using journal_type = ChangeLog<id_type>;
+  using log_type = ChangeLog<id_type>;
 
   /// Opens (creating when missing) the store at `path`. Errors: file comment.
   explicit SqliteStore(std::string path, StoreOptions options = {})
@@ -173,7 +173,7 @@ class SqliteStore final : public Store<RM> {
   /// Writes what `ch` says changed, plus the memory rows that differ from the last commit, in one
   /// transaction (a savepoint of the open batch when batching). On throw the store is at its
   /// previous commit (see the file comment for a batch).
-  void commit(const RM& rm, const journal_type& ch) override {
+  void commit(const RM& rm, const log_type& ch) override {
     if (rm.params().labelling != RegionLabelling::clustering)
       throw invalid_argument(where() + "prediction labelling has no clustering to store");
     Mirror mirror = live_rows(rm.memory());  // this commit's WM + STM rows
@@ -352,7 +352,7 @@ class SqliteStore final : public Store<RM> {
   // The nodes whose rows this commit writes, sorted: every node for a full rewrite; otherwise the
   // new ones, the changed ones, the links' endpoints, and the WM / STM rows that differ from the
   // last commit's (both sorted by id: a node new in WM / STM, changed there, or gone from there).
-  std::vector<id_type> dirty_nodes(const typename RM::graph_type& g, const journal_type& ch, const Mirror& mirror,
+  std::vector<id_type> dirty_nodes(const typename RM::graph_type& g, const log_type& ch, const Mirror& mirror,
                                    bool full) const {
     std::vector<id_type> dirty;
     if (full) {
@@ -380,7 +380,7 @@ class SqliteStore final : public Store<RM> {
     return dirty;
   }
   // The step's writes, inside its transaction; `links` becomes the link count after them.
-  void write_rows(const RM& rm, const journal_type& ch, const std::vector<id_type>& dirty, const Writes& w,
+  void write_rows(const RM& rm, const log_type& ch, const std::vector<id_type>& dirty, const Writes& w,
                   std::int64_t& links) {
     if (w.full) {
       db_.exec("DELETE FROM nodes", "clear the nodes");
