@@ -230,6 +230,26 @@ TEST_CASE("store: a change log naming a removed node or link rewrites the whole 
   REQUIRE(doc(open_map(path)) == doc(smaller.rm));
 }
 
+TEST_CASE("store: a moved StoredRegionMemory keeps committing, and release() gives the map back", "[store]") {
+  const TempDir tmp("move");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 21;
+  Stored first = open_map(path, params());
+  for (int i = 0; i < 30; ++i) host_step(first, seed, i);
+  Stored second(std::move(first));  // move construction
+  for (int i = 30; i < 60; ++i) host_step(second, seed, i);
+  Stored third{Memory(params())};
+  third = std::move(second);  // move assignment
+  REQUIRE(third.has_store());
+  for (int i = 60; i < 90; ++i) host_step(third, seed, i);
+  const std::string state = doc(third);
+  Memory plain = std::move(third).release();  // the store is closed, the map stays
+  CHECK(plain.listener() == nullptr);
+  CHECK(doc(plain) == state);
+  REQUIRE(doc(open_map(path)) == doc(Reference(seed).at(90)));  // every step was committed
+  REQUIRE(state == doc(Reference(seed).at(90)));
+}
+
 TEST_CASE("store: reopened after any step it is the in-memory state, and goes on deciding the same", "[store]") {
   const TempDir tmp("reopen");
   const std::string path = tmp.file("map.rmdb");
