@@ -75,6 +75,8 @@ set_tests_properties(compile_fail_wm_part PROPERTIES PASS_REGULAR_EXPRESSION "mu
 
 # The per-keyframe facade: same decisions as the pieces by hand, misuse, save / load, adopt.
 regionmem_test(test_region_memory test_region_memory.cpp)
+# Removal and merging through graph, clusterer, memory and facade, against flat reference models.
+regionmem_test(test_removal test_removal.cpp)
 # The threading contract (concurrent const members; a shared_mutex host): also built and run under
 # ThreadSanitizer by scripts/test.sh.
 regionmem_test(test_threads test_threads.cpp)
@@ -251,7 +253,7 @@ if(REGIONMEM_HEADER_CHECK)
 file(GLOB_RECURSE _regionmem_headers CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/include
      ${PROJECT_SOURCE_DIR}/include/regionmem/*.hpp)
 if(NOT REGIONMEM_SQLITE_STORE)
-  list(REMOVE_ITEM _regionmem_headers regionmem/io/sqlite_store.hpp)
+  list(REMOVE_ITEM _regionmem_headers regionmem/io/sqlite_store.hpp regionmem/io/sqlite/db.hpp)
 endif()
 set(_selfcontained_sources "")
 foreach(_h IN LISTS _regionmem_headers)

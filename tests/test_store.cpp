@@ -21,6 +21,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cmath>
@@ -49,6 +50,7 @@ namespace {
 using Id = std::int64_t;
 using Memory = RegionMemory<PoseNode2d, predict::CentroidRegionPredictor, memory::RegionPolicy>;
 using Store = io::SqliteStore<Memory>;
+using Stored = io::StoredRegionMemory<Memory>;
 constexpr int lap = regionmem_test::ellipse_lap;
 using regionmem_test::descriptor_of;
 using regionmem_test::mix;
@@ -69,11 +71,15 @@ struct Activity {
   std::size_t region_moves = 0, memory_moves = 0, refits = 0, pose_updates = 0;
 };
 
-/// Host step i through the facade: a refit of the predictor at step 40 and every 25 steps (on the
+/// The store at `path` (io::open_store).
+Stored open_map(const std::string& path, RegionMemoryParams p = {}) { return io::open_store<Memory>(path, p); }
+
+/// Host step i through the facade (a RegionMemory, or one kept in a store): a refit of the predictor at step 40 and every 25 steps (on the
 /// clustered nodes), the keyframe, a loop closure one lap back with probability 1/4, a pose
 /// correction of an older node every 37 steps, a seeded hypothesis, decide. Throws what decide()
 /// throws (the store's commit).
-void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
+template <class M>
+void host_step(M& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
   Activity ignored;
   Activity& a = act ? *act : ignored;
   const auto k = static_cast<std::uint64_t>(i);
@@ -93,8 +99,8 @@ void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
   a.region_moves += kf.changes.moved.size();  // the keyframe's and the loop closure's
   if (i > 10 && i % 37 == 3) {
     const Id old = n.id - 7;
-    const Memory::PoseUpdate u{old, rm.graph().position(old) + Eigen::Vector2d(0.25, -0.125), std::nullopt};
-    rm.update_poses(std::span<const Memory::PoseUpdate>(&u, 1));
+    const typename M::PoseUpdate u{old, rm.graph().position(old) + Eigen::Vector2d(0.25, -0.125), std::nullopt};
+    rm.update_poses(std::span<const typename M::PoseUpdate>(&u, 1));
     ++a.pose_updates;
   }
   const auto wm = rm.candidates();
@@ -106,6 +112,7 @@ void host_step(Memory& rm, std::uint64_t seed, int i, Activity* act = nullptr) {
 }
 
 std::string doc(const Memory& rm) { return io::region_memory_to_json(rm).dump(); }
+std::string doc(const Stored& rm) { return doc(rm.region_memory()); }
 
 /// A fresh temporary folder for one test (removed by the destructor).
 struct TempDir {
@@ -137,12 +144,118 @@ struct Reference {
 
 }  // namespace
 
+TEST_CASE("change log: the facade reports each change once it is made, and nothing else", "[store][changes]") {
+  Memory rm(params());
+  ChangeLog<Id> log;
+  rm.set_listener(&log);
+  const std::uint64_t seed = 11;
+  int i = 0;
+  for (; i < lap + 5; ++i) {
+    const PoseNode2d n = node_at(seed, i);
+    (void)rm.add_keyframe(n, descriptor_of(n));
+    (void)rm.decide(std::nullopt, false);
+  }
+  // Every keyframe: the node and its odometry link to the previous one; nothing else changed.
+  REQUIRE(log.nodes.size() == static_cast<std::size_t>(i));
+  REQUIRE(log.links.size() == static_cast<std::size_t>(i - 1));
+  for (int k = 1; k < i; ++k) {
+    CHECK(log.nodes[static_cast<std::size_t>(k)] == node_at(seed, k).id);
+    CHECK((log.links[static_cast<std::size_t>(k - 1)].a == node_at(seed, k - 1).id &&
+           log.links[static_cast<std::size_t>(k - 1)].b == node_at(seed, k).id &&
+           log.links[static_cast<std::size_t>(k - 1)].kind == LinkKind::odometry));
+  }
+  CHECK((!log.predictor && !log.condition && !log.full && log.removed_nodes.empty() && log.removed_links.empty()));
+  // A loop closure outside a keyframe: its link and the nodes the clusterer moved (each one a node
+  // whose region now differs from before).
+  log.clear();
+  std::vector<RegionId> before;
+  for (int k = 0; k < i; ++k) before.push_back(rm.region_of(node_at(seed, k).id));
+  const Id a = node_at(seed, 2).id, b = node_at(seed, i - 1).id;
+  REQUIRE(rm.add_loop_closure(a, b));
+  REQUIRE(log.links.size() == 1);
+  CHECK((log.links[0].a == a && log.links[0].b == b && log.links[0].kind == LinkKind::loop_closure));
+  CHECK(log.nodes.empty());
+  int moved = 0;
+  for (int k = 0; k < i; ++k) {
+    const Id v = node_at(seed, k).id;
+    const bool reported = std::find(log.changed.begin(), log.changed.end(), v) != log.changed.end();
+    if (rm.region_of(v) == before[static_cast<std::size_t>(k)]) continue;
+    CHECK(reported);
+    ++moved;
+  }
+  CHECK(moved > 0);  // the closure did join regions
+  // Nothing for a refused call; a pose update names its nodes; the non-const predictor() marks it.
+  log.clear();
+  CHECK(!rm.add_loop_closure(a, b));  // already linked
+  CHECK_THROWS_AS(rm.add_loop_closure(a, 987654), unknown_id);
+  CHECK(log.empty());
+  const Memory::PoseUpdate u{a, rm.graph().position(a) + Eigen::Vector2d(0.5, 0.0), std::nullopt};
+  rm.update_poses(std::span<const Memory::PoseUpdate>(&u, 1));
+  CHECK(log.changed == std::vector<Id>{a});
+  CHECK(!log.predictor);
+  (void)std::as_const(rm).predictor();
+  CHECK(!log.predictor);
+  (void)rm.predictor();
+  CHECK(log.predictor);
+  // Detached: nothing more is recorded.
+  log.clear();
+  rm.set_listener(nullptr);
+  const PoseNode2d n = node_at(seed, i);
+  (void)rm.add_keyframe(n, descriptor_of(n));
+  (void)rm.decide(std::nullopt, false);
+  CHECK(log.empty());
+}
+
+TEST_CASE("store: a change log naming a removed node or link rewrites the whole state", "[store][changes]") {
+  // The store holds 100 steps; a commit of the 60-step state whose log names a removal must leave
+  // exactly that state (an incremental write would leave the rows of the other 40 nodes behind).
+  const bool node = GENERATE(true, false);
+  INFO((node ? "a removed node" : "a removed link"));
+  const TempDir tmp("removal");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 8;
+  auto store = std::make_unique<Store>(path);
+  Store* raw = store.get();
+  Stored rm{Memory(params()), std::move(store)};
+  for (int i = 0; i < 100; ++i) host_step(rm, seed, i);
+  Reference smaller(seed);
+  smaller.at(60);
+  ChangeLog<Id> log;
+  if (node)
+    log.removed_nodes.push_back(node_at(seed, 99).id);
+  else
+    log.removed_links.push_back({node_at(seed, 98).id, node_at(seed, 99).id});
+  raw->commit(smaller.rm, log);
+  (void)rm.detach_store();
+  REQUIRE(doc(open_map(path)) == doc(smaller.rm));
+}
+
+TEST_CASE("store: a moved StoredRegionMemory keeps committing, and release() gives the map back", "[store]") {
+  const TempDir tmp("move");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 21;
+  Stored first = open_map(path, params());
+  for (int i = 0; i < 30; ++i) host_step(first, seed, i);
+  Stored second(std::move(first));  // move construction
+  for (int i = 30; i < 60; ++i) host_step(second, seed, i);
+  Stored third{Memory(params())};
+  third = std::move(second);  // move assignment
+  REQUIRE(third.has_store());
+  for (int i = 60; i < 90; ++i) host_step(third, seed, i);
+  const std::string state = doc(third);
+  Memory plain = std::move(third).release();  // the store is closed, the map stays
+  CHECK(plain.listener() == nullptr);
+  CHECK(doc(plain) == state);
+  REQUIRE(doc(open_map(path)) == doc(Reference(seed).at(90)));  // every step was committed
+  REQUIRE(state == doc(Reference(seed).at(90)));
+}
+
 TEST_CASE("store: reopened after any step it is the in-memory state, and goes on deciding the same", "[store]") {
   const TempDir tmp("reopen");
   const std::string path = tmp.file("map.rmdb");
   const std::uint64_t seed = 20261216;
   Reference ref(seed);
-  std::optional<Memory> rm(Memory::open(path, params()));
+  std::optional<Stored> rm(open_map(path, params()));
   REQUIRE(rm->has_store());
   CHECK(doc(*rm) == doc(ref.at(0)));
   // Close and reopen at irregular points; in between the store only gets incremental commits.
@@ -153,7 +266,7 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
     const std::string before = doc(*rm);
     REQUIRE(before == doc(ref.at(i)));  // the store attached changes nothing in the decisions
     rm.reset();                         // closes the store
-    rm.emplace(Memory::open(path));     // params, predictor and all from the store
+    rm.emplace(open_map(path));             // params, predictor and all from the store
     INFO("after step " << i);
     REQUIRE(doc(*rm) == before);
     REQUIRE(rm->has_store());
@@ -163,7 +276,7 @@ TEST_CASE("store: reopened after any step it is the in-memory state, and goes on
   rm->start_session();
   rm->sync();
   rm.reset();
-  rm.emplace(Memory::open(path));
+  rm.emplace(open_map(path));
   CHECK(!rm->previous_keyframe());
   ref.at(i);
   ref.rm.start_session();
@@ -194,12 +307,11 @@ TEST_CASE("store: a failed write leaves memory and disk at the previous step (ba
   const std::string path = full_dir ? (fs::path(full_dir) / "map.rmdb").string() : tmp.file("map.rmdb");
   if (full_dir) fs::remove(path), fs::remove(path + "-wal"), fs::remove(path + "-shm");
   const std::uint64_t seed = 77;
-  Memory rm(params());
   io::StoreOptions opt;
   opt.steps_per_transaction = batch;
   auto store = std::make_unique<Store>(path, opt);
   Store* raw = store.get();
-  rm.attach_store(std::move(store));
+  Stored rm{Memory(params()), std::move(store)};
   int i = 0;
   while (i < (full_dir ? 10 : 102)) host_step(rm, seed, i++);  // with batches of 4: 2 steps open
   // SQLite's page limit at the current size: the first step that needs a new page fails with
@@ -238,7 +350,7 @@ TEST_CASE("store: a failed write leaves memory and disk at the previous step (ba
   }
   REQUIRE(failures == 3);
   (void)rm.detach_store();  // closing commits an open batch
-  const Memory reopened = Memory::open(path);
+  const Stored reopened = open_map(path);
   REQUIRE(doc(reopened) == at_failure);  // disk where memory is
   REQUIRE(doc(reopened) == doc(Reference(seed).at(back_at)));
 }
@@ -263,8 +375,7 @@ TEST_CASE("store: a batch whose COMMIT fails leaves memory and disk at the last 
       opt.steps_per_transaction = 8;
       auto store = std::make_unique<Store>(path, opt);
       Store* raw = store.get();
-      Memory rm(params());
-      rm.attach_store(std::move(store));
+      Stored rm{Memory(params()), std::move(store)};
       int i = 0;
       while (i < committed) host_step(rm, seed, i++);
       if (raw->open_batch_steps() != 0) ::_exit(10);
@@ -292,7 +403,7 @@ TEST_CASE("store: a batch whose COMMIT fails leaves memory and disk at the last 
   REQUIRE(::waitpid(child, &status, 0) == child);
   REQUIRE(WIFEXITED(status));
   REQUIRE(WEXITSTATUS(status) == 0);
-  const Memory reopened = Memory::open(path);
+  const Stored reopened = open_map(path);
   REQUIRE(doc(reopened) == doc(Reference(seed).at(committed)));  // disk at the last batch too
 }
 
@@ -305,55 +416,55 @@ TEST_CASE("store: node bodies are exact for the shipped node types, and a wrong 
   a.stamp = 1.7e9 + 0.123456789;
   a.descriptor = Eigen::VectorXf::LinSpaced(7, -1.0f, 2.0f);
   std::string b;
-  io::detail::NodeCodec<Pose3>::encode(a, b);
+  io::sqlite::NodeCodec<Pose3>::encode(a, b);
   CHECK(b.size() == 3 * 8 + 2 * 8 + 7 * 4);
   Pose3 back;
-  io::detail::NodeCodec<Pose3>::decode(b, -42, back);
+  io::sqlite::NodeCodec<Pose3>::decode(b, -42, back);
   CHECK(back.id == -42);
   CHECK(back.position == a.position);
   CHECK(std::signbit(back.position.y()));
   CHECK(back.heading == a.heading);
   CHECK(back.stamp == a.stamp);
   CHECK(back.descriptor == a.descriptor);
-  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Pose3>::decode(b.substr(0, 30), 1, back), format_error);
   {  // an empty descriptor
     Pose3 e = a, e_back;
     e.descriptor.resize(0);
     std::string eb;
-    io::detail::NodeCodec<Pose3>::encode(e, eb);
+    io::sqlite::NodeCodec<Pose3>::encode(e, eb);
     CHECK(eb.size() == 40);
     e_back.descriptor = Eigen::VectorXf::Ones(3);
-    io::detail::NodeCodec<Pose3>::decode(eb, -42, e_back);
+    io::sqlite::NodeCodec<Pose3>::decode(eb, -42, e_back);
     CHECK((e_back.descriptor.size() == 0 && e_back.position == a.position));
   }
-  CHECK_THROWS_AS(io::detail::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Pose3>::decode(b.substr(0, b.size() - 1), 1, back), format_error);
   using Point = PointNode<Eigen::Vector3f, int>;
   Point p;
   p.id = 7;
   p.position = Eigen::Vector3f(0.1f, -2.5f, 3e30f);
-  io::detail::NodeCodec<Point>::encode(p, b);
+  io::sqlite::NodeCodec<Point>::encode(p, b);
   CHECK(b.size() == 12);
   Point q;
-  io::detail::NodeCodec<Point>::decode(b, 7, q);
+  io::sqlite::NodeCodec<Point>::decode(b, 7, q);
   CHECK((q.id == 7 && q.position == p.position));
-  CHECK_THROWS_AS(io::detail::NodeCodec<Point>::decode(b + "x", 7, q), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<Point>::decode(b + "x", 7, q), format_error);
   const PoseNode2d n = node_at(1, 5);
-  io::detail::NodeCodec<PoseNode2d>::encode(n, b);
+  io::sqlite::NodeCodec<PoseNode2d>::encode(n, b);
   CHECK(b.size() == 32);
   PoseNode2d m;
-  io::detail::NodeCodec<PoseNode2d>::decode(b, n.id, m);
+  io::sqlite::NodeCodec<PoseNode2d>::decode(b, n.id, m);
   CHECK((m.id == n.id && m.position == n.position && m.heading == n.heading && m.stamp == n.stamp));
-  CHECK_THROWS_AS(io::detail::NodeCodec<PoseNode2d>::decode(b + "x", n.id, m), format_error);
+  CHECK_THROWS_AS(io::sqlite::NodeCodec<PoseNode2d>::decode(b + "x", n.id, m), format_error);
   // The layouts differ, so a store of one node type refuses to open as another.
-  CHECK(io::detail::NodeCodec<Pose3>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
-  CHECK(io::detail::NodeCodec<PoseNode2d>::layout() != io::detail::NodeCodec<PoseNode3d>::layout());
+  CHECK(io::sqlite::NodeCodec<Pose3>::layout() != io::sqlite::NodeCodec<PoseNode3d>::layout());
+  CHECK(io::sqlite::NodeCodec<PoseNode2d>::layout() != io::sqlite::NodeCodec<PoseNode3d>::layout());
 }
 
 TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with a clear error", "[store][io]") {
   const TempDir tmp("schema1");
   const std::string path = tmp.file("map.rmdb");
   {
-    Memory rm = Memory::open(path, params());
+    Stored rm = open_map(path, params());
     for (int i = 0; i < 5; ++i) host_step(rm, 2, i);
   }
   {  // the meta row rewritten as a /1 store's, with a valid checksum
@@ -367,7 +478,7 @@ TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with 
     const auto at = value.find("regionmem.store/2");
     REQUIRE(at != std::string::npos);
     value.replace(at, 17, "regionmem.store/1");
-    io::detail::Fnv32 h;
+    io::sqlite::Fnv32 h;
     h.add("store", 5);
     h.add(value.data(), value.size());
     REQUIRE(sqlite3_prepare_v2(db, "UPDATE meta SET value=?1, crc=?2 WHERE key='store'", -1, &q, nullptr) == SQLITE_OK);
@@ -377,7 +488,7 @@ TEST_CASE("store: a store of the older schema regionmem.store/1 is refused with 
     sqlite3_finalize(q);
     sqlite3_close(db);
   }
-  REQUIRE_THROWS_WITH(Memory::open(path), Catch::Contains("regionmem.store/1") && Catch::Contains("older regionmem") &&
+  REQUIRE_THROWS_WITH(open_map(path), Catch::Contains("regionmem.store/1") && Catch::Contains("older regionmem") &&
                                               Catch::Contains(path));
 }
 
@@ -386,7 +497,7 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   const std::uint64_t seed = 5;
   std::string expected;
   {
-    Memory rm = Memory::open(tmp.file("a.rmdb"), params());
+    Stored rm = open_map(tmp.file("a.rmdb"), params());
     for (int i = 0; i < 130; ++i) host_step(rm, seed, i);
     expected = doc(rm);
   }
@@ -401,11 +512,11 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   }
   io::import_store_json<Memory>(tmp.file("b.json"), tmp.file("b.rmdb"));
   {
-    Memory b = Memory::open(tmp.file("b.rmdb"));
+    Stored b = open_map(tmp.file("b.rmdb"));
     REQUIRE(doc(b) == expected);
     for (int i = 130; i < 170; ++i) host_step(b, seed, i);  // and goes on incrementally
   }
-  REQUIRE(doc(Memory::open(tmp.file("b.rmdb"))) == doc(Reference(seed).at(170)));
+  REQUIRE(doc(open_map(tmp.file("b.rmdb"))) == doc(Reference(seed).at(170)));
   // Round trip: export of the imported store gives the saved document byte for byte.
   io::export_store_json<Memory>(tmp.file("a.rmdb"), tmp.file("c.json"));
   std::ifstream ia(tmp.file("a.json")), ic(tmp.file("c.json"));
@@ -418,9 +529,9 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
   CHECK_THROWS_WITH(io::export_store_json<Memory>(tmp.file("none.rmdb"), tmp.file("x.json")),
                     Catch::Contains("no such file"));
   // Attaching a store as "already equal" to a map whose state it does not hold is refused.
-  Memory other(params());
+  Stored other{Memory(params())};
   for (int i = 0; i < 20; ++i) host_step(other, seed, i);
-  CHECK_THROWS_WITH(other.attach_store(std::make_unique<Store>(tmp.file("a.rmdb")), Memory::StoreSync::already_equal),
+  CHECK_THROWS_WITH(other.attach_store(std::make_unique<Store>(tmp.file("a.rmdb")), io::StoreSync::already_equal),
                     Catch::Contains("not this map's state"));
   CHECK(!other.has_store());
 }
@@ -428,17 +539,17 @@ TEST_CASE("store: export to and import from the JSON session document, both ways
 TEST_CASE("store: a second opener, in this process or another, gets a clear error", "[store][reliability]") {
   const TempDir tmp("lock");
   const std::string path = tmp.file("map.rmdb");
-  Memory rm = Memory::open(path, params());
+  Stored rm = open_map(path, params());
   for (int i = 0; i < 50; ++i) host_step(rm, 9, i);
-  REQUIRE_THROWS_AS(Memory::open(path), io_error);
-  REQUIRE_THROWS_WITH(Memory::open(path), Catch::Contains("in use") && Catch::Contains(path));
+  REQUIRE_THROWS_AS(open_map(path), io_error);
+  REQUIRE_THROWS_WITH(open_map(path), Catch::Contains("in use") && Catch::Contains(path));
   // Another process: exit code 0 = refused with the "in use" error, 1 = opened, 2 = other error.
   const pid_t child = ::fork();
   REQUIRE(child >= 0);
   if (child == 0) {
     int code = 1;
     try {
-      (void)Memory::open(path);
+      (void)open_map(path);
     } catch (const io_error& e) {
       code = std::string(e.what()).find("in use") != std::string::npos ? 0 : 2;
     } catch (...) {
@@ -454,7 +565,7 @@ TEST_CASE("store: a second opener, in this process or another, gets a clear erro
   for (int i = 50; i < 70; ++i) host_step(rm, 9, i);
   const std::string state = doc(rm);
   (void)rm.detach_store();
-  REQUIRE(doc(Memory::open(path)) == state);
+  REQUIRE(doc(open_map(path)) == state);
 }
 
 TEST_CASE("store: corrupted, truncated and foreign files are refused, never read as a wrong state", "[store][hostile]") {
@@ -462,7 +573,7 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
   const std::string path = tmp.file("map.rmdb");
   std::string state;
   {
-    Memory rm = Memory::open(path, params());
+    Stored rm = open_map(path, params());
     for (int i = 0; i < 200; ++i) host_step(rm, 3, i);
     state = doc(rm);
   }
@@ -479,13 +590,13 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     return tmp.file(name);
   };
   // Not a database.
-  REQUIRE_THROWS_WITH(Memory::open(write("text.rmdb", "{\"schema\": \"regionmem.session/1\"}\n" + std::string(5000, 'x'))),
+  REQUIRE_THROWS_WITH(open_map(write("text.rmdb", "{\"schema\": \"regionmem.session/1\"}\n" + std::string(5000, 'x'))),
                       Catch::Contains("not a regionmem store"));
   // Truncated: at several lengths.
   for (const double keep : {0.3, 0.5, 0.75, 0.95}) {
     const auto n = static_cast<std::size_t>(keep * static_cast<double>(bytes.size())) / 4096 * 4096;
     INFO("truncated to " << n << " of " << bytes.size() << " bytes");
-    REQUIRE_THROWS_AS(Memory::open(write("cut.rmdb", bytes.substr(0, n))), format_error);
+    REQUIRE_THROWS_AS(open_map(write("cut.rmdb", bytes.substr(0, n))), format_error);
   }
   // Bit flips at seeded offsets past SQLite's header: each either is refused or lands in bytes
   // that carry no state (the store then opens as the exact state) — never a different state.
@@ -497,7 +608,7 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     b[at] = static_cast<char>(b[at] ^ static_cast<char>(1 + rng() % 255));
     const std::string f = write("flip.rmdb", b);
     try {
-      const Memory m = Memory::open(f);
+      const Stored m = open_map(f);
       REQUIRE(doc(m) == state);
       ++unchanged;
     } catch (const error&) {
@@ -513,9 +624,9 @@ TEST_CASE("store: corrupted, truncated and foreign files are refused, never read
     REQUIRE(sqlite3_exec(db, "CREATE TABLE t(x); INSERT INTO t VALUES (1);", nullptr, nullptr, nullptr) == SQLITE_OK);
     sqlite3_close(db);
   }
-  REQUIRE_THROWS_WITH(Memory::open(tmp.file("other.db")), Catch::Contains("not a regionmem store"));
+  REQUIRE_THROWS_WITH(open_map(tmp.file("other.db")), Catch::Contains("not a regionmem store"));
   // The original still opens.
-  REQUIRE(doc(Memory::open(path)) == state);
+  REQUIRE(doc(open_map(path)) == state);
 }
 
 TEST_CASE("store: observe() commits the condition statistics alone, and a reopened store has them exactly",
@@ -537,7 +648,7 @@ TEST_CASE("store: observe() commits the condition statistics alone, and a reopen
   };
   std::string state;
   {
-    auto rm = Adaptive::open(path, params());
+    auto rm = io::open_store<Adaptive>(path, params());
     const auto& model = std::as_const(rm).predictor();  // reading through predictor() would mark it changed
     rm.observe(descriptor_of(node_at(3, 0)));           // not fitted yet: nothing to adapt, a no-op
     CHECK(model.condition().count == 0);
@@ -561,13 +672,13 @@ TEST_CASE("store: observe() commits the condition statistics alone, and a reopen
       (void)rm.decide(std::nullopt, false);
     }
     REQUIRE(model.condition().count == 15);
-    state = io::region_memory_to_json(rm).dump();
+    state = io::region_memory_to_json(rm.region_memory()).dump();
   }
   CHECK(meta("predictor")["condition"]["count"] == 0);  // not rewritten by the observations
   CHECK(meta("condition")["count"] == 15);
-  const auto back = Adaptive::open(path, params());
+  const auto back = io::open_store<Adaptive>(path, params());
   CHECK(back.predictor().condition().count == 15);
-  CHECK(io::region_memory_to_json(back).dump() == state);
+  CHECK(io::region_memory_to_json(back.region_memory()).dump() == state);
 }
 
 TEST_CASE("store: a read-only directory is a clear error", "[store][hostile]") {
@@ -579,7 +690,7 @@ TEST_CASE("store: a read-only directory is a clear error", "[store][hostile]") {
   const std::string path = (ro / "map.rmdb").string();
   auto refused = [&] {
     try {
-      (void)Memory::open(path, params());
+      (void)open_map(path, params());
     } catch (const std::exception& e) {
       const std::string m = e.what();
       return m.find("cannot open or create") != std::string::npos && m.find("map.rmdb") != std::string::npos;
@@ -643,7 +754,7 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
       // to the side file, so the store may be one transaction ahead of it.
       int code = 0;
       try {
-        Memory rm = io::region_memory_open_store<Memory>(path, params(), {}, {}, opt);
+        Stored rm = io::open_store<Memory>(path, params(), {}, {}, opt);
         const int fd = ::open(side.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
         if (fd < 0) ::_exit(4);
         const int opened_at = static_cast<int>(rm.graph().size());
@@ -721,4 +832,51 @@ TEST_CASE("store: killed with SIGKILL at random points, it reopens as a committe
   WARN("kill test: " << kills << " kills (" << batched_kills << " with 8 steps per transaction), " << at_reported
                      << " at the reported step, " << one_after << " one transaction ahead, reached step "
                      << restored);
+}
+
+TEST_CASE("store: removals, a merge and weights are committed, and a reopened store decides the same", "[store]") {
+  const TempDir tmp("removal");
+  const std::string path = tmp.file("map.rmdb");
+  const std::uint64_t seed = 20261222;
+  Reference ref(seed);
+  std::optional<Stored> rm(open_map(path, params()));
+  int i = 0;
+  while (i < 2 * lap + 5) host_step(*rm, seed, i++);
+  ref.at(i);
+  // A loop closure taken back, an old node culled, the newest keyframe rehearsed into the one
+  // before, an LTM node's weight: the same calls on the stored map and on the plain one.
+  std::optional<std::pair<Id, Id>> closure;
+  for (const auto& l : ref.rm.graph().links())
+    if (l.kind == LinkKind::loop_closure) closure = std::pair{l.a, l.b};
+  REQUIRE(closure);
+  const Id culled = node_at(seed, 3).id;
+  const Id newest = node_at(seed, i - 1).id, before_newest = node_at(seed, i - 2).id;
+  auto same = [&](auto&& call) {
+    const auto a = call(*rm);
+    const auto b = call(ref.rm);
+    CHECK(a.removed_links.size() == b.removed_links.size());
+    CHECK(a.changes == b.changes);
+  };
+  same([&](auto& m) { return m.remove_link(closure->first, closure->second); });
+  same([&](auto& m) { return m.remove_node(culled); });
+  same([&](auto& m) { return m.merge_nodes(newest, before_newest); });
+  const auto ltm = ref.rm.memory().state().snapshot().nodes.front().id;
+  rm->set_weight(ltm, 3);
+  ref.rm.set_weight(ltm, 3);
+  rm->add_weight(before_newest, 2);
+  ref.rm.add_weight(before_newest, 2);
+  REQUIRE(doc(*rm) == doc(ref.rm));
+  rm.reset();
+  rm.emplace(open_map(path));
+  REQUIRE(doc(*rm) == doc(ref.rm));
+  CHECK_FALSE(rm->graph().contains(culled));
+  CHECK(rm->region_memory().memory().weight_of(ltm) == 3);
+  // Both go on deciding the same.
+  for (int k = 0; k < 5; ++k, ++i) {
+    const PoseNode2d n = node_at(seed, i);
+    (void)rm->add_keyframe(n, descriptor_of(n));
+    (void)ref.rm.add_keyframe(n, descriptor_of(n));
+    CHECK(rm->decide(std::nullopt, false) == ref.rm.decide(std::nullopt, false));
+  }
+  REQUIRE(doc(*rm) == doc(ref.rm));
 }
