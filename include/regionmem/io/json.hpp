@@ -405,102 +405,121 @@ inline nlohmann::json member_value(JsonReader& in, const JsonPlace& doc, const c
   return in.value();
 }
 
-/// Reads a graph document (graph_schema or graph_schema_v1) indexed at `doc`. Strong guarantee.
-template <GraphNode Node>
-[[nodiscard]] MapGraph<Node> read_graph(JsonReader& in, const JsonPlace& doc) {
-  using Id = node_id_t<Node>;
-  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
-  const bool v2 = check_schema(in, doc, "graph", {graph_schema, graph_schema_v1}) == graph_schema;
-  const nlohmann::json d = member_value(in, doc, "dimension");
-  if (!d.is_number_integer() || d.get<long long>() != dim)
-    throw format_error("dimension: expected " + std::to_string(dim));
-  const JsonPlace* nodes = doc.find("nodes");
-  const JsonPlace* links = doc.find("links");
-  if (!nodes || !nodes->is_array()) throw format_error("nodes: expected an array");
-  if (!links || !links->is_array()) throw format_error("links: expected an array");
+/// What a graph document's header says about its rows (read_graph_header).
+struct GraphHeader {
+  bool v2 = false;      ///< graph_schema (link kinds as indices into `kinds`) rather than graph_schema_v1
+  bool arrays = false;  ///< compact node rows
   std::vector<LinkKind> kinds{LinkKind::odometry, LinkKind::loop_closure, LinkKind::proximity};
-  bool arrays = false;  // compact node rows
-  if (v2) {
-    const nlohmann::json f = member_value(in, doc, "fields");
-    if constexpr (compact_node<Node>::value) {
-      const nlohmann::json want = nlohmann::json::parse(compact_fields<Node>());
-      if (f != want) throw format_error("fields: expected " + want.dump() + " for this node type, got " + f.dump());
-      arrays = true;
-    } else {
-      if (!f.is_null())
-        throw format_error("fields: this node type is written as objects (its own to_json), the document has " +
-                           f.dump());
-    }
-    const nlohmann::json k = member_value(in, doc, "link_kinds");
-    if (!k.is_array()) throw format_error("link_kinds: expected an array of link kind names");
-    kinds.clear();
-    for (std::size_t i = 0; i < k.size(); ++i) {
-      if (!k[i].is_string()) throw format_error("link_kinds[" + std::to_string(i) + "]: expected a link kind name");
-      try {
-        kinds.push_back(link_kind_from_string(k[i].get<std::string>()));
-      } catch (const error& e) {
-        throw format_error("link_kinds[" + std::to_string(i) + "]: " + e.what());
-      }
+};
+
+/// Checks a graph_schema document's fields and link kinds against Node (h.v2: nothing to check
+/// for graph_schema_v1).
+template <GraphNode Node>
+void read_graph_fields(JsonReader& in, const JsonPlace& doc, GraphHeader& h) {
+  if (!h.v2) return;
+  const nlohmann::json f = member_value(in, doc, "fields");
+  if constexpr (compact_node<Node>::value) {
+    const nlohmann::json want = nlohmann::json::parse(compact_fields<Node>());
+    if (f != want) throw format_error("fields: expected " + want.dump() + " for this node type, got " + f.dump());
+    h.arrays = true;
+  } else {
+    if (!f.is_null())
+      throw format_error("fields: this node type is written as objects (its own to_json), the document has " +
+                         f.dump());
+  }
+  const nlohmann::json k = member_value(in, doc, "link_kinds");
+  if (!k.is_array()) throw format_error("link_kinds: expected an array of link kind names");
+  h.kinds.clear();
+  for (std::size_t i = 0; i < k.size(); ++i) {
+    if (!k[i].is_string()) throw format_error("link_kinds[" + std::to_string(i) + "]: expected a link kind name");
+    try {
+      h.kinds.push_back(link_kind_from_string(k[i].get<std::string>()));
+    } catch (const error& e) {
+      throw format_error("link_kinds[" + std::to_string(i) + "]: " + e.what());
     }
   }
-  MapGraph<Node> g;
-  g.reserve(nodes->size + nodes->size / 4);  // growth room: the next add_node does not reallocate
-  std::vector<nlohmann::json> row;
-  in.seek(*nodes);
-  in.expect('[');
+}
+
+/// One compact node row [id, x, y(, z)(, heading, stamp)(, descriptor)] (see "fields").
+template <GraphNode Node>
+[[nodiscard]] Node graph_node_from_row(const std::vector<nlohmann::json>& row, bool is_row, std::size_t i) {
+  using Id = node_id_t<Node>;
+  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
   const std::size_t width =
       static_cast<std::size_t>(1 + dim) + (node_has_heading_v<Node> ? 2 : 0) + (has_descriptor<Node>::value ? 1 : 0);
+  const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
+  Node n{};
+  if constexpr (compact_node<Node>::value) {
+    if (!is_row || row.size() != width)
+      throw format_error(where() + ": expected " + compact_fields<Node>() + " (see \"fields\")");
+    n.id = id_at<Id>(row[0], [&] { return where() + "[0] (id)"; });
+    for (int k = 0; k < dim; ++k)
+      n.position[k] = real_at<typename node_position_t<Node>::Scalar>(row[static_cast<std::size_t>(1 + k)], [&] {
+        return where() + "[" + std::to_string(1 + k) + "] (" + "xyz"[k] + ")";
+      });
+    if constexpr (node_has_heading_v<Node>) {
+      n.heading = real_at<double>(row[static_cast<std::size_t>(1 + dim)],
+                                  [&] { return where() + "[" + std::to_string(1 + dim) + "] (heading)"; });
+      n.stamp = real_at<double>(row[static_cast<std::size_t>(2 + dim)],
+                                [&] { return where() + "[" + std::to_string(2 + dim) + "] (stamp)"; });
+    }
+    if constexpr (has_descriptor<Node>::value)
+      descriptor_value_from_json(row[width - 1], n.descriptor,
+                                 where() + "[" + std::to_string(width - 1) + "] (descriptor)");
+  } else {
+    (void)row;
+    (void)is_row;
+  }
+  return n;
+}
+
+/// Adds the nodes of the array at `nodes` to g, in order.
+template <GraphNode Node>
+void read_graph_nodes(JsonReader& in, const JsonPlace& nodes, const GraphHeader& h, MapGraph<Node>& g) {
+  std::vector<nlohmann::json> row;
+  in.seek(nodes);
+  in.expect('[');
   for (std::size_t i = 0; in.next(']', i == 0); ++i) {
-    const auto where = [&] { return "nodes[" + std::to_string(i) + "]"; };
     Node n{};
-    if (arrays) {
-      if constexpr (compact_node<Node>::value) {
-        if (!in.row(row) || row.size() != width)
-          throw format_error(where() + ": expected " + compact_fields<Node>() + " (see \"fields\")");
-        n.id = id_at<Id>(row[0], [&] { return where() + "[0] (id)"; });
-        for (int k = 0; k < dim; ++k)
-          n.position[k] = real_at<typename node_position_t<Node>::Scalar>(row[static_cast<std::size_t>(1 + k)], [&] {
-            return where() + "[" + std::to_string(1 + k) + "] (" + "xyz"[k] + ")";
-          });
-        if constexpr (node_has_heading_v<Node>) {
-          n.heading = real_at<double>(row[static_cast<std::size_t>(1 + dim)],
-                                      [&] { return where() + "[" + std::to_string(1 + dim) + "] (heading)"; });
-          n.stamp = real_at<double>(row[static_cast<std::size_t>(2 + dim)],
-                                    [&] { return where() + "[" + std::to_string(2 + dim) + "] (stamp)"; });
-        }
-        if constexpr (has_descriptor<Node>::value)
-          descriptor_value_from_json(row[width - 1], n.descriptor,
-                                     where() + "[" + std::to_string(width - 1) + "] (descriptor)");
-      }
+    if (h.arrays) {
+      const bool is_row = in.row(row);
+      n = graph_node_from_row<Node>(row, is_row, i);
     } else {
-      node_from_json(in.value(), n, where());
+      node_from_json(in.value(), n, "nodes[" + std::to_string(i) + "]");
     }
     try {
       g.add_node(std::move(n));
     } catch (const error& e) {
-      throw format_error(where() + ": " + e.what());
+      throw format_error("nodes[" + std::to_string(i) + "]: " + e.what());
     }
   }
-  in.seek(*links);
+}
+
+/// Adds the links of the array at `links` to g, in order.
+template <GraphNode Node>
+void read_graph_links(JsonReader& in, const JsonPlace& links, const GraphHeader& h, MapGraph<Node>& g) {
+  using Id = node_id_t<Node>;
+  std::vector<nlohmann::json> row;
+  in.seek(links);
   in.expect('[');
   for (std::size_t i = 0; in.next(']', i == 0); ++i) {
     const auto where = [&] { return "links[" + std::to_string(i) + "]"; };
     const bool is_row = in.row(row);
     LinkKind kind = LinkKind::odometry;
-    if (v2) {
+    if (h.v2) {
       if (!is_row || row.size() != 3) throw format_error(where() + ": expected [id, id, kind]");
-      const auto code = row[2].is_number_unsigned() ? row[2].get<std::uint64_t>() : kinds.size();
-      if (code >= kinds.size())
+      const auto code = row[2].is_number_unsigned() ? row[2].get<std::uint64_t>() : h.kinds.size();
+      if (code >= h.kinds.size())
         throw format_error(where() + "[2]: expected a link kind, an index into link_kinds (0.." +
-                           std::to_string(kinds.size()) + "), got " + row[2].dump());
-      kind = kinds[static_cast<std::size_t>(code)];
+                           std::to_string(h.kinds.size()) + "), got " + row[2].dump());
+      kind = h.kinds[static_cast<std::size_t>(code)];
     } else {
       if (!is_row || row.size() != 3 || !row[2].is_string()) throw format_error(where() + ": expected [id, id, kind]");
     }
     const Id a = id_at<Id>(row[0], [&] { return where() + "[0]"; });
     const Id b = id_at<Id>(row[1], [&] { return where() + "[1]"; });
     try {
-      if (!v2) kind = link_kind_from_string(row[2].get<std::string>());
+      if (!h.v2) kind = link_kind_from_string(row[2].get<std::string>());
       if (!g.add_link(a, b, kind))
         throw format_error(where() + ": duplicate link " + std::to_string(static_cast<long long>(a)) + "-" +
                            std::to_string(static_cast<long long>(b)));
@@ -510,6 +529,26 @@ template <GraphNode Node>
       throw format_error(where() + ": " + e.what());
     }
   }
+}
+
+/// Reads a graph document (graph_schema or graph_schema_v1) indexed at `doc`. Strong guarantee.
+template <GraphNode Node>
+[[nodiscard]] MapGraph<Node> read_graph(JsonReader& in, const JsonPlace& doc) {
+  constexpr int dim = node_position_t<Node>::RowsAtCompileTime;
+  GraphHeader h;
+  h.v2 = check_schema(in, doc, "graph", {graph_schema, graph_schema_v1}) == graph_schema;
+  const nlohmann::json d = member_value(in, doc, "dimension");
+  if (!d.is_number_integer() || d.get<long long>() != dim)
+    throw format_error("dimension: expected " + std::to_string(dim));
+  const JsonPlace* nodes = doc.find("nodes");
+  const JsonPlace* links = doc.find("links");
+  if (!nodes || !nodes->is_array()) throw format_error("nodes: expected an array");
+  if (!links || !links->is_array()) throw format_error("links: expected an array");
+  read_graph_fields<Node>(in, doc, h);
+  MapGraph<Node> g;
+  g.reserve(nodes->size + nodes->size / 4);  // growth room: the next add_node does not reallocate
+  read_graph_nodes(in, *nodes, h, g);
+  read_graph_links(in, *links, h, g);
   return g;
 }
 
