@@ -42,9 +42,10 @@ if(REGIONMEM_BUILD_TESTS)
                          "cannot open the LTM file '/nonexistent/ltm.sqlite'")
 endif()
 
-# The step budget and the on-disk LTM on the first 3000 scans of the shipped Intel log (about
-# 0.5 s per run): RegionPolicy at N = 20 never loads more than --max-loads 2 in a step (uncapped it
-# loads up to 15); RegionPolicy at N = 20 accepts the same closures with its LTM scans on disk.
+# The step budget, the on-disk LTM and the robust check on the first 3000 scans of the shipped Intel
+# log (about 0.5 s per run): RegionPolicy at N = 20 never loads more than --max-loads 2 in a step
+# (uncapped it loads up to 15); RegionPolicy at N = 20 accepts the same closures with its LTM scans
+# on disk.
 if(REGIONMEM_BUILD_TESTS)
   set(_check ${CMAKE_CURRENT_SOURCE_DIR}/check_host.cmake)
   set(_slice "--rawlog|${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog|--policy|region|--capacity|20|--max-scans|3000")
@@ -54,6 +55,12 @@ if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_mrpt_graphslam_ltm_on_disk
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
                    -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_disk -DMODE=disk -P ${_check})
+  # Wrong closures taken back (about 3 s per run): with --robust-check the clean slice loses no
+  # closure; with 10 wrong closures injected (seed 1) it takes back all 10 and keeps every closure
+  # of the clean run (RegionPolicy N = 20: the removals split regions of a bounded memory).
+  add_test(NAME example_mrpt_graphslam_robust_check
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_robust -DMODE=robust -DINJECT=10 -DSEED=1 -P ${_check})
 endif()
 
 # The demo's pipeline (scripts/demo.sh) on the first 3000 scans of the shipped log (needs no data

@@ -33,6 +33,21 @@
 //      LTM nodes are never searched);
 //   6. the continual region model learns node (k − 10) with its current region; refresh() every
 //      10 keyframes.
+//   7. with --robust-check, after a keyframe that closed loops, two χ² tests at p = 0.99 on the
+//      residuals e = z⁻¹ ⊕ (x_a⁻¹ ⊕ x_b) as (x, y, θ), χ² = eᵀ Ω e with the edge's information Ω
+//      (3 degrees of freedom per SE(2) edge): (a) the keyframe's k closures raise the optimised
+//      graph's total χ² by at most χ²(3k, 0.99) (11.345 for k = 1), (b) every closure's own χ² is at
+//      most χ²(3, 0.99) = 11.345. A closure that fails (the largest χ² first) is taken back: its
+//      edge leaves the pose graph, rm.remove_link() takes it out of regionmem (regions it held
+//      together split), and the graph is optimised again (poses back as in 4.). Off by default.
+//
+// Testing the robust check (--inject-wrong-closures K --inject-seed S): after step 4, a keyframe
+// draws (p = 1/20, seeded) whether it gets a wrong closure, until K are injected: to a WM
+// candidate at least --min-gap keyframes older and 10 m away in the current estimate, drawn
+// uniformly, measured as "the same pose", and accepted through step 4 like a verified closure
+// (the memory step sees it as the accepted hypothesis when the search accepted nothing). The
+// report's "wrong_closures" lists the injected pairs, the closures taken back with their χ², and
+// which of those were injected.
 //
 // Policies (--policy): every policy of the registry (memory/registry.hpp: region = RegionPolicy,
 // paper Algorithm 1; rtabmap = the faithful RtabmapPolicy; proximity; unbounded = every node older
@@ -82,6 +97,7 @@
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <random>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -142,6 +158,10 @@ struct Options {
   double consistency_m = 1.0, consistency_frac = 0.02;
   double pose_tol_m = 0.001, pose_tol_deg = 0.01;  ///< hand-back tolerance (step 4)
   double kf_dist = 0.5, kf_angle = 15.0 * std::numbers::pi / 180.0;
+  bool robust_check = false;  ///< --robust-check: take back closures that fail the χ² test (step 7)
+  std::size_t inject = 0;     ///< --inject-wrong-closures K: K wrong closures accepted (testing)
+  std::uint64_t inject_seed = 1;  ///< --inject-seed
+  double inject_min_m = 10.0;     ///< an injected pair is at least this far apart in the estimate
 };
 
 /// One laser scan of the log: where it sits relative to its keyframe.
@@ -520,9 +540,12 @@ class Slam {
     ++t_.keyframes;
     const CPose2D pose = odometry_edge(id, kf);  // 1.
     add_to_memory(id, pose, std::move(kf));      // 2.
-    const Search found = search_ ? loop_search(id, pose) : Search{};  // 3. and 4.
+    closed_now_ = false;
+    Search found = search_ ? loop_search(id, pose) : Search{};  // 3. and 4.
+    if (injected_.size() < o_.inject && inject_rng_() % inject_every_ == 0) inject_closure(id, pose, found);
     book_misses(id);
-    memory_step(id, found);  // 5. and 6.
+    memory_step(id, found);                                 // 5. and 6.
+    if (o_.robust_check && closed_now_) take_back_closures();  // 7.
     if (t_.keyframes % 250 == 0)
       std::cerr << "[" << o_.policy << "] keyframe " << t_.keyframes << ", scan " << scans_.size() << ", closures "
                 << closures_.size() << ", WM " << rm_.memory().wm_size() << ", " << std::llround(us_since(t_start_) / 1e6)
@@ -567,6 +590,18 @@ class Slam {
   };
   static constexpr bool unbounded_ = std::is_same_v<Policy, memory::UnboundedPolicy>;
   static constexpr std::size_t learn_delay_ = 10, refresh_every_ = 10;
+  static constexpr std::uint64_t inject_every_ = 20;  ///< a keyframe draws an injection with p = 1/20
+  /// A closure's edge in the pose graph, and whether rm_.add_loop_closure() made a link for it.
+  struct ClosureEdge {
+    mrpt::graphs::CNetworkOfPoses2DInf::edges_map_t::iterator edge;
+    bool linked;
+  };
+  struct Removed {
+    Closure closure;
+    double chi2;
+    bool injected;
+    const char* test;  ///< "delta" (the keyframe's χ² increase) or "residual" (its own χ²)
+  };
 
   const Options& o_;
   eval::detail::ReplayRow row_;
@@ -577,7 +612,16 @@ class Slam {
   const mrpt::math::CMatrixDouble33 information_ = edge_information();
   std::deque<Keyframe> kfs_;
   std::vector<ScanRef> scans_;
-  std::vector<Closure> closures_;
+  std::vector<Closure> closures_;            ///< the closures in the graph, oldest first
+  std::vector<ClosureEdge> closure_edges_;   ///< closure_edges_[i]: the edge of closures_[i]
+  std::vector<Closure> injected_;            ///< --inject-wrong-closures: the pairs injected
+  std::vector<Removed> removed_;             ///< --robust-check: the closures taken back
+  std::mt19937_64 inject_rng_{o_.inject_seed};
+  bool closed_now_ = false;  ///< the current keyframe closed a loop (the graph was optimised)
+  std::size_t first_new_ = 0;  ///< closures_[first_new_..]: the current keyframe's closures
+  double chi2_before_ = 0;     ///< --robust-check: the graph's χ² before the keyframe's closures
+  decltype(mrpt::graphs::CNetworkOfPoses2DInf::nodes) poses_before_;  ///< and its poses
+  Json delta_chi2_ = Json::array();  ///< --robust-check: every test (a) of the report
   const std::vector<Closure> reference_;
   Json misses_ = Json::array();  // reference closures this run missed: memory or search
   Timing t_;
@@ -756,13 +800,26 @@ class Slam {
 
   /// 4. The closure: edge, regionmem link, optimisation, optimised poses back.
   void close_loop(Id c, Id id, const IcpResult& r) {
-    graph_.insertEdge(static_cast<mrpt::graphs::TNodeID>(c), static_cast<mrpt::graphs::TNodeID>(id),
-                      mrpt::poses::CPosePDFGaussianInf(r.pose, information_));
+    const mrpt::graphs::TPairNodeIDs key(static_cast<mrpt::graphs::TNodeID>(c), static_cast<mrpt::graphs::TNodeID>(id));
+    if (!std::exchange(closed_now_, true)) {
+      first_new_ = closures_.size();
+      if (o_.robust_check) {
+        chi2_before_ = total_chi2();
+        poses_before_ = graph_.nodes;
+      }
+    }
+    graph_.insertEdge(key.first, key.second, mrpt::poses::CPosePDFGaussianInf(r.pose, information_));
     closures_.push_back({c, id, r.goodness});
-    auto t0 = clock_type::now();
-    (void)rm_.add_loop_closure(c, id);
+    const auto t0 = clock_type::now();
+    const bool linked = rm_.add_loop_closure(c, id);  // false: c and id were linked already
     t_.regionmem += us_since(t0);
-    t0 = clock_type::now();
+    closure_edges_.push_back({std::prev(graph_.edges.equal_range(key).second), linked});  // a multimap inserts last
+    optimise();
+  }
+
+  /// The whole graph optimised (Levenberg-Marquardt, SPA); the moved poses back to regionmem.
+  void optimise() {
+    auto t0 = clock_type::now();
     mrpt::graphslam::TResultInfoSpaLevMarq info;
     mrpt::containers::yaml lm;
     lm["max_iterations"] = 30;
@@ -772,6 +829,122 @@ class Slam {
     t0 = clock_type::now();
     give_poses_back();
     t_.regionmem += us_since(t0);
+  }
+
+  /// Testing (--inject-wrong-closures): a wrong closure from keyframe `id` to a WM candidate at least
+  /// --min-gap keyframes older and inject_min_m away in the current estimate (drawn uniformly by
+  /// id with the seeded generator), with the measurement "the same pose", accepted through
+  /// close_loop() like a verified one; the memory step sees it as the accepted hypothesis when the
+  /// search accepted nothing.
+  void inject_closure(Id id, const CPose2D& pose, Search& found) {
+    std::vector<Id> far;
+    rm_.for_each_candidate([&](Id c) {
+      const CPose2D d = pose_of(c) - pose;
+      if (c + static_cast<Id>(o_.min_gap) <= id && std::hypot(d.x(), d.y()) >= o_.inject_min_m && !rm_.graph().linked(c, id))
+        far.push_back(c);
+    });
+    if (far.empty()) return;
+    std::sort(far.begin(), far.end());
+    const Id c = far[static_cast<std::size_t>(inject_rng_() % far.size())];
+    close_loop(c, id, IcpResult{CPose2D(0, 0, 0), 0.0});
+    injected_.push_back({c, id, 0.0});
+    if (!found.accepted) found = Search{c, true};
+  }
+
+  /// χ² of a closure's residual at the current estimate: e = z⁻¹ ⊕ (x_a⁻¹ ⊕ x_b) as (x, y, θ),
+  /// eᵀ Ω e with the edge's information matrix Ω.
+  [[nodiscard]] double chi2_of(const ClosureEdge& c) const { return chi2_of(*c.edge); }
+  [[nodiscard]] double chi2_of(const mrpt::graphs::CNetworkOfPoses2DInf::edges_map_t::value_type& entry) const {
+    const auto& [key, edge] = entry;
+    const CPose2D e = (pose_of(static_cast<Id>(key.second)) - pose_of(static_cast<Id>(key.first))) - edge.mean;
+    const Eigen::Vector3d v(e.x(), e.y(), wrap(e.phi()));
+    return v.dot(edge.cov_inv.asEigen() * v);
+  }
+
+  /// χ² of the whole pose graph at the current estimate (every edge's eᵀ Ω e).
+  [[nodiscard]] double total_chi2() const {
+    double x = 0;
+    for (const auto& e : graph_.edges) x += chi2_of(e);
+    return x;
+  }
+
+  /// 7. (--robust-check) After a keyframe that closed loops, two χ² tests at p = 0.99 (chi2_99):
+  /// (a) the keyframe's k new closures: the optimised graph's χ² minus its χ² before them (the
+  /// closures add 3k residual dimensions and no variable) must be <= χ²(3k, 0.99); while it is not,
+  /// the new closure with the largest χ² is taken back and the graph optimised again (a wrong
+  /// closure far along a chain passes (b): the chain absorbs it, but not (a)); (b) while the closure
+  /// with the largest own χ² fails χ² <= χ²(3, 0.99) = 11.345, it is taken back likewise. Taking
+  /// back: its edge leaves the pose graph (for (a), the poses return to those before the keyframe's
+  /// closures first), rm.remove_link() (after decide()) takes it out of
+  /// regionmem; the host keeps no region state, so the returned Removal needs nothing applied.
+  void take_back_closures() {
+    while (closures_.size() > first_new_) {
+      const std::size_t k = closures_.size() - first_new_;
+      const double delta = total_chi2() - chi2_before_;
+      delta_chi2_.push_back({{"keyframe", closures_.back().b}, {"closures", k}, {"delta_chi2", delta}});
+      if (delta <= chi2_99(3 * k)) break;
+      take_back(worst_closure(first_new_), "delta");
+    }
+    while (!closures_.empty()) {
+      const std::size_t worst = worst_closure(0);
+      if (chi2_of(closure_edges_[worst]) <= chi2_99(3)) return;
+      take_back(worst, "residual");
+    }
+  }
+  /// The closure with the largest own χ² among closures_[from..].
+  [[nodiscard]] std::size_t worst_closure(std::size_t from) const {
+    std::size_t worst = from;
+    for (std::size_t i = from + 1; i < closures_.size(); ++i)
+      if (chi2_of(closure_edges_[i]) > chi2_of(closure_edges_[worst])) worst = i;
+    return worst;
+  }
+  /// χ²(ν, 0.99): the table for ν = 3, 6; Wilson–Hilferty's approximation beyond.
+  static double chi2_99(std::size_t nu) {
+    if (nu == 3) return 11.345;
+    if (nu == 6) return 16.812;
+    const double v = static_cast<double>(nu), h = 2.0 / (9.0 * v);
+    return v * std::pow(1.0 - h + 2.3263 * std::sqrt(h), 3);
+  }
+  /// Closure i leaves the pose graph and regionmem; the graph is optimised again (test (a): from the
+  /// poses before the keyframe's closures, so that a wrong closure leaves no trace in the estimate).
+  void take_back(std::size_t i, const char* test) {
+    const Closure c = closures_[i];
+    const double chi2 = chi2_of(closure_edges_[i]);
+    if (test == std::string_view("delta")) graph_.nodes = poses_before_;
+    graph_.edges.erase(closure_edges_[i].edge);
+    if (closure_edges_[i].linked) {
+      const auto t0 = clock_type::now();
+      (void)rm_.remove_link(c.a, c.b);
+      t_.regionmem += us_since(t0);
+    }
+    const bool injected =
+        std::any_of(injected_.begin(), injected_.end(), [&](const Closure& x) { return x.a == c.a && x.b == c.b; });
+    removed_.push_back({c, chi2, injected, test});
+    closures_.erase(closures_.begin() + static_cast<std::ptrdiff_t>(i));
+    closure_edges_.erase(closure_edges_.begin() + static_cast<std::ptrdiff_t>(i));
+    optimise();
+  }
+
+  /// The robust check's and the injection's fields of the report (null when both are off).
+  Json robust_json() const {
+    if (!o_.robust_check && o_.inject == 0) return Json();
+    Json inj = Json::array(), rem = Json::array();
+    for (const auto& c : injected_) inj.push_back({c.a, c.b});
+    std::size_t removed_injected = 0;
+    for (const auto& r : removed_) {
+      rem.push_back({{"a", r.closure.a}, {"b", r.closure.b}, {"chi2", r.chi2}, {"test", r.test}, {"injected", r.injected}});
+      removed_injected += r.injected;
+    }
+    return {{"robust_check", o_.robust_check},
+            {"tests", "p = 0.99: (a) a keyframe's k closures raise the graph's chi2 by <= chi2(3k); (b) every "
+                      "closure's residual (x, y, theta) has chi2 <= chi2(3) = 11.345 (its information matrix)"},
+            {"delta_chi2", delta_chi2_},
+            {"inject_seed", o_.inject_seed},
+            {"injected", inj},
+            {"removed", rem},
+            {"removed_injected", removed_injected},
+            {"removed_true", removed_.size() - removed_injected},
+            {"injected_kept", injected_.size() - removed_injected}};
   }
 
   /// Only the poses that moved by more than the tolerance from the pose regionmem holds.
@@ -898,6 +1071,7 @@ class Slam {
     j["loads_per_step"] = summary_json(summarize_steps(loads_));
     j["loads_total"] = retrieved_;
     j["ltm_on_disk"] = ltm_json();
+    if (o_.robust_check || o_.inject > 0) j["wrong_closures"] = robust_json();
     return j;
   }
   Json budget_json() const {
@@ -989,9 +1163,21 @@ constexpr const char* usage_text =
     "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
     "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
     "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
+    "  [--robust-check (take back closures failing chi2 tests at p = 0.99 after optimising)]\n"
+    "  [--inject-wrong-closures K --inject-seed S (testing: K wrong closures accepted)]\n"
     "  P: a policy of the registry, a control row of regionmem-replay (an unknown P lists both; the oracle\n"
     "  row is refused: the logs have no ground truth) or a host mode (none, odometry).\n"
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
+
+/// --robust-check and --inject-wrong-closures K [--inject-seed S].
+void parse_wrong_closures(const cli::Args& args, Options& o) {
+  o.robust_check = args.has("--robust-check");
+  const long long k = args.integer("--inject-wrong-closures", 0), seed = args.integer("--inject-seed", 1);
+  if (k < 0 || k > 100000) throw cli::Args::usage_error("--inject-wrong-closures must be in [0, 1e5]");
+  if (seed < 0) throw cli::Args::usage_error("--inject-seed must be >= 0");
+  o.inject = static_cast<std::size_t>(k);
+  o.inject_seed = static_cast<std::uint64_t>(seed);
+}
 
 int body(int argc, char** argv) {
   const cli::Args args(argc, argv,
@@ -999,7 +1185,8 @@ int body(int argc, char** argv) {
                         "--relations", "--out", "--svg", "--map", "--goodness", "--min-gap", "--verify", "--consistency-m",
                         "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg", "--max-loads",
                         "--region-order", "--control-seed", "--raised-retrieved", "--raised-local-retrieved",
-                        "--ltm-on-disk"});
+                        "--ltm-on-disk", "--inject-wrong-closures", "--inject-seed"},
+                       {"--robust-check"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
     return 0;
@@ -1049,6 +1236,7 @@ int body(int argc, char** argv) {
   o.budget.raised_retrieved = static_cast<std::size_t>(raised);
   o.budget.raised_local_retrieved = static_cast<std::size_t>(raised_local);
   o.budget.region_order = memory::region_order_from_string(args.get("--region-order", "oldest-first"));
+  parse_wrong_closures(args, o);
   const Json j = run_named(o);
   const std::string text = j.dump(1);
   std::cout << text << "\n";
