@@ -31,6 +31,9 @@
 //   5. rm.decide(highest hypothesis, accepted): the memory step; with --ltm-on-disk the host
 //      writes d.transferred's scans to its database and reads d.retrieved's back (the scans of
 //      LTM nodes are never searched);
+//   5b. with --rehearsal, RTAB-Map's rehearsal weight rule (Memory::rehearsal): a keyframe whose
+//      descriptor cosine to the previous keyframe is >= 0.6 takes the previous one's weight + 1
+//      (the previous one's drops to 0; the robot always moved, so RTAB-Map would not merge);
 //   6. the continual region model learns node (k − 10) with its current region; refresh() every
 //      10 keyframes.
 //   7. with --robust-check, after a keyframe that closed loops, two χ² tests at p = 0.99 on the
@@ -158,6 +161,7 @@ struct Options {
   double consistency_m = 1.0, consistency_frac = 0.02;
   double pose_tol_m = 0.001, pose_tol_deg = 0.01;  ///< hand-back tolerance (step 4)
   double kf_dist = 0.5, kf_angle = 15.0 * std::numbers::pi / 180.0;
+  bool rehearsal = false;     ///< --rehearsal: RTAB-Map's rehearsal weight rule (step 5b)
   bool robust_check = false;  ///< --robust-check: take back closures that fail the χ² test (step 7)
   std::size_t inject = 0;     ///< --inject-wrong-closures K: K wrong closures accepted (testing)
   std::uint64_t inject_seed = 1;  ///< --inject-seed
@@ -626,7 +630,8 @@ class Slam {
   Json misses_ = Json::array();  // reference closures this run missed: memory or search
   Timing t_;
   std::size_t retrieved_ = 0, transferred_ = 0, max_wm_ = 0, odo_icp_fallback_ = 0, rejected_consistency_ = 0,
-              rejected_ambiguous_ = 0, rejected_goodness_ = 0;
+              rejected_ambiguous_ = 0, rejected_goodness_ = 0, weight_transfers_ = 0, rehearsal_pairs_ = 0;
+  double lowest_similarity_ = 1.0;  ///< --rehearsal: the lowest cosine of two consecutive keyframes
   std::vector<double> loads_;  ///< d.retrieved.size() of every keyframe's step
   std::optional<DiskLtm> ltm_;
   const clock_type::time_point t_start_ = clock_type::now();
@@ -995,7 +1000,34 @@ class Slam {
       rm_.predictor().model.refresh();
     t_.regionmem += us_since(t0);
     max_wm_ = std::max(max_wm_, rm_.memory().wm_size());
+    if (o_.rehearsal && id > 0) rehearse(id);
     if (ltm_) apply_to_disk(d);
+  }
+
+  /// 5b. (--rehearsal) RTAB-Map's rehearsal weight rule (Memory::rehearsal, incremental mapping,
+  /// Mem/RehearsalWeightIgnoredWhileMoving = false): when the new keyframe's similarity to the
+  /// previous one (the newest STM node) is >= Mem/RehearsalSimilarity (0.6) and the robot moved
+  /// (more than RGBD/LinearUpdate 0.1 m or RGBD/AngularUpdate 0.1 rad), weight(new) = weight(prev) +
+  /// weight(new) + 1 and weight(prev) = 0; when it did not move, RTAB-Map merges the two
+  /// (rm.merge_nodes), which the keyframe rule (>= 0.5 m or >= 15°) never lets happen here. The
+  /// similarity is the host's descriptor cosine (RTAB-Map compares visual words). After decide():
+  /// the memory tracks the new keyframe only then.
+  void rehearse(Id id) {
+    const Keyframe& cur = kfs_[static_cast<std::size_t>(id)];
+    const Keyframe& prev = kfs_[static_cast<std::size_t>(id - 1)];
+    if (!cur.resident() || !prev.resident() || cur.pts.empty() || prev.pts.empty()) return;
+    const float sim = mrpt_host::similarity(cur.descriptor, prev.descriptor);
+    ++rehearsal_pairs_;
+    lowest_similarity_ = std::min(lowest_similarity_, static_cast<double>(sim));
+    if (sim < 0.6f) return;
+    const CPose2D moved = cur.odometry - prev.odometry;
+    if (!(std::hypot(moved.x(), moved.y()) > 0.1 || std::abs(wrap(moved.phi())) > 0.1))
+      throw std::logic_error("keyframe " + std::to_string(id) + " did not move: the rehearsal merge is not implemented");
+    const auto t0 = clock_type::now();
+    rm_.set_weight(id, rm_.memory().weight_of(id - 1) + rm_.memory().weight_of(id) + 1);
+    rm_.set_weight(id - 1, 0);
+    t_.regionmem += us_since(t0);
+    ++weight_transfers_;
   }
 
   /// d.transferred: written to the file (first time only), dropped from RAM; d.retrieved: read back.
@@ -1072,6 +1104,13 @@ class Slam {
     j["loads_total"] = retrieved_;
     j["ltm_on_disk"] = ltm_json();
     if (o_.robust_check || o_.inject > 0) j["wrong_closures"] = robust_json();
+    if (o_.rehearsal)
+      j["rehearsal"] = {{"rule", "RTAB-Map Memory::rehearsal, robot moving: weight(new) += weight(prev) + 1, weight(prev) = 0"},
+                        {"similarity_min", 0.6},
+                        {"pairs_compared", rehearsal_pairs_},
+                        {"lowest_similarity", lowest_similarity_},
+                        {"weight_transfers", weight_transfers_},
+                        {"merges", 0}};
     return j;
   }
   Json budget_json() const {
@@ -1163,15 +1202,17 @@ constexpr const char* usage_text =
     "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
     "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
     "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
+    "  [--rehearsal (RTAB-Map's rehearsal weights)]\n"
     "  [--robust-check (take back closures failing chi2 tests at p = 0.99 after optimising)]\n"
     "  [--inject-wrong-closures K --inject-seed S (testing: K wrong closures accepted)]\n"
     "  P: a policy of the registry, a control row of regionmem-replay (an unknown P lists both; the oracle\n"
     "  row is refused: the logs have no ground truth) or a host mode (none, odometry).\n"
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
-/// --robust-check and --inject-wrong-closures K [--inject-seed S].
+/// --rehearsal, --robust-check and --inject-wrong-closures K [--inject-seed S].
 void parse_wrong_closures(const cli::Args& args, Options& o) {
   o.robust_check = args.has("--robust-check");
+  o.rehearsal = args.has("--rehearsal");
   const long long k = args.integer("--inject-wrong-closures", 0), seed = args.integer("--inject-seed", 1);
   if (k < 0 || k > 100000) throw cli::Args::usage_error("--inject-wrong-closures must be in [0, 1e5]");
   if (seed < 0) throw cli::Args::usage_error("--inject-seed must be >= 0");
@@ -1186,7 +1227,7 @@ int body(int argc, char** argv) {
                         "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg", "--max-loads",
                         "--region-order", "--control-seed", "--raised-retrieved", "--raised-local-retrieved",
                         "--ltm-on-disk", "--inject-wrong-closures", "--inject-seed"},
-                       {"--robust-check"});
+                       {"--robust-check", "--rehearsal"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
     return 0;
