@@ -86,6 +86,7 @@
 //          [--verify K] [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001]
 //          [--pose-tolerance-deg 0.01] [--max-loads K] [--region-order oldest-first|spread]
 //          [--control-seed S] [--raised-retrieved 7 --raised-local-retrieved 6] [--ltm-on-disk FILE]
+//          [--rehearsal] [--robust-check] [--inject-wrong-closures K --inject-seed S]
 // Output: the JSON report on stdout (and --out); progress on stderr; --map writes the optimised
 // map's geometry (regionmem.mrpt_map/1: occupied 10 cm cells, keyframe trajectory) for
 // regionmem-mrpt-picture, which draws several runs side by side (scripts/demo.sh).
