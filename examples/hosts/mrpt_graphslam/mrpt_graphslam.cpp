@@ -1211,7 +1211,7 @@ constexpr const char* usage_text =
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
 /// --rehearsal, --robust-check and --inject-wrong-closures K [--inject-seed S].
-void parse_wrong_closures(const cli::Args& args, Options& o) {
+void parse_test_options(const cli::Args& args, Options& o) {
   o.robust_check = args.has("--robust-check");
   o.rehearsal = args.has("--rehearsal");
   const long long k = args.integer("--inject-wrong-closures", 0), seed = args.integer("--inject-seed", 1);
@@ -1278,7 +1278,7 @@ int body(int argc, char** argv) {
   o.budget.raised_retrieved = static_cast<std::size_t>(raised);
   o.budget.raised_local_retrieved = static_cast<std::size_t>(raised_local);
   o.budget.region_order = memory::region_order_from_string(args.get("--region-order", "oldest-first"));
-  parse_wrong_closures(args, o);
+  parse_test_options(args, o);
   const Json j = run_named(o);
   const std::string text = j.dump(1);
   std::cout << text << "\n";
