@@ -5,14 +5,17 @@
 //
 // Per run: the first --prefix nodes are explored as the replay harness does (unbounded search,
 // online clustering, accepted closures as loop links, eval/loop_search.hpp), a predictor is
-// fitted once on them (2 views per node; --predictor: the centroid baseline, or the shipped
-// predict::DefaultRegionPredictor within its sample budget, which then observes every step's
-// descriptor as a host does, RegionMemory::observe), and the explored map enters the memory
+// fitted once on them (2 views per node; --predictor: the shipped predict::DefaultRegionPredictor
+// within its sample budget, the default, which then observes every step's descriptor as a host
+// does, RegionMemory::observe; or the centroid baseline), and the explored map enters the memory
 // manager (RegionMemory::adopt). Each later node is one timed step through the facade
 // (region_memory.hpp): add_keyframe (graph + odometry link, clustering update, prediction + EMA),
 // loop search over the WM candidates (replay acceptance: best cosine >= threshold and the geometric
 // check), add_loop_closure for an accepted closure (loop link + clustering update), and decide (the
-// memory manager's step with all region changes). The four phases are timed apart.
+// memory manager's step with all region changes). Six disjoint phases are timed apart: add_keyframe
+// without the predictor (graph, odometry link, clustering, EMA), prediction (the predictor's
+// observe + predict inside add_keyframe, timed by TimedPredictor), loop search (scan + acceptance),
+// add_loop_closure, decide, WM cache upkeep.
 // Not timed: the node's descriptor (the synthetic appearance model is the camera), the ground
 // truth. Descriptors of every node are kept in a flat table (the host's database, the LTM side;
 // reported apart). As in RTAB-Map, the host keeps the descriptors of the WM nodes in RAM: a compact
@@ -44,6 +47,7 @@
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <sys/resource.h>
@@ -86,8 +90,8 @@ constexpr const char* usage =
     "  --repeat:  passes over every size and policy, interleaved (pass 1 of each, then pass 2, ...);\n"
     "             a result's times are the median over its passes, each pass's times are listed in\n"
     "             the report, and every pass must reproduce the first one's decisions\n"
-    "  --predictor: centroid (the default here) or default (predict::DefaultRegionPredictor, which\n"
-    "             also observes each step's descriptor, timed in add_keyframe)\n"
+    "  --predictor: default (predict::DefaultRegionPredictor, the default; it also observes each\n"
+    "             step's descriptor, timed in the prediction phase) or centroid (the baseline)\n"
     "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
     "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
 
@@ -98,7 +102,7 @@ struct Config {
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
   bool update_poses = false;
-  std::string predictor = "centroid";  // --predictor: centroid | default (predict::DefaultRegionPredictor)
+  std::string predictor = "default";  // --predictor: default (predict::DefaultRegionPredictor) | centroid
   eval::LargeWorldParams world{};
   eval::AcceptanceRule accept{};
 };
@@ -111,7 +115,8 @@ using UpdateTimes = std::array<std::array<double, update_sizes.size()>, update_s
 // The times of one pass (with --repeat, a result keeps every pass's).
 struct PassTimes {
   double us_p50 = 0, us_p99 = 0, us_mean = 0, seconds = 0;
-  std::array<double, 4> phase_p50{};
+  std::array<double, 6> phase_p50{};
+  std::array<double, 4> split_p50{};  // split_names
   UpdateTimes update_us{};
 };
 
@@ -120,7 +125,9 @@ struct PassTimes {
 struct Measured {
   std::size_t nodes = 0, measured_steps = 0, searched_steps = 0, stride = 1, window = 1;
   double us_p50 = 0, us_p99 = 0, us_mean = 0;
-  std::array<double, 4> phase_p50{};  // add_keyframe, search, decide, cache (p50 of each, µs)
+  std::array<double, 6> phase_p50{};  // p50 of each phase (phase_names), µs
+  std::array<double, 4> split_p50{};  // p50 of two phases on two kinds of step (split_names), µs
+  std::size_t verified_steps = 0;     // searched steps whose best candidate reached verification
   double candidates_per_query = 0;
   std::size_t candidates_max = 0;
   std::size_t events = 0, events_detected = 0, events_detected_sampled = 0;
@@ -138,7 +145,7 @@ struct Measured {
   UpdateTimes update_us{};
   UpdateTimes update_moved_region{};  // |C| of a moved node's region, averaged over the moved nodes of every call
   std::array<std::size_t, update_sizes.size()> update_k{}, update_calls{};
-  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, update_us}; }
+  [[nodiscard]] PassTimes times() const { return {us_p50, us_p99, us_mean, seconds, phase_p50, split_p50, update_us}; }
   [[nodiscard]] double bytes_per_node() const {
     return static_cast<double>(graph_bytes + clusterer_bytes + memory_bytes) / static_cast<double>(nodes);
   }
@@ -202,6 +209,31 @@ class WmDescriptors {
   std::vector<float> data_;
   std::vector<ReplayId> ids_;
   std::vector<std::uint32_t> slot_;  // by node id (ids are 0, 1, 2, ... here)
+};
+
+/// P, with the time of its predict() and observe() calls added up (µs) until take_us() reads and
+/// clears it: the prediction phase inside RegionMemory::add_keyframe, timed without changing what
+/// the pipeline computes.
+template <class P>
+class TimedPredictor : public P {
+ public:
+  [[nodiscard]] std::vector<ScoredRegion> predict(std::span<const float> d) const {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto r = P::predict(d);
+    us_ += std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+  }
+  void observe(std::span<const float> d)
+    requires requires(P& p, std::span<const float> x) { p.observe(x); }
+  {
+    const auto t0 = std::chrono::steady_clock::now();
+    P::observe(d);
+    us_ += std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  }
+  double take_us() const noexcept { return std::exchange(us_, 0.0); }
+
+ private:
+  mutable double us_ = 0;
 };
 
 // Times RegionMemory::update_poses on a finished map of nodes 0 .. n-1 (ids = indices). For each
@@ -335,6 +367,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   auto rm = RegionMemory<PoseNode2d, Predictor, Policy>::adopt(
       rp, std::move(ex.graph), std::move(ex.clusterer), std::move(predictor),
       [&](ReplayId v) { return desc.at(static_cast<std::size_t>(v)); });
+  (void)std::as_const(rm).predictor().take_us();  // the adoption's predictions are not a step's
   WmDescriptors wm_desc(cfg.dimension);
   rm.for_each_candidate([&](ReplayId c) { wm_desc.insert(c, desc.at(static_cast<std::size_t>(c))); });
 
@@ -343,7 +376,8 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   us.reserve(n - P);
   std::vector<char> detected, detected_sampled;
   std::set<std::pair<std::size_t, std::size_t>> present, found;  // (window, event)
-  std::array<std::vector<double>, 4> phase;
+  std::array<std::vector<double>, 6> phase;
+  std::array<std::vector<double>, 4> split;  // split_names
   std::size_t compared_total = 0;
   cli::Progress bar(name + " " + std::to_string(n), n - P);
   for (std::size_t v = P; v < n; ++v) {
@@ -361,12 +395,14 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     rm.observe(desc.at(v));                   // the default model's condition statistics (no-op for centroid)
     (void)rm.add_keyframe(node, desc.at(v));  // graph + odometry link, clustering, prediction + EMA
     const auto t_keyframe = std::chrono::steady_clock::now();
+    const double predictor_us = std::as_const(rm).predictor().take_us();
     eval::SearchResult best;
     if (search) {
       const auto q = desc.at(v);
       wm_desc.scan([&](ReplayId c, std::span<const float> d) { best.consider(c, eval::dot(q, d)); });
     }
     const bool accepted = eval::accepts(best, observation_of, v, cfg.accept);
+    const auto t_accept = std::chrono::steady_clock::now();
     if (accepted) (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
     const auto t_search = std::chrono::steady_clock::now();
     const auto decision = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
@@ -380,10 +416,16 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
     if (search) {
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
       auto micro = [](auto a, auto b) { return std::chrono::duration<double, std::micro>(b - a).count(); };
-      phase[0].push_back(micro(t0, t_keyframe));        // add_keyframe: graph, clustering, prediction + EMA
-      phase[1].push_back(micro(t_keyframe, t_search));  // loop search + acceptance (+ add_loop_closure)
-      phase[2].push_back(micro(t_search, t_memory));    // decide: the memory manager step
-      phase[3].push_back(micro(t_memory, t1));          // WM descriptor cache upkeep
+      phase[0].push_back(micro(t0, t_keyframe) - predictor_us);  // add_keyframe: graph, clustering, EMA
+      phase[1].push_back(predictor_us);                          // the predictor's observe + predict
+      phase[2].push_back(micro(t_keyframe, t_accept));           // loop search over the WM cache + acceptance
+      phase[3].push_back(micro(t_accept, t_search));             // add_loop_closure (0 when none is accepted)
+      phase[4].push_back(micro(t_search, t_memory));             // decide: the memory manager step
+      phase[5].push_back(micro(t_memory, t1));                   // WM descriptor cache upkeep
+      const bool verified = best.best >= 0 && best.similarity >= cfg.accept.min_similarity;
+      split[verified ? 0 : 1].push_back(phase[2].back());
+      split[accepted ? 2 : 3].push_back(phase[4].back());
+      res.verified_steps += verified ? 1 : 0;
       compared_total += best.compared;
       res.candidates_max = std::max(res.candidates_max, best.compared);
       ++res.searched_steps;
@@ -410,6 +452,7 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.measured_steps = n - P;
   res.us_p50 = percentile(us, 0.5);
   for (std::size_t k = 0; k < phase.size(); ++k) res.phase_p50[k] = percentile(phase[k], 0.5);
+  for (std::size_t k = 0; k < split.size(); ++k) res.split_p50[k] = split[k].empty() ? 0 : percentile(split[k], 0.5);
   res.us_p99 = percentile(us, 0.99);
   double sum = 0;
   for (double x : us) sum += x;
@@ -433,12 +476,18 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   return res;
 }
 
-// The report's names of the four timed phases, in Result::phase_p50's order.
-constexpr std::array<const char*, 4> phase_names{"add_keyframe", "loop_search", "decide", "wm_cache"};
+// The report's names of the six timed phases, in Result::phase_p50's order (disjoint parts of a step).
+constexpr std::array<const char*, 6> phase_names{"add_keyframe", "prediction", "loop_search", "add_loop_closure", "decide", "wm_cache"};
 
-nlohmann::json phases_json(const std::array<double, 4>& p) {
+// The loop-search phase on the steps whose best candidate went to verification and on the others;
+// the decide phase on the steps that accepted a closure and on the others (Result::split_p50).
+constexpr std::array<const char*, 4> split_names{"loop_search_verified", "loop_search_not_verified", "decide_closure",
+                                                 "decide_no_closure"};
+
+template <std::size_t K>
+nlohmann::json phases_json(const std::array<double, K>& p, const std::array<const char*, K>& names) {
   nlohmann::json j = nlohmann::json::object();
-  for (std::size_t k = 0; k < p.size(); ++k) j[phase_names[k]] = p[k];
+  for (std::size_t k = 0; k < p.size(); ++k) j[names[k]] = p[k];
   return j;
 }
 
@@ -462,7 +511,9 @@ nlohmann::json to_json(const Result& r) {
           {"searched_steps", r.searched_steps},
           {"sample_stride", r.stride},
           {"sample_window", r.window},
-          {"phase_us_p50", phases_json(r.phase_p50)},
+          {"phase_us_p50", phases_json(r.phase_p50, phase_names)},
+          {"phase_us_p50_by_step_kind", phases_json(r.split_p50, split_names)},
+          {"verified_steps", r.verified_steps},
           {"loop_nodes", r.loop_nodes},
           {"closures_accepted", r.closures},
           {"false_accepts", r.false_accepts},
@@ -474,7 +525,8 @@ nlohmann::json to_json(const Result& r) {
              nlohmann::json a = nlohmann::json::array();
              for (const PassTimes& t : r.passes)
                a.push_back({{"us_per_node_p50", t.us_p50}, {"us_per_node_p99", t.us_p99}, {"us_per_node_mean", t.us_mean},
-                            {"phase_us_p50", phases_json(t.phase_p50)},
+                            {"phase_us_p50", phases_json(t.phase_p50, phase_names)},
+                            {"phase_us_p50_by_step_kind", phases_json(t.split_p50, split_names)},
                             {"wall_seconds", t.seconds}});
              return a;
            }()}};
@@ -555,6 +607,7 @@ void add_pass(Result& r, const PassTimes& t) {
   r.us_p99 = med([](const PassTimes& p) { return p.us_p99; });
   r.us_mean = med([](const PassTimes& p) { return p.us_mean; });
   for (std::size_t k = 0; k < r.phase_p50.size(); ++k) r.phase_p50[k] = med([k](const PassTimes& p) { return p.phase_p50[k]; });
+  for (std::size_t k = 0; k < r.split_p50.size(); ++k) r.split_p50[k] = med([k](const PassTimes& p) { return p.split_p50[k]; });
   for (std::size_t s = 0; s < r.update_us.size(); ++s)
     for (std::size_t k = 0; k < r.update_us[s].size(); ++k)
       r.update_us[s][k] = med([s, k](const PassTimes& p) { return p.update_us[s][k]; });
@@ -568,7 +621,7 @@ void check_same_decisions(const Result& a, const Result& b) {
                     a.events == b.events && a.events_detected == b.events_detected &&
                     a.events_detected_sampled == b.events_detected_sampled && a.event_windows == b.event_windows &&
                     a.event_windows_detected == b.event_windows_detected && a.loop_nodes == b.loop_nodes &&
-                    a.closures == b.closures && a.false_accepts == b.false_accepts && a.regions == b.regions &&
+                    a.closures == b.closures && a.verified_steps == b.verified_steps && a.false_accepts == b.false_accepts && a.regions == b.regions &&
                     a.graph_bytes == b.graph_bytes && a.clusterer_bytes == b.clusterer_bytes && a.memory_bytes == b.memory_bytes;
   if (!same)
     throw std::runtime_error("a repeated pass of " + a.policy + " at " + std::to_string(a.nodes) +
@@ -796,10 +849,10 @@ int body(int argc, char** argv) {
       for (const auto& p : c.policies) {
         const Result r = in_child_process(p, [&] {
           if (c.predictor == "default")
-            return p == region_name() ? run<memory::RegionPolicy, predict::DefaultRegionPredictor>(p, n, c)
-                                 : run<memory::UnboundedPolicy, predict::DefaultRegionPredictor>(p, n, c);
-          return p == region_name() ? run<memory::RegionPolicy, predict::CentroidRegionPredictor>(p, n, c)
-                               : run<memory::UnboundedPolicy, predict::CentroidRegionPredictor>(p, n, c);
+            return p == region_name() ? run<memory::RegionPolicy, TimedPredictor<predict::DefaultRegionPredictor>>(p, n, c)
+                                 : run<memory::UnboundedPolicy, TimedPredictor<predict::DefaultRegionPredictor>>(p, n, c);
+          return p == region_name() ? run<memory::RegionPolicy, TimedPredictor<predict::CentroidRegionPredictor>>(p, n, c)
+                               : run<memory::UnboundedPolicy, TimedPredictor<predict::CentroidRegionPredictor>>(p, n, c);
         });
         if (pass == 0) {
           results.push_back(r);
@@ -813,6 +866,10 @@ int body(int argc, char** argv) {
                      r.policy.c_str(), r.nodes, r.us_p50, r.us_p99, r.candidates_per_query, r.events_detected, r.events,
                      r.events_detected_sampled, r.event_windows_detected, r.event_windows, r.bytes_per_node(), r.seconds,
                      static_cast<double>(r.peak_rss_kib) / 1024.0);
+        std::fprintf(stderr, "  phases p50 (us):");
+        for (std::size_t q = 0; q < phase_names.size(); ++q) std::fprintf(stderr, " %s %.1f", phase_names[q], r.phase_p50[q]);
+        for (std::size_t q = 0; q < split_names.size(); ++q) std::fprintf(stderr, "; %s %.1f", split_names[q], r.split_p50[q]);
+        std::fprintf(stderr, "; verified steps %zu of %zu\n", r.verified_steps, r.searched_steps);
         if (r.update_measured) {
           std::fprintf(stderr, "  update_poses n=%zu (a node's region: %.1f nodes on average):", r.nodes, r.update_region_size);
           for (std::size_t u = 0; u < update_sizes.size(); ++u)
