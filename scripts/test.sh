@@ -62,17 +62,18 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   echo "== regionmem: sanitizer build and tests done at ${SECONDS} s"
   # ThreadSanitizer: the threading contract (test_threads), the threaded host pattern (10^4
   # keyframes through a tracking, a loop-closing, a loader and a viewer thread, decisions equal to
-  # the single-threaded run) and the memory tests.
+  # the single-threaded run; its loads asynchronous, every 7th failing) and the memory tests,
+  # asynchronous loads included.
   echo "== regionmem: build (ThreadSanitizer)"
   tsan="-fsanitize=thread -fno-omit-frame-pointer"
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
     -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" \
     -DREGIONMEM_PACKAGE_TESTS=OFF -DREGIONMEM_HEADER_CHECK=OFF -DREGIONMEM_PYTHON=OFF -DREGIONMEM_LIGHT_TESTS_O0=ON \
     -DREGIONMEM_DATA_DIR="$data" "${launcher[@]}" >/dev/null
-  cmake --build build-tsan -j "$jobs" --target test_threads test_memory test_memory_parts regionmem-threaded-host
+  cmake --build build-tsan -j "$jobs" --target test_threads test_memory test_memory_parts test_async_loads regionmem-threaded-host
   echo "== regionmem: tests under ThreadSanitizer"
   (cd build-tsan && TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
-     ctest -j "$jobs" --output-on-failure -R '^(test_threads|test_memory|test_memory_parts|example_threaded_host_tsan)$')
+     ctest -j "$jobs" --output-on-failure -R '^(test_threads|test_memory|test_memory_parts|test_async_loads|example_threaded_host_tsan)$')
   echo "== regionmem: ThreadSanitizer pass done at ${SECONDS} s"
   bash scripts/fuzz.sh
   echo "== regionmem: fuzzing done at ${SECONDS} s"

@@ -79,6 +79,9 @@ regionmem_test(test_region_memory test_region_memory.cpp)
 regionmem_test(test_threads test_threads.cpp)
 find_package(Threads REQUIRED)
 target_link_libraries(test_threads PRIVATE Threads::Threads)
+# Asynchronous loads (pending / confirm_loaded / load_failed / timeout): also run under
+# ThreadSanitizer by scripts/test.sh.
+regionmem_test(test_async_loads test_async_loads.cpp)
 # The MRPT host's scan descriptor (MRPT-free, so it is tested whether or not MRPT is installed).
 regionmem_test(test_scan_descriptor test_scan_descriptor.cpp)
 target_include_directories(test_scan_descriptor PRIVATE ${PROJECT_SOURCE_DIR}/examples/hosts/mrpt_graphslam)

@@ -96,6 +96,7 @@ constexpr const char* budget_usage =
     "  budget: [--max-loads K (LTM loads per step, every mode; 0 = uncapped, the paper's setting)]\n"
     "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
     "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
+    "          [--load-delay D (asynchronous loads, each a candidate D steps after a synchronous one; 0 = synchronous)]\n"
     "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
     "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
     "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
@@ -108,17 +109,21 @@ bool budget_flag(const std::string& f, Value&& value, eval::ReplayBudget& b) {
   else if (f == "--control-seed") b.control_seed = to_uint(f, value());
   else if (f == "--raised-retrieved") b.raised_retrieved = to_uint(f, value());
   else if (f == "--raised-local-retrieved") b.raised_local_retrieved = to_uint(f, value());
+  else if (f == "--load-delay") b.load_delay = to_uint(f, value());
   else return false;
   return true;
 }
 
 /// The report's "budget" parameters.
 nlohmann::json budget_json(const eval::ReplayBudget& b) {
-  return {{"max_loads", b.max_loads},
-          {"uncapped", b.max_loads == 0},
-          {"region_order", std::string(memory::to_string(b.region_order))},
-          {"control_seed", b.control_seed},
-          {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+  nlohmann::json j{
+      {"max_loads", b.max_loads},
+      {"uncapped", b.max_loads == 0},
+      {"region_order", std::string(memory::to_string(b.region_order))},
+      {"control_seed", b.control_seed},
+      {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+  if (b.load_delay != 0) j["load_delay"] = b.load_delay;  // absent: synchronous loads
+  return j;
 }
 
 struct Options {

@@ -17,12 +17,13 @@ if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_toy_host_bad_flag COMMAND regionmem-toy-host --bogus 1)
   set_tests_properties(example_toy_host_bad_flag PROPERTIES WILL_FAIL TRUE)
   add_test(NAME example_wrap_own_network COMMAND regionmem-wrap-own-network)
-  # The threaded pattern decides exactly as the single-threaded run (10^4 keyframes, loads taking
-  # 20 µs per node so that the loader really overlaps the next keyframe's add_keyframe).
-  add_test(NAME example_threaded_host COMMAND regionmem-threaded-host --keyframes 10000 --load-us 20 --compare)
+  # The threaded pattern decides exactly as the single-threaded run (10^4 keyframes, asynchronous
+  # loads taking 20 µs per node so that the loader really overlaps the next keyframe's
+  # add_keyframe; every 7th node's load fails and goes back to LTM).
+  add_test(NAME example_threaded_host COMMAND regionmem-threaded-host --keyframes 10000 --load-us 20 --fail-every 7 --compare)
   # The same under ThreadSanitizer (scripts/test.sh builds it with -fsanitize=thread): no sleeps,
   # so the threads interleave as fast as they can.
-  add_test(NAME example_threaded_host_tsan COMMAND regionmem-threaded-host --keyframes 10000 --compare)
+  add_test(NAME example_threaded_host_tsan COMMAND regionmem-threaded-host --keyframes 10000 --fail-every 7 --compare)
   # A usage error (exit status 2, the message and the usage text).
   add_test(NAME example_threaded_host_bad_flag COMMAND regionmem-threaded-host --compare --single-threaded)
   set_tests_properties(example_threaded_host_bad_flag PROPERTIES PASS_REGULAR_EXPRESSION "--compare runs both modes")

@@ -8,7 +8,12 @@
 //     loads (LTM -> RAM) to
 //   - a loader thread, which reads the retrieved nodes' descriptors from "disk" into RAM while the
 //     loop-closing thread goes on with the next keyframe's add_keyframe() (clustering and the
-//     region prediction); the loop search of the next keyframe waits until the loads are in;
+//     region prediction). Loads are asynchronous (MemoryParams::load_timeout = 1): decide()
+//     returns them as pending loads, never candidates; before the next search the loop-closing
+//     thread waits for the batch and reports it — confirm_loaded() for the nodes now in RAM,
+//     load_failed() for those the loader could not read (--fail-every F: every node whose id is
+//     a multiple of F), which go back to LTM. The loader never calls the RegionMemory: the
+//     loop-closing thread owns the call sequence;
 //   - a viewer thread reads the memory's sizes under a shared lock, as a GUI or a logger would.
 // The RegionMemory is guarded by one std::shared_mutex: every mutating call under the exclusive
 // lock (only the loop-closing thread takes it), const queries under the shared lock. The loop
@@ -20,7 +25,7 @@
 // runs both and fails when they differ (a test, also under ThreadSanitizer in scripts/test.sh).
 //
 // Usage: regionmem-threaded-host [--keyframes K] [--capacity N] [--queue Q] [--seed S]
-//                                [--load-us U] [--single-threaded | --compare]
+//                                [--load-us U] [--fail-every F] [--single-threaded | --compare]
 // Output: JSON report on stdout.
 #include <algorithm>
 #include <atomic>
@@ -99,6 +104,7 @@ struct Options {
   std::size_t keyframes = 2000, capacity = 50, queue = 8;
   std::uint64_t seed = 1;
   long long load_us = 0;
+  long long fail_every = 0;  ///< the loader fails the nodes whose id is a multiple of this (0: none)
   bool single_threaded = false;
   float threshold = 0.85f;
 };
@@ -147,7 +153,8 @@ struct Digest {
 };
 
 struct Report {
-  std::size_t keyframes = 0, closures = 0, retrieved = 0, transferred = 0, tracking_waits = 0, max_wm_seen = 0;
+  std::size_t keyframes = 0, closures = 0, retrieved = 0, transferred = 0, failed_loads = 0, tracking_waits = 0,
+              max_wm_seen = 0;
   std::size_t viewer_reads = 0;
   Digest digest;
   double seconds = 0;
@@ -163,6 +170,7 @@ class LoopCloser {
     RegionMemoryParams p;
     p.memory.capacity = o.capacity;
     p.memory.stm_size = 10;
+    p.memory.load_timeout = 1;  // asynchronous loads; each batch is reported before the next search
     return p;
   }
   [[nodiscard]] const Memory& memory() const noexcept { return rm_; }
@@ -211,6 +219,19 @@ class LoopCloser {
     return d;
   }
 
+  /// Reports a finished load batch (before the next search): the nodes in RAM become candidates,
+  /// the failed ones go back to LTM.
+  void settle(const std::vector<Id>& ids, const std::vector<Id>& failed, Report& rep) {
+    std::vector<Id> loaded;
+    for (Id id : ids)
+      if (std::find(failed.begin(), failed.end(), id) == failed.end()) loaded.push_back(id);
+    std::unique_lock lock(rm_mutex_);
+    rm_.confirm_loaded(loaded);
+    rm_.load_failed(failed);
+    rep.failed_loads += failed.size();
+    if (!failed.empty()) rep.digest.add(failed);  // without failures: the synchronous host's digest
+  }
+
   /// After the first lap: the predictor learns the regions it has seen (as the toy host does).
   void fit_after_first_lap(const std::vector<std::pair<Id, Descriptor>>& seen) {
     predict::TrainingSet s;
@@ -226,18 +247,26 @@ class LoopCloser {
   Memory rm_;
 };
 
-/// Moves `ids` from "disk" to RAM (the loader's work), taking load_us per node.
-void load(SharedStorage& storage, const std::vector<Id>& ids, long long load_us) {
+/// Moves `ids` from "disk" to RAM (the loader's work), taking load_us per node; returns the ones
+/// it fails (ids that are multiples of fail_every), which stay on disk.
+std::vector<Id> load(SharedStorage& storage, const std::vector<Id>& ids, const Options& o) {
+  std::vector<Id> failed;
   for (Id id : ids) {
-    if (load_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(load_us));
+    if (o.load_us > 0) std::this_thread::sleep_for(std::chrono::microseconds(o.load_us));
+    if (o.fail_every > 0 && id % o.fail_every == 0) {
+      failed.push_back(id);
+      continue;
+    }
     std::lock_guard lock(storage.m);
     HostDatabase::move(storage.db.disk, storage.db.ram, id, "retrieved, not on disk");
   }
+  return failed;
 }
 
 /// A pending load batch: the loader sets done when the batch is in RAM.
 struct LoadBatch {
   std::vector<Id> ids;
+  std::vector<Id> failed;  ///< set by the loader
   std::mutex m;
   std::condition_variable cv;
   bool done = false;
@@ -271,7 +300,7 @@ Report run(const Options& o) {
       closer.add(f);
       const Keyframe copy = f;
       const auto d = closer.search_and_decide(std::move(f), rep);
-      load(storage, d.retrieved, o.load_us);
+      closer.settle(d.retrieved, load(storage, d.retrieved, o), rep);
       rep.retrieved += d.retrieved.size();
       rep.transferred += d.transferred.size();
       after_step(copy);
@@ -287,7 +316,7 @@ Report run(const Options& o) {
     });
     std::thread loader([&] {
       while (auto b = loads.pop()) {
-        load(storage, (*b)->ids, o.load_us);
+        (*b)->failed = load(storage, (*b)->ids, o);
         (*b)->finish();
       }
     });
@@ -305,7 +334,10 @@ Report run(const Options& o) {
     std::shared_ptr<LoadBatch> pending;
     while (auto f = keyframes.pop()) {
       closer.add(*f);            // overlaps the loader's work on the previous step's loads
-      if (pending) pending->wait();  // the candidates must be in RAM before the search
+      if (pending) {  // the previous step's loads: reported before the search
+        pending->wait();
+        closer.settle(pending->ids, pending->failed, rep);
+      }
       const Keyframe copy = *f;
       const auto d = closer.search_and_decide(std::move(*f), rep);
       pending = std::make_shared<LoadBatch>();
@@ -315,7 +347,10 @@ Report run(const Options& o) {
       rep.transferred += d.transferred.size();
       after_step(copy);
     }
-    if (pending) pending->wait();
+    if (pending) {
+      pending->wait();
+      closer.settle(pending->ids, pending->failed, rep);
+    }
     loads.close();
     stop_viewer = true;
     tracking.join();
@@ -340,6 +375,7 @@ nlohmann::json report_json(const Report& r, const Options& o) {
           {"closures_accepted", r.closures},
           {"retrieved", r.retrieved},
           {"transferred", r.transferred},
+          {"failed_loads", r.failed_loads},
           {"digest", std::to_string(r.digest.h)},
           {"tracking_waits_for_room", r.tracking_waits},
           {"viewer_reads", r.viewer_reads},
@@ -349,12 +385,12 @@ nlohmann::json report_json(const Report& r, const Options& o) {
 
 constexpr const char* usage_text =
     "regionmem-threaded-host [--keyframes K] [--capacity N] [--queue Q] [--seed S] [--load-us U]\n"
-    "  [--single-threaded | --compare]\n"
+    "  [--fail-every F] [--single-threaded | --compare]\n"
     "  a tracking, a loop-closing, a loader and a viewer thread around one RegionMemory; JSON report on stdout";
 
 int body(int argc, char** argv) {
-  const cli::Args args(argc, argv,
-                       {"--keyframes", "--capacity", "--queue", "--seed", "--load-us"}, {"--single-threaded", "--compare"});
+  const cli::Args args(argc, argv, {"--keyframes", "--capacity", "--queue", "--seed", "--load-us", "--fail-every"},
+                       {"--single-threaded", "--compare"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";
     return 0;
@@ -363,6 +399,8 @@ int body(int argc, char** argv) {
   const long long k = args.integer("--keyframes", 2000), n = args.integer("--capacity", 50),
                   q = args.integer("--queue", 8), seed = args.integer("--seed", 1);
   o.load_us = args.integer("--load-us", 0);
+  o.fail_every = args.integer("--fail-every", 0);
+  if (o.fail_every < 0) throw cli::Args::usage_error("--fail-every must be >= 0");
   if (k < 1 || k > 10000000) throw cli::Args::usage_error("--keyframes must be in [1, 1e7]");
   if (n < 1 || n > 1000000) throw cli::Args::usage_error("--capacity must be in [1, 1e6]");
   if (q < 1 || q > 100000) throw cli::Args::usage_error("--queue must be in [1, 1e5]");

@@ -352,6 +352,28 @@ class RegionMemory {
     return d;
   }
 
+  // ---- asynchronous loads (params.memory.load_timeout >= 1; memory/params.hpp) ----
+  // decide() returns the nodes to load (Decision::retrieved) as pending loads: in WM, never
+  // candidates, until the host reports each outcome here (any time its call sequence allows, also
+  // between add_keyframe() and decide()). Decision::expired lists the loads that timed out.
+
+  /// The pending loads, oldest first.
+  [[nodiscard]] std::vector<id_type> pending_loads() const { return memory_->pending_loads(); }
+  /// True when the node is a pending load (false for any other id: never throws).
+  [[nodiscard]] bool is_pending_load(id_type id) const noexcept { return memory_->is_pending(id); }
+  /// The host loaded these pending nodes: they are candidates from now on. Throws, changing
+  /// nothing: invalid_argument with synchronous loads, for an id that is not a pending load or is
+  /// listed twice; unknown_id for an id the memory does not know.
+  void confirm_loaded(std::span<const id_type> ids) {
+    memory_->confirm_loaded(ids);
+    if (!pending_) commit_step();
+  }
+  /// The host could not load these pending nodes: they go back to LTM. Throws as confirm_loaded.
+  void load_failed(std::span<const id_type> ids) {
+    memory_->load_failed(ids);
+    if (!pending_) commit_step();
+  }
+
   /// A node's new pose in the host's map estimate (after pose-graph optimisation).
   struct PoseUpdate {
     id_type id;

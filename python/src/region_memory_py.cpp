@@ -121,6 +121,7 @@ class PyRegionMemory {
           d["capacity"] = p.memory.capacity;
           d["stm_size"] = p.memory.stm_size;
           d["grid_cell"] = p.memory.grid_cell;
+          d["load_timeout"] = p.memory.load_timeout;
           d["desired_cardinality"] = p.clustering.desired_cardinality;
           d["mesh_shape_factor"] = p.clustering.mesh_shape_factor;
           d["radius_upper_bound"] = p.clustering.radius_upper_bound;
@@ -201,6 +202,19 @@ class PyRegionMemory {
     std::visit(
         [&](auto& r) { r.set_working_memory(std::span<const Id>(ids.data(), static_cast<std::size_t>(ids.shape(0)))); },
         rm_);
+  }
+  void confirm_loaded(const IdIn& ids) {
+    if (ids.ndim() != 1) throw rm::invalid_argument("confirm_loaded: ids must be 1-D");
+    const std::span<const Id> v(ids.data(), static_cast<std::size_t>(ids.shape(0)));
+    std::visit([&](auto& r) { r.confirm_loaded(v); }, rm_);
+  }
+  void load_failed(const IdIn& ids) {
+    if (ids.ndim() != 1) throw rm::invalid_argument("load_failed: ids must be 1-D");
+    const std::span<const Id> v(ids.data(), static_cast<std::size_t>(ids.shape(0)));
+    std::visit([&](auto& r) { r.load_failed(v); }, rm_);
+  }
+  py::array_t<Id> pending_loads() const {
+    return std::visit([](const auto& r) { return ids_to_numpy(r.pending_loads()); }, rm_);
   }
   bool pending() const {
     return std::visit([](const auto& r) { return r.pending(); }, rm_);
@@ -295,7 +309,9 @@ void bind_results(py::module_& m) {
       .def_property_readonly("transferred",
                              [](const rm::memory::Decision<Id>& d) { return ids_to_numpy(d.transferred); })
       .def_property_readonly("immune", [](const rm::memory::Decision<Id>& d) { return ids_to_numpy(d.immune); })
-      .def_readonly("entered_wm", &rm::memory::Decision<Id>::entered_wm);
+      .def_readonly("entered_wm", &rm::memory::Decision<Id>::entered_wm)
+      .def_property_readonly("expired", [](const rm::memory::Decision<Id>& d) { return ids_to_numpy(d.expired); },
+                             "Asynchronous loads: pending loads that timed out and went back to LTM this step.");
 }
 
 void bind_loop(py::class_<PyRegionMemory>& c) {
@@ -312,7 +328,13 @@ void bind_loop(py::class_<PyRegionMemory>& c) {
            py::arg("headings") = py::none())
       .def("start_session", &PyRegionMemory::start_session)
       .def("flush_stm", &PyRegionMemory::flush_stm)
-      .def("set_working_memory", &PyRegionMemory::set_working_memory, py::arg("ids"));
+      .def("set_working_memory", &PyRegionMemory::set_working_memory, py::arg("ids"))
+      .def("confirm_loaded", &PyRegionMemory::confirm_loaded, py::arg("ids"),
+           "Asynchronous loads (load_timeout >= 1): these pending loads are in the host's RAM; they become "
+           "candidates. Raises ValueError (nothing changed) for an id that is not a pending load or is listed twice.")
+      .def("load_failed", &PyRegionMemory::load_failed, py::arg("ids"),
+           "Asynchronous loads: these pending loads failed; they go back to LTM. Raises as confirm_loaded.")
+      .def("pending_loads", &PyRegionMemory::pending_loads, "Asynchronous loads: the pending loads, oldest first.");
 }
 
 void bind_state(py::class_<PyRegionMemory>& c) {
@@ -375,11 +397,12 @@ void bind_region_memory(py::module_& m) {
   c.def(py::init([](py::object predictor, const std::string& policy, const py::handle& capacity,
                     const py::handle& stm_size, double grid_cell, double desired_cardinality, double mesh_shape_factor,
                     double radius_upper_bound, const std::string& mode, double epsilon, float ema_alpha,
-                    const std::string& labelling) {
+                    const std::string& labelling, const py::handle& load_timeout) {
           rm::RegionMemoryParams p;
           p.memory.capacity = size_arg(capacity, "capacity");
           p.memory.stm_size = size_arg(stm_size, "stm_size");
           p.memory.grid_cell = grid_cell;
+          p.memory.load_timeout = size_arg(load_timeout, "load_timeout");
           p.clustering.desired_cardinality = desired_cardinality;
           p.clustering.mesh_shape_factor = mesh_shape_factor;
           p.clustering.radius_upper_bound = radius_upper_bound;
@@ -397,7 +420,8 @@ void bind_region_memory(py::module_& m) {
         py::arg("predictor") = py::none(), py::kw_only(), py::arg("policy") = default_policy(), py::arg("capacity") = 50,
         py::arg("stm_size") = 10, py::arg("grid_cell") = 10.0, py::arg("desired_cardinality") = 30.0,
         py::arg("mesh_shape_factor") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("mode") = "static",
-        py::arg("epsilon") = 1e-9, py::arg("ema_alpha") = 0.9f, py::arg("labelling") = "clustering");
+        py::arg("epsilon") = 1e-9, py::arg("ema_alpha") = 0.9f, py::arg("labelling") = "clustering",
+        py::arg("load_timeout") = 0);
   bind_loop(c);
   bind_state(c);
   bind_sessions(c);

@@ -171,3 +171,37 @@ def test_prediction_labelling_uses_the_host_region():
     memory.add_keyframe(0, [0.0, 0.0], region=4)
     memory.decide()
     assert memory.region_of(0) == 4
+
+
+def test_asynchronous_loads_confirm_and_fail():
+    """load_timeout >= 1: retrieved nodes are pending (not candidates) until confirmed or failed."""
+    pos, desc = loop_walk()
+    sync = rm.RegionMemory(None, capacity=20)
+    with pytest.raises(ValueError, match="synchronous"):
+        sync.confirm_loaded(np.array([], dtype=np.int64))
+    memory = rm.RegionMemory(None, capacity=20, stm_size=3, load_timeout=2)
+    assert memory.params["load_timeout"] == 2
+    confirmed = failed = 0
+    for i in range(len(pos)):
+        memory.add_keyframe(i, pos[i], descriptor=desc[i])
+        cand = memory.candidates()
+        hyp = int(cand[np.argmin(np.linalg.norm(desc[cand] - desc[i], axis=1))]) if len(cand) else None
+        d = memory.decide(hyp, False)
+        pending = memory.pending_loads()
+        assert set(d.retrieved) <= set(pending)
+        assert not set(pending) & set(memory.candidates())
+        if len(d.retrieved):
+            with pytest.raises(ValueError, match="listed twice"):
+                memory.confirm_loaded(np.array([d.retrieved[0], d.retrieved[0]], dtype=np.int64))
+            half = d.retrieved[: len(d.retrieved) // 2]
+            rest = d.retrieved[len(d.retrieved) // 2:]
+            memory.confirm_loaded(half)
+            memory.load_failed(rest)
+            confirmed += len(half)
+            failed += len(rest)
+            assert set(half) <= set(memory.candidates())
+            assert all(memory.place_of(int(x)) == "ltm" for x in rest)
+            with pytest.raises(ValueError, match="not a pending load"):
+                memory.load_failed(rest[:1])
+        assert memory.sizes()["wm"] <= 20
+    assert failed > 0 and len(memory.pending_loads()) == 0

@@ -186,6 +186,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   for (std::size_t v = 0; v < map_count; ++v) {
     (void)rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v), {.region = region_of[v]});
     (void)rm.decide(std::nullopt, false);
+    confirm_due_loads(rm);
   }
   (void)rm.flush_stm();
   if (name != memory::policy_name<memory::UnboundedPolicy>()) {  // unbounded memory keeps every map node: the ceiling
@@ -223,6 +224,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
       out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
     }
     const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, img.accepted);
+    confirm_due_loads(rm);
     tally.loaded(d.retrieved.size());
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     tally.wm(best.compared);

@@ -123,6 +123,11 @@ struct ReplayBudget {
   /// measured uncapped loads per step (docs/evaluation.md states the value of each table).
   std::size_t raised_retrieved = 7;
   std::size_t raised_local_retrieved = 6;
+  /// Asynchronous loads delayed by this many steps (0 = synchronous, the default): every row's
+  /// memory runs with MemoryParams::load_timeout = load_delay, and the replay confirms a load
+  /// after the decide() of the load_delay-th step after the one that retrieved it (so it is a
+  /// candidate load_delay steps later than a synchronous load).
+  std::size_t load_delay = 0;
 };
 
 struct ReplayParams {
@@ -268,6 +273,7 @@ struct ReplayRow {
   ReplayScores scores = ReplayScores::predictor;
   std::size_t max_loads = 0;
   std::uint64_t control_seed = 1;
+  std::size_t load_delay = 0;  ///< ReplayBudget::load_delay
 };
 
 /// "rtabmap, proximity, ...": the names of the list, for error messages.
@@ -287,7 +293,7 @@ void with_replay_policy(std::string_view name, const ReplayBudget& b, F&& f) {
         auto one = [&](const auto& np) {
           if (np.name != name) return false;
           typename std::remove_cvref_t<decltype(np)>::type policy{};
-          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed};
+          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed, b.load_delay};
           if constexpr (std::is_same_v<decltype(policy), memory::RegionPolicy>)
             policy.template part<memory::RegionRetrieval>().order =
                 np.paper_order ? memory::RegionOrder::oldest_first : b.region_order;
@@ -373,7 +379,22 @@ class RowPredictor {
   m.capacity = wm_size;
   m.stm_size = stm_size;
   m.max_loads = row.max_loads;
+  m.load_timeout = row.load_delay;
   return m;
+}
+
+/// Asynchronous loads (ReplayBudget::load_delay = the memory's load_timeout >= 1): after a
+/// decide(), confirms every pending load retrieved load_timeout steps ago (the replay's loader
+/// takes exactly that long; none times out). A no-op with synchronous loads.
+template <class RM>
+void confirm_due_loads(RM& rm) {
+  const auto& st = rm.memory().state();
+  const std::size_t delay = st.params().load_timeout;
+  if (delay == 0) return;
+  std::vector<ReplayId> due;
+  for (ReplayId id : rm.pending_loads())
+    if (st.clock() - 1 - st.load_issued_at(id) >= delay) due.push_back(id);
+  rm.confirm_loaded(due);
 }
 
 /// The step whose WM the SVG draws: `requested`, or (npos or past the end) the middle of the
@@ -473,6 +494,7 @@ SearchResult search_and_decide(RM& rm, const DescriptorTable& desc, const Observ
     run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
   }
   const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, accepted);
+  confirm_due_loads(rm);
   tally.loaded(d.retrieved.size());
   return best;
 }
@@ -529,6 +551,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
       if (nb.kind == LinkKind::loop_closure && nb.id < static_cast<ReplayId>(v))
         (void)rm.add_loop_closure(nb.id, static_cast<ReplayId>(v));
     (void)rm.decide(std::nullopt, false);
+    confirm_due_loads(rm);
   }
   if (start > 0 && prm.protocol == ReplayProtocol::sessions)
     (void)rm.flush_stm();  // the explored session ends: its STM enters WM

@@ -11,6 +11,10 @@
 //    "last_loop_closure": id | null}
 // Region null = not placed yet (no_region). The graph itself is saved separately (io/json.hpp).
 // "max_loads" (MemoryParams::max_loads) is written only when set: absent = 0, uncapped.
+// Asynchronous loads: "load_timeout" (MemoryParams::load_timeout) and "pending" ([[id, step
+// retrieved], ...], oldest first: the pending loads) are written only when set / non-empty;
+// absent = synchronous loads, nothing pending. A pending load must be a listed WM node, once,
+// retrieved at a step < clock, and needs load_timeout >= 1.
 // "clock" (steps taken) and a WM node's "entered" (the step it entered WM: RTAB-Map's age, which
 // orders transfers among equal weights) are optional: documents written before they existed load
 // as clock 0 with every WM node entered at step 0 (transfer order = weight, then age, as then).
@@ -59,6 +63,10 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
     append_integer(out, *s.last_loop_closure);
   else
     out += "null";
+  if (s.params.load_timeout != memory::MemoryParams::synchronous) {  // absent = synchronous
+    out += ",\"load_timeout\":";
+    append_integer(out, s.params.load_timeout);
+  }
   if (s.params.max_loads != memory::MemoryParams::uncapped) {  // absent = uncapped
     out += ",\"max_loads\":";
     append_integer(out, s.params.max_loads);
@@ -85,7 +93,21 @@ void append_memory_snapshot(TextOut& out, const memory::MemorySnapshot<Id>& s) {
     }
     out += ']';
   }
-  out += "],\"schema\":\"";
+  out += ']';
+  if (!s.pending.empty()) {  // absent = nothing pending
+    out += ",\"pending\":[";
+    first = true;
+    for (const auto& [id, at] : s.pending) {
+      out += first ? "[" : ",[";
+      first = false;
+      append_integer(out, id);
+      out += ',';
+      append_integer(out, at);
+      out += ']';
+    }
+    out += ']';
+  }
+  out += ",\"schema\":\"";
   out += memory_schema;
   out += "\",\"stm\":[";
   first = true;
@@ -139,6 +161,24 @@ template <class Id, class Graph, class Where>
   return node;
 }
 
+/// The optional "pending" array of a memory document into s.pending (the memory's import_state
+/// checks each against the nodes). Throws format_error.
+template <class Id>
+void read_pending_loads(JsonReader& in, const JsonPlace& doc, memory::MemorySnapshot<Id>& s) {
+  const JsonPlace* pending = doc.find("pending");
+  if (!pending) return;
+  if (!pending->is_array()) throw format_error("pending: expected an array");
+  std::vector<nlohmann::json> n;
+  in.seek(*pending);
+  in.expect('[');
+  for (std::size_t i = 0; in.next(']', i == 0); ++i) {
+    const std::string where = "pending[" + std::to_string(i) + "]";
+    if (!in.row(n) || n.size() != 2 || !n[1].is_number_unsigned())
+      throw format_error(where + ": expected [id, step retrieved]");
+    s.pending.emplace_back(id_from_json<Id>(n[0], where + "[0]"), n[1].get<std::uint64_t>());
+  }
+}
+
 /// Reads a memory_schema document indexed at `doc`, cross-checked against `graph` (see the
 /// file comment). Throws format_error; builds a new value.
 template <class Graph>
@@ -159,7 +199,8 @@ template <class Graph>
     if (!g.is_number()) throw format_error("document.grid_cell: expected a number");
     s.params.grid_cell = real_from_json<double>(g, "document.grid_cell");
   }
-  if (doc.find("max_loads")) s.params.max_loads = size_field("max_loads");  // absent: uncapped
+  if (doc.find("max_loads")) s.params.max_loads = size_field("max_loads");           // absent: uncapped
+  if (doc.find("load_timeout")) s.params.load_timeout = size_field("load_timeout");  // absent: synchronous
   try {
     s.params.validate();
   } catch (const error& e) {
@@ -191,6 +232,7 @@ template <class Graph>
   in.expect('[');
   for (std::size_t i = 0; in.next(']', i == 0); ++i)
     s.stm.push_back(id_from_json<Id>(in.value(), "stm[" + std::to_string(i) + "]"));
+  read_pending_loads(in, doc, s);
   if (!doc.find("last_loop_closure")) throw format_error("last_loop_closure: missing (null when none)");
   const nlohmann::json lc = member_value(in, doc, "last_loop_closure");
   if (!lc.is_null()) {
@@ -241,7 +283,8 @@ enum class LoadParams {
 /// "capacity 50, stm_size 10, grid_cell 10.000000": the params as a load error names them.
 [[nodiscard]] inline std::string describe_params(const memory::MemoryParams& p) {
   return "capacity " + std::to_string(p.capacity) + ", stm_size " + std::to_string(p.stm_size) + ", grid_cell " +
-         std::to_string(p.grid_cell) + (p.max_loads ? ", max_loads " + std::to_string(p.max_loads) : std::string());
+         std::to_string(p.grid_cell) + (p.max_loads ? ", max_loads " + std::to_string(p.max_loads) : std::string()) +
+         (p.load_timeout ? ", load_timeout " + std::to_string(p.load_timeout) : std::string());
 }
 
 /// Replaces the memory's state by the document's (cross-checked against the memory's graph).

@@ -57,6 +57,16 @@ struct MemoryParams {
   /// RGBD/MaxLocalRetrieved (2) = 4.
   std::size_t max_loads = 0;
   static constexpr std::size_t uncapped = 0;  ///< the value of max_loads that sets no budget
+  /// How retrieved nodes are loaded (docs/integration.md "Asynchronous loads").
+  /// 0 = synchronous (the default): a retrieved node is a loop-closure candidate from the next
+  /// step on. k >= 1 = asynchronous: a retrieved node is a pending load until the host calls
+  /// confirm_loaded (it becomes a candidate) or load_failed (it goes back to LTM). A pending node
+  /// is in WM — it counts against |WM| <= capacity and, in the step that retrieved it, against
+  /// max_loads — but is never a candidate nor a hypothesis. One still pending when the step k + 1
+  /// steps after the one that retrieved it begins is dropped back to LTM by that step
+  /// (Decision::expired): the host has k steps to finish a load.
+  std::size_t load_timeout = 0;
+  static constexpr std::size_t synchronous = 0;  ///< the value of load_timeout for synchronous loads
   void validate() const {
     if (capacity < 1) throw invalid_argument("MemoryParams: capacity must be >= 1, got 0");
     if (!std::isfinite(grid_cell) || !(grid_cell > 0))
@@ -68,10 +78,13 @@ struct MemoryParams {
 /// What one step decided. The host applies the same moves to its own storage.
 template <class Id>
 struct Decision {
-  std::vector<Id> retrieved;     ///< LTM -> WM (candidates from the next step), in plan order
+  std::vector<Id> retrieved;     ///< LTM -> WM (candidates from the next step, or pending loads), in plan order
   std::vector<Id> transferred;   ///< WM -> LTM, in plan order
   std::vector<Id> immune;        ///< WM (or just retrieved) nodes the policy protected this step
   std::optional<Id> entered_wm;  ///< the oldest STM node, pushed into WM by this step (if any)
+  /// Asynchronous loads only: pending loads of earlier steps that timed out (MemoryParams::
+  /// load_timeout) and went back to LTM at the start of this step; the host cancels them.
+  std::vector<Id> expired;
   friend bool operator==(const Decision&, const Decision&) = default;
 };
 

@@ -5,7 +5,8 @@
 //
 // Invariants: every tracked node is in exactly one place (STM, WM or LTM); |STM| <= stm_size after
 // every step; per-region counts equal the nodes of that region in each place; a region's member
-// list is sorted by age. Complexity: see each member; none depends on the number of nodes n
+// list is sorted by age; every pending load (asynchronous loads) is a WM node, listed once, and
+// never a candidate. Complexity: see each member; none depends on the number of nodes n
 // except snapshot() and memory_bytes() of the per-node arrays (O(n)).
 // Failure modes: queries on an untracked node throw unknown_id ("memory node"); is_in and knows
 // never throw. Mutation goes through WorkingMemory (strong guarantee there).
@@ -59,6 +60,8 @@ struct MemorySnapshot {
   std::vector<Node> nodes;
   std::vector<Id> stm;                  ///< STM order, oldest first (exactly the nodes with place stm)
   std::optional<Id> last_loop_closure;  ///< node of the step that last accepted a loop closure
+  /// Asynchronous loads: (WM node, the step that retrieved it) of every pending load, oldest first.
+  std::vector<std::pair<Id, std::uint64_t>> pending;
   friend bool operator==(const MemorySnapshot&, const MemorySnapshot&) = default;
 };
 
@@ -110,14 +113,23 @@ class MemoryState {
   /// Rehearsal weight of a node; throws unknown_id.
   [[nodiscard]] int weight_of(id_type id) const { return weight_at(checked_index(id)); }
 
-  /// Calls f(id) for every WM node (the loop-closure candidates), oldest first.
+  /// Calls f(id) for every WM node but the pending loads (the loop-closure candidates), oldest
+  /// first. O(|WM| + pending loads).
   template <class F>
   void for_each_candidate(F&& f) const {
-    for (const auto& e : wm_) f(graph_->id_at(e.first));
+    if (pending_.empty()) {
+      for (const auto& e : wm_) f(graph_->id_at(e.first));
+      return;
+    }
+    auto p = pending_.begin();
+    for (const auto& e : wm_) {
+      while (p != pending_.end() && p->first < e.first) ++p;
+      if (p == pending_.end() || p->first != e.first) f(graph_->id_at(e.first));
+    }
   }
   [[nodiscard]] std::vector<id_type> candidates() const {
     std::vector<id_type> out;
-    out.reserve(wm_.size());
+    out.reserve(wm_.size() - pending_.size());
     for_each_candidate([&](id_type id) { out.push_back(id); });
     return out;
   }
@@ -269,6 +281,36 @@ class MemoryState {
     return graph_->id_at(*last_lc_);
   }
 
+  // ---- asynchronous loads (MemoryParams::load_timeout >= 1) ----
+  // A pending load is a WM node (every WM index holds it) listed in pending_; it is no candidate.
+
+  /// True when retrieved nodes wait for the host's confirm_loaded / load_failed.
+  [[nodiscard]] bool async_loads() const noexcept { return params_.load_timeout != MemoryParams::synchronous; }
+  /// Number of pending loads (WM nodes that are not candidates yet). O(1).
+  [[nodiscard]] std::size_t pending_count() const noexcept { return pending_.size(); }
+  /// True when the node is a pending load (false for an unknown node: never throws). O(log P).
+  [[nodiscard]] bool is_pending(id_type id) const noexcept {
+    if (pending_.empty() || !graph_->contains(id)) return false;
+    return pending_at(graph_->index_of(id));
+  }
+  /// The pending loads, oldest first. O(P).
+  [[nodiscard]] std::vector<id_type> pending_loads() const {
+    std::vector<id_type> out;
+    out.reserve(pending_.size());
+    for (const auto& e : pending_) out.push_back(graph_->id_at(e.first));
+    return out;
+  }
+  /// The step that retrieved a pending load; throws unknown_id for an untracked node,
+  /// invalid_argument for a node that is not a pending load.
+  [[nodiscard]] std::uint64_t load_issued_at(id_type id) const {
+    const index_type i = checked_index(id);
+    const auto it = find_pending(i);
+    if (it == pending_.end() || it->first != i)
+      throw invalid_argument("load_issued_at: node " + std::to_string(static_cast<std::int64_t>(id)) +
+                             " is not a pending load");
+    return it->second;
+  }
+
   /// Index-level access for parts (no id lookup): place of a tracked node by graph index.
   [[nodiscard]] Place place_at(index_type i) const noexcept {
     REGIONMEM_ASSERT(i < place_.size() && place_[i] != unknown_place, "place_at on an untracked node");
@@ -297,6 +339,8 @@ class MemoryState {
     }
     s.stm = stm_nodes();
     s.last_loop_closure = last_loop_closure();
+    s.pending.reserve(pending_.size());
+    for (const auto& [i, at] : pending_) s.pending.emplace_back(graph_->id_at(i), at);
     return s;
   }
 
@@ -311,7 +355,7 @@ class MemoryState {
          wm_by_weight_.size() * detail::tree_node_bytes<TransferKey>() +
          wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>();
     b += stm_.size() * detail::list_node_bytes<index_type>();
-    b += regions_.memory_bytes();
+    b += regions_.memory_bytes() + pending_.capacity() * sizeof(PendingLoad);
     if (use_grid_) b += grid_.memory_bytes();
     return b;
   }
@@ -652,6 +696,39 @@ class MemoryState {
     std::swap(last_lc_, o.last_lc_);
     std::swap(clock_, o.clock_);
     std::swap(grid_, o.grid_);
+    pending_.swap(o.pending_);
+  }
+
+  // ---- pending loads (asynchronous mode): the memory's own bookkeeping ----
+  using PendingLoad = std::pair<index_type, std::uint64_t>;  // (WM node, the step that retrieved it)
+  [[nodiscard]] auto find_pending(index_type i) const noexcept {
+    return std::lower_bound(pending_.begin(), pending_.end(), i,
+                            [](const PendingLoad& e, index_type k) { return e.first < k; });
+  }
+  [[nodiscard]] bool pending_at(index_type i) const noexcept {
+    const auto it = find_pending(i);
+    return it != pending_.end() && it->first == i;
+  }
+  /// The pending loads that time out when the current step begins (retrieved more than
+  /// load_timeout steps ago), by index.
+  [[nodiscard]] std::vector<index_type> timed_out_loads() const {
+    std::vector<index_type> out;
+    for (const auto& [i, at] : pending_)
+      if (clock_ - at > params_.load_timeout) out.push_back(i);
+    return out;
+  }
+  /// Drops the records of the sorted nodes `gone` and of every node no longer in WM. Never throws.
+  void forget_pending(std::span<const index_type> gone) noexcept {
+    std::erase_if(pending_, [&](const PendingLoad& e) {
+      return place_[e.first] != static_cast<std::uint8_t>(Place::wm) ||
+             std::binary_search(gone.begin(), gone.end(), e.first);
+    });
+  }
+  /// Records `fresh` (WM nodes retrieved in the current step) as pending, stamped with the current
+  /// step. Never throws when pending_ has room for them (reserve first).
+  void add_pending(std::span<const index_type> fresh) noexcept {
+    for (index_type i : fresh) pending_.emplace_back(i, clock_);
+    std::sort(pending_.begin(), pending_.end());
   }
 
   /// Validates a change set against the current regions (plus `extra`, a node about to be tracked
@@ -726,6 +803,7 @@ class MemoryState {
   Members unplaced_;                      // the pseudo-region no_region
   std::optional<index_type> last_lc_;
   detail::SpatialGrid<index_type> grid_;
+  std::vector<PendingLoad> pending_;  // pending loads, sorted by index (empty with synchronous loads)
 };
 
 }  // namespace memory

@@ -17,6 +17,10 @@
 // The host runs its loop-closure search over candidates() BEFORE calling step() with the result
 // (the highest hypothesis); nodes retrieved by step() therefore become candidates from the next
 // step on, which is when RTAB-Map and the paper use them.
+// Asynchronous loads (MemoryParams::load_timeout = k >= 1; docs/integration.md): the retrieved
+// nodes are pending loads — in WM, never candidates — until confirm_loaded() or load_failed()
+// (back to LTM); every step first moves the loads retrieved more than k steps ago and still
+// pending back to LTM (Decision::expired). Synchronous loads (k = 0, the default) skip all of it.
 //
 // Regions. Every node has a region id or `no_region` (nodes the clusterer/labeller has not placed
 // yet). Unplaced nodes live in the pseudo-region `no_region`, which ranks with score 0 and the
@@ -195,14 +199,21 @@ class WorkingMemory {
         throw invalid_argument("step: highest hypothesis " +
                                std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) + " is in " +
                                std::string(to_string(state_.place_at(h))) + ", not in WM");
+      if (state_.pending_at(h))
+        throw invalid_argument("step: highest hypothesis " +
+                               std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) +
+                               " is a pending load, not a candidate");
     }
     prepare_scores(in.region_scores());
     if (in.region_changes()) state_.validate_changes(*in.region_changes(), v);
 
     // Forward phase: every change is recorded by the journal, which undoes them all if anything
     // below throws (and clears the plan in any case).
+    const std::vector<index_type> timed_out = state_.timed_out_loads();  // empty with synchronous loads
+
     plan_.clear();
     Journal journal(state_, &plan_);
+    expire_loads(timed_out, journal);
     if (in.region_changes()) journal.reserve(*in.region_changes());
     if (state_.ensure_bucket(no_region)) journal.new_bucket(no_region);
     state_.track_stm(v, no_region);
@@ -226,6 +237,7 @@ class WorkingMemory {
     for (index_type i : plan_.retrieved_) d.retrieved.push_back(g.id_at(i));
     for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
     for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
+    prepare_pending(timed_out, d);
 
     journal.reserve_stamps(plan_.transferred_.size() + plan_.refreshed_.size());
     for (index_type i : plan_.retrieved_) {
@@ -235,6 +247,7 @@ class WorkingMemory {
     for (index_type i : plan_.transferred_) journal.transferred(state_.wm_to_ltm(i));
     for (index_type i : plan_.refreshed_)
       if (state_.place_at(i) == Place::wm) journal.restamped(i, state_.restamp(i, state_.clock_));
+    commit_pending(timed_out);  // nothing below throws
     if (in.loop_closure_accepted()) state_.last_lc_ = v;
     ++state_.clock_;
     // Commit (nothing below throws): drop the records of regions emptied by the changes.
@@ -332,6 +345,7 @@ class WorkingMemory {
     for (index_type i : out) t.wm_to_ltm(i);
     for (index_type i : want)
       if (t.place_at(i) == Place::ltm) t.ltm_to_wm(i);
+    t.forget_pending({});  // a pending load moved to LTM is no longer pending
     state_.swap_state(t);
   }
 
@@ -384,11 +398,86 @@ class WorkingMemory {
     }
     t.stm_.swap(order);
     if (s.last_loop_closure) t.last_lc_ = t.checked_index(*s.last_loop_closure);
+    import_pending(t, s);
     t.link_all();
     state_.swap_state(t);
   }
 
+  // ---- asynchronous loads (MemoryParams::load_timeout >= 1) ----
+  // step() retrieves nodes as pending loads (Decision::retrieved): in WM, counted against the
+  // capacity, never candidates. The host reports each load's outcome with one of the calls below,
+  // between steps or between its candidate search and step(); a load not reported within
+  // load_timeout steps is dropped back to LTM (Decision::expired). A pending node the policy
+  // transfers is no longer pending (the host cancels its load).
+
+  [[nodiscard]] bool async_loads() const noexcept { return state_.async_loads(); }
+  [[nodiscard]] std::size_t pending_count() const noexcept { return state_.pending_count(); }
+  [[nodiscard]] bool is_pending(id_type id) const noexcept { return state_.is_pending(id); }
+  [[nodiscard]] std::vector<id_type> pending_loads() const { return state_.pending_loads(); }
+
+  /// The host has loaded these pending nodes: from now on they are candidates. Throws, changing
+  /// nothing: invalid_argument with synchronous loads, for a node that is not a pending load (never
+  /// retrieved, already confirmed or failed, timed out, transferred) or listed twice; unknown_id for
+  /// a node the memory does not track. O(k log k + P) for k nodes, P pending loads.
+  void confirm_loaded(std::span<const id_type> ids) {
+    const std::vector<index_type> idx = pending_indexes("confirm_loaded", ids);
+    state_.forget_pending(idx);
+  }
+  /// The host could not load these pending nodes: they go back to LTM (no longer in WM, not
+  /// candidates; every region count follows). Throws as confirm_loaded, changing nothing.
+  /// O(k log |WM| + P).
+  void load_failed(std::span<const id_type> ids) {
+    const std::vector<index_type> idx = pending_indexes("load_failed", ids);
+    for (index_type i : idx) (void)state_.wm_to_ltm(i);
+    state_.forget_pending(idx);
+  }
+
  private:
+  /// Graph indexes of `ids`, sorted, after checking that each is a pending load, listed once.
+  [[nodiscard]] std::vector<index_type> pending_indexes(const char* call, std::span<const id_type> ids) const {
+    auto name = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
+    if (!state_.async_loads())
+      throw invalid_argument(std::string(call) +
+                             ": the memory loads synchronously (MemoryParams::load_timeout = 0): no load is pending");
+    std::vector<index_type> idx;
+    idx.reserve(ids.size());
+    for (id_type id : ids) {
+      const index_type i = state_.checked_index(id);
+      if (!state_.pending_at(i))
+        throw invalid_argument(std::string(call) + ": node " + name(id) + " is not a pending load (it is in " +
+                               std::string(to_string(state_.place_at(i))) + ")");
+      idx.push_back(i);
+    }
+    std::sort(idx.begin(), idx.end());
+    const auto twice = std::adjacent_find(idx.begin(), idx.end());
+    if (twice != idx.end())
+      throw invalid_argument(std::string(call) + ": node " + name(state_.graph().id_at(*twice)) + " listed twice");
+    return idx;
+  }
+  /// Import: the snapshot's pending loads into t (whose nodes are tracked). Throws format_error.
+  static void import_pending(State& t, const MemorySnapshot<id_type>& s) {
+    if (s.pending.empty()) return;
+    if (!t.async_loads())
+      throw format_error("memory state: pending loads listed but the params load synchronously (load_timeout 0)");
+    auto name = [](id_type id) { return std::to_string(static_cast<std::int64_t>(id)); };
+    std::vector<typename State::PendingLoad> p;
+    p.reserve(s.pending.size());
+    for (const auto& [id, at] : s.pending) {
+      if (!t.knows(id) || t.place_of(id) != Place::wm)
+        throw format_error("memory state: pending load " + name(id) + " is not a WM node");
+      if (at >= s.clock)
+        throw format_error("memory state: pending load " + name(id) + " retrieved at step " + std::to_string(at) +
+                           ", not before the clock " + std::to_string(s.clock));
+      p.emplace_back(t.checked_index(id), at);
+    }
+    std::sort(p.begin(), p.end());
+    const auto twice =
+        std::adjacent_find(p.begin(), p.end(), [](const auto& a, const auto& b) { return a.first == b.first; });
+    if (twice != p.end())
+      throw format_error("memory state: pending load " + name(t.graph().id_at(twice->first)) + " listed twice");
+    t.pending_.swap(p);
+  }
+
   /// The undo log of one mutating call (strong guarantee), as the clusterer's: each change is
   /// recorded right after it is made, into buffers reserved before the first change (recording
   /// never throws), and the destructor undoes every recorded change in reverse order unless
@@ -425,6 +514,9 @@ class WorkingMemory {
       ++transferred_;
     }
     void restamped(index_type i, std::uint64_t old) noexcept { restamped_.emplace_back(i, old); }
+    /// Room for the pending loads that time out (call before the first).
+    void reserve_expired(std::size_t n) { expired_.reserve(n); }
+    void expired(index_type i, std::uint64_t entered) noexcept { expired_.emplace_back(i, entered); }
     void commit() noexcept { committed_ = true; }
     /// (node, previous region) of every region change, in order.
     [[nodiscard]] const std::vector<std::pair<index_type, RegionId>>& region_log() const noexcept { return regions_; }
@@ -440,6 +532,7 @@ class WorkingMemory {
       for (auto it = regions_.rbegin(); it != regions_.rend(); ++it) s_.set_region(it->first, it->second);
       if (tracked_) s_.untrack_newest_stm();
       for (RegionId r : buckets_) s_.drop_if_empty(r);
+      for (auto it = expired_.rbegin(); it != expired_.rend(); ++it) s_.ltm_to_wm(it->first, it->second);
     }
 
     State& s_;
@@ -448,12 +541,36 @@ class WorkingMemory {
     std::vector<std::pair<index_type, RegionId>> regions_;         // (node, previous region)
     std::vector<std::uint64_t> stamps_;                            // WM-entry step of each transferred node
     std::vector<std::pair<index_type, std::uint64_t>> restamped_;  // (node, previous WM-entry step)
+    std::vector<std::pair<index_type, std::uint64_t>> expired_;    // (timed-out load, its WM-entry step)
     std::optional<index_type> entered_;                            // node moved STM -> WM
     std::size_t retrieved_ = 0, transferred_ = 0;                  // plan entries applied
     bool tracked_ = false;                                         // the new node was tracked
     bool committed_ = false;
   };
 
+  /// Asynchronous loads, before the plan is applied: lists the timed-out loads in d.expired and
+  /// makes room for this step's loads in the pending list (allocates; the journal undoes the step
+  /// if this throws). A no-op with synchronous loads.
+  void prepare_pending(std::span<const index_type> timed_out, decision_type& d) {
+    if (!state_.async_loads()) return;
+    d.expired.reserve(timed_out.size());
+    for (index_type i : timed_out) d.expired.push_back(state_.graph().id_at(i));
+    state_.pending_.reserve(state_.pending_.size() + plan_.retrieved_.size());
+  }
+  /// Asynchronous loads, once the plan is applied: drops the records of the timed-out and the
+  /// transferred loads, records this step's loads as pending. Never throws (prepare_pending made
+  /// room). A no-op with synchronous loads.
+  void commit_pending(std::span<const index_type> timed_out) noexcept {
+    if (!state_.async_loads()) return;
+    state_.forget_pending(timed_out);
+    state_.add_pending(plan_.retrieved_);
+  }
+  /// Moves the timed-out pending loads (sorted indexes) to LTM, recorded in the journal. Their
+  /// records stay until the step commits (MemoryState::forget_pending).
+  void expire_loads(std::span<const index_type> timed_out, Journal& journal) {
+    journal.reserve_expired(timed_out.size());
+    for (index_type i : timed_out) journal.expired(i, state_.wm_to_ltm(i));
+  }
   void prepare_scores(std::span<const ScoredRegion> scores) {
     by_id_.assign(scores.begin(), scores.end());
     for (const ScoredRegion& s : by_id_) {
