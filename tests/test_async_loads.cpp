@@ -279,3 +279,46 @@ TEST_CASE("async loads: synchronous mode refuses the calls; JSON keeps the pendi
   CHECK_THROWS_AS(io::load_memory(unsync, back, io::LoadParams::adopt), format_error);
   CHECK(back.snapshot() == before);
 }
+
+TEST_CASE("localize_step: a memory step that adds no node keeps every invariant", "[localize]") {
+  rc::prop("localization", [] {
+    MemoryParams p;
+    p.capacity = *rc::gen::inRange<std::size_t>(3, 12);
+    p.stm_size = *rc::gen::inRange<std::size_t>(0, 4);
+    p.max_loads = *rc::gen::inRange<std::size_t>(0, 5);
+    p.load_timeout = *rc::gen::inRange<std::size_t>(0, 2);
+    World w;
+    Memory m(w.g, p);
+    for (int s = 0; s < 40; ++s) (void)step(m, w, w.add(*rc::gen::inRange(0, 4)), std::nullopt);
+    const std::size_t tracked = m.size();
+    const Ids stm = m.stm_nodes();
+    const int queries = *rc::gen::inRange(5, 40);
+    for (int q = 0; q < queries; ++q) {
+      const Id anchor = w.ids[*rc::gen::inRange<std::size_t>(0, w.ids.size())];
+      const Ids cand = m.candidates();
+      std::optional<Id> h;
+      if (!cand.empty() && *rc::gen::arbitrary<bool>()) h = cand[*rc::gen::inRange<std::size_t>(0, cand.size())];
+      const RegionId r = static_cast<RegionId>(*rc::gen::inRange(0, 36));
+      std::vector<ScoredRegion> scores{{r, 0.9f}};
+      if (const Ids pend = m.pending_loads(); !pend.empty())
+        refused<invalid_argument>(
+            m, [&] { (void)m.localize_step(StepInput<Id>(anchor).with_scores(scores).with_hypothesis(pend.front())); });
+      refused<unknown_id>(m, [&] { (void)m.localize_step(StepInput<Id>(Id{100000}).with_scores(scores)); });
+      const auto clock = m.state().clock();
+      const auto d = m.localize_step(StepInput<Id>(anchor).with_scores(scores).with_hypothesis(h));
+      RC_ASSERT(!d.entered_wm);
+      RC_ASSERT(m.size() == tracked);   // no node added
+      RC_ASSERT(m.stm_nodes() == stm);  // STM untouched
+      RC_ASSERT(m.state().clock() == clock + 1);
+      for (Id id : d.retrieved) RC_ASSERT(m.is_in(id, Place::wm));
+      for (Id id : d.transferred) RC_ASSERT(m.is_in(id, Place::ltm));
+      if (p.load_timeout == 0) {
+        const Ids after = m.candidates();
+        for (Id id : d.retrieved) RC_ASSERT(std::find(after.begin(), after.end(), id) != after.end());
+      } else {
+        m.confirm_loaded(d.retrieved);
+      }
+      check_invariants(m, w);
+    }
+  });
+}

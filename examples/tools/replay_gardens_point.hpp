@@ -9,6 +9,7 @@ constexpr const char* gardens_point_usage =
     "                        [--map day_left] [--wm-size 20] [--policies rtabmap,proximity,region,unbounded]\n"
     "                        [--seed S] [--threshold 0.80] [--match-window 2] [--metres-per-unit 100]\n"
     "                        [--epochs E] [--predictor mlp|default] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n"
+    "                        [--localization (the walk adds no node: RegionMemory::localize per image)]\n"
     "--predictor default (the default): the shipped default model (predict/adaptive.hpp: per-region nearest\n"
     "neighbours within a fixed budget of 1024 samples, adapting to the walk's condition without labels);\n"
     "--predictor mlp: the paper's head.\n"
@@ -87,6 +88,7 @@ int run_gardens_point(const std::vector<std::string>& args) {
     else if (f == "--report") report = value();
     else if (f == "--svg") svg = value();
     else if (f == "--no-progress") progress = false;
+    else if (f == "--localization") prm.localization = true;
     else if (budget_flag(f, value, prm.budget)) {
     } else usage_error("--gardens-point: unknown or unsupported argument '" + f + "'\n" + gardens_point_usage);
   }

@@ -16,6 +16,10 @@
 // add_keyframe() and decide() the keyframe is pending: add_loop_closure() folds the clusterer's
 // changes into the pending step; outside a keyframe they reach the memory at once.
 //
+// Localization mode. localize() runs one query against a fixed map (prediction, EMA, the memory
+// step on an anchor node) and adds no node. Asynchronous loads (params.memory.load_timeout >= 1):
+// decide() returns its loads as pending; confirm_loaded() / load_failed() report them.
+//
 // Region labelling. `clustering` (default): the clusterer places each node and moves nodes when a
 // loop closure joins regions (paper §3). `prediction`: no clusterer runs; a node's region is the
 // argmax of the smoothed prediction, or the region the host names (KeyframeOptions::region) —
@@ -352,6 +356,58 @@ class RegionMemory {
     return d;
   }
 
+  // ---- localization mode (a fixed map: RTAB-Map's Mem/IncrementalMemory=false) ----
+
+  /// What localize() produced.
+  struct Localization {
+    decision_type decision;                ///< the memory step's moves (nothing enters WM from STM)
+    std::vector<id_type> candidates;       ///< WM after the step, pending loads excluded: search these
+    std::span<const ScoredRegion> scores;  ///< the smoothed prediction (valid until the next call)
+    id_type anchor;                        ///< the node the step stood on
+  };
+  /// One query against the fixed map, adding no node: predicts and smooths the descriptor's region
+  /// scores (as add_keyframe does), then runs the memory step (WorkingMemory::localize_step) on an
+  /// anchor — `hypothesis` when given (the host's best match of the previous query: its feedback
+  /// drives hypothesis retrieval, and it is the step's highest hypothesis), else the map node
+  /// nearest `pose_estimate` (a scan of the map, O(n), made only without a hypothesis), else the
+  /// previous anchor, else the newest
+  /// node — and returns the candidates for this query's search: the loads of this step are among
+  /// them when loads are synchronous. Errors, nothing changed: invalid_argument (a keyframe is
+  /// pending; the memory knows no node; a hypothesis that is not a candidate), unknown_id,
+  /// dimension_mismatch / non_finite_value (descriptor), non_finite_value (pose estimate), what the
+  /// memory step throws.
+  Localization localize(std::span<const float> descriptor,
+                        std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
+                        std::optional<id_type> hypothesis = std::nullopt) {
+    if (pending_) throw invalid_argument("RegionMemory::localize: a keyframe is pending (call decide() first)");
+    if (memory_->size() == 0) throw invalid_argument("RegionMemory::localize: the map is empty");
+    const id_type anchor = localization_anchor(pose_estimate, hypothesis);
+    const bool ready = detail::predictor_ready(predictor_);
+    if (ready) {
+      next_ema_ = ema_;
+      next_ema_.update(predictor_.predict(descriptor));
+    }
+    const auto& scores = ready ? next_ema_.scores() : ema_.scores();
+    Localization out{memory_->localize_step(memory::StepInput<id_type>(anchor)
+                                                .with_hypothesis(hypothesis)
+                                                .with_scores(ready ? std::span<const ScoredRegion>(scores)
+                                                                   : std::span<const ScoredRegion>())),
+                     {},
+                     {},
+                     anchor};
+    if (ready) std::swap(ema_, next_ema_);
+    anchor_ = anchor;
+    commit_step();
+    out.candidates = memory_->candidates();
+    out.scores = ready ? std::span<const ScoredRegion>(ema_.scores()) : std::span<const ScoredRegion>();
+    return out;
+  }
+  Localization localize(const std::vector<float>& descriptor,
+                        std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
+                        std::optional<id_type> hypothesis = std::nullopt) {
+    return localize(std::span<const float>(descriptor), pose_estimate, hypothesis);
+  }
+
   // ---- asynchronous loads (params.memory.load_timeout >= 1; memory/params.hpp) ----
   // decide() returns the nodes to load (Decision::retrieved) as pending loads: in WM, never
   // candidates, until the host reports each outcome here (any time its call sequence allows, also
@@ -648,6 +704,39 @@ class RegionMemory {
     journal_.clear();
   }
 
+  /// localize()'s anchor (see there). Throws non_finite_value for a non-finite pose estimate,
+  /// unknown_id for an untracked hypothesis.
+  [[nodiscard]] id_type localization_anchor(const std::optional<typename graph_type::position_type>& pose,
+                                            std::optional<id_type> hypothesis) const {
+    if (hypothesis) {
+      (void)memory_->place_of(*hypothesis);  // unknown_id
+      return *hypothesis;
+    }
+    if (pose) {
+      for (std::size_t c = 0; c < static_cast<std::size_t>(pose->size()); ++c)
+        if (!std::isfinite(static_cast<double>((*pose)[c])))
+          throw non_finite_value("RegionMemory::localize: pose estimate is not finite");
+      std::optional<id_type> best;
+      double best_d = 0;
+      for (std::size_t k = 0; k < graph_->size(); ++k) {
+        const id_type id = graph_->id_at(static_cast<typename graph_type::index_type>(k));
+        if (!memory_->knows(id)) continue;
+        const double d = squared_distance(Metric{}, *pose, graph_->position(id));
+        if (!best || d < best_d) {
+          best = id;
+          best_d = d;
+        }
+      }
+      return *best;
+    }
+    if (anchor_ && memory_->knows(*anchor_)) return *anchor_;
+    for (std::size_t k = graph_->size(); k-- > 0;) {
+      const id_type id = graph_->id_at(static_cast<typename graph_type::index_type>(k));
+      if (memory_->knows(id)) return id;
+    }
+    throw invalid_argument("RegionMemory::localize: the map is empty");
+  }
+
   [[nodiscard]] std::span<const ScoredRegion> step_scores() const noexcept {
     return scored_ ? std::span<const ScoredRegion>(ema_.scores()) : std::span<const ScoredRegion>();
   }
@@ -659,6 +748,7 @@ class RegionMemory {
   predict::EmaFilter ema_, next_ema_;
   std::unique_ptr<memory_type> memory_;  // over *graph_
   std::optional<id_type> pending_, previous_;
+  std::optional<id_type> anchor_;  // localize(): the previous query's anchor
   changes_type changes_;
   bool scored_ = false;           // the pending keyframe has scores (the predictor was ready)
   std::vector<bool> announced_;   // prediction labelling: regions the memory has been told of

@@ -163,6 +163,31 @@ class PyRegionMemory {
         },
         rm_);
   }
+  py::dict localize(const py::object& descriptor, const py::object& pose, std::optional<Id> hypothesis) {
+    std::optional<Eigen::Vector2d> p;
+    if (!pose.is_none()) {
+      const auto a = py::cast<DoubleIn>(pose);
+      if (a.ndim() != 1 || a.shape(0) != 2) throw rm::invalid_argument("localize: pose: expected 2 coordinates");
+      p = Eigen::Vector2d(a.at(0), a.at(1));
+    }
+    FloatIn d;
+    std::span<const float> ds;
+    if (!descriptor.is_none()) {
+      d = py::cast<FloatIn>(descriptor);
+      ds = vector_span(d, "localize: descriptor");
+    }
+    return std::visit(
+        [&](auto& r) {
+          auto loc = r.localize(ds, p, hypothesis);
+          py::dict out;
+          out["decision"] = py::cast(std::move(loc.decision));
+          out["candidates"] = ids_to_numpy(loc.candidates);
+          out["scores"] = scores_to_numpy(loc.scores);
+          out["anchor"] = loc.anchor;
+          return out;
+        },
+        rm_);
+  }
   bool add_loop_closure(Id a, Id b) {
     return std::visit([&](auto& r) { return r.add_loop_closure(a, b); }, rm_);
   }
@@ -334,7 +359,11 @@ void bind_loop(py::class_<PyRegionMemory>& c) {
            "candidates. Raises ValueError (nothing changed) for an id that is not a pending load or is listed twice.")
       .def("load_failed", &PyRegionMemory::load_failed, py::arg("ids"),
            "Asynchronous loads: these pending loads failed; they go back to LTM. Raises as confirm_loaded.")
-      .def("pending_loads", &PyRegionMemory::pending_loads, "Asynchronous loads: the pending loads, oldest first.");
+      .def("pending_loads", &PyRegionMemory::pending_loads, "Asynchronous loads: the pending loads, oldest first.")
+      .def("localize", &PyRegionMemory::localize, py::arg("descriptor") = py::none(), py::kw_only(),
+           py::arg("pose") = py::none(), py::arg("hypothesis") = py::none(),
+           "Localization mode: one query against the fixed map, adding no node (RegionMemory::localize). Returns "
+           "{'decision': Decision, 'candidates': ids to search, 'scores': smoothed scores, 'anchor': id}.");
 }
 
 void bind_state(py::class_<PyRegionMemory>& c) {

@@ -205,3 +205,27 @@ def test_asynchronous_loads_confirm_and_fail():
                 memory.load_failed(rest[:1])
         assert memory.sizes()["wm"] <= 20
     assert failed > 0 and len(memory.pending_loads()) == 0
+
+
+def test_localization_adds_no_node_and_feeds_the_hypothesis_back():
+    """localize(): a memory step per query against the fixed map; no node is added."""
+    pos, desc = loop_walk()
+    memory = rm.RegionMemory(None, capacity=20, stm_size=3)
+    drive(memory, pos[:120], desc[:120])
+    n = len(memory.ids())
+    with pytest.raises(ValueError, match="not a candidate"):
+        memory.localize(desc[0], hypothesis=int(memory.memory_ids("ltm")[0]))
+    assert len(memory.ids()) == n
+    feedback = None
+    found = 0
+    for i in range(120, 240):
+        loc = memory.localize(desc[i], pose=pos[i] if feedback is None else None, hypothesis=feedback)
+        assert isinstance(loc["decision"], rm.Decision)
+        cand = loc["candidates"]
+        assert set(cand) <= set(memory.memory_ids("wm"))
+        assert feedback is None or loc["anchor"] == feedback
+        feedback = int(cand[np.argmin(np.linalg.norm(desc[cand] - desc[i], axis=1))]) if len(cand) else None
+        found += feedback is not None and bool(np.linalg.norm(pos[feedback] - pos[i]) < 3.0)
+        assert memory.sizes()["wm"] <= 20
+    assert len(memory.ids()) == n and memory.sizes()["stm"] == 3
+    assert found > 60

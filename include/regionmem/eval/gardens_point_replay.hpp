@@ -24,6 +24,13 @@
 // each session starting in its own odometry frame at the origin (both walks start at the same
 // place, as the market sessions do); an accepted closure re-anchors it.
 //
+// Localization mode (`localization`, `--localization`): the walk adds no node. Each walk image
+// is one RegionMemory::localize() query against the map — its prediction smoothed, the memory step
+// on an anchor (the previous image's best candidate, its hypothesis feedback; the first image: the
+// map node nearest its odometry pose) — then searched over the candidates the step leaves; an
+// accepted match re-anchors the odometry but adds no link. nodes_added counts the nodes the
+// walk added to the map (0 in this mode).
+//
 // Headline (threshold-free): per policy, on how many walk images the best WM candidate is a true
 // match (`wm_top1_true`); next to it the correct / false accepts at the threshold.
 //
@@ -83,6 +90,7 @@ struct GardensPointParams {
   double odometry_heading_noise = 0.002;  ///< rad per sqrt(metre)
   double odometry_scale_noise = 0.01;     ///< relative, per step
   ReplayBudget budget{};                  ///< the step's load budget, the controls' settings (replay.hpp)
+  bool localization = false;              ///< the walk in localization mode (see the file comment)
 
   void validate() const {
     if (wm_size == 0) throw invalid_argument("GardensPointParams: wm_size must be >= 1");
@@ -112,6 +120,7 @@ struct GardensPointImage {
 struct GardensPointRun {
   PolicyRun run;                 ///< the synthetic replays' fields (one event: the whole walk)
   std::size_t wm_top1_true = 0;  ///< walk images whose best WM candidate is a true match
+  std::size_t nodes_added = 0;   ///< nodes the walk added to the map (0 in localization mode)
   std::vector<GardensPointImage> images;
 };
 
@@ -164,6 +173,49 @@ template <class P>
   }
 }
 
+/// Localization mode: walk images map_count.. as localize() queries (see the file comment).
+template <class RM>
+void localize_walk(RM& rm, Odometry& odo, Tally& tally, GardensPointRun& out, const std::vector<GroundTruthNode>& nodes,
+                   const GroundTruth& gt, std::size_t map_count, const DescriptorTable& raw,
+                   const DescriptorTable& desc, const std::vector<RegionId>& truth, const GardensPointParams& prm,
+                   const ReplayProgress& progress) {
+  std::optional<ReplayId> feedback;
+  for (std::size_t v = map_count; v < nodes.size(); ++v) {
+    const auto t0 = std::chrono::steady_clock::now();
+    adapt_to_condition(rm.predictor(), nodes, v, map_count, raw.at(v));
+    rm.predictor().set_step(v, truth[v]);
+    const Eigen::Vector2d pose = odo.advance(nodes, v).first;
+    const auto loc = rm.localize(raw.at(v), feedback ? std::nullopt : std::optional<Eigen::Vector2d>(pose), feedback);
+    book_top1(tally, loc.scores, truth[v]);
+    GardensPointImage img;
+    SearchResult best;
+    for (ReplayId c : loc.candidates) {
+      best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
+      tally.candidate(gt, v, static_cast<std::size_t>(c));
+      img.match_in_wm = img.match_in_wm || gt.is_match(v, static_cast<std::size_t>(c));
+    }
+    tally.candidates_compared += best.compared;
+    img.best = best.best;
+    img.best_similarity = best.similarity;
+    img.best_true = best.best >= 0 && gt.is_match(v, static_cast<std::size_t>(best.best));
+    out.wm_top1_true += img.best_true;
+    img.accepted = best.best >= 0 && best.similarity >= prm.similarity_threshold;
+    if (img.accepted) {
+      const auto h = static_cast<std::size_t>(best.best);
+      odo.reanchor(rm.graph().node(best.best).position);
+      tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
+      out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+    }
+    feedback = best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt;
+    tally.loaded(loc.decision.retrieved.size());
+    tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+    tally.wm(best.compared);
+    out.images.push_back(img);
+    if (progress) progress(out.run.name, v + 1 - map_count, nodes.size() - map_count);
+  }
+  out.nodes_added = rm.graph().size() - map_count;
+}
+
 template <class Predictor, class Policy>
 GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy, const ReplayRow& row,
                                          const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt,
@@ -194,6 +246,11 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     for (std::size_t v = map_count > prm.wm_size ? map_count - prm.wm_size : 0; v < map_count; ++v)
       last.push_back(static_cast<ReplayId>(v));
     rm.set_working_memory(last);
+  }
+  if (prm.localization) {
+    localize_walk(rm, odo, tally, out, nodes, gt, map_count, raw, desc, truth, prm, progress);
+    finish_run(out.run, tally);
+    return out;
   }
   for (std::size_t v = map_count; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -231,6 +288,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     out.images.push_back(img);
     if (progress) progress(name, v + 1 - map_count, nodes.size() - map_count);
   }
+  out.nodes_added = rm.graph().size() - map_count;
   finish_run(out.run, tally);
   return out;
 }

@@ -125,6 +125,7 @@ inline void add_online_json(nlohmann::json& j, const OnlineResult& r, const Onli
                         {"accepted", im.accepted}});
     nlohmann::json row = policy_run_json(p);
     row["wm_top1_true"] = g.wm_top1_true;
+    if (g.nodes_added != g.images.size()) row["nodes_added"] = g.nodes_added;  // absent: one per walk image
     row["images"] = std::move(images);
     pol[p.name] = std::move(row);
   }

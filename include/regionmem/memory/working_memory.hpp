@@ -403,6 +403,46 @@ class WorkingMemory {
     state_.swap_state(t);
   }
 
+  /// Localization (a fixed map): one memory step that adds no node. `in.node()` is the anchor, a
+  /// tracked node standing for where the robot is (the host's last localized node, or the map node
+  /// nearest its pose estimate): the parts use it as the step's node (its neighbourhood, its
+  /// position). Nothing enters STM, nothing leaves it; the plan is applied as in step() (loads,
+  /// transfers, refreshes; asynchronous loads time out as in step()) and the clock advances. An
+  /// accepted loop closure records the hypothesis as the last loop closure. Throws, changing
+  /// nothing: unknown_id for an anchor or hypothesis the memory does not track; invalid_argument
+  /// for region changes, a hypothesis that is not a candidate, a closure accepted without a
+  /// hypothesis, bad scores (as step()); anything a policy part throws.
+  decision_type localize_step(const StepInput<id_type>& in) {
+    (void)state_.checked_index(in.node());
+    if (in.region_changes() && !in.region_changes()->empty())
+      throw invalid_argument("localize_step: a localization step changes no region");
+    if (in.loop_closure_accepted() && !in.highest_hypothesis())
+      throw invalid_argument("localize_step: loop closure accepted without a highest hypothesis");
+    std::optional<index_type> h;
+    if (in.highest_hypothesis()) {
+      h = state_.checked_index(*in.highest_hypothesis());
+      if (state_.place_at(*h) != Place::wm || state_.pending_at(*h))
+        throw invalid_argument("localize_step: highest hypothesis " +
+                               std::to_string(static_cast<std::int64_t>(*in.highest_hypothesis())) +
+                               " is not a candidate");
+    }
+    prepare_scores(in.region_scores());
+    const std::vector<index_type> timed_out = state_.timed_out_loads();
+    plan_.clear();
+    Journal journal(state_, &plan_);
+    expire_loads(timed_out, journal);
+    const StepContext<Graph> ctx(state_, in, std::nullopt, ranked_, by_id_);
+    policy.plan(ctx, plan_);
+    decision_type d = planned_decision();
+    prepare_pending(timed_out, d);
+    apply_plan_logged(journal);
+    commit_pending(timed_out);
+    if (in.loop_closure_accepted()) state_.last_lc_ = h;
+    ++state_.clock_;
+    journal.commit();
+    return d;
+  }
+
   // ---- asynchronous loads (MemoryParams::load_timeout >= 1) ----
   // step() retrieves nodes as pending loads (Decision::retrieved): in WM, counted against the
   // capacity, never candidates. The host reports each load's outcome with one of the calls below,
@@ -548,6 +588,29 @@ class WorkingMemory {
     bool committed_ = false;
   };
 
+  /// The plan's moves as a Decision (no entered_wm). Allocates.
+  [[nodiscard]] decision_type planned_decision() const {
+    const Graph& g = state_.graph();
+    decision_type d;
+    d.retrieved.reserve(plan_.retrieved_.size());
+    d.transferred.reserve(plan_.transferred_.size());
+    d.immune.reserve(plan_.immune_.size());
+    for (index_type i : plan_.retrieved_) d.retrieved.push_back(g.id_at(i));
+    for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
+    for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
+    return d;
+  }
+  /// Applies the plan (loads, transfers, refreshes), each recorded in the journal.
+  void apply_plan_logged(Journal& journal) {
+    journal.reserve_stamps(plan_.transferred_.size() + plan_.refreshed_.size());
+    for (index_type i : plan_.retrieved_) {
+      state_.ltm_to_wm(i);
+      journal.retrieved();
+    }
+    for (index_type i : plan_.transferred_) journal.transferred(state_.wm_to_ltm(i));
+    for (index_type i : plan_.refreshed_)
+      if (state_.place_at(i) == Place::wm) journal.restamped(i, state_.restamp(i, state_.clock_));
+  }
   /// Asynchronous loads, before the plan is applied: lists the timed-out loads in d.expired and
   /// makes room for this step's loads in the pending list (allocates; the journal undoes the step
   /// if this throws). A no-op with synchronous loads.
