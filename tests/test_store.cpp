@@ -880,3 +880,21 @@ TEST_CASE("store: removals, a merge and weights are committed, and a reopened st
   }
   REQUIRE(doc(*rm) == doc(ref.rm));
 }
+
+TEST_CASE("store: a map with asynchronous loads is refused (the store keeps no pending loads)", "[store][hostile]") {
+  const TempDir tmp("async");
+  RegionMemoryParams p = params();
+  p.memory.load_timeout = 1;
+  try {
+    (void)open_map(tmp.file("map.rmdb"), p);
+    FAIL("an asynchronous map was stored");
+  } catch (const invalid_argument& e) {
+    CHECK(std::string(e.what()).find("asynchronous loads cannot be stored") != std::string::npos);
+  }
+  Memory rm(p);
+  const auto n = node_at(1, 0);
+  (void)rm.add_keyframe(n, descriptor_of(n));
+  (void)rm.decide(std::nullopt, false);
+  auto store = std::make_unique<Store>(tmp.file("other.rmdb"));
+  CHECK_THROWS_AS(Stored(std::move(rm), std::move(store)), invalid_argument);
+}

@@ -21,6 +21,7 @@ inline constexpr const char* budget_usage =
     "  budget: [--max-loads K (LTM loads per step, every mode; 0 = uncapped, the paper's setting)]\n"
     "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
     "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
+    "          [--load-delay D (asynchronous loads, each a candidate D steps after a synchronous one; 0 = synchronous)]\n"
     "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
     "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
     "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
@@ -28,7 +29,7 @@ inline constexpr const char* budget_usage =
 /// The budget flags (each takes a value).
 inline const std::set<std::string>& budget_flags() {
   static const std::set<std::string> flags{"--max-loads", "--region-order", "--control-seed", "--raised-retrieved",
-                                           "--raised-local-retrieved"};
+                                           "--raised-local-retrieved", "--load-delay"};
   return flags;
 }
 
@@ -54,6 +55,7 @@ inline bool set_budget_flag(const std::string& f, const std::string& v, rm::eval
   else if (f == "--control-seed") b.control_seed = to_count(f, v);
   else if (f == "--raised-retrieved") b.raised_retrieved = to_count(f, v);
   else if (f == "--raised-local-retrieved") b.raised_local_retrieved = to_count(f, v);
+  else if (f == "--load-delay") b.load_delay = to_count(f, v);
   else return false;
   return true;
 }
@@ -66,11 +68,14 @@ inline void budget_from_args(const cli::Args& a, rm::eval::ReplayBudget& b) {
 
 /// The report's "budget" parameters.
 inline nlohmann::json budget_json(const rm::eval::ReplayBudget& b) {
-  return {{"max_loads", b.max_loads},
-          {"uncapped", b.max_loads == 0},
-          {"region_order", std::string(rm::memory::to_string(b.region_order))},
-          {"control_seed", b.control_seed},
-          {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+  nlohmann::json j{
+      {"max_loads", b.max_loads},
+      {"uncapped", b.max_loads == 0},
+      {"region_order", std::string(rm::memory::to_string(b.region_order))},
+      {"control_seed", b.control_seed},
+      {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
+  if (b.load_delay != 0) j["load_delay"] = b.load_delay;  // absent: synchronous loads
+  return j;
 }
 
 }  // namespace replay_cli

@@ -41,7 +41,8 @@ inline const std::string& gardens_point_usage() {
                     "                        [--seed S] [--threshold 0.80] [--match-window 2] [--metres-per-unit 100]\n" +
                     "                        [--epochs E] [--predictor " +
                     rm::predict::predictor_names_text(rm::predict::in_replay, rm::predict::predictors, "|", "|") +
-                    "] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n";
+                    "] [--report OUT.json] [--svg OUT.svg] [--no-progress]\n"
+                    "                        [--localization (the walk adds no node: RegionMemory::localize per image)]\n";
     rm::predict::for_each_predictor(
         [&](const auto& p) { s += "--predictor " + std::string(p.name) + ": " + std::string(p.label) + "\n"; },
         rm::predict::in_replay);
@@ -133,6 +134,7 @@ inline GardensPointOptions gardens_point_options(const cli::Args& a) {
   o.prm.similarity_threshold = a.number("--threshold", o.prm.similarity_threshold);
   o.prm.metres_per_unit = a.number("--metres-per-unit", o.prm.metres_per_unit);
   o.progress = !a.has("--no-progress");
+  o.prm.localization = a.has("--localization");
   budget_from_args(a, o.prm.budget);
   const std::string protocol = a.get("--protocol", std::string(rm::eval::to_string(GP::replay_protocol)));
   if (protocol != rm::eval::to_string(GP::replay_protocol))
@@ -179,7 +181,7 @@ inline int run_gardens_point(int argc, char** argv) {
   valued.insert(budget_flags().begin(), budget_flags().end());
   GardensPointOptions o;
   try {  // a usage error prints this mode's usage (exit status 2)
-    const cli::Args a(argc, argv, valued, {"--no-progress"});
+    const cli::Args a(argc, argv, valued, {"--no-progress", "--localization"});
     if (a.help()) {
       std::cout << gardens_point_usage() << budget_usage;
       return 0;

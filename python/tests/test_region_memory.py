@@ -199,3 +199,61 @@ def test_removal_and_rehearsal():
     with pytest.raises(ValueError, match="pending"):
         memory.remove_node(3)  # refused while a keyframe is pending
     memory.decide(None, False)
+
+
+def test_asynchronous_loads_confirm_and_fail():
+    """load_timeout >= 1: retrieved nodes are pending (not candidates) until confirmed or failed."""
+    pos, desc = loop_walk()
+    sync = rm.RegionMemory(None, capacity=20)
+    with pytest.raises(ValueError, match="synchronous"):
+        sync.confirm_loaded(np.array([], dtype=np.int64))
+    memory = rm.RegionMemory(None, capacity=20, stm_size=3, load_timeout=2)
+    assert memory.params["load_timeout"] == 2
+    confirmed = failed = 0
+    for i in range(len(pos)):
+        memory.add_keyframe(i, pos[i], descriptor=desc[i])
+        cand = memory.candidates()
+        hyp = int(cand[np.argmin(np.linalg.norm(desc[cand] - desc[i], axis=1))]) if len(cand) else None
+        d = memory.decide(hyp, False)
+        pending = memory.pending_loads()
+        assert set(d.retrieved) <= set(pending)
+        assert not set(pending) & set(memory.candidates())
+        if len(d.retrieved):
+            with pytest.raises(ValueError, match="listed twice"):
+                memory.confirm_loaded(np.array([d.retrieved[0], d.retrieved[0]], dtype=np.int64))
+            half = d.retrieved[: len(d.retrieved) // 2]
+            rest = d.retrieved[len(d.retrieved) // 2:]
+            memory.confirm_loaded(half)
+            memory.load_failed(rest)
+            confirmed += len(half)
+            failed += len(rest)
+            assert set(half) <= set(memory.candidates())
+            assert all(memory.place_of(int(x)) == "ltm" for x in rest)
+            with pytest.raises(ValueError, match="not a pending load"):
+                memory.load_failed(rest[:1])
+        assert memory.sizes()["wm"] <= 20
+    assert failed > 0 and len(memory.pending_loads()) == 0
+
+
+def test_localization_adds_no_node_and_feeds_the_hypothesis_back():
+    """localize(): a memory step per query against the fixed map; no node is added."""
+    pos, desc = loop_walk()
+    memory = rm.RegionMemory(None, capacity=20, stm_size=3)
+    drive(memory, pos[:120], desc[:120])
+    n = len(memory.ids())
+    with pytest.raises(ValueError, match="not a candidate"):
+        memory.localize(desc[0], hypothesis=int(memory.memory_ids("ltm")[0]))
+    assert len(memory.ids()) == n
+    feedback = None
+    found = 0
+    for i in range(120, 240):
+        loc = memory.localize(desc[i], pose=pos[i] if feedback is None else None, hypothesis=feedback)
+        assert isinstance(loc["decision"], rm.Decision)
+        cand = loc["candidates"]
+        assert set(cand) <= set(memory.memory_ids("wm"))
+        assert feedback is None or loc["anchor"] == feedback
+        feedback = int(cand[np.argmin(np.linalg.norm(desc[cand] - desc[i], axis=1))]) if len(cand) else None
+        found += feedback is not None and bool(np.linalg.norm(pos[feedback] - pos[i]) < 3.0)
+        assert memory.sizes()["wm"] <= 20
+    assert len(memory.ids()) == n and memory.sizes()["stm"] == 3
+    assert found > 60

@@ -10,7 +10,7 @@
 //
 // Commit points: the end of every decide(), and every call that changes the state outside a
 // keyframe (add_loop_closure, update_poses, flush_stm, set_working_memory, remove_link,
-// remove_node, merge_nodes, set_weight, add_weight, sync()). A commit
+// remove_node, merge_nodes, set_weight, add_weight, localize(), sync()). A commit
 // writes what the ChangeLog (change_log.hpp; the RegionMemory's listener while a store is
 // attached) recorded since the previous one. Calls that change the state without a commit of
 // their own (predictor(), observe(), new_condition(), start_session()) are written by the next one.
@@ -21,7 +21,11 @@
 // failed; io/sqlite_store.hpp) — and the exception propagates (for decide(): the keyframe is gone,
 // add it again). The policy's tunables are kept (they are code, not state). If that rebuild fails
 // too, the store is detached (has_store() is false) and the map keeps the unsaved state.
-// Without a store the wrapper is the plain facade (no commits).
+// Without a store the wrapper is the plain facade (no commits). Asynchronous loads
+// (MemoryParams::load_timeout >= 1) are not stored: attaching a store to such a map throws
+// invalid_argument (the store keeps neither the pending loads nor the timeout). localize()'s
+// anchor is not stored either (the next localize() without a hypothesis or pose falls back to the
+// newest node).
 // The wrapper sets the RegionMemory's listener while a store is attached (a host listener set on
 // the map before is replaced). Thread-safety: as RegionMemory; the store is not shared.
 #pragma once
@@ -204,6 +208,15 @@ class StoredRegionMemory {
     rm_.add_weight(id, dw);
     if (!rm_.pending()) commit();
   }
+  /// Localization mode: the memory step against the fixed map, then the commit (WM, STM, EMA).
+  using Localization = typename RM::Localization;
+  Localization localize(std::span<const float> descriptor,
+                        std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
+                        std::optional<id_type> hypothesis = std::nullopt) {
+    auto out = rm_.localize(descriptor, pose_estimate, hypothesis);
+    commit();
+    return out;
+  }
   /// Written by the next commit (sync() writes it at once).
   void start_session() noexcept { rm_.start_session(); }
   /// The predictor, e.g. to fit() it; written again by the next commit (read through
@@ -236,6 +249,10 @@ class StoredRegionMemory {
     if (!store) throw invalid_argument("StoredRegionMemory::attach_store: no store");
     if (rm.pending())
       throw invalid_argument("StoredRegionMemory::attach_store: a keyframe is pending (call decide() first)");
+    if (rm.params().memory.load_timeout != memory::MemoryParams::synchronous)
+      throw invalid_argument(
+          "StoredRegionMemory::attach_store: the store keeps no pending loads (memory load_timeout " +
+          std::to_string(rm.params().memory.load_timeout) + "): asynchronous loads cannot be stored");
     if (sync == StoreSync::write_all) {
       ChangeLog<id_type> all;
       all.full = true;
