@@ -898,3 +898,28 @@ TEST_CASE("store: a map with asynchronous loads is refused (the store keeps no p
   auto store = std::make_unique<Store>(tmp.file("other.rmdb"));
   CHECK_THROWS_AS(Stored(std::move(rm), std::move(store)), invalid_argument);
 }
+
+TEST_CASE("store: localize() commits its memory step, and a reopened store holds it", "[store]") {
+  const TempDir tmp("localize");
+  const std::string path = tmp.file("map.rmdb");
+  std::vector<Id> wm_after;
+  {
+    Stored rm = open_map(path, params());
+    for (int i = 0; i < 60; ++i) {
+      const auto n = node_at(3, i);
+      (void)rm.add_keyframe(n, descriptor_of(n));
+      (void)rm.decide(std::nullopt, false);
+    }
+    const auto q = node_at(3, 5);
+    const std::vector<Id> before = rm.region_memory().memory().candidates();
+    REQUIRE_FALSE(before.empty());
+    // The oldest candidate as the hypothesis fed back: its graph neighbours come back from LTM.
+    const auto loc = rm.localize(descriptor_of(q), q.position, before.front());
+    CHECK(rm.region_memory().graph().size() == 60);  // localization adds no node
+    wm_after = rm.region_memory().memory().candidates();
+    CHECK(loc.candidates == wm_after);
+    CHECK(wm_after != before);  // the step moved nodes: the reopen below checks they were committed
+  }
+  const Stored back = open_map(path, params());
+  CHECK(back.region_memory().memory().candidates() == wm_after);
+}
