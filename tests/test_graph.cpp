@@ -8,18 +8,13 @@
 #include <vector>
 
 #include "regionmem/graph/map_graph.hpp"
+#include "support/pose_node.hpp"
 
 using namespace regionmem;
 using Graph = MapGraph<PoseNode2d>;
 
 namespace {
-PoseNode2d node(std::int64_t id, double x, double y) {
-  PoseNode2d n;
-  n.id = id;
-  n.position = {x, y};
-  n.stamp = static_cast<double>(id);
-  return n;
-}
+using regionmem_test::node;
 
 // A host type with its own member names, adapted through node_traits.
 struct HostKeyframe {

@@ -16,6 +16,7 @@
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "regionmem/graph/map_graph.hpp"
+#include "support/pose_node.hpp"
 #include "regionmem/io/region_memory_json.hpp"
 #include "regionmem/predict/baselines.hpp"
 
@@ -24,13 +25,7 @@ using Graph = MapGraph<PoseNode2d>;
 using Clusterer = clustering::ScatteringClusterer<Graph>;
 
 namespace {
-PoseNode2d node(std::int64_t id, double x, double y) {
-  PoseNode2d n;
-  n.id = id;
-  n.position = {x, y};
-  n.stamp = static_cast<double>(id);
-  return n;
-}
+using regionmem_test::node;
 
 /// The flat reference: live ids and the set of links as ordered pairs.
 struct FlatGraph {

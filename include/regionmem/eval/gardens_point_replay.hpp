@@ -50,6 +50,7 @@
 #include <span>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -173,6 +174,28 @@ template <class P>
   }
 }
 
+/// Scores walk image v against the candidates for_each visits (for_each(f) calls f(c) once per
+/// candidate): the most similar one by descriptor, the ground-truth bookkeeping, and acceptance by
+/// the similarity threshold alone (no geometry to verify). Returns the image and the comparisons made.
+template <class ForEach>
+std::pair<GardensPointImage, std::size_t> score_image(ForEach&& for_each, Tally& tally, const GroundTruth& gt,
+                                                      std::size_t v, const DescriptorTable& desc,
+                                                      double similarity_threshold) {
+  GardensPointImage img;
+  SearchResult best;
+  for_each([&](ReplayId c) {
+    best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
+    tally.candidate(gt, v, static_cast<std::size_t>(c));
+    img.match_in_wm = img.match_in_wm || gt.is_match(v, static_cast<std::size_t>(c));
+  });
+  tally.candidates_compared += best.compared;
+  img.best = best.best;
+  img.best_similarity = best.similarity;
+  img.best_true = best.best >= 0 && gt.is_match(v, static_cast<std::size_t>(best.best));
+  img.accepted = best.best >= 0 && best.similarity >= similarity_threshold;
+  return {img, best.compared};
+}
+
 /// Localization mode: walk images map_count.. as localize() queries (see the file comment).
 template <class RM>
 void localize_walk(RM& rm, Odometry& odo, Tally& tally, GardensPointRun& out, const std::vector<GroundTruthNode>& nodes,
@@ -187,29 +210,22 @@ void localize_walk(RM& rm, Odometry& odo, Tally& tally, GardensPointRun& out, co
     const Eigen::Vector2d pose = odo.advance(nodes, v).first;
     const auto loc = rm.localize(raw.at(v), feedback ? std::nullopt : std::optional<Eigen::Vector2d>(pose), feedback);
     book_top1(tally, loc.scores, truth[v]);
-    GardensPointImage img;
-    SearchResult best;
-    for (ReplayId c : loc.candidates) {
-      best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
-      tally.candidate(gt, v, static_cast<std::size_t>(c));
-      img.match_in_wm = img.match_in_wm || gt.is_match(v, static_cast<std::size_t>(c));
-    }
-    tally.candidates_compared += best.compared;
-    img.best = best.best;
-    img.best_similarity = best.similarity;
-    img.best_true = best.best >= 0 && gt.is_match(v, static_cast<std::size_t>(best.best));
+    const auto [img, compared] = score_image(
+        [&](auto&& f) {
+          for (ReplayId c : loc.candidates) f(c);
+        },
+        tally, gt, v, desc, prm.similarity_threshold);
     out.wm_top1_true += img.best_true;
-    img.accepted = best.best >= 0 && best.similarity >= prm.similarity_threshold;
     if (img.accepted) {
-      const auto h = static_cast<std::size_t>(best.best);
-      odo.reanchor(rm.graph().node(best.best).position);
+      const auto h = static_cast<std::size_t>(img.best);
+      odo.reanchor(rm.graph().node(img.best).position);
       tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
-      out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+      out.run.closures.emplace_back(static_cast<ReplayId>(v), img.best);
     }
-    feedback = best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt;
+    feedback = img.best >= 0 ? std::optional<ReplayId>(img.best) : std::nullopt;
     tally.loaded(loc.decision.retrieved.size());
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
-    tally.wm(best.compared);
+    tally.wm(compared);
     out.images.push_back(img);
     if (progress) progress(out.run.name, v + 1 - map_count, nodes.size() - map_count);
   }
@@ -258,33 +274,26 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     rm.predictor().set_step(v, truth[v]);
     const auto kf = rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v));
     book_top1(tally, kf.scores, truth[v]);
-    GardensPointImage img;
-    SearchResult best;
-    rm.for_each_candidate([&](ReplayId c) {
-      if (static_cast<std::size_t>(c) >= map_count) return;  // the walk's own node
-      best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
-      tally.candidate(gt, v, static_cast<std::size_t>(c));
-      img.match_in_wm = img.match_in_wm || gt.is_match(v, static_cast<std::size_t>(c));
-    });
-    tally.candidates_compared += best.compared;
-    img.best = best.best;
-    img.best_similarity = best.similarity;
-    img.best_true = best.best >= 0 && gt.is_match(v, static_cast<std::size_t>(best.best));
+    const auto [img, compared] = score_image(
+        [&](auto&& f) {
+          rm.for_each_candidate([&](ReplayId c) {
+            if (static_cast<std::size_t>(c) < map_count) f(c);  // not the walk's own nodes
+          });
+        },
+        tally, gt, v, desc, prm.similarity_threshold);
     out.wm_top1_true += img.best_true;
-    img.accepted = best.best >= 0 && best.similarity >= prm.similarity_threshold;  // no geometry to verify
     if (img.accepted) {
-      (void)rm.add_loop_closure(best.best, static_cast<ReplayId>(v));
-      const auto& hn = rm.graph().node(best.best);
-      const auto h = static_cast<std::size_t>(best.best);
-      odo.reanchor(hn.position);
+      (void)rm.add_loop_closure(img.best, static_cast<ReplayId>(v));
+      const auto h = static_cast<std::size_t>(img.best);
+      odo.reanchor(rm.graph().node(img.best).position);
       tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
-      out.run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+      out.run.closures.emplace_back(static_cast<ReplayId>(v), img.best);
     }
-    const auto d = rm.decide(best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt, img.accepted);
+    const auto d = rm.decide(img.best >= 0 ? std::optional<ReplayId>(img.best) : std::nullopt, img.accepted);
     confirm_due_loads(rm);
     tally.loaded(d.retrieved.size());
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
-    tally.wm(best.compared);
+    tally.wm(compared);
     out.images.push_back(img);
     if (progress) progress(name, v + 1 - map_count, nodes.size() - map_count);
   }

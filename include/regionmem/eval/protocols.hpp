@@ -46,70 +46,47 @@ enum class SessionDefault : std::uint8_t {
   return sessions;
 }
 
-namespace detail {
-
-/// The run of the offline protocols: replay<Predictor> with op.replay under `protocol`.
-template <class Predictor>
-[[nodiscard]] OnlineResult offline_run(ReplayProtocol protocol, const io::Trajectory& t,
-                                       const std::vector<int>& sessions, const std::vector<std::string>& policies,
-                                       const OnlineParams& op, const AppearanceSource& source,
-                                       const ReplayProgress& progress) {
-  ReplayParams prm = op.replay;
-  prm.protocol = protocol;
-  OnlineResult out;
-  out.replay = replay<Predictor>(t, sessions, policies, prm, source, progress);
-  return out;
-}
-
-}  // namespace detail
+/// The part the offline protocols share: they train Predictor (fits_predictor) and run
+/// replay<Predictor> with op.replay under their ReplayProtocol P.
+template <ReplayProtocol P>
+struct OfflineProtocol {
+  static constexpr ReplayProtocol replay_protocol = P;
+  static constexpr bool fits_predictor = true;
+  template <class Predictor>
+  [[nodiscard]] static OnlineResult run(const io::Trajectory& t, const std::vector<int>& sessions,
+                                        const std::vector<std::string>& policies, const OnlineParams& op,
+                                        const AppearanceSource& source, const ReplayProgress& progress) {
+    ReplayParams prm = op.replay;
+    prm.protocol = P;
+    OnlineResult out;
+    out.replay = replay<Predictor>(t, sessions, policies, prm, source, progress);
+    return out;
+  }
+};
 
 /// Pass 1 explores the whole drive and trains, pass 2 replays it: the predictor is scored on the
 /// drive it was trained on.
-struct PaperProtocol {
+struct PaperProtocol : OfflineProtocol<ReplayProtocol::paper> {
   static constexpr std::string_view name = "paper";
   static constexpr std::string_view label = "in-sample";
   static constexpr std::string_view summary = "explore and train on the drive, then replay it at WM = N";
   static constexpr SessionDefault sessions = SessionDefault::first;
-  static constexpr ReplayProtocol replay_protocol = ReplayProtocol::paper;
-  static constexpr bool fits_predictor = true;
-  template <class Predictor>
-  [[nodiscard]] static OnlineResult run(const io::Trajectory& t, const std::vector<int>& s,
-                                        const std::vector<std::string>& policies, const OnlineParams& op,
-                                        const AppearanceSource& source, const ReplayProgress& progress) {
-    return detail::offline_run<Predictor>(replay_protocol, t, s, policies, op, source, progress);
-  }
 };
 
 /// The first session explores and trains; the later ones relocalise against its map.
-struct SessionsProtocol {
+struct SessionsProtocol : OfflineProtocol<ReplayProtocol::sessions> {
   static constexpr std::string_view name = "sessions";
   static constexpr std::string_view label = "out-of-sample";
   static constexpr std::string_view summary = "explore and train on session 1, replay the later sessions against it";
   static constexpr SessionDefault sessions = SessionDefault::all;
-  static constexpr ReplayProtocol replay_protocol = ReplayProtocol::sessions;
-  static constexpr bool fits_predictor = true;
-  template <class Predictor>
-  [[nodiscard]] static OnlineResult run(const io::Trajectory& t, const std::vector<int>& s,
-                                        const std::vector<std::string>& policies, const OnlineParams& op,
-                                        const AppearanceSource& source, const ReplayProgress& progress) {
-    return detail::offline_run<Predictor>(replay_protocol, t, s, policies, op, source, progress);
-  }
 };
 
 /// One session: explore and train before the first revisit, then drive on.
-struct PrefixProtocol {
+struct PrefixProtocol : OfflineProtocol<ReplayProtocol::prefix> {
   static constexpr std::string_view name = "prefix";
   static constexpr std::string_view label = "out-of-sample";
   static constexpr std::string_view summary = "explore and train up to the first revisit, then drive on";
   static constexpr SessionDefault sessions = SessionDefault::all;
-  static constexpr ReplayProtocol replay_protocol = ReplayProtocol::prefix;
-  static constexpr bool fits_predictor = true;
-  template <class Predictor>
-  [[nodiscard]] static OnlineResult run(const io::Trajectory& t, const std::vector<int>& s,
-                                        const std::vector<std::string>& policies, const OnlineParams& op,
-                                        const AppearanceSource& source, const ReplayProgress& progress) {
-    return detail::offline_run<Predictor>(replay_protocol, t, s, policies, op, source, progress);
-  }
 };
 
 /// One pass, no exploration: the continual model learns as the map grows (op.replay.protocol is

@@ -231,24 +231,11 @@ class WorkingMemory {
     const StepContext<Graph> ctx(state_, in, entered_id, ranked_, by_id_);
     policy.plan(ctx, plan_);
 
-    decision_type d;
+    decision_type d = planned_decision();
     d.entered_wm = entered_id;
-    d.retrieved.reserve(plan_.retrieved_.size());
-    d.transferred.reserve(plan_.transferred_.size());
-    d.immune.reserve(plan_.immune_.size());
-    for (index_type i : plan_.retrieved_) d.retrieved.push_back(g.id_at(i));
-    for (index_type i : plan_.transferred_) d.transferred.push_back(g.id_at(i));
-    for (index_type i : plan_.immune_) d.immune.push_back(g.id_at(i));
     prepare_pending(timed_out, d);
 
-    journal.reserve_stamps(plan_.transferred_.size() + plan_.refreshed_.size());
-    for (index_type i : plan_.retrieved_) {
-      state_.ltm_to_wm(i);
-      journal.retrieved();
-    }
-    for (index_type i : plan_.transferred_) journal.transferred(state_.wm_to_ltm(i));
-    for (index_type i : plan_.refreshed_)
-      if (state_.place_at(i) == Place::wm) journal.restamped(i, state_.restamp(i, state_.clock_));
+    apply_plan_logged(journal);
     commit_pending(timed_out);  // nothing below throws
     if (in.loop_closure_accepted()) state_.last_lc_ = v;
     ++state_.clock_;
