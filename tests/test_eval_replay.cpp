@@ -227,6 +227,24 @@ TEST_CASE("replay: sessions protocol and bad input") {
   CHECK(b.model_samples <= r.regions * tight.adaptive.k);
   CHECK(b.model_samples < r.model_samples);
   CHECK(b.policies[0].predictor_top1 >= 0.0);
+  CHECK(r.policies[0].nodes_added == r.nodes.size() - r.explored);
+  // Localization mode: the second drive adds no node and relocalises against the first alone.
+  auto loc = p;
+  loc.localization = true;
+  const auto l = eval::replay(t, {1, 2}, {"region", "unbounded"}, loc);
+  REQUIRE(l.policies.size() == 2);
+  for (const auto& run : l.policies) {
+    CHECK(run.nodes_added == 0);
+    CHECK(run.candidates_compared > 0);
+    for (const auto& [query, match] : run.closures) {
+      CHECK(static_cast<std::size_t>(query) >= l.explored);
+      CHECK(static_cast<std::size_t>(match) < l.explored);
+    }
+  }
+  CHECK(l.policies[0].events_detected >= 1);
+  loc.protocol = eval::ReplayProtocol::paper;
+  CHECK_THROWS_WITH(eval::replay(t, {}, {"region"}, loc),
+                    Catch::Contains("localization mode needs the sessions protocol"));
   CHECK_THROWS_AS(eval::replay(t, {1, 2}, {"lru"}, p), invalid_argument);
   CHECK_THROWS_AS(eval::replay(t, {1}, {"region"}, p), invalid_argument);
   p.wm_size = 0;

@@ -67,6 +67,7 @@ const std::string& usage_text() {
            "          [--town-seed S] [--odometry-noise K (x defaults; 0 = true poses)] [--no-progress]\n"
            "          [--appearance-profile (print the model's similarity profile as JSON and exit)]\n"
            "  online (docs/continual.md): [--budget 4000] [--refresh-every 10] [--temperature 20]\n"
+           "  sessions: [--localization (the later sessions add no node: RegionMemory::localize per node)]\n"
            "Real image embeddings: regionmem-replay --gardens-point DIR --session day_right|night_right (--help with it).\n"
            "Without --trajectory: the built-in synthetic town (eval::synthetic_town).\n"
            "Without --objects, descriptors come from a synthetic appearance model of the world, not from images.\n"
@@ -191,6 +192,8 @@ void resolve_protocol(Options& o) {
     o.params.protocol = p.replay_protocol;
     o.online_fields = std::is_same_v<std::remove_cvref_t<decltype(p)>, eval::OnlineProtocol>;
   });
+  if (o.params.localization && o.protocol != eval::SessionsProtocol::name)
+    usage_error("--localization needs --protocol sessions, got --protocol " + o.protocol);
   if (!o.fits_predictor && o.predictor != offered.front())
     usage_error("--predictor: the " + o.protocol + " protocol learns with its own model (docs/continual.md)");
   o.params.mlp = eval::harness_mlp_config(o.params.seed);
@@ -214,6 +217,7 @@ bool parse(const std::vector<std::string>& args, Options& o) {
       return false;
     }
     if (f == "--no-progress") o.progress = false;
+    else if (f == "--localization") o.params.localization = true;
     else if (f == "--appearance-profile") o.profile = true;
     else if (replay_cli::budget_flags().count(f)) {
       const std::string v = value();
@@ -264,6 +268,7 @@ nlohmann::json params_json(const Options& o, const eval::ReplayParams& p) {
   j["odometry"] = {{"heading_noise_rad_per_sqrt_m", p.odometry_heading_noise}, {"scale_noise", p.odometry_scale_noise}};
   j["sessions"] = o.sessions;
   j["budget"] = replay_cli::budget_json(p.budget);
+  if (p.localization) j["localization"] = true;  // absent: the later sessions add their nodes
   return j;
 }
 
@@ -484,6 +489,9 @@ void print_table(const Options& o, const eval::OnlineResult& on) {
                 p.false_accepts, p.false_accepts_beyond_15m, p.retrieved_per_step, p.loads_p95, p.loads_max,
                 p.predictor_top1 < 0 ? "-" : std::to_string(p.predictor_top1).substr(0, 4).c_str(), p.mean_wm_size,
                 p.candidates_compared, p.us_per_step_p50);
+  if (o.params.localization)
+    for (const auto& p : r.policies)
+      std::printf("localization mode, %s: %zu nodes added by the later sessions\n", p.name.c_str(), p.nodes_added);
   const std::string predictor = !o.online_fields ? r.predictor : std::string(eval::OnlineProtocol::predictor);
   std::printf("regions %zu, training %zu samples in %.2f s, predictor %s (%zu samples kept), top-1 %.2f\n",
               r.regions, r.training_samples, r.training_seconds, predictor.c_str(), r.model_samples,
@@ -500,6 +508,8 @@ void write_report(const Options& o, const eval::OnlineResult& on) {
   j["parameters"] = params_json(o, o.params);
   if (!o.objects.empty()) objects_params_json(j["parameters"], o);
   if (o.online_fields) eval::add_online_json(j, on, o.online);
+  if (o.params.localization)
+    for (const auto& p : on.replay.policies) j["policies"][p.name]["nodes_added"] = p.nodes_added;
   io::write_json_file(o.report, j);
 }
 

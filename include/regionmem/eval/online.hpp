@@ -41,6 +41,7 @@ struct OnlineParams {
   std::size_t refresh_every = 10;        ///< nodes between refresh() calls (>= 1)
   void validate() const {
     replay.validate();
+    if (replay.localization) throw invalid_argument("OnlineParams: the online protocol has no localization mode");
     continual.validate();
     if (refresh_every == 0) throw invalid_argument("OnlineParams: refresh_every must be >= 1");
   }

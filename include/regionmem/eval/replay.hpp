@@ -17,6 +17,14 @@
 //   in that map node by node (its clustered regions, no loop search), and the later sessions run with
 //   WM = wm_size against it (condition = session index in the appearance model). Ground truth:
 //   matches against earlier sessions only (relocalisation events).
+//   Localization mode (ReplayParams::localization, `--localization`): the later sessions add no
+//   node. Each of their nodes is one RegionMemory::localize() query against session 1's map — its
+//   prediction smoothed, the memory step on an anchor (the previous query's best candidate, its
+//   hypothesis feedback; the first query and the one after a query without candidates: the map
+//   node nearest the odometry pose) — then the loop search and acceptance over the candidates the
+//   step leaves; an accepted match re-anchors the odometry but adds no link. With three or more
+//   sessions the events against a later session's places cannot be detected (the map holds
+//   session 1 only). PolicyRun::nodes_added counts the nodes the evaluated pass added (0 here).
 // - prefix: one session; the exploration covers the nodes before the first ground-truth revisit
 //   (the first node of the first event), the predictor is trained on it, the memory manager takes
 //   in that map as the sessions protocol does (no STM flush: the drive goes on), and the drive
@@ -47,6 +55,7 @@
 #include <map>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -138,9 +147,13 @@ struct ReplayParams {
   /// Node at which the SVG shows the WM; npos: the middle of the longest event.
   std::size_t snapshot_step = std::numeric_limits<std::size_t>::max();
   ReplayBudget budget{};  ///< the step's load budget, the controls' settings
+  /// The later sessions in localization mode (sessions protocol only; see the file comment).
+  bool localization = false;
 
   void validate() const {
     if (wm_size == 0) throw invalid_argument("ReplayParams: wm_size must be >= 1");
+    if (localization && protocol != ReplayProtocol::sessions)
+      throw invalid_argument("ReplayParams: localization mode needs the sessions protocol");
     if (training_views == 0) throw invalid_argument("ReplayParams: training_views must be >= 1");
     if (!(view_jitter_m >= 0) || !(view_jitter_deg >= 0))
       throw invalid_argument("ReplayParams: view jitter must be >= 0");
@@ -182,6 +195,7 @@ struct PolicyRun {
   std::vector<bool> event_detected;      ///< per ground-truth event
   std::vector<ReplayId> wm_at_snapshot;  ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
+  std::size_t nodes_added = 0;  ///< nodes the evaluated pass added to the map (0 in localization mode)
 };
 
 struct ReplayResult {
@@ -508,6 +522,43 @@ template <class P>
     return P{};
 }
 
+/// Localization mode of the sessions protocol: nodes start.. as localize() queries against the
+/// map taken in before them (see the file comment); books the queries in `tally` and `run`.
+template <class RM>
+void localize_sessions(RM& rm, Odometry& odo, Tally& tally, PolicyRun& run, const std::vector<GroundTruthNode>& nodes,
+                       const GroundTruth& gt, std::size_t start, const DescriptorTable& desc,
+                       const ObservationTable& obs, const std::vector<RegionId>& truth, const ReplayParams& prm,
+                       std::size_t snapshot, const ReplayProgress& progress) {
+  std::optional<ReplayId> feedback;
+  for (std::size_t v = start; v < nodes.size(); ++v) {
+    const auto t0 = std::chrono::steady_clock::now();
+    adapt_to_condition(rm.predictor(), nodes, v, start, desc.at(v));
+    rm.predictor().set_step(v, truth[v]);
+    const Eigen::Vector2d pose = odo.advance(nodes, v).first;
+    const auto loc = rm.localize(desc.at(v), feedback ? std::nullopt : std::optional<Eigen::Vector2d>(pose), feedback);
+    book_top1(tally, loc.scores, truth[v]);
+    SearchResult best;
+    for (ReplayId c : loc.candidates) {
+      best.consider(c, dot(desc.at(v), desc.at(static_cast<std::size_t>(c))));
+      tally.candidate(gt, v, static_cast<std::size_t>(c));
+    }
+    tally.candidates_compared += best.compared;
+    if (accepts(best, obs, v, prm.accept)) {
+      odo.reanchor(rm.graph().node(best.best).position);
+      const auto h = static_cast<std::size_t>(best.best);
+      tally.accepted(gt, v, h, (nodes[v].position - nodes[h].position).norm());
+      run.closures.emplace_back(static_cast<ReplayId>(v), best.best);
+    }
+    feedback = best.best >= 0 ? std::optional<ReplayId>(best.best) : std::nullopt;
+    confirm_due_loads(rm);
+    tally.loaded(loc.decision.retrieved.size());
+    tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+    tally.wm(best.compared);
+    if (v == snapshot) run.wm_at_snapshot.assign(loc.candidates.begin(), loc.candidates.end());
+    if (progress) progress(run.name, v + 1 - start, nodes.size() - start);
+  }
+}
+
 template <class Predictor, class Policy>
 PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& row,
                      const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt, const Exploration& ex,
@@ -541,6 +592,12 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
   }
   if (start > 0 && prm.protocol == ReplayProtocol::sessions)
     (void)rm.flush_stm();  // the explored session ends: its STM enters WM
+  if (prm.localization) {
+    localize_sessions(rm, odo, tally, run, nodes, gt, start, desc, obs, truth, prm, snapshot, progress);
+    run.nodes_added = rm.graph().size() - start;
+    finish_run(run, tally);
+    return run;
+  }
   for (std::size_t v = start; v < nodes.size(); ++v) {
     const auto t0 = std::chrono::steady_clock::now();
     adapt_to_condition(rm.predictor(), nodes, v, start, desc.at(v));
@@ -554,6 +611,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
     if (v == snapshot) rm.for_each_candidate([&](ReplayId c) { run.wm_at_snapshot.push_back(c); });
     if (progress) progress(name, v + 1 - start, nodes.size() - start);
   }
+  run.nodes_added = rm.graph().size() - start;
   finish_run(run, tally);
   return run;
 }
