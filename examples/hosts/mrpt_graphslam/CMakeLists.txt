@@ -60,6 +60,11 @@ if(REGIONMEM_BUILD_TESTS)
   add_test(NAME example_mrpt_graphslam_ltm_on_disk
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
                    -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_disk -DMODE=disk -P ${_check})
+  # The pose hand-back's tolerance (1 mm / 0.01°) changes no closure, load or transfer against
+  # tolerance 0 (every changed pose goes back), and passes fewer poses per optimisation.
+  add_test(NAME example_mrpt_graphslam_pose_tolerance
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:regionmem-mrpt-graphslam> "-DARGS=${_slice}"
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/check_tolerance -DMODE=tolerance -P ${_check})
   # Wrong closures taken back (about 3 s per run): with --robust-check the clean slice loses no
   # closure; with 10 wrong closures injected (seed 1) it takes back all 10 and keeps every closure
   # of the clean run (RegionPolicy N = 20: the removals split regions of a bounded memory).

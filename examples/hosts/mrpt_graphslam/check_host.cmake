@@ -11,6 +11,10 @@
 #     --robust-check --inject-wrong-closures K --inject-seed S: K closures were injected, every one
 #     was taken back, no other was, and every closure of the clean run is kept (same pair: both ends
 #     within 5 keyframes, the report's pair tolerance).
+#   cmake -DPROGRAM=<host> "-DARGS=a|b|c" -DOUT=<dir> -DMODE=tolerance -P check_host.cmake
+#     the run at the default pose tolerance and with --pose-tolerance-m 0 --pose-tolerance-deg 0
+#     (every pose the optimiser changed goes back): the same closures (every pair and goodness),
+#     loads, transfers and WM size, and the default passes fewer poses per optimisation.
 # ARGS separates the host's arguments with '|'.
 if(NOT DEFINED PROGRAM OR NOT DEFINED OUT OR NOT DEFINED MODE)
   message(FATAL_ERROR "check_host.cmake: PROGRAM, OUT and MODE are required")
@@ -62,6 +66,25 @@ elseif(MODE STREQUAL "disk")
     message(FATAL_ERROR "the on-disk LTM was not exercised: ${_written} rows written, ${_loaded} scans loaded, ${_n} closures")
   endif()
   message(STATUS "same ${_n} closures with the LTM on disk (${_written} rows written, ${_loaded} scans loaded)")
+elseif(MODE STREQUAL "tolerance")
+  host_run(${OUT}/default.json)
+  host_run(${OUT}/zero.json --pose-tolerance-m 0 --pose-tolerance-deg 0)
+  file(READ ${OUT}/default.json _def)
+  file(READ ${OUT}/zero.json _zero)
+  foreach(_key closures closures_accepted retrieved transferred max_wm loads_total)
+    string(JSON _a GET "${_def}" ${_key})
+    string(JSON _b GET "${_zero}" ${_key})
+    if(NOT _a STREQUAL _b)
+      message(FATAL_ERROR "'${_key}' differs with pose tolerance 0:\ndefault: ${_a}\nzero:    ${_b}")
+    endif()
+  endforeach()
+  string(JSON _pd GET "${_def}" poses_passed_per_optimisation)
+  string(JSON _pz GET "${_zero}" poses_passed_per_optimisation)
+  string(JSON _n GET "${_def}" closures_accepted)
+  if(NOT _n GREATER 0 OR NOT _pd LESS _pz)
+    message(FATAL_ERROR "the tolerance was not exercised: ${_n} closures, ${_pd} poses passed per optimisation at the default tolerance, ${_pz} at 0")
+  endif()
+  message(STATUS "same ${_n} closures at pose tolerance 0; ${_pd} poses passed per optimisation at the default, ${_pz} at 0")
 elseif(MODE STREQUAL "robust")
   host_run(${OUT}/clean.json)
   host_run(${OUT}/checked.json --robust-check)
