@@ -41,6 +41,17 @@ add_test(NAME example_replay_online COMMAND regionmem-replay --protocol online -
 regionmem_data_test(NAME example_replay_kitti_sessions_error DATA kitti/poses/00.txt
                     COMMAND regionmem-replay --protocol sessions --trajectory ${REGIONMEM_DATA_DIR}/kitti/poses/00.txt --format kitti)
 set_tests_properties(example_replay_kitti_sessions_error PROPERTIES WILL_FAIL TRUE)
+# Localization mode of the sessions protocol: OpenLORIS market's session 2 against session 1 adds no
+# node and the region policy detects both events (about 1 s); refused (a usage error) with another protocol.
+regionmem_data_test(NAME example_replay_market_localization DATA openloris/gt_market_1.txt
+                    COMMAND regionmem-replay --trajectory ${REGIONMEM_DATA_DIR}/openloris/gt_market_1.txt --format openloris
+                            --protocol sessions --sessions 1,2 --wm-size 50 --policies region --seed 1 --no-progress
+                            --localization)
+set_tests_properties(example_replay_market_localization PROPERTIES
+                     PASS_REGULAR_EXPRESSION "region +2/2 .*localization mode, region: 0 nodes added")
+add_test(NAME example_replay_localization_protocol COMMAND regionmem-replay --localization --protocol online)
+set_tests_properties(example_replay_localization_protocol PROPERTIES
+                     PASS_REGULAR_EXPRESSION "--localization needs --protocol sessions, got --protocol online")
 add_test(NAME example_replay_bad_flag COMMAND regionmem-replay --no-such-flag)
 set_tests_properties(example_replay_bad_flag PROPERTIES WILL_FAIL TRUE)
 # Real appearance (--objects): a missing objects file, and one that covers fewer frames than the
