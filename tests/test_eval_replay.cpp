@@ -151,6 +151,37 @@ TEST_CASE("replay: paper protocol on the synthetic town") {
   CHECK(again.region_of == r.region_of);
 }
 
+TEST_CASE("replay: RTAB-Map's rehearsal in the rtabmap and region+rehearsal rows on the synthetic town") {
+  const auto t = subsample(synthetic_town(1), 1.0);
+  const auto p = fast_params();
+  const auto r = eval::replay(t, {}, {"rtabmap", "rtabmap-no-rehearsal", "region", "region+rehearsal"}, p);
+  REQUIRE(r.policies.size() == 4);
+  const auto& with = r.policies[0];
+  const auto& without = r.policies[1];
+  const auto& region = r.policies[2];
+  const auto& region_r = r.policies[3];
+  CHECK(with.rehearsal);
+  CHECK(region_r.rehearsal);
+  CHECK_FALSE(without.rehearsal);
+  CHECK_FALSE(region.rehearsal);
+  CHECK(without.rehearsals.compared == 0);
+  CHECK(region.rehearsals.compared == 0);
+  for (const auto* run : {&with, &region_r}) {
+    INFO(run->name);
+    CHECK(run->rehearsals.compared <= r.nodes.size() - 1);
+    CHECK(run->rehearsals.weight_updates + run->rehearsals.merges <= run->rehearsals.compared);
+    CHECK(run->rehearsals.weight_updates > 0);
+    // A weight leaves the STM: some WM node has a weight > 0 at some step.
+    CHECK(run->rehearsals.max_weighted_wm > 0);
+  }
+  // The town's keyframes are 1 m apart: never a merge; the region policy does not read weights, so
+  // region+rehearsal decides as region does. RTAB-Map's transfers read them: its decisions change.
+  CHECK(region_r.rehearsals.merges == 0);
+  CHECK(region_r.closures == region.closures);
+  CHECK(region_r.wm_at_snapshot == region.wm_at_snapshot);
+  CHECK(with.closures != without.closures);
+}
+
 TEST_CASE("replay: load budget, controls and the raised RTAB-Map row on the synthetic town", "[budget]") {
   const auto t = subsample(synthetic_town(1), 1.0);
   auto p = fast_params();

@@ -82,7 +82,8 @@ TEST_CASE("A new predictor is one registry line: the replay's list and dispatch 
 }
 
 TEST_CASE("A new policy is one registry line: the replay's rows and dispatch see it", "[registry][memory]") {
-  const Names controls{"region-oldest-first", "random", "random-uncapped", "oracle-region", "rtabmap-raised"};
+  const Names controls{"region-oldest-first", "random", "random-uncapped", "oracle-region",
+                       "rtabmap-raised", "rtabmap-no-rehearsal", "region+rehearsal"};
   Names shipped{"region", "rtabmap", "proximity", "unbounded"};
   CHECK(memory::policy_names() == shipped);
   Names rows = shipped;

@@ -9,12 +9,14 @@
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <numbers>
 #include <optional>
 #include <set>
 #include <utility>
 #include <vector>
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
+#include "regionmem/eval/rehearsal.hpp"
 #include "regionmem/graph/map_graph.hpp"
 #include "support/pose_node.hpp"
 #include "regionmem/io/region_memory_json.hpp"
@@ -524,4 +526,102 @@ TEST_CASE("removal: facade property, random interleavings keep every invariant; 
       RC_ASSERT(d1 == d2);
     }
   });
+}
+
+TEST_CASE("removal: RTAB-Map's rehearsal rule on a hand-made sequence", "[removal][rehearsal]") {
+  auto prm = facade_params(false);
+  prm.memory.stm_size = 3;
+  Memory rm(prm);
+  // Similarities of the pairs the rule compares (anything else: a wrong pair was compared).
+  const std::map<std::pair<std::int64_t, std::int64_t>, double> sim{
+      {{1, 0}, 0.9}, {{2, 1}, 0.8}, {{3, 1}, 0.3}, {{4, 3}, 0.6}, {{6, 5}, 0.95}};
+  std::map<std::int64_t, eval::OdometryPose> odo;
+  std::vector<std::pair<std::int64_t, std::int64_t>> asked;
+  auto similarity = [&](std::int64_t a, std::int64_t b) {
+    asked.emplace_back(a, b);
+    return sim.at({a, b});
+  };
+  auto pose = [&](std::int64_t id) { return odo.at(id); };
+  const eval::RehearsalParams rp;
+  auto step = [&](std::int64_t id, double x, double y, double heading) {
+    auto n = node(id, x, y);
+    n.heading = heading;
+    odo[id] = {{x, y}, heading};
+    (void)rm.add_keyframe(n, empty_descriptor());
+    (void)rm.decide(std::nullopt, false);
+    return eval::rehearse(rm, id, similarity, pose, rp);
+  };
+  CHECK(step(0, 0, 0, 0) == eval::RehearsalOutcome::skipped);  // the first keyframe: no odometry link
+  CHECK(step(1, 1, 0, 0) == eval::RehearsalOutcome::weight_update);  // moved 1 m: the weight goes to the new one
+  CHECK(rm.memory().weight_of(1) == 1);
+  CHECK(rm.memory().weight_of(0) == 0);
+  // Not moved (0.05 m, 0.05 rad): merged into 1, which keeps its id and gains weight(2) + 1.
+  CHECK(step(2, 1.05, 0, 0.05) == eval::RehearsalOutcome::merged);
+  CHECK_FALSE(rm.graph().contains(2));
+  CHECK(rm.memory().weight_of(1) == 2);
+  CHECK(rm.previous_keyframe() == std::optional<std::int64_t>(1));
+  // Below Mem/RehearsalSimilarity: nothing changes; the comparison is with 1 (2 is gone).
+  CHECK(step(3, 3, 0, 0) == eval::RehearsalOutcome::below_threshold);
+  CHECK(rm.memory().weight_of(1) == 2);
+  CHECK(rm.memory().weight_of(3) == 0);
+  // At the threshold, turned 0.2 rad on the spot: moved (RGBD/AngularUpdate), a weight transfer.
+  CHECK(step(4, 3, 0, 0.2) == eval::RehearsalOutcome::weight_update);
+  CHECK(rm.memory().weight_of(4) == 1);
+  CHECK(rm.memory().weight_of(3) == 0);
+  CHECK(rm.memory().weight_of(1) == 2);  // left alone: only the previous keyframe gives its weight
+  // A new chain: the first keyframe of a session is not rehearsed even with STM nodes left.
+  rm.start_session();
+  CHECK(step(5, 50, 0, 0) == eval::RehearsalOutcome::skipped);
+  // 0.08 m on each axis (0.11 m in norm): RTAB-Map's per-axis test says not moved, a merge.
+  CHECK(step(6, 50.08, 0.08, 0) == eval::RehearsalOutcome::merged);
+  CHECK(rm.memory().weight_of(5) == 1);
+  const std::vector<std::pair<std::int64_t, std::int64_t>> expected{{1, 0}, {2, 1}, {3, 1}, {4, 3}, {6, 5}};
+  CHECK(asked == expected);
+
+  // A non-finite similarity is refused, nothing changed; so are impossible parameters.
+  odo[7] = {{60, 0}, 0};
+  (void)rm.add_keyframe(node(7, 60, 0), empty_descriptor());
+  (void)rm.decide(std::nullopt, false);
+  const auto before = fingerprint(rm);
+  CHECK_THROWS_AS(eval::rehearse(
+                      rm, 7, [](std::int64_t, std::int64_t) { return std::nan(""); }, pose, rp),
+                  invalid_argument);
+  CHECK(fingerprint(rm) == before);
+  eval::RehearsalParams bad;
+  bad.linear_update_m = -1;
+  CHECK_THROWS_AS(bad.validate(), invalid_argument);
+  bad = {};
+  bad.similarity = std::nan("");
+  CHECK_THROWS_AS(bad.validate(), invalid_argument);
+  eval::RehearsalTally t;
+  t.book(eval::RehearsalOutcome::skipped, 0.1);
+  t.book(eval::RehearsalOutcome::below_threshold, 0.2);
+  t.book(eval::RehearsalOutcome::merged, 0.9);
+  CHECK(t.compared == 2);
+  CHECK(t.merges == 1);
+  CHECK(t.weight_updates == 0);
+  CHECK(t.lowest_similarity == 0.2);
+
+  // fa31aff's rehearsalMerge: a moving robot's weight goes to the previous node instead.
+  Memory other(prm);
+  eval::RehearsalParams to_prev;
+  to_prev.weight_to_previous = true;
+  for (std::int64_t id = 0; id < 3; ++id) {
+    odo[id] = {{2.0 * static_cast<double>(id), 0}, 0};
+    (void)other.add_keyframe(node(id, 2.0 * static_cast<double>(id), 0), empty_descriptor());
+    (void)other.decide(std::nullopt, false);
+    (void)eval::rehearse(other, id, [](std::int64_t, std::int64_t) { return 0.7; }, pose, to_prev);
+  }
+  CHECK(other.memory().weight_of(0) == 1);  // each previous node keeps 1 + its own, the new one 0
+  CHECK(other.memory().weight_of(1) == 1);
+  CHECK(other.memory().weight_of(2) == 0);
+}
+
+TEST_CASE("removal: the rehearsal's movement test is per axis in the previous pose's frame", "[removal][rehearsal]") {
+  const eval::RehearsalParams p;
+  const eval::OdometryPose north{{0, 0}, std::numbers::pi / 2};
+  CHECK(eval::rehearsal_moved(north, {{0, 0.5}, std::numbers::pi / 2}, p));         // 0.5 m forward
+  CHECK_FALSE(eval::rehearsal_moved(north, {{0.09, 0.09}, std::numbers::pi / 2}, p));  // 0.09 m on each axis
+  CHECK(eval::rehearsal_moved(north, {{0, 0}, -std::numbers::pi / 2 + 0.05}, p));   // turned about pi
+  CHECK_FALSE(eval::rehearsal_moved({{0, 0}, std::numbers::pi - 0.02}, {{0, 0}, -std::numbers::pi + 0.02}, p));
 }

@@ -17,6 +17,7 @@
 #include "regionmem/eval/online.hpp"
 #include "regionmem/eval/pose_index.hpp"
 #include "regionmem/eval/registration.hpp"
+#include "regionmem/eval/rehearsal.hpp"
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_observation.hpp"
 #include "regionmem/eval/synthetic_town.hpp"

@@ -246,6 +246,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
   RegionMemory<PoseNode2d, RowPredictor<Predictor>, Policy> rm(
       rp, RowPredictor<Predictor>(predictor, row.scores, row.control_seed), std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
+  std::vector<OdometryPose> odo_pose(nodes.size());  // dead-reckoned, for the rehearsal's movement test
   Tally tally(gt.events.size());
   GardensPointRun out;
   out.run.name = name;
@@ -273,6 +274,7 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     adapt_to_condition(rm.predictor(), nodes, v, map_count, raw.at(v));  // the walk: a new condition
     rm.predictor().set_step(v, truth[v]);
     const auto kf = rm.add_keyframe(odometry_keyframe(rm, odo, nodes, v), raw.at(v));
+    odo_pose[v] = odo.dead_reckoned();
     book_top1(tally, kf.scores, truth[v]);
     const auto [img, compared] = score_image(
         [&](auto&& f) {
@@ -292,12 +294,14 @@ GardensPointRun run_gardens_point_policy(const std::string& name, Policy policy,
     const auto d = rm.decide(img.best >= 0 ? std::optional<ReplayId>(img.best) : std::nullopt, img.accepted);
     confirm_due_loads(rm);
     tally.loaded(d.retrieved.size());
+    rehearsal_step(
+        rm, row, v, [&](ReplayId id) { return desc.at(static_cast<std::size_t>(id)); }, odo_pose, out.run);
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     tally.wm(compared);
     out.images.push_back(img);
     if (progress) progress(name, v + 1 - map_count, nodes.size() - map_count);
   }
-  out.nodes_added = rm.graph().size() - map_count;
+  out.nodes_added = rm.graph().live_count() - map_count;
   finish_run(out.run, tally);
   return out;
 }

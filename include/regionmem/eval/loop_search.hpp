@@ -33,6 +33,7 @@
 #include "regionmem/eval/appearance.hpp"
 #include "regionmem/eval/ground_truth.hpp"
 #include "regionmem/eval/registration.hpp"
+#include "regionmem/eval/rehearsal.hpp"
 #include "regionmem/eval/synthetic_observation.hpp"
 #include "regionmem/graph/map_graph.hpp"
 
@@ -279,6 +280,7 @@ class Odometry {
   std::pair<Eigen::Vector2d, double> advance(const std::vector<GroundTruthNode>& nodes, std::size_t i) {
     if (i == 0 || nodes[i - 1].session != nodes[i].session) {
       pos_ = Eigen::Vector2d::Zero();
+      raw_ = Eigen::Vector2d::Zero();
       heading_ = 0;
     } else {
       const auto& a = nodes[i - 1];
@@ -292,7 +294,9 @@ class Odometry {
       const double n1 = rng.normal(), n2 = rng.normal();
       const Eigen::Vector2d step = body * (1 + scale_noise_ * n1);
       const double cc = std::cos(heading_), ss = std::sin(heading_);
-      pos_ += Eigen::Vector2d(cc * step.x() - ss * step.y(), ss * step.x() + cc * step.y());
+      const Eigen::Vector2d world(cc * step.x() - ss * step.y(), ss * step.x() + cc * step.y());
+      pos_ += world;
+      raw_ += world;
       heading_ += std::remainder(b.heading - a.heading, 2 * std::numbers::pi) + heading_noise_ * std::sqrt(dist) * n2;
     }
     return {pos_, heading_};
@@ -302,11 +306,15 @@ class Odometry {
   /// dead-reckoned value). Ground truth never enters: a wrong closure moves the estimate to the
   /// wrong place, as it would on a robot.
   void reanchor(const Eigen::Vector2d& hp) noexcept { pos_ = hp; }
+  /// The pose of the last advance() by dead reckoning alone (never re-anchored: a host's raw
+  /// odometry, whose increments the rehearsal's movement test reads).
+  [[nodiscard]] OdometryPose dead_reckoned() const noexcept { return {raw_, heading_}; }
 
  private:
   std::uint64_t seed_;
   double heading_noise_, scale_noise_;
   Eigen::Vector2d pos_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d raw_ = Eigen::Vector2d::Zero();
   double heading_ = 0;
 };
 

@@ -14,7 +14,9 @@
 //   5. node v - learn_delay enters the model with its current region (a node is learnt only once
 //      it is old enough not to be the robot's own recent past: with learn_delay >= stm_size the
 //      model never points at the nodes the search cannot use anyway);
-//   6. every refresh_every nodes the model's refresh() (timed separately: update_us_*).
+//   6. every refresh_every nodes the model's refresh() (timed separately: update_us_*);
+//   7. rows with rehearsal (the rtabmap row, region+rehearsal): RTAB-Map's rehearsal of v after its
+//      memory step (eval/rehearsal.hpp; a node it merges away is never learnt).
 // Multi-session: sessions are concatenated; the model's condition = the session index; ground
 // truth counts matches against earlier sessions only (as the sessions protocol does).
 // Result: eval::ReplayResult (the same JSON as the other protocols); region_of / regions: the
@@ -66,6 +68,27 @@ struct OnlineResult {
 
 namespace detail {
 
+/// Node u enters the model with its current region, under its session's condition (then v's
+/// condition again); returns the add()'s microseconds.
+template <class RM, class Model>
+double learn_node(RM& rm, Model& model, const std::vector<GroundTruthNode>& nodes, const DescriptorTable& desc,
+                  std::size_t u, std::size_t v) {
+  const auto ta = std::chrono::steady_clock::now();
+  model.set_condition(static_cast<std::uint32_t>(nodes[u].session));
+  model.add(static_cast<ReplayId>(u), desc.at(u), rm.clusterer().region_of(static_cast<ReplayId>(u)));
+  model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
+  return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - ta).count();
+}
+
+/// The region of every node 0..n-1 in rm's final clustering (no_region: merged away by the rehearsal).
+template <class RM>
+void final_regions(const RM& rm, std::size_t n, std::vector<RegionId>& out) {
+  out.clear();
+  for (std::size_t i = 0; i < n; ++i)
+    out.push_back(rm.graph().contains(static_cast<ReplayId>(i)) ? rm.clusterer().region_of(static_cast<ReplayId>(i))
+                                                                : no_region);
+}
+
 template <class Policy>
 PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& row,
                      const std::vector<GroundTruthNode>& nodes, const GroundTruth& gt, const OnlineParams& op,
@@ -81,6 +104,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& ro
       rp, RowPredictor<Model>(Model(op.continual), row.scores, row.control_seed), std::move(policy));
   Model& model = rm.predictor().model;
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
+  std::vector<OdometryPose> odo_pose(nodes.size());  // dead-reckoned, for the rehearsal's movement test
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
@@ -92,6 +116,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& ro
   for (std::size_t v = 0; v < nodes.size(); ++v) {
     const auto t0 = clock::now();
     const PoseNode2d n = odometry_keyframe(rm, odo, nodes, v);
+    odo_pose[v] = odo.dead_reckoned();
     model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
     // The oracle's truth: the region of v's nearest ground-truth match now (scoring only).
     rm.predictor().set_step(
@@ -109,13 +134,11 @@ PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& ro
     // Loop search, acceptance, the memory step; the model takes in the keyframe's region changes
     // (moves relabel samples).
     const SearchResult best = search_and_decide(rm, desc, obs, nodes, v, gt, prm.accept, odo, tally, run);
-    if (v >= op.learn_delay) {
-      const std::size_t u = v - op.learn_delay;
-      const auto ta = clock::now();
-      model.set_condition(static_cast<std::uint32_t>(nodes[u].session));
-      model.add(static_cast<ReplayId>(u), desc.at(u), rm.clusterer().region_of(static_cast<ReplayId>(u)));
-      model.set_condition(static_cast<std::uint32_t>(nodes[v].session));
-      add_us += std::chrono::duration<double, std::micro>(clock::now() - ta).count();
+    rehearsal_step(
+        rm, row, v, [&](ReplayId id) { return desc.at(static_cast<std::size_t>(id)); }, odo_pose, run);
+    // A node the rehearsal merged away is not learnt.
+    if (v >= op.learn_delay && rm.graph().contains(static_cast<ReplayId>(v - op.learn_delay))) {
+      add_us += learn_node(rm, model, nodes, desc, v - op.learn_delay, v);
       ++adds;
     }
     if ((v + 1) % op.refresh_every == 0) {
@@ -139,11 +162,7 @@ PolicyRun run_online(const std::string& name, Policy policy, const ReplayRow& ro
   cost.model_regions = model.regions().size();
   cost.top1 = known ? static_cast<double>(hit) / static_cast<double>(known) : 0.0;
   cost.top1_nodes = known;
-  if (regions_out) {
-    regions_out->clear();
-    for (std::size_t i = 0; i < nodes.size(); ++i)
-      regions_out->push_back(rm.clusterer().region_of(static_cast<ReplayId>(i)));
-  }
+  if (regions_out) final_regions(rm, nodes.size(), *regions_out);
   return run;
 }
 

@@ -55,6 +55,7 @@
 
 #include "regionmem/core/random.hpp"
 #include "regionmem/eval/loop_search.hpp"
+#include "regionmem/eval/rehearsal.hpp"
 #include "regionmem/memory/policies.hpp"
 #include "regionmem/memory/registry.hpp"
 #include "regionmem/memory/working_memory.hpp"
@@ -182,6 +183,8 @@ struct PolicyRun {
   std::vector<bool> event_detected;      ///< per ground-truth event
   std::vector<ReplayId> wm_at_snapshot;  ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
+  bool rehearsal = false;     ///< the row ran RTAB-Map's rehearsal after each evaluated keyframe (eval/rehearsal.hpp)
+  RehearsalTally rehearsals;  ///< its counts (all zero when rehearsal is false)
 };
 
 struct ReplayResult {
@@ -225,14 +228,16 @@ namespace detail {
 /// raised counts (no other budget).
 enum class RowBudget : std::uint8_t { shared, uncapped, raised };
 
-/// A policy the replay protocols run, by name: its policy type, how it scores regions, its budget
-/// and, for RegionPolicy rows, whether it keeps the paper's oldest-first order.
+/// A policy the replay protocols run, by name: its policy type, how it scores regions, its budget,
+/// for RegionPolicy rows whether it keeps the paper's oldest-first order, and whether the host
+/// runs RTAB-Map's rehearsal (eval/rehearsal.hpp) after each evaluated keyframe's memory step.
 template <class Policy>
 struct NamedPolicy {
   std::string_view name;
   ReplayScores scores = ReplayScores::predictor;
   RowBudget budget = RowBudget::shared;
   bool paper_order = false;
+  bool rehearsal = false;
   using type = Policy;
 };
 /// The replay's rows (replay(), replay_online(), replay_gardens_point() and
@@ -240,10 +245,14 @@ struct NamedPolicy {
 /// then the controls. random, random-uncapped and oracle-region are the region policy's parts with
 /// the predictor replaced (oracle-region uses ground truth: a ceiling, never a result);
 /// region-oldest-first keeps the paper's order under a budget; rtabmap-raised is RtabmapPolicy with
-/// ReplayBudget's raised retrieval counts. A new policy is a line in memory::policies only.
+/// ReplayBudget's raised retrieval counts (no rehearsal). The registry's rtabmap row runs RTAB-Map's
+/// rehearsal (its default behaviour); rtabmap-no-rehearsal is the same policy without it;
+/// region+rehearsal is the region policy with it. A new policy is a line in memory::policies only.
 inline constexpr auto registry_rows = std::apply(
     [](const auto&... p) {
-      return std::tuple{NamedPolicy<typename std::remove_cvref_t<decltype(p)>::type>{p.name}...};
+      return std::tuple{NamedPolicy<typename std::remove_cvref_t<decltype(p)>::type>{
+          p.name, ReplayScores::predictor, RowBudget::shared, false,
+          std::is_same_v<typename std::remove_cvref_t<decltype(p)>::type, memory::RtabmapPolicy>}...};
     },
     memory::policies);
 inline constexpr std::tuple control_rows{
@@ -251,15 +260,18 @@ inline constexpr std::tuple control_rows{
     NamedPolicy<memory::RegionPolicy>{"random", ReplayScores::random},
     NamedPolicy<memory::RegionPolicy>{"random-uncapped", ReplayScores::random, RowBudget::uncapped},
     NamedPolicy<memory::RegionPolicy>{"oracle-region", ReplayScores::oracle},
-    NamedPolicy<memory::RtabmapPolicy>{"rtabmap-raised", ReplayScores::predictor, RowBudget::raised}};
+    NamedPolicy<memory::RtabmapPolicy>{"rtabmap-raised", ReplayScores::predictor, RowBudget::raised},
+    NamedPolicy<memory::RtabmapPolicy>{"rtabmap-no-rehearsal"},
+    NamedPolicy<memory::RegionPolicy>{"region+rehearsal", ReplayScores::predictor, RowBudget::shared, false, true}};
 inline constexpr auto replay_policies = std::tuple_cat(registry_rows, control_rows);
 
-/// What a row needs besides its policy: how it scores, its per-step budget.
+/// What a row needs besides its policy: how it scores, its per-step budget, its rehearsal.
 struct ReplayRow {
   ReplayScores scores = ReplayScores::predictor;
   std::size_t max_loads = 0;
   std::uint64_t control_seed = 1;
   std::size_t load_delay = 0;  ///< ReplayBudget::load_delay
+  bool rehearsal = false;      ///< NamedPolicy::rehearsal (the replays run it; the MRPT host uses --rehearsal)
 };
 
 /// "rtabmap, proximity, ...": the names of the list, for error messages.
@@ -279,7 +291,8 @@ void with_replay_policy(std::string_view name, const ReplayBudget& b, F&& f) {
         auto one = [&](const auto& np) {
           if (np.name != name) return false;
           typename std::remove_cvref_t<decltype(np)>::type policy{};
-          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed, b.load_delay};
+          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed, b.load_delay,
+                        np.rehearsal};
           if constexpr (std::is_same_v<decltype(policy), memory::RegionPolicy>)
             policy.template part<memory::RegionRetrieval>().order =
                 np.paper_order ? memory::RegionOrder::oldest_first : b.region_order;
@@ -381,6 +394,26 @@ void confirm_due_loads(RM& rm) {
   for (ReplayId id : rm.pending_loads())
     if (st.clock() - 1 - st.load_issued_at(id) >= delay) due.push_back(id);
   rm.confirm_loaded(due);
+}
+
+/// The rehearsal step of a row that runs it (eval/rehearsal.hpp, RTAB-Map's defaults), after
+/// keyframe v's memory step: the similarity is the loop search's (the dot product of the unit
+/// descriptors `descriptor(id)` returns, = cosine), the movement the dead-reckoned odometry poses
+/// (`pose[id]`). Books the outcome and the number of WM nodes with a weight > 0 in run.rehearsals.
+/// A no-op for the other rows. O(|STM| + |WM|) + the rehearsal's cost.
+template <class RM, class DescriptorOf>
+void rehearsal_step(RM& rm, const ReplayRow& row, std::size_t v, DescriptorOf&& descriptor,
+                    const std::vector<OdometryPose>& pose, PolicyRun& run) {
+  if (!row.rehearsal) return;
+  run.rehearsal = true;
+  double sim = 0;
+  const auto o = rehearse(
+      rm, static_cast<ReplayId>(v), [&](ReplayId a, ReplayId b) { return dot(descriptor(a), descriptor(b)); },
+      [&](ReplayId id) { return pose.at(static_cast<std::size_t>(id)); }, RehearsalParams{}, &sim);
+  run.rehearsals.book(o, sim);
+  std::size_t weighted = 0;
+  rm.for_each_candidate([&](ReplayId c) { weighted += rm.memory().weight_of(c) > 0; });
+  run.rehearsals.max_weighted_wm = std::max(run.rehearsals.max_weighted_wm, weighted);
 }
 
 /// The step whose WM the SVG draws: `requested`, or (npos or past the end) the middle of the
@@ -522,12 +555,21 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
   RegionMemory<PoseNode2d, RowPredictor<Predictor>, Policy> rm(
       rp, RowPredictor<Predictor>(predictor, row.scores, row.control_seed), std::move(policy));
   Odometry odo(prm.seed, prm.odometry_heading_noise, prm.odometry_scale_noise);
-  auto keyframe = [&](std::size_t v) { return odometry_keyframe(rm, odo, nodes, v); };
+  std::vector<OdometryPose> odo_pose(nodes.size());  // dead-reckoned, for the rehearsal's movement test
+  auto keyframe = [&](std::size_t v) {
+    const PoseNode2d n = odometry_keyframe(rm, odo, nodes, v);
+    odo_pose[v] = odo.dead_reckoned();
+    return n;
+  };
   Tally tally(gt.events.size());
   PolicyRun run;
   run.name = name;
   run.max_loads = row.max_loads;
   const std::size_t start = prm.protocol == ReplayProtocol::paper ? 0 : ex.count;
+  auto descriptor = [&](ReplayId id) {
+    const auto i = static_cast<std::size_t>(id);
+    return i < start ? explored_desc.at(i) : desc.at(i);
+  };
   // Sessions and prefix protocols: the explored map enters the memory manager as it was built
   // (its regions, its loop links, no loop search).
   for (std::size_t v = 0; v < start; ++v) {
@@ -548,6 +590,7 @@ PolicyRun run_policy(const std::string& name, Policy policy, const ReplayRow& ro
     const auto kf = rm.add_keyframe(keyframe(v), desc.at(v));
     book_top1(tally, kf.scores, truth[v]);
     const SearchResult best = search_and_decide(rm, desc, obs, nodes, v, gt, prm.accept, odo, tally, run);
+    rehearsal_step(rm, row, v, descriptor, odo_pose, run);
     const auto t1 = std::chrono::steady_clock::now();
     tally.step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     tally.wm(best.compared);

@@ -22,6 +22,22 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
 
+/// A row's rehearsal (eval/rehearsal.hpp): whether it ran, the pairs compared, weight updates,
+/// merges, the lowest similarity compared, the most WM nodes with a weight > 0 after a step.
+[[nodiscard]] inline nlohmann::json rehearsal_json(const PolicyRun& p) {
+  const RehearsalTally& t = p.rehearsals;
+  if (!p.rehearsal) return {{"ran", false}};
+  return {{"ran", true},
+          {"rule",
+           "RTAB-Map Memory::rehearsal (Mem/RehearsalSimilarity 0.6, RGBD/LinearUpdate 0.1 m, "
+           "RGBD/AngularUpdate 0.1 rad)"},
+          {"pairs_compared", t.compared},
+          {"weight_updates", t.weight_updates},
+          {"merges", t.merges},
+          {"lowest_similarity", t.compared ? nlohmann::json(t.lowest_similarity) : nlohmann::json()},
+          {"max_weighted_wm", t.max_weighted_wm}};
+}
+
 /// One policy's row of a replay_schema report.
 [[nodiscard]] inline nlohmann::json policy_run_json(const PolicyRun& p) {
   const std::vector<bool> det = p.event_detected;
@@ -44,7 +60,8 @@ namespace eval {
           {"loads_per_step", {{"mean", p.retrieved_per_step}, {"p95", p.loads_p95}, {"max", p.loads_max}}},
           {"loads_total", p.loads_total},
           {"max_loads", p.max_loads},
-          {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)}};
+          {"predictor_top1", p.predictor_top1 < 0 ? nlohmann::json() : nlohmann::json(p.predictor_top1)},
+          {"rehearsal", rehearsal_json(p)}};
 }
 
 /// The fields of a replay_schema report that come from the result: schema, trajectory,
