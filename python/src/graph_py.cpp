@@ -123,6 +123,23 @@ void bind_graph_edits(GraphClass<Node>& g) {
       py::arg("b"), py::arg("kind") = rm::LinkKind::odometry,
       "Adds a link a-b; False (nothing changed) when they are already linked. ValueError for an "
       "unknown id or a self-link.");
+  g.def(
+      "remove_link", [](G& self, Id a, Id b) { return self.remove_link(a, b).kind; }, py::arg("a"), py::arg("b"),
+      "Removes the link a-b (e.g. a rejected loop closure) and returns its LinkKind. ValueError for an unknown or "
+      "removed end or when there is no link a-b (nothing changed). Then tell the clusterer "
+      "(Clusterer.remove_link).");
+  g.def(
+      "remove_node",
+      [](G& self, Id id) {
+        const auto r = self.remove_node(id);
+        py::list out;
+        for (const auto& nb : r.links(self)) out.append(py::make_tuple(nb.id, nb.kind));
+        return out;
+      },
+      py::arg("id"),
+      "Removes a node and its links; its id is retired, its index stays reserved (len() counts it). Returns its "
+      "former links [(neighbour id, LinkKind)]; pass the neighbour ids to Clusterer.remove_node. ValueError for an "
+      "unknown or removed id (nothing changed).");
 }
 
 template <class Node>
@@ -131,6 +148,7 @@ void bind_graph_queries(GraphClass<Node>& g) {
   constexpr int dim = rm::node_position_t<Node>::RowsAtCompileTime;
   g.def("__len__", &G::size);
   g.def_property_readonly("link_count", &G::link_count);
+  g.def_property_readonly("live_count", &G::live_count, "Nodes not removed (len() counts removed ones too).");
   g.def("__contains__", [](const G& self, Id id) { return self.contains(id); });
   g.def(
       "contains", [](const G& self, Id id) { return self.contains(id); }, py::arg("id"));
@@ -241,6 +259,25 @@ void bind_clusterer_edits(ClustererClass<Node>& c) {
       "On an error the nodes before the failing one stay clustered.");
   c.def("add_link", &C::add_link, py::arg("a"), py::arg("b"),
         "Reports a loop-closure link a-b already added to the graph; returns RegionChanges.");
+  c.def("remove_link", &C::remove_link, py::arg("a"), py::arg("b"),
+        "After Graph.remove_link(a, b): drops the link from the statistics and splits a region it held "
+        "together; returns RegionChanges. ValueError (an unknown end, the graph still links a-b, the link was "
+        "never counted), nothing changed.");
+  c.def(
+      "remove_node",
+      [](C& self, Id id, const std::vector<Id>& former_neighbors) { return self.remove_node(id, former_neighbors); },
+      py::arg("id"), py::arg("former_neighbors"),
+      "After Graph.remove_node(id) (its former neighbour ids): the node leaves its region, which splits if it "
+      "is no longer connected; returns RegionChanges. ValueError, nothing changed.");
+  c.def(
+      "merge_nodes",
+      [](C& self, Id from, Id into, const std::vector<Id>& former_neighbors, const std::vector<Id>& gained) {
+        return self.merge_nodes(from, into, former_neighbors, gained);
+      },
+      py::arg("from_id"), py::arg("into"), py::arg("former_neighbors"), py::arg("gained"),
+      "RTAB-Map's rehearsal merge, after the graph made it (Graph.add_link(into, g) for every gained node g, "
+      "then Graph.remove_node(from_id) returning former_neighbors): gained links enter the statistics, then "
+      "from_id leaves as remove_node does; returns RegionChanges. ValueError, nothing changed.");
 }
 
 template <class Node>

@@ -143,3 +143,39 @@ def test_clusterer_loop_closure_and_json(tmp_path):
     path.write_text(c.to_json().replace("regionmem.clustering/1", "regionmem.clustering/9"))
     with pytest.raises(rm.FormatError):
         rm.Clusterer2d.load(str(path), g)
+
+
+def test_graph_and_clusterer_removal_and_merge():
+    g = line_graph(10)  # one chain 0-1-...-9, 2 m apart: one region
+    c = rm.Clusterer2d(g, desired_cardinality=30)
+    c.add_nodes(np.arange(10))
+    assert c.region_count == 1
+    # Taking back the link 4-5 cuts the chain: the region splits in two.
+    assert g.remove_link(4, 5) == rm.LinkKind.odometry
+    assert not g.linked(4, 5) and g.link_count == 8
+    ch = c.remove_link(4, 5)
+    assert len(ch.created) == 1 and c.region_of(0) != c.region_of(9)
+    assert c.region_of(0) == c.region_of(4) and c.region_of(5) == c.region_of(9)
+    # Errors leave both unchanged.
+    with pytest.raises(ValueError, match="no link 4-5"):
+        g.remove_link(4, 5)
+    with pytest.raises(ValueError, match="still has link 0-1"):
+        c.remove_link(0, 1)
+    # A node: the graph returns its former links, the clusterer takes the neighbour ids.
+    former = g.remove_node(9)
+    assert former == [(8, rm.LinkKind.odometry)]
+    assert 9 not in g and len(g) == 10 and g.live_count == 9
+    c.remove_node(9, [n for n, _ in former])
+    assert not c.contains(9) and c.node_count == 9
+    with pytest.raises(ValueError):
+        g.remove_node(9)
+    # Rehearsal merge of 7 into 5: 5 inherits 7's link to 8 (the graph makes it), then 7 goes.
+    assert g.add_link(5, 8)
+    former = g.remove_node(7)
+    assert sorted(n for n, _ in former) == [6, 8]
+    c.merge_nodes(7, 5, [n for n, _ in former], [8])
+    assert not c.contains(7) and c.node_count == 8
+    assert c.labels()[7] == -1 and c.region_of(8) == c.region_of(5) == c.region_of(6)
+    with pytest.raises(ValueError):
+        c.merge_nodes(7, 5, [6, 8], [8])  # 7 is gone: nothing changed
+    assert c.node_count == 8
