@@ -22,6 +22,8 @@ inline constexpr const char* budget_usage =
     "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
     "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
     "          [--load-delay D (asynchronous loads, each a candidate D steps after a synchronous one; 0 = synchronous)]\n"
+    "          [--rehearsal-weight-to new|previous (rows with rehearsal, moving robot: new = RTAB-Map's\n"
+    "          'increase only weight of the new one', previous = the fa31aff rehearsalMerge variant)]\n"
     "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
     "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
     "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
@@ -29,7 +31,7 @@ inline constexpr const char* budget_usage =
 /// The budget flags (each takes a value).
 inline const std::set<std::string>& budget_flags() {
   static const std::set<std::string> flags{"--max-loads", "--region-order", "--control-seed", "--raised-retrieved",
-                                           "--raised-local-retrieved", "--load-delay"};
+                                           "--raised-local-retrieved", "--load-delay", "--rehearsal-weight-to"};
   return flags;
 }
 
@@ -56,7 +58,11 @@ inline bool set_budget_flag(const std::string& f, const std::string& v, rm::eval
   else if (f == "--raised-retrieved") b.raised_retrieved = to_count(f, v);
   else if (f == "--raised-local-retrieved") b.raised_local_retrieved = to_count(f, v);
   else if (f == "--load-delay") b.load_delay = to_count(f, v);
-  else return false;
+  else if (f == "--rehearsal-weight-to") {
+    if (v != "new" && v != "previous")
+      throw cli::Args::usage_error("--rehearsal-weight-to expects new or previous, got '" + v + "'");
+    b.rehearsal_weight_to_previous = v == "previous";
+  } else return false;
   return true;
 }
 
@@ -75,6 +81,7 @@ inline nlohmann::json budget_json(const rm::eval::ReplayBudget& b) {
       {"control_seed", b.control_seed},
       {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
   if (b.load_delay != 0) j["load_delay"] = b.load_delay;  // absent: synchronous loads
+  if (b.rehearsal_weight_to_previous) j["rehearsal_weight_to"] = "previous";  // absent: new
   return j;
 }
 

@@ -93,6 +93,7 @@ struct RehearsalTally {
   /// Largest number of WM nodes with a weight > 0 after a step (the replays count it after
   /// each rehearsal; 0: the weights never left the STM).
   std::size_t max_weighted_wm = 0;
+  bool weight_to_previous = false;  ///< RehearsalParams::weight_to_previous of the run
   void book(RehearsalOutcome o, double similarity) {
     if (o == RehearsalOutcome::skipped) return;
     ++compared;

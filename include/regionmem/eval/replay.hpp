@@ -113,6 +113,9 @@ struct ReplayBudget {
   /// after the decide() of the load_delay-th step after the one that retrieved it (so it is a
   /// candidate load_delay steps later than a synchronous load).
   std::size_t load_delay = 0;
+  /// The rows with rehearsal: RehearsalParams::weight_to_previous (false: RTAB-Map's "increase only
+  /// weight of the new one"; true: the fa31aff rehearsalMerge variant, the previous node gains it).
+  bool rehearsal_weight_to_previous = false;
 };
 
 struct ReplayParams {
@@ -272,6 +275,7 @@ struct ReplayRow {
   std::uint64_t control_seed = 1;
   std::size_t load_delay = 0;  ///< ReplayBudget::load_delay
   bool rehearsal = false;      ///< NamedPolicy::rehearsal (the replays run it; the MRPT host uses --rehearsal)
+  bool rehearsal_weight_to_previous = false;  ///< ReplayBudget::rehearsal_weight_to_previous
 };
 
 /// "rtabmap, proximity, ...": the names of the list, for error messages.
@@ -291,8 +295,9 @@ void with_replay_policy(std::string_view name, const ReplayBudget& b, F&& f) {
         auto one = [&](const auto& np) {
           if (np.name != name) return false;
           typename std::remove_cvref_t<decltype(np)>::type policy{};
-          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed, b.load_delay,
-                        np.rehearsal};
+          ReplayRow row{np.scores, np.budget == RowBudget::shared ? b.max_loads : 0, b.control_seed, b.load_delay};
+          row.rehearsal = np.rehearsal;
+          row.rehearsal_weight_to_previous = b.rehearsal_weight_to_previous;
           if constexpr (std::is_same_v<decltype(policy), memory::RegionPolicy>)
             policy.template part<memory::RegionRetrieval>().order =
                 np.paper_order ? memory::RegionOrder::oldest_first : b.region_order;
@@ -406,10 +411,13 @@ void rehearsal_step(RM& rm, const ReplayRow& row, std::size_t v, DescriptorOf&& 
                     const std::vector<OdometryPose>& pose, PolicyRun& run) {
   if (!row.rehearsal) return;
   run.rehearsal = true;
+  RehearsalParams rp;
+  rp.weight_to_previous = row.rehearsal_weight_to_previous;
+  run.rehearsals.weight_to_previous = rp.weight_to_previous;
   double sim = 0;
   const auto o = rehearse(
       rm, static_cast<ReplayId>(v), [&](ReplayId a, ReplayId b) { return dot(descriptor(a), descriptor(b)); },
-      [&](ReplayId id) { return pose.at(static_cast<std::size_t>(id)); }, RehearsalParams{}, &sim);
+      [&](ReplayId id) { return pose.at(static_cast<std::size_t>(id)); }, rp, &sim);
   run.rehearsals.book(o, sim);
   std::size_t weighted = 0;
   rm.for_each_candidate([&](ReplayId c) { weighted += rm.memory().weight_of(c) > 0; });

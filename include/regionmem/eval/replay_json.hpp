@@ -31,6 +31,7 @@ namespace eval {
           {"rule",
            "RTAB-Map Memory::rehearsal (Mem/RehearsalSimilarity 0.6, RGBD/LinearUpdate 0.1 m, "
            "RGBD/AngularUpdate 0.1 rad)"},
+          {"weight_to", t.weight_to_previous ? "previous" : "new"},
           {"pairs_compared", t.compared},
           {"weight_updates", t.weight_updates},
           {"merges", t.merges},
