@@ -1,15 +1,16 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The per-step LTM load budget (MemoryParams::max_loads, RegionRetrieval::max_loads) and the
 // order of region retrieval under it:
-//   - every shipped policy (RegionPolicy in both orders, RtabmapPolicy, ProximityPolicy,
+//   - every shipped policy (RegionPolicy in every order, RtabmapPolicy, ProximityPolicy,
 //     UnboundedPolicy), stepped over random small maps (RapidCheck), never loads more than the
 //     budget in a step, RegionRetrieval never more than its own cap, and the memory's invariants
 //     hold after every step (one place per node, STM untouched, legal and unprotected moves);
 //   - a budget no step can reach decides exactly as the uncapped setting;
-//   - the spread order visits the predicted region only: the graph lookups of a step are the same
+//   - every order visits the predicted region only: the graph lookups of a step are the same
 //     whether LTM holds 2 000 or 40 000 other nodes (no LTM scan), and a region that stays
 //     predicted fills in over steps;
 //   - the spread order covers a region evenly: its first loads are spread over the region's age;
+//     the linked order grows along the region's links from what WM holds, the hypothesis first;
 //   - the budget's JSON key: written only when set, absent = uncapped, a bad value refused.
 #include <catch2/catch.hpp>
 #include <rapidcheck/catch.h>
@@ -140,8 +141,10 @@ TEMPLATE_TEST_CASE("load budget: no shipped policy loads more than max_loads in 
   rc::prop("cap, invariants, uncapped = unreachable cap", [] { check_budget<TestType>(RegionOrder::oldest_first); });
 }
 
-TEST_CASE("load budget: RegionPolicy in the spread order keeps the budget and the invariants", "[memory][budget]") {
+TEST_CASE("load budget: RegionPolicy in the spread and linked orders keeps the budget and the invariants",
+          "[memory][budget]") {
   rc::prop("spread", [] { check_budget<RegionPolicy>(RegionOrder::spread); });
+  rc::prop("linked", [] { check_budget<RegionPolicy>(RegionOrder::linked); });
 }
 
 namespace {
@@ -169,8 +172,11 @@ using RetrievalOnly = WMPolicy<RegionRetrieval>;
 
 /// A memory over `other` LTM nodes in regions of 30 (ids 1000 ...), then region 7 of 40 nodes
 /// (ids 0 .. 39), all in LTM; returns the lookups of `steps` steps that score region 7 only, and
-/// the nodes they loaded.
-std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder order, std::size_t steps) {
+/// the nodes they loaded. `chain`: odometry links 1000 - 1001 - ... and 0 - 1 - ... - 39, and a
+/// link from node 0 to the last of the other nodes (a link out of the region); `hypothesis`: the
+/// steps' highest hypothesis.
+std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder order, std::size_t steps,
+                                             bool chain = false, std::optional<Id> hypothesis = std::nullopt) {
   CountingGraph g;
   MemoryParams p{60, 0, 10.0};
   p.max_loads = 2;
@@ -188,8 +194,14 @@ std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder orde
   };
   for (std::size_t i = 0; i < other; ++i) add(static_cast<Id>(1000 + i), static_cast<RegionId>(100 + i / 30));
   for (Id i = 0; i < 40; ++i) add(i, 7);
-  m.set_working_memory({});
-  REQUIRE(m.ltm_size() == other + 40);
+  if (chain) {
+    for (std::size_t i = 1; i < other; ++i)
+      g.add_link(static_cast<Id>(1000 + i - 1), static_cast<Id>(1000 + i), LinkKind::odometry);
+    for (Id i = 1; i < 40; ++i) g.add_link(i - 1, i, LinkKind::odometry);
+    if (other > 0) g.add_link(static_cast<Id>(1000 + other - 1), 0, LinkKind::odometry);
+  }
+  m.set_working_memory(hypothesis ? Ids{*hypothesis} : Ids{});
+  REQUIRE(m.ltm_size() == other + 40 - (hypothesis ? 1u : 0u));
   const std::vector<ScoredRegion> scores{{7, 0.9f}, {100, 0.1f}};
   Ids loaded;
   const std::size_t before = g.lookups;
@@ -198,7 +210,7 @@ std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder orde
     PoseNode2d n;
     n.id = id;
     g.add_node(n);
-    const auto d = m.step(StepInput<Id>(id).with_scores(scores));
+    const auto d = m.step(StepInput<Id>(id).with_scores(scores).with_hypothesis(hypothesis));
     CHECK(d.retrieved.size() <= 2u);
     loaded.insert(loaded.end(), d.retrieved.begin(), d.retrieved.end());
   }
@@ -207,11 +219,11 @@ std::pair<std::size_t, Ids> lookups_of_steps(std::size_t other, RegionOrder orde
 
 }  // namespace
 
-TEST_CASE("load budget: region retrieval never scans LTM, in either order", "[memory][budget][scan]") {
-  for (RegionOrder order : {RegionOrder::oldest_first, RegionOrder::spread}) {
+TEST_CASE("load budget: region retrieval never scans LTM, in any order", "[memory][budget][scan]") {
+  for (RegionOrder order : {RegionOrder::oldest_first, RegionOrder::spread, RegionOrder::linked}) {
     INFO(to_string(order));
-    const auto small = lookups_of_steps(2'000, order, 5);
-    const auto large = lookups_of_steps(40'000, order, 5);
+    const auto small = lookups_of_steps(2'000, order, 5, true);
+    const auto large = lookups_of_steps(40'000, order, 5, true);
     CHECK(small.first == large.first);   // the same work whatever the size of LTM
     CHECK(small.first < 40u * 5u * 8u);  // a few lookups per node of the region, per step
     CHECK(small.second == large.second);
@@ -240,7 +252,25 @@ TEST_CASE("load budget: oldest-first fills a region from its oldest end, spread 
   }
 }
 
+TEST_CASE("load budget: linked grows along the region's links from WM, the hypothesis first", "[memory][budget]") {
+  // No links: nothing to grow from, the spread order.
+  CHECK(lookups_of_steps(100, RegionOrder::linked, 2).second == Ids{0, 32, 16, 8});
+  // A chain: step 1 in spread order (0, 32), step 2 next to them along the chain (1 of 0, then
+  // 31 of 32); the link from 0 out of the region is not followed.
+  CHECK(lookups_of_steps(100, RegionOrder::linked, 2, true).second == Ids{0, 32, 1, 31});
+  // The hypothesis 20 in WM: the walk starts at it, both ways along the chain, then outwards.
+  CHECK(lookups_of_steps(100, RegionOrder::linked, 3, true, Id{20}).second == Ids{19, 21, 18, 22, 17, 23});
+  // 20 steps of 2 load the whole region in every case.
+  Ids all = lookups_of_steps(100, RegionOrder::linked, 20, true).second;
+  std::sort(all.begin(), all.end());
+  CHECK(all.size() == 40u);
+  CHECK(std::unique(all.begin(), all.end()) == all.end());
+}
+
 TEST_CASE("load budget: bad values are refused", "[memory][budget][errors]") {
+  CHECK(region_order_from_string("linked") == RegionOrder::linked);
+  CHECK(to_string(RegionOrder::linked) == "linked");
+  CHECK(region_order_names() == std::vector<std::string>{"oldest-first", "spread", "linked"});
   CHECK(region_order_from_string("spread") == RegionOrder::spread);
   CHECK(region_order_from_string("oldest-first") == RegionOrder::oldest_first);
   CHECK_THROWS_WITH(region_order_from_string("newest"), Catch::Contains("unknown region order 'newest'"));

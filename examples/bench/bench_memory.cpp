@@ -17,7 +17,7 @@
 // Output (stdout): {"results": [{"policy", "wm", "ltm", "us_per_step", "wall_us_per_step", "steps"}...],
 //                   "ratio_ltm_max_over_min": {"region/50": r, ...}, "machine": "..."}
 // --max-loads K sets the step's LTM load budget (MemoryParams::max_loads; 0, the default, is
-// uncapped, the paper's setting); --region-order oldest-first|spread the region policy's order.
+// uncapped, the paper's setting); --region-order oldest-first|spread|linked the region policy's order.
 // Usage: regionmem-bench-memory [--quick] [--steps K] [--max-loads K] [--region-order O]
 #include <algorithm>
 #include <chrono>
@@ -155,7 +155,7 @@ Timing run(const Graph& base, std::size_t map_nodes, std::size_t capacity, std::
 }
 
 int usage() {
-  std::cerr << "usage: regionmem-bench-memory [--quick] [--steps K] [--max-loads K] [--region-order oldest-first|spread]\n"
+  std::cerr << "usage: regionmem-bench-memory [--quick] [--steps K] [--max-loads K] [--region-order oldest-first|spread|linked]\n"
                "  per-step time of RegionPolicy and RtabmapPolicy, N = 50 / 5000, LTM 1e4 / 1e5 / 1e6\n"
                "  (--quick: LTM 1e3 / 1e4, few steps, for the smoke test); JSON on stdout\n";
   return 2;

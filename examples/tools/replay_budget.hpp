@@ -19,7 +19,7 @@ namespace rm = regionmem;
 
 inline constexpr const char* budget_usage =
     "  budget: [--max-loads K (LTM loads per step, every mode; 0 = uncapped, the paper's setting)]\n"
-    "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
+    "          [--region-order oldest-first|spread|linked (region, random, oracle-region rows)] [--control-seed S]\n"
     "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
     "          [--load-delay D (asynchronous loads, each a candidate D steps after a synchronous one; 0 = synchronous)]\n"
     "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"

@@ -213,16 +213,39 @@ enum class RegionOrder : std::uint8_t {
   /// nodes, and the loads of later steps fill the gaps left (the order skips nodes already in WM).
   /// Needs no LTM scan, no descriptor and no position: only the region's member list.
   spread,
+  /// Growth along the map from what WM already holds: a breadth-first walk over graph links (all
+  /// kinds) restricted to the region, seeded with the highest hypothesis when it is a WM node of
+  /// the region, then the region's other WM nodes oldest first, then its nodes loaded earlier in
+  /// the step (the hypothesis' neighbours); each LTM node the walk reaches is loaded and extends
+  /// the walk (links of a node by graph index, oldest first). So a small budget loads the region's
+  /// places next to the ones already in WM — first those next to the matched place. The LTM nodes
+  /// the walk does not reach follow in `spread` order (a region with nothing in WM starts there;
+  /// the next step grows from what it loaded). Needs no LTM scan, no descriptor and no position:
+  /// the region's member list and its members' links.
+  linked,
 };
 
 [[nodiscard]] constexpr std::string_view to_string(RegionOrder o) noexcept {
-  return o == RegionOrder::spread ? "spread" : "oldest-first";
+  switch (o) {
+    case RegionOrder::spread:
+      return "spread";
+    case RegionOrder::linked:
+      return "linked";
+    default:
+      return "oldest-first";
+  }
 }
-/// Parses "oldest-first" or "spread"; throws invalid_argument otherwise.
+/// Every RegionOrder's name, in the enum's order.
+[[nodiscard]] inline std::vector<std::string> region_order_names() {
+  return {std::string(to_string(RegionOrder::oldest_first)), std::string(to_string(RegionOrder::spread)),
+          std::string(to_string(RegionOrder::linked))};
+}
+/// Parses "oldest-first", "spread" or "linked"; throws invalid_argument otherwise.
 [[nodiscard]] inline RegionOrder region_order_from_string(std::string_view s) {
   if (s == "oldest-first") return RegionOrder::oldest_first;
   if (s == "spread") return RegionOrder::spread;
-  throw invalid_argument("unknown region order '" + std::string(s) + "' (expected oldest-first or spread)");
+  if (s == "linked") return RegionOrder::linked;
+  throw invalid_argument("unknown region order '" + std::string(s) + "' (expected oldest-first, spread or linked)");
 }
 
 /// Region-ranked retrieval (paper Alg. 1 lines 5-9, U3): walks the step's regions by decreasing
@@ -234,7 +257,8 @@ enum class RegionOrder : std::uint8_t {
 /// least likely regions first), and the next step counts them and loads the next ones in order.
 /// Cost: O(S + regions walked · log(regions walked) + retrieved · log W + WM nodes of the walked
 /// regions) for oldest_first; spread adds O(|r|) per walked region r (its member list, bounded
-/// by the clusterer's region size, not by the map). Never a scan of LTM. Throws
+/// by the clusterer's region size, not by the map), linked O(|r| + the links of r's members ·
+/// log(degree)). Never a scan of LTM. Throws
 /// invalid_argument for an order outside RegionOrder (plan unchanged).
 struct RegionRetrieval {
   std::optional<std::size_t> k3;  ///< unset: N - plan.reserved()
@@ -245,7 +269,7 @@ struct RegionRetrieval {
 
   template <class Ctx, class Pl>
   void retrieve(const Ctx& ctx, Pl& plan) const {
-    if (order != RegionOrder::oldest_first && order != RegionOrder::spread)
+    if (order != RegionOrder::oldest_first && order != RegionOrder::spread && order != RegionOrder::linked)
       throw invalid_argument("RegionRetrieval: order " + std::to_string(static_cast<int>(order)) +
                              " is not a RegionOrder");
     const std::size_t n = ctx.params().capacity;
@@ -259,7 +283,7 @@ struct RegionRetrieval {
       ++counted;
       return counted < k && loaded < limit;
     };
-    std::vector<Id> members;
+    std::vector<Id> members, queue, links;
     // Walk the ranking in growing sorted prefixes (16, 32, ...): usually a few regions suffice.
     for (std::size_t m = 16, i = 0; counted < k && i < ctx.scored_regions(); m *= 2) {
       const auto top = ctx.ranked_top(m);
@@ -271,32 +295,85 @@ struct RegionRetrieval {
         if (counted >= k) return;
         if (order == RegionOrder::oldest_first)
           ctx.memory.for_each_in_region(s.region, Place::ltm, take);
-        else
+        else if (order == RegionOrder::spread)
           spread_region(ctx, s.region, members, take);
+        else
+          linked_region(ctx, plan, s.region, members, queue, links, take);
       }
     }
   }
 
  private:
-  // The region's WM and LTM nodes oldest first, visited in bit-reversed order; take() on each LTM
-  // node until it returns false.
-  template <class Ctx, class Id, class Take>
-  static void spread_region(const Ctx& ctx, RegionId r, std::vector<Id>& members, Take& take) {
-    if (ctx.memory.region_count(r, Place::ltm) == 0) return;
+  // The region's WM and LTM nodes oldest first, into members.
+  template <class Ctx, class Id>
+  static void collect_members(const Ctx& ctx, RegionId r, std::vector<Id>& members) {
     members.clear();
     ctx.memory.for_each_member(r, [&](Id id, Place p) {
       if (p != Place::stm) members.push_back(id);
       return true;
     });
+  }
+  // members visited in bit-reversed order; take() on each LTM node `skip` does not reject until
+  // take() returns false.
+  template <class Ctx, class Id, class Skip, class Take>
+  static void spread_walk(const Ctx& ctx, const std::vector<Id>& members, Skip&& skip, Take& take) {
     std::size_t bits = 0;
     while ((std::size_t{1} << bits) < members.size()) ++bits;
     for (std::size_t j = 0; j < (std::size_t{1} << bits); ++j) {
       std::size_t pos = 0;
       for (std::size_t b = 0; b < bits; ++b)
         if (j & (std::size_t{1} << b)) pos |= std::size_t{1} << (bits - 1 - b);
-      if (pos >= members.size() || !ctx.memory.is_in(members[pos], Place::ltm)) continue;
+      if (pos >= members.size() || !ctx.memory.is_in(members[pos], Place::ltm) || skip(members[pos])) continue;
       if (!take(members[pos])) return;
     }
+  }
+  // The region's WM and LTM nodes oldest first, visited in bit-reversed order; take() on each LTM
+  // node until it returns false.
+  template <class Ctx, class Id, class Take>
+  static void spread_region(const Ctx& ctx, RegionId r, std::vector<Id>& members, Take& take) {
+    if (ctx.memory.region_count(r, Place::ltm) == 0) return;
+    collect_members(ctx, r, members);
+    const auto none = [](Id) { return false; };
+    spread_walk(ctx, members, none, take);
+  }
+  // RegionOrder::linked: a breadth-first walk over the region's links from its WM nodes (the
+  // hypothesis first) and its nodes loaded earlier in the step; take() on each LTM node reached,
+  // which then extends the walk; the unreached LTM nodes in spread order. take() sees each LTM node
+  // at most once (a node the plan holds is never taken again).
+  template <class Ctx, class Pl, class Id, class Take>
+  static void linked_region(const Ctx& ctx, const Pl& plan, RegionId r, std::vector<Id>& members,
+                            std::vector<Id>& queue, std::vector<Id>& links, Take& take) {
+    if (ctx.memory.region_count(r, Place::ltm) == 0) return;
+    collect_members(ctx, r, members);
+    queue.clear();
+    const auto h = ctx.input.highest_hypothesis();
+    const bool h_seed = h && ctx.memory.knows(*h) && ctx.memory.is_in(*h, Place::wm) && ctx.memory.region_of(*h) == r;
+    if (h_seed) queue.push_back(*h);
+    for (const Id id : members)
+      if (ctx.memory.is_in(id, Place::wm) && !(h_seed && id == *h)) queue.push_back(id);
+    for (const Id id : members)
+      if (ctx.memory.is_in(id, Place::ltm) && plan.is_retrieved(id)) {
+        queue.push_back(id);
+        if (!take(id)) return;  // counted, as every order counts the nodes earlier parts loaded
+      }
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      links.clear();
+      for (const auto& nb : ctx.graph().neighbors(queue[q]))
+        if (ctx.memory.knows(nb.id) && ctx.memory.region_of(nb.id) == r && ctx.memory.is_in(nb.id, Place::ltm) &&
+            !plan.is_retrieved(nb.id))
+          links.push_back(nb.id);
+      std::sort(links.begin(), links.end(),
+                [&](Id a, Id b) { return ctx.graph().index_of(a) < ctx.graph().index_of(b); });
+      links.erase(std::unique(links.begin(), links.end()), links.end());
+      for (const Id id : links) {
+        if (plan.is_retrieved(id)) continue;  // a parallel link reached it already
+        const bool more = take(id);
+        if (!plan.is_retrieved(id) || !more) return;  // the budget is spent or k3 nodes are counted
+        queue.push_back(id);
+      }
+    }
+    const auto held = [&](Id id) { return plan.is_retrieved(id); };
+    spread_walk(ctx, members, held, take);
   }
 };
 
