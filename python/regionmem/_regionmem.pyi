@@ -9,10 +9,12 @@ import numpy.typing as npt
 __version__: str
 no_region: int
 policies: list[str]
+region_orders: list[str]
 predictors: list[str]
 predictor_types: dict[str, type]
 replay_predictors: list[str]
 protocols: list[str]
+replay_policies: list[str]
 
 _ArrayLike = npt.ArrayLike
 _Scores = Tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]
@@ -252,22 +254,26 @@ def ground_truth(trajectory: Trajectory, sessions: Sequence[int] = ..., *, radiu
 def replay(trajectory: Trajectory, sessions: Sequence[int] = ..., policies: Sequence[str] = ..., *,
            protocol: str = ..., wm_size: int = 50, stm_size: int = 10, seed: int = 1,
            epochs: Optional[int] = None, training_views: int = 4, observation_noise: float = 0.3,
-           scale: float = 1.0, radius_upper_bound: float = 40.0, predictor: str = ...,
+           scale: float = 1.0, radius_upper_bound: float = 40.0, predictor: str = ..., max_loads: int = 0, region_order: str = "oldest-first", control_seed: int = 1,
+           raised_retrieved: int = 7, raised_local_retrieved: int = 6, load_delay: int = 0,
            progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 def replay_kitti_objects(poses: str, objects: str, policies: Sequence[str] = ..., *, protocol: str = ...,
                          wm_size: int = 50, stm_size: int = 10, seed: int = 1, epochs: Optional[int] = None,
-                         training_views: int = 4, radius_upper_bound: float = 40.0, predictor: str = ...,
+                         training_views: int = 4, radius_upper_bound: float = 40.0, predictor: str = ..., max_loads: int = 0, region_order: str = "oldest-first", control_seed: int = 1,
+                         raised_retrieved: int = 7, raised_local_retrieved: int = 6, load_delay: int = 0,
                          progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 def replay_online(trajectory: Trajectory, sessions: Sequence[int] = ..., policies: Sequence[str] = ..., *,
                   wm_size: int = 50, stm_size: int = 10, seed: int = 1, observation_noise: float = 0.3,
                   scale: float = 1.0, radius_upper_bound: float = 40.0, budget: int = 4000,
-                  refresh_every: int = 10, temperature: float = 20.0,
+                  refresh_every: int = 10, temperature: float = 20.0, max_loads: int = 0, region_order: str = "oldest-first", control_seed: int = 1,
+                  raised_retrieved: int = 7, raised_local_retrieved: int = 6, load_delay: int = 0,
                   progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 def read_positions(path: str) -> npt.NDArray[np.float64]: ...
 def replay_gardens_point(map: _ArrayLike, walk: _ArrayLike, route: _ArrayLike, session: str = "day_right",
                          policies: Sequence[str] = ..., *, map_name: str = ..., wm_size: int = 20,
                          stm_size: int = 10, seed: int = 1, threshold: float = 0.80, match_window: int = 2,
-                         metres_per_unit: float = 100.0, epochs: Optional[int] = None, predictor: str = ...,
+                         metres_per_unit: float = 100.0, epochs: Optional[int] = None, predictor: str = ..., max_loads: int = 0, region_order: str = "oldest-first", control_seed: int = 1,
+                         raised_retrieved: int = 7, raised_local_retrieved: int = 6, load_delay: int = 0,
                          progress: Optional[Callable[[str, int, int], Any]] = None) -> dict[str, Any]: ...
 
 class Keyframe:
@@ -308,7 +314,7 @@ class RegionMemory:
                  stm_size: int = 10, grid_cell: float = 10.0, desired_cardinality: float = 30.0,
                  mesh_shape_factor: float = 1.0, radius_upper_bound: float = 40.0, mode: str = "static",
                  epsilon: float = 1e-9, ema_alpha: float = 0.9, labelling: str = "clustering",
-                 load_timeout: int = 0) -> None: ...
+                 load_timeout: int = 0, max_loads: int = 0, region_order: str = "oldest-first") -> None: ...
     def add_keyframe(self, id: int, position: _ArrayLike, *, heading: float = 0.0, stamp: float = 0.0,
                      descriptor: Optional[_ArrayLike] = None, link_previous: bool = True,
                      region: Optional[int] = None) -> Keyframe: ...
@@ -342,6 +348,8 @@ class RegionMemory:
     @property
     def policy(self) -> str: ...
     @property
+    def region_order(self) -> str: ...
+    @property
     def params(self) -> dict[str, Any]: ...
     def memory_ids(self, place: str) -> npt.NDArray[np.int64]: ...
     def weight_of(self, id: int) -> int: ...
@@ -351,6 +359,8 @@ class RegionMemory:
     def save(self, path: str) -> None: ...
     def to_json(self) -> str: ...
     @staticmethod
-    def load(path: str, *, policy: str = "region", predictor: _PredictorArg = None) -> RegionMemory: ...
+    def load(path: str, *, policy: str = "region", predictor: _PredictorArg = None,
+             region_order: str = "oldest-first") -> RegionMemory: ...
     @staticmethod
-    def from_json(text: str, *, policy: str = "region", predictor: _PredictorArg = None) -> RegionMemory: ...
+    def from_json(text: str, *, policy: str = "region", predictor: _PredictorArg = None,
+                  region_order: str = "oldest-first") -> RegionMemory: ...

@@ -36,9 +36,30 @@ template <class Policy>
 using RM = rm::RegionMemory<Node2, AnyPredictor, Policy>;
 /// The policy a RegionMemory gets when none is named: the paper's.
 std::string default_policy() { return std::string(rm::memory::policy_name<rm::memory::RegionPolicy>()); }
+/// The region order a RegionMemory gets when none is named: the paper's.
+std::string default_region_order() { return std::string(rm::memory::to_string(rm::memory::RegionOrder::oldest_first)); }
 
 /// One RegionMemory per registered policy (memory/registry.hpp), chosen by name at run time.
 using AnyRM = rm::memory::variant_over_policies<RM>;
+
+/// Whether a policy composition has a RegionRetrieval part (the one `region_order` sets).
+template <class Policy>
+struct has_region_retrieval : std::false_type {};
+template <class... Parts>
+struct has_region_retrieval<rm::memory::WMPolicy<Parts...>>
+    : std::bool_constant<(std::is_same_v<Parts, rm::memory::RegionRetrieval> || ...)> {};
+
+/// `name` as a RegionOrder for `policy`: invalid_argument for an unknown order, or for another order
+/// than the paper's (oldest-first) with a policy that has no region-ranked retrieval.
+rm::memory::RegionOrder region_order_for(const std::string& name, const std::string& policy) {
+  const auto order = rm::memory::region_order_from_string(name);
+  bool has = false;
+  rm::memory::with_policy(policy, [&](auto t) { has = has_region_retrieval<typename decltype(t)::type>::value; });
+  if (!has && order != rm::memory::RegionOrder::oldest_first)
+    throw rm::invalid_argument("region_order '" + name + "' needs a policy with region-ranked retrieval (region), got '" +
+                               policy + "'");
+  return order;
+}
 
 struct PyKeyframe {
   Id node;
@@ -64,8 +85,14 @@ struct PyRemoval {
 
 class PyRegionMemory {
  public:
-  PyRegionMemory(const rm::RegionMemoryParams& params, py::object predictor, const std::string& policy)
-      : predictor_(std::move(predictor)), policy_(policy), rm_(make(params, any_predictor(predictor_), policy)) {}
+  PyRegionMemory(const rm::RegionMemoryParams& params, py::object predictor, const std::string& policy,
+                 rm::memory::RegionOrder order)
+      : predictor_(std::move(predictor)),
+        policy_(policy),
+        order_(order),
+        rm_(make(params, any_predictor(predictor_), policy)) {
+    set_order(rm_, order);
+  }
 
   // ----- the whole state as one regionmem.session/2 document (io/region_memory_json.hpp)
   void save(const std::string& path) const {
@@ -81,11 +108,13 @@ class PyRegionMemory {
   /// tunables are code, not state). `predictor`, when given, replaces the saved model.
   template <class From>
   static std::unique_ptr<PyRegionMemory> load_with(From&& from, const std::string& policy,
-                                                   const py::object& predictor) {
-    // The replacement is checked before anything is read: a bad one fails fast.
+                                                   const py::object& predictor, const std::string& region_order) {
+    // The replacement and the order are checked before anything is read: bad ones fail fast.
+    const auto order = region_order_for(region_order, policy);
     std::optional<AnyPredictor> replacement;
     if (!predictor.is_none()) replacement = any_predictor(predictor);
     auto r = loaded(from, policy);
+    set_order(r, order);
     py::object object;
     std::visit(
         [&](auto& m) {
@@ -93,7 +122,7 @@ class PyRegionMemory {
           object = replacement ? predictor : std::as_const(m).predictor().object();
         },
         r);
-    return std::unique_ptr<PyRegionMemory>(new PyRegionMemory(std::move(object), policy, std::move(r)));
+    return std::unique_ptr<PyRegionMemory>(new PyRegionMemory(std::move(object), policy, order, std::move(r)));
   }
 
   // ----- the memory's state
@@ -138,6 +167,7 @@ class PyRegionMemory {
           d["stm_size"] = p.memory.stm_size;
           d["grid_cell"] = p.memory.grid_cell;
           d["load_timeout"] = p.memory.load_timeout;
+          d["max_loads"] = p.memory.max_loads;
           d["desired_cardinality"] = p.clustering.desired_cardinality;
           d["mesh_shape_factor"] = p.clustering.mesh_shape_factor;
           d["radius_upper_bound"] = p.clustering.radius_upper_bound;
@@ -327,11 +357,23 @@ class PyRegionMemory {
   }
   const py::object& predictor() const noexcept { return predictor_; }
   const std::string& policy() const noexcept { return policy_; }
+  /// The region-ranked retrieval's order ("oldest-first" for a policy without that part).
+  std::string region_order() const { return std::string(rm::memory::to_string(order_)); }
 
  private:
-  PyRegionMemory(py::object predictor, std::string policy, AnyRM r)
-      : predictor_(std::move(predictor)), policy_(std::move(policy)), rm_(std::move(r)) {}
+  PyRegionMemory(py::object predictor, std::string policy, rm::memory::RegionOrder order, AnyRM r)
+      : predictor_(std::move(predictor)), policy_(std::move(policy)), order_(order), rm_(std::move(r)) {}
 
+  // Sets RegionRetrieval's order (region_order_for checked it against the policy).
+  static void set_order(AnyRM& any, rm::memory::RegionOrder order) {
+    std::visit(
+        [&](auto& r) {
+          using Policy = std::remove_cvref_t<decltype(r.policy())>;
+          if constexpr (has_region_retrieval<Policy>::value)
+            r.policy().template part<rm::memory::RegionRetrieval>().order = order;
+        },
+        any);
+  }
   static AnyRM make(const rm::RegionMemoryParams& p, AnyPredictor pred, const std::string& policy) {
     std::optional<AnyRM> out;
     rm::memory::with_policy(policy, [&](auto t) {
@@ -359,6 +401,7 @@ class PyRegionMemory {
   }
   py::object predictor_;
   std::string policy_;
+  rm::memory::RegionOrder order_;
   AnyRM rm_;
 };
 
@@ -427,6 +470,8 @@ void bind_state(py::class_<PyRegionMemory>& c) {
       .def("positions", &PyRegionMemory::positions)
       .def_property_readonly("predictor", &PyRegionMemory::predictor)
       .def_property_readonly("policy", &PyRegionMemory::policy)
+      .def_property_readonly("region_order", &PyRegionMemory::region_order,
+                             "The order of region-ranked retrieval under a load budget (policy region).")
       .def_property_readonly("params", &PyRegionMemory::params,
                              "The parameters in force (a loaded memory: the saved ones).")
       .def("memory_ids", &PyRegionMemory::ids_in, py::arg("place"),
@@ -447,20 +492,25 @@ void bind_sessions(py::class_<PyRegionMemory>& c) {
       .def("to_json", &PyRegionMemory::to_json, "The regionmem.session/2 document of save() as a str.")
       .def_static(
           "load",
-          [](const std::string& path, const std::string& policy, const py::object& predictor) {
-            return PyRegionMemory::load_with(path, policy, predictor);
+          [](const std::string& path, const std::string& policy, const py::object& predictor,
+             const std::string& region_order) {
+            return PyRegionMemory::load_with(path, policy, predictor, region_order);
           },
           py::arg("path"), py::kw_only(), py::arg("policy") = default_policy(), py::arg("predictor") = py::none(),
+          py::arg("region_order") = default_region_order(),
           "Reads a regionmem.session/2 file (written by save() or by C++ RegionMemory::save) under `policy` "
           "(policies are code, not state). The predictor is rebuilt from its document's schema "
           "(adaptive -> DefaultRegionPredictor, mlp, centroid, knn) unless `predictor` is given: it then "
-          "replaces the saved model (e.g. a CallablePredictor). OSError / FormatError (path: part: ...).")
+          "replaces the saved model (e.g. a CallablePredictor); region_order as the constructor's (code, not state; "
+          "the load budget max_loads is state and comes back). OSError / FormatError (path: part: ...).")
       .def_static(
           "from_json",
-          [](const std::string& text, const std::string& policy, const py::object& predictor) {
-            return PyRegionMemory::load_with(rm::io::parse_json(text), policy, predictor);
+          [](const std::string& text, const std::string& policy, const py::object& predictor,
+             const std::string& region_order) {
+            return PyRegionMemory::load_with(rm::io::parse_json(text), policy, predictor, region_order);
           },
           py::arg("text"), py::kw_only(), py::arg("policy") = default_policy(), py::arg("predictor") = py::none(),
+          py::arg("region_order") = default_region_order(),
           "load() from a document in a str.");
 }
 
@@ -468,6 +518,7 @@ void bind_sessions(py::class_<PyRegionMemory>& c) {
 
 void bind_region_memory(py::module_& m) {
   m.attr("policies") = rm::memory::policy_names();  // the registry's names (memory/registry.hpp), in order
+  m.attr("region_orders") = rm::memory::region_order_names();  // RegionOrder's names, in order
   bind_results(m);
   py::class_<PyRegionMemory> c(m, "RegionMemory",
                                "The per-keyframe loop (region_memory.hpp) over 2-D pose nodes: graph, clusterer, "
@@ -477,12 +528,15 @@ void bind_region_memory(py::module_& m) {
   c.def(py::init([](py::object predictor, const std::string& policy, const py::handle& capacity,
                     const py::handle& stm_size, double grid_cell, double desired_cardinality, double mesh_shape_factor,
                     double radius_upper_bound, const std::string& mode, double epsilon, float ema_alpha,
-                    const std::string& labelling, const py::handle& load_timeout) {
+                    const std::string& labelling, const py::handle& load_timeout, const py::handle& max_loads,
+                    const std::string& region_order) {
           rm::RegionMemoryParams p;
           p.memory.capacity = size_arg(capacity, "capacity");
           p.memory.stm_size = size_arg(stm_size, "stm_size");
           p.memory.grid_cell = grid_cell;
           p.memory.load_timeout = size_arg(load_timeout, "load_timeout");
+          p.memory.max_loads = size_arg(max_loads, "max_loads");
+          const auto order = region_order_for(region_order, policy);
           p.clustering.desired_cardinality = desired_cardinality;
           p.clustering.mesh_shape_factor = mesh_shape_factor;
           p.clustering.radius_upper_bound = radius_upper_bound;
@@ -495,13 +549,16 @@ void bind_region_memory(py::module_& m) {
             p.labelling = rm::RegionLabelling::prediction;
           else
             throw rm::invalid_argument("unknown labelling '" + labelling + "' (expected clustering or prediction)");
-          return std::make_unique<PyRegionMemory>(p, std::move(predictor), policy);
+          return std::make_unique<PyRegionMemory>(p, std::move(predictor), policy, order);
         }),
         py::arg("predictor") = py::none(), py::kw_only(), py::arg("policy") = default_policy(), py::arg("capacity") = 50,
         py::arg("stm_size") = 10, py::arg("grid_cell") = 10.0, py::arg("desired_cardinality") = 30.0,
         py::arg("mesh_shape_factor") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("mode") = "static",
         py::arg("epsilon") = 1e-9, py::arg("ema_alpha") = 0.9f, py::arg("labelling") = "clustering",
-        py::arg("load_timeout") = 0);
+        py::arg("load_timeout") = 0, py::arg("max_loads") = 0, py::arg("region_order") = default_region_order(),
+        "max_loads: the step's LTM load budget (MemoryParams::max_loads; 0 = uncapped, the paper's setting). "
+        "region_order: which LTM nodes of a ranked region the region policy loads first under a budget "
+        "(region_orders; oldest-first is the paper's).");
   bind_loop(c);
   bind_state(c);
   bind_sessions(c);

@@ -21,6 +21,7 @@
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/predict/registry.hpp"
 #include "regionmem/io/trajectory.hpp"
+#include "regionmem/memory/policies.hpp"
 
 namespace regionmem_py {
 
@@ -67,6 +68,35 @@ inline rm::eval::ReplayParams synthetic_replay_params(std::size_t wm_size, std::
   p.accept.observation.position_noise = observation_noise * scale;
   return p;
 }
+
+/// The replays' load budget and control settings (eval::ReplayBudget; regionmem-replay's
+/// --max-loads, --region-order, --control-seed, --raised-retrieved, --raised-local-retrieved,
+/// --load-delay). invalid_argument (ValueError) for an unknown region order.
+inline rm::eval::ReplayBudget replay_budget(std::size_t max_loads, const std::string& region_order,
+                                            std::uint64_t control_seed, std::size_t raised_retrieved,
+                                            std::size_t raised_local_retrieved, std::size_t load_delay) {
+  rm::eval::ReplayBudget b;
+  b.max_loads = max_loads;
+  b.region_order = rm::memory::region_order_from_string(region_order);
+  b.control_seed = control_seed;
+  b.raised_retrieved = raised_retrieved;
+  b.raised_local_retrieved = raised_local_retrieved;
+  b.load_delay = load_delay;
+  return b;
+}
+/// ReplayBudget's defaults, as the keywords' defaults.
+inline const rm::eval::ReplayBudget default_budget{};
+inline std::string default_region_order_name() { return std::string(rm::memory::to_string(default_budget.region_order)); }
+
+/// The docstring paragraph of the budget keywords.
+inline constexpr const char* budget_doc =
+    " Budget (regionmem-replay's flags): max_loads = the step's LTM load budget of every row (0 = uncapped, the "
+    "paper's setting); region_order = the region, random and oracle-region rows' order in a region "
+    "(region_orders); control_seed = the random rows' seed; raised_retrieved, raised_local_retrieved = "
+    "rtabmap-raised's MaxRetrieved and MaxLocalRetrieved; load_delay = asynchronous loads delayed by that many "
+    "steps (0 = synchronous). policies: replay_policies (the memory policies, then the control rows "
+    "region-oldest-first, random, random-uncapped, oracle-region (an ORACLE), rtabmap-raised). Every policy "
+    "row of the report carries loads_per_step {mean, p95, max}, loads_total and max_loads.";
 
 /// The name of the predictor the replays train by default (the registry's first in_replay entry).
 inline std::string default_replay_predictor() { return rm::predict::predictor_names(rm::predict::in_replay).front(); }

@@ -65,10 +65,14 @@ void bind_replay_online(py::module_& m) {
       [](const rm::io::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
          std::size_t wm_size, std::size_t stm_size, std::uint64_t seed, double observation_noise, double scale,
          double radius_upper_bound, std::size_t budget, std::size_t refresh_every, float temperature,
+         std::size_t max_loads, const std::string& region_order, std::uint64_t control_seed,
+         std::size_t raised_retrieved, std::size_t raised_local_retrieved, std::size_t load_delay,
          const py::object& progress) {
         rm::eval::OnlineParams o;
         o.replay = synthetic_replay_params(wm_size, stm_size, seed, std::nullopt, 4, observation_noise, scale,
                                            radius_upper_bound);
+        o.replay.budget = replay_budget(max_loads, region_order, control_seed, raised_retrieved,
+                                        raised_local_retrieved, load_delay);
         o.replay.protocol = rm::eval::OnlineProtocol::replay_protocol;  // as regionmem-replay --protocol online
         o.learn_delay = stm_size;
         o.continual.budget = budget;
@@ -85,10 +89,15 @@ void bind_replay_online(py::module_& m) {
       py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
       py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1, py::arg("observation_noise") = 0.3,
       py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("budget") = 4000,
-      py::arg("refresh_every") = 10, py::arg("temperature") = 20.0f, py::arg("progress") = py::none(),
+      py::arg("refresh_every") = 10, py::arg("temperature") = 20.0f, py::arg("max_loads") = default_budget.max_loads,
+      py::arg("region_order") = default_region_order_name(), py::arg("control_seed") = default_budget.control_seed,
+      py::arg("raised_retrieved") = default_budget.raised_retrieved,
+      py::arg("raised_local_retrieved") = default_budget.raised_local_retrieved,
+      py::arg("load_delay") = default_budget.load_delay, py::arg("progress") = py::none(),
       "The online protocol (regionmem-replay --protocol online, docs/continual.md): one pass, no exploration, "
       "the continual model learning as the map grows (budget, refresh_every, temperature as the CLI's flags; "
-      "a node is learnt stm_size nodes after it was made). Synthetic appearance as replay(). Returns the "
+      "a node is learnt stm_size nodes after it was made; budget is the model's sample budget, max_loads the "
+      "load budget). Synthetic appearance as replay(), the load budget keywords too. Returns the "
       "regionmem.replay/1 report as a dict with the online fields (\"online\": the model's cost per policy).");
 }
 
@@ -98,7 +107,9 @@ void bind_replay_gardens_point(py::module_& m) {
       [](const FloatIn& map, const FloatIn& walk, const DoubleIn& route, const std::string& session,
          const std::vector<std::string>& policies, const std::string& map_name, std::size_t wm_size,
          std::size_t stm_size, std::uint64_t seed, double threshold, std::size_t match_window, double metres_per_unit,
-         std::optional<std::size_t> epochs, const std::string& predictor, const py::object& progress) {
+         std::optional<std::size_t> epochs, const std::string& predictor, std::size_t max_loads,
+         const std::string& region_order, std::uint64_t control_seed, std::size_t raised_retrieved,
+         std::size_t raised_local_retrieved, std::size_t load_delay, const py::object& progress) {
         if (session == map_name)
           throw rm::invalid_argument("replay_gardens_point: the session must be another walk than the map (" +
                                      map_name + ")");
@@ -119,6 +130,8 @@ void bind_replay_gardens_point(py::module_& m) {
         prm.match_window = match_window;
         prm.metres_per_unit = metres_per_unit;
         if (epochs) prm.mlp.max_epochs = *epochs;
+        prm.budget = replay_budget(max_loads, region_order, control_seed, raised_retrieved, raised_local_retrieved,
+                                   load_delay);
         nlohmann::json j;
         with_replay_predictor("replay_gardens_point", predictor, [&](const auto& entry) {
           using P = typename std::remove_cvref_t<decltype(entry)>::type;
@@ -133,18 +146,25 @@ void bind_replay_gardens_point(py::module_& m) {
       py::arg("policies") = rm::eval::default_gardens_point_policies(), py::kw_only(),
       py::arg("map_name") = std::string(rm::eval::GardensPointProtocol::default_map), py::arg("wm_size") = 20, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("threshold") = 0.80, py::arg("match_window") = 2, py::arg("metres_per_unit") = 100.0,
-      py::arg("epochs") = py::none(), py::arg("predictor") = default_replay_predictor(), py::arg("progress") = py::none(),
+      py::arg("epochs") = py::none(), py::arg("predictor") = default_replay_predictor(), py::arg("max_loads") = default_budget.max_loads,
+      py::arg("region_order") = default_region_order_name(), py::arg("control_seed") = default_budget.control_seed,
+      py::arg("raised_retrieved") = default_budget.raised_retrieved,
+      py::arg("raised_local_retrieved") = default_budget.raised_local_retrieved,
+      py::arg("load_delay") = default_budget.load_delay,
+      py::arg("progress") = py::none(),
       "The GardensPoint relocalisation replay (regionmem-replay --gardens-point, docs/evaluation.md): map = the "
       "map walk's descriptors (M, D), walk = the other walk's (W <= M, D), route = the normalised position of "
       "image i (M, 2) (gp_pos.csv, read_positions()); session names the walk. Acceptance = cosine similarity >= "
       "threshold (no geometry). predictor: one of replay_predictors (the first is the default; epochs applies to the MLP). Returns the CLI's "
-      "regionmem.replay/1 report as a dict (per policy wm_top1_true and the per-image outcomes).");
+      "regionmem.replay/1 report as a dict (per policy wm_top1_true and the per-image outcomes). The load budget "
+      "keywords as replay()'s.");
 }
 
 }  // namespace
 
 void bind_replay_more(py::module_& m) {
   m.attr("protocols") = rm::eval::protocol_names();  // eval/protocols.hpp, in order
+  m.attr("replay_policies") = rm::eval::replay_policy_names();  // the policies, then the control rows
   bind_read_positions(m);
   bind_replay_online(m);
   bind_replay_gardens_point(m);

@@ -60,9 +60,13 @@ void bind_replay(py::module_& m) {
       [](const rm::io::Trajectory& t, const std::vector<int>& sessions, const std::vector<std::string>& policies,
          const std::string& protocol, std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
          std::optional<std::size_t> epochs, std::size_t training_views, double observation_noise, double scale,
-         double radius_upper_bound, const std::string& predictor, const py::object& progress) {
+         double radius_upper_bound, const std::string& predictor, std::size_t max_loads,
+         const std::string& region_order, std::uint64_t control_seed, std::size_t raised_retrieved,
+         std::size_t raised_local_retrieved, std::size_t load_delay, const py::object& progress) {
         auto p = synthetic_replay_params(wm_size, stm_size, seed, epochs, training_views, observation_noise, scale,
                                          radius_upper_bound);
+        p.budget = replay_budget(max_loads, region_order, control_seed, raised_retrieved, raised_local_retrieved,
+                                 load_delay);
         return run_replay(t, sessions, policies, protocol, p, rm::eval::synthetic_appearance, predictor, progress);
       },
       py::arg("trajectory"), py::arg("sessions") = std::vector<int>{},
@@ -70,20 +74,30 @@ void bind_replay(py::module_& m) {
       py::arg("protocol") = std::string(rm::eval::PaperProtocol::name), py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("observation_noise") = 0.3,
       py::arg("scale") = 1.0, py::arg("radius_upper_bound") = 40.0, py::arg("predictor") = default_replay_predictor(),
-      py::arg("progress") = py::none(),
-      "The replay harness (regionmem-replay's defaults for an outdoor trajectory, synthetic appearance): "
-      "returns the regionmem.replay/1 report as a dict. policies: rtabmap, proximity, region, unbounded. "
-      "protocol: one of protocols but online (replay_online() runs it). predictor: one of replay_predictors "
-      "(the first is the default; epochs applies to the MLP). progress(stage, done, total) "
-      "is called as it goes; an exception it raises (or Ctrl-C) stops the replay.");
+      py::arg("max_loads") = default_budget.max_loads,
+      py::arg("region_order") = default_region_order_name(), py::arg("control_seed") = default_budget.control_seed,
+      py::arg("raised_retrieved") = default_budget.raised_retrieved,
+      py::arg("raised_local_retrieved") = default_budget.raised_local_retrieved,
+      py::arg("load_delay") = default_budget.load_delay, py::arg("progress") = py::none(),
+      (std::string("The replay harness (regionmem-replay's defaults for an outdoor trajectory, synthetic appearance): "
+                   "returns the regionmem.replay/1 report as a dict. "
+                   "protocol: one of protocols but online (replay_online() runs it). predictor: one of replay_predictors "
+                   "(the first is the default; epochs applies to the MLP). progress(stage, done, total) "
+                   "is called as it goes; an exception it raises (or Ctrl-C) stops the replay.") +
+       budget_doc)
+          .c_str());
 
   m.def(
       "replay_kitti_objects",
       [](const std::string& poses, const std::string& objects, const std::vector<std::string>& policies,
          const std::string& protocol, std::size_t wm_size, std::size_t stm_size, std::uint64_t seed,
          std::optional<std::size_t> epochs, std::size_t training_views, double radius_upper_bound,
-         const std::string& predictor, const py::object& progress) {
+         const std::string& predictor, std::size_t max_loads, const std::string& region_order,
+         std::uint64_t control_seed, std::size_t raised_retrieved, std::size_t raised_local_retrieved,
+         std::size_t load_delay, const py::object& progress) {
         rm::eval::ReplayParams p = base_replay_params(wm_size, stm_size, seed, epochs, training_views, radius_upper_bound);
+        p.budget = replay_budget(max_loads, region_order, control_seed, raised_retrieved, raised_local_retrieved,
+                                 load_delay);
         (void)rm::eval::replay_protocol_from_string(protocol);  // before the files are read
         rm::eval::use_objects_acceptance(p.accept);
         const auto k = rm::eval::kitti_objects_replay(poses, objects);
@@ -93,9 +107,14 @@ void bind_replay(py::module_& m) {
       py::arg("policies") = rm::eval::default_replay_policies(), py::kw_only(),
       py::arg("protocol") = std::string(rm::eval::PaperProtocol::name), py::arg("wm_size") = 50, py::arg("stm_size") = 10, py::arg("seed") = 1,
       py::arg("epochs") = py::none(), py::arg("training_views") = 4, py::arg("radius_upper_bound") = 40.0,
-      py::arg("predictor") = default_replay_predictor(), py::arg("progress") = py::none(),
+      py::arg("predictor") = default_replay_predictor(), py::arg("max_loads") = default_budget.max_loads,
+      py::arg("region_order") = default_region_order_name(), py::arg("control_seed") = default_budget.control_seed,
+      py::arg("raised_retrieved") = default_budget.raised_retrieved,
+      py::arg("raised_local_retrieved") = default_budget.raised_local_retrieved,
+      py::arg("load_delay") = default_budget.load_delay, py::arg("progress") = py::none(),
       "The replay of a KITTI sequence on its real LiDAR objects (regionmem-replay --trajectory POSES --objects "
       "OBJECTS): poses = the KITTI poses file (every frame), objects = the sequence's objects file "
       "(kitti/objects/00.txt). Acceptance as the CLI's defaults for objects (similarity >= 0.85, registration of "
-      "the two scans' objects). Returns the regionmem.replay/1 report as a dict; the other arguments as replay().");
+      "the two scans' objects). Returns the regionmem.replay/1 report as a dict; the other arguments (the budget "
+      "too) as replay().");
 }
