@@ -57,6 +57,8 @@ target_compile_definitions(test_predict_gradients PRIVATE
   REGIONMEM_PREDICT_FIXTURE="${CMAKE_CURRENT_SOURCE_DIR}/reference/focal_mlp_fixture.json")
 regionmem_test(test_predict_continual test_predict_continual.cpp RUNTIME_HEAVY)
 regionmem_test(test_predict_adaptive test_predict_adaptive.cpp DATA gardens_point)
+# Binary descriptors: the Hamming predictor, its JSON, the facade with packed bits.
+regionmem_test(test_predict_binary test_predict_binary.cpp)
 
 # Working-memory manager: unit tests (Algorithm 1 by hand, RTAB-Map rules, JSON) and model-based tests.
 regionmem_test(test_memory test_memory.cpp)

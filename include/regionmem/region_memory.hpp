@@ -66,6 +66,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <concepts>
 #include <cstddef>
 #include <limits>
 #include <memory>
@@ -144,6 +145,9 @@ class RegionMemory {
   using clusterer_type = clustering::ScatteringClusterer<graph_type, Metric>;
   using memory_type = memory::WorkingMemory<graph_type, Policy>;
   using predictor_type = Predictor;
+  /// What the descriptor-taking calls take: the predictor's predict::descriptor_t (a float span
+  /// unless the predictor declares a descriptor_type, e.g. packed bits).
+  using descriptor_type = predict::descriptor_t<Predictor>;
   using policy_type = Policy;
   using metric_type = Metric;
   using changes_type = RegionChanges<id_type>;
@@ -209,7 +213,7 @@ class RegionMemory {
   /// Adds a keyframe: the node (its pose in the host's current map estimate), an odometry link to
   /// the previous keyframe of the session, its region(s) and the smoothed prediction of
   /// `descriptor`. Then search for_each_candidate() and call decide(). Errors: file comment.
-  Keyframe add_keyframe(const Node& node, std::span<const float> descriptor, const options_type& opt = {}) {
+  Keyframe add_keyframe(const Node& node, descriptor_type descriptor, const options_type& opt = {}) {
     const id_type id = node_traits<Node>::id(node);
     if (pending_)
       throw invalid_argument("RegionMemory::add_keyframe: keyframe " +
@@ -263,7 +267,8 @@ class RegionMemory {
     }
     return Keyframe{id, changes_, step_scores()};
   }
-  Keyframe add_keyframe(const Node& node, const std::vector<float>& descriptor, const options_type& opt = {}) {
+  Keyframe add_keyframe(const Node& node, const std::vector<float>& descriptor,
+                        const options_type& opt = {}) requires std::same_as<descriptor_type, std::span<const float>> {
     return add_keyframe(node, std::span<const float>(descriptor), opt);
   }
 
@@ -351,7 +356,7 @@ class RegionMemory {
   /// pending; the memory knows no node; a hypothesis that is not a candidate), unknown_id,
   /// dimension_mismatch / non_finite_value (descriptor), non_finite_value (pose estimate), what the
   /// memory step throws.
-  Localization localize(std::span<const float> descriptor,
+  Localization localize(descriptor_type descriptor,
                         std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
                         std::optional<id_type> hypothesis = std::nullopt) {
     if (pending_) throw invalid_argument("RegionMemory::localize: a keyframe is pending (call decide() first)");
@@ -376,9 +381,10 @@ class RegionMemory {
     out.scores = ready ? std::span<const ScoredRegion>(ema_.scores()) : std::span<const ScoredRegion>();
     return out;
   }
-  Localization localize(const std::vector<float>& descriptor,
-                        std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
-                        std::optional<id_type> hypothesis = std::nullopt) {
+  Localization localize(
+      const std::vector<float>& descriptor,
+      std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
+      std::optional<id_type> hypothesis = std::nullopt) requires std::same_as<descriptor_type, std::span<const float>> {
     return localize(std::span<const float>(descriptor), pose_estimate, hypothesis);
   }
 
@@ -594,7 +600,7 @@ class RegionMemory {
   /// it to predictor().observe(d): it reports condition_changed(), so a store writes the
   /// condition's statistics (O(D)) instead of the whole model. Errors and guarantee: the
   /// predictor's observe() (dimension_mismatch, non_finite_value).
-  void observe(std::span<const float> d) {
+  void observe(descriptor_type d) {
     if constexpr (requires { predictor_.observe(d); }) {
       if (!detail::predictor_ready(predictor_)) return;
       predictor_.observe(d);

@@ -30,6 +30,9 @@
 //    "labels": [region per sample], "samples": [[D floats] per sample],   // standardised, unit rows
 //    "training_mean": [D], "training_scale": [D],                         // doubles, scale > 0
 //    "condition": {"count": n, "sum": [D], "sum_squares": [D]}}            // the current condition
+// Binary kNN (predict/binary.hpp), read strictly like the adaptive model:
+//   {"schema": binary_knn_schema, "config": {"k": k, "temperature": T, "budget": b}, "bits": B,
+//    "labels": [region per sample], "samples": [[⌈B / 64⌉ unsigned 64-bit words] per sample]}
 #pragma once
 
 #include <concepts>
@@ -49,6 +52,7 @@
 #include "regionmem/io/json.hpp"
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
+#include "regionmem/predict/binary.hpp"
 #include "regionmem/predict/mlp.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
@@ -382,6 +386,68 @@ void from_json(const nlohmann::json& j, BasicAdaptiveRegionPredictor<Lazy>& m) {
       return;
     }
     out.set_state(std::move(labels), std::move(samples), std::move(mean), std::move(scale), std::move(cond));
+    m = std::move(out);
+  });
+}
+
+inline void to_json(nlohmann::json& j, const BinaryKnnConfig& c) {
+  j = {{"k", c.k}, {"temperature", c.temperature}, {"budget", c.budget}};
+}
+
+inline void from_json(const nlohmann::json& j, BinaryKnnConfig& c) {
+  io::detail::as_format_error("BinaryKnnConfig", [&] {
+    io::detail::only_keys(j, {"k", "temperature", "budget"}, "config");
+    BinaryKnnConfig out;
+    out.k = io::detail::integer_from_json<std::size_t>(io::detail::field(j, "k"), "config.k");
+    out.temperature = io::detail::real_from_json<float>(io::detail::field(j, "temperature"), "config.temperature");
+    out.budget = io::detail::integer_from_json<std::size_t>(io::detail::field(j, "budget"), "config.budget");
+    out.validate();
+    c = out;
+  });
+}
+
+template <class Lazy>
+void to_json(nlohmann::json& j, const BasicBinaryKnnRegionPredictor<Lazy>& m) {
+  nlohmann::json samples = nlohmann::json::array();
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto d = m.sample(i);
+    samples.push_back(std::vector<std::uint64_t>(d.words.begin(), d.words.end()));
+  }
+  j = {{"schema", io::binary_knn_schema},
+       {"config", m.config()},
+       {"bits", m.dimension()},
+       {"labels", m.labels()},
+       {"samples", std::move(samples)}};
+}
+
+template <class Lazy>
+void from_json(const nlohmann::json& j, BasicBinaryKnnRegionPredictor<Lazy>& m) {
+  io::check_schema(j, "binary kNN predictor", {io::binary_knn_schema});
+  io::detail::as_format_error(io::binary_knn_schema, [&] {
+    io::detail::only_keys(j, {"schema", "config", "bits", "labels", "samples"}, std::string(io::binary_knn_schema));
+    BasicBinaryKnnRegionPredictor<Lazy> out(io::detail::field(j, "config").get<BinaryKnnConfig>());
+    const auto bits = io::detail::integer_from_json<std::size_t>(io::detail::field(j, "bits"), "bits");
+    auto labels = io::detail::regions_of(io::detail::field(j, "labels"), "labels");
+    const auto& rows = io::detail::field(j, "samples");
+    if (!rows.is_array()) throw format_error("samples: expected an array");
+    // The document of an unfitted model (what to_json writes before fit()): it loads as one.
+    if (bits == 0 && labels.empty() && rows.empty()) {
+      m = std::move(out);
+      return;
+    }
+    if (bits == 0) throw format_error("bits is 0");
+    const std::size_t w = predict::binary_words(bits);
+    std::vector<std::uint64_t> words;
+    words.reserve(rows.size() * w);
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const std::string where = "samples[" + std::to_string(i) + "]";
+      if (!rows[i].is_array() || rows[i].size() != w)
+        throw format_error(where + ": expected " + std::to_string(w) + " words");
+      for (std::size_t k = 0; k < w; ++k)
+        words.push_back(
+            io::detail::integer_from_json<std::uint64_t>(rows[i][k], where + "[" + std::to_string(k) + "]"));
+    }
+    out.set_state(std::move(labels), bits, std::move(words));
     m = std::move(out);
   });
 }

@@ -25,6 +25,7 @@ inline constexpr std::string_view mlp_schema = "regionmem.mlp/1";
 inline constexpr std::string_view centroid_schema = "regionmem.centroid/1";
 inline constexpr std::string_view knn_schema = "regionmem.knn/1";
 inline constexpr std::string_view adaptive_schema = "regionmem.adaptive/1";
+inline constexpr std::string_view binary_knn_schema = "regionmem.binary-knn/1";
 // A whole session: graph, clustering, predictor, EMA, memory (io/session_state.hpp).
 inline constexpr std::string_view session_schema = "regionmem.session/2";     ///< written
 inline constexpr std::string_view session_schema_v1 = "regionmem.session/1";  ///< still read

@@ -30,6 +30,7 @@
 // the map before is replaced). Thread-safety: as RegionMemory; the store is not shared.
 #pragma once
 
+#include <concepts>
 #include <memory>
 #include <optional>
 #include <span>
@@ -83,6 +84,7 @@ class StoredRegionMemory {
   using clusterer_type = typename RM::clusterer_type;
   using memory_type = typename RM::memory_type;
   using predictor_type = typename RM::predictor_type;
+  using descriptor_type = typename RM::descriptor_type;
   using policy_type = typename RM::policy_type;
   using metric_type = typename RM::metric_type;
   using decision_type = typename RM::decision_type;
@@ -142,10 +144,11 @@ class StoredRegionMemory {
 
   // ----- the facade's calls (RegionMemory documents each), committing where the file comment says
 
-  Keyframe add_keyframe(const node_type& node, std::span<const float> descriptor, const options_type& opt = {}) {
+  Keyframe add_keyframe(const node_type& node, descriptor_type descriptor, const options_type& opt = {}) {
     return rm_.add_keyframe(node, descriptor, opt);
   }
-  Keyframe add_keyframe(const node_type& node, const std::vector<float>& descriptor, const options_type& opt = {}) {
+  Keyframe add_keyframe(const node_type& node, const std::vector<float>& descriptor,
+                        const options_type& opt = {}) requires std::same_as<descriptor_type, std::span<const float>> {
     return rm_.add_keyframe(node, descriptor, opt);
   }
   bool add_loop_closure(id_type a, id_type b) {
@@ -210,7 +213,7 @@ class StoredRegionMemory {
   }
   /// Localization mode: the memory step against the fixed map, then the commit (WM, STM, EMA).
   using Localization = typename RM::Localization;
-  Localization localize(std::span<const float> descriptor,
+  Localization localize(descriptor_type descriptor,
                         std::optional<typename graph_type::position_type> pose_estimate = std::nullopt,
                         std::optional<id_type> hypothesis = std::nullopt) {
     auto out = rm_.localize(descriptor, pose_estimate, hypothesis);
@@ -223,7 +226,7 @@ class StoredRegionMemory {
   /// std::as_const(rm).predictor() when only reading).
   [[nodiscard]] predictor_type& predictor() noexcept { return rm_.predictor(); }
   [[nodiscard]] const predictor_type& predictor() const noexcept { return rm_.predictor(); }
-  void observe(std::span<const float> d) { rm_.observe(d); }
+  void observe(descriptor_type d) { rm_.observe(d); }
   void new_condition() { rm_.new_condition(); }
   /// The policy's tunables (code, not state: not stored).
   [[nodiscard]] policy_type& policy() noexcept { return rm_.policy(); }

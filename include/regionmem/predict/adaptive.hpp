@@ -265,31 +265,10 @@ class BasicAdaptiveRegionPredictor {
   }
 
  private:
-  // Indices (ascending) of the training samples fit() keeps under cfg.budget: per region at most
-  // c = max(k, budget / R), evenly spaced over the region's samples in training order.
+  // The training samples fit() keeps under cfg.budget (detail::budget_samples).
   [[nodiscard]] static std::vector<std::size_t> kept_samples(const std::vector<RegionId>& labels,
                                                              const AdaptiveConfig& cfg) {
-    std::vector<std::size_t> all(labels.size());
-    for (std::size_t i = 0; i < all.size(); ++i) all[i] = i;
-    if (cfg.budget == 0 || labels.size() <= cfg.budget) return all;
-    std::vector<RegionId> regions(labels);
-    std::sort(regions.begin(), regions.end());
-    regions.erase(std::unique(regions.begin(), regions.end()), regions.end());
-    const std::size_t cap = std::max(cfg.k, cfg.budget / regions.size());
-    std::vector<std::vector<std::size_t>> members(regions.size());
-    for (std::size_t i = 0; i < labels.size(); ++i)
-      members[static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), labels[i]) - regions.begin())]
-          .push_back(i);
-    std::vector<std::size_t> kept;
-    for (const auto& m : members) {
-      if (m.size() <= cap) {
-        kept.insert(kept.end(), m.begin(), m.end());
-        continue;
-      }
-      for (std::size_t j = 0; j < cap; ++j) kept.push_back(m[(2 * j + 1) * m.size() / (2 * cap)]);  // centre of slot j
-    }
-    std::sort(kept.begin(), kept.end());
-    return kept;
+    return detail::budget_samples(labels, cfg.k, cfg.budget);
   }
 
   // Everything that allocates; called on a fresh object only (the callers move it in after).

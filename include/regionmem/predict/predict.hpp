@@ -6,6 +6,7 @@
 
 #include "regionmem/predict/adaptive.hpp"
 #include "regionmem/predict/baselines.hpp"
+#include "regionmem/predict/binary.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/metrics.hpp"
 #include "regionmem/predict/mlp.hpp"

@@ -2,9 +2,13 @@
 // regionmem: the RegionPredictor concept, its trainable refinement and the training set.
 //
 // Concept `RegionPredictor` (anything that maps a descriptor to per-region scores; paper §4)
+//   Associated types:  descriptor_t<P>, what predict() takes: P::descriptor_type when P declares
+//                      one (e.g. predict::BinaryDescriptor, packed bits: predict/binary.hpp), else
+//                      std::span<const float>. The facade's descriptor-taking calls take it.
 //   Associated values: p.dimension() -> std::size_t, the descriptor dimension D the model expects
-//                      (0 = not fitted yet; predict() then throws invalid_argument).
-//   Valid expressions: p.predict(d) with d a std::span<const float> of size D
+//                      (floats, or bits for a binary descriptor; 0 = not fitted yet; predict()
+//                      then throws invalid_argument).
+//   Valid expressions: p.predict(d) with d a descriptor_t<P> of dimension D
 //                      -> std::vector<ScoredRegion>.
 //   Invariants: the result holds one entry per region the model knows, in ascending region id,
 //               each score finite and in [0, 1] (independent sigmoid-like scores: they need not
@@ -44,8 +48,21 @@
 REGIONMEM_BEGIN_NAMESPACE
 namespace predict {
 
+/// The descriptor type of predictor P (see the file comment): P::descriptor_type, else a float span.
 template <class P>
-concept RegionPredictor = requires(const P& p, std::span<const float> d) {
+struct descriptor_type_of {
+  using type = std::span<const float>;
+};
+template <class P>
+requires requires { typename P::descriptor_type; }
+struct descriptor_type_of<P> {
+  using type = typename P::descriptor_type;
+};
+template <class P>
+using descriptor_t = typename descriptor_type_of<P>::type;
+
+template <class P>
+concept RegionPredictor = requires(const P& p, descriptor_t<P> d) {
   { p.dimension() } -> std::convertible_to<std::size_t>;
   { p.predict(d) } -> std::same_as<std::vector<ScoredRegion>>;
 };
@@ -59,6 +76,7 @@ requires(std::same_as<typename Derived::Scalar, float>&& Derived::ColsAtCompileT
 
 /// p.predict() for an Eigen float vector.
 template <RegionPredictor P>
+requires std::same_as<descriptor_t<P>, std::span<const float>>
 [[nodiscard]] std::vector<ScoredRegion> predict(const P& p, const Eigen::VectorXf& d) {
   return p.predict(descriptor_span(d));
 }
@@ -157,6 +175,33 @@ inline void check_descriptor(std::span<const float> d, std::size_t dim, const ch
   if (d.size() != dim) throw dimension_mismatch(who, dim, d.size());
   for (float v : d)
     if (!std::isfinite(v)) throw non_finite_value(std::string(who) + ": descriptor entry is not finite");
+}
+/// The samples a fixed-budget model keeps of training samples labelled `labels` (indices,
+/// ascending): every one when budget == 0 or there are at most `budget`; else per region at most
+/// c = max(k, budget / R) (R distinct regions), evenly spaced over the region's samples in
+/// training order (the centre of each of c equal slots). O(M log M) for M labels.
+inline std::vector<std::size_t> budget_samples(const std::vector<RegionId>& labels, std::size_t k, std::size_t budget) {
+  std::vector<std::size_t> all(labels.size());
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = i;
+  if (budget == 0 || labels.size() <= budget) return all;
+  std::vector<RegionId> regions(labels);
+  std::sort(regions.begin(), regions.end());
+  regions.erase(std::unique(regions.begin(), regions.end()), regions.end());
+  const std::size_t cap = std::max(k, budget / regions.size());
+  std::vector<std::vector<std::size_t>> members(regions.size());
+  for (std::size_t i = 0; i < labels.size(); ++i)
+    members[static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), labels[i]) - regions.begin())]
+        .push_back(i);
+  std::vector<std::size_t> kept;
+  for (const auto& m : members) {
+    if (m.size() <= cap) {
+      kept.insert(kept.end(), m.begin(), m.end());
+      continue;
+    }
+    for (std::size_t j = 0; j < cap; ++j) kept.push_back(m[(2 * j + 1) * m.size() / (2 * cap)]);  // centre of slot j
+  }
+  std::sort(kept.begin(), kept.end());
+  return kept;
 }
 /// A model's region list: no no_region, strictly ascending; invalid_argument naming `who` otherwise.
 inline void check_region_list(const std::vector<RegionId>& regions, const std::string& who) {
