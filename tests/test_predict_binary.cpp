@@ -129,9 +129,9 @@ TEST_CASE("binary predictor: bad input is refused and changes nothing", "[binary
   const BinaryTrainingSet s = clustered(3, 5, 11);
   p.fit(s);
   const auto before = p.predict(s.descriptor(0));
-  CHECK_THROWS_AS(p.predict(view(Words{0, 0}, 120)), dimension_mismatch);            // another bit count
-  CHECK_THROWS_WITH(p.predict(view(Words{0}, 100)), Catch::Contains("2 words"));    // too few words
-  CHECK_THROWS_WITH(p.predict(view(Words{0, std::uint64_t{1} << 40}, 100)),         // a padding bit
+  CHECK_THROWS_AS(p.predict(view(Words{0, 0}, 120)), dimension_mismatch);         // another bit count
+  CHECK_THROWS_WITH(p.predict(view(Words{0}, 100)), Catch::Contains("2 words"));  // too few words
+  CHECK_THROWS_WITH(p.predict(view(Words{0, std::uint64_t{1} << 40}, 100)),       // a padding bit
                     Catch::Contains("past the bit count"));
   CHECK_THROWS_WITH(p.set_state({1, no_region}, 64, Words{0, 0}), Catch::Contains("no_region"));
   CHECK_THROWS_WITH(p.set_state({1, 2}, 64, Words{0}), Catch::Contains("words for 2 samples"));
@@ -203,8 +203,10 @@ PoseNode2d pose(std::size_t k) {
   const double s = std::fmod(2.0 * static_cast<double>(k), 240.0);
   PoseNode2d n;
   n.id = static_cast<std::int64_t>(k);
-  n.position = s < 60 ? Eigen::Vector2d(s, 0) : s < 120 ? Eigen::Vector2d(60, s - 60)
-               : s < 180 ? Eigen::Vector2d(180 - s, 60) : Eigen::Vector2d(0, 240 - s);
+  n.position = s < 60    ? Eigen::Vector2d(s, 0)
+               : s < 120 ? Eigen::Vector2d(60, s - 60)
+               : s < 180 ? Eigen::Vector2d(180 - s, 60)
+                         : Eigen::Vector2d(0, 240 - s);
   n.stamp = static_cast<double>(k);
   return n;
 }

@@ -61,7 +61,8 @@ struct BinaryDescriptor {
 
 namespace detail {
 /// d is well formed: bits > 0, ⌈bits / 64⌉ words, no padding bit set; invalid_argument naming `who`.
-inline void check_binary_words(BinaryDescriptor d, const std::string& who) {
+template <class Lazy = void>  // a template: compiled only where it is used
+void check_binary_words(BinaryDescriptor d, const std::string& who) {
   if (d.bits == 0) throw invalid_argument(who + ": empty binary descriptor (0 bits)");
   if (d.words.size() != binary_words(d.bits))
     throw invalid_argument(who + ": " + std::to_string(d.bits) + " bits are " + std::to_string(binary_words(d.bits)) +
@@ -70,7 +71,8 @@ inline void check_binary_words(BinaryDescriptor d, const std::string& who) {
     throw invalid_argument(who + ": bits past the bit count " + std::to_string(d.bits) + " are set");
 }
 /// d fits a model of `bits` bits (0: not fitted -> invalid_argument; another count -> dimension_mismatch).
-inline void check_binary_descriptor(BinaryDescriptor d, std::size_t bits, const std::string& who) {
+template <class Lazy = void>  // a template: compiled only where it is used
+void check_binary_descriptor(BinaryDescriptor d, std::size_t bits, const std::string& who) {
   if (bits == 0) throw invalid_argument(who + ": the model is not fitted");
   if (d.bits != bits) throw dimension_mismatch(who + ": bit count", bits, d.bits);
   check_binary_words(d, who);
@@ -80,7 +82,8 @@ inline void check_binary_descriptor(BinaryDescriptor d, std::size_t bits, const 
 /// The replay's binarisation rule (file comment): out (⌈D / 64⌉ words) gets bit i = d[i] > lower
 /// median of d. Throws invalid_argument (empty d, wrong out size), non_finite_value; out is
 /// unchanged then. O(D).
-inline void binarize_above_median(std::span<const float> d, std::span<std::uint64_t> out) {
+template <class Lazy = void>  // a template: compiled only where it is used
+void binarize_above_median(std::span<const float> d, std::span<std::uint64_t> out) {
   if (d.empty()) throw invalid_argument("binarize_above_median: empty descriptor");
   if (out.size() != binary_words(d.size()))
     throw invalid_argument("binarize_above_median: " + std::to_string(d.size()) + " entries need " +
@@ -137,9 +140,9 @@ struct BinaryTrainingSet {
 
 /// Tunables of BinaryKnnRegionPredictor (the default predictor's values).
 struct BinaryKnnConfig {
-  std::size_t k = 3;            ///< neighbours per region averaged into s_r (>= 1)
-  float temperature = 20.0f;    ///< softmax sharpness on the similarity 1 − 2h / bits (finite, > 0)
-  std::size_t budget = 1024;    ///< samples kept by fit() in all (0: every one); each region keeps >= k
+  std::size_t k = 3;          ///< neighbours per region averaged into s_r (>= 1)
+  float temperature = 20.0f;  ///< softmax sharpness on the similarity 1 − 2h / bits (finite, > 0)
+  std::size_t budget = 1024;  ///< samples kept by fit() in all (0: every one); each region keeps >= k
   /// Throws invalid_argument naming the first value outside its domain.
   void validate() const {
     if (k == 0) throw invalid_argument("BinaryKnnConfig: k must be >= 1");
@@ -288,7 +291,8 @@ using BinaryKnnRegionPredictor = BasicBinaryKnnRegionPredictor<>;
 static_assert(RegionPredictor<BinaryKnnRegionPredictor>);
 
 /// Packs the signs of d: bit i = d[i] > 0 (out: ⌈D / 64⌉ words, padding zero). O(D); no checks.
-inline void pack_signs(std::span<const float> d, std::span<std::uint64_t> out) noexcept {
+template <class Lazy = void>  // a template: compiled only where it is used
+void pack_signs(std::span<const float> d, std::span<std::uint64_t> out) noexcept {
   std::fill(out.begin(), out.end(), std::uint64_t{0});
   for (std::size_t i = 0; i < d.size(); ++i)
     if (d[i] > 0.0f) out[i / 64] |= std::uint64_t{1} << (i % 64);

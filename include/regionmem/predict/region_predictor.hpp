@@ -180,11 +180,12 @@ inline void check_descriptor(std::span<const float> d, std::size_t dim, const ch
 /// ascending): every one when budget == 0 or there are at most `budget`; else per region at most
 /// c = max(k, budget / R) (R distinct regions), evenly spaced over the region's samples in
 /// training order (the centre of each of c equal slots). O(M log M) for M labels.
-inline std::vector<std::size_t> budget_samples(const std::vector<RegionId>& labels, std::size_t k, std::size_t budget) {
+template <class Region = RegionId>  // a template: compiled only where a model is fitted
+std::vector<std::size_t> budget_samples(const std::vector<Region>& labels, std::size_t k, std::size_t budget) {
   std::vector<std::size_t> all(labels.size());
   for (std::size_t i = 0; i < all.size(); ++i) all[i] = i;
   if (budget == 0 || labels.size() <= budget) return all;
-  std::vector<RegionId> regions(labels);
+  std::vector<Region> regions(labels);
   std::sort(regions.begin(), regions.end());
   regions.erase(std::unique(regions.begin(), regions.end()), regions.end());
   const std::size_t cap = std::max(k, budget / regions.size());
