@@ -53,6 +53,16 @@ regionmem_expect_error(example_replay_objects_missing regionmem-replay
 regionmem_expect_error(example_replay_objects_frame_mismatch regionmem-replay
   "--trajectory|${_out}/objects_poses.txt|--format|kitti|--objects|${_out}/objects_two_frames.txt|--no-progress"
   "^regionmem-replay: error: .*objects_two_frames.txt' covers 2 frames but the trajectory '.*objects_poses.txt' has 3 poses")
+# Binarised objects (--binarize median): refused without --objects; on KITTI 00 the binary
+# predictor runs (prefix, the region policy alone: a few seconds).
+add_test(NAME example_replay_binarize_needs_objects COMMAND regionmem-replay --binarize median)
+set_tests_properties(example_replay_binarize_needs_objects PROPERTIES PASS_REGULAR_EXPRESSION "--binarize needs --objects")
+regionmem_data_test(NAME example_replay_objects_binary DATA kitti/poses/00.txt kitti/objects/00.txt
+                    COMMAND regionmem-replay --trajectory ${REGIONMEM_DATA_DIR}/kitti/poses/00.txt --format kitti
+                            --objects ${REGIONMEM_DATA_DIR}/kitti/objects/00.txt --binarize median --threshold 0.75
+                            --protocol prefix --policies region --no-progress)
+set_tests_properties(example_replay_objects_binary PROPERTIES
+                     PASS_REGULAR_EXPRESSION "region +4/4 .*predictor binary-knn \\(628 samples kept\\)")
 
 # cluster
 regionmem_data_test(NAME example_cluster DATA kitti/poses/09.txt

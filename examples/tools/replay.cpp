@@ -59,6 +59,8 @@ const std::string& usage_text() {
            predictors +
            "  --objects: real appearance, the LiDAR objects of every frame of a KITTI trajectory (kitti/objects/00.txt);\n"
            "             descriptor = eval::ObjectPlaceDescriptor, verification = registration of the two scans' objects\n"
+           "  --binarize median (with --objects; paper, sessions, prefix): one bit per bin, set above the descriptor's\n"
+           "             median; the binary predictor (Hamming k nearest per region) and a Hamming loop search\n"
            "  tuning: [--threshold 0.45 (objects 0.85)] [--inlier-threshold 1.0 (m, x appearance scale; objects 0.5)]\n"
            "          [--min-inliers 5 (objects 7)] [--inlier-ratio 0.5 (objects 0.7)]\n"
            "          [--observation-noise 0.3 (m, x appearance scale)] [--noise 0.15]\n"
@@ -100,6 +102,7 @@ unsigned long long to_uint(const std::string& flag, const std::string& v) {
 
 struct Options {
   std::string trajectory, format = "kitti", protocol = std::string(eval::PaperProtocol::name), report, svg, objects,
+      binarize,
                           predictor = std::string(predict::predictor_name<predict::DefaultRegionPredictor>());
   std::vector<int> sessions;
   std::vector<std::string> policies = eval::default_replay_policies();
@@ -135,6 +138,7 @@ bool main_flag(const std::string& f, Value&& value, Options& o) {
   else if (f == "--report") o.report = value();
   else if (f == "--svg") o.svg = value();
   else if (f == "--objects") o.objects = value();
+  else if (f == "--binarize") o.binarize = value();
   else if (f == "--snapshot-step") o.params.snapshot_step = to_uint(f, value());
   else if (f == "--town-seed") o.town_seed = to_uint(f, value());
   else if (f == "--budget") o.online.continual.budget = to_uint(f, value());
@@ -193,6 +197,15 @@ void resolve_protocol(Options& o) {
   });
   if (!o.fits_predictor && o.predictor != offered.front())
     usage_error("--predictor: the " + o.protocol + " protocol learns with its own model (docs/continual.md)");
+  if (!o.binarize.empty()) {
+    if (o.binarize != "median") usage_error("--binarize expects median, got '" + o.binarize + "'");
+    if (o.objects.empty()) usage_error("--binarize needs --objects (it binarises the object descriptors)");
+    if (!o.fits_predictor)
+      usage_error("--binarize: the " + o.protocol + " protocol learns with its own float model (docs/continual.md)");
+    if (o.predictor != offered.front())
+      usage_error("--binarize runs the binary predictor (predict::BinaryKnnRegionPredictor), not --predictor " +
+                  o.predictor);
+  }
   o.params.mlp = eval::harness_mlp_config(o.params.seed);
   if (o.epochs >= 0) o.params.mlp.max_epochs = static_cast<std::size_t>(o.epochs);
 }
@@ -459,6 +472,22 @@ eval::OnlineResult run_protocol(Options& o, const World& w) {
   o.online.replay = o.params;
   o.online.learn_delay = o.params.stm_size;
   eval::OnlineResult out;
+  if (!o.binarize.empty()) {  // the median-binarised descriptors, the binary predictor, a Hamming search
+    const eval::AppearanceSource binary = [inner = w.source](const std::vector<eval::GroundTruthNode>& nodes,
+                                                            const eval::ReplayParams& prm) {
+      eval::ReplayAppearance a = inner(nodes, prm);
+      eval::binarize_appearance(a);
+      return a;
+    };
+    eval::with_protocol(o.protocol, [&](const auto& protocol) {
+      using Protocol = std::remove_cvref_t<decltype(protocol)>;
+      if constexpr (Protocol::fits_predictor)
+        out = Protocol::template run<predict::SignBitsRegionPredictor>(w.t, o.sessions, o.policies, o.online, binary,
+                                                                        show);
+    });
+    out.replay.predictor = "binary-knn";
+    return out;
+  }
   predict::with_predictor<predict::in_replay>(o.predictor, [&](const auto& entry) {
     using P = typename std::remove_cvref_t<decltype(entry)>::type;
     eval::with_protocol(o.protocol, [&](const auto& protocol) {
@@ -499,6 +528,11 @@ void write_report(const Options& o, const eval::OnlineResult& on) {
   j["protocol_sample"] = o.label;
   j["parameters"] = params_json(o, o.params);
   if (!o.objects.empty()) objects_params_json(j["parameters"], o);
+  if (!o.binarize.empty())
+    j["parameters"]["object_descriptor"]["binarised"] = {
+        {"rule", "bit i set when bin i > the descriptor's lower median"},
+        {"predictor", "binary-knn: per-region k nearest by Hamming distance within the budget"},
+        {"similarity", "1 - 2 h / bits (the cosine of the +-1 encodings)"}};
   if (o.online_fields) eval::add_online_json(j, on, o.online);
   io::write_json_file(o.report, j);
 }

@@ -24,6 +24,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
@@ -37,6 +38,7 @@
 #include "regionmem/eval/replay.hpp"
 #include "regionmem/eval/synthetic_town.hpp"
 #include "regionmem/io/trajectory.hpp"
+#include "regionmem/predict/binary.hpp"
 
 REGIONMEM_BEGIN_NAMESPACE
 namespace eval {
@@ -105,6 +107,29 @@ struct ObjectAppearanceParams {
     describer->compute(frames->frame(static_cast<std::size_t>(f)), out);
   };
   return a;
+}
+
+/// The binarised appearance (regionmem-replay --binarize median): every descriptor d of `a` (both
+/// tables and every training view) is replaced by the sign encoding of its bits
+/// predict::binarize_above_median(d) — +1/√D where the bit is set, −1/√D elsewhere — so the loop
+/// search's dot product of two descriptors is 1 − 2h/D for their Hamming distance h (a Hamming
+/// search), and predict::SignBitsRegionPredictor reads the bits back from the signs.
+/// Throws what binarize_above_median throws (a non-finite or empty descriptor). O(n · D).
+inline void binarize_appearance(ReplayAppearance& a) {
+  auto encode = [](std::span<float> d) {
+    std::vector<std::uint64_t> w(predict::binary_words(d.size()));
+    predict::binarize_above_median(d, w);
+    const float v = 1.0f / std::sqrt(static_cast<float>(d.size()));
+    for (std::size_t i = 0; i < d.size(); ++i) d[i] = ((w[i / 64] >> (i % 64)) & 1U) != 0 ? v : -v;
+  };
+  for (DescriptorTable* t : {&a.explore_descriptors, &a.evaluate_descriptors})
+    if (t->dim > 0)
+      for (std::size_t i = 0; i < t->data.size() / t->dim; ++i) encode(t->at(i));
+  a.training_view = [view = std::move(a.training_view), encode](std::size_t i, std::size_t k, std::span<float> out) {
+    view(i, k, out);
+    encode(out);
+  };
+  a.name += "-binary-median";
 }
 
 /// The acceptance on real objects: similarity >= 0.85, registration with RegistrationParams'

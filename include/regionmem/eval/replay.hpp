@@ -24,7 +24,8 @@
 //
 // The predictor: replay<P>() with P = predict::DefaultRegionPredictor (the default; ReplayParams::
 // adaptive; a fixed budget of samples, so its cost does not grow with the map) or
-// predict::MlpRegionPredictor (the paper's head; ReplayParams::mlp). A model that adapts to the
+// predict::MlpRegionPredictor (the paper's head; ReplayParams::mlp), or
+// predict::SignBitsRegionPredictor (the binary model over sign-encoded descriptors, default config). A model that adapts to the
 // condition (observe / new_condition) is treated as a host would: every evaluated keyframe's
 // descriptor is observed before it is predicted, and new_condition() is called when a later
 // session starts (sessions protocol); the map taken in before the evaluated pass is not observed.
@@ -59,6 +60,7 @@
 #include "regionmem/memory/registry.hpp"
 #include "regionmem/memory/working_memory.hpp"
 #include "regionmem/predict/adaptive.hpp"
+#include "regionmem/predict/binary.hpp"
 #include "regionmem/predict/ema.hpp"
 #include "regionmem/predict/mlp.hpp"
 #include "regionmem/predict/registry.hpp"
@@ -621,6 +623,8 @@ Predictor train_on_exploration(ReplayResult& res, const ReplayAppearance& app, s
   res.predictor = predict::predictor_name<Predictor>("host");
   if constexpr (std::is_same_v<Predictor, predict::DefaultRegionPredictor>)
     res.model_samples = static_cast<std::size_t>(predictor.samples().rows());
+  else if constexpr (std::is_same_v<Predictor, predict::SignBitsRegionPredictor>)
+    res.model_samples = predictor.size();
   return predictor;
 }
 
