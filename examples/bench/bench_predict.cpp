@@ -15,12 +15,18 @@
 // 400, at least 200, cycling over the Q queries); median and best in µs.
 // The default model (DefaultRegionPredictor, adaptive.hpp) fitted on the N training samples is
 // timed the same way against its floor (standardise, normalise, one GEMV over the samples).
+// The binary model (BinaryKnnRegionPredictor, binary.hpp) is fitted on the same N samples binarised
+// (predict::binarize_above_median: D bits) and timed against the default model in one interleaved
+// pass (the queries binarised the same way beforehand); *_bytes_per_sample is what each model
+// stores per kept sample: the descriptor (D floats, or ⌈D / 64⌉ words) plus its label and region
+// index.
 // Training: N (5000) random descriptors in R clusters (cluster centre + noise), default MlpConfig
 // except max_epochs = E (default 10, the per-epoch time is reported too); train_seconds_5000 is
 // the fit() time.
 // --quick: a few-second smoke run (N = 300, E = 2, Q = 50, K = 200).
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cstdlib>
 #include <iostream>
 #include <string>
@@ -31,6 +37,7 @@
 #include "cli.hpp"
 
 #include "regionmem/predict/adaptive.hpp"
+#include "regionmem/predict/binary.hpp"
 #include "regionmem/predict/mlp.hpp"
 
 using namespace regionmem;
@@ -205,6 +212,33 @@ int main(int argc, char** argv) {
     std::vector<double> t_adaptive, t_adaptive_floor;
     time_pair(adaptive_once, adaptive_floor_once, q, t_adaptive, t_adaptive_floor);
 
+    // ---- the binary model on the same training set, binarised, against the default model ----
+    const std::size_t words = binary_words(input);
+    BinaryTrainingSet bs;
+    std::vector<std::uint64_t> w(words);
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      binarize_above_median(s.descriptors[i], w);
+      bs.add({w, input}, s.regions[i]);
+    }
+    BinaryKnnRegionPredictor binary;
+    const auto t2 = Clock::now();
+    binary.fit(bs);
+    const double binary_train_s = seconds_since(t2);
+    std::vector<std::vector<std::uint64_t>> qb(q.size(), std::vector<std::uint64_t>(words));
+    for (std::size_t i = 0; i < q.size(); ++i) binarize_above_median(descriptor_span(q[i]), qb[i]);
+    auto binary_once = [&](const Eigen::VectorXf& xq) {
+      const auto& b = qb[static_cast<std::size_t>(&xq - q.data())];
+      sink += static_cast<double>(binary.predict({b, input}).back().score);
+    };
+    std::vector<double> t_adaptive2, t_binary;
+    time_pair(adaptive_once, binary_once, q, t_adaptive2, t_binary);
+    const std::size_t label_bytes = sizeof(RegionId) + sizeof(std::size_t);  // label + region index, both models
+    const double adaptive_bytes =
+        static_cast<double>(adaptive.samples().cols()) * sizeof(float) + static_cast<double>(label_bytes);
+    const double binary_bytes = static_cast<double>(binary.words().size() * sizeof(std::uint64_t)) /
+                                    static_cast<double>(binary.size()) +
+                                static_cast<double>(label_bytes);
+
     nlohmann::json report = {{"input", input},
                              {"regions", regions},
                              {"hidden", defaults.hidden},
@@ -223,6 +257,15 @@ int main(int argc, char** argv) {
                              {"adaptive_floor_us_median", median(t_adaptive_floor)},
                              {"adaptive_floor_us_best", best(t_adaptive_floor)},
                              {"adaptive_over_floor_median", median(t_adaptive) / median(t_adaptive_floor)},
+                             {"binary_bits", binary.dimension()},
+                             {"binary_samples", binary.size()},
+                             {"binary_train_seconds", binary_train_s},
+                             {"binary_us_median", median(t_binary)},
+                             {"binary_us_best", best(t_binary)},
+                             {"adaptive_us_median_with_binary", median(t_adaptive2)},
+                             {"binary_over_adaptive_median", median(t_binary) / median(t_adaptive2)},
+                             {"adaptive_bytes_per_sample", adaptive_bytes},
+                             {"binary_bytes_per_sample", binary_bytes},
                              {"train_samples", train_n},
                              {"train_epochs", trained.training_summary().epochs},
                              {"train_seconds_per_epoch", train_s / static_cast<double>(trained.training_summary().epochs)},
