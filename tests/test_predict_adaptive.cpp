@@ -155,6 +155,20 @@ TEST_CASE("adaptive: config values outside their domain are refused", "[predict]
   CHECK(m.config() == AdaptiveConfig{});
 }
 
+TEST_CASE("adaptive: a k past the stored samples scores as k = all of them, without a k-sized scratch",
+          "[predict][adaptive]") {
+  const TrainingSet s = blobs(5, 6);
+  AdaptiveConfig all;
+  all.k = s.size();
+  AdaptiveRegionPredictor a(all);
+  a.fit(s);
+  AdaptiveConfig huge = all;
+  huge.k = std::size_t{1} << 62;  // what a loaded document may hold: R·k would not fit in memory
+  AdaptiveRegionPredictor b(huge);
+  b.fit(s);
+  for (std::size_t i = 0; i < s.size(); i += 5) CHECK(b.predict(s.descriptors[i]) == a.predict(s.descriptors[i]));
+}
+
 TEST_CASE("adaptive: fit is deterministic and gives the strong guarantee", "[predict][adaptive]") {
   const TrainingSet s = blobs(2), other = blobs(3, 5, 4);
   AdaptiveRegionPredictor a, b;

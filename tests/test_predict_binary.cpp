@@ -114,6 +114,19 @@ TEST_CASE("binary predictor: the budget bounds the kept samples like the default
   }
 }
 
+TEST_CASE("binary predictor: a k past the stored samples scores as k = all of them", "[binary]") {
+  const BinaryTrainingSet s = clustered(3, 4, 9);
+  predict::BinaryKnnConfig all;
+  all.k = s.size();
+  BinaryKnnRegionPredictor a(all);
+  a.fit(s);
+  predict::BinaryKnnConfig huge = all;
+  huge.k = std::size_t{1} << 62;  // what a loaded document may hold: R·k would not fit in memory
+  BinaryKnnRegionPredictor b(huge);
+  b.fit(s);
+  for (std::size_t i = 0; i < s.size(); ++i) CHECK(b.predict(s.descriptor(i)) == a.predict(s.descriptor(i)));
+}
+
 TEST_CASE("binary predictor: bad input is refused and changes nothing", "[binary][errors]") {
   BinaryKnnRegionPredictor p;
   CHECK_THROWS_AS(p.predict(view(Words{0, 0}, 100)), invalid_argument);  // not fitted

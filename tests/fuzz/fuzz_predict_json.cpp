@@ -1,18 +1,20 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: the predictor loaders (j.get<Model>() for MlpRegionPredictor,
-// CentroidRegionPredictor, KnnRegionPredictor, AdaptiveRegionPredictor; io/predict_json.hpp) on the fuzz input parsed by
+// CentroidRegionPredictor, KnnRegionPredictor, AdaptiveRegionPredictor, BinaryKnnRegionPredictor; io/predict_json.hpp) on the fuzz input parsed by
 // io::parse_json. An accepted model must predict finite scores for a descriptor of its dimension
 // and save/reload to the same document.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <regionmem/io/json.hpp>
 #include <regionmem/io/predict_json.hpp>
 #include <regionmem/predict/adaptive.hpp>
 #include <regionmem/predict/baselines.hpp>
+#include <regionmem/predict/binary.hpp>
 #include <regionmem/predict/mlp.hpp>
 
 #include "fuzz_check.hpp"
@@ -28,9 +30,14 @@ void one(const nlohmann::json& j) {
   FUZZ_CHECK(regionmem_fuzz::accepts([&] { back = regionmem::io::parse_json(saved.dump()).get<Model>(); }));
   FUZZ_CHECK(nlohmann::json(back) == saved);
   if (m.dimension() == 0 || m.dimension() > 4096) return;
-  std::vector<float> d(m.dimension(), 0.5f);
   std::vector<regionmem::ScoredRegion> out;
-  if (!regionmem_fuzz::accepts([&] { out = m.predict(d); })) return;
+  if constexpr (std::is_same_v<regionmem::predict::descriptor_t<Model>, regionmem::predict::BinaryDescriptor>) {
+    const std::vector<std::uint64_t> w(regionmem::predict::binary_words(m.dimension()), 0);
+    if (!regionmem_fuzz::accepts([&] { out = m.predict({w, m.dimension()}); })) return;
+  } else {
+    const std::vector<float> d(m.dimension(), 0.5f);
+    if (!regionmem_fuzz::accepts([&] { out = m.predict(d); })) return;
+  }
   for (const auto& s : out) FUZZ_CHECK(std::isfinite(s.score));
 }
 
@@ -66,6 +73,15 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   adaptive.fit(s);
   adaptive.observe(s.descriptors[0]);
   regionmem_fuzz::write_seed("adaptive.json", nlohmann::json(adaptive).dump());
+  BinaryTrainingSet bs;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    std::vector<std::uint64_t> w(1);
+    binarize_above_median(s.descriptors[i], w);
+    bs.add({w, 3}, s.regions[i]);
+  }
+  BinaryKnnRegionPredictor binary;
+  binary.fit(bs);
+  regionmem_fuzz::write_seed("binary_knn.json", nlohmann::json(binary).dump());
   return 0;
 }
 
@@ -80,5 +96,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   one<CentroidRegionPredictor>(j);
   one<KnnRegionPredictor>(j);
   one<AdaptiveRegionPredictor>(j);
+  one<BinaryKnnRegionPredictor>(j);
   return 0;
 }

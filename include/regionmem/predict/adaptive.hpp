@@ -27,7 +27,7 @@
 //   Not a network: nothing to export to PyTorch; the JSON document (io/predict_json.hpp,
 //   io::adaptive_schema) holds the samples and statistics.
 // Complexity (N = kept samples <= max(budget, R·k)): fit O(M·D) for M training descriptors; observe
-//   O(D); predict O(N·D + N·k + R) time, N + R·k floats of scratch (allocated per call, besides
+//   O(D); predict O(N·D + N·k + R) time, N + R·min(k, N) floats of scratch (allocated per call, besides
 //   the output); memory N·D floats + 4D doubles.
 // Failure modes: wrong dimension -> dimension_mismatch; non-finite entries -> non_finite_value;
 //   predict/observe before fit -> invalid_argument; training mean or deviation beyond 1e30 ->
@@ -165,7 +165,9 @@ class BasicAdaptiveRegionPredictor {
                                                                 : Eigen::VectorXf(Eigen::VectorXf::Zero(dim));
     Eigen::VectorXf sim(samples_.rows());
     sim.noalias() = samples_ * y;
-    const std::size_t r = regions_.size(), k = config_.k;
+    // A region holds at most samples().rows() samples: k past that changes nothing and must not
+    // size the scratch (a loaded document may hold any k).
+    const std::size_t r = regions_.size(), k = std::min(config_.k, static_cast<std::size_t>(samples_.rows()));
     std::vector<float> top(r * k, -std::numeric_limits<float>::infinity());  // per region, descending
     std::vector<std::size_t> filled(r, 0);
     for (Eigen::Index i = 0; i < sim.size(); ++i) {

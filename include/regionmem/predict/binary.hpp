@@ -22,7 +22,7 @@
 //   when d[i] > the lower median of d's entries (the entry of rank ⌊(D − 1) / 2⌋ in ascending
 //   order), so ties at the median are 0.
 // Complexity (N = kept samples, W = ⌈bits / 64⌉): fit O(M·W) for M training samples; predict
-//   O(N·W + N·k + R) time, R·k + R words of scratch (per call); memory per sample W·8 bytes plus
+//   O(N·W + N·k + R) time, R·min(k, N) + R words of scratch (per call); memory per sample W·8 bytes plus
 //   its label and region index (the float default: D·4 bytes plus the same).
 // Failure modes: a descriptor whose bit count differs from the model's -> dimension_mismatch;
 //   the wrong number of words, a set padding bit or 0 bits -> invalid_argument; predict before fit
@@ -185,7 +185,8 @@ class BasicBinaryKnnRegionPredictor {
   /// Scores of every known region (ascending id), softmax in [0, 1]. Errors: file comment.
   [[nodiscard]] std::vector<ScoredRegion> predict(BinaryDescriptor d) const {
     detail::check_binary_descriptor(d, bits_, "BinaryKnnRegionPredictor::predict");
-    const std::size_t w = binary_words(bits_), r = regions_.size(), k = config_.k;
+    // A region holds at most size() samples: k past that changes nothing and must not size the scratch.
+    const std::size_t w = binary_words(bits_), r = regions_.size(), k = std::min(config_.k, labels_.size());
     std::vector<std::uint32_t> top(r * k, std::numeric_limits<std::uint32_t>::max());  // per region, ascending
     std::vector<std::uint32_t> filled(r, 0);
     const std::uint64_t* q = d.words.data();
