@@ -27,7 +27,7 @@
 //   Not a network: nothing to export to PyTorch; the JSON document (io/predict_json.hpp,
 //   io::adaptive_schema) holds the samples and statistics.
 // Complexity (N = kept samples <= max(budget, R·k)): fit O(M·D) for M training descriptors; observe
-//   O(D); predict O(N·D + N·k + R) time, N + R·k floats of scratch (allocated per call, besides
+//   O(D); predict O(N·D + N·k + R) time, N + R·min(k, N) floats of scratch (allocated per call, besides
 //   the output); memory N·D floats + 4D doubles.
 // Failure modes: wrong dimension -> dimension_mismatch; non-finite entries -> non_finite_value;
 //   predict/observe before fit -> invalid_argument; training mean or deviation beyond 1e30 ->
@@ -165,7 +165,9 @@ class BasicAdaptiveRegionPredictor {
                                                                 : Eigen::VectorXf(Eigen::VectorXf::Zero(dim));
     Eigen::VectorXf sim(samples_.rows());
     sim.noalias() = samples_ * y;
-    const std::size_t r = regions_.size(), k = config_.k;
+    // A region holds at most samples().rows() samples: k past that changes nothing and must not
+    // size the scratch (a loaded document may hold any k).
+    const std::size_t r = regions_.size(), k = std::min(config_.k, static_cast<std::size_t>(samples_.rows()));
     std::vector<float> top(r * k, -std::numeric_limits<float>::infinity());  // per region, descending
     std::vector<std::size_t> filled(r, 0);
     for (Eigen::Index i = 0; i < sim.size(); ++i) {
@@ -265,31 +267,10 @@ class BasicAdaptiveRegionPredictor {
   }
 
  private:
-  // Indices (ascending) of the training samples fit() keeps under cfg.budget: per region at most
-  // c = max(k, budget / R), evenly spaced over the region's samples in training order.
+  // The training samples fit() keeps under cfg.budget (detail::budget_samples).
   [[nodiscard]] static std::vector<std::size_t> kept_samples(const std::vector<RegionId>& labels,
                                                              const AdaptiveConfig& cfg) {
-    std::vector<std::size_t> all(labels.size());
-    for (std::size_t i = 0; i < all.size(); ++i) all[i] = i;
-    if (cfg.budget == 0 || labels.size() <= cfg.budget) return all;
-    std::vector<RegionId> regions(labels);
-    std::sort(regions.begin(), regions.end());
-    regions.erase(std::unique(regions.begin(), regions.end()), regions.end());
-    const std::size_t cap = std::max(cfg.k, cfg.budget / regions.size());
-    std::vector<std::vector<std::size_t>> members(regions.size());
-    for (std::size_t i = 0; i < labels.size(); ++i)
-      members[static_cast<std::size_t>(std::lower_bound(regions.begin(), regions.end(), labels[i]) - regions.begin())]
-          .push_back(i);
-    std::vector<std::size_t> kept;
-    for (const auto& m : members) {
-      if (m.size() <= cap) {
-        kept.insert(kept.end(), m.begin(), m.end());
-        continue;
-      }
-      for (std::size_t j = 0; j < cap; ++j) kept.push_back(m[(2 * j + 1) * m.size() / (2 * cap)]);  // centre of slot j
-    }
-    std::sort(kept.begin(), kept.end());
-    return kept;
+    return detail::budget_samples(labels, cfg.k, cfg.budget);
   }
 
   // Everything that allocates; called on a fresh object only (the callers move it in after).
