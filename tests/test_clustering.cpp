@@ -7,6 +7,8 @@
 #include <map>
 #include <random>
 #include <set>
+#include <string_view>
+#include <vector>
 
 #include "regionmem/clustering/scattering_clusterer.hpp"
 #include "support/clustering_reference.hpp"
@@ -251,6 +253,21 @@ TEST_CASE("clustering: host metric and 3-D float positions", "[clustering]") {
   }
   CHECK(c3.region_count() >= 2);
   CHECK(c3.memory_bytes() > 0);
+  std::size_t parts = 0;
+  c3.memory_parts([&](std::string_view, std::size_t b) { parts += b; });
+  CHECK(parts == c3.memory_bytes());
+  // members(): the ids in join order, random access agreeing with iteration.
+  for (RegionId r : c3.regions()) {
+    const auto m = c3.members(r);
+    const std::vector<int> ids(m.begin(), m.end());
+    REQUIRE(ids.size() == m.size());
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      CHECK(m[k] == ids[k]);
+      CHECK(*(m.begin() + static_cast<std::ptrdiff_t>(k)) == ids[k]);
+      CHECK(c3.region_of(ids[k]) == r);
+    }
+    CHECK(m.end() - m.begin() == static_cast<std::ptrdiff_t>(ids.size()));
+  }
 }
 
 namespace {

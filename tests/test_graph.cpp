@@ -5,6 +5,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <string_view>
 #include <vector>
 
 #include "regionmem/graph/map_graph.hpp"
@@ -53,6 +54,25 @@ TEST_CASE("graph: insertion, lookup and typed links", "[graph]") {
   const auto links = g.links();
   REQUIRE(links.size() == 3);
   CHECK(links[0] == Graph::Link{100, -7, LinkKind::odometry});
+}
+
+TEST_CASE("graph: memory_parts add up to memory_bytes and count every link", "[graph]") {
+  Graph g;
+  for (int i = 0; i < 40; ++i) g.add_node(node(i, i, 0));
+  auto total = [&] {
+    std::size_t sum = 0, parts = 0;
+    g.memory_parts([&](std::string_view, std::size_t b) {
+      sum += b;
+      ++parts;
+    });
+    CHECK(parts >= 4);
+    return sum;
+  };
+  CHECK(total() == g.memory_bytes());
+  const std::size_t unlinked = g.memory_bytes();
+  for (int i = 1; i < 40; ++i) g.add_link(0, i, LinkKind::loop_closure);  // a hub of degree 39
+  CHECK(total() == g.memory_bytes());
+  CHECK(g.memory_bytes() >= unlinked + 39 * sizeof(std::uint32_t));
 }
 
 TEST_CASE("graph: bad input throws and leaves the graph unchanged", "[graph]") {

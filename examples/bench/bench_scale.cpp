@@ -84,7 +84,7 @@ const std::string& usage() {
   static const std::string text =
     "regionmem-bench-scale [--nodes 10000,100000,1000000] [--policies region,unbounded] [--wm-size 50]\n"
     "       [--stm-size 10] [--prefix 6000] [--samples 1000] [--window 20] [--full-limit 10000] [--grid 16]\n"
-    "       [--dimension 256] [--repeat 1] [--update-poses] [--predictor " +
+    "       [--dimension 256] [--repeat 1] [--update-poses] [--bytes-parts] [--predictor " +
     predict::predictor_names_text(predict::in_bench_scale, predict::predictors, "|", "|") + "]\n"
     "       [--seed 1] [--report OUT.json] [--plot-dir DIR] [--quick]\n"
     "       | --plot-from A.json[,B.json] --plot-dir DIR   (plots only)\n"
@@ -97,7 +97,9 @@ const std::string& usage() {
     std::string(predict::predictor_name<predict::DefaultRegionPredictor>()) + " (predict::DefaultRegionPredictor;\n"
     "             it also observes each step's descriptor, timed in the prediction phase)\n"
     "  --update-poses: also time RegionMemory::update_poses on each region pass's final map for k = 1,\n"
-    "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")";
+    "             100, 10^4 moved nodes (the k newest, and k random ones; report key \"update_poses\")\n"
+    "  --bytes-parts: also report the bytes of each container of the graph, clusterer and memory\n"
+    "             (report key \"bytes_parts\"; they add up to \"bytes\")";
   return text;
 }
 
@@ -108,6 +110,7 @@ struct Config {
               dimension = 256, repeat = 1;
   std::uint64_t seed = 1;
   bool update_poses = false;
+  bool bytes_parts = false;  // --bytes-parts: the bytes of each container in the report
   /// --predictor: a predict/registry.hpp entry offered in_bench_scale.
   std::string predictor = std::string(predict::predictor_name<predict::DefaultRegionPredictor>());
   eval::LargeWorldParams world{};
@@ -145,6 +148,11 @@ struct Measured {
   std::size_t loop_nodes = 0, closures = 0, false_accepts = 0;
   std::size_t graph_bytes = 0, clusterer_bytes = 0, memory_bytes = 0, descriptor_bytes = 0;
   std::size_t regions = 0, predictor_regions = 0;
+  // --bytes-parts: "structure.part" names (string literals of this binary) and their bytes.
+  std::size_t part_count = 0;
+  std::array<const char*, 48> part_structure{};
+  std::array<const char*, 48> part_name{};
+  std::array<std::size_t, 48> part_bytes{};
   double seconds = 0;
   // --update-poses (region passes): median µs per update_poses call, its k and its number of calls.
   bool update_measured = false;
@@ -476,6 +484,19 @@ Result run(const std::string& name, std::size_t n, const Config& cfg) {
   res.graph_bytes = rm.graph().memory_bytes();
   res.clusterer_bytes = rm.clusterer().memory_bytes();
   res.memory_bytes = rm.memory().memory_bytes();
+  if (cfg.bytes_parts) {
+    auto part = [&](const char* structure) {
+      return [&res, structure](std::string_view part_name, std::size_t bytes) {
+        if (res.part_count == res.part_bytes.size()) throw std::logic_error("bench-scale: too many memory parts");
+        res.part_structure[res.part_count] = structure;
+        res.part_name[res.part_count] = part_name.data();  // the libraries' names are string literals
+        res.part_bytes[res.part_count++] = bytes;
+      };
+    };
+    rm.graph().memory_parts(part("graph"));
+    rm.clusterer().memory_parts(part("clusterer"));
+    rm.memory().memory_parts(part("memory"));
+  }
   res.descriptor_bytes = desc.data.capacity() * sizeof(float);
   res.regions = rm.clusterer().region_count();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
@@ -498,7 +519,7 @@ nlohmann::json phases_json(const std::array<double, K>& p, const std::array<cons
   return j;
 }
 
-nlohmann::json to_json(const Result& r) {
+nlohmann::json to_json_common(const Result& r) {
   return {{"policy", r.policy},
           {"nodes", r.nodes},
           {"us_per_node_p50", r.us_p50},
@@ -537,6 +558,17 @@ nlohmann::json to_json(const Result& r) {
                             {"wall_seconds", t.seconds}});
              return a;
            }()}};
+}
+
+nlohmann::json to_json(const Result& r) {
+  nlohmann::json j = to_json_common(r);
+  if (r.part_count > 0) {  // --bytes-parts
+    nlohmann::json parts = nlohmann::json::object();
+    for (std::size_t k = 0; k < r.part_count; ++k)
+      parts[std::string(r.part_structure[k]) + "." + r.part_name[k]] = r.part_bytes[k];
+    j["bytes_parts"] = parts;
+  }
+  return j;
 }
 
 // Runs f() (one pass of `policy`) in a child process and returns its Result, with the child's
@@ -796,6 +828,7 @@ Config parse_config(const cli::Args& a) {
   c.seed = static_cast<std::uint64_t>(positive(a, "--seed", c.seed, 0));
   c.repeat = positive(a, "--repeat", c.repeat);
   c.update_poses = a.has("--update-poses");
+  c.bytes_parts = a.has("--bytes-parts");
   c.predictor = a.get("--predictor", c.predictor);
   const auto offered = predict::predictor_names(predict::in_bench_scale);
   if (std::find(offered.begin(), offered.end(), c.predictor) == offered.end())
@@ -893,7 +926,7 @@ int body(int argc, char** argv) {
   cli::Args a(argc, argv,
               {"--nodes", "--policies", "--wm-size", "--stm-size", "--prefix", "--samples", "--window", "--full-limit", "--grid",
                "--dimension", "--repeat", "--seed", "--report", "--plot-dir", "--plot-from", "--predictor"},
-              {"--quick", "--update-poses"});
+              {"--quick", "--update-poses", "--bytes-parts"});
   if (a.help()) {
     std::cout << "usage: " << usage() << "\n";
     return 0;

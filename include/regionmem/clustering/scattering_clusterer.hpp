@@ -496,17 +496,35 @@ class ScatteringClusterer {
     return default_scattering() * std::pow(params_.desired_cardinality, 1.5) / 2.0;
   }
 
-  /// Bytes held by the clusterer's own containers (not the graph).
+  /// Bytes held by the clusterer's own containers (not the graph): the sum of memory_parts().
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this) + region_.capacity() * sizeof(RegionId) + gap_.capacity() * sizeof(double) +
-                    (gidx_.capacity() + nearest_.capacity() + known_links_.capacity() + mark_.capacity() +
-                     slot_of_index_.capacity()) *
-                        sizeof(std::uint32_t) +
-                    (undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo)) +
-                    regions_.capacity() * sizeof(Region);
-    for (const Region& R : regions_)
-      b += R.slots.capacity() * sizeof(std::uint32_t) + R.ids.capacity() * sizeof(id_type);
+    std::size_t b = 0;
+    memory_parts([&](std::string_view, std::size_t n) { b += n; });
     return b;
+  }
+
+  /// Calls visit(part name, bytes) for each of the clusterer's containers (by capacity); the parts
+  /// add up to memory_bytes(). O(regions).
+  template <class Visit>
+  void memory_parts(Visit&& visit) const {
+    visit("object", sizeof(*this));
+    visit("slot_graph_index", gidx_.capacity() * sizeof(typename Graph::index_type));
+    visit("slot_region", region_.capacity() * sizeof(RegionId));
+    visit("slot_gap", gap_.capacity() * sizeof(double));
+    visit("slot_nearest", nearest_.capacity() * sizeof(std::uint32_t));
+    visit("slot_known_links", known_links_.capacity() * sizeof(std::uint32_t));
+    visit("slot_mark", mark_.capacity() * sizeof(std::uint32_t));
+    visit("index_slot", slot_of_index_.capacity() * sizeof(std::uint32_t));
+    visit("region_records", regions_.capacity() * sizeof(Region));
+    std::size_t slots = 0, ids = 0;
+    for (const Region& R : regions_) {
+      slots += R.slots.capacity() * sizeof(std::uint32_t);
+      ids += R.ids.capacity() * sizeof(id_type);
+    }
+    visit("region_slots", slots);
+    visit("region_ids", ids);
+    visit("undo_journal", undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo) +
+                              undo_known_.capacity() * sizeof(std::pair<std::uint32_t, std::uint32_t>));
   }
 
   // ----- state (for io/clustering_json.hpp) -----

@@ -590,14 +590,27 @@ class MapGraph {
     return out;
   }
 
-  /// Bytes held by the graph's own containers (nodes, id index, adjacency), for budgets.
+  /// Bytes held by the graph's own containers (nodes, id index, adjacency), for budgets: the sum
+  /// of memory_parts().
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this) + nodes_.capacity() * sizeof(Node) + adjacency_.capacity() * sizeof(EdgeList);
-    for (const auto& a : adjacency_) b += a.heap_bytes();
-    // unordered_map: one heap node per element (value + next pointer + cached hash) + buckets.
-    b += index_.size() * (sizeof(std::pair<const id_type, index_type>) + 2 * sizeof(void*)) +
-         index_.bucket_count() * sizeof(void*);
+    std::size_t b = 0;
+    memory_parts([&](std::string_view, std::size_t n) { b += n; });
     return b;
+  }
+
+  /// Calls visit(part name, bytes) for each container of the graph (vectors by capacity, the id
+  /// index as one heap node per element plus its buckets); the parts add up to memory_bytes(). O(n).
+  template <class Visit>
+  void memory_parts(Visit&& visit) const {
+    visit("object", sizeof(*this));
+    visit("nodes", nodes_.capacity() * sizeof(Node));
+    visit("adjacency", adjacency_.capacity() * sizeof(EdgeList));
+    std::size_t heap = 0;
+    for (const auto& a : adjacency_) heap += a.heap_bytes();
+    visit("adjacency_heap", heap);
+    // unordered_map: one heap node per element (value + next pointer + cached hash) + buckets.
+    visit("id_index", index_.size() * (sizeof(std::pair<const id_type, index_type>) + 2 * sizeof(void*)) +
+                          index_.bucket_count() * sizeof(void*));
   }
 
   /// True while every id so far followed the previous one by 1 (no id index is kept then).

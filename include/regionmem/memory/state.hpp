@@ -24,6 +24,7 @@
 #include <set>
 #include <span>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <unordered_map>
 #include <utility>
@@ -351,17 +352,28 @@ class MemoryState {
   /// Bytes held by the memory's own containers: vectors by capacity, the region table by its
   /// slots, std::set / std::list nodes estimated as their libstdc++ layout (colour + 3 pointers,
   /// resp. 2 pointers, then the value padded to a pointer; the allocator's own header not counted).
+  /// The sum of memory_parts().
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    std::size_t b = sizeof(*this);
-    b += region_.capacity() * sizeof(RegionId) + place_.capacity() * sizeof(std::uint8_t) + lists_.memory_bytes() +
-         weights_.capacity() * sizeof(int);
-    b += wm_.size() * detail::tree_node_bytes<std::pair<const index_type, std::uint64_t>>() +
-         wm_by_weight_.size() * detail::tree_node_bytes<TransferKey>() +
-         wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>();
-    b += stm_.size() * detail::list_node_bytes<index_type>();
-    b += regions_.memory_bytes() + pending_.capacity() * sizeof(PendingLoad);
-    if (use_grid_) b += grid_.memory_bytes();
+    std::size_t b = 0;
+    memory_parts([&](std::string_view, std::size_t n) { b += n; });
     return b;
+  }
+
+  /// Calls visit(part name, bytes) for each container counted by memory_bytes(). O(n) (the grid).
+  template <class Visit>
+  void memory_parts(Visit&& visit) const {
+    visit("state_object", sizeof(*this));
+    visit("node_region", region_.capacity() * sizeof(RegionId));
+    visit("node_place", place_.capacity() * sizeof(std::uint8_t));
+    visit("region_lists", lists_.memory_bytes());
+    visit("node_weight", weights_.capacity() * sizeof(int));
+    visit("wm_sets", wm_.size() * detail::tree_node_bytes<std::pair<const index_type, std::uint64_t>>() +
+                         wm_by_weight_.size() * detail::tree_node_bytes<TransferKey>() +
+                         wm_by_region_.size() * detail::tree_node_bytes<std::pair<RegionId, index_type>>());
+    visit("stm_list", stm_.size() * detail::list_node_bytes<index_type>());
+    visit("region_table", regions_.memory_bytes());
+    visit("pending", pending_.capacity() * sizeof(PendingLoad));
+    visit("grid", use_grid_ ? grid_.memory_bytes() : std::size_t{0});
   }
 
  private:

@@ -69,6 +69,7 @@
 #include <set>
 #include <span>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -261,13 +262,24 @@ class WorkingMemory {
   }
 
   /// Bytes held by the memory (MemoryState::memory_bytes()) and by its step buffers: the plan's
-  /// per-node marks and lists, the score buffers.
+  /// per-node marks and lists, the score buffers. The sum of memory_parts().
   [[nodiscard]] std::size_t memory_bytes() const noexcept {
-    return state_.memory_bytes() + (sizeof(*this) - sizeof(State)) + plan_.marks_.capacity() * sizeof(std::uint8_t) +
-           (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity() +
-            plan_.refreshed_.capacity()) *
-               sizeof(index_type) +
-           by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes();
+    std::size_t b = 0;
+    memory_parts([&](std::string_view, std::size_t n) { b += n; });
+    return b;
+  }
+
+  /// Calls visit(part name, bytes) for each container counted by memory_bytes(): the state's
+  /// (MemoryState::memory_parts), then the step buffers.
+  template <class Visit>
+  void memory_parts(Visit&& visit) const {
+    state_.memory_parts(visit);
+    visit("object", sizeof(*this) - sizeof(State));
+    visit("plan_marks", plan_.marks_.capacity() * sizeof(std::uint8_t));
+    visit("plan_lists", (plan_.retrieved_.capacity() + plan_.immune_.capacity() + plan_.transferred_.capacity() +
+                         plan_.refreshed_.capacity()) *
+                            sizeof(index_type));
+    visit("scores", by_id_.capacity() * sizeof(ScoredRegion) + ranked_.capacity_bytes());
   }
 
   /// Position type of the graph's nodes.
