@@ -346,11 +346,19 @@ TEST_CASE("clustering: properties on random trajectories", "[clustering][propert
     const bool dynamic = *rc::gen::arbitrary<bool>();
     const double nbar = *rc::gen::element(4.0, 10.0, 30.0);
     const double rub = *rc::gen::element(2.0, 6.0, 40.0);
+    // A decoy: a graph node never clustered, added first, so that no clustering slot equals its
+    // node's graph index (the clusterer then keeps its slot <-> index arrays).
+    const bool decoy = *rc::gen::arbitrary<bool>();
     RC_TAG(dynamic ? "dynamic" : "static");
+    RC_TAG(decoy ? "decoy" : "no decoy");
     const auto sc = random_scenario(seed, n, 3.0);
     const auto p = params(dynamic ? ClusteringMode::dynamic_regions : ClusteringMode::static_regions, nbar, 1, rub);
+    auto add_decoy = [&](Graph& h) {
+      if (decoy) h.add_node(PointNode<Eigen::Vector2d>{-1, Eigen::Vector2d(1e6, 1e6)});
+    };
 
     Graph g;
+    add_decoy(g);
     Clusterer c(g, p);
     regionmem_test::ReferenceClusterer<Graph> ref(g, p);
     std::map<std::int64_t, RegionId> tracked;  // region of each node rebuilt from the change lists
@@ -413,9 +421,11 @@ TEST_CASE("clustering: properties on random trajectories", "[clustering][propert
     RC_ASSERT(c.region_count() == c.regions().size());
     RC_ASSERT(std::abs(c.global_mesh() - ref.global_mesh()) <= 1e-9 * (1 + ref.global_mesh()));
     RC_ASSERT(c.link_count() == g.link_count());
+    if (decoy) RC_ASSERT(!c.contains(-1));
 
     // Deterministic for a seed: a second run gives the same state.
     Graph g2;
+    add_decoy(g2);
     Clusterer c2(g2, p);
     replay(sc, g2, c2, nullptr, [](const auto&, const auto&) {});
     RC_ASSERT(c2.state() == c.state());

@@ -269,7 +269,12 @@ void bind_clusterer_queries(ClustererClass<Node>& c) {
   c.def_property_readonly("node_count", &C::node_count);
   c.def_property_readonly("next_region", &C::next_region);
   c.def(
-      "members", [](const C& self, rm::RegionId r) { return ids_to_numpy(self.members(r)); }, py::arg("region"));
+      "members",
+      [](const C& self, rm::RegionId r) {
+        const auto m = self.members(r);
+        return ids_to_numpy(std::vector<Id>(m.begin(), m.end()));
+      },
+      py::arg("region"));
   c.def(
       "centroid",
       [](const C& self, rm::RegionId r) {

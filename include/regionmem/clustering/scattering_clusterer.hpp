@@ -41,6 +41,13 @@
 // O(|C| · k) to move the k members of the parts that split off, plus the dynamic reassignment.
 // Never grows with the map size. Queries on one region are O(|C|)
 // (scattering, mesh, centroid) or O(1).
+// Memory: per clustered node, its region (4 B), its nearest member (4 B; the gap is not stored,
+// the metric gives it again from the two positions) and its counted links (4 B), plus its slot in
+// its region's member list (4 B, grown geometrically); per region, one 40-byte record (member list
+// and position sum). Positions and ids are read from the graph. While the host clusters every node
+// in the graph's order (slot = graph index), no slot <-> graph index array is kept; the first node
+// out of that order builds both (8 B per node from then on). Scratch buffers are sized by the
+// largest call, not by the map.
 // Failure modes: add_node throws unknown_id (not in the graph) / duplicate_id (already clustered);
 // add_link throws unknown_id (an end not clustered) / invalid_argument (self-link, no such link in
 // the graph, link already reported). Strong guarantee: whatever throws (also the metric or an
@@ -60,6 +67,7 @@
 #include <deque>
 #include <limits>
 #include <numbers>
+#include <numeric>
 #include <optional>
 #include <span>
 #include <string>
@@ -178,6 +186,70 @@ class ScatteringClusterer {
   using changes_type = RegionChanges<id_type>;
   using state_type = ScatteringState<id_type>;
 
+  /// The members of one region as ids (members()): a view of the region's slots, each mapped to
+  /// its id through the graph on access. Random access, O(1) per element.
+  class MemberRange {
+   public:
+    class iterator {
+     public:
+      using iterator_category = std::random_access_iterator_tag;
+      using value_type = id_type;
+      using difference_type = std::ptrdiff_t;
+      using pointer = void;
+      using reference = id_type;
+      iterator() = default;
+      iterator(const ScatteringClusterer* c, const std::uint32_t* s) : c_(c), s_(s) {}
+      id_type operator*() const { return c_->id_of(*s_); }
+      id_type operator[](difference_type k) const { return c_->id_of(s_[k]); }
+      iterator& operator++() {
+        ++s_;
+        return *this;
+      }
+      iterator operator++(int) {
+        auto t = *this;
+        ++s_;
+        return t;
+      }
+      iterator& operator--() {
+        --s_;
+        return *this;
+      }
+      iterator operator--(int) {
+        auto t = *this;
+        --s_;
+        return t;
+      }
+      iterator& operator+=(difference_type k) {
+        s_ += k;
+        return *this;
+      }
+      iterator& operator-=(difference_type k) {
+        s_ -= k;
+        return *this;
+      }
+      friend iterator operator+(iterator i, difference_type k) { return i += k; }
+      friend iterator operator+(difference_type k, iterator i) { return i += k; }
+      friend iterator operator-(iterator i, difference_type k) { return i -= k; }
+      friend difference_type operator-(const iterator& a, const iterator& b) { return a.s_ - b.s_; }
+      friend bool operator==(const iterator& a, const iterator& b) { return a.s_ == b.s_; }
+      friend auto operator<=>(const iterator& a, const iterator& b) { return a.s_ <=> b.s_; }
+
+     private:
+      const ScatteringClusterer* c_ = nullptr;
+      const std::uint32_t* s_ = nullptr;
+    };
+    MemberRange(const ScatteringClusterer* c, std::span<const std::uint32_t> slots) : c_(c), slots_(slots) {}
+    [[nodiscard]] iterator begin() const { return {c_, slots_.data()}; }
+    [[nodiscard]] iterator end() const { return {c_, slots_.data() + slots_.size()}; }
+    [[nodiscard]] std::size_t size() const noexcept { return slots_.size(); }
+    [[nodiscard]] bool empty() const noexcept { return slots_.empty(); }
+    [[nodiscard]] id_type operator[](std::size_t k) const { return c_->id_of(slots_[k]); }
+
+   private:
+    const ScatteringClusterer* c_;
+    std::span<const std::uint32_t> slots_;
+  };
+
   /// Keeps a reference to `graph` (which must outlive the clusterer). Throws invalid_argument
   /// for bad parameters.
   explicit ScatteringClusterer(const Graph& graph, ScatteringParams params = {}, Metric metric_ = {})
@@ -243,14 +315,11 @@ class ScatteringClusterer {
 
     // Commit (the journal undoes it if the metric or an allocation throws half-way).
     changes_type ch;
-    const auto slot = static_cast<std::uint32_t>(gidx_.size());
-    gidx_.push_back(gidx);  // capacity reserved: the per-slot pushes cannot throw
+    const auto slot = static_cast<std::uint32_t>(region_.size());
+    push_slot_index(gidx, slot);  // capacity reserved: the per-slot pushes cannot throw
     region_.push_back(no_region);
-    gap_.push_back(inf());
     nearest_.push_back(npos);
     known_links_.push_back(static_cast<std::uint32_t>(nb.size()));
-    mark_.push_back(0);
-    slot_of_index_[gidx] = slot;
     txn.added_slot(gidx, nb);
     for (auto s : nb) ++known_links_[s];
     if (best == no_region) {
@@ -376,21 +445,17 @@ class ScatteringClusterer {
     }
     std::sort(touched.begin(), touched.end());  // by region, then slot: deterministic
     touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
-    // No allocation from here on. The moved slots are marked for this call.
-    if (++epoch_ == 0) {  // wrapped: clear marks
-      std::fill(mark_.begin(), mark_.end(), 0u);
-      epoch_ = 1;
-    }
-    for (const auto& t : touched) mark_[t.second] = epoch_;
+    // The moved slots are marked for this call; no allocation after this reset.
+    marks_.reset(touched.size());
+    for (const auto& t : touched) marks_.insert(t.second);
     for (std::size_t b = 0; b < touched.size();) {
       std::size_t e = b + 1;
       while (e < touched.size() && touched[e].first == touched[b].first) ++e;
       Region& R = regions_[touched[b].first];
-      // The centroid's pass over the members also fetches their gaps: on a large map every member
+      // The centroid's pass over the members also fetches their nearest: on a large map every member
       // is a cache miss, and these loads are independent.
       position_type sum = position_type::Zero();
       for (const auto s : R.slots) {
-        __builtin_prefetch(&gap_[s]);
         __builtin_prefetch(&nearest_[s]);
         sum += pos(s);
       }
@@ -398,7 +463,7 @@ class ScatteringClusterer {
       // A few moved members are looked up in the list (no load per member), more by their mark.
       const bool few = e - b <= 8;
       auto is_moved = [&](std::uint32_t x) {
-        if (!few) return mark_[x] == epoch_;
+        if (!few) return marks_.contains(x);
         for (std::size_t j = b; j < e; ++j)
           if (touched[j].second == x) return true;
         return false;
@@ -406,19 +471,14 @@ class ScatteringClusterer {
       for (const auto s : R.slots) {
         const std::uint32_t ns = nearest_[s];
         if (is_moved(s) || (ns != npos && is_moved(ns))) {
-          const auto nb = nearest_in(R, s, npos);
-          gap_[s] = nb.first;
-          nearest_[s] = nb.second;
+          nearest_[s] = nearest_in(R, s, npos).second;
           continue;
         }
         // Its nearest member stayed: only a moved member can now be nearer.
         for (std::size_t j = b; j < e; ++j) {
           const std::uint32_t w = touched[j].second;
           const double d = dist(pos(s), pos(w));
-          if (d > 0 && d < gap_[s]) {
-            gap_[s] = d;
-            nearest_[s] = w;
-          }
+          if (d > 0 && d < stored_gap(s)) nearest_[s] = w;
         }
       }
       b = e;
@@ -429,13 +489,13 @@ class ScatteringClusterer {
   [[nodiscard]] RegionId region_of(id_type id) const { return region_[checked_slot(id)]; }
   [[nodiscard]] bool contains(id_type id) const { return graph_->contains(id) && slot_of_id(id) != npos; }
   /// Clustered nodes present (removed ones not counted).
-  [[nodiscard]] std::size_t node_count() const noexcept { return gidx_.size() - removed_slots_; }
+  [[nodiscard]] std::size_t node_count() const noexcept { return region_.size() - removed_slots_; }
   /// Ids of the non-empty regions, ascending. O(regions ever created).
   [[nodiscard]] std::vector<RegionId> regions() const {
     std::vector<RegionId> out;
     out.reserve(region_count_);
     for (RegionId r = 0; r < regions_.size(); ++r)
-      if (!regions_[r].ids.empty()) out.push_back(r);
+      if (!regions_[r].slots.empty()) out.push_back(r);
     return out;
   }
   [[nodiscard]] std::size_t region_count() const noexcept { return region_count_; }
@@ -445,34 +505,33 @@ class ScatteringClusterer {
     std::vector<RegionId> out;
     if (next_region_ == region_count_) return out;
     for (RegionId r = 0; r < next_region_; ++r)
-      if (regions_[r].ids.empty()) out.push_back(r);
+      if (regions_[r].slots.empty()) out.push_back(r);
     return out;
   }
   /// The id the next new region will get (region ids ever used are [0, next_region())).
   [[nodiscard]] RegionId next_region() const noexcept { return next_region_; }
-  /// Members of region r in the order they joined it. Throws unknown_id("region", r).
-  [[nodiscard]] std::span<const id_type> members(RegionId r) const { return checked_region(r).ids; }
-  [[nodiscard]] std::size_t region_size(RegionId r) const { return checked_region(r).ids.size(); }
+  /// Members of region r (their ids) in the order they joined it, as a random-access range read
+  /// from the graph (no copy; valid until the clusterer or the graph changes). Throws
+  /// unknown_id("region", r).
+  [[nodiscard]] MemberRange members(RegionId r) const { return MemberRange(this, checked_region(r).slots); }
+  [[nodiscard]] std::size_t region_size(RegionId r) const { return checked_region(r).slots.size(); }
   /// c(C), the mean of the members' positions. O(1).
   [[nodiscard]] position_type centroid(RegionId r) const {
     const Region& R = checked_region(r);
-    return R.sum / static_cast<scalar>(R.ids.size());
+    return R.sum / static_cast<scalar>(R.slots.size());
   }
   /// mesh(C): mean nearest-other-member gap (0 for a singleton). O(|C|).
   [[nodiscard]] double mesh(RegionId r) const { return mesh_of(checked_region(r)); }
   /// req(C) = K · mesh(C) · sqrt(|C|). O(|C|).
   [[nodiscard]] double equivalent_radius(RegionId r) const {
     const Region& R = checked_region(r);
-    return hexagonal_packing_constant * mesh_of(R) * std::sqrt(static_cast<double>(R.ids.size()));
+    return hexagonal_packing_constant * mesh_of(R) * std::sqrt(static_cast<double>(R.slots.size()));
   }
   /// s(C) (eq. (2); s_default for a singleton). O(|C|).
   [[nodiscard]] double scattering(RegionId r) const { return scattering_of(checked_region(r)); }
   /// gap_C(v) of a clustered node within its region (0 when no other member is at a non-zero
   /// distance). Throws unknown_id.
-  [[nodiscard]] double gap(id_type id) const {
-    const double g = gap_[checked_slot(id)];
-    return std::isinf(g) ? 0.0 : g;
-  }
+  [[nodiscard]] double gap(id_type id) const { return gap_value(checked_slot(id)); }
   /// m_tot: mean length of the links counted so far (0 before the first).
   [[nodiscard]] double global_mesh() const noexcept {
     return link_count_ == 0 ? 0.0 : link_length_sum_ / static_cast<double>(link_count_);
@@ -510,19 +569,14 @@ class ScatteringClusterer {
     visit("object", sizeof(*this));
     visit("slot_graph_index", gidx_.capacity() * sizeof(typename Graph::index_type));
     visit("slot_region", region_.capacity() * sizeof(RegionId));
-    visit("slot_gap", gap_.capacity() * sizeof(double));
     visit("slot_nearest", nearest_.capacity() * sizeof(std::uint32_t));
     visit("slot_known_links", known_links_.capacity() * sizeof(std::uint32_t));
-    visit("slot_mark", mark_.capacity() * sizeof(std::uint32_t));
+    visit("scratch_marks", marks_.memory_bytes());
     visit("index_slot", slot_of_index_.capacity() * sizeof(std::uint32_t));
     visit("region_records", regions_.capacity() * sizeof(Region));
-    std::size_t slots = 0, ids = 0;
-    for (const Region& R : regions_) {
-      slots += R.slots.capacity() * sizeof(std::uint32_t);
-      ids += R.ids.capacity() * sizeof(id_type);
-    }
+    std::size_t slots = 0;
+    for (const Region& R : regions_) slots += R.slots.capacity() * sizeof(std::uint32_t);
     visit("region_slots", slots);
-    visit("region_ids", ids);
     visit("undo_journal", undo_slots_.capacity() * sizeof(SlotUndo) + undo_regions_.capacity() * sizeof(RegionUndo) +
                               undo_known_.capacity() * sizeof(std::pair<std::uint32_t, std::uint32_t>));
   }
@@ -535,7 +589,7 @@ class ScatteringClusterer {
     st.link_count = link_count_;
     st.link_length_sum = link_length_sum_;
     st.nodes.reserve(node_count());
-    for (std::size_t s = 0; s < gidx_.size(); ++s)
+    for (std::size_t s = 0; s < region_.size(); ++s)
       if (region_[s] != no_region) st.nodes.push_back({id_of(s), region_[s], known_links_[s]});
     st.retired_regions = retired_regions();
     return st;
@@ -568,12 +622,9 @@ class ScatteringClusterer {
     c.regions_.resize(st.next_region);
     {  // the per-slot arrays with a quarter of growth room (the next nodes do not reallocate them)
       const std::size_t room = st.nodes.size() + st.nodes.size() / 4 + 16;
-      c.gidx_.reserve(room);
       c.region_.reserve(room);
-      c.gap_.reserve(room);
       c.nearest_.reserve(room);
       c.known_links_.reserve(room);
-      c.mark_.reserve(room);
     }
     std::size_t known_total = 0;
     for (const auto& e : st.nodes) {
@@ -587,14 +638,11 @@ class ScatteringClusterer {
         fail("node " + idstr(e.id) + " has more known links than links in the graph");
       known_total += e.known_links;
       c.reserve_slot(gidx);
-      const auto slot = static_cast<std::uint32_t>(c.gidx_.size());
-      c.gidx_.push_back(gidx);
+      const auto slot = static_cast<std::uint32_t>(c.region_.size());
+      c.push_slot_index(gidx, slot);
       c.region_.push_back(no_region);
-      c.gap_.push_back(inf());
       c.nearest_.push_back(npos);
       c.known_links_.push_back(e.known_links);
-      c.mark_.push_back(0);
-      c.slot_of_index_[gidx] = slot;
       c.join(e.region, slot);
     }
     if (known_total != 2 * st.link_count)
@@ -605,7 +653,7 @@ class ScatteringClusterer {
     for (RegionId r = 0, k = 0; r < c.regions_.size(); ++r) {
       const bool retired = k < st.retired_regions.size() && st.retired_regions[k] == r;
       if (retired) ++k;
-      if (retired != c.regions_[r].ids.empty())
+      if (retired != c.regions_[r].slots.empty())
         fail("region " + std::to_string(r) +
              (retired ? " is listed retired but holds nodes" : " holds no node and is not listed retired"));
       if (!retired && !c.connected_without(r, npos))
@@ -620,13 +668,77 @@ class ScatteringClusterer {
   static constexpr double inf() noexcept { return std::numeric_limits<double>::infinity(); }
 
   struct Region {
-    std::vector<std::uint32_t> slots;  // join order
-    std::vector<id_type> ids;          // same order, for members()
+    std::vector<std::uint32_t> slots;  // join order (members() maps them to ids through the graph)
     position_type sum = position_type::Zero();
     void reserve_one() {  // geometric, so that joins stay amortised O(1) in allocation
       if (slots.size() == slots.capacity()) slots.reserve(std::max<std::size_t>(4, 2 * slots.size()));
-      if (ids.size() == ids.capacity()) ids.reserve(std::max<std::size_t>(4, 2 * ids.size()));
     }
+  };
+
+  /// A set of slots for one walk or refresh: open addressing, cleared in O(1) by a new stamp,
+  /// sized by what the call marks (not by the map). reset(n) makes room for n marks, so that n
+  /// inserts allocate nothing; more inserts grow it.
+  class SlotMarks {
+   public:
+    void reset(std::size_t n) {
+      if (++stamp_ == 0) {  // wrapped: clear every entry
+        std::fill(entries_.begin(), entries_.end(), Entry{});
+        stamp_ = 1;
+      }
+      count_ = 0;
+      if (2 * n > entries_.size()) rehash(n);
+    }
+    /// True when s was not marked (and is now).
+    bool insert(std::uint32_t s) {
+      if (2 * (count_ + 1) > entries_.size()) rehash(count_ + 1);
+      for (std::size_t h = hash(s) & mask();; h = (h + 1) & mask()) {
+        Entry& e = entries_[h];
+        if (e.stamp != stamp_) {
+          e = Entry{s, stamp_};
+          ++count_;
+          return true;
+        }
+        if (e.slot == s) return false;
+      }
+    }
+    [[nodiscard]] bool contains(std::uint32_t s) const noexcept {
+      if (entries_.empty()) return false;
+      for (std::size_t h = hash(s) & mask();; h = (h + 1) & mask()) {
+        const Entry& e = entries_[h];
+        if (e.stamp != stamp_) return false;
+        if (e.slot == s) return true;
+      }
+    }
+    [[nodiscard]] std::size_t memory_bytes() const noexcept { return entries_.capacity() * sizeof(Entry); }
+
+   private:
+    struct Entry {
+      std::uint32_t slot = 0;
+      std::uint32_t stamp = 0;  // marked in this call when equal to stamp_
+    };
+    static std::size_t hash(std::uint32_t s) noexcept { return static_cast<std::size_t>(s * 2654435761u); }
+    [[nodiscard]] std::size_t mask() const noexcept { return entries_.size() - 1; }
+    /// Room for at least n marks (load <= 1/2), keeping the current ones. May throw std::bad_alloc
+    /// (nothing changed then).
+    void rehash(std::size_t n) {
+      std::size_t size = std::max<std::size_t>(16, entries_.size());
+      while (size < 2 * n) size *= 2;
+      if (size == entries_.size()) return;
+      std::vector<Entry> old(size);
+      old.swap(entries_);
+      const std::uint32_t live = stamp_;
+      count_ = 0;
+      for (const Entry& e : old)
+        if (e.stamp == live) {
+          std::size_t h = hash(e.slot) & mask();
+          while (entries_[h].stamp == live) h = (h + 1) & mask();
+          entries_[h] = e;
+          ++count_;
+        }
+    }
+    std::vector<Entry> entries_;
+    std::size_t count_ = 0;
+    std::uint32_t stamp_ = 0;
   };
 
   struct Added {
@@ -641,13 +753,31 @@ class ScatteringClusterer {
     return regionmem::squared_distance(metric, a, b);
   }
 
-  [[nodiscard]] const position_type& pos(std::uint32_t s) const noexcept {
-    return node_traits<typename Graph::node_type>::position(graph_->node_at(gidx_[s]));
+  /// The graph index of slot s: s itself while slots follow the graph's order (no array kept).
+  [[nodiscard]] typename Graph::index_type graph_index(std::size_t s) const noexcept {
+    return same_order_ ? static_cast<typename Graph::index_type>(s) : gidx_[s];
   }
-  [[nodiscard]] id_type id_of(std::size_t s) const noexcept { return graph_->id_at(gidx_[s]); }
+  [[nodiscard]] const position_type& pos(std::uint32_t s) const noexcept {
+    return node_traits<typename Graph::node_type>::position(graph_->node_at(graph_index(s)));
+  }
+  [[nodiscard]] id_type id_of(std::size_t s) const noexcept { return graph_->id_at(graph_index(s)); }
 
+  /// The slot of a graph index, npos when that node is not clustered (never was, or removed: a
+  /// removed slot has no region).
   [[nodiscard]] std::uint32_t slot_of_index(typename Graph::index_type gidx) const noexcept {
+    if (same_order_) return gidx < region_.size() && region_[gidx] != no_region ? gidx : npos;
     return gidx < slot_of_index_.size() ? slot_of_index_[gidx] : npos;
+  }
+  /// Records that slot `slot` (the next one) holds graph index `gidx`; reserve_slot(gidx) ran
+  /// first, so this never throws.
+  void push_slot_index(typename Graph::index_type gidx, std::uint32_t slot) noexcept {
+    if (same_order_) return;  // reserve_slot left the order only if gidx == slot
+    gidx_.push_back(gidx);
+    slot_of_index_[gidx] = slot;
+  }
+  /// Marks graph index gidx as no longer clustered (its slot's region is no_region already).
+  void drop_slot_index(typename Graph::index_type gidx) noexcept {
+    if (!same_order_) slot_of_index_[gidx] = npos;
   }
   [[nodiscard]] std::uint32_t slot_of_id(id_type id) const { return slot_of_index(graph_->index_of(id)); }
   [[nodiscard]] std::uint32_t checked_slot(id_type id) const {
@@ -657,7 +787,7 @@ class ScatteringClusterer {
     return s;
   }
   [[nodiscard]] const Region& checked_region(RegionId r) const {
-    if (r >= regions_.size() || regions_[r].ids.empty()) throw unknown_id("region", static_cast<std::int64_t>(r));
+    if (r >= regions_.size() || regions_[r].slots.empty()) throw unknown_id("region", static_cast<std::int64_t>(r));
     return regions_[r];
   }
 
@@ -665,12 +795,21 @@ class ScatteringClusterer {
     auto grow = [](auto& v) {
       if (v.size() == v.capacity()) v.reserve(std::max<std::size_t>(16, 2 * v.size()));
     };
-    grow(gidx_);
+    if (same_order_ && gidx != region_.size()) {  // the slots leave the graph's order: index them
+      std::vector<typename Graph::index_type> to_index(region_.size());
+      std::iota(to_index.begin(), to_index.end(), typename Graph::index_type{0});
+      std::vector<std::uint32_t> to_slot(region_.size(), npos);
+      for (std::uint32_t k = 0; k < region_.size(); ++k)
+        if (region_[k] != no_region) to_slot[k] = k;
+      gidx_ = std::move(to_index);  // noexcept from here on
+      slot_of_index_ = std::move(to_slot);
+      same_order_ = false;
+    }
     grow(region_);
-    grow(gap_);
     grow(nearest_);
     grow(known_links_);
-    grow(mark_);
+    if (same_order_) return;
+    grow(gidx_);
     if (gidx >= slot_of_index_.size()) {
       const std::size_t want = std::max<std::size_t>(static_cast<std::size_t>(gidx) + 1, graph_->size());
       // want + want / 4: the first call after a load sizes it for the whole graph; growth room
@@ -681,7 +820,17 @@ class ScatteringClusterer {
     }
   }
 
-  [[nodiscard]] double gap_value(std::uint32_t s) const noexcept { return std::isinf(gap_[s]) ? 0.0 : gap_[s]; }
+  /// gap_C(s): the distance to its nearest non-coincident member (nearest_[s]), inf when it has
+  /// none. Not stored: the metric gives it again from the two positions (distance is symmetric),
+  /// which is the value the nearest member was chosen by.
+  [[nodiscard]] double stored_gap(std::uint32_t s) const {
+    const std::uint32_t n = nearest_[s];
+    return n == npos ? inf() : dist(pos(s), pos(n));
+  }
+  [[nodiscard]] double gap_value(std::uint32_t s) const {
+    const std::uint32_t n = nearest_[s];
+    return n == npos ? 0.0 : dist(pos(s), pos(n));
+  }
 
   [[nodiscard]] double scattering_from(std::size_t n, double sq, double mesh_sum) const {
     if (n <= 1) return default_scattering();
@@ -716,7 +865,7 @@ class ScatteringClusterer {
     double sq = sqdist(p, c), m = 0.0, gp = inf();
     for (auto s : R.slots) {
       const double d = dist(pos(s), p);
-      double g = gap_[s];
+      double g = stored_gap(s);
       if (d > 0) {
         g = std::min(g, d);
         gp = std::min(gp, d);
@@ -748,8 +897,7 @@ class ScatteringClusterer {
     double sq = 0.0, m = 0.0;
     for (auto s : R.slots) {
       if (s == x) continue;
-      double g = gap_[s];
-      if (nearest_[s] == x) g = nearest_in(R, s, x).first;
+      const double g = nearest_[s] == x ? nearest_in(R, s, x).first : stored_gap(s);
       m += std::isinf(g) ? 0.0 : g;
       sq += sqdist(pos(s), c);
     }
@@ -771,9 +919,8 @@ class ScatteringClusterer {
     for (auto s : R.slots) {
       const double d = dist(pos(s), pos(v));
       if (!(d > 0)) continue;
-      if (d < gap_[s]) {
+      if (d < stored_gap(s)) {
         log_slot(s);
-        gap_[s] = d;
         nearest_[s] = v;
       }
       if (d < gv) {
@@ -783,11 +930,9 @@ class ScatteringClusterer {
     }
     log_slot(v);
     log_region(r, v, 0, true);
-    gap_[v] = gv;
     nearest_[v] = nv;
-    if (R.ids.empty()) ++region_count_;
+    if (R.slots.empty()) ++region_count_;
     R.slots.push_back(v);
-    R.ids.push_back(id_of(v));
     region_[v] = r;
     recompute_sum(R);
   }
@@ -800,24 +945,21 @@ class ScatteringClusterer {
     log_slot(x);
     log_region(r, x, static_cast<std::size_t>(k), false);
     R.slots.erase(it);
-    R.ids.erase(R.ids.begin() + k);
     for (auto s : R.slots)
       if (nearest_[s] == x) {
-        const auto nb = nearest_in(R, s, npos);
+        const std::uint32_t nb = nearest_in(R, s, npos).second;
         log_slot(s);
-        gap_[s] = nb.first;
-        nearest_[s] = nb.second;
+        nearest_[s] = nb;
       }
-    gap_[x] = inf();
     nearest_[x] = npos;
     region_[x] = no_region;
-    if (R.ids.empty()) --region_count_;
+    if (R.slots.empty()) --region_count_;
     recompute_sum(R);
   }
 
   template <class F>
   void for_each_clustered_neighbor(std::uint32_t s, F&& f) const {
-    graph_->for_each_neighbor_at(gidx_[s], [&](typename Graph::index_type gi, LinkKind) {
+    graph_->for_each_neighbor_at(graph_index(s), [&](typename Graph::index_type gi, LinkKind) {
       const std::uint32_t t = slot_of_index(gi);
       if (t != npos) f(t);
     });
@@ -882,9 +1024,9 @@ class ScatteringClusterer {
     const RegionId r = region_[s];
     leave(r, s);
     txn.removed_slot(*gidx, s);
-    slot_of_index_[*gidx] = npos;
+    drop_slot_index(*gidx);
     ++removed_slots_;
-    if (regions_[r].ids.empty()) {
+    if (regions_[r].slots.empty()) {
       ch.removed.push_back(r);
     } else {
       nb.erase(std::remove_if(nb.begin(), nb.end(), [&](std::uint32_t t) { return region_[t] != r; }), nb.end());
@@ -926,25 +1068,21 @@ class ScatteringClusterer {
   /// its members in slot order, joins a new region. O(|C|·degree + |C|·k), k members moved.
   void split_disconnected(RegionId r, std::span<const std::uint32_t> seeds, changes_type& ch) {
     std::vector<std::vector<std::uint32_t>> parts;
-    if (++epoch_ == 0) {
-      std::fill(mark_.begin(), mark_.end(), 0u);
-      epoch_ = 1;
-    }
+    marks_.reset(regions_[r].slots.size());
     // Seeds still to reach from the first one: when the first search meets them all, r is still
     // connected (every part holds a seed) and the search stops there, usually well before |C|.
     std::size_t unmet = 0;
     for (const std::uint32_t seed : seeds) unmet += region_[seed] == r ? 1 : 0;
     auto is_seed = [&](std::uint32_t t) { return std::find(seeds.begin(), seeds.end(), t) != seeds.end(); };
     for (const std::uint32_t seed : seeds) {
-      if (region_[seed] != r || mark_[seed] == epoch_) continue;
+      if (region_[seed] != r || marks_.contains(seed)) continue;
       auto& part = parts.emplace_back(std::vector<std::uint32_t>{seed});
-      mark_[seed] = epoch_;
+      marks_.insert(seed);
       if (parts.size() == 1 && --unmet == 0) return;
       for (std::size_t i = 0; i < part.size(); ++i) {
         bool met_all = false;
         for_each_clustered_neighbor(part[i], [&](std::uint32_t t) {
-          if (met_all || region_[t] != r || mark_[t] == epoch_) return;
-          mark_[t] = epoch_;
+          if (met_all || region_[t] != r || !marks_.insert(t)) return;
           part.push_back(t);
           if (parts.size() == 1 && is_seed(t) && --unmet == 0) met_all = true;
         });
@@ -967,7 +1105,6 @@ class ScatteringClusterer {
       const RegionId to = next_region_++;
       ch.created.push_back(to);
       regions_[to].slots.reserve(parts[k].size());
-      regions_[to].ids.reserve(parts[k].size());
       for (const std::uint32_t x : parts[k]) {
         leave(r, x);
         join(to, x);
@@ -982,20 +1119,16 @@ class ScatteringClusterer {
     const Region& R = regions_[r];
     const std::size_t target = R.slots.size() - (x == npos ? 0 : 1);
     if (target <= 1) return true;
-    if (++epoch_ == 0) {  // wrapped: clear marks
-      std::fill(mark_.begin(), mark_.end(), 0u);
-      epoch_ = 1;
-    }
+    marks_.reset(R.slots.size());
     std::uint32_t start = R.slots[0] == x ? R.slots[1] : R.slots[0];
     std::vector<std::uint32_t> stack{start};
-    mark_[start] = epoch_;
+    marks_.insert(start);
     std::size_t reached = 1;
     while (!stack.empty()) {
       const auto u = stack.back();
       stack.pop_back();
       for_each_clustered_neighbor(u, [&](std::uint32_t t) {
-        if (t == x || region_[t] != r || mark_[t] == epoch_) return;
-        mark_[t] = epoch_;
+        if (t == x || region_[t] != r || !marks_.insert(t)) return;
         ++reached;
         stack.push_back(t);
       });
@@ -1060,7 +1193,6 @@ class ScatteringClusterer {
     std::uint32_t slot;
     std::uint32_t nearest;
     RegionId region;
-    double gap;
   };
   struct RegionUndo {  // one join (undo: pop the last member) or leave (undo: re-insert at pos)
     RegionId region;
@@ -1109,7 +1241,7 @@ class ScatteringClusterer {
       for (auto it = c_.undo_known_.rbegin(); it != c_.undo_known_.rend(); ++it)
         c_.known_links_[it->first] = it->second;
       if (removed_slot_ != npos) {
-        c_.slot_of_index_[removed_gidx_] = removed_slot_;
+        if (!c_.same_order_) c_.slot_of_index_[removed_gidx_] = removed_slot_;
         --c_.removed_slots_;
       }
       if (link_a_ != npos) {
@@ -1118,13 +1250,13 @@ class ScatteringClusterer {
       }
       if (added_) {
         for (auto s : nb_) --c_.known_links_[s];
-        c_.slot_of_index_[gidx_] = npos;
-        c_.gidx_.pop_back();
+        if (!c_.same_order_) {
+          c_.slot_of_index_[gidx_] = npos;
+          c_.gidx_.pop_back();
+        }
         c_.region_.pop_back();
-        c_.gap_.pop_back();
         c_.nearest_.pop_back();
         c_.known_links_.pop_back();
-        c_.mark_.pop_back();
       }
       while (c_.regions_.size() > regions_) c_.regions_.pop_back();
       c_.link_count_ = link_count_;
@@ -1150,7 +1282,7 @@ class ScatteringClusterer {
   };
 
   void log_slot(std::uint32_t s) {
-    if (journal_) undo_slots_.push_back({s, nearest_[s], region_[s], gap_[s]});
+    if (journal_) undo_slots_.push_back({s, nearest_[s], region_[s]});
   }
   void log_region(RegionId r, std::uint32_t s, std::size_t pos, bool joined) {
     if (journal_) undo_regions_.push_back({r, s, static_cast<std::uint32_t>(pos), joined, regions_[r].sum});
@@ -1160,15 +1292,12 @@ class ScatteringClusterer {
       Region& R = regions_[it->region];
       if (it->joined) {
         R.slots.pop_back();
-        R.ids.pop_back();
       } else {  // erase kept the capacity, so these inserts do not allocate
         R.slots.insert(R.slots.begin() + it->pos, it->slot);
-        R.ids.insert(R.ids.begin() + it->pos, id_of(it->slot));
       }
       R.sum = it->sum;
     }
     for (auto it = undo_slots_.rbegin(); it != undo_slots_.rend(); ++it) {
-      gap_[it->slot] = it->gap;
       nearest_[it->slot] = it->nearest;
       region_[it->slot] = it->region;
     }
@@ -1179,19 +1308,20 @@ class ScatteringClusterer {
   const Graph* graph_;
   ScatteringParams params_;
   // Per clustered node, indexed by "slot" (clustering order).
+  // While same_order_ (every slot s so far holds graph index s: the host clusters each node as it
+  // adds it), gidx_ and slot_of_index_ stay empty; the first node out of that order builds them.
+  bool same_order_ = true;
   std::vector<typename Graph::index_type> gidx_;  // the node's graph index (position and id live in the graph)
   std::vector<RegionId> region_;
-  std::vector<double> gap_;             // inf = no non-coincident other member
-  std::vector<std::uint32_t> nearest_;  // slot of the member at gap_, npos if none
+  std::vector<std::uint32_t> nearest_;  // slot of the nearest non-coincident member (the gap), npos if none
   std::vector<std::uint32_t> known_links_;
-  std::vector<std::uint32_t> mark_;           // BFS marks (epoch_)
+  SlotMarks marks_;                           // the slots a walk or refresh has marked
   std::vector<std::uint32_t> slot_of_index_;  // graph index -> slot
   std::vector<Region> regions_;               // indexed by RegionId
   RegionId next_region_ = 0;
   std::size_t region_count_ = 0;
   std::size_t link_count_ = 0;
   double link_length_sum_ = 0.0;
-  std::uint32_t epoch_ = 0;
   // Undo journal (scratch of the running call; capacity reused).
   std::vector<SlotUndo> undo_slots_;
   std::vector<RegionUndo> undo_regions_;

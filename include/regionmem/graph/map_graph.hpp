@@ -18,9 +18,9 @@
 // contains/node/index_of O(1) average; neighbours O(degree); neighbourhood walks O(visited nodes
 // and their links), independent of the map size. No removal costs O(map).
 // Memory: the nodes themselves, 16 B of adjacency per node (up to 3 links inline, 4 B per link;
-// more links move to one heap block that grows geometrically) and, while ids are consecutive
-// (each new id = previous + 1, the common SLAM numbering), no id index at all: index_of is
-// id - first id. The first non-consecutive id builds a hash index of every id (O(n), once; about
+// more links move to one heap block that grows by half each time: 4, 6, 9, 13, ... links) and,
+// while ids are consecutive (each new id = previous + 1, the common SLAM numbering), no id index
+// at all: index_of is id - first id. The first non-consecutive id builds a hash index of every id (O(n), once; about
 // 40 B per node from then on). At most 2^30 - 1 nodes.
 // Failure modes: add_node throws duplicate_id / non_finite_value, add_link throws unknown_id /
 // invalid_argument, remove_link throws unknown_id / invalid_argument (no such link), remove_node
@@ -187,11 +187,12 @@ class MapGraph {
     }
     [[nodiscard]] const Edge* data() const noexcept { return on_heap() ? heap() : w_; }
     [[nodiscard]] std::span<const Edge> edges() const noexcept { return {data(), size()}; }
-    /// Makes room for one more edge; may throw std::bad_alloc, and nothing changes then.
+    /// Makes room for one more edge (the heap array grows by half: 4, 6, 9, 13, ... edges); may
+    /// throw std::bad_alloc, and nothing changes then.
     void reserve_one_more() {
       const std::uint32_t cap = on_heap() ? w_[2].bits : inline_capacity;
       if (size() < cap) return;
-      const std::uint32_t grown = std::max<std::uint32_t>(2 * inline_capacity, 2 * size());
+      const std::uint32_t grown = std::max<std::uint32_t>(inline_capacity + 1, size() + size() / 2);
       Edge* b = new Edge[grown];
       std::copy_n(data(), size(), b);
       if (on_heap()) delete[] heap();
