@@ -43,8 +43,8 @@
 // (scattering, mesh, centroid) or O(1).
 // Memory: per clustered node, its region (4 B), its nearest member (4 B; the gap is not stored,
 // the metric gives it again from the two positions) and its counted links (4 B), plus its slot in
-// its region's member list (4 B, grown geometrically); per region, one 40-byte record (member list
-// and position sum). Positions and ids are read from the graph. While the host clusters every node
+// its region's member list (4 B, grown geometrically); per region, one record (the member list and
+// the position sum: 40 B for 2-D positions). Positions and ids are read from the graph. While the host clusters every node
 // in the graph's order (slot = graph index), no slot <-> graph index array is kept; the first node
 // out of that order builds both (8 B per node from then on). Scratch buffers are sized by the
 // largest call, not by the map.
