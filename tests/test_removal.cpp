@@ -320,6 +320,11 @@ TEST_CASE("removal: clusterer property, random add / closure / remove / merge", 
   rc::prop("regions partition and stay connected; statistics equal a recomputation; failures change nothing", [] {
     const bool dynamic = *rc::gen::arbitrary<bool>();
     Clustered m(removal_params(dynamic));
+    // A decoy: a graph node never clustered, added first, so that no clustering slot equals its
+    // node's graph index (the clusterer then keeps its slot <-> index arrays).
+    const bool decoy = *rc::gen::arbitrary<bool>();
+    RC_TAG(decoy ? "decoy" : "no decoy");
+    if (decoy) m.g.add_node(node(-1, 1e6, 1e6));
     std::vector<std::int64_t> live;
     std::int64_t next = 0;
     const int steps = *rc::gen::inRange(1, 70);
