@@ -180,15 +180,15 @@ TEST_CASE("replay: RTAB-Map's rehearsal in the rtabmap and region+rehearsal rows
   CHECK(region_r.closures == region.closures);
   CHECK(region_r.wm_at_snapshot == region.wm_at_snapshot);
   CHECK(with.closures != without.closures);
-  CHECK_FALSE(with.rehearsals.weight_to_previous);
-  // The fa31aff variant: the weight goes to the previous keyframe; the same pairs, other decisions.
-  auto prev = p;
-  prev.budget.rehearsal_weight_to_previous = true;
-  const auto rp = eval::replay(t, {}, {"rtabmap"}, prev);
-  CHECK(rp.policies[0].rehearsals.weight_to_previous);
-  CHECK(rp.policies[0].rehearsals.weight_updates == with.rehearsals.weight_updates);
-  CHECK(rp.policies[0].rehearsals.max_weighted_wm > 0);
-  CHECK(rp.policies[0].closures != with.closures);
+  CHECK(with.rehearsals.weight_to_previous);  // the default: Memory::rehearsalMerge at fa31aff
+  // The older Memory::rehearsal's rule: the weight goes to the new keyframe; the same pairs, other decisions.
+  auto to_new = p;
+  to_new.budget.rehearsal_weight_to_previous = false;
+  const auto rn = eval::replay(t, {}, {"rtabmap"}, to_new);
+  CHECK_FALSE(rn.policies[0].rehearsals.weight_to_previous);
+  CHECK(rn.policies[0].rehearsals.weight_updates == with.rehearsals.weight_updates);
+  CHECK(rn.policies[0].rehearsals.max_weighted_wm > 0);
+  CHECK(rn.policies[0].closures != with.closures);
 }
 
 TEST_CASE("replay: load budget, controls and the raised RTAB-Map row on the synthetic town", "[budget]") {

@@ -552,23 +552,25 @@ TEST_CASE("removal: RTAB-Map's rehearsal rule on a hand-made sequence", "[remova
     return eval::rehearse(rm, id, similarity, pose, rp);
   };
   CHECK(step(0, 0, 0, 0) == eval::RehearsalOutcome::skipped);  // the first keyframe: no odometry link
-  CHECK(step(1, 1, 0, 0) == eval::RehearsalOutcome::weight_update);  // moved 1 m: the weight goes to the new one
-  CHECK(rm.memory().weight_of(1) == 1);
-  CHECK(rm.memory().weight_of(0) == 0);
+  // Moved 1 m: "update only weights", the previous node gains them (rehearsalMerge at fa31aff).
+  CHECK(step(1, 1, 0, 0) == eval::RehearsalOutcome::weight_update);
+  CHECK(rm.memory().weight_of(0) == 1);
+  CHECK(rm.memory().weight_of(1) == 0);
   // Not moved (0.05 m, 0.05 rad): merged into 1, which keeps its id and gains weight(2) + 1.
   CHECK(step(2, 1.05, 0, 0.05) == eval::RehearsalOutcome::merged);
   CHECK_FALSE(rm.graph().contains(2));
-  CHECK(rm.memory().weight_of(1) == 2);
+  CHECK(rm.memory().weight_of(1) == 1);
   CHECK(rm.previous_keyframe() == std::optional<std::int64_t>(1));
   // Below Mem/RehearsalSimilarity: nothing changes; the comparison is with 1 (2 is gone).
   CHECK(step(3, 3, 0, 0) == eval::RehearsalOutcome::below_threshold);
-  CHECK(rm.memory().weight_of(1) == 2);
+  CHECK(rm.memory().weight_of(1) == 1);
   CHECK(rm.memory().weight_of(3) == 0);
   // At the threshold, turned 0.2 rad on the spot: moved (RGBD/AngularUpdate), a weight transfer.
   CHECK(step(4, 3, 0, 0.2) == eval::RehearsalOutcome::weight_update);
-  CHECK(rm.memory().weight_of(4) == 1);
-  CHECK(rm.memory().weight_of(3) == 0);
-  CHECK(rm.memory().weight_of(1) == 2);  // left alone: only the previous keyframe gives its weight
+  CHECK(rm.memory().weight_of(3) == 1);
+  CHECK(rm.memory().weight_of(4) == 0);
+  CHECK(rm.memory().weight_of(0) == 1);  // left alone: only the compared pair's weights change
+  CHECK(rm.memory().weight_of(1) == 1);
   // A new chain: the first keyframe of a session is not rehearsed even with STM nodes left.
   rm.start_session();
   CHECK(step(5, 50, 0, 0) == eval::RehearsalOutcome::skipped);
@@ -602,26 +604,34 @@ TEST_CASE("removal: RTAB-Map's rehearsal rule on a hand-made sequence", "[remova
   CHECK(t.weight_updates == 0);
   CHECK(t.lowest_similarity == 0.2);
 
-  // fa31aff's rehearsalMerge: a moving robot's weight goes to the previous node instead.
-  Memory other(prm);
-  eval::RehearsalParams to_prev;
-  to_prev.weight_to_previous = true;
-  for (std::int64_t id = 0; id < 3; ++id) {
-    odo[id] = {{2.0 * static_cast<double>(id), 0}, 0};
-    (void)other.add_keyframe(node(id, 2.0 * static_cast<double>(id), 0), empty_descriptor());
-    (void)other.decide(std::nullopt, false);
-    (void)eval::rehearse(other, id, [](std::int64_t, std::int64_t) { return 0.7; }, pose, to_prev);
-  }
-  CHECK(other.memory().weight_of(0) == 1);  // each previous node keeps 1 + its own, the new one 0
-  CHECK(other.memory().weight_of(1) == 1);
-  CHECK(other.memory().weight_of(2) == 0);
+  // The default and the older Memory::rehearsal's rule on a moving chain of similar keyframes.
+  auto chain = [&](const eval::RehearsalParams& params) {
+    Memory other(prm);
+    for (std::int64_t id = 0; id < 3; ++id) {
+      odo[id] = {{2.0 * static_cast<double>(id), 0}, 0};
+      (void)other.add_keyframe(node(id, 2.0 * static_cast<double>(id), 0), empty_descriptor());
+      (void)other.decide(std::nullopt, false);
+      (void)eval::rehearse(other, id, [](std::int64_t, std::int64_t) { return 0.7; }, pose, params);
+    }
+    return std::vector<int>{other.memory().weight_of(0), other.memory().weight_of(1), other.memory().weight_of(2)};
+  };
+  CHECK(eval::RehearsalParams{}.weight_to_previous);
+  CHECK(chain({}) == std::vector<int>{1, 1, 0});  // each previous node keeps 1 + its own, the new one 0
+  eval::RehearsalParams to_new;
+  to_new.weight_to_previous = false;
+  CHECK(chain(to_new) == std::vector<int>{0, 0, 2});  // the run's weight rides on the newest one
 }
 
-TEST_CASE("removal: the rehearsal's movement test is per axis in the previous pose's frame", "[removal][rehearsal]") {
+TEST_CASE("removal: the rehearsal's movement test is per axis in the new pose's frame", "[removal][rehearsal]") {
   const eval::RehearsalParams p;
   const eval::OdometryPose north{{0, 0}, std::numbers::pi / 2};
   CHECK(eval::rehearsal_moved(north, {{0, 0.5}, std::numbers::pi / 2}, p));         // 0.5 m forward
   CHECK_FALSE(eval::rehearsal_moved(north, {{0.09, 0.09}, std::numbers::pi / 2}, p));  // 0.09 m on each axis
   CHECK(eval::rehearsal_moved(north, {{0, 0}, -std::numbers::pi / 2 + 0.05}, p));   // turned about pi
   CHECK_FALSE(eval::rehearsal_moved({{0, 0}, std::numbers::pi - 0.02}, {{0, 0}, -std::numbers::pi + 0.02}, p));
+  // 0.0995 m on each axis of the previous pose's frame, turned 0.09 rad: in the new pose's frame
+  // (the frame of RTAB-Map's neighbour link from the new node) the previous pose is 0.108 m away on x.
+  const eval::OdometryPose origin{{0, 0}, 0};
+  CHECK(eval::rehearsal_moved(origin, {{0.0995, 0.0995}, 0.09}, p));
+  CHECK_FALSE(eval::rehearsal_moved(origin, {{0.0995, 0.0995}, 0}, p));
 }

@@ -22,8 +22,9 @@ inline constexpr const char* budget_usage =
     "          [--region-order oldest-first|spread (region, random, oracle-region rows)] [--control-seed S (random)]\n"
     "          [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised: MaxRetrieved, MaxLocalRetrieved)]\n"
     "          [--load-delay D (asynchronous loads, each a candidate D steps after a synchronous one; 0 = synchronous)]\n"
-    "          [--rehearsal-weight-to new|previous (rows with rehearsal, moving robot: new = RTAB-Map's\n"
-    "          'increase only weight of the new one', previous = the fa31aff rehearsalMerge variant)]\n"
+    "          [--rehearsal-weight-to previous|new (rows with rehearsal, moving robot: previous = RTAB-Map's\n"
+    "          Memory::rehearsalMerge at fa31aff, the default; new = an older Memory::rehearsal's\n"
+    "          'increase only weight of the new one')]\n"
     "  control rows for --policies: region-oldest-first (the paper's order), random (seeded random region\n"
     "          scores, EMA-smoothed, same budget), random-uncapped, oracle-region (ORACLE: the true region first;\n"
     "          a ceiling, never a result), rtabmap-raised (RTAB-Map with the raised counts, no other budget)\n";
@@ -81,7 +82,7 @@ inline nlohmann::json budget_json(const rm::eval::ReplayBudget& b) {
       {"control_seed", b.control_seed},
       {"rtabmap_raised", {{"max_retrieved", b.raised_retrieved}, {"max_local_retrieved", b.raised_local_retrieved}}}};
   if (b.load_delay != 0) j["load_delay"] = b.load_delay;  // absent: synchronous loads
-  if (b.rehearsal_weight_to_previous) j["rehearsal_weight_to"] = "previous";  // absent: new
+  if (!b.rehearsal_weight_to_previous) j["rehearsal_weight_to"] = "new";  // absent: previous
   return j;
 }
 

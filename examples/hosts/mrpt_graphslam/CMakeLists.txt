@@ -30,11 +30,12 @@ if(REGIONMEM_BUILD_TESTS)
                       COMMAND regionmem-mrpt-graphslam --rawlog ${REGIONMEM_DATA_DIR}/radish/intel.rawlog
                               --policy region --capacity 20 --max-scans 3000)
   set_tests_properties(example_mrpt_graphslam_intel PROPERTIES PASS_REGULAR_EXPRESSION "\"closures_accepted\": [1-9][0-9]")
-  # RTAB-Map's rehearsal weight rule runs (the weight moves to the newest keyframe at a cosine >= 0.6).
+  # RTAB-Map's rehearsal weight rule runs: at a cosine >= 0.6 the weight goes to the previous keyframe
+  # (Memory::rehearsalMerge), and weighted keyframes reach the working memory.
   add_test(NAME example_mrpt_graphslam_rehearsal
            COMMAND regionmem-mrpt-graphslam --rawlog ${PROJECT_SOURCE_DIR}/examples/data/intel.rawlog --policy rtabmap
                    --capacity 20 --max-scans 3000 --rehearsal)
-  set_tests_properties(example_mrpt_graphslam_rehearsal PROPERTIES PASS_REGULAR_EXPRESSION "\"weight_transfers\": [1-9]")
+  set_tests_properties(example_mrpt_graphslam_rehearsal PROPERTIES PASS_REGULAR_EXPRESSION "\"max_weighted_wm\": [1-9]")
   regionmem_expect_error(example_mrpt_graphslam_bad_policy regionmem-mrpt-graphslam
                          "--rawlog|/nonexistent|--policy|best" "unknown --policy")
   # The oracle row needs ground-truth poses, which the logs do not have: refused, named.

@@ -31,9 +31,11 @@
 //   5. rm.decide(highest hypothesis, accepted): the memory step; with --ltm-on-disk the host
 //      writes d.transferred's scans to its database and reads d.retrieved's back (the scans of
 //      LTM nodes are never searched);
-//   5b. with --rehearsal, RTAB-Map's rehearsal weight rule (Memory::rehearsal): a keyframe whose
-//      descriptor cosine to the previous keyframe is >= 0.6 takes the previous one's weight + 1
-//      (the previous one's drops to 0; the robot always moved, so RTAB-Map would not merge);
+//   5b. with --rehearsal, RTAB-Map's rehearsal weight rule (Memory::rehearsalMerge at fa31aff):
+//      when a keyframe's descriptor cosine to the previous keyframe is >= 0.6, the previous one
+//      gains the new one's weight + 1 and the new one's drops to 0 (the robot always moved, so
+//      RTAB-Map would not merge); --rehearsal-weight-to new: an older Memory::rehearsal's rule,
+//      the new one takes the previous one's weight + 1;
 //   6. the continual region model learns node (k − 10) with its current region; refresh() every
 //      10 keyframes.
 //   7. with --robust-check, after a keyframe that closed loops, two χ² tests at p = 0.99 on the
@@ -163,6 +165,7 @@ struct Options {
   double pose_tol_m = 0.001, pose_tol_deg = 0.01;  ///< hand-back tolerance (step 4)
   double kf_dist = 0.5, kf_angle = 15.0 * std::numbers::pi / 180.0;
   bool rehearsal = false;     ///< --rehearsal: RTAB-Map's rehearsal weight rule (step 5b)
+  bool rehearsal_to_previous = true;  ///< --rehearsal-weight-to previous (default) | new (step 5b)
   bool robust_check = false;  ///< --robust-check: take back closures that fail the χ² test (step 7)
   std::size_t inject = 0;     ///< --inject-wrong-closures K: K wrong closures accepted (testing)
   std::uint64_t inject_seed = 1;  ///< --inject-seed
@@ -631,7 +634,8 @@ class Slam {
   Json misses_ = Json::array();  // reference closures this run missed: memory or search
   Timing t_;
   std::size_t retrieved_ = 0, transferred_ = 0, max_wm_ = 0, odo_icp_fallback_ = 0, rejected_consistency_ = 0,
-              rejected_ambiguous_ = 0, rejected_goodness_ = 0, weight_transfers_ = 0, rehearsal_pairs_ = 0;
+              rejected_ambiguous_ = 0, rejected_goodness_ = 0, weight_transfers_ = 0, rehearsal_pairs_ = 0,
+              max_weighted_wm_ = 0;
   double lowest_similarity_ = 1.0;  ///< --rehearsal: the lowest cosine of two consecutive keyframes
   std::vector<double> loads_;  ///< d.retrieved.size() of every keyframe's step
   std::optional<DiskLtm> ltm_;
@@ -1005,11 +1009,15 @@ class Slam {
     if (ltm_) apply_to_disk(d);
   }
 
-  /// 5b. (--rehearsal) RTAB-Map's rehearsal weight rule (Memory::rehearsal, incremental mapping,
-  /// Mem/RehearsalWeightIgnoredWhileMoving = false): when the new keyframe's similarity to the
-  /// previous one (the newest STM node) is >= Mem/RehearsalSimilarity (0.6) and the robot moved
-  /// (more than RGBD/LinearUpdate 0.1 m or RGBD/AngularUpdate 0.1 rad), weight(new) = weight(prev) +
-  /// weight(new) + 1 and weight(prev) = 0; when it did not move, RTAB-Map merges the two
+  /// 5b. (--rehearsal) RTAB-Map's rehearsal weight rule (corelib/src/Memory.cpp at fa31aff:
+  /// Memory::rehearsal calls Memory::rehearsalMerge; incremental mapping,
+  /// Mem/RehearsalWeightIgnoredWhileMoving = false, Mem/RehearsalIdUpdatedToNewOne = false): when the
+  /// new keyframe's similarity to the previous one (the newest STM node) is >= Mem/RehearsalSimilarity
+  /// (0.6) and the robot moved (the previous pose in the new one's frame, as RTAB-Map's neighbour link
+  /// holds it, beyond RGBD/LinearUpdate 0.1 m on x or y or RGBD/AngularUpdate 0.1 rad in heading),
+  /// "update only weights": weight(prev) = weight(new) + weight(prev) + 1 and weight(new) = 0
+  /// (--rehearsal-weight-to new: the older Memory::rehearsal's weight(new) = weight(prev) +
+  /// weight(new) + 1, weight(prev) = 0). When it did not move, RTAB-Map merges the two
   /// (rm.merge_nodes), which the keyframe rule (>= 0.5 m or >= 15°) never lets happen here. The
   /// similarity is the host's descriptor cosine (RTAB-Map compares visual words). After decide():
   /// the memory tracks the new keyframe only then.
@@ -1021,14 +1029,18 @@ class Slam {
     ++rehearsal_pairs_;
     lowest_similarity_ = std::min(lowest_similarity_, static_cast<double>(sim));
     if (sim < 0.6f) return;
-    const CPose2D moved = cur.odometry - prev.odometry;
-    if (!(std::hypot(moved.x(), moved.y()) > 0.1 || std::abs(wrap(moved.phi())) > 0.1))
+    const CPose2D back = prev.odometry - cur.odometry;  // the previous pose in the new one's frame
+    if (!(std::abs(back.x()) > 0.1 || std::abs(back.y()) > 0.1 || std::abs(wrap(back.phi())) > 0.1))
       throw std::logic_error("keyframe " + std::to_string(id) + " did not move: the rehearsal merge is not implemented");
     const auto t0 = clock_type::now();
-    rm_.set_weight(id, rm_.memory().weight_of(id - 1) + rm_.memory().weight_of(id) + 1);
-    rm_.set_weight(id - 1, 0);
+    const int sum = rm_.memory().weight_of(id - 1) + rm_.memory().weight_of(id) + 1;
+    rm_.set_weight(o_.rehearsal_to_previous ? id : id - 1, 0);
+    rm_.set_weight(o_.rehearsal_to_previous ? id - 1 : id, sum);
     t_.regionmem += us_since(t0);
     ++weight_transfers_;
+    std::size_t weighted = 0;
+    rm_.for_each_candidate([&](Id w) { weighted += rm_.memory().weight_of(w) > 0; });  // the WM nodes
+    max_weighted_wm_ = std::max(max_weighted_wm_, weighted);
   }
 
   /// d.transferred: written to the file (first time only), dropped from RAM; d.retrieved: read back.
@@ -1106,7 +1118,13 @@ class Slam {
     j["ltm_on_disk"] = ltm_json();
     if (o_.robust_check || o_.inject > 0) j["wrong_closures"] = robust_json();
     if (o_.rehearsal)
-      j["rehearsal"] = {{"rule", "RTAB-Map Memory::rehearsal, robot moving: weight(new) += weight(prev) + 1, weight(prev) = 0"},
+      j["rehearsal"] = {{"rule", o_.rehearsal_to_previous
+                                     ? "RTAB-Map Memory::rehearsalMerge at fa31aff, robot moving: weight(prev) += "
+                                       "weight(new) + 1, weight(new) = 0"
+                                     : "an older RTAB-Map Memory::rehearsal, robot moving: weight(new) += "
+                                       "weight(prev) + 1, weight(prev) = 0"},
+                        {"weight_to", o_.rehearsal_to_previous ? "previous" : "new"},
+                        {"max_weighted_wm", max_weighted_wm_},
                         {"similarity_min", 0.6},
                         {"pairs_compared", rehearsal_pairs_},
                         {"lowest_similarity", lowest_similarity_},
@@ -1203,17 +1221,22 @@ constexpr const char* usage_text =
     "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
     "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
     "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
-    "  [--rehearsal (RTAB-Map's rehearsal weights)]\n"
+    "  [--rehearsal (RTAB-Map's rehearsal weights) [--rehearsal-weight-to previous|new (new: an older rule)]]\n"
     "  [--robust-check (take back closures failing chi2 tests at p = 0.99 after optimising)]\n"
     "  [--inject-wrong-closures K --inject-seed S (testing: K wrong closures accepted)]\n"
     "  P: a policy of the registry, a control row of regionmem-replay (an unknown P lists both; the oracle\n"
     "  row is refused: the logs have no ground truth) or a host mode (none, odometry).\n"
     "  MRPT laser graph-SLAM with regionmem's working memory; JSON report on stdout";
 
-/// --rehearsal, --robust-check and --inject-wrong-closures K [--inject-seed S].
+/// --rehearsal [--rehearsal-weight-to previous|new], --robust-check and --inject-wrong-closures K
+/// [--inject-seed S].
 void parse_test_options(const cli::Args& args, Options& o) {
   o.robust_check = args.has("--robust-check");
   o.rehearsal = args.has("--rehearsal");
+  const std::string to = args.get("--rehearsal-weight-to");
+  if (!to.empty() && to != "previous" && to != "new")
+    throw cli::Args::usage_error("--rehearsal-weight-to expects previous or new, got '" + to + "'");
+  o.rehearsal_to_previous = to != "new";
   const long long k = args.integer("--inject-wrong-closures", 0), seed = args.integer("--inject-seed", 1);
   if (k < 0 || k > 100000) throw cli::Args::usage_error("--inject-wrong-closures must be in [0, 1e5]");
   if (seed < 0) throw cli::Args::usage_error("--inject-seed must be >= 0");
@@ -1227,7 +1250,7 @@ int body(int argc, char** argv) {
                         "--relations", "--out", "--svg", "--map", "--goodness", "--min-gap", "--verify", "--consistency-m",
                         "--consistency-frac", "--pose-tolerance-m", "--pose-tolerance-deg", "--max-loads",
                         "--region-order", "--control-seed", "--raised-retrieved", "--raised-local-retrieved",
-                        "--ltm-on-disk", "--inject-wrong-closures", "--inject-seed"},
+                        "--ltm-on-disk", "--inject-wrong-closures", "--inject-seed", "--rehearsal-weight-to"},
                        {"--robust-check", "--rehearsal"});
   if (args.help()) {
     std::cout << "usage: " << usage_text << "\n";

@@ -3,33 +3,34 @@
 // host-side code a SLAM host can copy; it uses only the host's descriptors and odometry poses and
 // the facade's set_weight / merge_nodes).
 //
-// The rule (RTAB-Map corelib/src/Memory.cpp, Memory::rehearsal and Memory::rehearsalMerge, with
-// the defaults of Parameters.h):
-//   - the new keyframe v is rehearsed only when it has an odometry link (Memory::rehearsal returns
-//     unless the new signature has exactly one link, its neighbour link; RTAB-Map rehearses
-//     before loop closure, so a loop link v gained this step is not counted here);
+// The rule (RTAB-Map corelib/src/Memory.cpp at fa31affea0f0bd54edf1097b8289209c7ac0548e,
+// Memory::update, Memory::rehearsal, Memory::rehearsalMerge and Memory::addSignatureToStm, with the
+// defaults of Parameters.h; the same rule at 0059a4bc):
+//   - the new keyframe v is rehearsed only when it has an odometry link. Memory::rehearsal itself
+//     checks no link count: Memory::update calls it right after addSignatureToStm, so v's only link
+//     is its neighbour link to the newest STM node (RTAB-Map adds loop links later; a loop link v
+//     gained this step is not counted here), and a keyframe without one starts a new map, for which
+//     Memory::incrementMapId emptied the STM (nothing to compare with);
 //   - it is compared with the newest STM node of weight >= 0 other than itself (RTAB-Map's
 //     reverse scan of _stMem; every weight here is >= 0: there are no intermediate nodes);
-//   - when their similarity is >= Mem/RehearsalSimilarity (0.6):
-//       * they are not odometry neighbours: weight(v) = weight(prev) + weight(v) + 1,
-//         weight(prev) = 0 ("cannot merge not neighbor signatures, just update weight");
-//       * the odometry link moved more than RGBD/LinearUpdate (0.1 m) on an axis or more than
-//         RGBD/AngularUpdate (0.1 rad) in heading (RTAB-Map tests |x|, |y|, |z| and |roll|,
-//         |pitch|, |yaw| of the link one by one): the same weight transfer to v
-//         (Mem/RehearsalWeightIgnoredWhileMoving = false, the default; true would skip it);
-//       * not moved: rehearsalMerge with Mem/RehearsalIdUpdatedToNewOne = false (the default):
-//         prev keeps its id, weight(prev) = weight(v) + 1 + weight(prev), v leaves the map
-//         (RegionMemory::merge_nodes(v, prev): prev inherits v's links).
+//   - when their similarity is >= Mem/RehearsalSimilarity (0.6), rehearsalMerge(prev, v):
+//       * moved: v's neighbour link (prev's pose in v's frame, the inverse of the odometry
+//         increment) exceeds RGBD/LinearUpdate (0.1 m) on an axis or RGBD/AngularUpdate (0.1 rad)
+//         in an angle (RTAB-Map tests |x|, |y|, |z|, |roll|, |pitch|, |yaw| one by one; here x, y
+//         and heading), or v and prev are not linked: with Mem/RehearsalIdUpdatedToNewOne = false
+//         (the default) "update only weights", weight(prev) = max(weight(v), 0) + weight(prev) + 1
+//         and weight(v) = 0 (Mem/RehearsalWeightIgnoredWhileMoving = false, the default; true
+//         would skip it). Not modelled: RTAB-Map makes v an intermediate node (weight -1) when it
+//         did not move and has no link to prev; here v gets 0 (weights here are never < 0);
+//       * not moved and linked (RTAB-Map's full merge): prev keeps its id, weight(prev) =
+//         weight(v) + 1 + weight(prev), v leaves the map (RegionMemory::merge_nodes(v, prev): prev
+//         inherits v's links; RTAB-Map's v has no other link at that point).
 // RTAB-Map's similarity is a visual-word overlap ratio in [0, 1]; the caller passes its own (the
-// replays: the loop search's cosine of unit descriptors). The movement is the odometry increment
-// from prev's odometry pose to v's, in prev's frame (a host's raw odometry, never corrected by
-// loop closures).
-// Two RTAB-Map versions differ on where a moving robot's weight goes. The rule above is the one
-// whose Memory::rehearsal does the weight transfer itself ("if the robot has moved, increase only
-// weight of the new one"). In the stored copy at fa31affea0f0bd54edf1097b8289209c7ac0548e (the one
-// docs/integration.md cites), Memory::rehearsal always calls rehearsalMerge, which, when the robot
-// moved and Mem/RehearsalIdUpdatedToNewOne = false, sets weight(old) = weight(new) + 1 +
-// weight(old) and weight(new) = 0 ("update only weights"): RehearsalParams::weight_to_previous.
+// replays: the loop search's cosine of unit descriptors). The movement is read from the odometry
+// poses of prev and v (a host's raw odometry, never corrected by loop closures).
+// An older Memory.cpp does the weight transfer in Memory::rehearsal instead ("if the robot has
+// moved, increase only weight of the new one"): weight(v) = weight(prev) + weight(v) + 1,
+// weight(prev) = 0. RehearsalParams::weight_to_previous = false selects that older rule.
 //
 // Cost: O(|STM| + deg(v)) plus the similarity, plus set_weight's O(log W) or merge_nodes' cost.
 // Failure modes: invalid_argument for impossible parameters (RehearsalParams::validate) or a
@@ -58,9 +59,10 @@ struct RehearsalParams {
   double similarity = 0.6;          ///< Mem/RehearsalSimilarity
   double linear_update_m = 0.1;     ///< RGBD/LinearUpdate (Memory's _rehearsalMaxDistance)
   double angular_update_rad = 0.1;  ///< RGBD/AngularUpdate (Memory's _rehearsalMaxAngle)
-  /// Moving (or not neighbours): false, weight(v) = weight(prev) + weight(v) + 1 and weight(prev) =
-  /// 0; true (fa31aff's rehearsalMerge), weight(prev) = weight(v) + 1 + weight(prev), weight(v) = 0.
-  bool weight_to_previous = false;
+  /// Moving (or not neighbours): true (Memory::rehearsalMerge at fa31aff, "update only weights"),
+  /// weight(prev) = weight(v) + 1 + weight(prev) and weight(v) = 0; false (the older
+  /// Memory::rehearsal), weight(v) = weight(prev) + weight(v) + 1 and weight(prev) = 0.
+  bool weight_to_previous = true;
   void validate() const {
     if (!std::isfinite(similarity))
       throw invalid_argument("RehearsalParams: similarity must be finite, got " + std::to_string(similarity));
@@ -93,7 +95,7 @@ struct RehearsalTally {
   /// Largest number of WM nodes with a weight > 0 after a step (the replays count it after
   /// each rehearsal; 0: the weights never left the STM).
   std::size_t max_weighted_wm = 0;
-  bool weight_to_previous = false;  ///< RehearsalParams::weight_to_previous of the run
+  bool weight_to_previous = true;  ///< RehearsalParams::weight_to_previous of the run
   void book(RehearsalOutcome o, double similarity) {
     if (o == RehearsalOutcome::skipped) return;
     ++compared;
@@ -103,13 +105,15 @@ struct RehearsalTally {
   }
 };
 
-/// True when the odometry increment from `prev` to `cur` (in prev's frame) exceeds the linear
-/// update on the x or y axis or the angular update in heading (RTAB-Map's per-axis test).
+/// True when RTAB-Map's rehearsal counts the robot as moving from `prev` to `cur`: prev's pose in
+/// cur's frame (the transform of cur's neighbour link, Memory::addSignatureToStm) exceeds the linear
+/// update on the x or y axis, or the heading change exceeds the angular update (RTAB-Map's per-axis
+/// test in Memory::rehearsalMerge).
 [[nodiscard]] inline bool rehearsal_moved(const OdometryPose& prev, const OdometryPose& cur, const RehearsalParams& p) {
-  const Eigen::Vector2d d = cur.position - prev.position;
-  const double c = std::cos(prev.heading), s = std::sin(prev.heading);
+  const Eigen::Vector2d d = prev.position - cur.position;
+  const double c = std::cos(cur.heading), s = std::sin(cur.heading);
   const double x = c * d.x() + s * d.y(), y = -s * d.x() + c * d.y();
-  const double yaw = std::remainder(cur.heading - prev.heading, 2 * std::numbers::pi);
+  const double yaw = std::remainder(prev.heading - cur.heading, 2 * std::numbers::pi);
   return std::abs(x) > p.linear_update_m || std::abs(y) > p.linear_update_m || std::abs(yaw) > p.angular_update_rad;
 }
 

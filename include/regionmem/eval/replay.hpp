@@ -122,9 +122,10 @@ struct ReplayBudget {
   /// after the decide() of the load_delay-th step after the one that retrieved it (so it is a
   /// candidate load_delay steps later than a synchronous load).
   std::size_t load_delay = 0;
-  /// The rows with rehearsal: RehearsalParams::weight_to_previous (false: RTAB-Map's "increase only
-  /// weight of the new one"; true: the fa31aff rehearsalMerge variant, the previous node gains it).
-  bool rehearsal_weight_to_previous = false;
+  /// The rows with rehearsal: RehearsalParams::weight_to_previous (true, the default: a moving
+  /// robot's weight goes to the previous node, Memory::rehearsalMerge at fa31aff; false: the older
+  /// Memory::rehearsal's "increase only weight of the new one").
+  bool rehearsal_weight_to_previous = true;
 };
 
 struct ReplayParams {
@@ -200,8 +201,8 @@ struct PolicyRun {
   std::vector<ReplayId> wm_at_snapshot;  ///< WM candidates after the snapshot step
   std::vector<std::pair<ReplayId, ReplayId>> closures;  ///< accepted (query, candidate)
   std::size_t nodes_added = 0;  ///< nodes the evaluated pass added to the map (0 in localization mode)
-  bool rehearsal = false;     ///< the row ran RTAB-Map's rehearsal after each evaluated keyframe (eval/rehearsal.hpp)
-  RehearsalTally rehearsals;  ///< its counts (all zero when rehearsal is false)
+  bool rehearsal = false;       ///< the row ran RTAB-Map's rehearsal after each evaluated keyframe (eval/rehearsal.hpp)
+  RehearsalTally rehearsals;    ///< its counts (all zero when rehearsal is false)
 };
 
 struct ReplayResult {
@@ -289,7 +290,7 @@ struct ReplayRow {
   std::uint64_t control_seed = 1;
   std::size_t load_delay = 0;  ///< ReplayBudget::load_delay
   bool rehearsal = false;      ///< NamedPolicy::rehearsal (the replays run it; the MRPT host uses --rehearsal)
-  bool rehearsal_weight_to_previous = false;  ///< ReplayBudget::rehearsal_weight_to_previous
+  bool rehearsal_weight_to_previous = true;  ///< ReplayBudget::rehearsal_weight_to_previous
 };
 
 /// "rtabmap, proximity, ...": the names of the list, for error messages.

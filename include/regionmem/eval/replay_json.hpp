@@ -29,8 +29,10 @@ namespace eval {
   if (!p.rehearsal) return {{"ran", false}};
   return {{"ran", true},
           {"rule",
-           "RTAB-Map Memory::rehearsal (Mem/RehearsalSimilarity 0.6, RGBD/LinearUpdate 0.1 m, "
-           "RGBD/AngularUpdate 0.1 rad)"},
+           "RTAB-Map Memory::rehearsal and Memory::rehearsalMerge (Mem/RehearsalSimilarity 0.6, "
+           "RGBD/LinearUpdate 0.1 m, RGBD/AngularUpdate 0.1 rad)"},
+          {"weight_to_rule",
+           t.weight_to_previous ? "previous: Memory::rehearsalMerge at fa31aff" : "new: an older Memory::rehearsal"},
           {"weight_to", t.weight_to_previous ? "previous" : "new"},
           {"pairs_compared", t.compared},
           {"weight_updates", t.weight_updates},
