@@ -86,7 +86,7 @@
 //          [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]
 //          [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness G] [--min-gap G]
 //          [--verify K] [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001]
-//          [--pose-tolerance-deg 0.01] [--max-loads K] [--region-order oldest-first|spread]
+//          [--pose-tolerance-deg 0.01] [--max-loads K] [--region-order oldest-first|spread|linked]
 //          [--control-seed S] [--raised-retrieved 7 --raised-local-retrieved 6] [--ltm-on-disk FILE]
 //          [--rehearsal] [--robust-check] [--inject-wrong-closures K --inject-seed S]
 // Output: the JSON report on stdout (and --out); progress on stderr; --map writes the optimised
@@ -1218,7 +1218,7 @@ constexpr const char* usage_text =
     "  [--stm 10] [--max-scans K] [--reference UNBOUNDED.json] [--clf aces.clf --relations aces.relations]\n"
     "  [--out REPORT.json] [--svg MAP.svg] [--map MAP.json] [--goodness 0.8] [--min-gap 30] [--verify 3]\n"
     "  [--consistency-m 1] [--consistency-frac 0.02] [--pose-tolerance-m 0.001] [--pose-tolerance-deg 0.01]\n"
-    "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread]\n"
+    "  [--max-loads K (LTM loads per step; 0 = uncapped)] [--region-order oldest-first|spread|linked]\n"
     "  [--control-seed S (random)] [--raised-retrieved 7 --raised-local-retrieved 6 (rtabmap-raised)]\n"
     "  [--ltm-on-disk FILE.sqlite (LTM scans on disk, WM scans in RAM)]\n"
     "  [--rehearsal (RTAB-Map's rehearsal weights) [--rehearsal-weight-to previous|new (new: an older rule)]]\n"
