@@ -4,7 +4,9 @@
 # 00, 02, 05, 06, 07, 09 at WM = 50 and 20, seeds 1-5, policies rtabmap, proximity, region,
 # unbounded; one JSON report per run in OUT_DIR, then a Markdown summary (sums over the seeds, and
 # min-max of the events detected) on stdout.
-#   bash scripts/replay_table.sh BUILD_DIR OUT_DIR [DATA_DIR] [extra replay flags...]
+#   [POLICIES=...] [RAISED="50=K1,K2 20=K1,K2"] bash scripts/replay_table.sh BUILD_DIR OUT_DIR [DATA_DIR] [extra replay flags...]
+# POLICIES replaces the policy list; RAISED gives rtabmap-raised its counts per N (--raised-retrieved,
+# --raised-local-retrieved); the random rows' --control-seed is the run's seed.
 # KITTI 00, 02, 05 are development data; 06, 07, 09 acceptance data (data/README.md).
 set -euo pipefail
 build="$1"; out="$2"; data="${3:-$(cd "$(dirname "$0")/../.." && pwd)/shared/data}"
@@ -12,13 +14,19 @@ shift $(( $# >= 3 ? 3 : $# ))
 replay="$build/examples/regionmem-replay"
 mkdir -p "$out"
 policies="${POLICIES:-rtabmap,proximity,region,unbounded}"
+raised_flags() {  # raised_flags KEY: the --raised-* flags RAISED="KEY=K1,K2 ..." gives KEY, if any
+  local kv k1 k2
+  for kv in ${RAISED:-}; do
+    if [ "${kv%%=*}" = "$1" ]; then IFS=, read -r k1 k2 <<< "${kv#*=}"; echo "--raised-retrieved $k1 --raised-local-retrieved $k2"; fi
+  done
+}
 for seq in 00 02 05 06 07 09; do
   for n in 50 20; do
     for seed in 1 2 3 4 5; do
       f="$out/kitti${seq}_n${n}_s${seed}.json"
       echo "replay_table: KITTI $seq N=$n seed $seed" >&2
       "$replay" --trajectory "$data/kitti/poses/$seq.txt" --format kitti --protocol paper --wm-size "$n" \
-        --policies "$policies" --seed "$seed" --no-progress --report "$f" "$@" > /dev/null
+        --policies "$policies" --seed "$seed" --control-seed "$seed" $(raised_flags "$n") --no-progress --report "$f" "$@" > /dev/null
     done
   done
 done
@@ -41,7 +49,8 @@ for f in sorted(glob.glob(os.path.join(out, 'kitti*_n*_s*.json'))):
         r['compared'] += p['candidates_compared']; r['runs'] += 1
 print('| seq | N | policy | events detected (sum of 5 seeds; per seed min-max) | true match in WM during the event | correct closures | share of unbounded (mean) | false accepts (> 15 m) | max false-accept distance (m) | retrieved / step | predictor top-1 | candidates / run |')
 print('|---|---|---|---|---|---|---|---|---|---|---|---|')
-order = {'rtabmap': 0, 'proximity': 1, 'region': 2, 'unbounded': 3}
+order = {'rtabmap': 0, 'rtabmap-no-rehearsal': 1, 'rtabmap-raised': 2, 'proximity': 3, 'region': 4, 'random-uncapped': 5,
+         'unbounded': 6}
 for (seq, n, name) in sorted(rows, key=lambda k: (k[0], -k[1], order.get(k[2], 9))):
     r = rows[(seq, n, name)]
     mean = lambda v: sum(v) / len(v) if v else float('nan')
