@@ -13,7 +13,7 @@ from collections import defaultdict
 
 out = sys.argv[1]
 ORDER = ['region', 'region-oldest-first', 'region (uncapped)', 'random', 'random-uncapped', 'oracle-region',
-         'rtabmap', 'rtabmap-raised', 'unbounded']
+         'rtabmap', 'rtabmap-no-rehearsal', 'rtabmap-raised', 'unbounded']
 
 
 def rank(name):

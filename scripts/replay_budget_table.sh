@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: BSD-3-Clause
 # The equal-cost tables of docs/evaluation.md ("Equal retrieval cost"): every replay at a per-step
-# LTM load budget (--max-loads), with the controls (random, random-uncapped, oracle-region) and
-# RTAB-Map with its retrieval counts raised to the region policy's measured uncapped loads.
+# LTM load budget (--max-loads), with the controls (random, random-uncapped, oracle-region), RTAB-Map's
+# rules with its rehearsal (rtabmap) and without it (rtabmap-no-rehearsal), and RTAB-Map's rules
+# without rehearsal, retrieval counts raised to the region policy's measured uncapped loads.
 #   bash scripts/replay_budget_table.sh BUILD_DIR OUT_DIR [DATA_DIR] [synthetic|objects|gp|all]
 # Phase 1 of each part measures the region policy uncapped (--max-loads 0, the paper's setting);
 # its mean loads per step (over the part's runs at that N) set rtabmap-raised: MaxRetrieved =
@@ -27,7 +28,7 @@ m = int(round(sum(v) / len(v)))
 print((m + 1) // 2, m // 2)
 PY
 }
-controls="region,region-oldest-first,random,random-uncapped,oracle-region,rtabmap,rtabmap-raised,unbounded"
+controls="region,region-oldest-first,random,random-uncapped,oracle-region,rtabmap,rtabmap-no-rehearsal,rtabmap-raised,unbounded"
 
 if [ "$part" = all ] || [ "$part" = synthetic ]; then
   for n in 50 20; do
