@@ -75,7 +75,7 @@ def check_budget_rows(r, budget):
 
 def test_replays_take_the_budget_and_the_control_rows(tmp_path):
     assert rm.replay_policies == rm.policies + ["region-oldest-first", "random", "random-uncapped", "oracle-region",
-                                                "rtabmap-raised"]
+                                                "rtabmap-raised", "rtabmap-no-rehearsal", "region+rehearsal"]
     t = circle_laps(tmp_path / "laps.txt")
     rows = ["region", "region-oldest-first", "random", "random-uncapped", "oracle-region", "rtabmap-raised"]
     r = rm.replay(t, policies=rows, wm_size=15, stm_size=5, max_loads=2, region_order="spread", control_seed=3,
