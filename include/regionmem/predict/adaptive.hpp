@@ -193,12 +193,7 @@ class BasicAdaptiveRegionPredictor {
       out[c] = {regions_[c], m / static_cast<float>(filled[c])};
       best = std::max(best, out[c].score);
     }
-    float total = 0;
-    for (auto& o : out) {
-      o.score = std::exp(config_.temperature * (o.score - best));
-      total += o.score;
-    }
-    for (auto& o : out) o.score = std::clamp(o.score / total, 0.0f, 1.0f);
+    detail::softmax_scores(out, best, config_.temperature);
     return out;
   }
 

@@ -216,12 +216,7 @@ class BasicBinaryKnnRegionPredictor {
       out[c] = {regions_[c], static_cast<float>(1.0 - scale * sum / static_cast<double>(filled[c]))};
       best = std::max(best, out[c].score);
     }
-    float total = 0;
-    for (auto& o : out) {
-      o.score = std::exp(config_.temperature * (o.score - best));
-      total += o.score;
-    }
-    for (auto& o : out) o.score = std::clamp(o.score / total, 0.0f, 1.0f);
+    detail::softmax_scores(out, best, config_.temperature);
     return out;
   }
 

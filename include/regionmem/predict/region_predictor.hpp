@@ -204,6 +204,16 @@ std::vector<std::size_t> budget_samples(const std::vector<Region>& labels, std::
   std::sort(kept.begin(), kept.end());
   return kept;
 }
+/// The k-nearest models' softmax, in place: each score s becomes exp(temperature · (s − best)),
+/// `best` being the largest score, then divided by their float sum and clamped to [0, 1].
+inline void softmax_scores(std::vector<ScoredRegion>& out, float best, float temperature) {
+  float total = 0;
+  for (auto& o : out) {
+    o.score = std::exp(temperature * (o.score - best));
+    total += o.score;
+  }
+  for (auto& o : out) o.score = std::clamp(o.score / total, 0.0f, 1.0f);
+}
 /// A model's region list: no no_region, strictly ascending; invalid_argument naming `who` otherwise.
 inline void check_region_list(const std::vector<RegionId>& regions, const std::string& who) {
   for (std::size_t i = 0; i < regions.size(); ++i) {
