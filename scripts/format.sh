@@ -9,7 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 fmt="$(command -v clang-format-14 || command -v clang-format || true)"
 if [ -z "$fmt" ]; then echo "format.sh: clang-format-14 not found" >&2; exit 2; fi
-mapfile -t files < <(git ls-files 'include/*.hpp')
+mapfile -t files < <(git ls-files --cached --others --exclude-standard 'include/*.hpp')  # new headers too
 if [ "${1:-}" = "--fix" ]; then
   "$fmt" -i "${files[@]}"
 else
